@@ -1,0 +1,175 @@
+"""Reading rosbag2 MCAP bags (ours or `ros2 bag record`'s), never modifying them.
+
+    with open_bag('bags/run1') as bag:              # a bag directory or one .mcap file
+        for topic in bag.topics(): ...              # TopicInfo with message counts
+        for m in bag.messages(['/x']): m.topic, m.type, m.log_time_ns, m.publish_time_ns, m.data
+        for m, msg in bag.decoded(['/x']): ...      # msg: the rclpy message object
+
+A file without footer (writer killed) raises TruncatedBagError: run `thermal-mgmt bag recover`.
+Topics of types not installed here are listed; only decoding them raises UnknownTypeError.
+"""
+import collections
+import io
+from pathlib import Path
+
+from mcap.exceptions import McapError
+from mcap.reader import SeekingReader
+from rclpy.serialization import deserialize_message
+
+from thermal_mgmt.bag import metadata as md
+from thermal_mgmt.bag import msgdefs, qos
+from thermal_mgmt.bag.errors import BagError, BagNotFoundError, NotMcapError, TruncatedBagError
+
+MAGIC = b'\x89MCAP0\r\n'
+
+BagMessage = collections.namedtuple(
+    'BagMessage', 'topic type log_time_ns publish_time_ns data')
+BagMessage.__doc__ = 'One recorded message: topic, type name, times (ns) and CDR bytes.'
+
+
+def check_mcap_file(path):
+    """Raise NotMcapError / TruncatedBagError unless the file has MCAP magic at both ends."""
+    path = Path(path)
+    size = path.stat().st_size
+    with open(path, 'rb') as f:
+        head = f.read(len(MAGIC))
+        if head != MAGIC:
+            raise NotMcapError(f'{path} is not an MCAP file')
+        f.seek(max(size - len(MAGIC), 0))
+        if size < 2 * len(MAGIC) or f.read() != MAGIC:
+            raise TruncatedBagError(
+                f'{path} is truncated (no MCAP footer: the recorder was killed?); '
+                f'repair it with `thermal-mgmt bag recover {path}`')
+
+
+def bag_files(path):
+    """The bag directory (or None) and its MCAP files, for a bag directory or an .mcap path."""
+    path = Path(path)
+    if not path.exists():
+        raise BagNotFoundError(f'{path} does not exist')
+    if path.is_file():
+        return None, [path]
+    meta = md.read_metadata_file(path)
+    if meta and meta.get('relative_file_paths'):
+        files = [path / Path(p).name for p in meta['relative_file_paths']]
+        files = [f for f in files if f.exists()] or sorted(path.glob('*.mcap'))
+    else:
+        files = sorted(path.glob('*.mcap'))
+    if not files:
+        raise BagError(f'{path} holds no .mcap file')
+    return path, files
+
+
+class Bag:
+    """An open bag: topics, times and messages of its MCAP files (in file order)."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self.directory, self.files = bag_files(path)
+        for file in self.files:
+            check_mcap_file(file)
+        self._streams = [open(f, 'rb') for f in self.files]
+        try:
+            self._readers = [SeekingReader(s) for s in self._streams]
+            self._summaries = [self._summary(r, f) for r, f in zip(self._readers, self.files)]
+        except BaseException:
+            self.close()
+            raise
+        self._topics = self._collect_topics()
+
+    @staticmethod
+    def _summary(reader, file):
+        try:
+            summary = reader.get_summary()
+        except (McapError, EOFError, ValueError) as exc:
+            raise TruncatedBagError(f'{file} has an unreadable summary ({exc}); repair it with '
+                                    f'`thermal-mgmt bag recover {file}`') from None
+        if summary is None:
+            raise TruncatedBagError(f'{file} has no summary; repair it with '
+                                    f'`thermal-mgmt bag recover {file}`')
+        return summary
+
+    def _collect_topics(self):
+        topics = {}
+        for summary in self._summaries:
+            counts = summary.statistics.channel_message_counts if summary.statistics else {}
+            for channel_id, channel in summary.channels.items():
+                schema = summary.schemas.get(channel.schema_id)
+                info = topics.get(channel.topic)
+                if info is None:
+                    info = topics[channel.topic] = md.TopicInfo(
+                        name=channel.topic, type=schema.name if schema else '',
+                        serialization_format=channel.message_encoding,
+                        offered_qos_profiles=qos.load_profiles(
+                            channel.metadata.get('offered_qos_profiles', '')),
+                        type_hash=channel.metadata.get('topic_type_hash', ''))
+                info.message_count += counts.get(channel_id, 0)
+        return topics
+
+    def topics(self):
+        """TopicInfo of every topic, sorted by name, with message counts."""
+        return [self._topics[name] for name in sorted(self._topics)]
+
+    @property
+    def message_count(self):
+        """Number of messages in the bag."""
+        return sum(s.statistics.message_count for s in self._summaries if s.statistics)
+
+    @property
+    def start_ns(self):
+        """Log time of the first message (0 if empty)."""
+        starts = [s.statistics.message_start_time for s in self._summaries
+                  if s.statistics and s.statistics.message_count]
+        return min(starts, default=0)
+
+    @property
+    def end_ns(self):
+        """Log time of the last message (0 if empty)."""
+        ends = [s.statistics.message_end_time for s in self._summaries
+                if s.statistics and s.statistics.message_count]
+        return max(ends, default=0)
+
+    @property
+    def duration_ns(self):
+        """End minus start log time."""
+        return self.end_ns - self.start_ns
+
+    @property
+    def size_bytes(self):
+        """Total size of the MCAP files."""
+        return sum(f.stat().st_size for f in self.files)
+
+    def messages(self, topics=None):
+        """BagMessage of each message on `topics` (all if None), in log-time order per file."""
+        wanted = None if topics is None else list(topics)
+        for reader, summary, file in zip(self._readers, self._summaries, self.files):
+            try:
+                for schema, channel, message in reader.iter_messages(topics=wanted):
+                    yield BagMessage(channel.topic, schema.name if schema else '',
+                                     message.log_time, message.publish_time, message.data)
+            except (McapError, EOFError, ValueError) as exc:
+                raise BagError(f'{file}: unreadable message data ({exc})') from None
+
+    def decoded(self, topics=None):
+        """(BagMessage, rclpy message) pairs; UnknownTypeError for a type not installed here."""
+        for m in self.messages(topics):
+            yield m, deserialize_message(m.data, msgdefs.message_class(m.type))
+
+    def close(self):
+        """Close the files."""
+        for stream in self._streams:
+            stream.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def open_bag(path):
+    """Open a bag directory or MCAP file for reading (see module docstring)."""
+    try:
+        return Bag(path)
+    except (IsADirectoryError, PermissionError, io.UnsupportedOperation) as exc:
+        raise BagError(f'{path}: {exc}') from None
