@@ -1,0 +1,119 @@
+"""Recorder node in a subprocess on real DDS: no loss at 100 Hz, SIGKILL + recover, sim time."""
+import signal
+import time
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rosbags.rosbag2 import Reader
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Temperature
+from std_msgs.msg import Float64
+from test_bag_support import Graph, spawn, stop
+
+from thermal_mgmt.bag import TruncatedBagError, open_bag, recover_bag
+from thermal_mgmt.cli import main as cli_main
+
+PREFIX = '/bag_test'
+TOPICS = {f'{PREFIX}/f': Float64, f'{PREFIX}/t': Temperature, f'{PREFIX}/d': DiagnosticArray}
+
+
+def _message(cls, k):
+    if cls is Float64:
+        return Float64(data=float(k))
+    if cls is Temperature:
+        return Temperature(temperature=float(k))
+    return DiagnosticArray(status=[DiagnosticStatus(name=str(k))])
+
+
+@pytest.fixture
+def graph():
+    g = Graph('bag_test_publishers')
+    yield g
+    g.close()
+
+
+def _start_recorder(graph, bag_dir, topics, *extra):
+    proc = spawn(['recorder', '--ros-args', '-p', f'bag_dir:={bag_dir}',
+                  '-p', f'include_regex:={PREFIX}/.*', *extra])
+    if not graph.wait_recorder_ready(topics):
+        _, out = stop(proc, signal.SIGKILL)
+        pytest.fail(f'recorder not ready:\n{out}')
+    return proc
+
+
+def _publish(graph, publishers, seconds, hz=100.0, on_tick=None):
+    """Publish on every publisher at `hz`; returns [(k, monotonic time)]."""
+    sent = []
+    start = time.monotonic()
+    k = 0
+    while (now := time.monotonic()) < start + seconds:
+        if now >= start + k / hz:
+            for topic, pub in publishers.items():
+                pub.publish(_message(TOPICS.get(topic, Float64), k))
+            if on_tick:
+                on_tick(k)
+            sent.append((k, now))
+            k += 1
+        graph.executor.spin_once(timeout_sec=0.001)
+    return sent
+
+
+def test_records_every_message_at_100hz(graph, tmp_path):
+    pubs = {t: graph.node.create_publisher(cls, t, 10) for t, cls in TOPICS.items()}
+    proc = _start_recorder(graph, tmp_path / 'rec', list(pubs))
+    sent = _publish(graph, pubs, 2.0)
+    graph.spin_for(0.5)
+    code, out = stop(proc)
+    assert code == 0, out
+    with open_bag(tmp_path / 'rec') as bag:
+        counts = {t.name: t.message_count for t in bag.topics()}
+        assert counts == {t: len(sent) for t in TOPICS}
+        values = [msg.data for _, msg in bag.decoded([f'{PREFIX}/f'])]
+    assert values == [float(k) for k, _ in sent]
+    with Reader(tmp_path / 'rec') as reader:
+        assert sum(1 for _ in reader.messages()) == 3 * len(sent)
+
+
+def test_sigkill_then_recover_keeps_all_but_last_half_second(graph, tmp_path):
+    topic = f'{PREFIX}/f'
+    pub = {topic: graph.node.create_publisher(Float64, topic, 10)}
+    bag_dir = tmp_path / 'killed'
+    proc = _start_recorder(graph, bag_dir, [topic])
+    sent = _publish(graph, pub, 1.5)
+    t_kill = time.monotonic()
+    stop(proc, signal.SIGKILL)
+    with pytest.raises(TruncatedBagError):
+        open_bag(bag_dir)
+    assert not (bag_dir / 'metadata.yaml').exists()
+    assert cli_main(['bag', 'recover', str(bag_dir)]) == 0
+    assert (bag_dir / 'killed_0.mcap.orig').exists()
+    with open_bag(bag_dir) as bag:
+        kept = {int(msg.data) for _, msg in bag.decoded([topic])}
+    must_keep = {k for k, t in sent if t < t_kill - 0.5}
+    assert must_keep and must_keep <= kept, sorted(must_keep - kept)
+    with Reader(bag_dir) as reader:
+        assert sum(1 for _ in reader.messages()) == len(kept)
+    assert recover_bag(bag_dir).backup is None  # now complete: nothing more to repair
+
+
+def test_log_time_on_sim_time(graph, tmp_path):
+    topic = f'{PREFIX}/f'
+    clock_pub = graph.node.create_publisher(Clock, '/clock', 10)
+    pub = {topic: graph.node.create_publisher(Float64, topic, 10)}
+    sim_start_ns = 1000 * 10**9
+
+    def tick(k):
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(sim_start_ns + k * 10**7, 10**9)
+        clock_pub.publish(msg)
+
+    proc = _start_recorder(graph, tmp_path / 'sim', [topic], '-p', 'use_sim_time:=true')
+    _publish(graph, {}, 0.5, on_tick=tick)  # the recorder's clock follows /clock first
+    _publish(graph, pub, 1.0, on_tick=lambda k: tick(50 + k))
+    graph.spin_for(0.3)
+    code, out = stop(proc)
+    assert code == 0, out
+    with open_bag(tmp_path / 'sim') as bag:
+        times = [m.log_time_ns for m in bag.messages([topic])]
+    assert len(times) >= 90
+    assert all(sim_start_ns <= t <= sim_start_ns + 2 * 10**9 for t in times), times[:3]
