@@ -1,0 +1,57 @@
+# thermal_mgmt model parameters: a ROS 2 params-file.
+# `/**` (every node) holds the model; the nodes and the offline tools read the same values, so
+# `--ros-args --params-file config/thermal_mgmt.yaml` configures the graph exactly as `simulate`.
+# SI units, temperatures in K. "paper" = given by Hoelz et al.; "chosen" = left open by the paper,
+# calibrated so the lumped model reproduces the paper's lumped-model headlines (see README,
+# "Calibration"); each line says why.
+/**:
+  ros__parameters:
+    engine:
+      solid_heat_capacity_j_kg_k: 900.0     # paper: aluminium cylinder head
+      solid_density_kg_m3: 2700.0           # paper says 2.7 kg/m^3: a slip, aluminium is 2700
+      wall_thickness_m: 0.015               # paper: characteristic wall thickness dx = 15 mm
+      area_ratio_chi: 0.3                   # paper: combustion-side / water-side effective area
+      reference_htc_w_m2_k: 10000.0        # chosen within the paper's "~1e4" at m_ref
+      reference_flow_kg_s: 2.0              # chosen: representative mean flow (paper leaves open)
+      reynolds_exponent: 0.7                # paper: turbulent Reynolds exponent m
+      water_wetted_area_m2: 0.2127           # chosen: sets heat flow in W and the water heating
+      inlet_water_temperature_k: 371.5       # chosen: pressurised race coolant; paper's T_w0 = 373 K
+      water_heat_capacity_j_kg_k: 4180.0    # chosen: water (the paper says water, no value)
+      initial_temperature_k: 400.0          # chosen: start of warm-up; forgotten after one lap
+    combustion:
+      # Cycle-averaged <alpha_c> and ACT T_mod = <alpha_c T_gas>/<alpha_c> (paper eq. 2 and text),
+      # conditioned on speed and load state (part load neglected, as in the paper). Woschni
+      # scaling at full load: <alpha_c> ~ n^0.8 through the mean piston speed; ACT 997 K.
+      # Coasting (motored, fuel cut): the same n^0.8 shape at 0.46 x the firing HTC (Woschni:
+      # alpha ~ p^0.8, motored pressures are far lower) and a motored ACT of 400 K.
+      # tools/woschni_maps.py derives comparable maps from a single-zone cycle (README).
+      speed_rpm: [4000.0, 5000.0, 6000.0, 7000.0, 8000.0, 9000.0, 10000.0]
+      full_load_htc_w_m2_k: [804.0, 961.1, 1112.0, 1258.0, 1399.8, 1538.1, 1673.4]
+      full_load_act_k: [997.0, 997.0, 997.0, 997.0, 997.0, 997.0, 997.0]
+      coasting_htc_w_m2_k: [369.8, 442.1, 511.5, 578.7, 643.9, 707.5, 769.8]
+      coasting_act_k: [400.0, 400.0, 400.0, 400.0, 400.0, 400.0, 400.0]
+    pump:
+      time_constant_s: 0.2                  # paper: PT1, tau_p = 0.2 s (corner 5 rad/s = 0.8 Hz)
+      min_flow_kg_s: 0.25                   # paper
+      max_flow_kg_s: 4.5                    # paper
+    hydraulics:
+      # chosen (paper gives no pump model): circuit pressure drop ~ flow^2, 1.5 bar at 3 kg/s,
+      # hydraulic power P = dp * flow / rho (about 1.5 kW at 4.5 kg/s).
+      reference_pressure_drop_pa: 150000.0
+      reference_flow_kg_s: 3.0
+      water_density_kg_m3: 960.0            # water near 370 K
+    control:
+      period_s: 0.01                        # chosen: 100 Hz control loop
+      target_k: 407.0                       # paper: Monte Carlo target
+      target_coasting_k: 407.0              # equal = fixed target; higher = anticyclical
+      reference_max_temperature_k: 407.0    # paper: mechanical pump ratio set to this lap maximum
+      pid:
+        kp_kg_k_s: -1.4                     # paper
+        ki_kg_k_s2: -0.05                   # paper
+        kd_kg_k: -1.0                       # paper
+        derivative_filter_s: 0.05           # chosen: 5 periods; D on the measurement
+        anti_windup: none                   # paper's runs (offline default); graph: see graph.yaml
+        tracking_time_s: 5.0                # chosen: back-calculation time constant, ~sqrt(Ti Td)
+    simulation:
+      laps: 3                               # chosen: 2 warm-up laps, metrics from the last
+

@@ -1,0 +1,147 @@
+"""Compiled closed-loop lap loops: the functions of `physics` and `pid`, jitted by numba.
+
+One step (`_step`) is shared by the time-series runner (`run_series`) and the Monte Carlo runner
+(`run_sets`, parallel over parameter sets, metrics accumulated, no time series kept). The order of
+a step is the order of the node graph: at step k the plant holds T_k and the pump holds m_k; the
+controller computes u_k from T_k; the plant advances with m_k held; the pump advances with u_k.
+"""
+import types
+
+import numpy as np
+from numba import njit, prange
+
+from thermal_mgmt.model import physics, pid
+
+MECHANICAL, FEEDFORWARD, PID, FF_PID = 0, 1, 2, 3
+STRATEGIES = {'mechanical': MECHANICAL, 'feedforward': FEEDFORWARD, 'pid': PID, 'ff_pid': FF_PID}
+
+
+
+def _compile(module):
+    """Jitted clones of a module's functions whose globals resolve to each other's jitted clones."""
+    env = dict(vars(module))
+    for name, obj in vars(module).items():
+        if isinstance(obj, types.FunctionType) and obj.__module__ == module.__name__:
+            env[name] = njit(cache=True)(types.FunctionType(obj.__code__, env, name, obj.__defaults__))
+    return env
+
+
+_physics, _pid = _compile(physics), _compile(pid)
+_plant_step = _physics['plant_step']
+_pump_step = _physics['pump_step']
+_hydraulic_power_w = _physics['hydraulic_power_w']
+_feedforward_flow = _physics['feedforward_flow']
+_pid_step = _pid['pid_step']
+
+# Indices of the accumulated metrics in run_sets' output.
+(M_MEAN_T, M_STD_T, M_MIN_T, M_MAX_T, M_MEAN_FLOW, M_MEAN_HEAT, M_MEAN_HYD, M_MAX_HYD) = range(8)
+N_METRICS = 8
+
+
+@njit(cache=True)
+def _step(strategy, k, state, speed, alpha_c, act, target, feedforward, dt, ratio, gains, eng, pmp):
+    """Advance `state` = [T, m, integral, previous T, filtered dT, has_previous] by one step.
+
+    Returns (command, water temperature, heat flow) of step k; T_k and m_k are state[0], state[1]
+    before the call.
+    """
+    temperature, flow = state[0], state[1]
+    if strategy == MECHANICAL:
+        command = ratio * speed[k]
+    elif strategy == FEEDFORWARD:
+        command = feedforward[k]
+    else:
+        ff = feedforward[k] if strategy == FF_PID else 0.0
+        command, state[2], state[4], _, _, _ = _pid_step(
+            state[2], state[3], state[4], state[5] > 0.5, target[k], temperature, ff, dt,
+            gains[0], gains[1], gains[2], gains[3], int(gains[4]), gains[5], pmp[1], pmp[2])
+        state[3] = temperature
+        state[5] = 1.0
+    state[0], water, heat = _plant_step(
+        temperature, flow, alpha_c[k], act[k], dt,
+        eng[0], eng[1], eng[2], eng[3], eng[4], eng[5], eng[6], eng[7])
+    state[1] = _pump_step(flow, command, dt, pmp[0], pmp[1], pmp[2])
+    return command, water, heat
+
+
+@njit(cache=True)
+def _feedforward_series(alpha_c, act, target, eng, pmp):
+    out = np.empty(alpha_c.size)
+    for k in range(alpha_c.size):
+        out[k] = _feedforward_flow(alpha_c[k], act[k], target[k], eng[1], eng[2], eng[3], eng[4],
+                                   eng[7], pmp[1], pmp[2])
+    return out
+
+
+def feedforward_series(alpha_c, act, target, eng, pmp):
+    """The feed-forward nominal flow at every step (same law as the nodes)."""
+    return _feedforward_series(alpha_c, act, target, eng, pmp)
+
+
+@njit(cache=True)
+def _initial_state(state0, strategy, target0, feedforward0, kp):
+    state = state0.copy()
+    if strategy == PID or strategy == FF_PID:
+        # Bumpless start of the PID from the initial flow.
+        ff = feedforward0 if strategy == FF_PID else 0.0
+        state[2] = state[1] - ff - kp * (target0 - state[0])
+        state[3] = state[0]
+        state[5] = 1.0
+    return state
+
+
+@njit(cache=True)
+def run_series(strategy, state0, speed, alpha_c, act, target, feedforward, dt, ratio, gains, eng,
+               pmp, record_from):
+    """Run all steps; record T, water T, heat flow, flow, command from step `record_from` on."""
+    n = speed.size - record_from
+    out = np.empty((5, n))
+    state = _initial_state(state0, strategy, target[0], feedforward[0], gains[0])
+    for k in range(speed.size):
+        temperature, flow = state[0], state[1]
+        command, water, heat = _step(strategy, k, state, speed, alpha_c, act, target, feedforward,
+                                     dt, ratio, gains, eng, pmp)
+        if k >= record_from:
+            j = k - record_from
+            out[0, j], out[1, j], out[2, j], out[3, j], out[4, j] = temperature, water, heat, flow, command
+    return out
+
+
+@njit(cache=True, parallel=True)
+def run_sets(strategy, state0, speed, alpha_c, act, target, feedforward, dt, ratio, gains_sets,
+             eng, pmp, hyd, record_from):
+    """Metrics (N_METRICS columns) of every gain set (rows of gains_sets), in parallel."""
+    n_sets = gains_sets.shape[0]
+    out = np.empty((n_sets, N_METRICS))
+    n = speed.size - record_from
+    for s in prange(n_sets):
+        gains = gains_sets[s]
+        state = _initial_state(state0, strategy, target[0], feedforward[0], gains[0])
+        shift = state0[0]
+        sum_t = sum_t2 = sum_flow = sum_heat = sum_hyd = 0.0
+        min_t, max_t, max_hyd = np.inf, -np.inf, 0.0
+        for k in range(speed.size):
+            temperature, flow = state[0], state[1]
+            _, _, heat = _step(strategy, k, state, speed, alpha_c, act, target, feedforward, dt,
+                               ratio, gains, eng, pmp)
+            if k >= record_from:
+                dev = temperature - shift
+                sum_t += dev
+                sum_t2 += dev * dev
+                min_t = min(min_t, temperature)
+                max_t = max(max_t, temperature)
+                sum_flow += flow
+                sum_heat += heat
+                power = _hydraulic_power_w(flow, hyd[0], hyd[1], hyd[2])
+                sum_hyd += power
+                max_hyd = max(max_hyd, power)
+        mean_dev = sum_t / n
+        out[s, M_MEAN_T] = shift + mean_dev
+        out[s, M_STD_T] = np.sqrt(max(sum_t2 / n - mean_dev * mean_dev, 0.0))
+        out[s, M_MIN_T] = min_t
+        out[s, M_MAX_T] = max_t
+        out[s, M_MEAN_FLOW] = sum_flow / n
+        out[s, M_MEAN_HEAT] = sum_heat / n
+        out[s, M_MEAN_HYD] = sum_hyd / n
+        out[s, M_MAX_HYD] = max_hyd
+    return out

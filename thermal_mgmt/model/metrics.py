@@ -1,0 +1,37 @@
+"""Lap metrics, one schema for simulate, sweep, montecarlo and analyze (see DESIGN.md).
+
+Samples are the values at the start of every control step of the scored lap (a bag gives the
+same: one plant message per step); the standard deviation is the population one.
+"""
+import numpy as np
+
+from thermal_mgmt.model.physics import hydraulic_power_w
+
+METRIC_KEYS = ('mean_temperature_k', 'std_temperature_k', 'min_temperature_k', 'max_temperature_k',
+               'mean_flow_kg_s', 'mean_heat_flow_kw', 'mean_hydraulic_power_w',
+               'max_hydraulic_power_w', 'duration_s')
+
+
+def lap_metrics(temperature_k, flow_kg_s, heat_flow_w, duration_s, hydraulics):
+    """The metrics dict of one lap's samples (arrays of equal length)."""
+    temperature_k = np.asarray(temperature_k, dtype=float)
+    flow_kg_s = np.asarray(flow_kg_s, dtype=float)
+    power_w = hydraulic_power_w(flow_kg_s, hydraulics.reference_pressure_drop_pa,
+                                hydraulics.reference_flow_kg_s, hydraulics.water_density_kg_m3)
+    return {
+        'mean_temperature_k': float(temperature_k.mean()),
+        'std_temperature_k': float(temperature_k.std()),
+        'min_temperature_k': float(temperature_k.min()),
+        'max_temperature_k': float(temperature_k.max()),
+        'mean_flow_kg_s': float(flow_kg_s.mean()),
+        'mean_heat_flow_kw': float(np.mean(heat_flow_w)) / 1e3,
+        'mean_hydraulic_power_w': float(power_w.mean()),
+        'max_hydraulic_power_w': float(power_w.max()),
+        'duration_s': float(duration_s),
+    }
+
+
+def heat_saving(metrics, reference_metrics):
+    """Heat saving against a reference run: kW and share of the reference's heat to the water."""
+    saving_kw = reference_metrics['mean_heat_flow_kw'] - metrics['mean_heat_flow_kw']
+    return saving_kw, saving_kw / reference_metrics['mean_heat_flow_kw']

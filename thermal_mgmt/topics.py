@@ -1,0 +1,35 @@
+"""Topic names of the node graph: one place, used by nodes, recorder, analyze and tests.
+
+Units are fixed by the topic (std_msgs/Float64 carries no unit) or by the message definition
+(sensor_msgs/Temperature is degrees Celsius: convert with kelvin_to_celsius / celsius_to_kelvin).
+"""
+
+ENGINE_SPEED = '/engine/speed'                # std_msgs/Float64, rpm
+ENGINE_FULL_LOAD = '/engine/full_load'        # std_msgs/Bool, True = full load, False = coasting
+HEAD_TEMPERATURE = '/engine/cylinder_head_temperature'  # sensor_msgs/Temperature, degC
+WATER_TEMPERATURE = '/engine/water_temperature'         # sensor_msgs/Temperature, degC
+HEAT_FLOW = '/engine/heat_flow'               # std_msgs/Float64, W (solid to water)
+PUMP_FLOW = '/pump/flow'                      # std_msgs/Float64, kg/s (actual, after lag)
+PUMP_COMMAND = '/pump/flow_command'           # std_msgs/Float64, kg/s (what the pump obeys)
+TARGET_TEMPERATURE = '/controller/target_temperature'  # sensor_msgs/Temperature, degC
+NOMINAL_FLOW = '/controller/nominal_flow'     # std_msgs/Float64, kg/s (feed-forward output)
+CLOCK = '/clock'                              # rosgraph_msgs/Clock
+DIAGNOSTICS = '/diagnostics'                  # diagnostic_msgs/DiagnosticArray
+
+
+def candidate_command_topic(controller_name):
+    """The flow-command topic (std_msgs/Float64, kg/s) of one candidate controller."""
+    return f'/controller/{controller_name}/flow_command'
+
+
+_ZERO_CELSIUS_K = 273.15
+
+
+def kelvin_to_celsius(temperature_k):
+    """Kelvin (model, config, reports) to degrees Celsius (sensor_msgs/Temperature)."""
+    return temperature_k - _ZERO_CELSIUS_K
+
+
+def celsius_to_kelvin(temperature_c):
+    """Degrees Celsius (sensor_msgs/Temperature) to Kelvin."""
+    return temperature_c + _ZERO_CELSIUS_K
