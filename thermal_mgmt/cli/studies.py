@@ -1,0 +1,324 @@
+"""`thermal-mgmt sweep` and `thermal-mgmt montecarlo`: the offline studies of the paper.
+
+Common model options (--config, --lap, --dt, --laps, --anti-windup, --json) come from
+`add_model_options` / `load_simulator` here, named like `simulate`'s.
+"""
+import csv
+import io
+import json
+import os
+import re
+import shutil
+import sys
+import tempfile
+import time
+
+from thermal_mgmt.errors import UserError
+from thermal_mgmt.model.metrics import METRIC_KEYS
+from thermal_mgmt.model.params import ANTI_WINDUP_MODES
+
+_NEGATIVE_VALUE = re.compile(r'^-(?:\d|\.\d)')
+STRATEGY_CHOICES = ('mechanical', 'feedforward', 'pid', 'ff_pid')
+SWEEP_COLUMNS = ('target_k', 'target_coasting_k') + METRIC_KEYS + ('heat_saving_kw', 'heat_saving_share')
+
+
+# ----------------------------------------------------------------------------- shared helpers
+def add_model_options(parser):
+    """--config, --lap, --dt, --laps, --anti-windup, --json (same names as `simulate`)."""
+    parser.add_argument('--config', metavar='FILE', help='model params-file (default: shipped config)')
+    parser.add_argument('--lap', metavar='FILE', help='lap CSV (default: shipped race lap)')
+    parser.add_argument('--dt', type=float, metavar='S', help='control/integration step, s (default: config)')
+    parser.add_argument('--laps', type=int, metavar='N',
+                        help='laps simulated, metrics over the last (default: config)')
+    parser.add_argument('--anti-windup', choices=ANTI_WINDUP_MODES,
+                        help='PID anti-windup (default: config, the paper: none)')
+    parser.add_argument('--json', action='store_true', help='print the result as JSON')
+
+
+def load_simulator(args):
+    """(Simulator, PidParams) from the common options."""
+    from thermal_mgmt import paths
+    from thermal_mgmt.model.lap import load_lap
+    from thermal_mgmt.model.params import load_config
+    from thermal_mgmt.model.simulate import Simulator
+    config_path = args.config or paths.default_config_path()
+    lap_path = args.lap or paths.default_lap_path()
+    for option, path in (('--config', config_path), ('--lap', lap_path)):
+        if not os.path.isfile(path):
+            raise UserError(f'{option} {path}: no such file')
+    config = load_config(config_path)
+    if args.anti_windup:
+        config = config.with_pid(anti_windup=args.anti_windup)
+    simulator = Simulator(config, load_lap(lap_path), dt_s=args.dt, laps=args.laps)
+    return simulator, config.control.pid
+
+
+def _umask():
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def atomic_write_text(path, text):
+    """Write a text file via a temp file in the same directory and a rename."""
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise UserError(f'{path}: directory {directory} does not exist')
+    handle, temp = tempfile.mkstemp(dir=directory, prefix='.' + os.path.basename(path) + '.')
+    try:
+        with os.fdopen(handle, 'w', encoding='utf-8', newline='') as stream:
+            stream.write(text)
+        os.chmod(temp, 0o666 & ~_umask())
+        os.replace(temp, path)
+    except BaseException:
+        if os.path.exists(temp):
+            os.unlink(temp)
+        raise
+
+
+def csv_text(columns, rows):
+    """CSV text: header, then rows (sequences), floats with full precision."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator='\n')
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([v if isinstance(v, str) else repr(float(v)) for v in row])
+    return buffer.getvalue()
+
+
+def _progress(total, label):
+    from tqdm import tqdm
+    return tqdm(total=total, desc=label, unit='set', file=sys.stderr, leave=False,
+                disable=not sys.stderr.isatty() and os.environ.get('THERMAL_MGMT_PROGRESS') != '1',
+                dynamic_ncols=True)
+
+
+def _positive_int(option, value, low=1):
+    if value < low:
+        raise UserError(f'{option} {value}: must be >= {low}')
+    return value
+
+
+# ----------------------------------------------------------------------------- sweep
+def _sweep(args):
+    from thermal_mgmt import studies
+    targets = studies.parse_targets(args.targets)
+    simulator, pid_params = load_simulator(args)
+    for target in (targets[0], targets[-1]):
+        try:
+            simulator._targets(target, target + args.target_coasting_offset)
+        except UserError as exc:
+            raise UserError(f'--targets {args.targets}: {exc}') from None
+    with _progress(len(targets), 'sweep') as bar:
+        result = studies.sweep(simulator, args.strategy, targets,
+                               coasting_offset_k=args.target_coasting_offset,
+                               std_limit_k=args.std_limit, pid_params=pid_params,
+                               reference_max_k=args.reference_max, progress=bar.update)
+    if args.csv:
+        atomic_write_text(args.csv, csv_text(SWEEP_COLUMNS, ([r[c] for c in SWEEP_COLUMNS]
+                                                             for r in result['rows'])))
+    if args.plot:
+        from thermal_mgmt.plots.studies import plot_sweep
+        plot_sweep(result, args.plot)
+    result['config'] = {'dt_s': simulator.dt_s, 'laps': simulator.laps,
+                        'lap': simulator.lap.source, 'config': simulator.config.source,
+                        'kp_kg_k_s': pid_params.kp_kg_k_s, 'ki_kg_k_s2': pid_params.ki_kg_k_s2,
+                        'kd_kg_k': pid_params.kd_kg_k, 'anti_windup': pid_params.anti_windup}
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f'sweep {args.strategy}: {len(targets)} targets, dt {simulator.dt_s:g} s, '
+          f'metrics over lap {simulator.laps} of {simulator.laps}')
+    print(f'{"target K":>9} {"mean K":>8} {"std K":>7} {"min K":>8} {"max K":>8} '
+          f'{"flow kg/s":>9} {"heat kW":>8} {"P_hyd W":>8} {"saving kW":>9}')
+    for r in result['rows']:
+        print(f'{r["target_k"]:9.2f} {r["mean_temperature_k"]:8.2f} {r["std_temperature_k"]:7.3f} '
+              f'{r["min_temperature_k"]:8.2f} {r["max_temperature_k"]:8.2f} {r["mean_flow_kg_s"]:9.3f} '
+              f'{r["mean_heat_flow_kw"]:8.2f} {r["mean_hydraulic_power_w"]:8.1f} '
+              f'{r["heat_saving_kw"]:9.2f}')
+    ref = result['reference']
+    feasible = result['feasible_range']
+    print(f'mechanical reference (max {ref["max_temperature_k"]:g} K): std '
+          f'{ref["std_temperature_k"]:.3f} K, mean {ref["mean_temperature_k"]:.2f} K, '
+          f'heat {ref["mean_heat_flow_kw"]:.2f} kW')
+    print(f'feasible mean-temperature range: {feasible["span_k"]:.2f} K '
+          f'({feasible["low_k"]:.2f}..{feasible["high_k"]:.2f} K)')
+    limited = result['std_limited_range']
+    if limited:
+        note = '' if result['std_limited_contiguous'] else ' (targets within the limit are not contiguous)'
+        print(f'range with std <= {args.std_limit:g} K: {limited["span_k"]:.2f} K '
+              f'({limited["low_k"]:.2f}..{limited["high_k"]:.2f} K, targets '
+              f'{limited["target_low_k"]:g}..{limited["target_high_k"]:g} K){note}')
+    else:
+        print(f'range with std <= {args.std_limit:g} K: none of the targets')
+    return 0
+
+
+# ----------------------------------------------------------------------------- montecarlo
+MC_FILES = ('samples.csv', 'best.csv', 'pareto.csv')
+
+
+def _write_directory(out, write):
+    """Write everything into a temp directory beside `out`, then move it into place."""
+    out = os.path.abspath(os.fspath(out))
+    parent = os.path.dirname(out)
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise UserError(f'--out {out}: exists and is not a directory')
+    if not os.path.isdir(parent):
+        raise UserError(f'--out {out}: parent directory {parent} does not exist')
+    temp = tempfile.mkdtemp(dir=parent, prefix='.' + os.path.basename(out) + '.')
+    try:
+        os.chmod(temp, 0o777 & ~_umask())
+        names = write(temp)
+        if not os.path.exists(out):
+            os.rename(temp, out)
+        else:  # an existing directory: replace our files one by one (each rename atomic)
+            for name in names:
+                os.replace(os.path.join(temp, name), os.path.join(out, name))
+            shutil.rmtree(temp)
+    except BaseException:
+        shutil.rmtree(temp, ignore_errors=True)
+        raise
+    return names
+
+
+def _montecarlo(args):
+    import numpy as np
+
+    from thermal_mgmt import studies
+    from thermal_mgmt.plots import studies as plots
+    ranges = dict(studies.DEFAULT_RANGES)
+    for gain in studies.GAINS:
+        text = getattr(args, gain)
+        if text is not None:
+            ranges[gain] = studies.parse_gain_range(text, gain)
+    _positive_int('--samples', args.samples)
+    _positive_int('--seed', args.seed, 0)
+    _positive_int('--best', args.best)
+    _positive_int('--chunk', args.chunk)
+    simulator, pid_params = load_simulator(args)
+    simulator._targets(args.target, args.target_coasting)  # validate before the long run
+    gains = studies.sample_gains(args.samples, args.seed, ranges, args.sampler)
+    started = time.perf_counter()
+    with _progress(len(gains), 'montecarlo') as bar:
+        table = studies.run_gain_sets(simulator, args.strategy, gains, args.target,
+                                      args.target_coasting, pid_params, chunk=args.chunk,
+                                      progress=bar.update)
+    elapsed = time.perf_counter() - started
+    by_std, by_score, score = studies.best_sets(table, args.target, args.best)
+    front = studies.pareto_front(studies.column(table, 'std_temperature_k'),
+                                 studies.column(table, 'mean_hydraulic_power_w'))
+    columns = ('index',) + studies.GAIN_COLUMNS + METRIC_KEYS + ('score',)
+
+    def rows(indices):
+        for i in indices:
+            yield [str(int(i))] + list(gains[i]) + list(table[i]) + [score[i]]
+
+    def write(directory):
+        def put(name, text):
+            with open(os.path.join(directory, name), 'w', encoding='utf-8', newline='') as stream:
+                stream.write(text)
+        put('samples.csv', csv_text(columns, rows(range(len(gains)))))
+        ranked = ([['std', str(rank)] + row for rank, row in enumerate(rows(by_std), start=1)]
+                  + [['score', str(rank)] + row for rank, row in enumerate(rows(by_score), start=1)])
+        put('best.csv', csv_text(('ranking', 'rank') + columns, ranked))
+        put('pareto.csv', csv_text(columns, rows(front)))
+        names = list(MC_FILES)
+        names += plots.plot_montecarlo(gains, table, METRIC_KEYS, ranges, args.target, directory)
+        plots.plot_pareto(table, METRIC_KEYS, front, args.target, os.path.join(directory, plots.PARETO_PNG))
+        names.append(plots.PARETO_PNG)
+        return names
+
+    names = _write_directory(args.out, write)
+
+    def describe(i):
+        return {'index': int(i), **dict(zip(studies.GAIN_COLUMNS, map(float, gains[i]))),
+                **dict(zip(METRIC_KEYS, map(float, table[i]))), 'score': float(score[i])}
+    summary = {
+        'samples': int(len(gains)), 'seed': args.seed, 'sampler': args.sampler,
+        'strategy': args.strategy, 'target_k': args.target,
+        'target_coasting_k': args.target if args.target_coasting is None else args.target_coasting,
+        'ranges': {g: list(ranges[g]) for g in studies.GAINS},
+        'dt_s': simulator.dt_s, 'laps': simulator.laps, 'elapsed_s': elapsed,
+        'score': 'n(std_temperature_k) + n(|mean_temperature_k - target|) + n(mean_hydraulic_power_w), '
+                 'n = min-max normalisation over the samples; lower is better',
+        'out': os.path.abspath(args.out), 'files': names,
+        'best_by_std': describe(by_std[0]), 'best_by_score': describe(by_score[0]),
+        'pareto_size': int(len(front)),
+    }
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(f'montecarlo {args.strategy}: {len(gains)} sets ({args.sampler}, seed {args.seed}), target '
+          f'{args.target:g} K, dt {simulator.dt_s:g} s, {simulator.laps} laps: {elapsed:.2f} s')
+    print('ranges: ' + ', '.join(f'{g} {ranges[g][0]:g}..{ranges[g][1]:g} {studies.GAIN_UNITS[g]}'
+                                 for g in studies.GAINS))
+    for label, i in (('best by std', by_std[0]), ('best by score', by_score[0])):
+        print(f'{label}: kp {gains[i, 0]:.3f} ki {gains[i, 1]:.4f} kd {gains[i, 2]:.3f} -> std '
+              f'{studies.column(table, "std_temperature_k")[i]:.3f} K, mean '
+              f'{studies.column(table, "mean_temperature_k")[i]:.2f} K, P_hyd '
+              f'{studies.column(table, "mean_hydraulic_power_w")[i]:.1f} W, score {score[i]:.3f}')
+    print(f'Pareto front (std vs mean hydraulic power): {len(front)} sets')
+    print(f'wrote {os.path.abspath(args.out)}: {", ".join(names)}')
+    return 0
+
+
+def register(subparsers):
+    """Add `sweep` and `montecarlo`."""
+    from thermal_mgmt import studies
+    sweep = subparsers.add_parser(
+        'sweep', help='sweep the target: feasible temperature range and spread per target',
+        description='Run one strategy over a range of targets (one row per target, the metrics '
+                    'schema plus the heat saving against the mechanical pump calibrated to '
+                    '--reference-max). Reports the feasible mean-temperature range (max - min of '
+                    'the lap mean over the targets) and the range over the targets whose lap std '
+                    'stays within --std-limit.')
+    sweep.add_argument('--strategy', required=True, choices=STRATEGY_CHOICES)
+    sweep.add_argument('--targets', required=True, metavar='START:STOP:STEP',
+                       help='targets in K, STOP included when on the grid, e.g. 380:470:5')
+    sweep.add_argument('--target-coasting-offset', type=float, default=0.0, metavar='K',
+                       help='coasting target = target + K (anticyclical; default 0)')
+    sweep.add_argument('--std-limit', type=float, default=6.0, metavar='K',
+                       help='std limit for the second range (default 6 K)')
+    sweep.add_argument('--reference-max', type=float, metavar='K',
+                       help='lap maximum of the mechanical reference (default: config, 407 K)')
+    sweep.add_argument('--csv', metavar='FILE', help='write the rows as CSV')
+    sweep.add_argument('--plot', metavar='PNG', help='write the feasible-range figure')
+    add_model_options(sweep)
+    sweep.set_defaults(func=_sweep)
+
+    mc = subparsers.add_parser(
+        'montecarlo', help='Monte Carlo over the PID gains (kP, kI, kD): CSV, heat maps, best sets',
+        description='Sample (kP, kI, kD) space-filling in a box (scrambled Sobol seeded by --seed, '
+                    'or a seeded Latin hypercube), simulate every set (compiled, parallel, '
+                    'chunked), and write DIR/samples.csv (every set), DIR/best.csv (the best '
+                    'sets by std and by the combined score), DIR/pareto.csv (Pareto front of '
+                    'std_temperature_k vs mean_hydraulic_power_w), four heat maps (kP-kI and '
+                    'kP-kD, coloured by temperature std and by mean hydraulic power, samples '
+                    'binned to a grid, binned mean) and pareto.png. Combined score = '
+                    'n(std) + n(|mean - target|) + n(mean hydraulic power), n = min-max '
+                    'normalisation over the samples, lower is better. Everything is written to '
+                    'a temp directory first and moved into place.')
+    for gain in studies.GAINS:
+        low, high = studies.DEFAULT_RANGES[gain]
+        mc.add_argument(f'--{gain}', metavar='A:B',
+                        help=f'range of {gain} in {studies.GAIN_UNITS[gain]}, A < B <= 0 '
+                             f'(default {low:g}:{high:g})')
+    mc.add_argument('--samples', type=int, required=True, metavar='N')
+    mc.add_argument('--seed', type=int, default=0, metavar='S', help='sampler seed (default 0)')
+    mc.add_argument('--sampler', choices=studies.SAMPLERS, default='sobol')
+    mc.add_argument('--target', type=float, required=True, metavar='K')
+    mc.add_argument('--target-coasting', type=float, metavar='K',
+                    help='coasting target (default: the target)')
+    mc.add_argument('--strategy', choices=('pid', 'ff_pid'), default='pid')
+    mc.add_argument('--out', required=True, metavar='DIR')
+    mc.add_argument('--best', type=int, default=10, metavar='N', help='sets per ranking in best.csv')
+    mc.add_argument('--chunk', type=int, default=2048, metavar='N',
+                    help='sets per compiled call (bounds memory; default 2048)')
+    add_model_options(mc)
+    mc.set_defaults(func=_montecarlo)
+    # Let negative ranges such as `--kp -3:-0.5` through as values (argparse only knows plain
+    # negative numbers); the form `--kp=-3:-0.5` works in any case.
+    for parser in (sweep, mc):
+        parser._negative_number_matcher = _NEGATIVE_VALUE

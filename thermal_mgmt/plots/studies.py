@@ -1,0 +1,142 @@
+"""Figures of the offline studies, like the paper's: feasible range and Monte Carlo heat maps.
+
+Every figure is saved to a temporary file beside its destination and renamed into place, so a
+crash never leaves half a PNG.
+"""
+import os
+import tempfile
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy.stats import binned_statistic_2d  # noqa: E402
+
+from thermal_mgmt.errors import UserError  # noqa: E402
+
+MC_MAPS = (
+    # file name, x gain, y gain, metric, colour-bar label
+    ('map_kp_ki_std.png', 'kp', 'ki', 'std_temperature_k', 'temperature std (K)'),
+    ('map_kp_kd_std.png', 'kp', 'kd', 'std_temperature_k', 'temperature std (K)'),
+    ('map_kp_ki_hydraulic.png', 'kp', 'ki', 'mean_hydraulic_power_w', 'mean hydraulic power (W)'),
+    ('map_kp_kd_hydraulic.png', 'kp', 'kd', 'mean_hydraulic_power_w', 'mean hydraulic power (W)'),
+)
+PARETO_PNG = 'pareto.png'
+_LABELS = {'kp': r'$k_P$ (kg/(K s))', 'ki': r'$k_I$ (kg/(K s$^2$))', 'kd': r'$k_D$ (kg/K)'}
+
+
+def _umask():
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def save_figure(figure, path):
+    """Save a figure atomically (temp file in the same directory, then rename)."""
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        plt.close(figure)
+        raise UserError(f'{path}: directory {directory} does not exist')
+    handle, temp = tempfile.mkstemp(dir=directory, prefix='.' + os.path.basename(path) + '.', suffix='.png')
+    os.close(handle)
+    try:
+        figure.savefig(temp, dpi=120, format='png')
+        os.chmod(temp, 0o666 & ~_umask())
+        os.replace(temp, path)
+    except BaseException:
+        if os.path.exists(temp):
+            os.unlink(temp)
+        raise
+    finally:
+        plt.close(figure)
+
+
+def plot_sweep(result, path):
+    """Paper fig. FeasibleRange a) and b): mean with min/max band, and std with limit and reference."""
+    rows = result['rows']
+    target = np.array([r['target_k'] for r in rows])
+    mean = np.array([r['mean_temperature_k'] for r in rows])
+    low = np.array([r['min_temperature_k'] for r in rows])
+    high = np.array([r['max_temperature_k'] for r in rows])
+    std = np.array([r['std_temperature_k'] for r in rows])
+    ref = result['reference']
+    figure, (ax_a, ax_b) = plt.subplots(1, 2, figsize=(11, 4.2))
+    ax_a.fill_between(target, low, high, color='tab:blue', alpha=0.2, label='lap min..max')
+    ax_a.plot(target, mean, 'o-', color='tab:blue', ms=3, label='lap mean')
+    ax_a.plot(target, target, '--', color='grey', lw=1, label='mean = target')
+    span = result['feasible_range']
+    ax_a.set_title(f'a) mean temperature, feasible range {span["span_k"]:.1f} K')
+    ax_a.set_xlabel('target temperature (K)')
+    ax_a.set_ylabel('head temperature (K)')
+    ax_a.legend(loc='upper left', fontsize=8)
+    ax_a.grid(alpha=0.3)
+    ax_b.plot(target, std, 'o-', color='tab:red', ms=3, label=result['strategy'])
+    ax_b.axhline(result['std_limit_k'], color='k', ls='--', lw=1,
+                 label=f'limit {result["std_limit_k"]:g} K')
+    ax_b.axhline(ref['std_temperature_k'], color='tab:green', ls=':', lw=1.5,
+                 label=f'mechanical pump (max {ref["max_temperature_k"]:g} K): '
+                       f'{ref["std_temperature_k"]:.2f} K')
+    limited = result['std_limited_range']
+    title = 'b) temperature std'
+    if limited:
+        title += f', range within limit {limited["span_k"]:.1f} K'
+    ax_b.set_title(title)
+    ax_b.set_xlabel('target temperature (K)')
+    ax_b.set_ylabel('lap std of head temperature (K)')
+    ax_b.legend(loc='upper left', fontsize=8)
+    ax_b.grid(alpha=0.3)
+    figure.suptitle(f'Feasible temperature range: {result["strategy"]}, flow limits, '
+                    f'coasting offset {result["coasting_offset_k"]:g} K', fontsize=10)
+    figure.tight_layout()
+    save_figure(figure, path)
+
+
+def _bins(count):
+    return int(np.clip(round(np.sqrt(count / 4.0)), 4, 40))
+
+
+def plot_gain_map(gains, values, x, y, label, ranges, target_k, path, title_metric):
+    """Scattered samples binned to a grid (binned mean) in one gain plane."""
+    index = {'kp': 0, 'ki': 1, 'kd': 2}
+    bins = _bins(len(values))
+    stat, x_edges, y_edges, _ = binned_statistic_2d(
+        gains[:, index[x]], gains[:, index[y]], values, statistic='mean', bins=bins,
+        range=[ranges[x], ranges[y]])
+    figure, ax = plt.subplots(figsize=(6, 4.8))
+    mesh = ax.pcolormesh(x_edges, y_edges, stat.T, shading='flat', cmap='viridis')
+    figure.colorbar(mesh, ax=ax, label=f'{label}, binned mean')
+    ax.set_xlabel(_LABELS[x])
+    ax.set_ylabel(_LABELS[y])
+    ax.set_title(f'Monte Carlo, target {target_k:g} K: {title_metric} in the '
+                 f'{x[1].upper()}-{y[1].upper()} plane ({len(values)} sets)', fontsize=9)
+    figure.tight_layout()
+    save_figure(figure, path)
+
+
+def plot_montecarlo(gains, table, metric_keys, ranges, target_k, directory):
+    """The four heat maps of the paper's Monte Carlo figures; returns the file names written."""
+    names = []
+    for name, x, y, key, label in MC_MAPS:
+        values = table[:, metric_keys.index(key)]
+        metric = 'temperature spread' if key.startswith('std') else 'hydraulic power'
+        plot_gain_map(gains, values, x, y, label, ranges, target_k, os.path.join(directory, name), metric)
+        names.append(name)
+    return names
+
+
+def plot_pareto(table, metric_keys, front, target_k, path):
+    """All sets and the Pareto front of temperature std vs mean hydraulic power."""
+    std = table[:, metric_keys.index('std_temperature_k')]
+    power = table[:, metric_keys.index('mean_hydraulic_power_w')]
+    figure, ax = plt.subplots(figsize=(6, 4.5))
+    ax.scatter(std, power, s=4, alpha=0.3, color='grey', label='sets')
+    ax.plot(std[front], power[front], 'o-', color='tab:red', ms=3, label=f'Pareto front ({len(front)})')
+    ax.set_xlabel('lap std of head temperature (K)')
+    ax.set_ylabel('mean hydraulic power (W)')
+    ax.set_title(f'Monte Carlo, target {target_k:g} K: spread vs pumping cost', fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    figure.tight_layout()
+    save_figure(figure, path)

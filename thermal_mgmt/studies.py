@@ -1,0 +1,254 @@
+"""Offline studies over the lumped model: target sweeps (feasible range) and PID Monte Carlo.
+
+Pure logic (no argparse, no plotting): the CLI in `thermal_mgmt.cli.studies` parses, calls these
+and writes; `thermal_mgmt.plots.studies` draws the figures.
+
+Sweep (paper section "Feasible temperature range"): one lap simulation per target; the feasible
+mean-temperature range is max - min of the lap mean over all targets; the std-limited range is
+max - min of the lap mean over the targets whose lap std stays within the limit (6 K, what a
+mechanical pump also reaches).
+
+Monte Carlo (paper section "Monte Carlo simulation"): (kP, kI, kD) sampled space-filling in a box
+(scipy.stats.qmc: scrambled Sobol seeded by --seed, or a seeded Latin hypercube), each set run
+through `Simulator.run_sets` (compiled, parallel, metrics only) in chunks, so memory is bounded by
+the chunk and not by the number of sets.
+
+Combined score of a set (lower is better), stated here and in the CLI help:
+    score = n(std_temperature_k) + n(|mean_temperature_k - target|) + n(mean_hydraulic_power_w)
+with n(x) = (x - min x) / (max x - min x) over all samples of the run (0 where all are equal):
+equal weight to the spread, the lap-mean offset (kI = 0 leaves one) and the pumping cost.
+"""
+import math
+import re
+
+import numpy as np
+
+from thermal_mgmt.errors import UserError
+from thermal_mgmt.model import kernel
+from thermal_mgmt.model.metrics import METRIC_KEYS, heat_saving
+from thermal_mgmt.model.simulate import gains_vector
+
+GAINS = ('kp', 'ki', 'kd')
+GAIN_COLUMNS = ('kp_kg_k_s', 'ki_kg_k_s2', 'kd_kg_k')
+# Default sampling box: around the paper's gains (kP -1.4, kI -0.05, kD -1.0) and the ranges of
+# its Monte Carlo figures; all non-positive (the paper's sign convention: hotter -> more flow).
+DEFAULT_RANGES = {'kp': (-3.0, 0.0), 'ki': (-0.3, 0.0), 'kd': (-2.0, 0.0)}
+GAIN_UNITS = {'kp': 'kg/(K s)', 'ki': 'kg/(K s^2)', 'kd': 'kg/K'}
+SAMPLERS = ('sobol', 'lhs')
+MAX_TARGETS = 2000
+MAX_SAMPLES = 10_000_000
+
+# run_sets columns in METRIC_KEYS order (duration is the lap's, heat is W there, kW here).
+_RUN_SETS_COLUMNS = {
+    'mean_temperature_k': kernel.M_MEAN_T, 'std_temperature_k': kernel.M_STD_T,
+    'min_temperature_k': kernel.M_MIN_T, 'max_temperature_k': kernel.M_MAX_T,
+    'mean_flow_kg_s': kernel.M_MEAN_FLOW, 'mean_heat_flow_kw': kernel.M_MEAN_HEAT,
+    'mean_hydraulic_power_w': kernel.M_MEAN_HYD, 'max_hydraulic_power_w': kernel.M_MAX_HYD,
+}
+_NUMBER = r'[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?'
+
+
+def _number(text, what):
+    if not re.fullmatch(_NUMBER, text.strip()):
+        raise UserError(f'{what}: "{text}" is not a number')
+    value = float(text)
+    if not math.isfinite(value):
+        raise UserError(f'{what}: "{text}" is not finite')
+    return value
+
+
+def parse_targets(text, option='--targets'):
+    """START:STOP:STEP (K, STOP included when on the grid) -> array of targets."""
+    parts = str(text).split(':')
+    if len(parts) != 3:
+        raise UserError(f'{option} "{text}": expected START:STOP:STEP in K, e.g. 380:470:5')
+    start, stop, step = (_number(p, f'{option} "{text}"') for p in parts)
+    if step <= 0:
+        raise UserError(f'{option} "{text}": STEP must be > 0 K')
+    if stop < start:
+        raise UserError(f'{option} "{text}": STOP must be >= START')
+    count = int(math.floor((stop - start) / step + 1e-9)) + 1
+    if count > MAX_TARGETS:
+        raise UserError(f'{option} "{text}": {count} targets, at most {MAX_TARGETS} allowed')
+    return start + step * np.arange(count)
+
+
+def parse_gain_range(text, gain):
+    """A:B for a gain (A < B <= 0, the paper's negative convention) -> (A, B)."""
+    option = f'--{gain}'
+    parts = str(text).split(':')
+    if len(parts) != 2:
+        raise UserError(f'{option} "{text}": expected A:B with A < B <= 0 ({GAIN_UNITS[gain]})')
+    low, high = (_number(p, f'{option} "{text}"') for p in parts)
+    if not low < high:
+        raise UserError(f'{option} "{text}": A must be < B')
+    if high > 0:
+        raise UserError(f'{option} "{text}": gains must be <= 0 (error = target - temperature; '
+                        f'hotter means more flow)')
+    return low, high
+
+
+def metrics_from_row(row, duration_s):
+    """A run_sets metrics row as the METRIC_KEYS dict (heat flow converted W -> kW)."""
+    out = {key: float(row[col]) for key, col in _RUN_SETS_COLUMNS.items()}
+    out['mean_heat_flow_kw'] /= 1e3
+    out['duration_s'] = float(duration_s)
+    return out
+
+
+def metrics_table(rows, duration_s):
+    """run_sets output (n, N_METRICS) -> (n, len(METRIC_KEYS)) in METRIC_KEYS order, heat in kW."""
+    rows = np.asarray(rows, dtype=float)
+    out = np.empty((rows.shape[0], len(METRIC_KEYS)))
+    for j, key in enumerate(METRIC_KEYS):
+        if key == 'duration_s':
+            out[:, j] = duration_s
+        else:
+            out[:, j] = rows[:, _RUN_SETS_COLUMNS[key]]
+            if key == 'mean_heat_flow_kw':
+                out[:, j] /= 1e3
+    return out
+
+
+def _range_of(rows, key='mean_temperature_k'):
+    if not rows:
+        return None
+    values = [r[key] for r in rows]
+    return {'low_k': min(values), 'high_k': max(values), 'span_k': max(values) - min(values),
+            'target_low_k': min(r['target_k'] for r in rows),
+            'target_high_k': max(r['target_k'] for r in rows), 'targets': len(rows)}
+
+
+def sweep(simulator, strategy, targets, coasting_offset_k=0.0, std_limit_k=6.0, pid_params=None,
+          reference_max_k=None, progress=None):
+    """Run a strategy at every target; rows, feasible range, std-limited range, mechanical reference.
+
+    The mechanical reference is calibrated to `reference_max_k` (lap maximum) on the same lap, and
+    each row carries its heat saving against it.
+    """
+    if not std_limit_k > 0 or not math.isfinite(std_limit_k):
+        raise UserError(f'--std-limit {std_limit_k}: must be a finite number > 0 K')
+    if not math.isfinite(coasting_offset_k):
+        raise UserError(f'--target-coasting-offset {coasting_offset_k}: must be finite')
+    if reference_max_k is None:
+        reference_max_k = simulator.config.control.reference_max_temperature_k
+    ratio = simulator.mechanical_ratio(reference_max_k)
+    reference = simulator.run('mechanical', ratio=ratio).metrics
+    rows = []
+    for target in targets:
+        result = simulator.run(strategy, target_k=float(target),
+                               target_coasting_k=float(target) + coasting_offset_k,
+                               pid_params=pid_params)
+        saving_kw, share = heat_saving(result.metrics, reference)
+        rows.append({'target_k': float(target), 'target_coasting_k': float(target) + coasting_offset_k,
+                     **result.metrics, 'heat_saving_kw': saving_kw, 'heat_saving_share': share})
+        if progress is not None:
+            progress(1)
+    within = [r for r in rows if r['std_temperature_k'] <= std_limit_k]
+    contiguous = _contiguous_within(rows, std_limit_k)
+    return {
+        'strategy': strategy,
+        'coasting_offset_k': coasting_offset_k,
+        'std_limit_k': std_limit_k,
+        'rows': rows,
+        'feasible_range': _range_of(rows),
+        'std_limited_range': _range_of(within),
+        'std_limited_contiguous': contiguous,
+        'reference': {'strategy': 'mechanical', 'max_temperature_k': reference_max_k,
+                      'ratio_kg_s_rpm': ratio, **reference},
+    }
+
+
+def _contiguous_within(rows, limit):
+    """Whether the targets within the std limit form one unbroken run of the sweep."""
+    flags = [r['std_temperature_k'] <= limit for r in rows]
+    if not any(flags):
+        return True
+    first, last = flags.index(True), len(flags) - 1 - flags[::-1].index(True)
+    return all(flags[first:last + 1])
+
+
+def sample_gains(samples, seed, ranges, sampler='sobol'):
+    """(samples, 3) kP, kI, kD: scrambled Sobol (seeded) or Latin hypercube (seeded) in the box."""
+    from scipy.stats import qmc
+    import warnings
+    if not 1 <= samples <= MAX_SAMPLES:
+        raise UserError(f'--samples {samples}: must be in 1..{MAX_SAMPLES}')
+    if seed < 0:
+        raise UserError(f'--seed {seed}: must be >= 0')
+    if sampler == 'sobol':
+        engine = qmc.Sobol(d=3, scramble=True, rng=seed)
+        with warnings.catch_warnings():  # balance warning when samples is not a power of 2
+            warnings.simplefilter('ignore', UserWarning)
+            unit = engine.random(samples)
+    elif sampler == 'lhs':
+        unit = qmc.LatinHypercube(d=3, rng=seed).random(samples)
+    else:
+        raise UserError(f'--sampler {sampler}: allowed: {", ".join(SAMPLERS)}')
+    low = [ranges[g][0] for g in GAINS]
+    high = [ranges[g][1] for g in GAINS]
+    return qmc.scale(unit, low, high)
+
+
+def gain_sets(kpkikd, pid_params):
+    """run_sets rows from (n, 3) kP, kI, kD and the remaining PID parameters of pid_params."""
+    base = gains_vector(pid_params)
+    sets = np.tile(base, (len(kpkikd), 1))
+    sets[:, :3] = kpkikd
+    return sets
+
+
+def run_gain_sets(simulator, strategy, kpkikd, target_k, target_coasting_k=None, pid_params=None,
+                  chunk=2048, progress=None):
+    """Metrics table (n, len(METRIC_KEYS)) for the kP, kI, kD rows, chunked (bounded memory)."""
+    if strategy not in ('pid', 'ff_pid'):
+        raise UserError(f'--strategy {strategy}: the Monte Carlo varies PID gains (pid or ff_pid)')
+    pid_params = pid_params or simulator.config.control.pid
+    kpkikd = np.asarray(kpkikd, dtype=float)
+    out = np.empty((len(kpkikd), len(METRIC_KEYS)))
+    for start in range(0, len(kpkikd), chunk):
+        part = gain_sets(kpkikd[start:start + chunk], pid_params)
+        rows = simulator.run_sets(strategy, part, target_k, target_coasting_k)
+        out[start:start + len(part)] = metrics_table(rows, simulator.lap.duration_s)
+        if progress is not None:
+            progress(len(part))
+    return out
+
+
+def column(table, key):
+    """One metric column of a metrics table."""
+    return table[:, METRIC_KEYS.index(key)]
+
+
+def _normalise(values):
+    span = values.max() - values.min()
+    return (values - values.min()) / span if span > 0 else np.zeros_like(values)
+
+
+def combined_score(table, target_k):
+    """The combined score of the module docstring (lower is better)."""
+    std = column(table, 'std_temperature_k')
+    offset = np.abs(column(table, 'mean_temperature_k') - target_k)
+    power = column(table, 'mean_hydraulic_power_w')
+    return _normalise(std) + _normalise(offset) + _normalise(power)
+
+
+def pareto_front(spread, cost):
+    """Indices of the non-dominated points minimising both, sorted by increasing spread."""
+    spread, cost = np.asarray(spread, float), np.asarray(cost, float)
+    order = np.lexsort((cost, spread))
+    front, best_cost = [], np.inf
+    for i in order:
+        if cost[i] < best_cost:
+            front.append(i)
+            best_cost = cost[i]
+    return np.array(front, dtype=int)
+
+
+def best_sets(table, target_k, count=10):
+    """(indices by lowest std, indices by lowest combined score, scores), count each."""
+    score = combined_score(table, target_k)
+    std = column(table, 'std_temperature_k')
+    by_std = np.argsort(std, kind='stable')[:count]
+    by_score = np.argsort(score, kind='stable')[:count]
+    return by_std, by_score, score
