@@ -13,9 +13,16 @@ SUBCOMMAND_MODULES = ('thermal_mgmt.cli.offline', 'thermal_mgmt.cli.studies', 't
                       'thermal_mgmt.cli.bags')
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """Usage errors as one line (what is wrong and what is allowed) and exit 2."""
+
+    def error(self, message):
+        self.exit(2, f'{self.prog}: error: {message}\n')
+
+
 def build_parser():
     """The argument parser with every available subcommand registered."""
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog='thermal-mgmt',
         description='Cooling-water mass-flow control: offline studies and the ROS 2 node graph.')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)

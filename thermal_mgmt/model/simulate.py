@@ -145,7 +145,10 @@ class Simulator:
             return self._max_temperature(strategy, target_k=target,
                                          target_coasting_k=target + offset_coasting_k,
                                          pid_params=pid_params) - max_temperature_k
-        low, high = max_temperature_k - 60.0, max_temperature_k + 20.0
+        # Below T_wi + 5 K the feed-forward law has no positive base and falls back to the
+        # minimum flow, so the bracket starts above it, where the maximum rises with the target.
+        low = max(max_temperature_k - 60.0, self.config.engine.inlet_water_temperature_k + 5.0)
+        high = max_temperature_k + 20.0
         if excess(low) > 0 or excess(high) < 0:
             raise UserError(f'--match-max {max_temperature_k} K: {strategy} cannot reach that '
                             f'maximum with a target in {low:.0f}..{high:.0f} K')

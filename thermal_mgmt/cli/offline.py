@@ -1,0 +1,158 @@
+"""`simulate` and `tune`: one strategy over a lap, and the linear design point."""
+import numpy as np
+
+from thermal_mgmt.cli.common import (add_model_options, atomic_output, format_metrics,
+                                     load_inputs, make_simulator, print_json, temperature_option)
+from thermal_mgmt.errors import UserError
+from thermal_mgmt.model.lap import load_lap
+from thermal_mgmt.model.linear import kessler_gains, linearise
+from thermal_mgmt.model.metrics import heat_saving
+from thermal_mgmt.paths import default_lap_path
+
+CSV_COLUMNS = ('time_s', 'speed_rpm', 'full_load', 'target_k', 'temperature_k',
+               'water_temperature_k', 'heat_flow_w', 'flow_kg_s', 'command_kg_s',
+               'nominal_flow_kg_s')
+
+
+def register(sub):
+    """Add `simulate` and `tune`."""
+    p = sub.add_parser('simulate', help='offline lap(s) with one strategy; prints the metrics',
+                       description='Simulate N laps of one strategy; metrics over the last lap, '
+                                   'heat saving against the mechanical pump calibrated on the same lap.')
+    add_model_options(p)
+    p.add_argument('--target', type=temperature_option, default=None, metavar='K',
+                   help='target temperature (default: config control.target_k)')
+    p.add_argument('--target-coasting', type=temperature_option, default=None, metavar='K',
+                   help='target while coasting (anticyclical; default: same as --target)')
+    p.add_argument('--match-max', type=temperature_option, default=None, metavar='K',
+                   help='choose the target (mechanical: the ratio) so the lap maximum equals K; '
+                        'a --target-coasting offset is kept')
+    p.add_argument('--reference-max', type=temperature_option, default=None, metavar='K',
+                   help='lap maximum of the mechanical reference (default: config, 407 K)')
+    p.add_argument('--csv', metavar='FILE', help='write the last lap time series')
+    p.add_argument('--plot', metavar='PNG', help='plot the last lap against the reference')
+    p.set_defaults(func=simulate)
+
+    t = sub.add_parser('tune', help='linearise at an operating point; Kessler PID gains',
+                       description='tau_e and k_se at the steady state of a flow (paper formula and '
+                                   'exact linearisation of the full model) and Kessler gains.')
+    t.add_argument('--flow', type=float, required=True, metavar='KG_S', help='operating flow m_0')
+    t.add_argument('--tau-c', type=float, default=10.0, metavar='S',
+                   help='closed-loop time constant (default 10 s)')
+    t.add_argument('--speed', type=float, default=None, metavar='RPM',
+                   help='full-load engine speed of the point (default: lap mean at full load)')
+    t.add_argument('--config', default=None, metavar='FILE', help='model params-file')
+    t.add_argument('--lap', default=None, metavar='FILE', help='lap CSV for the default speed')
+    t.add_argument('--json', action='store_true', help='print JSON')
+    t.set_defaults(func=tune)
+
+
+def run_case(args):
+    """Simulate the requested case and its mechanical reference; (result, reference, sim)."""
+    sim = make_simulator(args)
+    control = sim.config.control
+    reference_max = args.reference_max or control.reference_max_temperature_k
+    reference = sim.run('mechanical', ratio=sim.mechanical_ratio(reference_max))
+    if args.strategy == 'mechanical':
+        ratio = reference.ratio_kg_s_rpm if args.match_max is None else sim.mechanical_ratio(args.match_max)
+        return sim.run('mechanical', ratio=ratio), reference, sim
+    target = args.target if args.target is not None else control.target_k
+    offset = (args.target_coasting if args.target_coasting is not None else target) - target
+    if args.match_max is not None:
+        target = sim.target_for_max(args.strategy, args.match_max, offset_coasting_k=offset)
+    coasting = target + offset
+    return sim.run(args.strategy, target_k=target, target_coasting_k=coasting), reference, sim
+
+
+def simulate(args):
+    """Run `simulate`."""
+    result, reference, sim = run_case(args)
+    saving_kw, share = heat_saving(result.metrics, reference.metrics)
+    metrics = dict(result.metrics, heat_saving_kw=saving_kw)
+    if args.csv:
+        series = dict(result.series, time_s=result.time_s)
+        with atomic_output(args.csv) as tmp:
+            np.savetxt(tmp, np.column_stack([series[c] for c in CSV_COLUMNS]), delimiter=',',
+                       header=','.join(CSV_COLUMNS), comments='', fmt='%.6g')
+    if args.plot:
+        from thermal_mgmt.plots.lap import plot_lap_series
+        with atomic_output(args.plot) as tmp:
+            plot_lap_series(tmp, result.time_s, result.series, reference=reference.series,
+                            title=f'{args.strategy}, target {result.target_k:.1f} K',
+                            reference_label=f'mechanical, max {reference.metrics["max_temperature_k"]:.0f} K')
+    payload = {
+        'strategy': args.strategy, 'target_k': result.target_k,
+        'target_coasting_k': result.target_coasting_k, 'laps': sim.laps, 'dt_s': sim.dt_s,
+        'anti_windup': sim.config.control.pid.anti_windup, 'lap': sim.lap.source,
+        'metrics': metrics, 'heat_saving_share': share,
+        'reference': {'strategy': 'mechanical', 'ratio_kg_s_rpm': reference.ratio_kg_s_rpm,
+                      'metrics': reference.metrics},
+    }
+    if args.strategy == 'mechanical':
+        payload['ratio_kg_s_rpm'] = result.ratio_kg_s_rpm
+    if args.json:
+        print_json(payload)
+        return 0
+    print(f'{args.strategy} on {sim.lap.source} ({sim.lap.duration_s:.1f} s), '
+          f'metrics of lap {sim.laps} of {sim.laps}, dt {sim.dt_s} s')
+    if args.strategy != 'mechanical':
+        target_text = f'{result.target_k:.2f} K'
+        if result.target_coasting_k != result.target_k:
+            target_text += f' (coasting {result.target_coasting_k:.2f} K)'
+        print(f'target {target_text}')
+    print(format_metrics(metrics, [('heat_saving_share', share)]))
+    print(f'reference: mechanical pump {reference.ratio_kg_s_rpm * 1000:.4f} kg/s per 1000 rpm, '
+          f'max {reference.metrics["max_temperature_k"]:.1f} K, '
+          f'{reference.metrics["mean_heat_flow_kw"]:.2f} kW to the water')
+    return 0
+
+
+def tune(args):
+    """Run `tune`."""
+    from thermal_mgmt.model.params import load_config
+    from thermal_mgmt.paths import default_config_path
+    config = load_config(args.config or default_config_path())
+    pump = config.pump
+    if not pump.min_flow_kg_s <= args.flow <= pump.max_flow_kg_s:
+        raise UserError(f'--flow {args.flow}: must be within the pump limits '
+                        f'{pump.min_flow_kg_s}..{pump.max_flow_kg_s} kg/s')
+    if not args.tau_c > 0:
+        raise UserError(f'--tau-c {args.tau_c}: must be > 0 s')
+    speed = args.speed
+    if speed is None:
+        lap = load_lap(args.lap or default_lap_path())
+        speed_steps, full = lap.steps(config.control.period_s)
+        speed = float(speed_steps[full].mean())
+    if not speed > 0:
+        raise UserError(f'--speed {speed}: must be > 0 rpm')
+    lin = linearise(config, args.flow, speed)
+    tau_p = pump.time_constant_s
+    paper = kessler_gains(lin.paper_tau_e_s, lin.paper_k_se_k_s_kg, tau_p, args.tau_c)
+    exact = kessler_gains(lin.exact_tau_e_s, lin.exact_k_se_k_s_kg, tau_p, args.tau_c)
+    payload = {
+        'operating_point': {'flow_kg_s': lin.flow_kg_s, 'speed_rpm': lin.speed_rpm,
+                            'temperature_k': lin.temperature_k,
+                            'water_temperature_k': lin.water_temperature_k},
+        'tau_c_s': args.tau_c, 'tau_p_s': tau_p,
+        'paper': {'tau_e_s': lin.paper_tau_e_s, 'k_se_k_s_kg': lin.paper_k_se_k_s_kg,
+                  'kp_kg_k_s': paper[0], 'ki_kg_k_s2': paper[1], 'kd_kg_k': paper[2]},
+        'exact': {'tau_e_s': lin.exact_tau_e_s, 'k_se_k_s_kg': lin.exact_k_se_k_s_kg,
+                  'kp_kg_k_s': exact[0], 'ki_kg_k_s2': exact[1], 'kd_kg_k': exact[2]},
+        'ratio_exact_to_paper': {'tau_e': lin.exact_tau_e_s / lin.paper_tau_e_s,
+                                 'k_se': lin.exact_k_se_k_s_kg / lin.paper_k_se_k_s_kg},
+    }
+    if args.json:
+        print_json(payload)
+        return 0
+    print(f'operating point: flow {lin.flow_kg_s:.3g} kg/s, full load {lin.speed_rpm:.0f} rpm, '
+          f'steady T_cyl {lin.temperature_k:.1f} K, T_w {lin.water_temperature_k:.1f} K')
+    print(f'{"":22}{"paper":>12}{"exact":>12}{"exact/paper":>13}')
+    rows = [('tau_e [s]', lin.paper_tau_e_s, lin.exact_tau_e_s),
+            ('k_se [K s/kg]', lin.paper_k_se_k_s_kg, lin.exact_k_se_k_s_kg),
+            ('kP [kg/(K s)]', paper[0], exact[0]), ('kI [kg/(K s^2)]', paper[1], exact[1]),
+            ('kD [kg/K]', paper[2], exact[2])]
+    for name, a, b in rows:
+        print(f'{name:<22}{a:>12.4g}{b:>12.4g}{b / a:>13.3f}')
+    print(f'Kessler rule with tau_p = {tau_p} s, tau_c = {args.tau_c} s. The paper drops the '
+          'combustion-side conductance from tau_e and the water heating from k_se.')
+    return 0

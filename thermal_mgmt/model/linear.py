@@ -1,0 +1,59 @@
+"""Linearisation at an operating point and Kessler's PID rule (paper eqs. LinearI/LinearII).
+
+The paper's engine time constant tau_e = C / alpha_w0 drops the combustion-side conductance and
+its gain neglects the water heating; `linearise` returns the paper's values (with the corrected
+reference term alpha_ref / m_ref^m) and the exact linearisation of the full model at the same
+point, so the difference is visible.
+"""
+from dataclasses import dataclass
+
+from thermal_mgmt.model.combustion import CombustionModel
+from thermal_mgmt.model.physics import effective_water_htc, water_htc
+
+
+@dataclass(frozen=True)
+class Linearisation:
+    """Engine PT1 around an operating point: tau_e (s) and k_se (K s/kg), paper vs exact."""
+
+    flow_kg_s: float
+    speed_rpm: float
+    temperature_k: float
+    water_temperature_k: float
+    paper_tau_e_s: float
+    paper_k_se_k_s_kg: float
+    exact_tau_e_s: float
+    exact_k_se_k_s_kg: float
+
+
+def linearise(config, flow_kg_s, speed_rpm, full_load=True):
+    """Linearise at the steady state of flow m_0 and the combustion side at (speed, load)."""
+    e = config.engine
+    alpha_c, act = CombustionModel(config.combustion).at(speed_rpm, full_load)
+    gas_side = e.area_ratio_chi * alpha_c
+    alpha_eff, ratio = effective_water_htc(flow_kg_s, e.reference_htc_w_m2_k, e.reference_flow_kg_s,
+                                           e.reynolds_exponent, e.water_wetted_area_m2,
+                                           e.water_heat_capacity_j_kg_k)
+    temperature_k = (gas_side * act + alpha_eff * e.inlet_water_temperature_k) / (gas_side + alpha_eff)
+    water_k = e.inlet_water_temperature_k + ratio * (temperature_k - e.inlet_water_temperature_k) / (1 + ratio)
+    m = e.reynolds_exponent
+    alpha_w0 = water_htc(flow_kg_s, e.reference_htc_w_m2_k, e.reference_flow_kg_s, m)
+    paper_tau = e.capacity_j_m2_k / alpha_w0
+    paper_gain = ((water_k - temperature_k) / alpha_w0 * m * flow_kg_s ** (m - 1)
+                  * e.reference_htc_w_m2_k / e.reference_flow_kg_s ** m)
+    # d alpha_eff / d m_dot with r = A alpha_w / (m_dot c_pw): (alpha_w / m_dot)(m + r)/(1 + r)^2
+    d_alpha = alpha_w0 / flow_kg_s * (m + ratio) / (1 + ratio) ** 2
+    conductance = gas_side + alpha_eff
+    exact_tau = e.capacity_j_m2_k / conductance
+    exact_gain = d_alpha * (e.inlet_water_temperature_k - temperature_k) / conductance
+    return Linearisation(flow_kg_s, speed_rpm, temperature_k, water_k, paper_tau, paper_gain,
+                         exact_tau, exact_gain)
+
+
+def kessler_gains(tau_e_s, k_se_k_s_kg, tau_p_s, tau_c_s):
+    """PID gains compensating tau_p and tau_e; closed loop 1/(1 + tau_c s).
+
+    k_I = 1/(tau_c k_se), k_P = k_I (tau_e + tau_p), k_D = k_I tau_e tau_p.
+    Returns (kP kg/(K s), kI kg/(K s^2), kD kg/K).
+    """
+    ki = 1.0 / (tau_c_s * k_se_k_s_kg)
+    return ki * (tau_e_s + tau_p_s), ki, ki * tau_e_s * tau_p_s

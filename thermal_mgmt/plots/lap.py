@@ -1,0 +1,60 @@
+"""Lap time-series figure: head and water temperature, flow, heat flow; coasting shaded.
+
+Used by `simulate --plot` and by `plot BAG` (series from a bag), so a simulated lap and a
+recorded one look the same.
+"""
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def _shade_coasting(ax, time_s, full_load):
+    coasting = ~np.asarray(full_load, dtype=bool)
+    edges = np.flatnonzero(np.diff(np.r_[0, coasting.astype(int), 0]))
+    for start, stop in zip(edges[::2], edges[1::2]):
+        ax.axvspan(time_s[start], time_s[min(stop, len(time_s) - 1)], color='0.9', lw=0)
+
+
+def plot_lap_series(path, time_s, series, reference=None, reference_time_s=None, title='',
+                    label='run', reference_label='reference', events=()):
+    """Write a PNG of one lap. `series`/`reference` map SERIES keys to arrays (K, W, kg/s).
+
+    `events` is a sequence of (time_s, text) marks, e.g. controller switches.
+    """
+    fig, axes = plt.subplots(4, 1, figsize=(11, 9), sharex=True, constrained_layout=True)
+    ref_t = time_s if reference_time_s is None else reference_time_s
+    panels = [
+        ('temperature_k', 'cylinder head [K]', 1.0),
+        ('water_temperature_k', 'water [K]', 1.0),
+        ('flow_kg_s', 'water flow [kg/s]', 1.0),
+        ('heat_flow_w', 'heat to water [kW]', 1e-3),
+    ]
+    for ax, (key, ylabel, scale) in zip(axes, panels):
+        if 'full_load' in series:
+            _shade_coasting(ax, time_s, series['full_load'])
+        if reference is not None and key in reference:
+            ax.plot(ref_t, np.asarray(reference[key]) * scale, color='tab:gray', lw=1.0,
+                    label=reference_label)
+        if key in series:
+            ax.plot(time_s, np.asarray(series[key]) * scale, color='tab:red', lw=1.2, label=label)
+        if key == 'temperature_k' and 'target_k' in series:
+            ax.plot(time_s, series['target_k'], color='k', ls='--', lw=0.8, label='target')
+        if key == 'flow_kg_s' and 'command_kg_s' in series:
+            ax.plot(time_s, series['command_kg_s'], color='tab:blue', lw=0.6, alpha=0.6,
+                    label='command')
+        for t, text in events:
+            ax.axvline(t, color='tab:purple', lw=0.8)
+            if ax is axes[0]:
+                ax.annotate(text, (t, 1.0), xycoords=('data', 'axes fraction'), rotation=90,
+                            va='top', ha='right', fontsize=7, color='tab:purple')
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc='upper right', fontsize=8, ncol=4)
+    axes[2].legend(loc='upper right', fontsize=8, ncol=3)
+    axes[-1].set_xlabel('time in lap [s] (grey: coasting)')
+    if title:
+        axes[0].set_title(title)
+    fig.savefig(path, format='png', dpi=110)
+    plt.close(fig)
