@@ -1,0 +1,271 @@
+"""Offline studies: the paper's Monte Carlo trends and feasible ranges, computed from the default
+config; the two simulation code paths agree; the CLI writes what it promises; bad input exits 2.
+
+Everything here is computed from the shipped config and lap (nothing hard-coded but the paper's
+statements and their tolerances).
+"""
+import csv
+import os
+
+import numpy as np
+import pytest
+
+from thermal_mgmt import paths, studies
+from thermal_mgmt.cli import main
+from thermal_mgmt.model.lap import load_lap
+from thermal_mgmt.model.metrics import METRIC_KEYS
+from thermal_mgmt.model.params import load_config
+from thermal_mgmt.model.simulate import Simulator, gains_vector
+
+TARGET_K = 407.0  # the paper's Monte Carlo target
+
+
+@pytest.fixture(scope='module')
+def config():
+    return load_config(paths.default_config_path())
+
+
+@pytest.fixture(scope='module')
+def simulator(config):
+    return Simulator(config, load_lap(paths.default_lap_path()))
+
+
+@pytest.fixture(scope='module')
+def paper_gains(config):
+    pid = config.control.pid
+    return np.array([pid.kp_kg_k_s, pid.ki_kg_k_s2, pid.kd_kg_k])
+
+
+def scan(simulator, paper_gains, index, values):
+    """One-dimensional scan of one gain at the paper's other gains: (std, mean) per value."""
+    gains = np.tile(paper_gains, (len(values), 1))
+    gains[:, index] = values
+    table = studies.run_gain_sets(simulator, 'pid', gains, TARGET_K)
+    return studies.column(table, 'std_temperature_k'), studies.column(table, 'mean_temperature_k')
+
+
+# ----------------------------------------------------------------------------- paper trends
+def test_paper_gains_are_the_defaults(paper_gains):
+    np.testing.assert_allclose(paper_gains, [-1.4, -0.05, -1.0])
+
+
+def test_spread_falls_with_kp_and_flattens_beyond_about_one(simulator, paper_gains):
+    kp = np.array([-0.1, -0.2, -0.4, -0.6, -0.8, -1.0, -1.2, -1.4, -2.0, -3.0])
+    std, _ = scan(simulator, paper_gains, 0, kp)
+    assert np.all(np.diff(std) < 1e-6), f'std not falling with |kP|: {std.round(4)}'
+    at_1 = std[kp == -1.0][0]
+    gain_up_to_1 = std[0] - at_1
+    gain_beyond_1 = at_1 - std[-1]
+    assert gain_up_to_1 > 0.1, f'|kP| 0.1 -> 1 lowers std by only {gain_up_to_1:.4f} K'
+    # flattens: beyond |kP| = 1 (three times the range) less than a fifth of the gain up to 1
+    assert gain_beyond_1 < 0.2 * gain_up_to_1, (gain_up_to_1, gain_beyond_1)
+    assert gain_beyond_1 < 0.05 * at_1, f'|kP| 1 -> 3 still lowers std by {gain_beyond_1:.4f} K'
+
+
+def test_spread_rises_with_ki(simulator, paper_gains):
+    ki = np.array([0.0, -0.01, -0.02, -0.05, -0.1, -0.15, -0.2, -0.3])
+    std, _ = scan(simulator, paper_gains, 1, ki)
+    assert np.all(np.diff(std) > 0), f'std not rising with |kI|: {std.round(4)}'
+    assert std[-1] - std[1] > 0.2, f'|kI| 0.01 -> 0.3 raises std by only {std[-1] - std[1]:.4f} K'
+
+
+def test_ki_zero_leaves_a_lap_mean_offset(simulator, paper_gains):
+    std, mean = scan(simulator, paper_gains, 1, np.array([0.0, -0.05]))
+    offset_without, offset_paper = abs(mean[0] - TARGET_K), abs(mean[1] - TARGET_K)
+    assert offset_without > 1.0, f'kI = 0: lap mean only {offset_without:.3f} K off the target'
+    assert offset_paper < 0.1, f'paper kI: lap mean {offset_paper:.3f} K off the target'
+
+
+def test_little_change_beyond_kd_0_3(simulator, paper_gains):
+    kd = np.array([0.0, -0.1, -0.2, -0.3, -0.5, -1.0, -1.5, -2.0])
+    std, _ = scan(simulator, paper_gains, 2, kd)
+    at_03 = std[3]
+    slope_below = (std[0] - at_03) / 0.3  # K per kg/K
+    slope_beyond = abs(at_03 - std[-1]) / 1.7
+    assert slope_below > 0, f'kD 0 -> 0.3 does not lower the spread: {std.round(4)}'
+    assert slope_beyond < 0.3 * slope_below, (slope_below, slope_beyond)
+    assert np.ptp(std[3:]) < 0.05 * at_03, f'std beyond |kD| 0.3 varies by {np.ptp(std[3:]):.4f} K'
+
+
+# ----------------------------------------------------------------------------- feasible range
+@pytest.fixture(scope='module')
+def pid_sweep(simulator, config):
+    targets = studies.parse_targets('360:500:1')
+    return studies.sweep(simulator, 'pid', targets, std_limit_k=6.0, pid_params=config.control.pid,
+                         reference_max_k=407.0)
+
+
+def test_sweep_saturates_at_both_ends(pid_sweep, config):
+    rows = pid_sweep['rows']
+    assert rows[0]['mean_flow_kg_s'] == pytest.approx(config.pump.max_flow_kg_s, rel=1e-6)
+    assert rows[-1]['mean_flow_kg_s'] == pytest.approx(config.pump.min_flow_kg_s, rel=1e-6)
+
+
+def test_feasible_mean_temperature_range_is_80_k(pid_sweep):
+    span = pid_sweep['feasible_range']['span_k']
+    assert 70.0 <= span <= 90.0, f'feasible range {span:.2f} K (paper: about 80 K)'
+
+
+def test_range_with_std_within_6_k_is_60_k(pid_sweep):
+    limited = pid_sweep['std_limited_range']
+    assert limited is not None, 'no target keeps the std within 6 K'
+    assert 50.0 <= limited['span_k'] <= 70.0, f'std <= 6 K range {limited["span_k"]:.2f} K (paper: 60 K)'
+
+
+def test_sweep_rows_and_reference(pid_sweep):
+    rows = pid_sweep['rows']
+    assert [r['target_k'] for r in rows] == pytest.approx(np.arange(360.0, 501.0))
+    for row in rows:
+        assert set(METRIC_KEYS) <= set(row)
+        assert row['heat_saving_kw'] == pytest.approx(
+            pid_sweep['reference']['mean_heat_flow_kw'] - row['mean_heat_flow_kw'])
+    assert pid_sweep['reference']['max_temperature_k'] == pytest.approx(407.0, abs=1e-6)
+    means = [r['mean_temperature_k'] for r in rows]
+    assert pid_sweep['feasible_range']['span_k'] == pytest.approx(max(means) - min(means))
+
+
+# ----------------------------------------------------------------------------- code paths agree
+@pytest.mark.parametrize('strategy', ['pid', 'ff_pid'])
+def test_run_sets_equals_run(simulator, config, strategy):
+    sets = [(-1.4, -0.05, -1.0), (-0.3, -0.2, -0.1), (-2.5, 0.0, -1.8)]
+    table = studies.run_gain_sets(simulator, strategy, np.array(sets), TARGET_K)
+    for row, (kp, ki, kd) in zip(table, sets):
+        pid = config.with_pid(kp_kg_k_s=kp, ki_kg_k_s2=ki, kd_kg_k=kd).control.pid
+        single = simulator.run(strategy, target_k=TARGET_K, pid_params=pid).metrics
+        for j, key in enumerate(METRIC_KEYS):
+            assert row[j] == pytest.approx(single[key], rel=1e-9, abs=1e-9), key
+    # and the raw run_sets path with the vector of the config's own parameters
+    raw = simulator.run_sets(strategy, gains_vector(config.control.pid)[None, :], TARGET_K)
+    assert studies.metrics_from_row(raw[0], simulator.lap.duration_s)['std_temperature_k'] == \
+        pytest.approx(simulator.run(strategy, target_k=TARGET_K).metrics['std_temperature_k'], rel=1e-9)
+
+
+# ----------------------------------------------------------------------------- pieces
+def test_parse_targets():
+    np.testing.assert_allclose(studies.parse_targets('380:470:5'), np.arange(380, 471, 5))
+    np.testing.assert_allclose(studies.parse_targets('400:402:0.5'), [400, 400.5, 401, 401.5, 402])
+    np.testing.assert_allclose(studies.parse_targets('400:400:1'), [400])
+    np.testing.assert_allclose(studies.parse_targets('400:403:2'), [400, 402])
+
+
+@pytest.mark.parametrize('text', ['380:470', '380:470:0', '380:470:-5', '470:380:5', 'a:470:5',
+                                  '380:470:5:1', '380:nan:5', '1:100000:0.01', ''])
+def test_parse_targets_rejects(text):
+    with pytest.raises(studies.UserError):
+        studies.parse_targets(text)
+
+
+@pytest.mark.parametrize('text', ['0:1', '-1:1', '-1:-2', '-1:-1', '-1', 'x:0', '-1:0:1'])
+def test_parse_gain_range_rejects(text):
+    with pytest.raises(studies.UserError):
+        studies.parse_gain_range(text, 'kp')
+
+
+def test_samplers_fill_the_box_and_are_seeded():
+    ranges = dict(studies.DEFAULT_RANGES)
+    for sampler in studies.SAMPLERS:
+        a = studies.sample_gains(200, 7, ranges, sampler)
+        assert a.shape == (200, 3)
+        np.testing.assert_array_equal(a, studies.sample_gains(200, 7, ranges, sampler))
+        assert not np.array_equal(a, studies.sample_gains(200, 8, ranges, sampler))
+        for j, gain in enumerate(studies.GAINS):
+            low, high = ranges[gain]
+            assert low <= a[:, j].min() and a[:, j].max() <= high
+            # space-filling: every quarter of each axis is populated
+            counts = np.histogram(a[:, j], bins=4, range=(low, high))[0]
+            assert counts.min() >= 35, (sampler, gain, counts)
+
+
+def test_pareto_front():
+    spread = np.array([1.0, 2.0, 3.0, 1.5, 2.5, 1.0])
+    cost = np.array([5.0, 3.0, 1.0, 4.0, 3.5, 6.0])
+    front = studies.pareto_front(spread, cost)
+    assert list(front) == [0, 3, 1, 2]
+
+
+# ----------------------------------------------------------------------------- CLI end to end
+def read_csv(path):
+    with open(path, newline='') as stream:
+        return list(csv.DictReader(stream))
+
+
+def test_montecarlo_cli_end_to_end(tmp_path, capsys):
+    out = tmp_path / 'mc'
+    code = main(['montecarlo', '--samples', '48', '--seed', '3', '--target', '407', '--out', str(out),
+                 '--kp', '-2:-0.2', '--ki=-0.2:-0.01', '--laps', '1', '--best', '5', '--chunk', '20'])
+    assert code == 0
+    assert 'Pareto' in capsys.readouterr().out
+    expected = ['samples.csv', 'best.csv', 'pareto.csv', 'map_kp_ki_std.png', 'map_kp_kd_std.png',
+                'map_kp_ki_hydraulic.png', 'map_kp_kd_hydraulic.png', 'pareto.png']
+    assert sorted(os.listdir(out)) == sorted(expected)  # no temp files left
+    assert not [p for p in os.listdir(tmp_path) if p.startswith('.')]
+    for name in expected[3:]:
+        assert (out / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    columns = ['index', 'kp_kg_k_s', 'ki_kg_k_s2', 'kd_kg_k', *METRIC_KEYS, 'score']
+    samples = read_csv(out / 'samples.csv')
+    assert len(samples) == 48 and list(samples[0]) == columns
+    kp = np.array([float(r['kp_kg_k_s']) for r in samples])
+    ki = np.array([float(r['ki_kg_k_s2']) for r in samples])
+    kd = np.array([float(r['kd_kg_k']) for r in samples])
+    assert kp.min() >= -2 and kp.max() <= -0.2 and ki.min() >= -0.2 and ki.max() <= -0.01
+    assert kd.min() >= -2 and kd.max() <= 0  # default range
+    std = np.array([float(r['std_temperature_k']) for r in samples])
+    power = np.array([float(r['mean_hydraulic_power_w']) for r in samples])
+    best = read_csv(out / 'best.csv')
+    assert list(best[0]) == ['ranking', 'rank', *columns]
+    by_std = [r for r in best if r['ranking'] == 'std']
+    by_score = [r for r in best if r['ranking'] == 'score']
+    assert len(by_std) == len(by_score) == 5
+    assert float(by_std[0]['std_temperature_k']) == pytest.approx(std.min())
+    assert float(by_score[0]['score']) == pytest.approx(min(float(r['score']) for r in samples))
+    pareto = read_csv(out / 'pareto.csv')
+    front = studies.pareto_front(std, power)
+    assert [int(r['index']) for r in pareto] == list(front)
+    # the set of the lowest std is on the front; no sample dominates a front point
+    assert int(pareto[0]['index']) == int(np.argmin(std))
+    for r in pareto:
+        s, p = float(r['std_temperature_k']), float(r['mean_hydraulic_power_w'])
+        assert not np.any((std < s) & (power <= p) | (std <= s) & (power < p))
+    # rerun into the existing directory replaces the files, same seed -> same samples
+    assert main(['montecarlo', '--samples', '48', '--seed', '3', '--target', '407', '--out', str(out),
+                 '--kp', '-2:-0.2', '--ki=-0.2:-0.01', '--laps', '1', '--json']) == 0
+    assert read_csv(out / 'samples.csv') == samples
+
+
+def test_sweep_cli_csv_and_plot(tmp_path, capsys):
+    csv_path, png = tmp_path / 'sweep.csv', tmp_path / 'sweep.png'
+    code = main(['sweep', '--strategy', 'ff_pid', '--targets', '390:420:10', '--laps', '1',
+                 '--csv', str(csv_path), '--plot', str(png), '--target-coasting-offset', '5'])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert 'feasible mean-temperature range' in text and 'std <= 6 K' in text
+    rows = read_csv(csv_path)
+    assert [float(r['target_k']) for r in rows] == [390, 400, 410, 420]
+    assert [float(r['target_coasting_k']) for r in rows] == [395, 405, 415, 425]
+    assert {'heat_saving_kw', *METRIC_KEYS} <= set(rows[0])
+    assert png.read_bytes()[:4] == b'\x89PNG'
+    assert sorted(os.listdir(tmp_path)) == ['sweep.csv', 'sweep.png']
+
+
+@pytest.mark.parametrize('argv', [
+    ['sweep', '--strategy', 'pid', '--targets', '400:390:5'],
+    ['sweep', '--strategy', 'pid', '--targets', '380:470'],
+    ['sweep', '--strategy', 'pid', '--targets', '380:470:0'],
+    ['sweep', '--strategy', 'pid', '--targets', '100:120:5'],
+    ['sweep', '--strategy', 'pid', '--targets', '400:410:5', '--std-limit', '0'],
+    ['sweep', '--strategy', 'pid', '--targets', '400:410:5', '--laps', '0'],
+    ['sweep', '--strategy', 'pid', '--targets', '400:410:5', '--config', '/nonexistent.yaml'],
+    ['montecarlo', '--samples', '8', '--target', '407', '--out', 'OUT', '--kp', '0:1'],
+    ['montecarlo', '--samples', '8', '--target', '407', '--out', 'OUT', '--kp', '-1:-2'],
+    ['montecarlo', '--samples', '8', '--target', '407', '--out', 'OUT', '--ki', '-0.1'],
+    ['montecarlo', '--samples', '0', '--target', '407', '--out', 'OUT'],
+    ['montecarlo', '--samples', '8', '--seed', '-1', '--target', '407', '--out', 'OUT'],
+    ['montecarlo', '--samples', '8', '--target', '1500', '--out', 'OUT'],
+    ['montecarlo', '--samples', '8', '--target', '407', '--out', 'OUT', '--dt', '0'],
+])
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys, argv):
+    argv = [str(tmp_path / 'mc') if a == 'OUT' else a for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith('thermal-mgmt ') and 'error' in err and '\n' not in err, err
+    assert os.listdir(tmp_path) == []  # nothing written, not even half
