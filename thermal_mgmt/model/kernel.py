@@ -1,9 +1,14 @@
 """Compiled closed-loop lap loops: the functions of `physics` and `pid`, jitted by numba.
 
 One step (`_step`) is shared by the time-series runner (`run_series`) and the Monte Carlo runner
-(`run_sets`, parallel over parameter sets, metrics accumulated, no time series kept). The order of
-a step is the order of the node graph: at step k the plant holds T_k and the pump holds m_k; the
-controller computes u_k from T_k; the plant advances with m_k held; the pump advances with u_k.
+(`run_sets`, parallel over parameter sets, metrics accumulated, no time series kept).
+
+The order of a step is the ring of the node graph: the plant publishes T_k; the controller answers
+u_k; the pump applies u_k over the step and reports the flow it reaches, m_{k+1}; the plant
+integrates T_k -> T_{k+1} with that flow held. Holding the pump's answer (rather than the flow at
+the step start) keeps the sampled loop's dt error small: a PID lap std moves by ~0.005 K from
+dt = 10 ms to 5 ms. The samples of step k are T_k, the flow of the step m_{k+1}, and the water
+temperature and heat flow at T_k with that flow.
 """
 import types
 
@@ -42,10 +47,9 @@ N_METRICS = 8
 def _step(strategy, k, state, speed, alpha_c, act, target, feedforward, dt, ratio, gains, eng, pmp):
     """Advance `state` = [T, m, integral, previous T, filtered dT, has_previous] by one step.
 
-    Returns (command, water temperature, heat flow) of step k; T_k and m_k are state[0], state[1]
-    before the call.
+    Returns (command, flow, water temperature, heat flow) of step k; T_k is state[0] before the call.
     """
-    temperature, flow = state[0], state[1]
+    temperature = state[0]
     if strategy == MECHANICAL:
         command = ratio * speed[k]
     elif strategy == FEEDFORWARD:
@@ -57,11 +61,12 @@ def _step(strategy, k, state, speed, alpha_c, act, target, feedforward, dt, rati
             gains[0], gains[1], gains[2], gains[3], int(gains[4]), gains[5], pmp[1], pmp[2])
         state[3] = temperature
         state[5] = 1.0
+    flow = _pump_step(state[1], command, dt, pmp[0], pmp[1], pmp[2])
+    state[1] = flow
     state[0], water, heat = _plant_step(
         temperature, flow, alpha_c[k], act[k], dt,
         eng[0], eng[1], eng[2], eng[3], eng[4], eng[5], eng[6], eng[7])
-    state[1] = _pump_step(flow, command, dt, pmp[0], pmp[1], pmp[2])
-    return command, water, heat
+    return command, flow, water, heat
 
 
 @njit(cache=True)
@@ -98,9 +103,9 @@ def run_series(strategy, state0, speed, alpha_c, act, target, feedforward, dt, r
     out = np.empty((5, n))
     state = _initial_state(state0, strategy, target[0], feedforward[0], gains[0])
     for k in range(speed.size):
-        temperature, flow = state[0], state[1]
-        command, water, heat = _step(strategy, k, state, speed, alpha_c, act, target, feedforward,
-                                     dt, ratio, gains, eng, pmp)
+        temperature = state[0]
+        command, flow, water, heat = _step(strategy, k, state, speed, alpha_c, act, target,
+                                           feedforward, dt, ratio, gains, eng, pmp)
         if k >= record_from:
             j = k - record_from
             out[0, j], out[1, j], out[2, j], out[3, j], out[4, j] = temperature, water, heat, flow, command
@@ -121,9 +126,9 @@ def run_sets(strategy, state0, speed, alpha_c, act, target, feedforward, dt, rat
         sum_t = sum_t2 = sum_flow = sum_heat = sum_hyd = 0.0
         min_t, max_t, max_hyd = np.inf, -np.inf, 0.0
         for k in range(speed.size):
-            temperature, flow = state[0], state[1]
-            _, _, heat = _step(strategy, k, state, speed, alpha_c, act, target, feedforward, dt,
-                               ratio, gains, eng, pmp)
+            temperature = state[0]
+            _, flow, _, heat = _step(strategy, k, state, speed, alpha_c, act, target, feedforward,
+                                     dt, ratio, gains, eng, pmp)
             if k >= record_from:
                 dev = temperature - shift
                 sum_t += dev

@@ -1,0 +1,203 @@
+"""The pure model: physics, pump, laws, PID, and the paper's lumped-model headlines."""
+import math
+
+import numpy as np
+import pytest
+
+from thermal_mgmt.model import physics
+from thermal_mgmt.model.lap import load_lap
+from thermal_mgmt.model.metrics import heat_saving
+from thermal_mgmt.model.params import load_config
+from thermal_mgmt.model.pid import Pid
+from thermal_mgmt.model.simulate import Simulator, engine_vector
+from thermal_mgmt.paths import default_config_path, default_lap_path
+
+
+@pytest.fixture(scope='module')
+def config():
+    return load_config(default_config_path())
+
+
+@pytest.fixture(scope='module')
+def sim(config):
+    return Simulator(config, load_lap(default_lap_path()))
+
+
+@pytest.fixture(scope='module')
+def reference(sim):
+    return sim.run('mechanical', ratio=sim.mechanical_ratio(407.0))
+
+
+def test_water_heating_is_solved_exactly(config):
+    """T_w = T_wi + Q/(m c_pw) and Q = A alpha_w (T - T_w) hold together, no iteration."""
+    e = config.engine
+    temperature, flow = 420.0, 0.6
+    _, water, heat = physics.plant_step(temperature, flow, 1500.0, 1100.0, 0.01, *engine_vector(e))
+    assert water == pytest.approx(e.inlet_water_temperature_k + heat / (flow * e.water_heat_capacity_j_kg_k), rel=1e-12)
+    alpha_w = physics.water_htc(flow, e.reference_htc_w_m2_k, e.reference_flow_kg_s, e.reynolds_exponent)
+    assert heat == pytest.approx(e.water_wetted_area_m2 * alpha_w * (temperature - water), rel=1e-12)
+
+
+def test_plant_step_matches_ode_solution(config):
+    """The exponential step equals a fine RK4 integration of the paper's ODE with held inputs."""
+    eng = engine_vector(config.engine)
+    e = config.engine
+    t, flow, alpha_c, act, dt = 400.0, 1.0, 1500.0, 1100.0, 0.5
+    exact, _, _ = physics.plant_step(t, flow, alpha_c, act, dt, *eng)
+
+    def rhs(temp):
+        alpha_eff, _ = physics.effective_water_htc(flow, e.reference_htc_w_m2_k, e.reference_flow_kg_s,
+                                                   e.reynolds_exponent, e.water_wetted_area_m2,
+                                                   e.water_heat_capacity_j_kg_k)
+        return (e.area_ratio_chi * alpha_c * (act - temp)
+                + alpha_eff * (e.inlet_water_temperature_k - temp)) / e.capacity_j_m2_k
+    h, y = dt / 1000, t
+    for _ in range(1000):
+        k1 = rhs(y)
+        k2 = rhs(y + h / 2 * k1)
+        k3 = rhs(y + h / 2 * k2)
+        k4 = rhs(y + h * k3)
+        y += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    assert exact == pytest.approx(y, abs=1e-9)
+
+
+def test_step_size_convergence(config):
+    """Halving dt from 10 ms to 5 ms changes the lap std by less than 0.01 K."""
+    lap = load_lap(default_lap_path())
+    for strategy in ('mechanical', 'pid', 'ff_pid'):
+        a = Simulator(config, lap, dt_s=0.01)
+        b = Simulator(config, lap, dt_s=0.005)
+        ratio = a.mechanical_ratio(407.0) if strategy == 'mechanical' else None
+        std_a = a.run(strategy, ratio=ratio).metrics['std_temperature_k']
+        std_b = b.run(strategy, ratio=ratio).metrics['std_temperature_k']
+        assert abs(std_a - std_b) < 0.01, strategy
+
+
+def test_pump_lag_and_limits(config):
+    p = config.pump
+    flow = physics.pump_step(1.0, 3.0, p.time_constant_s, p.time_constant_s, p.min_flow_kg_s, p.max_flow_kg_s)
+    assert flow == pytest.approx(3.0 - 2.0 * math.exp(-1.0))
+    assert physics.pump_step(4.4, 99.0, 10.0, p.time_constant_s, p.min_flow_kg_s, p.max_flow_kg_s) == pytest.approx(4.5)
+    assert physics.pump_step(0.3, -5.0, 10.0, p.time_constant_s, p.min_flow_kg_s, p.max_flow_kg_s) == pytest.approx(0.25)
+
+
+def test_feedforward_law(config):
+    e, p = config.engine, config.pump
+    args = (e.area_ratio_chi, e.reference_htc_w_m2_k, e.reference_flow_kg_s, e.reynolds_exponent,
+            e.inlet_water_temperature_k, p.min_flow_kg_s, p.max_flow_kg_s)
+    target = 410.0
+    flow = physics.feedforward_flow(1500.0, 1100.0, target, *args)
+    # Steady state of the paper's ODE with T_w = T_wi at that flow holds the target.
+    alpha_w = physics.water_htc(flow, e.reference_htc_w_m2_k, e.reference_flow_kg_s, e.reynolds_exponent)
+    balance = e.area_ratio_chi * 1500.0 * (1100.0 - target) + alpha_w * (e.inlet_water_temperature_k - target)
+    assert p.min_flow_kg_s < flow < p.max_flow_kg_s
+    assert balance == pytest.approx(0.0, abs=1e-6 * alpha_w * target)
+    # Coasting below the target, or a target under the inlet water: minimum flow.
+    assert physics.feedforward_flow(400.0, 400.0, target, *args) == p.min_flow_kg_s
+    assert physics.feedforward_flow(1500.0, 1100.0, e.inlet_water_temperature_k - 1, *args) == p.min_flow_kg_s
+    assert physics.feedforward_flow(5e5, 1100.0, target, *args) == p.max_flow_kg_s
+
+
+def _pid(config, **changes):
+    params = config.with_pid(**changes).control.pid if changes else config.control.pid
+    return Pid(params, config.pump.min_flow_kg_s, config.pump.max_flow_kg_s)
+
+
+def test_pid_sign_and_terms(config):
+    pid = _pid(config)
+    pid.reset(1.0, 407.0, 407.0)
+    hot = pid.update(407.0, 410.0, 0.01)
+    assert hot > 1.0  # hotter than the target: more flow
+    p, i, d = pid.components
+    assert p == pytest.approx(-1.4 * (407.0 - 410.0))
+    assert d > 0  # rising temperature: derivative on the measurement adds flow
+
+
+@pytest.mark.parametrize('mode', ['none', 'conditional', 'back_calculation'])
+def test_anti_windup_modes(config, mode):
+    """Held hot for 60 s then at target: without anti-windup the integral runs away."""
+    pid = _pid(config, anti_windup=mode)
+    pid.reset(2.0, 407.0, 407.0)
+    for _ in range(6000):
+        out = pid.update(407.0, 420.0, 0.01)
+        assert out == 4.5
+    recovery = [pid.update(407.0, 400.0, 0.01) for _ in range(200)]
+    if mode == 'none':
+        assert pid.integral_kg_s > 40 and recovery[-1] == 4.5
+    else:
+        assert pid.integral_kg_s < 10 and recovery[-1] < 4.5
+
+
+def test_pid_rejects_bad_input_and_keeps_state(config):
+    pid = _pid(config)
+    pid.reset(1.5, 407.0, 405.0)
+    state = pid.integral_kg_s
+    for bad in ((407.0, math.nan, 0.01), (407.0, 405.0, 0.0), (407.0, 405.0, -0.01),
+                (math.inf, 405.0, 0.01), (407.0, 405.0, math.nan)):
+        with pytest.raises(ValueError):
+            pid.update(*bad)
+    with pytest.raises(ValueError):
+        pid.update(407.0, 405.0, 0.01, feedforward_kg_s=math.nan)
+    assert pid.integral_kg_s == state
+    assert math.isfinite(pid.update(407.0, 405.0, 0.01))
+
+
+def test_bumpless_track_and_reset(config):
+    """An inactive PID that tracks the applied flow takes over without a jump."""
+    pid = _pid(config)
+    def temperature(k):
+        return 407.0 + 2.0 * math.sin(k * 0.01)
+    for k in range(500):
+        pid.track(1.3, 407.0, temperature(k), 0.01)
+    first = pid.update(407.0, temperature(500), 0.01)
+    assert abs(first - 1.3) < 0.05
+    pid.reset(2.2, 407.0, 410.0, feedforward_kg_s=0.5)
+    assert abs(pid.update(407.0, 410.0, 0.01, feedforward_kg_s=0.5) - 2.2) < 0.01
+
+
+def test_headline_flow_saturation(sim):
+    """Without anti-windup, 380 K holds 4.5 kg/s all lap and 470 K holds 0.25 kg/s."""
+    low = sim.run('pid', target_k=380.0)
+    high = sim.run('pid', target_k=470.0)
+    assert np.all(low.series['flow_kg_s'] == pytest.approx(4.5, abs=1e-9))
+    assert np.all(high.series['flow_kg_s'] == pytest.approx(0.25, abs=1e-9))
+
+
+def test_headline_mechanical_and_feedforward(sim, reference):
+    """Mechanical pump at 407 K max: std 6 +/- 1 K; feed-forward at the same max below 0.6x."""
+    assert reference.metrics['max_temperature_k'] == pytest.approx(407.0, abs=1e-3)
+    assert reference.metrics['std_temperature_k'] == pytest.approx(6.0, abs=1.0)
+    target = sim.target_for_max('feedforward', 407.0)
+    ff = sim.run('feedforward', target_k=target)
+    assert ff.metrics['max_temperature_k'] == pytest.approx(407.0, abs=1e-3)
+    assert ff.metrics['std_temperature_k'] < 0.6 * reference.metrics['std_temperature_k']
+
+
+def test_headline_heat_saving(sim, reference):
+    """Shifting the target to 470 K saves 5 +/- 1.5 kW, 10 +/- 3 % of the heat to the water."""
+    kw, share = heat_saving(sim.run('pid', target_k=470.0).metrics, reference.metrics)
+    assert kw == pytest.approx(5.0, abs=1.5)
+    assert share == pytest.approx(0.10, abs=0.03)
+
+
+def test_anticyclical_target_raises_coasting_temperature(sim):
+    flat = sim.run('pid', target_k=407.0)
+    anti = sim.run('pid', target_k=407.0, target_coasting_k=420.0)
+    coasting = ~flat.series['full_load']
+    assert anti.series['temperature_k'][coasting].mean() > flat.series['temperature_k'][coasting].mean()
+    assert np.all(anti.series['target_k'][coasting] == 420.0)
+
+
+def test_mechanical_flow_is_proportional_to_speed(sim, reference):
+    ratio = reference.ratio_kg_s_rpm
+    command = reference.series['command_kg_s']
+    assert np.allclose(command, ratio * reference.series['speed_rpm'])
+
+
+def test_periodic_steady_state(config):
+    """Two warm-up laps: a fourth lap changes the metrics by less than 0.01 K."""
+    lap = load_lap(default_lap_path())
+    three = Simulator(config, lap, laps=3).run('ff_pid').metrics
+    four = Simulator(config, lap, laps=4).run('ff_pid').metrics
+    assert abs(three['mean_temperature_k'] - four['mean_temperature_k']) < 0.01
+    assert abs(three['std_temperature_k'] - four['std_temperature_k']) < 0.01
