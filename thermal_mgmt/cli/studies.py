@@ -1,7 +1,8 @@
 """`thermal-mgmt sweep` and `thermal-mgmt montecarlo`: the offline studies of the paper.
 
-Common model options (--config, --lap, --dt, --laps, --anti-windup, --json) come from
-`add_model_options` / `load_simulator` here, named like `simulate`'s.
+`sweep` takes the options of `simulate` (`cli.common.add_model_options`: --strategy, --config,
+--lap, --laps, --dt, --anti-windup, --kp/--ki/--kd overrides, --json). `montecarlo` takes the same
+model options except that --kp/--ki/--kd are sampling ranges A:B (`add_model_options` here).
 """
 import csv
 import io
@@ -18,13 +19,12 @@ from thermal_mgmt.model.metrics import METRIC_KEYS
 from thermal_mgmt.model.params import ANTI_WINDUP_MODES
 
 _NEGATIVE_VALUE = re.compile(r'^-(?:\d|\.\d)')
-STRATEGY_CHOICES = ('mechanical', 'feedforward', 'pid', 'ff_pid')
 SWEEP_COLUMNS = ('target_k', 'target_coasting_k') + METRIC_KEYS + ('heat_saving_kw', 'heat_saving_share')
 
 
 # ----------------------------------------------------------------------------- shared helpers
 def add_model_options(parser):
-    """--config, --lap, --dt, --laps, --anti-windup, --json (same names as `simulate`)."""
+    """--config, --lap, --dt, --laps, --anti-windup, --json (the names of `cli.common`, no gains)."""
     parser.add_argument('--config', metavar='FILE', help='model params-file (default: shipped config)')
     parser.add_argument('--lap', metavar='FILE', help='lap CSV (default: shipped race lap)')
     parser.add_argument('--dt', type=float, metavar='S', help='control/integration step, s (default: config)')
@@ -104,7 +104,9 @@ def _positive_int(option, value, low=1):
 def _sweep(args):
     from thermal_mgmt import studies
     targets = studies.parse_targets(args.targets)
-    simulator, pid_params = load_simulator(args)
+    from thermal_mgmt.cli import common
+    simulator = common.make_simulator(args)
+    pid_params = simulator.config.control.pid
     for target in (targets[0], targets[-1]):
         try:
             simulator._targets(target, target + args.target_coasting_offset)
@@ -267,6 +269,7 @@ def _montecarlo(args):
 def register(subparsers):
     """Add `sweep` and `montecarlo`."""
     from thermal_mgmt import studies
+    from thermal_mgmt.cli import common
     sweep = subparsers.add_parser(
         'sweep', help='sweep the target: feasible temperature range and spread per target',
         description='Run one strategy over a range of targets (one row per target, the metrics '
@@ -274,18 +277,17 @@ def register(subparsers):
                     '--reference-max). Reports the feasible mean-temperature range (max - min of '
                     'the lap mean over the targets) and the range over the targets whose lap std '
                     'stays within --std-limit.')
-    sweep.add_argument('--strategy', required=True, choices=STRATEGY_CHOICES)
     sweep.add_argument('--targets', required=True, metavar='START:STOP:STEP',
                        help='targets in K, STOP included when on the grid, e.g. 380:470:5')
     sweep.add_argument('--target-coasting-offset', type=float, default=0.0, metavar='K',
                        help='coasting target = target + K (anticyclical; default 0)')
     sweep.add_argument('--std-limit', type=float, default=6.0, metavar='K',
                        help='std limit for the second range (default 6 K)')
-    sweep.add_argument('--reference-max', type=float, metavar='K',
+    sweep.add_argument('--reference-max', type=common.temperature_option, metavar='K',
                        help='lap maximum of the mechanical reference (default: config, 407 K)')
     sweep.add_argument('--csv', metavar='FILE', help='write the rows as CSV')
     sweep.add_argument('--plot', metavar='PNG', help='write the feasible-range figure')
-    add_model_options(sweep)
+    common.add_model_options(sweep)  # --strategy, --config, --lap, --laps, --dt, --anti-windup, --kp/--ki/--kd, --json
     sweep.set_defaults(func=_sweep)
 
     mc = subparsers.add_parser(

@@ -1,0 +1,229 @@
+"""Speed and memory of the lumped model (issue 2, section 6). Prints a table; asserts nothing.
+
+    /work/venv/bin/python bench/bench_model.py [--sets 10000] [--baseline-sets 3] [--cold-jit]
+
+Measured, all in this one run (the machine is shared and noisy, so compare ratios):
+1. JIT: the first `Simulator.run` in this process (numba loading its on-disk cache, or compiling
+   when there is none); with --cold-jit also a fresh process with an empty NUMBA_CACHE_DIR
+   (compile from scratch) and a second one reusing that cache (cache load).
+2. One lap at dt = 10 ms, one parameter set, `Simulator.run('pid')` (compiled, after the first
+   call): the median of repeats, whole call (feed-forward series, kernel, metrics) and kernel only.
+3. Monte Carlo: N sets (default 10,000, paper-like box) over one lap at dt = 10 ms through
+   `studies.run_gain_sets` (what `thermal-mgmt montecarlo` runs: chunks of 2048 sets, numba
+   parallel across the sets, metrics accumulated, no series kept).
+4. Baseline, the obvious alternative: per set, `scipy.integrate.solve_ivp` (RK45, default
+   tolerances) of the same closed loop: the lumped-head ODE with the exact water-heating closed
+   form and the pump's first-order lag as a 2-state ODE, integrated over each 10 ms control step
+   with the command, <alpha_c> and T_mod held; the same discrete-time PID (`model.pid.pid_step`,
+   pure Python) computes the command at every step from the sampled temperature. So: solve_ivp per
+   control step, controller outside the RHS. Timed on a few full-lap sets and scaled to N; the
+   sets' metrics are compared with the compiled kernel's.
+5. Peak memory: ru_maxrss of this process before and after the Monte Carlo (Linux: KiB), and the
+   tracemalloc peak of Python/numpy allocations during it.
+"""
+import argparse
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import tracemalloc
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+TARGET_K = 407.0
+DT_S = 0.01
+
+_COLD = """
+import time; t = time.perf_counter()
+from thermal_mgmt import paths
+from thermal_mgmt.model.params import load_config
+from thermal_mgmt.model.lap import load_lap
+from thermal_mgmt.model.simulate import Simulator
+sim = Simulator(load_config(paths.default_config_path()), load_lap(paths.default_lap_path()), dt_s=0.01, laps=1)
+t1 = time.perf_counter(); sim.run('pid', 407.0); sim.run_sets('pid', [[-1.4, -0.05, -1.0, 0.05, 0, 5.0]], 407.0)
+print(time.perf_counter() - t1)
+"""
+
+
+def cold_jit():
+    """(compile from scratch s, cache load s) in fresh processes with a private numba cache."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=ROOT)
+        times = []
+        for _ in range(2):
+            out = subprocess.run([sys.executable, '-c', _COLD], env=env, capture_output=True,
+                                 text=True, check=True)
+            times.append(float(out.stdout.strip().splitlines()[-1]))
+        return times
+
+
+def maxrss_mib():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def baseline_set(sim, kp, ki, kd, target_k, steps=None):
+    """One set with solve_ivp per control step; returns (metrics dict, seconds, steps run)."""
+    from scipy.integrate import solve_ivp
+
+    from thermal_mgmt.model import physics
+    from thermal_mgmt.model.pid import pid_step, anti_windup_code
+    from thermal_mgmt.model.metrics import lap_metrics
+
+    cfg = sim.config
+    eng, pump, pid = cfg.engine, cfg.pump, cfg.control.pid
+    cap = eng.capacity_j_m2_k
+    mode = anti_windup_code(pid.anti_windup)
+    n_total = sim.speed_rpm.size if steps is None else steps
+    record_from = sim._record_from if steps is None else 0
+    temperature, flow = sim._state0[0], sim._state0[1]
+    integral = flow - kp * (target_k - temperature)  # same bumpless start as the kernel
+    previous, filtered, has_previous = temperature, 0.0, True
+    temps, flows, heats = [], [], []
+
+    def rhs(_t, y, alpha_c, act, command):
+        t_k, m = y
+        alpha_eff, _ = physics.effective_water_htc(
+            m, eng.reference_htc_w_m2_k, eng.reference_flow_kg_s, eng.reynolds_exponent,
+            eng.water_wetted_area_m2, eng.water_heat_capacity_j_kg_k)
+        d_t = (eng.area_ratio_chi * alpha_c * (act - t_k)
+               + alpha_eff * (eng.inlet_water_temperature_k - t_k)) / cap
+        return [d_t, (command - m) / pump.time_constant_s]
+
+    started = time.perf_counter()
+    for k in range(n_total):
+        alpha_c, act = sim.alpha_c[k], sim.act[k]
+        command, integral, filtered, _, _, _ = pid_step(
+            integral, previous, filtered, has_previous, target_k, temperature, 0.0, DT_S,
+            kp, ki, kd, pid.derivative_filter_s, mode, pid.tracking_time_s,
+            pump.min_flow_kg_s, pump.max_flow_kg_s)
+        previous = temperature
+        if k >= record_from:
+            alpha_eff, _ = physics.effective_water_htc(
+                flow, eng.reference_htc_w_m2_k, eng.reference_flow_kg_s, eng.reynolds_exponent,
+                eng.water_wetted_area_m2, eng.water_heat_capacity_j_kg_k)
+            temps.append(temperature)
+            flows.append(flow)
+            heats.append(eng.water_wetted_area_m2 * alpha_eff * (temperature - eng.inlet_water_temperature_k))
+        sol = solve_ivp(rhs, (0.0, DT_S), [temperature, flow], args=(alpha_c, act, command))
+        temperature, flow = sol.y[0, -1], sol.y[1, -1]
+    elapsed = time.perf_counter() - started
+    metrics = lap_metrics(temps, flows, heats, sim.lap.duration_s, cfg.hydraulics)
+    return metrics, elapsed, n_total
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--sets', type=int, default=10_000)
+    parser.add_argument('--baseline-sets', type=int, default=3)
+    parser.add_argument('--repeats', type=int, default=30)
+    parser.add_argument('--cold-jit', action='store_true', help='also time compile and cache load in fresh processes')
+    args = parser.parse_args()
+
+    import numba
+
+    from thermal_mgmt import paths, studies
+    from thermal_mgmt.model import kernel
+    from thermal_mgmt.model.lap import load_lap
+    from thermal_mgmt.model.params import load_config
+    from thermal_mgmt.model.simulate import Simulator, gains_vector
+
+    rows = []
+
+    def report(name, value, unit, target=''):
+        rows.append((name, value, unit, target))
+        print(f'  {name}: {value:.4g} {unit} {target}', file=sys.stderr, flush=True)
+
+    config = load_config(paths.default_config_path())
+    lap = load_lap(paths.default_lap_path())
+    sim = Simulator(config, lap, dt_s=DT_S, laps=1)
+    steps = sim.steps_per_lap
+    print(f'lap {lap.duration_s:g} s = {steps} steps at dt {DT_S * 1e3:g} ms; numba threads '
+          f'{numba.get_num_threads()}, cpus {os.cpu_count()}', file=sys.stderr)
+
+    # 1. first call: JIT or cache load
+    t = time.perf_counter()
+    sim.run('pid', TARGET_K)
+    report('first Simulator.run (numba cache load or compile)', time.perf_counter() - t, 's')
+    t = time.perf_counter()
+    sim.run_sets('pid', gains_vector(config.control.pid)[None, :], TARGET_K)
+    report('first run_sets (numba cache load or compile)', time.perf_counter() - t, 's')
+    if args.cold_jit:
+        compile_s, load_s = cold_jit()
+        report('fresh process, empty cache: compile run + run_sets', compile_s, 's')
+        report('fresh process, cache present: load run + run_sets', load_s, 's')
+
+    # 2. one lap, one set
+    times = []
+    for _ in range(args.repeats):
+        t = time.perf_counter()
+        sim.run('pid', TARGET_K)
+        times.append(time.perf_counter() - t)
+    report('one lap, one set: Simulator.run (median)', statistics.median(times) * 1e3, 'ms', '(target < 20 ms)')
+    _, _, targets, ff, _ = sim._inputs('pid', TARGET_K, None, 0.0)
+    gains = gains_vector(config.control.pid)
+    state0 = sim._state0
+    times = []
+    for _ in range(args.repeats):
+        t = time.perf_counter()
+        kernel.run_series(kernel.PID, state0, sim.speed_rpm, sim.alpha_c, sim.act, targets, ff,
+                          DT_S, 0.0, gains, sim._eng, sim._pmp, 0)
+        times.append(time.perf_counter() - t)
+    kernel_s = statistics.median(times)
+    report('one lap, one set: kernel.run_series only (median)', kernel_s * 1e3, 'ms')
+    report('  per step', kernel_s / steps * 1e9, 'ns')
+
+    # 3. Monte Carlo
+    box = studies.sample_gains(args.sets, 0, studies.DEFAULT_RANGES, 'sobol')
+    studies.run_gain_sets(sim, 'pid', box[:4], TARGET_K)  # warm
+    rss_before = maxrss_mib()
+    tracemalloc.start()
+    t = time.perf_counter()
+    table = studies.run_gain_sets(sim, 'pid', box, TARGET_K)
+    mc_s = time.perf_counter() - t
+    _, traced_peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    rss_after = maxrss_mib()
+    report(f'Monte Carlo {args.sets} sets x 1 lap (run_gain_sets, chunks 2048)', mc_s, 's', '(target < 5 s)')
+    report('  throughput', args.sets / mc_s, 'sets/s')
+    report('  per set-step per core', mc_s * min(numba.get_num_threads(), os.cpu_count()) / (args.sets * steps) * 1e9, 'ns')
+    t = time.perf_counter()
+    sim.run_sets('pid', studies.gain_sets(box, config.control.pid), TARGET_K)
+    report(f'Monte Carlo {args.sets} sets, one run_sets call', time.perf_counter() - t, 's')
+
+    # 5. memory
+    report('peak RSS before the Monte Carlo', rss_before, 'MiB')
+    report(f'peak RSS after {args.sets} sets', rss_after, 'MiB', '(target < 2048 MiB)')
+    report('  tracemalloc peak during it', traced_peak / 2 ** 20, 'MiB')
+
+    # 4. baseline
+    chosen = box[np.linspace(0, len(box) - 1, args.baseline_sets).astype(int)]
+    base_times, base_steps, diffs = [], 0, []
+    for kp, ki, kd in chosen:
+        metrics, seconds, n = baseline_set(sim, kp, ki, kd, TARGET_K)
+        base_times.append(seconds)
+        base_steps += n
+        single = studies.run_gain_sets(sim, 'pid', np.array([[kp, ki, kd]]), TARGET_K)[0]
+        diffs.append(abs(metrics['std_temperature_k'] - single[1]))
+        diffs.append(abs(metrics['mean_temperature_k'] - single[0]))
+    per_set = sum(base_times) / len(base_times)
+    report(f'baseline solve_ivp per control step, per set ({len(chosen)} sets timed)', per_set, 's')
+    report(f'  scaled to {args.sets} sets', per_set * args.sets, 's')
+    report('  max |difference| of lap mean/std vs kernel', max(diffs), 'K')
+    ratio = per_set * args.sets / mc_s
+    report('throughput ratio kernel MC / solve_ivp', ratio, 'x', '(target >= 200x)')
+
+    print()
+    print(f'{"measure":<68} {"value":>12}  unit   target')
+    print('-' * 100)
+    for name, value, unit, target in rows:
+        print(f'{name:<68} {value:>12.4g}  {unit:<6} {target}')
+
+
+if __name__ == '__main__':
+    main()
