@@ -6,6 +6,7 @@ Messages go out as raw CDR bytes on publishers created with the recorded offered
 given executor (so other nodes in the process keep running) and busy-waiting the last
 `_BUSY_WAIT_S`, because executor and sleep wake-ups are too coarse for sub-millisecond timing.
 """
+import itertools
 import time
 
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -15,6 +16,7 @@ from thermal_mgmt.bag import msgdefs, qos
 from thermal_mgmt.bag.errors import BagError, UnknownTypeError
 
 _BUSY_WAIT_S = 0.002
+_SETTLE_S = 0.2
 _CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 CLOCK_TOPIC = '/clock'
 
@@ -55,6 +57,9 @@ class Player:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if all(p.get_subscription_count() for p in self.publishers.values()):
+                # A writer sees the match before the reader side is ready for data; without
+                # this settling time the first samples arrive late (or not at all).
+                self._idle(_SETTLE_S, executor)
                 return True
             self._idle(min(0.05, deadline - time.monotonic()), executor)
         return False
@@ -92,12 +97,15 @@ class Player:
 
     def play_once(self, executor=None):
         """Publish every selected message once, timed from now; returns how many were sent."""
+        messages = (m for m in self.bag.messages(list(self.publishers))
+                    if m.log_time_ns >= self.start_ns)
+        first = next(messages, None)  # reads the first chunk before the clock starts
+        if first is None:
+            return 0
         t0 = time.perf_counter()
         clock_state = {'t0': t0, 'next': t0} if self.clock_publisher else None
         sent = 0
-        for m in self.bag.messages(list(self.publishers)):
-            if m.log_time_ns < self.start_ns:
-                continue
+        for m in itertools.chain([first], messages):
             self._wait_until(t0 + (m.log_time_ns - self.start_ns) / 1e9 / self.rate,
                              executor, clock_state)
             self.publishers[m.topic].publish(m.data)

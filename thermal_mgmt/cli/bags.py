@@ -1,5 +1,6 @@
 """Bag subcommands: `bag info`, `bag recover`, `play`. One `_add_*` and one `cmd_*` per subcommand."""
 import datetime
+import gc
 import json
 
 from thermal_mgmt.bag import open_bag, recover_bag
@@ -126,6 +127,9 @@ def cmd_play(args):
                             start_offset_s=args.start_offset, clock_hz=args.clock)
             if args.wait_subscribers:
                 player.wait_for_subscribers(args.wait_subscribers, executor)
+            # Everything alive now is permanent: a full garbage collection pass over the
+            # rclpy/numpy heap would stall the timed loop for milliseconds.
+            gc.freeze()
             sent = player.play(executor, loop=args.loop)
             print(f'played {sent} messages from {bag.path}')
         finally:
