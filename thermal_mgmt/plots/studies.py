@@ -105,8 +105,14 @@ def plot_gain_map(gains, values, x, y, label, ranges, target_k, path, title_metr
         gains[:, index[x]], gains[:, index[y]], values, statistic='mean', bins=bins,
         range=[ranges[x], ranges[y]])
     figure, ax = plt.subplots(figsize=(6, 4.8))
-    mesh = ax.pcolormesh(x_edges, y_edges, stat.T, shading='flat', cmap='viridis')
-    figure.colorbar(mesh, ax=ax, label=f'{label}, binned mean')
+    # Colour limits at the 5th/95th percentile of the bins: the few sets near kP = 0 (barely any
+    # feedback) would otherwise take the whole colour scale; they show as the 'over' colour.
+    finite = stat[np.isfinite(stat)]
+    vmin, vmax = (np.percentile(finite, [5, 95]) if finite.size else (None, None))
+    if vmin is not None and not vmax > vmin:
+        vmin = vmax = None
+    mesh = ax.pcolormesh(x_edges, y_edges, stat.T, shading='flat', cmap='viridis', vmin=vmin, vmax=vmax)
+    figure.colorbar(mesh, ax=ax, label=f'{label}, binned mean', extend='both')
     ax.set_xlabel(_LABELS[x])
     ax.set_ylabel(_LABELS[y])
     ax.set_title(f'Monte Carlo, target {target_k:g} K: {title_metric} in the '
