@@ -1,0 +1,28 @@
+# Node sections of the graph (ROS 2 params-file; the model itself is config/thermal_mgmt.yaml).
+# `thermal-mgmt run` merges: the model's `/**` section, these sections, the run's options.
+# Every node also has: lockstep (bool, set by run), wait_for_start (bool, set by run),
+# diagnostics_period_s (wall s, 1.0), use_sim_time (set by run for --rate > 1 and --lockstep).
+controller_manager:
+  ros__parameters:
+    fallback: mechanical          # watchdog target when the active controller goes silent
+    watchdog_periods: 3.0         # silence (control periods, node clock) before the fallback
+    lockstep_timeout_s: 0.5       # the same in lock-step, on wall time
+    discovery_period_s: 1.0       # wall s between scans for external /controller/<name>/flow_command
+pump_actuator:
+  ros__parameters:
+    command_timeout_periods: 3.0  # silence before fail-safe (ramp to max flow)
+    lockstep_timeout_s: 0.5
+pid_controller:
+  ros__parameters:
+    input_timeout_periods: 3.0    # temperature older than this: STALE, not fresh
+ff_pid_controller:
+  ros__parameters:
+    input_timeout_periods: 3.0
+anticyclical_controller:
+  ros__parameters:
+    input_timeout_periods: 3.0
+    control:
+      target_coasting_k: 420.0    # anticyclical: a higher target while coasting
+recorder:
+  ros__parameters:
+    discovery_period_s: 0.2

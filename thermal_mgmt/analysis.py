@@ -1,0 +1,169 @@
+"""A recorded graph run (bag) -> per-step series -> lap metrics, with the definitions of `simulate`.
+
+Samples (one per control step, as the offline kernel records them): T_k from
+`/engine/cylinder_head_temperature` (ordered by header stamp), the heat flow of step k from
+`/engine/heat_flow` (the plant publishes one per step, in order), and the flow of step k, m_{k+1},
+the pump's answer to u_k: in lock-step the k-th `/pump/flow` message; in timed modes the last
+`/pump/flow` received before T_{k+1}. The scored lap is the last `steps_per_lap` steps.
+
+The run's facts (period, lap duration, laps, controller, hydraulics) come from the launcher's
+`/graph/start` message (std_msgs/String JSON, recorded with the run); a bag without it needs them
+given (`steps_per_lap`, `dt_s`, config).
+"""
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from thermal_mgmt import topics
+from thermal_mgmt.errors import UserError
+from thermal_mgmt.model.lap import Lap
+from thermal_mgmt.model.metrics import lap_metrics
+from thermal_mgmt.model.params import HydraulicParams
+
+START_TOPIC = '/graph/start'
+ACTIVE_TOPIC = '/controller_manager/active_controller'
+NEEDED = (topics.HEAD_TEMPERATURE, topics.HEAT_FLOW, topics.PUMP_FLOW)
+
+
+@dataclass
+class RunSeries:
+    """Per-step series of a recorded run (all steps, not only the scored lap)."""
+
+    info: dict
+    temperature_k: np.ndarray
+    heat_flow_w: np.ndarray
+    flow_kg_s: np.ndarray
+    stamps_s: np.ndarray
+    speed_rpm: np.ndarray
+    full_load: np.ndarray
+    command: list = field(default_factory=list)       # (log_time_s, value) forwarded commands
+    active: list = field(default_factory=list)        # (log_time_s, name) active controller
+    counts: dict = field(default_factory=dict)
+
+
+def _open(path):
+    try:
+        from thermal_mgmt.bag import open_bag
+    except ImportError:  # pragma: no cover - the bag package ships with the project
+        raise UserError('thermal_mgmt.bag is not available') from None
+    return open_bag(path)
+
+
+def read_run(path):
+    """Read the series of a run bag (UserError if it misses the topics the metrics need)."""
+    wanted = list(NEEDED) + [START_TOPIC, topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD,
+                             topics.PUMP_COMMAND, ACTIVE_TOPIC]
+    data = {name: [] for name in wanted}
+    with _open(path) as bag:
+        present = {t.name for t in bag.topics()}
+        missing = [t for t in NEEDED if t not in present]
+        if missing:
+            raise UserError(f'{path}: missing topic(s) {", ".join(missing)} (not a graph run bag?)')
+        for m, msg in bag.decoded([t for t in wanted if t in present]):
+            data[m.topic].append((m.log_time_ns * 1e-9, msg))
+    info = {}
+    if data[START_TOPIC]:
+        try:
+            info = json.loads(data[START_TOPIC][-1][1].data)
+        except ValueError:
+            info = {}
+    temps = sorted(((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, t,
+                     topics.celsius_to_kelvin(msg.temperature))
+                    for t, msg in data[topics.HEAD_TEMPERATURE]), key=lambda x: (x[0], x[1]))
+    heat = np.array([msg.data for _, msg in data[topics.HEAT_FLOW]])
+    n = min(len(temps), len(heat))
+    temperature = np.array([x[2] for x in temps[:n]])
+    stamps = np.array([x[0] for x in temps[:n]])
+    flow_msgs = data[topics.PUMP_FLOW]
+    if info.get('lockstep'):
+        flow = np.array([msg.data for _, msg in flow_msgs[:n]])
+    else:
+        t_log = [x[1] for x in temps]
+        f_log = np.array([t for t, _ in flow_msgs])
+        f_val = np.array([msg.data for _, msg in flow_msgs])
+        flow = np.empty(n)
+        for k in range(n):
+            limit = t_log[k + 1] if k + 1 < len(t_log) else np.inf
+            i = np.searchsorted(f_log, limit, side='left') - 1
+            flow[k] = f_val[i] if i >= 0 else np.nan
+    if flow.size < n:
+        raise UserError(f'{path}: only {flow.size} /pump/flow samples for {n} steps')
+    speed = np.array([msg.data for _, msg in data[topics.ENGINE_SPEED]])
+    load = np.array([msg.data for _, msg in data[topics.ENGINE_FULL_LOAD]], dtype=bool)
+    return RunSeries(info=info, temperature_k=temperature, heat_flow_w=heat[:n], flow_kg_s=flow,
+                     stamps_s=stamps, speed_rpm=speed, full_load=load,
+                     command=[(t, msg.data) for t, msg in data[topics.PUMP_COMMAND]],
+                     active=[(t, msg.data) for t, msg in data[ACTIVE_TOPIC]],
+                     counts={k: len(v) for k, v in data.items()})
+
+
+def _hydraulics(info, config):
+    if config is not None:
+        return config.hydraulics
+    if 'hydraulics' in info:
+        return HydraulicParams(**info['hydraulics'])
+    from thermal_mgmt import paths
+    from thermal_mgmt.model.params import load_config
+    return load_config(paths.default_config_path()).hydraulics
+
+
+def scored_lap(series, steps_per_lap=None):
+    """Slice of the last lap's steps."""
+    spl = int(steps_per_lap or series.info.get('steps_per_lap') or series.temperature_k.size)
+    n = series.temperature_k.size
+    if n < spl:
+        raise UserError(f'the bag holds {n} steps, less than one lap ({spl} steps): run cut short?')
+    laps = series.info.get('laps')
+    end = min(n, spl * laps) if laps else n
+    return slice(end - spl, end)
+
+
+def run_metrics(path, config=None, steps_per_lap=None):
+    """(metrics dict in the `simulate` schema, RunSeries) of a run bag's last lap."""
+    series = read_run(path)
+    scored = scored_lap(series, steps_per_lap)
+    flow = series.flow_kg_s[scored]
+    if np.isnan(flow).any():
+        raise UserError(f'{path}: no /pump/flow sample for some steps of the scored lap')
+    spl = scored.stop - scored.start
+    dt = float(series.info.get('dt_s') or (config.control.period_s if config else 0.01))
+    duration = float(series.info.get('lap_duration_s') or spl * dt)
+    metrics = lap_metrics(series.temperature_k[scored], flow, series.heat_flow_w[scored],
+                          duration, _hydraulics(series.info, config))
+    return metrics, series
+
+
+def lap_from_bag(path, dt_s):
+    """(Lap, run info) from a bag's recorded operating points (k-th message = step k).
+
+    With the launcher's run info, the first lap's steps; otherwise every recorded step as one lap.
+    The lap closes on its first sample, so `lap.sample(k * dt)` returns the recorded values.
+    """
+    with _open(path) as bag:
+        present = {t.name for t in bag.topics()}
+        for needed in (topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD):
+            if needed not in present:
+                raise UserError(f'{path}: no {needed} recorded: cannot replay its lap')
+        speed, load, info = [], [], {}
+        for m, msg in bag.decoded([topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD] +
+                                  ([START_TOPIC] if START_TOPIC in present else [])):
+            if m.topic == topics.ENGINE_SPEED:
+                speed.append(msg.data)
+            elif m.topic == topics.ENGINE_FULL_LOAD:
+                load.append(bool(msg.data))
+            else:
+                try:
+                    info = json.loads(msg.data)
+                except ValueError:
+                    info = {}
+    n = min(len(speed), len(load))
+    spl = int(info.get('steps_per_lap') or n)
+    if info.get('dt_s') and abs(float(info['dt_s']) - dt_s) > 1e-12:
+        raise UserError(f'{path}: recorded with a {info["dt_s"]} s period, replay uses {dt_s} s')
+    if n < spl or spl < 2:
+        raise UserError(f'{path}: {n} recorded operating points, a lap needs {spl}')
+    speed, load = speed[:spl] + speed[:1], load[:spl] + load[:1]
+    lap = Lap(np.arange(spl + 1) * dt_s, np.asarray(speed, dtype=float),
+              np.asarray(load, dtype=bool), source=f'{path} (replayed lap)')
+    return lap, info

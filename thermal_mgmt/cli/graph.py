@@ -1,0 +1,260 @@
+"""`thermal-mgmt run | replay | switch | status`: the node graph from the command line."""
+import json
+import sys
+import time
+
+from thermal_mgmt.errors import UserError
+
+MANAGER = '/controller_manager'
+
+
+def _common_run_args(p):
+    p.add_argument('--target', type=float, help='target temperature, K (default: config)')
+    p.add_argument('--target-coasting', type=float,
+                   help='coasting target, K (default: = --target; anticyclical keeps its own)')
+    time_mode = p.add_mutually_exclusive_group()
+    time_mode.add_argument('--rate', type=float, default=1.0,
+                           help='1 = wall clock (HIL, default); R > 1: sim time on /clock, R x real time')
+    time_mode.add_argument('--lockstep', action='store_true',
+                           help='as fast as possible, each step waits for the controllers')
+    p.add_argument('--single-process', action='store_true',
+                   help='all nodes in this process, one executor (fast)')
+    p.add_argument('--config', help='model params-file (default config/thermal_mgmt.yaml)')
+    p.add_argument('--graph-config', help='node params-file (default config/graph.yaml)')
+    p.add_argument('--candidates', help='comma-separated candidate controllers to start '
+                   '(default: all five; in --lockstep only the chosen one and the fallback)')
+    p.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID of the graph (default: inherited)')
+    p.add_argument('--discovery', choices=('localhost', 'subnet', 'system', 'off'),
+                   default='localhost',
+                   help='ROS_AUTOMATIC_DISCOVERY_RANGE (default localhost: no commands from the '
+                        'network; subnet to reach a rig)')
+    p.add_argument('--keep-logs', action='store_true', help='keep the node logs')
+    p.add_argument('--json', action='store_true', help='print the result as JSON')
+
+
+def register(sub):
+    """Add run, replay, switch, status."""
+    p = sub.add_parser('run', help='start the node graph, drive N laps, record a bag, print metrics')
+    p.add_argument('--controller', default='mechanical',
+                   help='active controller: mechanical, feedforward, pid, ff_pid (default mechanical)')
+    p.add_argument('--lap', help='lap file (default config/default_lap.csv)')
+    p.add_argument('--laps', type=int, help='number of laps (default: config simulation.laps)')
+    p.add_argument('--bag', help='bag directory to record (default bags/run_<time>)')
+    p.add_argument('--no-bag', action='store_true', help='do not record (no metrics)')
+    _common_run_args(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser('replay', help="drive the plant from a recorded bag's lap under a controller")
+    p.add_argument('source_bag', metavar='BAG', help='a run bag (its /engine/speed and /engine/full_load)')
+    p.add_argument('--controller', required=True,
+                   help='mechanical, feedforward, pid, ff_pid')
+    p.add_argument('--laps', type=int, help='laps (default: as recorded)')
+    p.add_argument('--bag', required=True, help='the new bag directory')
+    _common_run_args(p)
+    p.set_defaults(func=cmd_replay)
+
+    p = sub.add_parser('switch', help='change the active controller of a running graph')
+    p.add_argument('name', help='candidate to activate (see `thermal-mgmt status`)')
+    p.add_argument('--strict', action='store_true',
+                   help='fail unless NAME is fresh (and --deactivate is the active one)')
+    p.add_argument('--deactivate', help='the controller expected to be active')
+    p.add_argument('--timeout', type=float, default=2.0,
+                   help='seconds to wait for NAME to be fresh and for the switch to take effect')
+    p.add_argument('--topic', help='register NAME as an external candidate on this topic')
+    p.add_argument('--domain-id', type=int)
+    p.add_argument('--discovery', choices=('localhost', 'subnet', 'system', 'off'), default='localhost')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_switch)
+
+    p = sub.add_parser('status', help='inspect a running graph: nodes, active controller, candidates')
+    p.add_argument('--domain-id', type=int)
+    p.add_argument('--discovery', choices=('localhost', 'subnet', 'system', 'off'), default='localhost')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_status)
+
+
+def _progress(args):
+    if args.json:
+        return None
+    return lambda text: print(f'thermal-mgmt {args.command}: {text}', file=sys.stderr, flush=True)
+
+
+def _options(args, **extra):
+    from thermal_mgmt.graph.launcher import RunOptions
+    cands = [c.strip() for c in args.candidates.split(',')] if args.candidates else None
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        raise UserError(f'--domain-id {args.domain_id}: must be in 0..232')
+    return RunOptions(controller=args.controller, target_k=args.target,
+                      target_coasting_k=args.target_coasting, laps=args.laps,
+                      rate=None if args.lockstep else args.rate, lockstep=args.lockstep,
+                      single_process=args.single_process, config_path=args.config,
+                      graph_config=args.graph_config, domain_id=args.domain_id,
+                      discovery=args.discovery, candidates=cands, keep_logs=args.keep_logs,
+                      progress=_progress(args), **extra)
+
+
+def _report(args, result):
+    from thermal_mgmt.model.metrics import METRIC_KEYS
+    if args.json:
+        print(json.dumps(result.to_dict(), indent=2))
+    else:
+        info = result.info
+        mode = 'lock-step' if info['lockstep'] else f'rate {info["rate"]:g}'
+        procs = 'single process' if info['single_process'] else 'one process per node'
+        rtf = result.to_dict()['real_time_factor']
+        print(f'{info["controller"]} target {info["target_k"]:g} K, {info["laps"]} lap(s) of '
+              f'{info["lap_duration_s"]:g} s, {mode}, {procs}: {result.run_s:.1f} s run '
+              f'({rtf:.1f}x real time), {result.wall_s:.1f} s in all' if rtf else
+              f'{info["controller"]}: interrupted after {result.wall_s:.1f} s')
+        if result.metrics:
+            print('metrics of the last lap:')
+            for key in METRIC_KEYS:
+                print(f'  {key:24s} {result.metrics[key]:12.4f}')
+        if result.bag:
+            print(f'bag: {result.bag}')
+        for c in result.crashed:
+            print(f'FAILED: {json.dumps(c)}', file=sys.stderr)
+        if result.logs:
+            print(f'node logs: {result.logs}', file=sys.stderr)
+    if result.interrupted:
+        return 130
+    return 0 if result.ok else 1
+
+
+def cmd_run(args):
+    """`thermal-mgmt run`."""
+    from thermal_mgmt.graph.launcher import run_graph
+    opts = _options(args, lap_file=args.lap, bag_dir=args.bag, record=not args.no_bag)
+    return _report(args, run_graph(opts))
+
+
+def cmd_replay(args):
+    """`thermal-mgmt replay`."""
+    from pathlib import Path
+
+    from thermal_mgmt.graph.launcher import run_graph
+    if not Path(args.source_bag).exists():
+        raise UserError(f'{args.source_bag}: no such bag')
+    opts = _options(args, replay_bag=args.source_bag, bag_dir=args.bag)
+    return _report(args, run_graph(opts))
+
+
+# -- clients of a running graph -------------------------------------------------------------
+class _Client:
+    def __init__(self, args):
+        import os
+
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+        if getattr(args, 'domain_id', None) is not None:
+            os.environ['ROS_DOMAIN_ID'] = str(args.domain_id)
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = {
+            'localhost': 'LOCALHOST', 'subnet': 'SUBNET', 'system': 'SYSTEM_DEFAULT',
+            'off': 'OFF'}[args.discovery]
+        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+        self.rclpy = rclpy
+        self.node = rclpy.create_node('thermal_mgmt_cli', start_parameter_services=False)
+
+    def call(self, srv_type, name, request, timeout_s=3.0):
+        client = self.node.create_client(srv_type, name)
+        deadline = time.monotonic() + timeout_s
+        while not client.wait_for_service(timeout_sec=0.1):
+            if time.monotonic() > deadline:
+                raise UserError(f'no graph answers on {name} (is `thermal-mgmt run` running, '
+                                'same --domain-id?)')
+        future = client.call_async(request)
+        self.rclpy.spin_until_future_complete(self.node, future,
+                                              timeout_sec=max(deadline - time.monotonic(), 1.0))
+        if not future.done():
+            raise UserError(f'{name} did not answer within {timeout_s} s')
+        return future.result()
+
+    def listing(self):
+        from std_srvs.srv import Trigger
+        reply = self.call(Trigger, f'{MANAGER}/list_controllers', Trigger.Request())
+        return json.loads(reply.message)
+
+    def close(self):
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+
+def _param(name, value):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    if isinstance(value, bool):
+        v = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+    elif isinstance(value, float):
+        v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+    else:
+        v = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=str(value))
+    return Parameter(name=name, value=v)
+
+
+def cmd_switch(args):
+    """`thermal-mgmt switch NAME`: waits for NAME to be fresh, switches, reports when effective."""
+    from rcl_interfaces.srv import SetParameters
+    client = _Client(args)
+    try:
+        t_request = time.monotonic()
+        request = SetParameters.Request(parameters=[
+            _param('activate', args.name), _param('strict', bool(args.strict)),
+            _param('timeout', float(args.timeout))]
+            + ([_param('deactivate', args.deactivate)] if args.deactivate else [])
+            + ([_param('topic', args.topic)] if args.topic else []))
+        reply = client.call(SetParameters, f'{MANAGER}/switch_controller', request,
+                            timeout_s=max(args.timeout, 3.0))
+        result = json.loads(reply.results[0].reason)
+        if result['result'] == 'rejected':
+            raise UserError(f'switch to {args.name} rejected: {result["message"]}')
+        effective = None
+        deadline = time.monotonic() + max(args.timeout, 0.5)
+        while time.monotonic() < deadline:
+            listing = client.listing()
+            last = listing.get('last_switch') or {}
+            if listing['active'] == args.name and last.get('to') == args.name \
+                    and last.get('effective_at_s') is not None:
+                effective = last
+                break
+            time.sleep(0.02)
+        out = {'requested': args.name, 'reply': result, 'effective': effective,
+               'client_wait_s': time.monotonic() - t_request}
+        if args.json:
+            print(json.dumps(out, indent=2))
+        elif effective:
+            delay = (effective['effective_at_s'] - effective['requested_at_s']) * 1e3
+            print(f'switched {effective["from"]} -> {effective["to"]}: took effect at '
+                  f't={effective["effective_at_s"]:.3f} s (graph clock), step '
+                  f'{effective["effective_step"]}, {delay:.1f} ms after the request; command '
+                  f'{effective.get("last_command")} -> {effective.get("first_command")} kg/s, '
+                  f'gap {effective.get("gap_ms", 0):.1f} ms')
+        else:
+            print(f'switch to {args.name}: {result["result"]} ({result["message"]}); '
+                  f'not effective within {args.timeout} s')
+        return 0 if effective else 1
+    finally:
+        client.close()
+
+
+def cmd_status(args):
+    """`thermal-mgmt status`: nodes, active controller, candidates and their freshness."""
+    client = _Client(args)
+    try:
+        time.sleep(1.0)  # discovery
+        nodes = sorted(f'{ns.rstrip("/")}/{n}' for n, ns in client.node.get_node_names_and_namespaces()
+                       if n != 'thermal_mgmt_cli')
+        listing = client.listing()
+        if args.json:
+            print(json.dumps({'nodes': nodes, **listing}, indent=2))
+            return 0
+        print(f'nodes ({len(nodes)}): {", ".join(nodes)}')
+        print(f'active controller: {listing["active"]} (fallback {listing["fallback"]}), '
+              f'{listing["switches"]} switch(es), {listing["watchdog_trips"]} watchdog trip(s), '
+              f'step {listing["step"]}, t={listing["time_s"]:.3f} s')
+        print(f'  {"candidate":14s} {"state":9s} {"fresh":6s} {"age ms":>9s} {"command kg/s":>13s}  topic')
+        for c in listing['candidates']:
+            age = '-' if c['age_s'] is None else f'{c["age_s"] * 1e3:9.1f}'
+            cmd = '-' if c['last_command'] is None else f'{c["last_command"]:13.4f}'
+            print(f'  {c["name"]:14s} {c["state"]:9s} {str(c["fresh"]):6s} {age:>9s} {cmd:>13s}  {c["topic"]}')
+        return 0
+    finally:
+        client.close()

@@ -1,0 +1,174 @@
+"""engine_plant: the lumped cylinder head, stepped with `physics.plant_step` (the model of simulate).
+
+Step k (the ring of the offline kernel): the plant publishes T_k
+(`/engine/cylinder_head_temperature`, sensor_msgs/Temperature degC, header.stamp = step time);
+the controllers answer u_k; the pump applies it and reports m_{k+1}; the plant then integrates
+T_{k+1} = plant_step(T_k, m_{k+1}, op_k, dt) with that flow held and publishes the water
+temperature and heat flow to the water (W) of step k (at T_k with m_{k+1}), then T_{k+1}.
+
+Pacing: lock-step (`lockstep`: step k closes as soon as m_{k+1} and op_k arrived) or a steady
+timer of period dt / `rate` that closes the step with the latest inputs. With `publish_clock` it publishes /clock =
+k * dt before each step (sim time for every node). `steps` (0 = forever) ends the run; the plant
+then reports `done` on /diagnostics. Statistics for the bench (period jitter, stale flow steps)
+are in its diagnostics.
+"""
+import sys
+import time
+
+import numpy as np
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import Temperature
+from std_msgs.msg import Bool, Float64
+
+from thermal_mgmt import topics
+from thermal_mgmt.model import physics
+from thermal_mgmt.nodes import common
+
+SPEED, LOAD, FLOW = 'speed', 'load', 'flow'
+
+
+class EnginePlant(common.GraphNode):
+    """The plant node."""
+
+    LEAN = True
+
+    def __init__(self, node_name='engine_plant', **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.declare_parameter('rate', 1.0)
+        self.declare_parameter('steps', 0)
+        self.declare_parameter('publish_clock', False)
+        self.rate = float(self.get_parameter('rate').value)
+        if not self.rate > 0:
+            raise ValueError('rate must be > 0')
+        self.steps = int(self.get_parameter('steps').value)
+        self.publish_clock = bool(self.get_parameter('publish_clock').value)
+        self.combustion = common.FastCombustion(self.config.combustion)
+        self._engine = common.engine_args(self.config.engine)
+        self.temperature_k = self.config.engine.initial_temperature_k
+        self.k = 0
+        self.done = False
+        self.inputs = common.StepInputs(self.lockstep, (SPEED, LOAD, FLOW))
+        self._t_pub = self.create_publisher(Temperature, topics.HEAD_TEMPERATURE, common.DATA_QOS)
+        self._w_pub = self.create_publisher(Temperature, topics.WATER_TEMPERATURE, common.DATA_QOS)
+        self._q_pub = self.create_publisher(Float64, topics.HEAT_FLOW, common.DATA_QOS)
+        self._clock_pub = (self.create_publisher(ClockMsg, topics.CLOCK, common.DATA_QOS)
+                           if self.publish_clock else None)
+        self.create_subscription(Float64, topics.ENGINE_SPEED,
+                                 lambda m: self._on_input(SPEED, m.data), common.DATA_QOS)
+        self.create_subscription(Bool, topics.ENGINE_FULL_LOAD,
+                                 lambda m: self._on_input(LOAD, m.data), common.DATA_QOS)
+        self.create_subscription(Float64, topics.PUMP_FLOW,
+                                 lambda m: self._on_input(FLOW, m.data), common.DATA_QOS)
+        self._timer = None
+        self._t_msg, self._w_msg, self._q_msg = Temperature(), Temperature(), Float64()
+        self._clock_msg = ClockMsg()
+        # bench statistics
+        self._tick_ns = []
+        self.stale_steps = 0
+        self.late_steps = 0
+        self._period_ns = int(round(self.dt / self.rate * 1e9))
+        self._start_ns = 0
+        if self.started:
+            self.on_start()
+
+    def _on_input(self, name, value):
+        self.inputs.put(name, value)
+        if self.lockstep:
+            self._advance_lockstep()
+
+    def on_start(self):
+        if self.lockstep:
+            self._publish_temperature()
+            self._advance_lockstep()
+        else:
+            self._start_ns = self._next_ns = time.monotonic_ns()
+            self._timer = self.create_timer(self.dt / self.rate, self._on_timer,
+                                            clock=common.wall_clock())
+            self._publish_temperature()
+
+    def _advance_lockstep(self):
+        while self.started and not self.done and self.inputs.ready():
+            self._integrate(self.inputs.take())
+            if not self.done:
+                self._publish_temperature()
+
+    def _on_timer(self):
+        """Paced mode: close step k with the latest flow, then publish T_{k+1}."""
+        if self.done:
+            return
+        now = time.monotonic_ns()
+        self._tick_ns.append(now)
+        if now - (self._start_ns + (self.k + 1) * self._period_ns) > self._period_ns // 2:
+            self.late_steps += 1
+        if self.inputs.counts[FLOW] < self.k + 1:
+            self.stale_steps += 1
+        values = self.inputs.take()
+        if values[FLOW] is None:
+            values[FLOW] = common.initial_flow(self.config)
+        if values[SPEED] is None or values[LOAD] is None:
+            self.stale_steps += 1
+            return
+        self._integrate(values)
+        if not self.done:
+            self._publish_temperature()
+
+    def _stamp(self):
+        if self._clock_pub is not None:
+            stamp_ns = int(round(self.k * self.dt * 1e9))
+            self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(stamp_ns, 10**9)
+            return self._clock_msg.clock
+        return self.get_clock().now().to_msg()
+
+    def _publish_temperature(self):
+        """Start of step k: publish /clock (sim modes) and T_k."""
+        stamp = self._stamp()
+        if self._clock_pub is not None:
+            self._clock_pub.publish(self._clock_msg)
+        self._t_msg.header.stamp = stamp
+        self._t_msg.temperature = topics.kelvin_to_celsius(self.temperature_k)
+        self._t_pub.publish(self._t_msg)
+
+    def _integrate(self, values):
+        """End of step k: T_{k+1} with the pump's answer m_{k+1} held; water and heat of step k."""
+        speed, full, flow = values[SPEED], values[LOAD], values[FLOW]
+        alpha_c, act = self.combustion.at(speed, full)
+        t_next, water_k, heat_w = physics.plant_step(
+            self.temperature_k, flow, alpha_c, act, self.dt, *self._engine)
+        stamp = self._t_msg.header.stamp
+        self._w_msg.header.stamp = stamp
+        self._w_msg.temperature = topics.kelvin_to_celsius(water_k)
+        self._q_msg.data = heat_w
+        self._w_pub.publish(self._w_msg)
+        self._q_pub.publish(self._q_msg)
+        self.temperature_k = t_next
+        self.k += 1
+        if self.steps and self.k >= self.steps:
+            self.done = True
+            if self._timer is not None:
+                self._timer.cancel()
+            self.publish_diagnostics()
+
+    def jitter_stats(self):
+        """Plant period deviations (p50, p99, max) in ms over the run."""
+        if len(self._tick_ns) < 3:
+            return {}
+        dev = np.abs(np.diff(np.asarray(self._tick_ns)) - self._period_ns) / 1e6
+        return {'jitter_p50_ms': float(np.percentile(dev, 50)),
+                'jitter_p99_ms': float(np.percentile(dev, 99)),
+                'jitter_max_ms': float(dev.max()), 'periods': int(dev.size)}
+
+    def diagnostic_status(self):
+        values = {'step': self.k, 'done': self.done, 'temperature_k': self.temperature_k,
+                  'stale_flow_steps': self.stale_steps, 'late_steps': self.late_steps}
+        values.update(self.jitter_stats())
+        level = common.OK if not self.stale_steps else common.WARN
+        return level, 'done' if self.done else ('running' if self.k else 'waiting'), values
+
+
+def main(args=None):
+    """Console script `engine_plant`."""
+    return common.run_node(EnginePlant, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

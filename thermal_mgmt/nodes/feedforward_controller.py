@@ -1,0 +1,84 @@
+"""feedforward_controller: the paper's feed-forward law (`physics.feedforward_flow`).
+
+For each operating point (speed and load of step k) publishes the nominal flow on
+`/controller/nominal_flow` (used by the ff_pid candidate) and the same value as candidate
+`feedforward` on `/controller/feedforward/flow_command`; the target it used (by load state:
+control.target_k at full load, control.target_coasting_k coasting) on
+`/controller/target_temperature` (sensor_msgs/Temperature degC) when it changes.
+"""
+import sys
+
+from sensor_msgs.msg import Temperature
+from std_msgs.msg import Bool, Float64
+
+from thermal_mgmt import topics
+from thermal_mgmt.model import physics
+from thermal_mgmt.nodes import common
+
+SPEED, LOAD = 'speed', 'load'
+
+
+class FeedforwardController(common.GraphNode):
+    """Candidate `feedforward` and the nominal flow."""
+
+    def __init__(self, node_name='feedforward_controller', **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.declare_parameter('candidate', 'feedforward')
+        self.name = self.get_parameter('candidate').value
+        self.combustion = common.FastCombustion(self.config.combustion)
+        self.inputs = common.StepInputs(self.lockstep, (SPEED, LOAD))
+        self._nominal_pub = self.create_publisher(Float64, topics.NOMINAL_FLOW, common.DATA_QOS)
+        self._cmd_pub = self.create_publisher(Float64, topics.candidate_command_topic(self.name),
+                                              common.DATA_QOS)
+        self._target_pub = self.create_publisher(Temperature, topics.TARGET_TEMPERATURE,
+                                                 common.DATA_QOS)
+        self.create_subscription(Float64, topics.ENGINE_SPEED,
+                                 lambda m: self._on_input(SPEED, m.data), common.DATA_QOS)
+        self.create_subscription(Bool, topics.ENGINE_FULL_LOAD,
+                                 lambda m: self._on_input(LOAD, m.data), common.DATA_QOS)
+        self._msg, self._target = Float64(), Temperature()
+        self.last = float('nan')
+        self._last_target = None
+        self.count = 0
+
+    def _on_input(self, name, value):
+        self.inputs.put(name, value)
+        if self.lockstep:
+            while self.inputs.ready():
+                self._compute(**self.inputs.take())
+        elif name == SPEED and self.inputs.ready():
+            self._compute(**self.inputs.take())
+
+    def _compute(self, speed, load):
+        c, e, p = self.config.control, self.config.engine, self.config.pump
+        target = physics.target_for_load(load, c.target_k, c.target_coasting_k)
+        alpha_c, act = self.combustion.at(speed, load)
+        self.last = physics.feedforward_flow(
+            alpha_c, act, target, e.area_ratio_chi, e.reference_htc_w_m2_k, e.reference_flow_kg_s,
+            e.reynolds_exponent, e.inlet_water_temperature_k, p.min_flow_kg_s, p.max_flow_kg_s)
+        self._msg.data = self.last
+        self._nominal_pub.publish(self._msg)
+        self._cmd_pub.publish(self._msg)
+        if target != self._last_target:   # published on change (and at the first step)
+            self._last_target = target
+            self._target.header.stamp = self.get_clock().now().to_msg()
+            self._target.temperature = topics.kelvin_to_celsius(target)
+            self._target_pub.publish(self._target)
+        self.count += 1
+
+    def diagnostic_status(self):
+        p = self.config.pump
+        saturated = self.last in (p.min_flow_kg_s, p.max_flow_kg_s)
+        return common.OK, 'running', {'FF': self.last, 'saturated': saturated,
+                                      'target_k': self.config.control.target_k,
+                                      'target_coasting_k': self.config.control.target_coasting_k,
+                                      'commands': self.count}
+
+
+def main(args=None):
+    """Console script `feedforward_controller`."""
+    return common.run_node(FeedforwardController, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,83 @@
+"""lap_player: engine speed (rpm) and load state of a lap file or a recorded bag, step by step.
+
+Publishes the operating point of step k (`/engine/speed` std_msgs/Float64 rpm, `/engine/full_load`
+std_msgs/Bool) one step ahead of the plant: op_0 at start, op_{k+1} when the plant's T_k arrives,
+so the plant and the controllers never wait for it. The sample of step k is `lap.sample(k * dt)`.
+
+Parameters: lap_file (str, default config/default_lap.csv), replay_bag (str, default '': take
+the lap from a bag's /engine/speed and /engine/full_load instead), steps (int, 0 = forever).
+"""
+import sys
+
+import numpy as np
+
+from sensor_msgs.msg import Temperature
+from std_msgs.msg import Bool, Float64
+
+from thermal_mgmt import paths, topics
+from thermal_mgmt.model import lap as lapmod
+from thermal_mgmt.nodes import common
+
+
+class LapPlayer(common.GraphNode):
+    """Publishes op_k; driven by the plant's temperature samples."""
+
+    LEAN = True
+
+    def __init__(self, node_name='lap_player', **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.declare_parameter('lap_file', str(paths.default_lap_path()))
+        self.declare_parameter('replay_bag', '')
+        self.declare_parameter('steps', 0)
+        bag = self.get_parameter('replay_bag').value
+        if bag:
+            from thermal_mgmt import analysis
+            self.lap, _ = analysis.lap_from_bag(bag, self.dt)
+        else:
+            self.lap = lapmod.load_lap(self.get_parameter('lap_file').value)
+        lapmod.steps_per_lap(self.lap, self.dt)
+        self.steps = int(self.get_parameter('steps').value)
+        self.k = 0  # next step to publish
+        # the samples of a finite run, computed once exactly as Simulator does
+        self._table = (self.lap.sample(np.arange(self.steps) * self.dt) if self.steps else None)
+        self._speed_pub = self.create_publisher(Float64, topics.ENGINE_SPEED, common.DATA_QOS)
+        self._load_pub = self.create_publisher(Bool, topics.ENGINE_FULL_LOAD, common.DATA_QOS)
+        self.create_subscription(Temperature, topics.HEAD_TEMPERATURE, self._on_temperature,
+                                 common.DATA_QOS)
+        self._speed = Float64()
+        self._load = Bool()
+        if self.started:
+            self.on_start()
+
+    def on_start(self):
+        self._publish_next()
+
+    def _publish_next(self):
+        if self.steps and self.k >= self.steps:
+            return
+        if self._table is not None:
+            speed, full = self._table[0][self.k], self._table[1][self.k]
+        else:
+            speed, full = self.lap.sample(self.k * self.dt)
+        self._speed.data = float(speed)
+        self._load.data = bool(full)
+        self._load_pub.publish(self._load)
+        self._speed_pub.publish(self._speed)
+        self.k += 1
+
+    def _on_temperature(self, msg):
+        if self.started:
+            self._publish_next()
+
+    def diagnostic_status(self):
+        return common.OK, 'playing', {'step': self.k, 'lap_duration_s': self.lap.duration_s,
+                                      'lap': self.lap.source}
+
+
+def main(args=None):
+    """Console script `lap_player`."""
+    return common.run_node(LapPlayer, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,74 @@
+"""mechanical_pump: the reference law, flow = ratio * engine speed (`physics.mechanical_flow`).
+
+Publishes on `/controller/mechanical/flow_command` (candidate name parameter `candidate`) one
+command per `/engine/speed` sample. Parameter `ratio_kg_s_rpm` (kg/s per rpm); 0 (default)
+calibrates it at start with `Simulator.mechanical_ratio(control.reference_max_temperature_k)` on
+the lap of `lap_file` (the launcher computes it once and passes it instead).
+"""
+import sys
+
+from std_msgs.msg import Float64
+
+from thermal_mgmt import paths, topics
+from thermal_mgmt.model import physics
+from thermal_mgmt.nodes import common
+
+
+def calibrated_ratio(config, lap, laps=None):
+    """The mechanical ratio whose lap maximum is control.reference_max_temperature_k."""
+    from thermal_mgmt.model.simulate import Simulator
+    sim = Simulator(config, lap, config.control.period_s, laps)
+    return sim.mechanical_ratio(config.control.reference_max_temperature_k)
+
+
+class MechanicalPump(common.GraphNode):
+    """Candidate `mechanical`."""
+
+    def __init__(self, node_name='mechanical_pump', **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.declare_parameter('candidate', 'mechanical')
+        self.declare_parameter('ratio_kg_s_rpm', 0.0)
+        self.declare_parameter('lap_file', str(paths.default_lap_path()))
+        self.ratio = float(self.get_parameter('ratio_kg_s_rpm').value)
+        if not self.ratio > 0:
+            from thermal_mgmt.model.lap import load_lap
+            self.ratio = calibrated_ratio(self.config,
+                                          load_lap(self.get_parameter('lap_file').value))
+            self.get_logger().info(f'calibrated ratio {self.ratio:.6g} kg/s/rpm')
+        self.name = self.get_parameter('candidate').value
+        self._pub = self.create_publisher(Float64, topics.candidate_command_topic(self.name),
+                                          common.DATA_QOS)
+        self.create_subscription(Float64, topics.ENGINE_SPEED, self._on_speed, common.DATA_QOS)
+        self._msg = Float64()
+        self.count = 0
+        self.last = float('nan')
+
+    def check_node_parameters(self, changes):
+        for p in changes:
+            if p.name == 'ratio_kg_s_rpm' and not (isinstance(p.value, float) and p.value > 0):
+                return 'ratio_kg_s_rpm must be a float > 0'
+        return ''
+
+    def apply_node_parameters(self, changes):
+        for p in changes:
+            if p.name == 'ratio_kg_s_rpm':
+                self.ratio = p.value
+
+    def _on_speed(self, msg):
+        self.last = physics.mechanical_flow(msg.data, self.ratio)
+        self._msg.data = self.last
+        self._pub.publish(self._msg)
+        self.count += 1
+
+    def diagnostic_status(self):
+        return common.OK, 'running', {'FF': self.last, 'ratio_kg_s_rpm': self.ratio,
+                                      'commands': self.count, 'saturated': False}
+
+
+def main(args=None):
+    """Console script `mechanical_pump`."""
+    return common.run_node(MechanicalPump, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

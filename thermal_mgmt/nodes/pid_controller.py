@@ -1,0 +1,153 @@
+"""pid_controller: the paper's PID (`model.pid.Pid`), optionally on top of the feed-forward flow.
+
+One instance per candidate: `pid` (fixed target), `ff_pid` (use_feedforward: adds
+`/controller/nominal_flow`), `anticyclical` (its own coasting target). For each temperature sample
+T_k it publishes u_k on `/controller/<candidate>/flow_command`; the target by load state is
+control.target_k (full load) / control.target_coasting_k (coasting), published on
+`/controller/<candidate>/target_temperature` when it changes.
+
+Bumpless: while the manager's `~/active_controller` names another candidate, the PID `track`s the
+flow command actually forwarded to the pump (its integral is back-calculated so its output equals
+it) and publishes that value; the first update after a switch continues from it. The first step
+is a bumpless start from m_0 (`reset(m_0, target_0, T_0, ff_0)`), as in the offline kernel.
+
+Stale input: without a temperature for `input_timeout_periods` periods it reports STALE and, being
+driven by the temperature, stops publishing, so the manager's watchdog treats it as failed.
+Gains and targets (control.pid.*, control.target_k, control.target_coasting_k) can be set at run
+time; they are validated by the model (a rejected value keeps the old one, the reason says why).
+"""
+import math
+import sys
+
+from sensor_msgs.msg import Temperature
+from std_msgs.msg import Bool, Float64, String
+
+from thermal_mgmt import topics
+from thermal_mgmt.model import physics
+from thermal_mgmt.model.pid import Pid
+from thermal_mgmt.nodes import common
+
+TEMP, LOAD, NOMINAL = 'temperature', 'load', 'nominal'
+ACTIVE_TOPIC = '/controller_manager/active_controller'
+
+
+class PidController(common.GraphNode):
+    """A PID candidate."""
+
+    def __init__(self, node_name='pid_controller', **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.declare_parameter('candidate', 'pid')
+        self.declare_parameter('use_feedforward', False)
+        self.declare_parameter('input_timeout_periods', 3.0)
+        self.declare_parameter('active_topic', ACTIVE_TOPIC)
+        self.name = self.get_parameter('candidate').value
+        self.use_ff = bool(self.get_parameter('use_feedforward').value)
+        self.input_timeout_s = float(self.get_parameter('input_timeout_periods').value) * self.dt
+        pump = self.config.pump
+        self.pid = Pid(self.config.control.pid, pump.min_flow_kg_s, pump.max_flow_kg_s)
+        names = (TEMP, LOAD, NOMINAL) if self.use_ff else (TEMP, LOAD)
+        self.inputs = common.StepInputs(self.lockstep, names)
+        self.active = None          # name of the manager's active candidate
+        self.applied = None         # last forwarded command (kg/s)
+        self.initialised = False
+        self.tracking = False
+        self.output = float('nan')
+        self.feedforward = 0.0
+        self.target_k = self.config.control.target_k
+        self.count = 0
+        self._last_target = None
+        self.fresh = False
+        self._last_input_s = None
+        self._pub = self.create_publisher(Float64, topics.candidate_command_topic(self.name),
+                                          common.DATA_QOS)
+        self._target_pub = self.create_publisher(
+            Temperature, f'/controller/{self.name}/target_temperature', common.DATA_QOS)
+        self.create_subscription(Temperature, topics.HEAD_TEMPERATURE,
+                                 lambda m: self._on_input(TEMP, topics.celsius_to_kelvin(m.temperature)),
+                                 common.DATA_QOS)
+        self.create_subscription(Bool, topics.ENGINE_FULL_LOAD,
+                                 lambda m: self._on_input(LOAD, m.data), common.DATA_QOS)
+        if self.use_ff:
+            self.create_subscription(Float64, topics.NOMINAL_FLOW,
+                                     lambda m: self._on_input(NOMINAL, m.data), common.DATA_QOS)
+        self.create_subscription(Float64, topics.PUMP_COMMAND, self._on_applied, common.DATA_QOS)
+        self.create_subscription(String, self.get_parameter('active_topic').value,
+                                 self._on_active, common.LATCHED_QOS)
+        self.create_timer(self.dt, self._check_fresh)
+        self._msg, self._target_msg = Float64(), Temperature()
+
+    def apply_config(self, config):
+        self.pid.params = config.control.pid  # validated again by Pid
+
+    def _on_active(self, msg):
+        self.active = msg.data
+
+    def _on_applied(self, msg):
+        if math.isfinite(msg.data):
+            p = self.config.pump
+            self.applied = min(max(msg.data, p.min_flow_kg_s), p.max_flow_kg_s)
+
+    def _on_input(self, name, value):
+        self.inputs.put(name, value)
+        if self.lockstep:
+            while self.inputs.ready():
+                self._compute(**self.inputs.take())
+        elif name == TEMP and self.inputs.ready():
+            self._compute(**self.inputs.take())
+
+    def _compute(self, temperature, load, nominal=0.0):
+        self._last_input_s = self.get_clock().now().nanoseconds * 1e-9
+        self.fresh = True
+        c = self.config.control
+        target = physics.target_for_load(load, c.target_k, c.target_coasting_k)
+        ff = nominal if self.use_ff else 0.0
+        self.feedforward, self.target_k = ff, target
+        try:
+            if not self.initialised:
+                self.pid.reset(common.initial_flow(self.config), target, temperature, ff)
+                self.initialised = True
+            if self.active is not None and self.active != self.name and self.applied is not None:
+                self.tracking = True
+                self.output = self.pid.track(self.applied, target, temperature, self.dt, ff)
+            else:
+                self.tracking = False
+                self.output = self.pid.update(target, temperature, self.dt, ff)
+        except ValueError as exc:
+            self.get_logger().warning(f'input rejected: {exc}')
+            return
+        self._msg.data = self.output
+        self._pub.publish(self._msg)
+        if target != self._last_target:   # published on change (and at the first step)
+            self._last_target = target
+            self._target_msg.header.stamp = self.get_clock().now().to_msg()
+            self._target_msg.temperature = topics.kelvin_to_celsius(target)
+            self._target_pub.publish(self._target_msg)
+        self.count += 1
+
+    def _check_fresh(self):
+        if self._last_input_s is None:
+            return
+        age = self.get_clock().now().nanoseconds * 1e-9 - self._last_input_s
+        if self.fresh and age > self.input_timeout_s and not self.lockstep:
+            self.fresh = False
+            self.get_logger().warning(f'temperature input stale for {age:.3f} s')
+            self.publish_diagnostics()
+
+    def diagnostic_status(self):
+        p, i, d = self.pid.components
+        values = {'P': p, 'I': i, 'D': d, 'FF': self.feedforward, 'output': self.output,
+                  'saturated': self.pid.saturated, 'tracking': self.tracking,
+                  'active': self.active == self.name, 'fresh': self.fresh,
+                  'target_k': self.target_k, 'commands': self.count}
+        if self.count and not self.fresh:
+            return common.STALE, 'temperature input stale', values
+        return common.OK, 'tracking' if self.tracking else 'running', values
+
+
+def main(args=None):
+    """Console script `pid_controller`."""
+    return common.run_node(PidController, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

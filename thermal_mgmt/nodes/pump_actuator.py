@@ -1,0 +1,129 @@
+"""pump_actuator: the electric pump, a first-order lag with limits (`physics.pump_step`), fail-safe.
+
+Each command on `/pump/flow_command` (std_msgs/Float64 kg/s) advances the pump by one step,
+m_{k+1} = pump_step(m_k, u_k, dt), and publishes `/pump/flow` (kg/s): the k-th flow message is
+m_{k+1}, the answer to u_k (m_0, the engine's reference flow clipped, is the initial state). A command that is not finite (NaN, inf) is rejected, never
+applied: the step holds the last valid command; an out-of-range command is clamped to
+[min, max]; both are counted and reported on /diagnostics.
+
+Watchdog: when no command arrives for `command_timeout_periods` periods (node clock; on wall time
+`lockstep_timeout_s` in lock-step) the pump enters fail-safe: it steps itself every period with
+the maximum flow as command (engine protection) until commands come back.
+"""
+import math
+import sys
+import time
+
+from std_msgs.msg import Float64
+
+from thermal_mgmt import topics
+from thermal_mgmt.model import physics
+from thermal_mgmt.nodes import common
+
+
+class PumpActuator(common.GraphNode):
+    """The pump node."""
+
+    LEAN = True
+
+    def __init__(self, node_name='pump_actuator', **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.declare_parameter('command_timeout_periods', 3.0)
+        self.declare_parameter('lockstep_timeout_s', 0.5)
+        pump = self.config.pump
+        self._limits = (pump.time_constant_s, pump.min_flow_kg_s, pump.max_flow_kg_s)
+        self.flow = common.initial_flow(self.config)
+        self.last_command = self.flow
+        self.commands = self.rejected = self.clamped = 0
+        self.fail_safe = False
+        self.fail_safe_entries = 0
+        self.fail_safe_steps = 0
+        self._last_ns = None
+        self._last_wall = None
+        self._pub = self.create_publisher(Float64, topics.PUMP_FLOW, common.DATA_QOS)
+        self.create_subscription(Float64, topics.PUMP_COMMAND, self._on_command, common.DATA_QOS)
+        self._msg = Float64()
+        self._gaps = []  # wall time between commands, s (bench / no-gap check)
+        if self.lockstep:
+            self.timeout_s = float(self.get_parameter('lockstep_timeout_s').value)
+            self.create_timer(0.01, self._watchdog, clock=common.wall_clock())
+        else:
+            self.timeout_s = float(self.get_parameter('command_timeout_periods').value) * self.dt
+            self.create_timer(self.dt, self._watchdog)
+        if self.started:
+            self.on_start()
+
+    def _now_s(self):
+        if self.lockstep:
+            return time.monotonic()
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_start(self):
+        self._last_ns = self._now_s()
+
+    def _publish(self):
+        self._msg.data = self.flow
+        self._pub.publish(self._msg)
+
+    def _step(self, command):
+        self.flow = physics.pump_step(self.flow, command, self.dt, *self._limits)
+        self._publish()
+
+    def _on_command(self, msg):
+        wall = time.monotonic()
+        if self._last_wall is not None:
+            self._gaps.append(wall - self._last_wall)
+        self._last_wall = wall
+        self.commands += 1
+        value = msg.data
+        _, low, high = self._limits
+        if not math.isfinite(value):
+            self.rejected += 1
+            command = self.last_command
+        else:
+            if value < low or value > high:
+                self.clamped += 1
+            command = min(max(value, low), high)
+            self.last_command = command
+        if self.fail_safe:
+            self.fail_safe = False
+            self.get_logger().info('commands are back: fail-safe ended')
+        self._last_ns = self._now_s()
+        if self.started:
+            self._step(command)
+
+    def _watchdog(self):
+        if not self.started or self._last_ns is None:
+            return
+        silent = self._now_s() - self._last_ns
+        if silent > self.timeout_s:
+            if not self.fail_safe:
+                self.fail_safe = True
+                self.fail_safe_entries += 1
+                self.get_logger().warning(
+                    f'no flow command for {silent:.3f} s: fail-safe, ramping to max flow')
+                self.publish_diagnostics()
+            self.fail_safe_steps += 1
+            self._step(self._limits[2])
+
+    def diagnostic_status(self):
+        values = {'flow_kg_s': self.flow, 'commands': self.commands, 'rejected': self.rejected,
+                  'clamped': self.clamped, 'fail_safe': self.fail_safe,
+                  'fail_safe_entries': self.fail_safe_entries,
+                  'fail_safe_steps': self.fail_safe_steps}
+        if self._gaps:
+            values['max_command_gap_ms'] = max(self._gaps) * 1e3
+        if self.fail_safe:
+            return common.ERROR, 'fail-safe: no commands, max flow', values
+        if self.rejected or self.clamped:
+            return common.WARN, 'invalid commands seen', values
+        return common.OK, 'running', values
+
+
+def main(args=None):
+    """Console script `pump_actuator`."""
+    return common.run_node(PumpActuator, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
