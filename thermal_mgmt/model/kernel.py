@@ -1,7 +1,8 @@
 """Compiled closed-loop lap loops: the functions of `physics` and `pid`, jitted by numba.
 
 One step (`_step`) is shared by the time-series runner (`run_series`) and the Monte Carlo runner
-(`run_sets`, parallel over parameter sets, metrics accumulated, no time series kept).
+(`run_sets`, parallel over parameter sets, metrics accumulated, no time series kept). The state
+travels in scalars (locals), not an array, so the compiled loop keeps it in registers.
 
 The order of a step is the ring of the node graph: the plant publishes T_k; the controller answers
 u_k; the pump applies u_k over the step and reports the flow it reaches, m_{k+1}; the plant
@@ -10,16 +11,22 @@ the step start) keeps the sampled loop's dt error small: a PID lap std moves by 
 dt = 10 ms to 5 ms. The samples of step k are T_k, the flow of the step m_{k+1}, and the water
 temperature and heat flow at T_k with that flow.
 """
+import os
 import types
 
+import numba
 import numpy as np
 from numba import njit, prange
 
 from thermal_mgmt.model import physics, pid
 
+# OpenMP worker threads spin after a parallel region and slow down the serial work that follows
+# (a single lap ran 10x slower); numba's own workqueue layer sleeps instead.
+if 'NUMBA_THREADING_LAYER' not in os.environ:
+    numba.config.THREADING_LAYER = 'workqueue'
+
 MECHANICAL, FEEDFORWARD, PID, FF_PID = 0, 1, 2, 3
 STRATEGIES = {'mechanical': MECHANICAL, 'feedforward': FEEDFORWARD, 'pid': PID, 'ff_pid': FF_PID}
-
 
 
 def _compile(module):
@@ -33,7 +40,8 @@ def _compile(module):
 
 _physics, _pid = _compile(physics), _compile(pid)
 _plant_step = _physics['plant_step']
-_pump_step = _physics['pump_step']
+_pump_advance = _physics['pump_advance']
+_pump_decay = _physics['pump_decay']
 _hydraulic_power_w = _physics['hydraulic_power_w']
 _feedforward_flow = _physics['feedforward_flow']
 _pid_step = _pid['pid_step']
@@ -44,29 +52,26 @@ N_METRICS = 8
 
 
 @njit(cache=True)
-def _step(strategy, k, state, speed, alpha_c, act, target, feedforward, dt, ratio, gains, eng, pmp):
-    """Advance `state` = [T, m, integral, previous T, filtered dT, has_previous] by one step.
+def _step(strategy, speed, alpha_c, act, target, feedforward, temperature, flow, integral,
+          previous, filtered, dt, ratio, gains, eng, pmp, decay):
+    """One closed-loop step from (T_k, m_k) and the PID state.
 
-    Returns (command, flow, water temperature, heat flow) of step k; T_k is state[0] before the call.
+    Returns (T_{k+1}, m_{k+1}, integral, filtered derivative, command, water T, heat flow).
     """
-    temperature = state[0]
     if strategy == MECHANICAL:
-        command = ratio * speed[k]
+        command = ratio * speed
     elif strategy == FEEDFORWARD:
-        command = feedforward[k]
+        command = feedforward
     else:
-        ff = feedforward[k] if strategy == FF_PID else 0.0
-        command, state[2], state[4], _, _, _ = _pid_step(
-            state[2], state[3], state[4], state[5] > 0.5, target[k], temperature, ff, dt,
+        ff = feedforward if strategy == FF_PID else 0.0
+        command, integral, filtered, _, _, _ = _pid_step(
+            integral, previous, filtered, True, target, temperature, ff, dt,
             gains[0], gains[1], gains[2], gains[3], int(gains[4]), gains[5], pmp[1], pmp[2])
-        state[3] = temperature
-        state[5] = 1.0
-    flow = _pump_step(state[1], command, dt, pmp[0], pmp[1], pmp[2])
-    state[1] = flow
-    state[0], water, heat = _plant_step(
-        temperature, flow, alpha_c[k], act[k], dt,
+    flow = _pump_advance(flow, command, decay, pmp[1], pmp[2])
+    temperature, water, heat = _plant_step(
+        temperature, flow, alpha_c, act, dt,
         eng[0], eng[1], eng[2], eng[3], eng[4], eng[5], eng[6], eng[7])
-    return command, flow, water, heat
+    return temperature, flow, integral, filtered, command, water, heat
 
 
 @njit(cache=True)
@@ -84,57 +89,63 @@ def feedforward_series(alpha_c, act, target, eng, pmp):
 
 
 @njit(cache=True)
-def _initial_state(state0, strategy, target0, feedforward0, kp):
-    state = state0.copy()
-    if strategy == PID or strategy == FF_PID:
-        # Bumpless start of the PID from the initial flow.
-        ff = feedforward0 if strategy == FF_PID else 0.0
-        state[2] = state[1] - ff - kp * (target0 - state[0])
-        state[3] = state[0]
-        state[5] = 1.0
-    return state
+def _initial_integral(strategy, temperature, flow, target0, feedforward0, kp):
+    """Bumpless start of the PID from the initial flow (the integral that makes output == flow)."""
+    if strategy == FF_PID:
+        return flow - feedforward0 - kp * (target0 - temperature)
+    if strategy == PID:
+        return flow - kp * (target0 - temperature)
+    return 0.0
 
 
 @njit(cache=True)
 def run_series(strategy, state0, speed, alpha_c, act, target, feedforward, dt, ratio, gains, eng,
                pmp, record_from):
-    """Run all steps; record T, water T, heat flow, flow, command from step `record_from` on."""
-    n = speed.size - record_from
-    out = np.empty((5, n))
-    state = _initial_state(state0, strategy, target[0], feedforward[0], gains[0])
+    """Run all steps from state0 = (T_0, m_0); record T, water T, heat, flow, command from
+    step `record_from` on."""
+    out = np.empty((5, speed.size - record_from))
+    decay = _pump_decay(dt, pmp[0])
+    temperature, flow = state0[0], state0[1]
+    integral = _initial_integral(strategy, temperature, flow, target[0], feedforward[0], gains[0])
+    filtered = 0.0
     for k in range(speed.size):
-        temperature = state[0]
-        command, flow, water, heat = _step(strategy, k, state, speed, alpha_c, act, target,
-                                           feedforward, dt, ratio, gains, eng, pmp)
+        previous = temperature
+        temperature, flow, integral, filtered, command, water, heat = _step(
+            strategy, speed[k], alpha_c[k], act[k], target[k], feedforward[k], temperature, flow,
+            integral, previous, filtered, dt, ratio, gains, eng, pmp, decay)
         if k >= record_from:
             j = k - record_from
-            out[0, j], out[1, j], out[2, j], out[3, j], out[4, j] = temperature, water, heat, flow, command
+            out[0, j], out[1, j], out[2, j], out[3, j], out[4, j] = previous, water, heat, flow, command
     return out
 
 
 @njit(cache=True, parallel=True)
 def run_sets(strategy, state0, speed, alpha_c, act, target, feedforward, dt, ratio, gains_sets,
              eng, pmp, hyd, record_from):
-    """Metrics (N_METRICS columns) of every gain set (rows of gains_sets), in parallel."""
+    """Metrics (N_METRICS columns; heat in W) of every gain set (rows of gains_sets), in parallel."""
     n_sets = gains_sets.shape[0]
     out = np.empty((n_sets, N_METRICS))
     n = speed.size - record_from
+    decay = _pump_decay(dt, pmp[0])
     for s in prange(n_sets):
         gains = gains_sets[s]
-        state = _initial_state(state0, strategy, target[0], feedforward[0], gains[0])
+        temperature, flow = state0[0], state0[1]
+        integral = _initial_integral(strategy, temperature, flow, target[0], feedforward[0], gains[0])
+        filtered = 0.0
         shift = state0[0]
         sum_t = sum_t2 = sum_flow = sum_heat = sum_hyd = 0.0
         min_t, max_t, max_hyd = np.inf, -np.inf, 0.0
         for k in range(speed.size):
-            temperature = state[0]
-            _, flow, _, heat = _step(strategy, k, state, speed, alpha_c, act, target, feedforward,
-                                     dt, ratio, gains, eng, pmp)
+            previous = temperature
+            temperature, flow, integral, filtered, _, _, heat = _step(
+                strategy, speed[k], alpha_c[k], act[k], target[k], feedforward[k], temperature,
+                flow, integral, previous, filtered, dt, ratio, gains, eng, pmp, decay)
             if k >= record_from:
-                dev = temperature - shift
+                dev = previous - shift
                 sum_t += dev
                 sum_t2 += dev * dev
-                min_t = min(min_t, temperature)
-                max_t = max(max_t, temperature)
+                min_t = min(min_t, previous)
+                max_t = max(max_t, previous)
                 sum_flow += flow
                 sum_heat += heat
                 power = _hydraulic_power_w(flow, hyd[0], hyd[1], hyd[2])

@@ -52,10 +52,21 @@ def plant_step(temperature_k, flow_kg_s, combustion_htc_w_m2_k, act_k, dt_s,
     return steady_k + (temperature_k - steady_k) * decay, water_k, heat_w
 
 
+def pump_decay(dt_s, time_constant_s):
+    """The pump's per-step decay factor exp(-dt / tau_p) (constant for a fixed step)."""
+    return math.exp(-dt_s / time_constant_s)
+
+
+def pump_advance(flow_kg_s, command_kg_s, decay, min_flow_kg_s, max_flow_kg_s):
+    """One pump step with a precomputed `pump_decay`: the command is clipped to the limits."""
+    command = min(max(command_kg_s, min_flow_kg_s), max_flow_kg_s)
+    return command + (flow_kg_s - command) * decay
+
+
 def pump_step(flow_kg_s, command_kg_s, dt_s, time_constant_s, min_flow_kg_s, max_flow_kg_s):
     """First-order pump G_p = 1/(tau_p s + 1), exact for a command held over dt, clipped to limits."""
-    command = min(max(command_kg_s, min_flow_kg_s), max_flow_kg_s)
-    return command + (flow_kg_s - command) * math.exp(-dt_s / time_constant_s)
+    return pump_advance(flow_kg_s, command_kg_s, pump_decay(dt_s, time_constant_s),
+                        min_flow_kg_s, max_flow_kg_s)
 
 
 def hydraulic_power_w(flow_kg_s, reference_pressure_drop_pa, reference_flow_kg_s, water_density_kg_m3):

@@ -75,7 +75,7 @@ class Simulator:
         flow0 = min(max(config.engine.reference_flow_kg_s, config.pump.min_flow_kg_s),
                     config.pump.max_flow_kg_s)
         t0 = config.engine.initial_temperature_k
-        self._state0 = np.array([t0, flow0, 0.0, t0, 0.0, 0.0])
+        self._state0 = np.array([t0, flow0])
         self._record_from = (self.laps - 1) * self.steps_per_lap
 
     def _targets(self, target_k, target_coasting_k):
