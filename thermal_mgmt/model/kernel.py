@@ -107,15 +107,16 @@ def run_series(strategy, state0, speed, alpha_c, act, target, feedforward, dt, r
     decay = _pump_decay(dt, pmp[0])
     temperature, flow = state0[0], state0[1]
     integral = _initial_integral(strategy, temperature, flow, target[0], feedforward[0], gains[0])
-    filtered = 0.0
+    filtered, previous = 0.0, temperature
     for k in range(speed.size):
-        previous = temperature
+        current = temperature
         temperature, flow, integral, filtered, command, water, heat = _step(
-            strategy, speed[k], alpha_c[k], act[k], target[k], feedforward[k], temperature, flow,
+            strategy, speed[k], alpha_c[k], act[k], target[k], feedforward[k], current, flow,
             integral, previous, filtered, dt, ratio, gains, eng, pmp, decay)
+        previous = current
         if k >= record_from:
             j = k - record_from
-            out[0, j], out[1, j], out[2, j], out[3, j], out[4, j] = previous, water, heat, flow, command
+            out[0, j], out[1, j], out[2, j], out[3, j], out[4, j] = current, water, heat, flow, command
     return out
 
 
@@ -131,21 +132,22 @@ def run_sets(strategy, state0, speed, alpha_c, act, target, feedforward, dt, rat
         gains = gains_sets[s]
         temperature, flow = state0[0], state0[1]
         integral = _initial_integral(strategy, temperature, flow, target[0], feedforward[0], gains[0])
-        filtered = 0.0
+        filtered, previous = 0.0, temperature
         shift = state0[0]
         sum_t = sum_t2 = sum_flow = sum_heat = sum_hyd = 0.0
         min_t, max_t, max_hyd = np.inf, -np.inf, 0.0
         for k in range(speed.size):
-            previous = temperature
+            current = temperature
             temperature, flow, integral, filtered, _, _, heat = _step(
-                strategy, speed[k], alpha_c[k], act[k], target[k], feedforward[k], temperature,
+                strategy, speed[k], alpha_c[k], act[k], target[k], feedforward[k], current,
                 flow, integral, previous, filtered, dt, ratio, gains, eng, pmp, decay)
+            previous = current
             if k >= record_from:
-                dev = previous - shift
+                dev = current - shift
                 sum_t += dev
                 sum_t2 += dev * dev
-                min_t = min(min_t, previous)
-                max_t = max(max_t, previous)
+                min_t = min(min_t, current)
+                max_t = max(max_t, current)
                 sum_flow += flow
                 sum_heat += heat
                 power = _hydraulic_power_w(flow, hyd[0], hyd[1], hyd[2])
