@@ -68,6 +68,9 @@ def test_records_every_message_at_100hz(graph, tmp_path):
     with open_bag(tmp_path / 'rec') as bag:
         counts = {t.name: t.message_count for t in bag.topics()}
         assert counts == {t: len(sent) for t in TOPICS}
+        offered = bag.topics()[0].offered_qos_profiles
+        assert [(p['reliability'], p['durability']) for p in offered] == [('reliable',
+                                                                            'volatile')]
         values = [msg.data for _, msg in bag.decoded([f'{PREFIX}/f'])]
     assert values == [float(k) for k, _ in sent]
     with Reader(tmp_path / 'rec') as reader:

@@ -10,7 +10,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import Reader
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import Float64
 from test_bag_support import BIN
@@ -158,3 +158,31 @@ def test_bad_input_is_one_line_exit_2(bag_dir, tmp_path, case):
         assert run.stdout == '' and len(run.stderr.splitlines()) == 1
         assert expected in run.stderr and 'Traceback' not in run.stderr
     assert (_digest(target) if target.exists() else None) == before
+
+
+def test_reads_foreign_bag_and_lists_unknown_types(tmp_path, capsys):
+    """A bag by another rosbag2 writer (rosbags) with a type not installed here."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from thermal_mgmt.bag import UnknownTypeError
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg('int32 x', 'foo_msgs/msg/Bar'))
+    path = tmp_path / 'foreign'
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        known = writer.add_connection('/f', 'std_msgs/msg/Float64', typestore=store)
+        unknown = writer.add_connection('/bar', 'foo_msgs/msg/Bar', typestore=store)
+        for i in range(5):
+            writer.write(known, T0 + i, store.serialize_cdr(
+                store.types['std_msgs/msg/Float64'](data=float(i)), 'std_msgs/msg/Float64'))
+            writer.write(unknown, T0 + i, store.serialize_cdr(
+                store.types['foo_msgs/msg/Bar'](x=i), 'foo_msgs/msg/Bar'))
+    with open_bag(path) as bag:
+        assert [(t.name, t.type, t.message_count) for t in bag.topics()] == [
+            ('/bar', 'foo_msgs/msg/Bar', 5), ('/f', 'std_msgs/msg/Float64', 5)]
+        assert [msg.data for _, msg in bag.decoded(['/f'])] == [0.0, 1.0, 2.0, 3.0, 4.0]
+        assert len(list(bag.messages(['/bar']))) == 5
+        with pytest.raises(UnknownTypeError):
+            next(bag.decoded(['/bar']))
+    assert cli_main(['bag', 'info', str(path)]) == 0
+    assert 'Type: foo_msgs/msg/Bar | Count: 5' in capsys.readouterr().out
