@@ -21,7 +21,7 @@ speed) is one realisation A of p_{alpha|n}; <alpha_c> = mean_i a_i and
 ACT = mean_i mean_theta(h_i T_i) / <alpha_c>. Pure numpy, SI units (angles in degrees, 0 = firing
 TDC, cycle -360 .. 360).
 """
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -354,4 +354,4 @@ def speed_exponent(speed_rpm, htc) -> float:
 __all__ = ['EngineGeometry', 'LoadState', 'CycleEnsemble', 'DerivedMaps', 'full_load_state', 'coasting_state',
            'woschni_htc_w_m2_k', 'woschni_velocity_m_s', 'wiebe_fraction', 'wiebe_rate_per_deg',
            'gamma_of_temperature', 'simulate_cycles', 'derive_maps', 'scale_factor', 'shape_deviation',
-           'speed_exponent', 'replace']
+           'speed_exponent']
