@@ -120,6 +120,12 @@ def run_series(strategy, state0, speed, alpha_c, act, target, feedforward, dt, r
     return out
 
 
+# Sets advanced together by one thread: a closed-loop step is one serial chain of dependent
+# operations (T -> PID -> pump -> pow/exp -> T), so its cost is latency; interleaving independent
+# sets lets the CPU overlap their chains (about 2x faster than one set at a time).
+BLOCK = 8
+
+
 @njit(cache=True, parallel=True)
 def run_sets(strategy, state0, speed, alpha_c, act, target, feedforward, dt, ratio, gains_sets,
              eng, pmp, hyd, record_from):
@@ -128,38 +134,49 @@ def run_sets(strategy, state0, speed, alpha_c, act, target, feedforward, dt, rat
     out = np.empty((n_sets, N_METRICS))
     n = speed.size - record_from
     decay = _pump_decay(dt, pmp[0])
-    for s in prange(n_sets):
-        gains = gains_sets[s]
-        temperature, flow = state0[0], state0[1]
-        integral = _initial_integral(strategy, temperature, flow, target[0], feedforward[0], gains[0])
-        filtered, previous = 0.0, temperature
-        shift = state0[0]
-        sum_t = sum_t2 = sum_flow = sum_heat = sum_hyd = 0.0
-        min_t, max_t, max_hyd = np.inf, -np.inf, 0.0
+    shift = state0[0]
+    for block in prange((n_sets + BLOCK - 1) // BLOCK):
+        first = block * BLOCK
+        size = min(BLOCK, n_sets - first)
+        temperature = np.full(size, state0[0])
+        flow = np.full(size, state0[1])
+        previous = np.full(size, state0[0])
+        filtered = np.zeros(size)
+        integral = np.empty(size)
+        for b in range(size):
+            integral[b] = _initial_integral(strategy, state0[0], state0[1], target[0],
+                                            feedforward[0], gains_sets[first + b, 0])
+        acc = np.zeros((size, N_METRICS))
+        acc[:, M_MIN_T] = np.inf
+        acc[:, M_MAX_T] = -np.inf
         for k in range(speed.size):
-            current = temperature
-            temperature, flow, integral, filtered, _, _, heat = _step(
-                strategy, speed[k], alpha_c[k], act[k], target[k], feedforward[k], current,
-                flow, integral, previous, filtered, dt, ratio, gains, eng, pmp, decay)
-            previous = current
-            if k >= record_from:
-                dev = current - shift
-                sum_t += dev
-                sum_t2 += dev * dev
-                min_t = min(min_t, current)
-                max_t = max(max_t, current)
-                sum_flow += flow
-                sum_heat += heat
-                power = _hydraulic_power_w(flow, hyd[0], hyd[1], hyd[2])
-                sum_hyd += power
-                max_hyd = max(max_hyd, power)
-        mean_dev = sum_t / n
-        out[s, M_MEAN_T] = shift + mean_dev
-        out[s, M_STD_T] = np.sqrt(max(sum_t2 / n - mean_dev * mean_dev, 0.0))
-        out[s, M_MIN_T] = min_t
-        out[s, M_MAX_T] = max_t
-        out[s, M_MEAN_FLOW] = sum_flow / n
-        out[s, M_MEAN_HEAT] = sum_heat / n
-        out[s, M_MEAN_HYD] = sum_hyd / n
-        out[s, M_MAX_HYD] = max_hyd
+            for b in range(size):
+                current = temperature[b]
+                temperature[b], flow[b], integral[b], filtered[b], _, _, heat = _step(
+                    strategy, speed[k], alpha_c[k], act[k], target[k], feedforward[k], current,
+                    flow[b], integral[b], previous[b], filtered[b], dt, ratio,
+                    gains_sets[first + b], eng, pmp, decay)
+                previous[b] = current
+                if k >= record_from:
+                    dev = current - shift
+                    acc[b, M_MEAN_T] += dev
+                    acc[b, M_STD_T] += dev * dev
+                    acc[b, M_MIN_T] = min(acc[b, M_MIN_T], current)
+                    acc[b, M_MAX_T] = max(acc[b, M_MAX_T], current)
+                    acc[b, M_MEAN_FLOW] += flow[b]
+                    acc[b, M_MEAN_HEAT] += heat
+                    power = _hydraulic_power_w(flow[b], hyd[0], hyd[1], hyd[2])
+                    acc[b, M_MEAN_HYD] += power
+                    acc[b, M_MAX_HYD] = max(acc[b, M_MAX_HYD], power)
+        for b in range(size):
+            mean_dev = acc[b, M_MEAN_T] / n
+            row = out[first + b]
+            row[M_MEAN_T] = shift + mean_dev
+            row[M_STD_T] = np.sqrt(max(acc[b, M_STD_T] / n - mean_dev * mean_dev, 0.0))
+            row[M_MIN_T] = acc[b, M_MIN_T]
+            row[M_MAX_T] = acc[b, M_MAX_T]
+            row[M_MEAN_FLOW] = acc[b, M_MEAN_FLOW] / n
+            row[M_MEAN_HEAT] = acc[b, M_MEAN_HEAT] / n
+            row[M_MEAN_HYD] = acc[b, M_MEAN_HYD] / n
+            row[M_MAX_HYD] = acc[b, M_MAX_HYD]
     return out
