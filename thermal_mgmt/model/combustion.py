@@ -15,11 +15,15 @@ class CombustionModel:
         self._coast = (np.asarray(maps.coasting_htc_w_m2_k), np.asarray(maps.coasting_act_k))
 
     def at(self, speed_rpm, full_load):
-        """<alpha_c> and T_mod at the operating point(s)."""
+        """<alpha_c> and T_mod at operating points (arrays of speed and load state)."""
         htc = np.where(full_load, np.interp(speed_rpm, self.speed_rpm, self._full[0]),
                        np.interp(speed_rpm, self.speed_rpm, self._coast[0]))
         act = np.where(full_load, np.interp(speed_rpm, self.speed_rpm, self._full[1]),
                        np.interp(speed_rpm, self.speed_rpm, self._coast[1]))
-        if np.ndim(htc) == 0:
-            return float(htc), float(act)
         return htc, act
+
+    def point(self, speed_rpm, full_load):
+        """<alpha_c> and T_mod at one operating point, as floats (the nodes' per-step call)."""
+        htc, act = self._full if full_load else self._coast
+        return (float(np.interp(speed_rpm, self.speed_rpm, htc)),
+                float(np.interp(speed_rpm, self.speed_rpm, act)))

@@ -28,7 +28,7 @@ class Linearisation:
 def linearise(config, flow_kg_s, speed_rpm, full_load=True):
     """Linearise at the steady state of flow m_0 and the combustion side at (speed, load)."""
     e = config.engine
-    alpha_c, act = CombustionModel(config.combustion).at(speed_rpm, full_load)
+    alpha_c, act = CombustionModel(config.combustion).point(speed_rpm, full_load)
     gas_side = e.area_ratio_chi * alpha_c
     alpha_eff, ratio = effective_water_htc(flow_kg_s, e.reference_htc_w_m2_k, e.reference_flow_kg_s,
                                            e.reynolds_exponent, e.water_wetted_area_m2,

@@ -101,6 +101,11 @@ class ModelConfig:
     laps: int
     source: str = '<defaults>'
 
+    @property
+    def initial_flow_kg_s(self):
+        """m_0: the reference flow clipped to the pump limits (start of every run)."""
+        return min(max(self.engine.reference_flow_kg_s, self.pump.min_flow_kg_s), self.pump.max_flow_kg_s)
+
     def with_pid(self, **changes):
         """A copy with some PID parameters replaced (validated)."""
         pid = replace(self.control.pid, **changes)

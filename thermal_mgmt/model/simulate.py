@@ -72,10 +72,7 @@ class Simulator:
         hyd = config.hydraulics
         self._hyd = np.array([hyd.reference_pressure_drop_pa, hyd.reference_flow_kg_s,
                               hyd.water_density_kg_m3])
-        flow0 = min(max(config.engine.reference_flow_kg_s, config.pump.min_flow_kg_s),
-                    config.pump.max_flow_kg_s)
-        t0 = config.engine.initial_temperature_k
-        self._state0 = np.array([t0, flow0])
+        self._state0 = np.array([config.engine.initial_temperature_k, config.initial_flow_kg_s])
         self._record_from = (self.laps - 1) * self.steps_per_lap
 
     def _targets(self, target_k, target_coasting_k):
