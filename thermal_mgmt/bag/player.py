@@ -9,6 +9,7 @@ given executor (so other nodes in the process keep running) and busy-waiting the
 import itertools
 import time
 
+from rclpy.executors import ExternalShutdownException
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
@@ -97,6 +98,8 @@ class Player:
 
     def play_once(self, executor=None):
         """Publish every selected message once, timed from now; returns how many were sent."""
+        if not self.publishers:
+            return 0
         messages = (m for m in self.bag.messages(list(self.publishers))
                     if m.log_time_ns >= self.start_ns)
         first = next(messages, None)  # reads the first chunk before the clock starts
@@ -108,16 +111,20 @@ class Player:
         for m in itertools.chain([first], messages):
             self._wait_until(t0 + (m.log_time_ns - self.start_ns) / 1e9 / self.rate,
                              executor, clock_state)
+            if not self.node.context.ok():  # SIGINT/SIGTERM shut rclpy down meanwhile
+                raise ExternalShutdownException()
             self.publishers[m.topic].publish(m.data)
             sent += 1
-        self.published += sent
+            self.published += 1
         return sent
 
     def play(self, executor=None, loop=False):
-        """Play once, or forever with `loop` (until KeyboardInterrupt); returns messages sent."""
+        """Play once, or forever with `loop`; returns messages sent.
+
+        Raises ExternalShutdownException when rclpy is shut down (SIGINT/SIGTERM) meanwhile.
+        """
         while True:
-            self.play_once(executor)
-            if not loop:
+            if not self.play_once(executor) or not loop:
                 return self.published
 
 

@@ -9,7 +9,6 @@ A file without footer (writer killed) raises TruncatedBagError: run `thermal-mgm
 Topics of types not installed here are listed; only decoding them raises UnknownTypeError.
 """
 import collections
-import io
 from pathlib import Path
 
 from mcap.exceptions import McapError
@@ -171,5 +170,5 @@ def open_bag(path):
     """Open a bag directory or MCAP file for reading (see module docstring)."""
     try:
         return Bag(path)
-    except (IsADirectoryError, PermissionError, io.UnsupportedOperation) as exc:
+    except (IsADirectoryError, PermissionError) as exc:
         raise BagError(f'{path}: {exc}') from None

@@ -66,10 +66,6 @@ class BagWriter:
         """TopicInfo of every topic added, with the message counts written so far."""
         return list(self._topics.values())
 
-    def has_topic(self, name):
-        """Whether `add_topic(name, ...)` was called."""
-        return name in self._topics
-
     def add_topic(self, name, type_name, qos_profiles=None, *, type_hash=None,
                   definition=None, definition_encoding='ros2msg', serialization_format='cdr'):
         """Register a topic (schema once per type, one channel per topic); returns the channel id.

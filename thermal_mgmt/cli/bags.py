@@ -2,6 +2,7 @@
 import datetime
 import gc
 import json
+import sys
 
 from thermal_mgmt.bag import open_bag, recover_bag
 from thermal_mgmt.bag.errors import BagError
@@ -111,6 +112,7 @@ def cmd_bag_recover(args):
 def cmd_play(args):
     """Republish a bag (see thermal_mgmt.bag.player)."""
     import rclpy
+    from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
 
     from thermal_mgmt.bag.player import Player
@@ -125,12 +127,17 @@ def cmd_play(args):
             executor.add_node(node)
             player = Player(node, bag, rate=args.rate, topics=args.topics,
                             start_offset_s=args.start_offset, clock_hz=args.clock)
-            if args.wait_subscribers:
-                player.wait_for_subscribers(args.wait_subscribers, executor)
-            # Everything alive now is permanent: a full garbage collection pass over the
-            # rclpy/numpy heap would stall the timed loop for milliseconds.
-            gc.freeze()
-            sent = player.play(executor, loop=args.loop)
+            try:
+                if args.wait_subscribers:
+                    player.wait_for_subscribers(args.wait_subscribers, executor)
+                # Everything alive now is permanent: a full garbage collection pass over the
+                # rclpy/numpy heap would stall the timed loop for milliseconds.
+                gc.freeze()
+                sent = player.play(executor, loop=args.loop)
+            except ExternalShutdownException:
+                print(f'thermal-mgmt play: stopped after {player.published} messages',
+                      file=sys.stderr)
+                return 130
             print(f'played {sent} messages from {bag.path}')
         finally:
             rclpy.try_shutdown()
