@@ -4,7 +4,8 @@ Samples (one per control step, as the offline kernel records them): T_k from
 `/engine/cylinder_head_temperature` (ordered by header stamp), the heat flow of step k from
 `/engine/heat_flow` (the plant publishes one per step, in order), and the flow of step k, m_{k+1},
 the pump's answer to u_k: in lock-step the k-th `/pump/flow` message; in timed modes the last
-`/pump/flow` received before T_{k+1}. The scored lap is the last `steps_per_lap` steps.
+`/pump/flow` logged no later than T_{k+1} (the log clock is the graph's, quantised to the step in
+sim time, so the flow is exact to a step; the temperature and heat flow are exact). The scored lap is the last `steps_per_lap` steps.
 
 The run's facts (period, lap duration, laps, controller, hydraulics) come from the launcher's
 `/graph/start` message (std_msgs/String JSON, recorded with the run); a bag without it needs them
@@ -85,8 +86,8 @@ def read_run(path):
         flow = np.empty(n)
         for k in range(n):
             limit = t_log[k + 1] if k + 1 < len(t_log) else np.inf
-            i = np.searchsorted(f_log, limit, side='left') - 1
-            flow[k] = f_val[i] if i >= 0 else np.nan
+            i = np.searchsorted(f_log, limit, side='right') - 1
+            flow[k] = f_val[max(i, 0)] if f_val.size else np.nan
     if flow.size < n:
         raise UserError(f'{path}: only {flow.size} /pump/flow samples for {n} steps')
     speed = np.array([msg.data for _, msg in data[topics.ENGINE_SPEED]])

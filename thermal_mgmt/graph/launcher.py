@@ -220,7 +220,8 @@ class GraphPlan:
                      subs=(topics.HEAD_TEMPERATURE,)),
             NodeSpec('engine_plant', 'engine_plant', 'EnginePlant',
                      dict(mode, steps=self.steps, wait_for_start=True,
-                          rate=float(self.opts.rate or 1.0), publish_clock=self.sim_time),
+                          rate=float(self.opts.rate or 1.0), publish_clock=self.sim_time,
+                          answer_timeout_s=0.1 if self.sim_time and not self.opts.lockstep else 0.0),
                      pubs=(topics.HEAD_TEMPERATURE, topics.WATER_TEMPERATURE, topics.HEAT_FLOW)
                      + ((topics.CLOCK,) if self.sim_time else ()),
                      subs=(topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD, topics.PUMP_FLOW)),
@@ -282,12 +283,16 @@ class GraphPlan:
     def _tree(self):
         model = _read_yaml(self.config_path, 'config')[mparams.WILDCARD]['ros__parameters']
         everyone = copy.deepcopy(model)
-        everyone['use_sim_time'] = self.sim_time
+        # Lock-step nodes need no ROS time (stamps come from the plant, watchdogs use wall
+        # time), so only the recorder follows /clock: 1 instead of N clock callbacks per step.
+        everyone['use_sim_time'] = self.sim_time and not self.opts.lockstep
         tree = {mparams.WILDCARD: {'ros__parameters': everyone}}
         for spec in self.nodes:
             section = copy.deepcopy(self.graph_cfg.get(spec.name, {}).get('ros__parameters', {}))
             for key, value in spec.params.items():
                 _set(section, key, value)
+            if spec.name == 'recorder' and self.sim_time:
+                section['use_sim_time'] = True
             tree[spec.name] = {'ros__parameters': section}
         return tree
 
@@ -340,10 +345,16 @@ class GraphRun:
         env.setdefault('PYTHONUNBUFFERED', '1')
         return env
 
+    def out_of_process(self):
+        """Specs run as child processes: all, or only the recorder with --single-process."""
+        if self.plan.opts.single_process:
+            return [s for s in self.plan.nodes if s.name == 'recorder']
+        return list(self.plan.nodes)
+
     def start_processes(self):
         """One child process per node (before rclpy.init of the launcher: fork-safe)."""
         env = self.environment()
-        for spec in self.plan.nodes:
+        for spec in self.out_of_process():
             cmd = [sys.executable, '-m', f'thermal_mgmt.nodes.{spec.module}', '--ros-args',
                    '-r', f'__node:={spec.name}', '--params-file', self.params_file]
             self.processes.spawn(spec.name, cmd, env)
@@ -352,6 +363,8 @@ class GraphRun:
         """All nodes in this process (single-process mode)."""
         import importlib
         for spec in self.plan.nodes:
+            if spec in self.out_of_process():
+                continue
             module = importlib.import_module(f'thermal_mgmt.nodes.{spec.module}')
             self.in_process.append(getattr(module, spec.cls)(node_name=spec.name))
 
@@ -396,7 +409,9 @@ def _make_monitor(plan):
         def _on_diag(self, msg):
             for status in msg.status:
                 values = _status_values(status)
-                self.status[status.hardware_id] = (status.level, status.message, values)
+                level = status.level
+                level = level[0] if isinstance(level, (bytes, bytearray)) else int(level)
+                self.status[status.hardware_id] = (level, status.message, values)
                 if status.hardware_id == 'engine_plant':
                     self.step = int(values.get('step', self.step))
                     self.done = self.done or values.get('done') == 'True'
@@ -467,8 +482,8 @@ def run_graph(opts):
     context_ok = False
     t_start = t_end = None
     try:
+        run.start_processes()
         if not opts.single_process:
-            run.start_processes()
             say(f'started {len(plan.nodes)} node processes (logs in {workdir}/logs)')
             rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
         else:
@@ -515,8 +530,13 @@ def run_graph(opts):
         if opts.on_started:
             opts.on_started(run)
         last_step, last_progress = -1, time.monotonic()
+        next_poll = 0.0
         while not monitor.done:
             executor.spin_once(timeout_sec=0.05)
+            now = time.monotonic()
+            if now < next_poll:
+                continue
+            next_poll = now + 0.05
             check_children()
             if monitor.step != last_step:
                 last_step, last_progress = monitor.step, time.monotonic()

@@ -7,7 +7,12 @@ T_{k+1} = plant_step(T_k, m_{k+1}, op_k, dt) with that flow held and publishes t
 temperature and heat flow to the water (W) of step k (at T_k with m_{k+1}), then T_{k+1}.
 
 Pacing: lock-step (`lockstep`: step k closes as soon as m_{k+1} and op_k arrived) or a steady
-timer of period dt / `rate` that closes the step with the latest inputs. With `publish_clock` it publishes /clock =
+timer of period dt / `rate` that closes the step with the latest inputs. With `answer_timeout_s`
+> 0 (sim time, `--rate R > 1`) a step closes at its tick only once the pump's answer m_{k+1} is
+in (else it closes when the answer arrives), waiting at most that long (wall) before going on
+with the latest flow; one tick starts at most one step, so sim time runs at R x real time or as
+fast as the ring answers, whichever is slower, and the result
+does not depend on the machine's load (unless a node fails, which the watchdogs then handle). With `publish_clock` it publishes /clock =
 k * dt before each step (sim time for every node). `steps` (0 = forever) ends the run; the plant
 then reports `done` on /diagnostics. Statistics for the bench (period jitter, stale flow steps)
 are in its diagnostics.
@@ -37,11 +42,15 @@ class EnginePlant(common.GraphNode):
         self.declare_parameter('rate', 1.0)
         self.declare_parameter('steps', 0)
         self.declare_parameter('publish_clock', False)
+        self.declare_parameter('answer_timeout_s', 0.0)
         self.rate = float(self.get_parameter('rate').value)
         if not self.rate > 0:
             raise ValueError('rate must be > 0')
         self.steps = int(self.get_parameter('steps').value)
         self.publish_clock = bool(self.get_parameter('publish_clock').value)
+        self.answer_timeout_s = float(self.get_parameter('answer_timeout_s').value)
+        self._waiting_since = None
+        self._flow_new = False          # a pump answer arrived since the last step closed
         self.combustion = common.FastCombustion(self.config.combustion)
         self._engine = common.engine_args(self.config.engine)
         self.temperature_k = self.config.engine.initial_temperature_k
@@ -75,6 +84,10 @@ class EnginePlant(common.GraphNode):
         self.inputs.put(name, value)
         if self.lockstep:
             self._advance_lockstep()
+        elif name == FLOW:
+            self._flow_new = True
+            if self._waiting_since is not None:
+                self._close_paced(time.monotonic_ns())
 
     def on_start(self):
         if self.lockstep:
@@ -89,19 +102,32 @@ class EnginePlant(common.GraphNode):
     def _advance_lockstep(self):
         while self.started and not self.done and self.inputs.ready():
             self._integrate(self.inputs.take())
-            if not self.done:
-                self._publish_temperature()
 
     def _on_timer(self):
         """Paced mode: close step k with the latest flow, then publish T_{k+1}."""
         if self.done:
             return
         now = time.monotonic_ns()
+        if self.answer_timeout_s > 0:      # sim time: wait (bounded) for the pump's answer
+            if not self._flow_new:
+                if self._waiting_since is None:
+                    self._waiting_since = now
+                    return
+                if now - self._waiting_since < self.answer_timeout_s * 1e9:
+                    return
+            self._close_paced(now)
+            return
+        self._close_paced(now)
+
+    def _close_paced(self, now):
+        self._waiting_since = None
         self._tick_ns.append(now)
-        if now - (self._start_ns + (self.k + 1) * self._period_ns) > self._period_ns // 2:
+        if self.answer_timeout_s <= 0 and \
+                now - (self._start_ns + (self.k + 1) * self._period_ns) > self._period_ns // 2:
             self.late_steps += 1
-        if self.inputs.counts[FLOW] < self.k + 1:
+        if not self._flow_new:
             self.stale_steps += 1
+        self._flow_new = False
         values = self.inputs.take()
         if values[FLOW] is None:
             values[FLOW] = common.initial_flow(self.config)
@@ -109,8 +135,6 @@ class EnginePlant(common.GraphNode):
             self.stale_steps += 1
             return
         self._integrate(values)
-        if not self.done:
-            self._publish_temperature()
 
     def _stamp(self):
         if self._clock_pub is not None:
@@ -124,28 +148,35 @@ class EnginePlant(common.GraphNode):
         stamp = self._stamp()
         if self._clock_pub is not None:
             self._clock_pub.publish(self._clock_msg)
-        self._t_msg.header.stamp = stamp
+        self._t_msg.header.stamp.sec, self._t_msg.header.stamp.nanosec = stamp.sec, stamp.nanosec
         self._t_msg.temperature = topics.kelvin_to_celsius(self.temperature_k)
         self._t_pub.publish(self._t_msg)
 
     def _integrate(self, values):
-        """End of step k: T_{k+1} with the pump's answer m_{k+1} held; water and heat of step k."""
+        """End of step k: T_{k+1} with the pump's answer m_{k+1} held; water and heat of step k.
+
+        T_{k+1} goes out first (it is on the ring's critical path), then step k's water
+        temperature and heat flow.
+        """
         speed, full, flow = values[SPEED], values[LOAD], values[FLOW]
         alpha_c, act = self.combustion.at(speed, full)
         t_next, water_k, heat_w = physics.plant_step(
             self.temperature_k, flow, alpha_c, act, self.dt, *self._engine)
         stamp = self._t_msg.header.stamp
-        self._w_msg.header.stamp = stamp
+        self._w_msg.header.stamp.sec, self._w_msg.header.stamp.nanosec = stamp.sec, stamp.nanosec
         self._w_msg.temperature = topics.kelvin_to_celsius(water_k)
         self._q_msg.data = heat_w
-        self._w_pub.publish(self._w_msg)
-        self._q_pub.publish(self._q_msg)
         self.temperature_k = t_next
         self.k += 1
         if self.steps and self.k >= self.steps:
             self.done = True
             if self._timer is not None:
                 self._timer.cancel()
+        else:
+            self._publish_temperature()
+        self._w_pub.publish(self._w_msg)
+        self._q_pub.publish(self._q_msg)
+        if self.done:
             self.publish_diagnostics()
 
     def jitter_stats(self):

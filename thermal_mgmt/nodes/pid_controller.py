@@ -73,7 +73,7 @@ class PidController(common.GraphNode):
         self.create_subscription(Float64, topics.PUMP_COMMAND, self._on_applied, common.DATA_QOS)
         self.create_subscription(String, self.get_parameter('active_topic').value,
                                  self._on_active, common.LATCHED_QOS)
-        self.create_timer(self.dt, self._check_fresh)
+        self.create_timer(5 * self.dt, self._check_fresh)
         self._msg, self._target_msg = Float64(), Temperature()
 
     def apply_config(self, config):
