@@ -72,7 +72,14 @@ def test_records_every_message_at_100hz(graph, tmp_path):
         assert [(p['reliability'], p['durability']) for p in offered] == [('reliable',
                                                                             'volatile')]
         values = [msg.data for _, msg in bag.decoded([f'{PREFIX}/f'])]
+        stamps = [(m.publish_time_ns, m.log_time_ns) for m in bag.messages([f'{PREFIX}/f'])]
     assert values == [float(k) for k, _ in sent]
+    # publish_time is the publisher's source timestamp, log_time the receive time (wall clock):
+    # sent before received, a DDS hop apart, and 10 ms apart like the publisher's ticks.
+    latencies = sorted(log - pub for pub, log in stamps)
+    assert latencies[0] > 0 and latencies[len(latencies) // 2] < 20_000_000
+    intervals = sorted(b[0] - a[0] for a, b in zip(stamps, stamps[1:]))
+    assert 8_000_000 < intervals[len(intervals) // 2] < 12_000_000
     with Reader(tmp_path / 'rec') as reader:
         assert sum(1 for _ in reader.messages()) == 3 * len(sent)
 

@@ -7,16 +7,21 @@ Parameters:
   record_rosout (bool, default False): /rosout is log traffic (kept in the ROS logs), so it is
       skipped unless this is set. /parameter_events is recorded (parameter changes matter).
   discovery_period_s (float, default 0.5): period of the topic discovery, on wall time.
+  drain_period_s (float, default 0.005): period of taking received messages, on wall time.
 
 Topics are subscribed raw (CDR bytes, no deserialisation) with KEEP_ALL history, RELIABLE if
 every publisher is reliable, TRANSIENT_LOCAL if every publisher is; the publishers' offered QoS
 profiles go into the channel metadata. A topic is subscribed once it has a publisher whose type
 is installed here; QoS of publishers appearing later is not added.
 
-Times: log_time is the node clock's now() when the callback runs, so with use_sim_time it is on
-/clock time (0 before the first /clock message, like rosbag2). publish_time equals log_time: the
-publisher's source timestamp is only in the message info, and this rclpy build's EventsExecutor
-fails (SystemError) on (msg, msg_info) callbacks; it would also be on system time, not sim time.
+Times: both come from the raw subscription's message info. This rclpy build's EventsExecutor
+fails (SystemError) on (msg, msg_info) callbacks, so the subscriptions live on a side node that no
+executor spins, and a wall-clock timer drains them every `drain_period_s` with take_message,
+which returns the message info. On wall time, log_time = the receive timestamp and
+publish_time = the publisher's source timestamp (ns, system clock). With use_sim_time, log_time
+is the sim time of the last /clock message received before the message (0 before the first, like
+rosbag2), exact whatever the drain delay, and publish_time = log_time - (receive - source), the
+measured latency carried over onto the sim clock.
 
 Readiness: every time the set of recorded topics grows, the node logs `recording N topics: ...`
 and publishes the sorted topic list as JSON (std_msgs/String, transient local) on `~/ready`;
@@ -27,6 +32,7 @@ import datetime
 import json
 import re
 import signal
+from operator import itemgetter
 
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -34,7 +40,9 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
 from thermal_mgmt.bag import qos
@@ -43,8 +51,13 @@ from thermal_mgmt.bag.msgdefs import message_class
 from thermal_mgmt.bag.writer import BagWriter
 
 ROSOUT = '/rosout'
+CLOCK = '/clock'
 _FLUSH_TIMER_S = 0.1
 _READY_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def _never_called(_):
+    """Callback of the drained subscriptions (no executor spins their node)."""
 
 
 def default_bag_dir():
@@ -62,6 +75,7 @@ class RecorderNode(Node):
         self.declare_parameter('exclude_regex', '')
         self.declare_parameter('record_rosout', False)
         self.declare_parameter('discovery_period_s', 0.5)
+        self.declare_parameter('drain_period_s', 0.005)
         self.bag_dir = self.get_parameter('bag_dir').value or default_bag_dir()
         self._include = re.compile(self.get_parameter('include_regex').value)
         exclude = self.get_parameter('exclude_regex').value
@@ -72,9 +86,20 @@ class RecorderNode(Node):
         self._skipped = set()   # topics whose type is not installed (warned once)
         self._ready_pub = self.create_publisher(String, '~/ready', _READY_QOS)
         self._own_topics = {self._ready_pub.topic_name}
+        # Raw subscriptions on a node that no executor spins: drained with their message info.
+        self._taker = Node(f'{self.get_name()}_taker', namespace=self.get_namespace(),
+                           context=self.context, start_parameter_services=False,
+                           enable_rosout=False)
+        self._sim_time = self.get_parameter('use_sim_time').value
+        self._sim_now_ns = 0
+        # On sim time /clock is always taken (it dates every message), recorded only if wanted.
+        self._clock_sub = (self._taker.create_subscription(
+            ClockMsg, CLOCK, _never_called, qos.recording_profile([]), raw=True)
+            if self._sim_time else None)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(self.get_parameter('discovery_period_s').value, self.discover,
                           clock=wall)
+        self.create_timer(self.get_parameter('drain_period_s').value, self.drain, clock=wall)
         self.create_timer(_FLUSH_TIMER_S, self.writer.flush_if_due, clock=wall)
         self.get_logger().info(f'recording into {self.writer.path}')
         self.discover()
@@ -117,22 +142,45 @@ class RecorderNode(Node):
             self._skipped.add(name)
             self.get_logger().warning(f'not recording {name}: {exc}')
             return False
-        clock = self.get_clock()
-        write = self.writer.write
-
-        def on_message(data):
-            now = clock.now().nanoseconds
-            write(name, data, now, now)
-
-        self._recorded[name] = self.create_subscription(
-            msg_class, name, on_message, qos.recording_profile(offered), raw=True)
+        self._recorded[name] = self._taker.create_subscription(
+            msg_class, name, _never_called, qos.recording_profile(offered), raw=True)
         return True
+
+    def drain(self):
+        """Take every received message and write it with its log and publish times."""
+        taken = []
+        subscriptions = list(self._recorded.items())
+        if self._clock_sub is not None:
+            subscriptions.append((None, self._clock_sub))
+        for name, sub in subscriptions:
+            while True:
+                item = sub.handle.take_message(sub.msg_type, True)
+                if item is None:
+                    break
+                data, info = item
+                taken.append((info['received_timestamp'], info['source_timestamp'], name, data))
+        if not taken:
+            return
+        taken.sort(key=itemgetter(0))
+        write = self.writer.write
+        for received_ns, source_ns, name, data in taken:
+            if not self._sim_time:
+                write(name, data, received_ns, source_ns)
+                continue
+            if name is None:   # the timing /clock subscription
+                stamp = deserialize_message(data, ClockMsg).clock
+                self._sim_now_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+                continue
+            write(name, data, self._sim_now_ns, self._sim_now_ns - (received_ns - source_ns))
 
     def close(self):
         """Finalise the bag (MCAP summary, metadata.yaml); the node stays usable for teardown."""
-        for sub in self._recorded.values():
-            self.destroy_subscription(sub)
+        self.drain()
+        for sub in list(self._recorded.values()) + [self._clock_sub]:
+            if sub is not None:
+                self._taker.destroy_subscription(sub)
         self._recorded.clear()
+        self._taker.destroy_node()
         self.writer.close()
         self.get_logger().info(f'closed {self.writer.path}')
 
