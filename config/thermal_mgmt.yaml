@@ -1,9 +1,9 @@
 # thermal_mgmt model parameters: a ROS 2 params-file.
 # `/**` (every node) holds the model; the nodes and the offline tools read the same values, so
 # `--ros-args --params-file config/thermal_mgmt.yaml` configures the graph exactly as `simulate`.
-# SI units, temperatures in K. "paper" = given by Hoelz et al.; "chosen" = left open by the paper,
-# calibrated so the lumped model reproduces the paper's lumped-model headlines (see README,
-# "Calibration"); each line says why.
+# SI units, temperatures in K. "paper" = given by Hoelz et al.; "chosen" = left open by the paper
+# and set by us; "fitted" = left open and fitted (with the combustion maps' single HTC scale) so
+# the lumped model reproduces the paper's lumped-model headlines (README, "Calibration").
 /**:
   ros__parameters:
     engine:
@@ -11,25 +11,27 @@
       solid_density_kg_m3: 2700.0           # paper says 2.7 kg/m^3: a slip, aluminium is 2700
       wall_thickness_m: 0.015               # paper: characteristic wall thickness dx = 15 mm
       area_ratio_chi: 0.3                   # paper: combustion-side / water-side effective area
-      reference_htc_w_m2_k: 15160.0        # chosen within the paper's "~1e4" at m_ref
+      reference_htc_w_m2_k: 16120.0         # fitted, within the paper's "~1e4" at m_ref
       reference_flow_kg_s: 1.2              # chosen: representative mean flow (paper), near the mechanical pump's lap mean 1.3 kg/s
       reynolds_exponent: 0.7                # paper: turbulent Reynolds exponent m
-      water_wetted_area_m2: 0.1900           # chosen: sets heat flow in W and the water heating
-      inlet_water_temperature_k: 374.1       # chosen: pressurised race coolant; paper's T_w0 = 373 K
+      water_wetted_area_m2: 0.2021          # fitted: sets heat flow in W and the water heating
+      inlet_water_temperature_k: 374.9       # fitted: pressurised race coolant; paper's T_w0 = 373 K
       water_heat_capacity_j_kg_k: 4180.0    # chosen: water (the paper says water, no value)
       initial_temperature_k: 400.0          # chosen: start of warm-up; forgotten after one lap
     combustion:
       # Cycle-averaged <alpha_c> and ACT T_mod = <alpha_c T_gas>/<alpha_c> (paper eq. 2 and text),
-      # conditioned on speed and load state (part load neglected, as in the paper). Woschni
-      # scaling at full load: <alpha_c> ~ n^0.8 through the mean piston speed; ACT 1085 K.
-      # Coasting (motored, fuel cut): the same n^0.8 shape at 0.27 x the firing HTC (Woschni:
-      # alpha ~ p^0.8, motored pressures are far lower) and a motored ACT of 467 K.
-      # tools/woschni_maps.py derives comparable maps from a single-zone cycle (README).
+      # conditioned on speed and load state (part load neglected, as in the paper). Derived by
+      # `python tools/woschni_maps.py` (thermal_mgmt/model/woschni.py): a single-zone cycle of a
+      # 2.5 bar turbocharged SI engine with Woschni's correlation and cycle-to-cycle variation
+      # (200 cycles, seed 1967); coasting is the same engine motored, throttled, fuel cut. The
+      # HTC columns are the raw Woschni means x 1.373 (one factor for both load states: the lumped
+      # coefficient is referred to the water-wetted area and a representative head location);
+      # the ACT columns are as derived. See README, "Calibration" and "Woschni maps".
       speed_rpm: [4000.0, 5000.0, 6000.0, 7000.0, 8000.0, 9000.0, 10000.0]
-      full_load_htc_w_m2_k: [977.8, 1168.9, 1352.5, 1530.0, 1702.5, 1870.7, 2035.2]
-      full_load_act_k: [1085.0, 1085.0, 1085.0, 1085.0, 1085.0, 1085.0, 1085.0]
-      coasting_htc_w_m2_k: [260.1, 310.9, 359.8, 407.0, 452.9, 497.6, 541.4]
-      coasting_act_k: [467.0, 467.0, 467.0, 467.0, 467.0, 467.0, 467.0]
+      full_load_htc_w_m2_k: [875.6, 1015.6, 1152.9, 1285.0, 1415.5, 1538.2, 1660.5]
+      full_load_act_k: [1271.7, 1248.4, 1235.5, 1226.1, 1219.8, 1208.6, 1203.5]
+      coasting_htc_w_m2_k: [225.5, 269.5, 311.8, 352.7, 392.8, 431.0, 468.9]
+      coasting_act_k: [460.7, 461.0, 461.2, 461.4, 461.4, 461.8, 461.9]
     pump:
       time_constant_s: 0.2                  # paper: PT1, tau_p = 0.2 s (corner 5 rad/s = 0.8 Hz)
       min_flow_kg_s: 0.25                   # paper

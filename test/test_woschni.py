@@ -77,7 +77,7 @@ def test_first_law_closes_over_the_closed_cycle():
 
 
 def test_full_load_scales_close_to_n08(maps, config_maps):
-    """Firing: n^0.70 (Woschni's combustion term does not scale with c_m); coasting: n^0.80 exactly."""
+    """Firing: n^0.70, not 0.8 (Woschni's combustion term does not scale with c_m); coasting 0.80."""
     speeds = np.asarray(config_maps.speed_rpm)
     assert 0.65 < woschni.speed_exponent(speeds, maps.full_load_htc_w_m2_k) < 0.75
     assert woschni.speed_exponent(speeds, maps.coasting_htc_w_m2_k) == pytest.approx(0.80, abs=0.01)
@@ -98,20 +98,21 @@ def test_cycle_to_cycle_variation_is_real_and_seeded(config_maps):
 
 
 def test_derived_maps_land_on_config(maps, config_maps):
-    """Honest tolerances (docs/woschni.md): shape 7 %, coasting ACT 3 %, ratio 10 %; full-load ACT +11..17 %."""
+    """The config maps are the derived ones (200 cycles, 0.5 deg) x one HTC scale for both states.
+
+    Re-derived here with fewer cycles and a coarser step, they land within 2 % (HTC, after the
+    one scale) and 1.5 % (ACT) of the config.
+    """
     full_scale = woschni.scale_factor(maps.full_load_htc_w_m2_k, config_maps.full_load_htc_w_m2_k)
     coast_scale = woschni.scale_factor(maps.coasting_htc_w_m2_k, config_maps.coasting_htc_w_m2_k)
-    assert 1.4 < full_scale < 1.8 and 1.4 < coast_scale < 1.8
-    assert full_scale == pytest.approx(coast_scale, rel=0.10)  # one factor nearly serves both states
-    assert np.max(np.abs(woschni.shape_deviation(maps.full_load_htc_w_m2_k, config_maps.full_load_htc_w_m2_k))) < 0.07
-    assert np.max(np.abs(woschni.shape_deviation(maps.coasting_htc_w_m2_k, config_maps.coasting_htc_w_m2_k))) < 0.01
-    np.testing.assert_allclose(maps.coasting_act_k, config_maps.coasting_act_k, rtol=0.03)
-    full_act = maps.full_load_act_k / np.asarray(config_maps.full_load_act_k) - 1.0
-    assert np.all((0.08 < full_act) & (full_act < 0.20))      # the known bias of the single-zone cycle
+    assert full_scale == pytest.approx(1.373, rel=0.02) and coast_scale == pytest.approx(1.373, rel=0.02)
+    assert np.max(np.abs(woschni.shape_deviation(maps.full_load_htc_w_m2_k, config_maps.full_load_htc_w_m2_k))) < 0.02
+    assert np.max(np.abs(woschni.shape_deviation(maps.coasting_htc_w_m2_k, config_maps.coasting_htc_w_m2_k))) < 0.02
+    np.testing.assert_allclose(maps.full_load_act_k, config_maps.full_load_act_k, rtol=0.015)
+    np.testing.assert_allclose(maps.coasting_act_k, config_maps.coasting_act_k, rtol=0.015)
     ratio = maps.coasting_htc_w_m2_k / maps.full_load_htc_w_m2_k
     cfg_ratio = np.asarray(config_maps.coasting_htc_w_m2_k) / np.asarray(config_maps.full_load_htc_w_m2_k)
-    assert ratio.mean() == pytest.approx(cfg_ratio.mean(), rel=0.10)
-    np.testing.assert_allclose(ratio, cfg_ratio, rtol=0.10)
+    np.testing.assert_allclose(ratio, cfg_ratio, rtol=0.03)
 
 
 def test_tool_prints_and_plots(tmp_path, capsys):
