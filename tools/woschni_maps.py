@@ -5,7 +5,7 @@
 
 Prints, per load state and speed, the raw Woschni <alpha_c>, the scaled value (one factor per load
 state, fitted in log), the config value and their relative difference; the ACT derived vs config;
-the scale factors, the speed exponents and the coasting/firing ratio. See docs/woschni.md.
+the scale factors, the speed exponents and the coasting/firing ratio. See README, "Woschni maps".
 """
 import argparse
 import pathlib
