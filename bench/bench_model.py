@@ -184,7 +184,7 @@ def main():
     rss_before = maxrss_mib()
     tracemalloc.start()
     t = time.perf_counter()
-    table = studies.run_gain_sets(sim, 'pid', box, TARGET_K)
+    studies.run_gain_sets(sim, 'pid', box, TARGET_K)
     mc_s = time.perf_counter() - t
     _, traced_peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()

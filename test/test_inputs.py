@@ -1,4 +1,5 @@
 """Bad input: one clear line, exit 2, no traceback, nothing written half."""
+import os
 import subprocess
 import sys
 
@@ -124,6 +125,9 @@ def test_simulate_outputs(tmp_path):
     assert len(csv.read_text().splitlines()) == 1 + 11400
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     assert sorted(p.name for p in tmp_path.iterdir()) == ['lap.csv', 'lap.png']
+    umask = os.umask(0)
+    os.umask(umask)
+    assert csv.stat().st_mode & 0o777 == 0o666 & ~umask  # not mkstemp's 0600
 
 
 def test_tune_reports_paper_and_exact():

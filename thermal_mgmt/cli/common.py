@@ -1,13 +1,8 @@
 """Options and helpers shared by the offline subcommands."""
 import argparse
-import contextlib
 import json
 import math
-import os
-import pathlib
-import tempfile
 
-from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.metrics import METRIC_KEYS
 from thermal_mgmt.model.params import ANTI_WINDUP_MODES, load_config
@@ -63,22 +58,6 @@ def temperature_option(value):
     if not math.isfinite(number) or not 250.0 < number < 1000.0:
         raise argparse.ArgumentTypeError(f'{value}: a temperature in K must be in (250, 1000)')
     return number
-
-
-@contextlib.contextmanager
-def atomic_output(path):
-    """Yield a temp path next to `path`; it replaces `path` only if the block succeeds."""
-    path = pathlib.Path(path)
-    if path.parent and not path.parent.is_dir():
-        raise UserError(f'{path}: directory {path.parent} does not exist')
-    fd, tmp = tempfile.mkstemp(dir=path.parent or '.', prefix=f'.{path.name}.', suffix=path.suffix)
-    os.close(fd)
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def format_metrics(metrics, extra=()):

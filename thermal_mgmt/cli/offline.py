@@ -1,8 +1,9 @@
 """`simulate` and `tune`: one strategy over a lap, and the linear design point."""
 import numpy as np
 
-from thermal_mgmt.cli.common import (add_model_options, atomic_output, format_metrics,
-                                     load_inputs, make_simulator, print_json, temperature_option)
+from thermal_mgmt.atomic import atomic_output
+from thermal_mgmt.cli.common import (add_model_options, format_metrics, make_simulator, print_json,
+                                     temperature_option)
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.linear import kessler_gains, linearise

@@ -14,6 +14,7 @@ import sys
 import tempfile
 import time
 
+from thermal_mgmt.atomic import atomic_write_text, umask
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.metrics import METRIC_KEYS
 from thermal_mgmt.model.params import ANTI_WINDUP_MODES
@@ -51,30 +52,6 @@ def load_simulator(args):
         config = config.with_pid(anti_windup=args.anti_windup)
     simulator = Simulator(config, load_lap(lap_path), dt_s=args.dt, laps=args.laps)
     return simulator, config.control.pid
-
-
-def _umask():
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def atomic_write_text(path, text):
-    """Write a text file via a temp file in the same directory and a rename."""
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(directory):
-        raise UserError(f'{path}: directory {directory} does not exist')
-    handle, temp = tempfile.mkstemp(dir=directory, prefix='.' + os.path.basename(path) + '.')
-    try:
-        with os.fdopen(handle, 'w', encoding='utf-8', newline='') as stream:
-            stream.write(text)
-        os.chmod(temp, 0o666 & ~_umask())
-        os.replace(temp, path)
-    except BaseException:
-        if os.path.exists(temp):
-            os.unlink(temp)
-        raise
 
 
 def csv_text(columns, rows):
@@ -171,7 +148,7 @@ def _write_directory(out, write):
         raise UserError(f'--out {out}: parent directory {parent} does not exist')
     temp = tempfile.mkdtemp(dir=parent, prefix='.' + os.path.basename(out) + '.')
     try:
-        os.chmod(temp, 0o777 & ~_umask())
+        os.chmod(temp, 0o777 & ~umask())
         names = write(temp)
         if not os.path.exists(out):
             os.rename(temp, out)
@@ -186,8 +163,6 @@ def _write_directory(out, write):
 
 
 def _montecarlo(args):
-    import numpy as np
-
     from thermal_mgmt import studies
     from thermal_mgmt.plots import studies as plots
     ranges = dict(studies.DEFAULT_RANGES)

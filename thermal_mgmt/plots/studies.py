@@ -3,8 +3,8 @@
 Every figure is saved to a temporary file beside its destination and renamed into place, so a
 crash never leaves half a PNG.
 """
+
 import os
-import tempfile
 
 import matplotlib
 
@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.stats import binned_statistic_2d  # noqa: E402
 
-from thermal_mgmt.errors import UserError  # noqa: E402
+from thermal_mgmt.atomic import atomic_output  # noqa: E402
 
 MC_MAPS = (
     # file name, x gain, y gain, metric, colour-bar label
@@ -26,29 +26,11 @@ PARETO_PNG = 'pareto.png'
 _LABELS = {'kp': r'$k_P$ (kg/(K s))', 'ki': r'$k_I$ (kg/(K s$^2$))', 'kd': r'$k_D$ (kg/K)'}
 
 
-def _umask():
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def save_figure(figure, path):
-    """Save a figure atomically (temp file in the same directory, then rename)."""
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(directory):
-        plt.close(figure)
-        raise UserError(f'{path}: directory {directory} does not exist')
-    handle, temp = tempfile.mkstemp(dir=directory, prefix='.' + os.path.basename(path) + '.', suffix='.png')
-    os.close(handle)
+    """Save a figure whole or not at all, and close it."""
     try:
-        figure.savefig(temp, dpi=120, format='png')
-        os.chmod(temp, 0o666 & ~_umask())
-        os.replace(temp, path)
-    except BaseException:
-        if os.path.exists(temp):
-            os.unlink(temp)
-        raise
+        with atomic_output(path, suffix='.png') as temp:
+            figure.savefig(temp, dpi=120, format='png')
     finally:
         plt.close(figure)
 
