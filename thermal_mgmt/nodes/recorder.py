@@ -8,6 +8,8 @@ Parameters:
       skipped unless this is set. /parameter_events is recorded (parameter changes matter).
   discovery_period_s (float, default 0.5): period of the topic discovery, on wall time.
   drain_period_s (float, default 0.005): period of taking received messages, on wall time.
+  compression (str, default `none`): MCAP chunk compression, `none`, `zstd` or `lz4` (inside the
+      file, as rosbag2's mcap storage does it; every MCAP reader decompresses it).
 
 Topics are subscribed raw (CDR bytes, no deserialisation) with KEEP_ALL history, RELIABLE if
 every publisher is reliable, TRANSIENT_LOCAL if every publisher is; the publishers' offered QoS
@@ -34,6 +36,7 @@ import re
 import signal
 from operator import itemgetter
 
+from mcap.writer import CompressionType
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
@@ -51,6 +54,7 @@ from thermal_mgmt.bag.msgdefs import message_class
 from thermal_mgmt.bag.writer import BagWriter
 
 ROSOUT = '/rosout'
+COMPRESSION = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4}
 CLOCK = '/clock'
 _FLUSH_TIMER_S = 0.1
 _READY_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -76,12 +80,16 @@ class RecorderNode(Node):
         self.declare_parameter('record_rosout', False)
         self.declare_parameter('discovery_period_s', 0.5)
         self.declare_parameter('drain_period_s', 0.005)
+        self.declare_parameter('compression', 'none')
         self.bag_dir = self.get_parameter('bag_dir').value or default_bag_dir()
         self._include = re.compile(self.get_parameter('include_regex').value)
         exclude = self.get_parameter('exclude_regex').value
         self._exclude = re.compile(exclude) if exclude else None
         self._record_rosout = self.get_parameter('record_rosout').value
-        self.writer = BagWriter(self.bag_dir)
+        compression = self.get_parameter('compression').value
+        if compression not in COMPRESSION:
+            raise ValueError(f'compression "{compression}" (allowed: {", ".join(COMPRESSION)})')
+        self.writer = BagWriter(self.bag_dir, compression=COMPRESSION[compression])
         self._recorded = {}
         self._skipped = set()   # topics whose type is not installed (warned once)
         self._ready_pub = self.create_publisher(String, '~/ready', _READY_QOS)
