@@ -1,0 +1,43 @@
+"""The ament_python package: package.xml format 3, setup.py entry points, installed data."""
+import importlib
+import pathlib
+import xml.etree.ElementTree as ET
+from importlib.metadata import entry_points
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+NODES = ('lap_player', 'engine_plant', 'pump_actuator', 'feedforward_controller', 'pid_controller',
+         'mechanical_pump', 'controller_manager', 'recorder')
+
+
+def test_package_xml_is_format_3_ament_python():
+    root = ET.parse(ROOT / 'package.xml').getroot()
+    assert root.tag == 'package' and root.get('format') == '3'
+    assert root.findtext('name') == 'thermal_mgmt'
+    for tag in ('version', 'description', 'maintainer', 'license'):
+        assert root.findtext(tag), tag
+    assert root.find('export/build_type').text == 'ament_python'
+    depends = {e.text for e in root.findall('exec_depend')}
+    assert {'rclpy', 'std_msgs', 'sensor_msgs', 'diagnostic_msgs'} <= depends
+    assert (ROOT / 'resource' / 'thermal_mgmt').exists()
+
+
+def test_every_node_is_a_console_script_with_main():
+    scripts = {ep.name: ep.value for ep in entry_points(group='console_scripts')}
+    assert scripts['thermal-mgmt'] == 'thermal_mgmt.cli:main'
+    for node in NODES:
+        assert scripts[node] == f'thermal_mgmt.nodes.{node}:main'
+        assert callable(importlib.import_module(f'thermal_mgmt.nodes.{node}').main)
+
+
+def test_setup_cfg_installs_scripts_where_ros2_run_looks():
+    text = (ROOT / 'setup.cfg').read_text()
+    assert 'script_dir=$base/lib/thermal_mgmt' in text
+    assert 'install_scripts=$base/lib/thermal_mgmt' in text
+
+
+def test_model_package_has_no_ros_import():
+    """One source of truth for physics and laws, usable without ROS."""
+    for path in (ROOT / 'thermal_mgmt' / 'model').glob('*.py'):
+        text = path.read_text()
+        for banned in ('import rclpy', 'from rclpy', '_msgs'):
+            assert banned not in text, f'{path.name}: {banned}'
