@@ -10,7 +10,7 @@ controller_manager:
     discovery_period_s: 1.0       # wall s between scans for external /controller/<name>/flow_command
 pump_actuator:
   ros__parameters:
-    command_timeout_periods: 3.0  # silence before fail-safe (ramp to max flow)
+    command_timeout_periods: 6.0  # silence before fail-safe (ramp to max flow); > the manager watchdog
     lockstep_timeout_s: 0.5
 pid_controller:
   ros__parameters:

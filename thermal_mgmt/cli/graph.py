@@ -74,8 +74,7 @@ def register(sub):
 
 
 def _progress(args):
-    if args.json:
-        return None
+    """Status lines on stderr (also with --json: the JSON result goes to stdout)."""
     return lambda text: print(f'thermal-mgmt {args.command}: {text}', file=sys.stderr, flush=True)
 
 
@@ -239,9 +238,15 @@ def cmd_status(args):
     """`thermal-mgmt status`: nodes, active controller, candidates and their freshness."""
     client = _Client(args)
     try:
-        time.sleep(1.0)  # discovery
-        nodes = sorted(f'{ns.rstrip("/")}/{n}' for n, ns in client.node.get_node_names_and_namespaces()
-                       if n != 'thermal_mgmt_cli')
+        listing = client.listing()          # waits for the manager: discovery is under way
+        nodes, deadline = [], time.monotonic() + 2.0
+        while time.monotonic() < deadline:  # until the node list stops growing
+            now = sorted(f'{ns.rstrip("/")}/{n}' for n, ns in
+                         client.node.get_node_names_and_namespaces() if n != 'thermal_mgmt_cli')
+            if now == nodes and len(nodes) > 1:
+                break
+            nodes = now
+            time.sleep(0.3)
         listing = client.listing()
         if args.json:
             print(json.dumps({'nodes': nodes, **listing}, indent=2))

@@ -28,7 +28,7 @@ class PumpActuator(common.GraphNode):
 
     def __init__(self, node_name='pump_actuator', **kwargs):
         super().__init__(node_name, **kwargs)
-        self.declare_parameter('command_timeout_periods', 3.0)
+        self.declare_parameter("command_timeout_periods", 6.0)
         self.declare_parameter('lockstep_timeout_s', 0.5)
         pump = self.config.pump
         self._limits = (pump.time_constant_s, pump.min_flow_kg_s, pump.max_flow_kg_s)

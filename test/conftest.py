@@ -1,0 +1,150 @@
+"""Shared test fixtures: an isolated ROS 2 domain per test session, localhost-only discovery.
+
+The domain id is set before anything imports rclpy (pytest_configure), from
+THERMAL_MGMT_TEST_DOMAIN or the session's pid, so concurrent sessions on one machine do not see
+each other. Graph tests get helpers to run the CLI and to make sure no process survives.
+"""
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def pytest_configure(config):
+    """Isolate the session's DDS traffic (before rclpy is imported by any test module)."""
+    domain = os.environ.get('THERMAL_MGMT_TEST_DOMAIN') or str(100 + os.getpid() % 120)
+    os.environ['ROS_DOMAIN_ID'] = domain
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+
+@pytest.fixture(scope='session')
+def ros_domain():
+    """The session's ROS_DOMAIN_ID (int)."""
+    return int(os.environ['ROS_DOMAIN_ID'])
+
+
+def cli_command(*args):
+    """argv of `thermal-mgmt ARGS` in this interpreter."""
+    return [sys.executable, '-m', 'thermal_mgmt.cli', *map(str, args)]
+
+
+def descendants(pid):
+    """PIDs of all live descendants of pid (from /proc)."""
+    children = {}
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / 'stat').read_text()
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(')', 1)[1].split()[1])
+        children.setdefault(ppid, []).append(int(entry.name))
+    out, todo = [], [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            out.append(child)
+            todo.append(child)
+    return out
+
+
+def alive(pid):
+    """True if pid exists and is not a zombie."""
+    try:
+        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != 'Z'
+
+
+class Spawned:
+    """Processes started by a test; all killed (with their process groups) at teardown."""
+
+    def __init__(self):
+        self.procs = []
+        self.known = set()
+
+    def start(self, argv, **kwargs):
+        kwargs.setdefault('stdout', subprocess.PIPE)
+        kwargs.setdefault('stderr', subprocess.PIPE)
+        kwargs.setdefault('cwd', REPO)
+        proc = subprocess.Popen(argv, start_new_session=True, **kwargs)
+        self.procs.append(proc)
+        return proc
+
+    def remember_tree(self, proc):
+        """Record the current descendants of proc (to check and clean them up later)."""
+        pids = descendants(proc.pid)
+        self.known.update(pids)
+        return pids
+
+    def cleanup(self):
+        for proc in self.procs:
+            self.known.update(descendants(proc.pid))
+            if proc.poll() is None:
+                try:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                proc.wait(5)
+        for pid in self.known:
+            if alive(pid):
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+
+
+@pytest.fixture
+def spawned():
+    """Start processes that never outlive the test."""
+    s = Spawned()
+    yield s
+    s.cleanup()
+
+
+def wait_for_line(stream, needle, timeout_s):
+    """Read lines from a text stream until one contains needle; returns the lines read."""
+    import selectors
+    sel = selectors.DefaultSelector()
+    sel.register(stream, selectors.EVENT_READ)
+    lines, deadline = [], time.monotonic() + timeout_s
+    buf = b''
+    while time.monotonic() < deadline:
+        if not sel.select(timeout=max(deadline - time.monotonic(), 0.01)):
+            continue
+        chunk = os.read(stream.fileno(), 4096)
+        if not chunk:
+            break
+        buf += chunk
+        while b'\n' in buf:
+            line, buf = buf.split(b'\n', 1)
+            text = line.decode(errors='replace')
+            lines.append(text)
+            if needle in text:
+                return lines
+    raise AssertionError(f'"{needle}" not seen within {timeout_s} s; got: {lines[-10:]}')
+
+
+def write_test_lap(path, duration_s=20.0, constant=False):
+    """A short lap file: a straight, braking, a corner, acceleration (or a constant point)."""
+    import numpy as np
+
+    from thermal_mgmt.model.lap import Lap, write_lap
+    t = np.arange(0.0, duration_s + 1e-9, 0.5)
+    if constant:
+        speed = np.full(t.size, 7000.0)
+        full = np.ones(t.size, dtype=bool)
+    else:
+        phase = t / duration_s
+        speed = 6000.0 + 2500.0 * np.sin(2 * np.pi * phase) ** 2
+        full = ~((phase > 0.45) & (phase < 0.6))
+        speed[-1], full[-1] = speed[0], full[0]
+    write_lap(path, Lap(t, speed, full), comment='test lap')
+    return path

@@ -1,0 +1,146 @@
+"""Faults: invalid commands, pump fail-safe, a killed controller, Ctrl-C and SIGKILL of `run`."""
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import alive, cli_command, descendants, wait_for_line, write_test_lap
+from thermal_mgmt import analysis
+
+
+@pytest.fixture
+def ros():
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node('test_graph_faults')
+    yield rclpy, node
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def spin_for(rclpy, node, seconds, until=lambda: False):
+    from rclpy.experimental import EventsExecutor
+    ex = EventsExecutor()
+    ex.add_node(node)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end and not until():
+        ex.spin_once(timeout_sec=0.01)
+    ex.remove_node(node)
+
+
+def test_pump_rejects_invalid_commands_and_fails_safe(ros, spawned):
+    rclpy, node = ros
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import Float64
+
+    from thermal_mgmt import topics
+    from thermal_mgmt.nodes import common
+    pump = spawned.start([sys.executable, '-m', 'thermal_mgmt.nodes.pump_actuator', '--ros-args',
+                          '-p', 'diagnostics_period_s:=0.2'])
+    flows, diags = [], []
+    node.create_subscription(Float64, topics.PUMP_FLOW, lambda m: flows.append(m.data),
+                             common.DATA_QOS)
+    node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, lambda m: diags.extend(
+        {kv.key: kv.value for kv in s.values} for s in m.status if s.hardware_id == 'pump_actuator'),
+        common.DIAG_QOS)
+    pub = node.create_publisher(Float64, topics.PUMP_COMMAND, common.DATA_QOS)
+    spin_for(rclpy, node, 15, until=lambda: pub.get_subscription_count() > 0 and diags)
+    assert pub.get_subscription_count() == 1, 'pump not discovered'
+    bad = [math.nan, math.inf, -math.inf, -1.0, 1e9]
+    for value in [1.0] + bad + [2.0]:
+        pub.publish(Float64(data=value))
+        spin_for(rclpy, node, 0.005)
+    spin_for(rclpy, node, 0.3, until=lambda: len(flows) >= 7)
+    assert len(flows) >= 7
+    assert all(math.isfinite(f) and 0.25 <= f <= 4.5 for f in flows)
+    diags.clear()
+    spin_for(rclpy, node, 1.0, until=lambda: diags and diags[-1]['fail_safe'] == 'True')
+    last = diags[-1]
+    assert int(last['rejected']) == 3 and int(last['clamped']) == 2
+    # no commands any more: fail-safe ramps the flow to the maximum
+    assert last['fail_safe'] == 'True' and int(last['fail_safe_entries']) >= 1
+    spin_for(rclpy, node, 2.0)
+    assert flows[-1] > 4.4
+    assert pump.poll() is None
+
+
+def _launch(spawned, *args):
+    proc = spawned.start(cli_command('run', '--json', *args))
+    lines = wait_for_line(proc.stderr, 'graph up', 60)
+    return proc, lines
+
+
+def _child_pid(proc, node_name):
+    for pid in descendants(proc.pid):
+        try:
+            cmdline = open(f'/proc/{pid}/cmdline', 'rb').read().split(b'\0')
+        except OSError:
+            continue
+        if f'__node:={node_name}'.encode() in cmdline:
+            return pid
+    raise AssertionError(f'no process for {node_name}')
+
+
+def test_killed_controller_falls_back_within_timeout(spawned, tmp_path):
+    lap = write_test_lap(tmp_path / 'lap.csv', duration_s=8.0)
+    bag = tmp_path / 'kill'
+    proc, _ = _launch(spawned, '--controller', 'pid', '--laps', 1, '--lap', lap, '--bag', bag,
+                      '--candidates', 'pid')
+    time.sleep(3.0)
+    victim = _child_pid(proc, 'pid_controller')
+    import os
+    os.kill(victim, signal.SIGKILL)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1, err          # a node crashed: reported, non-zero at the end
+    result = json.loads(out)
+    assert [c['node'] for c in result['crashed']] == ['pid_controller']
+    assert result['metrics'], 'the run went on and produced metrics'
+    series = analysis.read_run(bag)
+    from thermal_mgmt.bag import open_bag
+    with open_bag(bag) as b:
+        pid_times = [m.log_time_ns * 1e-9 for m in b.messages(['/controller/pid/flow_command'])]
+    switches = [(t, name) for t, name in series.active if name == 'mechanical']
+    assert switches, 'the manager never fell back to mechanical'
+    takeover = switches[0][0] - pid_times[-1]
+    # watchdog: 3 periods (30 ms) + one check period + scheduling slack
+    assert 0 < takeover < 0.1, takeover
+    # and the pump got commands without a long gap (no fail-safe: max flow never commanded)
+    cmd_times = [t for t, _ in series.command]
+    gaps = [b - a for a, b in zip(cmd_times, cmd_times[1:]) if a >= pid_times[-1] - 0.1]
+    assert max(gaps[:20]) < 0.1
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGKILL])
+def test_stopping_run_leaves_no_process(spawned, tmp_path, sig):
+    lap = write_test_lap(tmp_path / 'lap.csv', duration_s=30.0)
+    proc, _ = _launch(spawned, '--controller', 'mechanical', '--laps', 1, '--lap', lap,
+                      '--bag', tmp_path / 'bag', '--candidates', 'mechanical')
+    children = spawned.remember_tree(proc)
+    assert len(children) >= 6
+    time.sleep(1.0)
+    proc.send_signal(sig)
+    proc.wait(30)
+    deadline = time.monotonic() + 15
+    while time.monotonic() < deadline and any(alive(p) for p in children):
+        time.sleep(0.1)
+    assert not [p for p in children if alive(p)], 'node processes survived the launcher'
+    if sig == signal.SIGINT:
+        assert proc.returncode == 130
+
+
+@pytest.mark.parametrize('args, needle', [
+    (['--controller', 'nonsense'], 'unknown controller'),
+    (['--lap', '/nonexistent/lap.csv'], 'cannot read lap file'),
+    (['--config', '/nonexistent/model.yaml'], 'cannot read config'),
+    (['--lockstep', '--rate', '5'], 'not allowed with'),
+])
+def test_bad_input_is_one_line_exit_2(args, needle):
+    proc = subprocess.run(cli_command('run', *args), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert needle in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert 'Traceback' not in proc.stderr

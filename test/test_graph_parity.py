@@ -1,0 +1,85 @@
+"""The graph gives the offline model's numbers: lock-step, --rate 10, single process, replay."""
+import json
+import subprocess
+
+import pytest
+
+from conftest import cli_command, write_test_lap
+from thermal_mgmt import paths
+from thermal_mgmt.model.lap import load_lap
+from thermal_mgmt.model.params import load_config
+from thermal_mgmt.model.simulate import Simulator
+
+TOL_MEAN_K, TOL_STD_K, TOL_HEAT = 0.3, 0.3, 0.02
+
+
+@pytest.fixture(scope='module')
+def lap_file(tmp_path_factory):
+    return write_test_lap(tmp_path_factory.mktemp('lap') / 'lap.csv', duration_s=20.0)
+
+
+def offline(lap_file, strategy, laps=1):
+    cfg = load_config(paths.default_config_path())
+    sim = Simulator(cfg, load_lap(lap_file), cfg.control.period_s, laps)
+    return sim.run(strategy).metrics
+
+
+def run_json(*args, timeout=150):
+    proc = subprocess.run(cli_command('run', '--json', *args), capture_output=True, text=True,
+                          timeout=timeout)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads(proc.stdout)
+
+
+def assert_parity(graph, reference):
+    assert abs(graph['mean_temperature_k'] - reference['mean_temperature_k']) <= TOL_MEAN_K
+    assert abs(graph['std_temperature_k'] - reference['std_temperature_k']) <= TOL_STD_K
+    assert abs(graph['mean_heat_flow_kw'] / reference['mean_heat_flow_kw'] - 1) <= TOL_HEAT
+    assert graph['duration_s'] == reference['duration_s']
+
+
+@pytest.fixture(scope='module')
+def lockstep_run(lap_file, tmp_path_factory):
+    bag = tmp_path_factory.mktemp('bags') / 'pid_lockstep'
+    return run_json('--controller', 'pid', '--lockstep', '--laps', 2, '--lap', lap_file,
+                    '--bag', bag), bag
+
+
+def test_lockstep_multiprocess_parity(lockstep_run, lap_file):
+    result, bag = lockstep_run
+    assert result['ok'] and result['crashed'] == []
+    assert result['run']['steps'] == 4000 and not result['run']['single_process']
+    assert_parity(result['metrics'], offline(lap_file, 'pid', laps=2))
+    # lock-step reproduces the kernel's step order exactly
+    assert result['metrics']['mean_temperature_k'] == pytest.approx(
+        offline(lap_file, 'pid', laps=2)['mean_temperature_k'], abs=1e-6)
+    assert (bag / f'{bag.name}_0.mcap').exists() and (bag / 'metadata.yaml').exists()
+
+
+def test_rate10_parity(lap_file, tmp_path):
+    result = run_json('--controller', 'ff_pid', '--rate', 10, '--laps', 1, '--lap', lap_file,
+                      '--candidates', 'ff_pid', '--bag', tmp_path / 'ff_pid_rate10')
+    assert result['ok']
+    assert result['run']['rate'] == 10.0
+    assert_parity(result['metrics'], offline(lap_file, 'ff_pid'))
+
+
+def test_single_process_lockstep_parity(lap_file, tmp_path):
+    result = run_json('--controller', 'mechanical', '--lockstep', '--single-process', '--laps', 1,
+                      '--lap', lap_file, '--bag', tmp_path / 'mech')
+    assert result['ok'] and result['run']['single_process']
+    assert_parity(result['metrics'], offline(lap_file, 'mechanical'))
+
+
+def test_replay_reproduces_metrics(lockstep_run, tmp_path):
+    result, bag = lockstep_run
+    out = tmp_path / 'replayed'
+    proc = subprocess.run(cli_command('replay', bag, '--controller', 'pid', '--lockstep',
+                                      '--bag', out, '--json'),
+                          capture_output=True, text=True, timeout=150)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    replay = json.loads(proc.stdout)
+    assert replay['run']['laps'] == 2 and 'replayed lap' in replay['run']['lap']
+    assert_parity(replay['metrics'], result['metrics'])
+    assert replay['metrics']['mean_temperature_k'] == pytest.approx(
+        result['metrics']['mean_temperature_k'], abs=1e-9)

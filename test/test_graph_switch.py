@@ -1,0 +1,114 @@
+"""Live switch under load: bumpless (<= 0.05 kg/s), no gap (<= 1.5 periods); services; params."""
+import json
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from conftest import cli_command, wait_for_line, write_test_lap
+from thermal_mgmt import analysis
+
+PERIOD_S = 0.01
+
+
+@pytest.fixture(scope='module')
+def switched_run(tmp_path_factory):
+    from conftest import Spawned
+    tmp = tmp_path_factory.mktemp('switch')
+    lap = write_test_lap(tmp / 'steady.csv', duration_s=24.0, constant=True)
+    bag = tmp / 'bag'
+    spawned = Spawned()
+    try:
+        proc = spawned.start(cli_command('run', '--json', '--controller', 'mechanical', '--laps', 1,
+                                         '--lap', lap, '--bag', bag,
+                                         '--candidates', 'mechanical,ff_pid,pid'))
+        wait_for_line(proc.stderr, 'graph up', 60)
+        time.sleep(6.0)   # steady state under the mechanical law
+        replies = {}
+        for name in ('ff_pid', 'nonsense'):
+            r = subprocess.run(cli_command('switch', name, '--json', '--timeout', '2'),
+                               capture_output=True, text=True, timeout=30)
+            replies[name] = r
+        params = _set_params()
+        status = subprocess.run(cli_command('status', '--json'), capture_output=True, text=True,
+                                timeout=30)
+        out, err = proc.communicate(timeout=60)
+        yield {'proc': proc, 'out': out, 'err': err, 'bag': bag, 'replies': replies,
+               'status': status, 'params': params}
+    finally:
+        spawned.cleanup()
+
+
+def _set_params():
+    """Run-time gains: a positive kp is rejected with a reason, a valid one accepted."""
+    import rclpy
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.signals import SignalHandlerOptions
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node('test_switch_params')
+    try:
+        client = node.create_client(SetParameters, '/pid_controller/set_parameters')
+        assert client.wait_for_service(timeout_sec=10)
+        results = []
+        for kp in (0.5, -1.2):
+            value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=kp)
+            future = client.call_async(SetParameters.Request(
+                parameters=[Parameter(name='control.pid.kp_kg_k_s', value=value)]))
+            rclpy.spin_until_future_complete(node, future, timeout_sec=10)
+            results.append(future.result().results[0])
+        return results
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+def test_switch_cli_reports_effect(switched_run):
+    r = switched_run['replies']['ff_pid']
+    assert r.returncode == 0, r.stderr
+    reply = json.loads(r.stdout)
+    assert reply['reply']['result'] == 'switched'
+    eff = reply['effective']
+    assert eff['from'] == 'mechanical' and eff['to'] == 'ff_pid'
+    assert eff['effective_at_s'] >= eff['requested_at_s']
+    assert eff['effective_at_s'] - eff['requested_at_s'] < 1.5 * PERIOD_S + 0.02
+
+
+def test_unknown_switch_is_rejected(switched_run):
+    r = switched_run['replies']['nonsense']
+    assert r.returncode == 2 and 'unknown controller' in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_status_lists_candidates(switched_run):
+    s = switched_run['status']
+    assert s.returncode == 0, s.stderr
+    listing = json.loads(s.stdout)
+    assert listing['active'] == 'ff_pid', listing
+    names = {c['name']: c for c in listing['candidates']}
+    assert {'mechanical', 'ff_pid', 'pid'} <= set(names), listing
+    assert {'mechanical', 'ff_pid', 'pid'} <= set(names)
+    assert names['ff_pid']['state'] == 'active' and names['pid']['state'] == 'inactive'
+    assert names['pid']['messages'] > 0 and names['mechanical']['messages'] > 0
+    assert any(n.endswith('/engine_plant') for n in listing['nodes']), listing['nodes']
+
+
+def test_runtime_gain_validation(switched_run):
+    rejected, accepted = switched_run['params']
+    assert not rejected.successful and 'must be finite and <= 0' in rejected.reason
+    assert accepted.successful
+
+
+def test_switch_is_bumpless_and_gapless(switched_run):
+    assert switched_run['proc'].returncode == 0, switched_run['err'][-2000:]
+    series = analysis.read_run(switched_run['bag'])
+    t_switch = [t for t, name in series.active if name == 'ff_pid']
+    assert t_switch, 'no switch recorded'
+    times = np.array([t for t, _ in series.command])
+    values = np.array([v for _, v in series.command])
+    i = int(np.searchsorted(times, t_switch[0]))      # first command after the switch
+    bump = abs(values[i] - values[i - 1])
+    assert bump <= 0.05, (values[i - 3:i + 3], bump)
+    gaps = np.diff(times[i - 2:i + 3])
+    assert gaps.max() <= 1.5 * PERIOD_S, gaps
