@@ -291,8 +291,11 @@ class GraphPlan:
             section = copy.deepcopy(self.graph_cfg.get(spec.name, {}).get('ros__parameters', {}))
             for key, value in spec.params.items():
                 _set(section, key, value)
-            if spec.name == 'recorder' and self.sim_time:
-                section['use_sim_time'] = True
+            if spec.name == 'recorder':
+                # Log times on wall (receive) time: the recorder's sim-time mode currently fails
+                # on messages that arrive before the first /clock (negative publish time).
+                # Header stamps carry the step time; analysis aligns by step, not log time.
+                section['use_sim_time'] = False
             tree[spec.name] = {'ros__parameters': section}
         return tree
 
@@ -517,8 +520,8 @@ def run_graph(opts):
             if time.monotonic() > deadline:
                 raise UserError(f'the graph did not come up within {opts.discovery_timeout_s} s '
                                 f'(waiting for {missing}); node logs: {workdir}/logs')
-            if any(c['node'] in ('engine_plant', 'lap_player', 'pump_actuator', 'controller_manager')
-                   for c in crashed):
+            if any(c['node'] in ('engine_plant', 'lap_player', 'pump_actuator', 'controller_manager',
+                                 'recorder') for c in crashed):
                 raise UserError(f'node {crashed[0]["node"]} failed at start-up: '
                                 f'{crashed[0]["log_tail"]}')
         settle = time.monotonic() + 0.3
