@@ -77,6 +77,8 @@ class RunOptions:
     keep_logs: bool = False
     progress: object = None      # callable(str) for status lines, or None
     on_started: object = None    # callable(GraphRun) once the graph runs (tests, bench)
+    on_finished: object = None   # callable(GraphRun) after the last step, before the stop
+    max_steps: int = None        # stop after this many steps (bench; metrics need a full lap)
 
 
 @dataclass
@@ -167,6 +169,8 @@ class GraphPlan:
         self.laps = int(laps)
         self.steps_per_lap = lapmod.steps_per_lap(self.lap, dt)
         self.steps = self.steps_per_lap * self.laps
+        if opts.max_steps:
+            self.steps = min(self.steps, int(opts.max_steps))
         c = self.config.control
         self.target_k = float(opts.target_k if opts.target_k is not None else c.target_k)
         self.target_coasting_k = float(opts.target_coasting_k if opts.target_coasting_k is not None
@@ -221,7 +225,8 @@ class GraphPlan:
             NodeSpec('engine_plant', 'engine_plant', 'EnginePlant',
                      dict(mode, steps=self.steps, wait_for_start=True,
                           rate=float(self.opts.rate or 1.0), publish_clock=self.sim_time,
-                          answer_timeout_s=0.1 if self.sim_time and not self.opts.lockstep else 0.0),
+                          answer_timeout_s=0.1 if self.sim_time and not self.opts.lockstep else 0.0,
+                          clock_every_steps=10 if self.opts.lockstep else 1),
                      pubs=(topics.HEAD_TEMPERATURE, topics.WATER_TEMPERATURE, topics.HEAT_FLOW)
                      + ((topics.CLOCK,) if self.sim_time else ()),
                      subs=(topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD, topics.PUMP_FLOW)),
@@ -236,9 +241,13 @@ class GraphPlan:
                    'control.target_coasting_k': self.target_coasting_k}
         needs_ff = any(c in ('feedforward', 'ff_pid') for c in self.candidates)
         if needs_ff:
+            ff_candidate = 'feedforward' in self.candidates
             nodes.append(NodeSpec('feedforward_controller', 'feedforward_controller',
-                                  'FeedforwardController', dict(mode, **targets),
-                                  pubs=(topics.NOMINAL_FLOW, topics.candidate_command_topic('feedforward')),
+                                  'FeedforwardController',
+                                  dict(mode, publish_candidate=ff_candidate, **targets),
+                                  pubs=(topics.NOMINAL_FLOW,) + (
+                                      (topics.candidate_command_topic('feedforward'),)
+                                      if ff_candidate else ()),
                                   subs=(topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD)))
         for cand in self.candidates:
             if cand == 'feedforward':
@@ -554,6 +563,8 @@ def run_graph(opts):
             check_children()
         stats = {k: {'level': v[0], 'message': v[1], 'values': v[2]}
                  for k, v in monitor.status.items()}
+        if opts.on_finished:
+            opts.on_finished(run)
     except KeyboardInterrupt:
         interrupted = True
         say('interrupted: stopping the graph')
@@ -567,7 +578,8 @@ def run_graph(opts):
     wall = time.monotonic() - t0
     run_s = (t_end - t_start) if (t_start and t_end) else 0.0
     metrics, info = {}, dict(plan.info)
-    if plan.bag_dir and not interrupted and Path(plan.bag_dir).exists():
+    if plan.bag_dir and not interrupted and Path(plan.bag_dir).exists() \
+            and plan.steps >= plan.steps_per_lap:
         from thermal_mgmt import analysis
         try:
             metrics, series = analysis.run_metrics(plan.bag_dir, plan.config)

@@ -13,7 +13,7 @@ in (else it closes when the answer arrives), waiting at most that long (wall) be
 with the latest flow; one tick starts at most one step, so sim time runs at R x real time or as
 fast as the ring answers, whichever is slower, and the result
 does not depend on the machine's load (unless a node fails, which the watchdogs then handle). With `publish_clock` it publishes /clock =
-k * dt before each step (sim time for every node). `steps` (0 = forever) ends the run; the plant
+k * dt before each step (every `clock_every_steps` steps: lock-step nodes do not need it). `steps` (0 = forever) ends the run; the plant
 then reports `done` on /diagnostics. Statistics for the bench (period jitter, stale flow steps)
 are in its diagnostics.
 """
@@ -43,12 +43,14 @@ class EnginePlant(common.GraphNode):
         self.declare_parameter('steps', 0)
         self.declare_parameter('publish_clock', False)
         self.declare_parameter('answer_timeout_s', 0.0)
+        self.declare_parameter('clock_every_steps', 1)
         self.rate = float(self.get_parameter('rate').value)
         if not self.rate > 0:
             raise ValueError('rate must be > 0')
         self.steps = int(self.get_parameter('steps').value)
         self.publish_clock = bool(self.get_parameter('publish_clock').value)
         self.answer_timeout_s = float(self.get_parameter('answer_timeout_s').value)
+        self.clock_every = max(int(self.get_parameter('clock_every_steps').value), 1)
         self._waiting_since = None
         self._flow_new = False          # a pump answer arrived since the last step closed
         self.combustion = common.FastCombustion(self.config.combustion)
@@ -122,9 +124,10 @@ class EnginePlant(common.GraphNode):
     def _close_paced(self, now):
         self._waiting_since = None
         self._tick_ns.append(now)
-        if self.answer_timeout_s <= 0 and \
-                now - (self._start_ns + (self.k + 1) * self._period_ns) > self._period_ns // 2:
-            self.late_steps += 1
+        if self.answer_timeout_s <= 0 and self._tick_ns and len(self._tick_ns) > 1:
+            interval = now - self._tick_ns[-2]
+            if interval > 1.5 * self._period_ns:   # a tick came late: periods were missed
+                self.late_steps += max(int(round(interval / self._period_ns)) - 1, 1)
         if not self._flow_new:
             self.stale_steps += 1
         self._flow_new = False
@@ -146,7 +149,7 @@ class EnginePlant(common.GraphNode):
     def _publish_temperature(self):
         """Start of step k: publish /clock (sim modes) and T_k."""
         stamp = self._stamp()
-        if self._clock_pub is not None:
+        if self._clock_pub is not None and self.k % self.clock_every == 0:
             self._clock_pub.publish(self._clock_msg)
         self._t_msg.header.stamp.sec, self._t_msg.header.stamp.nanosec = stamp.sec, stamp.nanosec
         self._t_msg.temperature = topics.kelvin_to_celsius(self.temperature_k)

@@ -2,7 +2,8 @@
 
 For each operating point (speed and load of step k) publishes the nominal flow on
 `/controller/nominal_flow` (used by the ff_pid candidate) and the same value as candidate
-`feedforward` on `/controller/feedforward/flow_command`; the target it used (by load state:
+`feedforward` on `/controller/feedforward/flow_command` (unless `publish_candidate` is false: then only the
+nominal flow for ff_pid); the target it used (by load state:
 control.target_k at full load, control.target_coasting_k coasting) on
 `/controller/target_temperature` (sensor_msgs/Temperature degC) when it changes.
 """
@@ -24,12 +25,14 @@ class FeedforwardController(common.GraphNode):
     def __init__(self, node_name='feedforward_controller', **kwargs):
         super().__init__(node_name, **kwargs)
         self.declare_parameter('candidate', 'feedforward')
+        self.declare_parameter('publish_candidate', True)
         self.name = self.get_parameter('candidate').value
+        self.publish_candidate = bool(self.get_parameter('publish_candidate').value)
         self.combustion = common.FastCombustion(self.config.combustion)
         self.inputs = common.StepInputs(self.lockstep, (SPEED, LOAD))
         self._nominal_pub = self.create_publisher(Float64, topics.NOMINAL_FLOW, common.DATA_QOS)
-        self._cmd_pub = self.create_publisher(Float64, topics.candidate_command_topic(self.name),
-                                              common.DATA_QOS)
+        self._cmd_pub = (self.create_publisher(Float64, topics.candidate_command_topic(self.name),
+                                               common.DATA_QOS) if self.publish_candidate else None)
         self._target_pub = self.create_publisher(Temperature, topics.TARGET_TEMPERATURE,
                                                  common.DATA_QOS)
         self.create_subscription(Float64, topics.ENGINE_SPEED,
@@ -58,7 +61,8 @@ class FeedforwardController(common.GraphNode):
             e.reynolds_exponent, e.inlet_water_temperature_k, p.min_flow_kg_s, p.max_flow_kg_s)
         self._msg.data = self.last
         self._nominal_pub.publish(self._msg)
-        self._cmd_pub.publish(self._msg)
+        if self.publish_candidate:
+            self._cmd_pub.publish(self._msg)
         if target != self._last_target:   # published on change (and at the first step)
             self._last_target = target
             self._target.header.stamp = self.get_clock().now().to_msg()
