@@ -50,7 +50,6 @@ class Probe:
 
         from thermal_mgmt import topics
         from thermal_mgmt.nodes import common
-        self.node = run.monitor.create_subscription  # noqa: F841 (keep the API visible)
         self.t_temp, self.t_flow = [], []
         mon = run.monitor
         mon.create_subscription(Temperature, topics.HEAD_TEMPERATURE,

@@ -22,8 +22,8 @@ from thermal_mgmt.model.lap import Lap
 from thermal_mgmt.model.metrics import lap_metrics
 from thermal_mgmt.model.params import HydraulicParams
 
-START_TOPIC = '/graph/start'
-ACTIVE_TOPIC = '/controller_manager/active_controller'
+START_TOPIC = topics.GRAPH_START
+ACTIVE_TOPIC = topics.ACTIVE_CONTROLLER
 NEEDED = (topics.HEAD_TEMPERATURE, topics.HEAT_FLOW, topics.PUMP_FLOW)
 
 

@@ -15,6 +15,9 @@ TARGET_TEMPERATURE = '/controller/target_temperature'  # sensor_msgs/Temperature
 NOMINAL_FLOW = '/controller/nominal_flow'     # std_msgs/Float64, kg/s (feed-forward output)
 CLOCK = '/clock'                              # rosgraph_msgs/Clock
 DIAGNOSTICS = '/diagnostics'                  # diagnostic_msgs/DiagnosticArray
+ACTIVE_CONTROLLER = '/controller_manager/active_controller'  # std_msgs/String, latched
+GRAPH_START = '/graph/start'                  # std_msgs/String JSON run info, latched (launcher)
+GRAPH_READY = '/graph/ready'                  # std_msgs/String JSON matched endpoints, per node
 
 
 def candidate_command_topic(controller_name):

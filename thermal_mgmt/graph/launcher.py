@@ -16,7 +16,6 @@ import json
 import os
 import shutil
 import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -33,7 +32,7 @@ from thermal_mgmt.graph import supervisor
 
 CONTROLLERS = ('mechanical', 'feedforward', 'pid', 'ff_pid')
 CANDIDATES = ('mechanical', 'feedforward', 'pid', 'ff_pid', 'anticyclical')
-START_TOPIC = '/graph/start'
+START_TOPIC = topics.GRAPH_START
 RECORDER_READY = '/recorder/ready'
 # candidate -> (node name, module, class, extra params)
 CANDIDATE_NODES = {

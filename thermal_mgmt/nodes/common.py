@@ -28,8 +28,8 @@ from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import params
 
 CONFIG_ENV = 'THERMAL_MGMT_CONFIG'
-START_TOPIC = '/graph/start'          # std_msgs/String JSON run info, transient local
-READY_TOPIC = '/graph/ready'          # std_msgs/String JSON matched endpoint counts, until start
+START_TOPIC = topics.GRAPH_START      # std_msgs/String JSON run info, transient local
+READY_TOPIC = topics.GRAPH_READY      # std_msgs/String JSON matched endpoint counts, until start
 # Data topics: reliable, keep-last deep enough that lock-step never loses a step.
 DATA_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)

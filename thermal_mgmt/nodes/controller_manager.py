@@ -84,6 +84,7 @@ class ControllerManager(common.GraphNode):
         self.watchdog_trips = 0
         self.last_switch = None
         self.pending = None
+        self._tripped = None
         self._last_forward_wall = time.monotonic()
         self._cmd_pub = self.create_publisher(Float64, topics.PUMP_COMMAND, common.DATA_QOS)
         self._active_pub = self.create_publisher(String, '~/active_controller', common.LATCHED_QOS)
@@ -129,6 +130,8 @@ class ControllerManager(common.GraphNode):
         return self._now_s() - cand.last_s <= self.timeout_s
 
     def _on_candidate(self, cand, value):
+        if self._tripped == cand.name:
+            self._tripped = None
         cand.last_s = self._now_s()
         cand.last_wall = time.monotonic()
         cand.last_value = value
@@ -289,7 +292,7 @@ class ControllerManager(common.GraphNode):
             silent = self._now_s() - cand.last_s
             if silent <= self.timeout_s:
                 return
-        if self.active == self.fallback:
+        if self.active == self.fallback or self._tripped == self.active:
             return
         fallback = self.candidates.get(self.fallback)
         self.watchdog_trips += 1
@@ -297,6 +300,7 @@ class ControllerManager(common.GraphNode):
         if fallback is not None and self.is_fresh(fallback):
             self.switch_to(self.fallback, f'watchdog: {self.active} silent {silent:.3f} s')
         else:
+            self._tripped = self.active   # once per silence: until it speaks again
             self.get_logger().error('watchdog: fallback not fresh either; pump will go fail-safe')
 
     def diagnostic_status(self):

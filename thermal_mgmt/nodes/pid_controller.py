@@ -28,7 +28,7 @@ from thermal_mgmt.model.pid import Pid
 from thermal_mgmt.nodes import common
 
 TEMP, LOAD, NOMINAL = 'temperature', 'load', 'nominal'
-ACTIVE_TOPIC = '/controller_manager/active_controller'
+ACTIVE_TOPIC = topics.ACTIVE_CONTROLLER
 
 
 class PidController(common.GraphNode):
