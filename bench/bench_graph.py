@@ -84,7 +84,7 @@ def realtime(duration_s, controller):
 
     bag = Path(tempfile.mkdtemp(prefix='bench_graph_')) / 'realtime'
     steps = int(round(duration_s / 0.01))
-    result = run_graph(RunOptions(controller=controller, rate=1.0, laps=1, max_steps=steps,
+    result = run_graph(RunOptions(controller=controller, rate=1.0, laps=1000, max_steps=steps,
                                   bag_dir=str(bag), on_started=started, on_finished=finished))
     plant = result.stats.get('engine_plant', {}).get('values', {})
     hz = os.sysconf('SC_CLK_TCK')

@@ -159,10 +159,10 @@ class GraphPlan:
         if opts.replay_bag:
             from thermal_mgmt import analysis
             self.lap, recorded = analysis.lap_from_bag(opts.replay_bag, dt)
-            laps = opts.laps or recorded.get('laps') or self.config.laps
+            laps = opts.laps if opts.laps is not None else (recorded.get('laps') or self.config.laps)
         else:
             self.lap = lapmod.load_lap(opts.lap_file or paths.default_lap_path())
-            laps = opts.laps or self.config.laps
+            laps = opts.laps if opts.laps is not None else self.config.laps
         if laps < 1:
             raise UserError(f'--laps {laps}: at least 1')
         self.laps = int(laps)
