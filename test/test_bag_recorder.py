@@ -118,12 +118,16 @@ def test_log_time_on_sim_time(graph, tmp_path):
         clock_pub.publish(msg)
 
     proc = _start_recorder(graph, tmp_path / 'sim', [topic], '-p', 'use_sim_time:=true')
+    _publish(graph, pub, 0.2)  # before any /clock: recorded at time 0, never negative
     _publish(graph, {}, 0.5, on_tick=tick)  # the recorder's clock follows /clock first
     _publish(graph, pub, 1.0, on_tick=lambda k: tick(50 + k))
     graph.spin_for(0.3)
     code, out = stop(proc)
     assert code == 0, out
     with open_bag(tmp_path / 'sim') as bag:
-        times = [m.log_time_ns for m in bag.messages([topic])]
+        stamps = [(m.log_time_ns, m.publish_time_ns) for m in bag.messages([topic])]
+    early = [s for s in stamps if s[0] == 0]
+    times = [log for log, _ in stamps if log != 0]
+    assert early and all(publish == 0 for _, publish in early)
     assert len(times) >= 90
     assert all(sim_start_ns <= t <= sim_start_ns + 2 * 10**9 for t in times), times[:3]

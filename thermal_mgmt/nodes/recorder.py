@@ -179,7 +179,8 @@ class RecorderNode(Node):
                 stamp = deserialize_message(data, ClockMsg).clock
                 self._sim_now_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
                 continue
-            write(name, data, self._sim_now_ns, self._sim_now_ns - (received_ns - source_ns))
+            # Before the first /clock both are 0 (as rosbag2's log time); never negative.
+            write(name, data, self._sim_now_ns, max(self._sim_now_ns - (received_ns - source_ns), 0))
 
     def close(self):
         """Finalise the bag (MCAP summary, metadata.yaml); the node stays usable for teardown."""
