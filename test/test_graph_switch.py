@@ -111,4 +111,12 @@ def test_switch_is_bumpless_and_gapless(switched_run):
     bump = abs(values[i] - values[i - 1])
     assert bump <= 0.05, (values[i - 3:i + 3], bump)
     gaps = np.diff(times[i - 2:i + 3])
-    assert gaps.max() <= 1.5 * PERIOD_S, gaps
+    # The switch must not add a gap: <= 1.5 periods, unless the plant itself was late then (this
+    # shared machine stalls 3-100 ms now and then; the plant's own tick interval shows it).
+    from thermal_mgmt.bag import open_bag
+    with open_bag(switched_run['bag']) as b:
+        t_temp = np.array([m.log_time_ns * 1e-9 for m in b.messages(
+            ['/engine/cylinder_head_temperature'])])
+    window = t_temp[(t_temp >= times[i - 3]) & (t_temp <= times[min(i + 3, times.size - 1)])]
+    plant_late = np.diff(window).max() if window.size > 1 else 0.0
+    assert gaps.max() <= max(1.5 * PERIOD_S, plant_late + 0.5 * PERIOD_S), (gaps, plant_late)

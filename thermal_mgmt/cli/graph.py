@@ -28,6 +28,9 @@ def _common_run_args(p):
                    default='localhost',
                    help='ROS_AUTOMATIC_DISCOVERY_RANGE (default localhost: no commands from the '
                         'network; subnet to reach a rig)')
+    p.add_argument('--nice', type=int, default=-5,
+                   help='priority adjustment of the node processes (default -5: ahead of other '
+                        'load when permitted; 0 = off; the recorder stays at 0)')
     p.add_argument('--keep-logs', action='store_true', help='keep the node logs')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
 
@@ -89,6 +92,7 @@ def _options(args, **extra):
                       single_process=args.single_process, config_path=args.config,
                       graph_config=args.graph_config, domain_id=args.domain_id,
                       discovery=args.discovery, candidates=cands, keep_logs=args.keep_logs,
+                      nice=args.nice,
                       progress=_progress(args), **extra)
 
 
@@ -153,14 +157,24 @@ class _Client:
         rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
         self.rclpy = rclpy
         self.node = rclpy.create_node('thermal_mgmt_cli', start_parameter_services=False)
+        self.clients = {}
 
     def call(self, srv_type, name, request, timeout_s=3.0):
-        client = self.node.create_client(srv_type, name)
+        client = self.clients.get(name)
+        if client is None:
+            client = self.clients[name] = self.node.create_client(srv_type, name)
+            deadline = time.monotonic() + timeout_s
+            while not client.wait_for_service(timeout_sec=0.1):
+                if time.monotonic() > deadline:
+                    raise UserError(f'no graph answers on {name} (is `thermal-mgmt run` running, '
+                                    'same --domain-id?)')
+            # wait_for_service sees the server's request reader; give discovery time to match its
+            # response writer with our reader too, else the server's rmw blocks its (single)
+            # thread on the first response and the manager misses a period.
+            settle = time.monotonic() + 0.5
+            while time.monotonic() < settle:
+                self.rclpy.spin_once(self.node, timeout_sec=0.05)
         deadline = time.monotonic() + timeout_s
-        while not client.wait_for_service(timeout_sec=0.1):
-            if time.monotonic() > deadline:
-                raise UserError(f'no graph answers on {name} (is `thermal-mgmt run` running, '
-                                'same --domain-id?)')
         future = client.call_async(request)
         self.rclpy.spin_until_future_complete(self.node, future,
                                               timeout_sec=max(deadline - time.monotonic(), 1.0))

@@ -78,6 +78,7 @@ class RunOptions:
     on_started: object = None    # callable(GraphRun) once the graph runs (tests, bench)
     on_finished: object = None   # callable(GraphRun) after the last step, before the stop
     max_steps: int = None        # stop after this many steps (bench; metrics need a full lap)
+    nice: int = -5               # priority of the node processes (recorder: 0); ignored if not permitted
 
 
 @dataclass
@@ -368,7 +369,8 @@ class GraphRun:
         for spec in self.out_of_process():
             cmd = [sys.executable, '-m', f'thermal_mgmt.nodes.{spec.module}', '--ros-args',
                    '-r', f'__node:={spec.name}', '--params-file', self.params_file]
-            self.processes.spawn(spec.name, cmd, env)
+            nice = self.plan.opts.nice if spec.name != 'recorder' else 0
+            self.processes.spawn(spec.name, cmd, env, nice=nice)
 
     def create_in_process(self, context_args):
         """All nodes in this process (single-process mode)."""

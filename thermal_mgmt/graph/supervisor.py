@@ -14,9 +14,14 @@ from pathlib import Path
 PR_SET_PDEATHSIG = 1
 
 
-def _preexec(group, parent_pid):
+def _preexec(group, parent_pid, nice):
     def run():
         os.setpgid(0, group)
+        if nice:
+            try:
+                os.nice(nice)     # negative: ahead of other load (needs privileges; else ignored)
+            except OSError:
+                pass
         try:
             ctypes.CDLL('libc.so.6', use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
         except OSError:
@@ -36,13 +41,13 @@ class Supervisor:
         self._reported = set()
         self._stopping = False
 
-    def spawn(self, name, cmd, env):
-        """Start one node process."""
+    def spawn(self, name, cmd, env, nice=0):
+        """Start one node process (nice: priority adjustment, e.g. -5 for the control ring)."""
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log = open(self.log_dir / f'{name}.log', 'wb')
         proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=log,
                                 stderr=subprocess.STDOUT,
-                                preexec_fn=_preexec(self.group, os.getpid()))
+                                preexec_fn=_preexec(self.group, os.getpid(), nice))
         log.close()
         if not self.group:
             self.group = proc.pid

@@ -99,6 +99,12 @@ class ControllerManager(common.GraphNode):
         if period > 0:
             self.create_timer(period, self._discover, clock=common.wall_clock())
         self._publish_active()
+        # Warm up what the first switch request uses (lazy type-support loading took ~10 ms,
+        # a missed period, on the first request).
+        SetParameters.Response(results=[SetParametersResult(successful=True, reason='')])
+        Trigger.Response(success=True, message=json.dumps(self.listing()))
+        self.get_logger().info(f'candidates {", ".join(self.candidates)}; active {self.active}, '
+                               f'fallback {self.fallback}')
 
     # -- candidates ---------------------------------------------------------------------------
     def _add(self, name, topic, builtin=False):
@@ -208,6 +214,7 @@ class ControllerManager(common.GraphNode):
             self.get_logger().warning(f'pending switch to {name} timed out')
 
     def _on_switch(self, request, response):
+        self._switch_wall = time.monotonic()
         args = {}
         for p in request.parameters:
             v = p.value
@@ -216,6 +223,13 @@ class ControllerManager(common.GraphNode):
         result = self.handle_switch(args)
         response.results = [SetParametersResult(successful=result['result'] != 'rejected',
                                                 reason=json.dumps(result))]
+        if result['result'] == 'switched' and self.last_switch is not None:
+            self.last_switch['service_ms'] = (time.monotonic() - self._switch_wall) * 1e3
+            self.last_switch['since_last_forward_ms'] = (
+                self._switch_wall - self._last_forward_wall) * 1e3
+        self.get_logger().debug(f'switch request handled in '
+                               f'{(time.monotonic() - self._switch_wall) * 1e3:.2f} ms; last forward '
+                               f'{(self._switch_wall - self._last_forward_wall) * 1e3:.2f} ms before it')
         return response
 
     def handle_switch(self, args):
