@@ -9,7 +9,7 @@ from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.metrics import heat_saving
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.model.pid import Pid
-from thermal_mgmt.model.simulate import Simulator, engine_vector
+from thermal_mgmt.model.simulate import Simulator
 from thermal_mgmt.paths import default_config_path, default_lap_path
 
 
@@ -32,7 +32,7 @@ def test_water_heating_is_solved_exactly(config):
     """T_w = T_wi + Q/(m c_pw) and Q = A alpha_w (T - T_w) hold together, no iteration."""
     e = config.engine
     temperature, flow = 420.0, 0.6
-    _, water, heat = physics.plant_step(temperature, flow, 1500.0, 1100.0, 0.01, *engine_vector(e))
+    _, water, heat = physics.plant_step(temperature, flow, 1500.0, 1100.0, 0.01, *e.plant_args())
     assert water == pytest.approx(e.inlet_water_temperature_k + heat / (flow * e.water_heat_capacity_j_kg_k), rel=1e-12)
     alpha_w = physics.water_htc(flow, e.reference_htc_w_m2_k, e.reference_flow_kg_s, e.reynolds_exponent)
     assert heat == pytest.approx(e.water_wetted_area_m2 * alpha_w * (temperature - water), rel=1e-12)
@@ -40,7 +40,7 @@ def test_water_heating_is_solved_exactly(config):
 
 def test_plant_step_matches_ode_solution(config):
     """The exponential step equals a fine RK4 integration of the paper's ODE with held inputs."""
-    eng = engine_vector(config.engine)
+    eng = config.engine.plant_args()
     e = config.engine
     t, flow, alpha_c, act, dt = 400.0, 1.0, 1500.0, 1100.0, 0.5
     exact, _, _ = physics.plant_step(t, flow, alpha_c, act, dt, *eng)

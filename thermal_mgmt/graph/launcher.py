@@ -301,10 +301,10 @@ class GraphPlan:
             for key, value in spec.params.items():
                 _set(section, key, value)
             if spec.name == 'recorder':
-                # Log times on wall (receive) time: the recorder's sim-time mode currently fails
-                # on messages that arrive before the first /clock (negative publish time).
-                # Header stamps carry the step time; analysis aligns by step, not log time.
-                section['use_sim_time'] = False
+                # Log times on the graph's clock: /clock in the sim-time modes (in lock-step
+                # the plant sends it every `clock_every_steps`, so log times are that coarse;
+                # analysis aligns samples by step, not by log time).
+                section['use_sim_time'] = self.sim_time
             tree[spec.name] = {'ros__parameters': section}
         return tree
 

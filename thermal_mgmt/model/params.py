@@ -36,6 +36,12 @@ class EngineParams:
         """Heat capacity per water-wetted area, C_v * rho * dx."""
         return self.solid_heat_capacity_j_kg_k * self.solid_density_kg_m3 * self.wall_thickness_m
 
+    def plant_args(self):
+        """The engine parameters in `physics.plant_step`'s argument order (after dt)."""
+        return (self.capacity_j_m2_k, self.area_ratio_chi, self.reference_htc_w_m2_k,
+                self.reference_flow_kg_s, self.reynolds_exponent, self.water_wetted_area_m2,
+                self.water_heat_capacity_j_kg_k, self.inlet_water_temperature_k)
+
 
 @dataclass(frozen=True)
 class CombustionMaps:

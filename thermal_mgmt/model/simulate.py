@@ -35,10 +35,7 @@ class Result:
 
 def engine_vector(engine):
     """Engine parameters in the order the compiled plant step takes them."""
-    return np.array([engine.capacity_j_m2_k, engine.area_ratio_chi, engine.reference_htc_w_m2_k,
-                     engine.reference_flow_kg_s, engine.reynolds_exponent,
-                     engine.water_wetted_area_m2, engine.water_heat_capacity_j_kg_k,
-                     engine.inlet_water_temperature_k])
+    return np.array(engine.plant_args())
 
 
 def pump_vector(pump):

@@ -47,35 +47,6 @@ def model_config_path():
     return os.environ.get(CONFIG_ENV) or str(paths.default_config_path())
 
 
-def engine_args(engine):
-    """Engine parameters in plant_step's argument order (as simulate.engine_vector)."""
-    return (engine.capacity_j_m2_k, engine.area_ratio_chi, engine.reference_htc_w_m2_k,
-            engine.reference_flow_kg_s, engine.reynolds_exponent, engine.water_wetted_area_m2,
-            engine.water_heat_capacity_j_kg_k, engine.inlet_water_temperature_k)
-
-
-class FastCombustion:
-    """Scalar look-up with the same interpolation as CombustionModel.at (no array overhead)."""
-
-    def __init__(self, maps):
-        import numpy as np
-        self._interp = np.interp
-        self.speed = np.asarray(maps.speed_rpm)
-        self.full = (np.asarray(maps.full_load_htc_w_m2_k), np.asarray(maps.full_load_act_k))
-        self.coast = (np.asarray(maps.coasting_htc_w_m2_k), np.asarray(maps.coasting_act_k))
-
-    def at(self, speed_rpm, full_load):
-        """(<alpha_c>, T_mod) at one operating point."""
-        htc, act = self.full if full_load else self.coast
-        return (float(self._interp(speed_rpm, self.speed, htc)),
-                float(self._interp(speed_rpm, self.speed, act)))
-
-
-def initial_flow(cfg):
-    """m_0: the engine's reference flow clipped to the pump limits."""
-    return min(max(cfg.engine.reference_flow_kg_s, cfg.pump.min_flow_kg_s), cfg.pump.max_flow_kg_s)
-
-
 def wall_clock():
     """A steady clock for timers that must run whatever the ROS time does."""
     return Clock(clock_type=ClockType.STEADY_TIME)

@@ -27,6 +27,7 @@ from std_msgs.msg import Bool, Float64
 
 from thermal_mgmt import topics
 from thermal_mgmt.model import physics
+from thermal_mgmt.model.combustion import CombustionModel
 from thermal_mgmt.nodes import common
 
 SPEED, LOAD, FLOW = 'speed', 'load', 'flow'
@@ -53,8 +54,8 @@ class EnginePlant(common.GraphNode):
         self.clock_every = max(int(self.get_parameter('clock_every_steps').value), 1)
         self._waiting_since = None
         self._flow_new = False          # a pump answer arrived since the last step closed
-        self.combustion = common.FastCombustion(self.config.combustion)
-        self._engine = common.engine_args(self.config.engine)
+        self.combustion = CombustionModel(self.config.combustion)
+        self._engine = self.config.engine.plant_args()
         self.temperature_k = self.config.engine.initial_temperature_k
         self.k = 0
         self.done = False
@@ -133,7 +134,7 @@ class EnginePlant(common.GraphNode):
         self._flow_new = False
         values = self.inputs.take()
         if values[FLOW] is None:
-            values[FLOW] = common.initial_flow(self.config)
+            values[FLOW] = self.config.initial_flow_kg_s
         if values[SPEED] is None or values[LOAD] is None:
             self.stale_steps += 1
             return
@@ -162,7 +163,7 @@ class EnginePlant(common.GraphNode):
         temperature and heat flow.
         """
         speed, full, flow = values[SPEED], values[LOAD], values[FLOW]
-        alpha_c, act = self.combustion.at(speed, full)
+        alpha_c, act = self.combustion.point(speed, full)
         t_next, water_k, heat_w = physics.plant_step(
             self.temperature_k, flow, alpha_c, act, self.dt, *self._engine)
         stamp = self._t_msg.header.stamp

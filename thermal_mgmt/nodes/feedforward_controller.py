@@ -14,6 +14,7 @@ from std_msgs.msg import Bool, Float64
 
 from thermal_mgmt import topics
 from thermal_mgmt.model import physics
+from thermal_mgmt.model.combustion import CombustionModel
 from thermal_mgmt.nodes import common
 
 SPEED, LOAD = 'speed', 'load'
@@ -28,7 +29,7 @@ class FeedforwardController(common.GraphNode):
         self.declare_parameter('publish_candidate', True)
         self.name = self.get_parameter('candidate').value
         self.publish_candidate = bool(self.get_parameter('publish_candidate').value)
-        self.combustion = common.FastCombustion(self.config.combustion)
+        self.combustion = CombustionModel(self.config.combustion)
         self.inputs = common.StepInputs(self.lockstep, (SPEED, LOAD))
         self._nominal_pub = self.create_publisher(Float64, topics.NOMINAL_FLOW, common.DATA_QOS)
         self._cmd_pub = (self.create_publisher(Float64, topics.candidate_command_topic(self.name),
@@ -55,7 +56,7 @@ class FeedforwardController(common.GraphNode):
     def _compute(self, speed, load):
         c, e, p = self.config.control, self.config.engine, self.config.pump
         target = physics.target_for_load(load, c.target_k, c.target_coasting_k)
-        alpha_c, act = self.combustion.at(speed, load)
+        alpha_c, act = self.combustion.point(speed, load)
         self.last = physics.feedforward_flow(
             alpha_c, act, target, e.area_ratio_chi, e.reference_htc_w_m2_k, e.reference_flow_kg_s,
             e.reynolds_exponent, e.inlet_water_temperature_k, p.min_flow_kg_s, p.max_flow_kg_s)

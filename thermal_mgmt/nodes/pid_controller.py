@@ -104,7 +104,7 @@ class PidController(common.GraphNode):
         self.feedforward, self.target_k = ff, target
         try:
             if not self.initialised:
-                self.pid.reset(common.initial_flow(self.config), target, temperature, ff)
+                self.pid.reset(self.config.initial_flow_kg_s, target, temperature, ff)
                 self.initialised = True
             if self.active is not None and self.active != self.name and self.applied is not None:
                 self.tracking = True

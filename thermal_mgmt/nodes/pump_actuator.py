@@ -32,7 +32,7 @@ class PumpActuator(common.GraphNode):
         self.declare_parameter('lockstep_timeout_s', 0.5)
         pump = self.config.pump
         self._limits = (pump.time_constant_s, pump.min_flow_kg_s, pump.max_flow_kg_s)
-        self.flow = common.initial_flow(self.config)
+        self.flow = self.config.initial_flow_kg_s
         self.last_command = self.flow
         self.commands = self.rejected = self.clamped = 0
         self.fail_safe = False
