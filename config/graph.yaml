@@ -12,17 +12,30 @@ pump_actuator:
   ros__parameters:
     command_timeout_periods: 6.0  # silence before fail-safe (ramp to max flow); > the manager watchdog
     lockstep_timeout_s: 0.5
+# The running PID nodes default to back-calculation anti-windup (offline `simulate` keeps the
+# paper's `none`): on a rig a long saturation (infeasible target, pump fail-safe, start-up)
+# would otherwise wind the integral up without bound and take minutes to unwind; with
+# back-calculation it recovers within tracking_time_s, the same mechanism as the bumpless
+# tracking of inactive candidates. `thermal-mgmt run --anti-windup none` reproduces the paper.
 pid_controller:
   ros__parameters:
     input_timeout_periods: 3.0    # temperature older than this: STALE, not fresh
+    control:
+      pid:
+        anti_windup: back_calculation
 ff_pid_controller:
   ros__parameters:
     input_timeout_periods: 3.0
+    control:
+      pid:
+        anti_windup: back_calculation
 anticyclical_controller:
   ros__parameters:
     input_timeout_periods: 3.0
     control:
       target_coasting_k: 420.0    # anticyclical: a higher target while coasting
+      pid:
+        anti_windup: back_calculation
 recorder:
   ros__parameters:
     discovery_period_s: 0.2

@@ -18,9 +18,10 @@ def lap_file(tmp_path_factory):
     return write_test_lap(tmp_path_factory.mktemp('lap') / 'lap.csv', duration_s=20.0)
 
 
-def offline(lap_file, strategy, laps=1):
-    cfg = load_config(paths.default_config_path())
-    sim = Simulator(cfg, load_lap(lap_file), cfg.control.period_s, laps)
+def offline(lap_file, strategy, run_info):
+    """`simulate` of the case a graph run recorded (its laps and the nodes' anti-windup)."""
+    cfg = load_config(paths.default_config_path()).with_pid(anti_windup=run_info['anti_windup'])
+    sim = Simulator(cfg, load_lap(lap_file), cfg.control.period_s, run_info['laps'])
     return sim.run(strategy).metrics
 
 
@@ -49,26 +50,29 @@ def test_lockstep_multiprocess_parity(lockstep_run, lap_file):
     result, bag = lockstep_run
     assert result['ok'] and result['crashed'] == []
     assert result['run']['steps'] == 4000 and not result['run']['single_process']
-    assert_parity(result['metrics'], offline(lap_file, 'pid', laps=2))
+    assert result['run']['anti_windup'] == 'back_calculation'  # the running nodes' default
+    reference = offline(lap_file, 'pid', result['run'])
+    assert_parity(result['metrics'], reference)
     # lock-step reproduces the kernel's step order exactly
     assert result['metrics']['mean_temperature_k'] == pytest.approx(
-        offline(lap_file, 'pid', laps=2)['mean_temperature_k'], abs=1e-6)
+        reference['mean_temperature_k'], abs=1e-6)
     assert (bag / f'{bag.name}_0.mcap').exists() and (bag / 'metadata.yaml').exists()
 
 
 def test_rate10_parity(lap_file, tmp_path):
     result = run_json('--controller', 'ff_pid', '--rate', 10, '--laps', 1, '--lap', lap_file,
-                      '--candidates', 'ff_pid', '--bag', tmp_path / 'ff_pid_rate10')
+                      '--candidates', 'ff_pid', '--anti-windup', 'none',
+                      '--bag', tmp_path / 'ff_pid_rate10')
     assert result['ok']
-    assert result['run']['rate'] == 10.0
-    assert_parity(result['metrics'], offline(lap_file, 'ff_pid'))
+    assert result['run']['rate'] == 10.0 and result['run']['anti_windup'] == 'none'
+    assert_parity(result['metrics'], offline(lap_file, 'ff_pid', result['run']))
 
 
 def test_single_process_lockstep_parity(lap_file, tmp_path):
     result = run_json('--controller', 'mechanical', '--lockstep', '--single-process', '--laps', 1,
                       '--lap', lap_file, '--bag', tmp_path / 'mech')
     assert result['ok'] and result['run']['single_process']
-    assert_parity(result['metrics'], offline(lap_file, 'mechanical'))
+    assert_parity(result['metrics'], offline(lap_file, 'mechanical', result['run']))
 
 
 def test_replay_reproduces_metrics(lockstep_run, tmp_path):

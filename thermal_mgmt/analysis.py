@@ -5,7 +5,8 @@ Samples (one per control step, as the offline kernel records them): T_k from
 `/engine/heat_flow` (the plant publishes one per step, in order), and the flow of step k, m_{k+1},
 the pump's answer to u_k: in lock-step the k-th `/pump/flow` message; in timed modes the last
 `/pump/flow` logged no later than T_{k+1} (the log clock is the graph's, quantised to the step in
-sim time, so the flow is exact to a step; the temperature and heat flow are exact). The scored lap is the last `steps_per_lap` steps.
+sim time, so the flow is exact to a step; the temperature and heat flow are exact). A lap is
+`steps_per_lap` steps; the scored lap is the last complete one unless one is named.
 
 The run's facts (period, lap duration, laps, controller, hydraulics) come from the launcher's
 `/graph/start` message (std_msgs/String JSON, recorded with the run); a bag without it needs them
@@ -38,9 +39,22 @@ class RunSeries:
     stamps_s: np.ndarray
     speed_rpm: np.ndarray
     full_load: np.ndarray
+    water_temperature_k: np.ndarray = None
+    log_s: np.ndarray = None                          # log time of each T_k message
     command: list = field(default_factory=list)       # (log_time_s, value) forwarded commands
     active: list = field(default_factory=list)        # (log_time_s, name) active controller
     counts: dict = field(default_factory=dict)
+
+
+@dataclass
+class LapSeries:
+    """One lap of a run, ready to plot: `series` has the keys of `plots.lap.plot_lap_series`."""
+
+    time_s: np.ndarray
+    series: dict
+    info: dict
+    lap: int
+    events: list                                      # (time in lap s, text): controller switches
 
 
 def _open(path):
@@ -54,7 +68,7 @@ def _open(path):
 def read_run(path):
     """Read the series of a run bag (UserError if it misses the topics the metrics need)."""
     wanted = list(NEEDED) + [START_TOPIC, topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD,
-                             topics.PUMP_COMMAND, ACTIVE_TOPIC]
+                             topics.PUMP_COMMAND, ACTIVE_TOPIC, topics.WATER_TEMPERATURE]
     data = {name: [] for name in wanted}
     with _open(path) as bag:
         present = {t.name for t in bag.topics()}
@@ -92,8 +106,12 @@ def read_run(path):
         raise UserError(f'{path}: only {flow.size} /pump/flow samples for {n} steps')
     speed = np.array([msg.data for _, msg in data[topics.ENGINE_SPEED]])
     load = np.array([msg.data for _, msg in data[topics.ENGINE_FULL_LOAD]], dtype=bool)
+    # The water temperature of step k goes out with the heat flow of step k, in order.
+    water = np.array([topics.celsius_to_kelvin(msg.temperature)
+                      for _, msg in data[topics.WATER_TEMPERATURE]][:n])
     return RunSeries(info=info, temperature_k=temperature, heat_flow_w=heat[:n], flow_kg_s=flow,
-                     stamps_s=stamps, speed_rpm=speed, full_load=load,
+                     stamps_s=stamps, speed_rpm=speed, full_load=load, water_temperature_k=water,
+                     log_s=np.array([x[1] for x in temps[:n]]),
                      command=[(t, msg.data) for t, msg in data[topics.PUMP_COMMAND]],
                      active=[(t, msg.data) for t, msg in data[ACTIVE_TOPIC]],
                      counts={k: len(v) for k, v in data.items()})
@@ -109,30 +127,61 @@ def _hydraulics(info, config):
     return load_config(paths.default_config_path()).hydraulics
 
 
-def scored_lap(series, steps_per_lap=None):
-    """Slice of the last lap's steps."""
+def scored_lap(series, steps_per_lap=None, lap=None):
+    """(slice of the steps of lap `lap` (1-based; default the last), lap, laps recorded)."""
     spl = int(steps_per_lap or series.info.get('steps_per_lap') or series.temperature_k.size)
     n = series.temperature_k.size
     if n < spl:
         raise UserError(f'the bag holds {n} steps, less than one lap ({spl} steps): run cut short?')
-    laps = series.info.get('laps')
-    end = min(n, spl * laps) if laps else n
-    return slice(end - spl, end)
+    laps = min(n // spl, int(series.info.get('laps') or n // spl))
+    lap = laps if lap is None else lap
+    if not 1 <= lap <= laps:
+        raise UserError(f'--lap {lap}: the bag holds {laps} complete lap(s) (allowed: 1..{laps})')
+    return slice((lap - 1) * spl, lap * spl), lap, laps
 
 
-def run_metrics(path, config=None, steps_per_lap=None):
-    """(metrics dict in the `simulate` schema, RunSeries) of a run bag's last lap."""
+def _period_s(series, config):
+    return float(series.info.get('dt_s') or (config.control.period_s if config else 0.01))
+
+
+def run_metrics(path, config=None, steps_per_lap=None, lap=None):
+    """(metrics dict in the `simulate` schema, RunSeries) of one lap of a run bag (default the last).
+
+    The RunSeries gets `scored_lap` (1-based) and `laps_recorded`.
+    """
     series = read_run(path)
-    scored = scored_lap(series, steps_per_lap)
+    scored, series.scored_lap, series.laps_recorded = scored_lap(series, steps_per_lap, lap)
     flow = series.flow_kg_s[scored]
     if np.isnan(flow).any():
         raise UserError(f'{path}: no /pump/flow sample for some steps of the scored lap')
     spl = scored.stop - scored.start
-    dt = float(series.info.get('dt_s') or (config.control.period_s if config else 0.01))
-    duration = float(series.info.get('lap_duration_s') or spl * dt)
+    duration = float(series.info.get('lap_duration_s') or spl * _period_s(series, config))
     metrics = lap_metrics(series.temperature_k[scored], flow, series.heat_flow_w[scored],
                           duration, _hydraulics(series.info, config))
     return metrics, series
+
+
+def lap_series(path, config=None, lap=None):
+    """One lap of a run bag as a LapSeries (for `plot`), controller switches as events."""
+    series = read_run(path)
+    scored, lap, _ = scored_lap(series, None, lap)
+    dt = _period_s(series, config)
+    steps = np.arange(scored.start, scored.stop)
+    out = {'temperature_k': series.temperature_k[scored], 'flow_kg_s': series.flow_kg_s[scored],
+           'heat_flow_w': series.heat_flow_w[scored]}
+    if series.water_temperature_k.size >= scored.stop:
+        out['water_temperature_k'] = series.water_temperature_k[scored]
+    if series.full_load.size >= scored.stop:
+        out['full_load'] = series.full_load[scored]
+    if len(series.command) >= scored.stop:
+        out['command_kg_s'] = np.array([value for _, value in series.command[scored]])
+    # A switch belongs to the first step whose temperature was logged after it.
+    events = []
+    for t, name in series.active[1:]:
+        k = int(np.searchsorted(series.log_s, t))
+        if scored.start <= k < scored.stop:
+            events.append(((k - scored.start) * dt, f'-> {name}'))
+    return LapSeries((steps - scored.start) * dt, out, series.info, lap, events)
 
 
 def lap_from_bag(path, dt_s):

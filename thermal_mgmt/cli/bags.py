@@ -1,4 +1,7 @@
-"""Bag subcommands: `bag info`, `bag recover`, `play`. One `_add_*` and one `cmd_*` per subcommand."""
+"""Bag subcommands: `bag info`, `bag recover`, `play`, `analyze`, `plot`.
+
+One `_add_*` and one `cmd_*` per subcommand.
+"""
 import datetime
 import gc
 import json
@@ -9,12 +12,43 @@ from thermal_mgmt.bag.errors import BagError
 
 
 def register(subparsers):
-    """Add `bag {info,recover}` and `play`."""
+    """Add `bag {info,recover}`, `play`, `analyze` and `plot`."""
     bag = subparsers.add_parser('bag', help='inspect and repair recorded bags')
     bag_sub = bag.add_subparsers(dest='bag_command', metavar='BAG_COMMAND', required=True)
     _add_info(bag_sub)
     _add_recover(bag_sub)
     _add_play(subparsers)
+    _add_analyze(subparsers)
+    _add_plot(subparsers)
+
+
+def _add_analyze(subparsers):
+    p = subparsers.add_parser('analyze', help='metrics of a recorded run (the simulate schema)',
+                              description='Metrics of one lap of a run bag, with the definitions '
+                                          'of `simulate`; with --reference, the heat saving and '
+                                          'the differences against a reference run.')
+    p.add_argument('bag', help='run bag (directory or .mcap file)')
+    p.add_argument('--reference', metavar='BAG', help='reference run, e.g. the mechanical pump')
+    p.add_argument('--lap', type=int, default=None, metavar='N',
+                   help='lap to score, 1-based (default: the last recorded lap)')
+    p.add_argument('--config', metavar='FILE',
+                   help='model params-file for bags without run facts (default: shipped config)')
+    p.add_argument('--json', action='store_true', help='print JSON instead of a table')
+    p.set_defaults(func=cmd_analyze)
+
+
+def _add_plot(subparsers):
+    p = subparsers.add_parser('plot', help='PNG of a recorded run over one lap',
+                              description='Head and water temperature, flow and heat flow over '
+                                          'one lap of a run bag, controller switches marked; '
+                                          'with --reference, a second run in grey.')
+    p.add_argument('bag', help='run bag (directory or .mcap file)')
+    p.add_argument('--reference', metavar='BAG', help='a second run drawn in grey')
+    p.add_argument('--lap', type=int, default=None, metavar='N',
+                   help='lap to plot, 1-based (default: the last recorded lap)')
+    p.add_argument('--config', metavar='FILE', help='model params-file for bags without run facts')
+    p.add_argument('-o', '--output', required=True, metavar='PNG', help='output PNG')
+    p.set_defaults(func=cmd_plot)
 
 
 def _add_info(sub):
@@ -141,4 +175,75 @@ def cmd_play(args):
             print(f'played {sent} messages from {bag.path}')
         finally:
             rclpy.try_shutdown()
+    return 0
+
+
+def _config(args):
+    if not args.config:
+        return None
+    from thermal_mgmt.model.params import load_config
+    return load_config(args.config)
+
+
+def _run_label(info, path):
+    controller = info.get('controller', '?')
+    target = info.get('target_k') if controller != 'mechanical' else None
+    return f'{controller}' + (f', target {target:.1f} K' if target else '') + f' ({path})'
+
+
+def cmd_analyze(args):
+    """Run `analyze`."""
+    from thermal_mgmt.analysis import run_metrics
+    from thermal_mgmt.cli.common import format_metrics, print_json
+    from thermal_mgmt.model.metrics import METRIC_KEYS, heat_saving
+    config = _config(args)
+    metrics, series = run_metrics(args.bag, config=config, lap=args.lap)
+    payload = {'bag': args.bag, 'lap': series.scored_lap, 'run': series.info, 'metrics': metrics}
+    extra = []
+    if args.reference:
+        reference, ref_series = run_metrics(args.reference, config=config, lap=args.lap)
+        saving_kw, share = heat_saving(metrics, reference)
+        metrics['heat_saving_kw'] = saving_kw
+        payload['heat_saving_share'] = share
+        payload['reference'] = {'bag': args.reference, 'run': ref_series.info, 'metrics': reference}
+        payload['differences'] = {k: metrics[k] - reference[k] for k in METRIC_KEYS}
+        extra = [('heat_saving_share', share)]
+    if args.json:
+        print_json(payload)
+        return 0
+    print(f'{_run_label(series.info, args.bag)}: lap {series.scored_lap} of {series.laps_recorded}')
+    if not args.reference:
+        print(format_metrics(metrics))
+        return 0
+    print(f'reference: {_run_label(ref_series.info, args.reference)}')
+    width = max(len(k) for k in METRIC_KEYS)
+    print(f'{"":<{width}}  {"run":>10}  {"reference":>10}  {"difference":>10}')
+    for key in METRIC_KEYS:
+        print(f'{key:<{width}}  {metrics[key]:>10.4g}  {reference[key]:>10.4g}  '
+              f'{metrics[key] - reference[key]:>+10.4g}')
+    print(format_metrics({}, [('heat_saving_kw', metrics['heat_saving_kw'])] + extra))
+    return 0
+
+
+def plot_bag(bag, output, reference=None, config=None, lap=None):
+    """Write the lap figure of a run bag (and a reference run in grey) to `output`."""
+    from thermal_mgmt.analysis import lap_series
+    from thermal_mgmt.atomic import atomic_output
+    from thermal_mgmt.plots.lap import plot_lap_series
+    run = lap_series(bag, config=config, lap=lap)
+    ref = lap_series(reference, config=config, lap=lap) if reference else None
+    with atomic_output(output, suffix='.png') as temp:
+        plot_lap_series(temp, run.time_s, run.series,
+                        reference=ref.series if ref else None,
+                        reference_time_s=ref.time_s if ref else None,
+                        title=f'{_run_label(run.info, bag)}, lap {run.lap}',
+                        label=run.info.get('controller', 'run'),
+                        reference_label=ref.info.get('controller', 'reference') if ref else '',
+                        events=run.events)
+    print(f'plot: {output}')
+
+
+def cmd_plot(args):
+    """Run `plot`."""
+    plot_bag(args.bag, args.output, reference=args.reference, config=_config(args), lap=args.lap)
     return 0

@@ -32,6 +32,12 @@ def _common_run_args(p):
                    help='priority adjustment of the node processes (default -5: ahead of other '
                         'load when permitted; 0 = off; the recorder stays at 0)')
     p.add_argument('--keep-logs', action='store_true', help='keep the node logs')
+    p.add_argument('--anti-windup', choices=('none', 'conditional', 'back_calculation'),
+                   help='PID anti-windup of the running nodes (default: config/graph.yaml, '
+                        'back_calculation; `simulate` defaults to the paper\'s none)')
+    p.add_argument('--compression', choices=('none', 'zstd', 'lz4'), default='none',
+                   help='MCAP chunk compression of the bag (default none)')
+    p.add_argument('--plot', metavar='PNG', help='plot the last lap from the recorded bag')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
 
 
@@ -92,7 +98,7 @@ def _options(args, **extra):
                       single_process=args.single_process, config_path=args.config,
                       graph_config=args.graph_config, domain_id=args.domain_id,
                       discovery=args.discovery, candidates=cands, keep_logs=args.keep_logs,
-                      nice=args.nice,
+                      nice=args.nice, compression=args.compression, anti_windup=args.anti_windup,
                       progress=_progress(args), **extra)
 
 
@@ -121,12 +127,17 @@ def _report(args, result):
             print(f'node logs: {result.logs}', file=sys.stderr)
     if result.interrupted:
         return 130
+    if args.plot and result.metrics:
+        from thermal_mgmt.cli.bags import plot_bag
+        plot_bag(result.bag, args.plot)
     return 0 if result.ok else 1
 
 
 def cmd_run(args):
     """`thermal-mgmt run`."""
     from thermal_mgmt.graph.launcher import run_graph
+    if args.plot and args.no_bag:
+        raise UserError('--plot needs the bag: drop --no-bag')
     opts = _options(args, lap_file=args.lap, bag_dir=args.bag, record=not args.no_bag)
     return _report(args, run_graph(opts))
 

@@ -79,6 +79,8 @@ class RunOptions:
     on_finished: object = None   # callable(GraphRun) after the last step, before the stop
     max_steps: int = None        # stop after this many steps (bench; metrics need a full lap)
     nice: int = -5               # priority of the node processes (recorder: 0); ignored if not permitted
+    compression: str = 'none'    # MCAP chunk compression of the bag
+    anti_windup: str = None      # PID anti-windup of the running nodes (default: config/graph.yaml)
 
 
 @dataclass
@@ -181,6 +183,11 @@ class GraphPlan:
         graph_path = opts.graph_config or default_graph_config()
         self.graph_cfg = _read_yaml(graph_path, 'graph config') if Path(graph_path).exists() else {}
         self.sim_time = bool(opts.lockstep or (opts.rate or 1.0) > 1.0)
+        self.anti_windup = opts.anti_windup or self.graph_cfg.get('pid_controller', {}).get(
+            'ros__parameters', {}).get('control', {}).get('pid', {}).get(
+            'anti_windup', self.config.control.pid.anti_windup)
+        if self.anti_windup not in mparams.ANTI_WINDUP_MODES:
+            raise UserError(f'anti_windup "{self.anti_windup}" (allowed: {", ".join(mparams.ANTI_WINDUP_MODES)})')
         self.candidates = self._candidates()
         self.ratio = self._ratio()
         self.bag_dir = str(opts.bag_dir or _default_bag_dir()) if opts.record else None
@@ -258,6 +265,7 @@ class GraphPlan:
                 p['ratio_kg_s_rpm'] = self.ratio
                 pubs, subs = (topics.candidate_command_topic(cand),), (topics.ENGINE_SPEED,)
             else:
+                p['control.pid.anti_windup'] = self.anti_windup
                 if cand in ('pid', 'ff_pid'):
                     p.update(targets)
                 elif self.opts.target_k is not None:
@@ -270,13 +278,14 @@ class GraphPlan:
             nodes.append(NodeSpec(name, module, cls, p, pubs=pubs, subs=subs))
         if self.bag_dir:
             nodes.append(NodeSpec('recorder', 'recorder', 'RecorderNode',
-                                  {'bag_dir': self.bag_dir}))
+                                  {'bag_dir': self.bag_dir, 'compression': self.opts.compression}))
         return nodes
 
     def _info(self):
         o = self.opts
         hyd = self.config.hydraulics
         return {'controller': o.controller, 'target_k': self.target_k,
+                'anti_windup': self.anti_windup,
                 'target_coasting_k': self.target_coasting_k, 'laps': self.laps,
                 'steps_per_lap': self.steps_per_lap, 'steps': self.steps,
                 'lap_duration_s': self.lap.duration_s, 'dt_s': self.config.control.period_s,
@@ -598,10 +607,13 @@ def run_graph(opts):
 
 
 def _stop(run, context_ok):
-    """Stop everything: nodes first, the recorder last (its bag must close completely)."""
+    """Stop everything: plant, manager, pump and lap player first (so a controller that stops
+    next is not taken for a failure and switched away from in the bag), then the controllers,
+    the recorder last (its bag must close completely)."""
     import rclpy
     if run.processes.children:
-        run.processes.stop(first_excluding=('recorder',))
+        run.processes.stop(first=('engine_plant', 'controller_manager', 'pump_actuator', 'lap_player'),
+                           last=('recorder',))
     for node in [n for n in run.in_process if n.get_name() != 'recorder'] + \
             [n for n in run.in_process if n.get_name() == 'recorder']:
         try:

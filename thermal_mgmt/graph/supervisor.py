@@ -98,12 +98,14 @@ class Supervisor:
                 pass
         return [p for p in procs if p.poll() is None]
 
-    def stop(self, first_excluding=()):
-        """SIGINT the nodes (those in first_excluding last), escalate to SIGTERM, SIGKILL."""
+    def stop(self, first=(), last=()):
+        """SIGINT the nodes group by group (`first`, the others, `last`); escalate to SIGTERM, SIGKILL."""
         self._stopping = True
-        first = [p for n, p in self.children.items() if n not in first_excluding]
-        last = [p for n, p in self.children.items() if n in first_excluding]
-        for group in (first, last):
+        named = set(first) | set(last)
+        groups = ([p for n, p in self.children.items() if n in first],
+                  [p for n, p in self.children.items() if n not in named],
+                  [p for n, p in self.children.items() if n in last])
+        for group in groups:
             left = self._signal_wait(group, signal.SIGINT, 5.0)
             left = self._signal_wait(left, signal.SIGTERM, 3.0)
             self._signal_wait(left, signal.SIGKILL, 2.0)
