@@ -16,11 +16,14 @@ from thermal_mgmt import analysis
 def ros():
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    owned = not rclpy.ok()  # other modules' fixtures may keep the default context up
+    if owned:
+        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('test_graph_faults')
     yield rclpy, node
     node.destroy_node()
-    rclpy.shutdown()
+    if owned:
+        rclpy.shutdown()
 
 
 def spin_for(rclpy, node, seconds, until=lambda: False):

@@ -46,7 +46,9 @@ def _set_params():
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
     from rclpy.signals import SignalHandlerOptions
-    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    owned = not rclpy.ok()  # other modules' fixtures may keep the default context up
+    if owned:
+        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('test_switch_params')
     try:
         client = node.create_client(SetParameters, '/pid_controller/set_parameters')
@@ -61,7 +63,8 @@ def _set_params():
         return results
     finally:
         node.destroy_node()
-        rclpy.shutdown()
+        if owned:
+            rclpy.shutdown()
 
 
 def test_switch_cli_reports_effect(switched_run):

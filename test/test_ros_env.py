@@ -28,22 +28,19 @@ while rclpy.ok():
 
 def test_rmw_is_fastdds():
     from rclpy.utilities import get_rmw_implementation_identifier
-    rclpy.init()
-    try:
-        assert get_rmw_implementation_identifier() == 'rmw_fastrtps_cpp'
-    finally:
-        rclpy.shutdown()
+    assert get_rmw_implementation_identifier() == 'rmw_fastrtps_cpp'
 
 
 def test_round_trip_across_processes():
     echo = subprocess.Popen([sys.executable, '-c', ECHO])
-    rclpy.init()
+    context = rclpy.Context()  # our own: other modules may keep the default context up
+    rclpy.init(context=context)
     try:
-        node = rclpy.create_node('ping')
+        node = rclpy.create_node('ping', context=context)
         replies = []
         node.create_subscription(Float64, 'pong', lambda m: replies.append(m.data), 10)
         pub = node.create_publisher(Float64, 'ping', 10)
-        executor = EventsExecutor()
+        executor = EventsExecutor(context=context)
         executor.add_node(node)
         deadline = time.monotonic() + 30.0
         while not replies and time.monotonic() < deadline:
@@ -51,7 +48,7 @@ def test_round_trip_across_processes():
             executor.spin_once(timeout_sec=0.05)
         assert replies and replies[0] == 42.0
     finally:
-        rclpy.shutdown()
+        rclpy.shutdown(context=context)
         echo.terminate()
         try:
             echo.wait(timeout=5)

@@ -3,6 +3,7 @@ import json
 import sys
 import time
 
+from thermal_mgmt import topics
 from thermal_mgmt.errors import UserError
 
 MANAGER = '/controller_manager'
@@ -193,6 +194,23 @@ class _Client:
             raise UserError(f'{name} did not answer within {timeout_s} s')
         return future.result()
 
+    def run_info(self, timeout_s=2.0):
+        """The run facts `run` latched on /graph/start ({} for a graph it did not start)."""
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+        from std_msgs.msg import String
+        got = []
+        sub = self.node.create_subscription(
+            String, topics.GRAPH_START, lambda m: got.append(m.data),
+            QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        deadline = time.monotonic() + timeout_s
+        while not got and time.monotonic() < deadline:
+            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+        self.node.destroy_subscription(sub)
+        try:
+            return json.loads(got[-1]) if got else {}
+        except ValueError:
+            return {}
+
     def listing(self):
         from std_srvs.srv import Trigger
         reply = self.call(Trigger, f'{MANAGER}/list_controllers', Trigger.Request())
@@ -264,14 +282,20 @@ def cmd_status(args):
     client = _Client(args)
     try:
         listing = client.listing()          # waits for the manager: discovery is under way
-        nodes, deadline = [], time.monotonic() + 2.0
-        while time.monotonic() < deadline:  # until the node list stops growing
+        expected = set(client.run_info().get('nodes', ()))
+        nodes, stable_since, deadline = [], time.monotonic(), time.monotonic() + 10.0
+        while time.monotonic() < deadline:
             now = sorted(f'{ns.rstrip("/")}/{n}' for n, ns in
                          client.node.get_node_names_and_namespaces() if n != 'thermal_mgmt_cli')
-            if now == nodes and len(nodes) > 1:
+            if now != nodes:
+                nodes, stable_since = now, time.monotonic()
+            names = {n.rsplit('/', 1)[-1] for n in nodes}
+            # A graph started by `run` names its nodes in /graph/start; wait for all of them.
+            # Otherwise: until the list has not grown for a second.
+            if (expected and expected <= names) or (
+                    not expected and time.monotonic() - stable_since > 1.0):
                 break
-            nodes = now
-            time.sleep(0.3)
+            time.sleep(0.1)
         listing = client.listing()
         if args.json:
             print(json.dumps({'nodes': nodes, **listing}, indent=2))

@@ -294,6 +294,7 @@ class GraphPlan:
                 'single_process': bool(o.single_process), 'ratio_kg_s_rpm': self.ratio,
                 'lap': str(self.lap.source), 'config': self.config_path,
                 'candidates': list(self.candidates), 'bag': self.bag_dir,
+                'nodes': [spec.name for spec in self.nodes],
                 'hydraulics': {'reference_pressure_drop_pa': hyd.reference_pressure_drop_pa,
                                'reference_flow_kg_s': hyd.reference_flow_kg_s,
                                'water_density_kg_m3': hyd.water_density_kg_m3}}
