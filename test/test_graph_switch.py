@@ -1,13 +1,15 @@
 """Live switch under load: bumpless (<= 0.05 kg/s), no gap (<= 1.5 periods); services; params."""
 import json
+import pathlib
 import subprocess
 import time
 
 import numpy as np
 import pytest
+import yaml
 
 from conftest import cli_command, wait_for_line, write_test_lap
-from thermal_mgmt import analysis
+from thermal_mgmt import analysis, paths
 
 PERIOD_S = 0.01
 
@@ -18,10 +20,17 @@ def switched_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp('switch')
     lap = write_test_lap(tmp / 'steady.csv', duration_s=24.0, constant=True)
     bag = tmp / 'bag'
+    # These tests are about switching: a longer watchdog than the default 3 periods keeps this
+    # shared machine's 30-100 ms stalls from tripping it (test_graph_faults tests the default).
+    graph = yaml.safe_load((pathlib.Path(paths.config_dir()) / 'graph.yaml').read_text())
+    graph['controller_manager']['ros__parameters']['watchdog_periods'] = 20.0
+    graph['pump_actuator']['ros__parameters']['command_timeout_periods'] = 40.0
+    graph_file = tmp / 'graph.yaml'
+    graph_file.write_text(yaml.safe_dump(graph))
     spawned = Spawned()
     try:
         proc = spawned.start(cli_command('run', '--json', '--controller', 'mechanical', '--laps', 1,
-                                         '--lap', lap, '--bag', bag,
+                                         '--lap', lap, '--bag', bag, '--graph-config', graph_file,
                                          '--candidates', 'mechanical,ff_pid,pid'))
         wait_for_line(proc.stderr, 'graph up', 60)
         time.sleep(6.0)   # steady state under the mechanical law

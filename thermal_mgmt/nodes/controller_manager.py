@@ -24,7 +24,9 @@ Services (standard types only, JSON in strings):
 
 Watchdog: the active candidate silent for more than `watchdog_periods` periods (node clock; in
 lock-step `lockstep_timeout_s` of wall time) -> switch to `fallback` (default mechanical) if it is
-fresh; if nothing fresh is left, forwarding stops and the pump goes fail-safe.
+fresh; if nothing fresh is left, forwarding stops and the pump goes fail-safe. A watchdog tick
+that comes a timeout after the previous one (the manager itself was stalled) defers its verdict
+by one tick, so commands queued during the stall are seen first.
 """
 import json
 import math
@@ -82,6 +84,7 @@ class ControllerManager(common.GraphNode):
         self.forwarded = 0
         self.switches = 0
         self.watchdog_trips = 0
+        self._last_tick_s = None
         self.last_switch = None
         self.pending = None
         self._tripped = None
@@ -301,9 +304,15 @@ class ControllerManager(common.GraphNode):
             if silent <= self.lockstep_timeout_s or self.forwarded == 0 and cand.last_s is None:
                 return
         else:
-            if cand is None or cand.last_s is None:
+            now = self._now_s()
+            # If this tick comes a timeout after the last one, the manager itself was not
+            # running (a machine stall): the commands sent meanwhile are still queued, so judge
+            # at the next tick. A dead controller is still caught within timeout + one tick.
+            stalled = self._last_tick_s is not None and now - self._last_tick_s > self.timeout_s
+            self._last_tick_s = now
+            if stalled or cand is None or cand.last_s is None:
                 return
-            silent = self._now_s() - cand.last_s
+            silent = now - cand.last_s
             if silent <= self.timeout_s:
                 return
         if self.active == self.fallback or self._tripped == self.active:
