@@ -112,6 +112,22 @@ def test_runtime_gain_validation(switched_run):
     assert accepted.successful
 
 
+def test_bag_records_switch_events_and_parameters(switched_run):
+    from thermal_mgmt.bag import open_bag
+    with open_bag(switched_run['bag']) as bag:
+        events = [json.loads(msg.data) for _, msg in bag.decoded(['/controller_manager/switch_events'])]
+        start = [json.loads(msg.data) for _, msg in bag.decoded(['/graph/start'])]
+    requests = [e for e in events if e['event'] == 'request']
+    assert {(e['request'].get('activate'), e['result']) for e in requests} >= {
+        ('ff_pid', 'switched'), ('nonsense', 'rejected')}
+    switch = [e for e in events if e['event'] == 'switch']
+    assert switch and switch[0]['previous'] == 'mechanical' and switch[0]['active'] == 'ff_pid'
+    assert switch[0]['time_s'] >= requests[0]['requested_at_s']
+    params = start[-1]['parameters']
+    assert params['pid_controller']['ros__parameters']['control']['pid']['anti_windup'] == 'back_calculation'
+    assert params['/**']['ros__parameters']['engine']['wall_thickness_m'] == 0.015
+
+
 def test_switch_is_bumpless_and_gapless(switched_run):
     assert switched_run['proc'].returncode == 0, switched_run['err'][-2000:]
     series = analysis.read_run(switched_run['bag'])

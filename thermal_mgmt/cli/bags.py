@@ -5,6 +5,7 @@ One `_add_*` and one `cmd_*` per subcommand.
 import datetime
 import gc
 import json
+import os
 import sys
 
 from thermal_mgmt.bag import open_bag, recover_bag
@@ -76,6 +77,9 @@ def _add_play(subparsers):
                    help='skip the first S seconds of the bag')
     p.add_argument('--wait-subscribers', type=float, default=0.0, metavar='S',
                    help='before playing, wait up to S seconds for a subscriber on every topic')
+    p.add_argument('--nice', type=int, default=-5,
+                   help='priority adjustment (default -5: timing ahead of other load when '
+                        'permitted; 0 = off)')
     p.set_defaults(func=cmd_play)
 
 
@@ -153,6 +157,11 @@ def cmd_play(args):
 
     if args.rate <= 0:
         raise BagError(f'--rate must be > 0, got {args.rate}')
+    if args.nice:
+        try:
+            os.nice(args.nice)  # negative: keep the timing ahead of other load (needs privileges)
+        except OSError:
+            pass
     with open_bag(args.bag) as bag:
         rclpy.init()
         try:

@@ -194,8 +194,8 @@ class GraphPlan:
         if self.bag_dir and Path(self.bag_dir).exists() and any(Path(self.bag_dir).iterdir()):
             raise UserError(f'--bag {self.bag_dir}: exists and is not empty; choose a new directory')
         self.nodes = self._nodes()
-        self.info = self._info()
         self.tree = self._tree()
+        self.info = dict(self._info(), parameters=self.tree)  # every node's parameters at start
 
     def _candidates(self):
         opts = self.opts

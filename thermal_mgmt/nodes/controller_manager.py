@@ -21,6 +21,9 @@ Services (standard types only, JSON in strings):
   "time_s", "step", "switches", "watchdog_trips", "last_switch", "candidates": [{"name", "topic",
   "state": "active"|"inactive", "fresh", "age_s", "last_command", "messages"}]}.
 - `~/active_controller` (std_msgs/String, transient local): the active candidate's name.
+- `~/switch_events` (std_msgs/String JSON): every switch request (`"event": "request"`, its
+  parameters, the reply) and every switch (`"event": "switch"`, from, to, reason: request,
+  pending, watchdog), with the node-clock time and the step.
 
 Watchdog: the active candidate silent for more than `watchdog_periods` periods (node clock; in
 lock-step `lockstep_timeout_s` of wall time) -> switch to `fallback` (default mechanical) if it is
@@ -91,6 +94,9 @@ class ControllerManager(common.GraphNode):
         self._last_forward_wall = time.monotonic()
         self._cmd_pub = self.create_publisher(Float64, topics.PUMP_COMMAND, common.DATA_QOS)
         self._active_pub = self.create_publisher(String, '~/active_controller', common.LATCHED_QOS)
+        # Every switch request with its result, and every switch (watchdog ones too), so a bag
+        # explains itself: std_msgs/String JSON.
+        self._events_pub = self.create_publisher(String, '~/switch_events', common.DIAG_QOS)
         self.create_service(SetParameters, '~/switch_controller', self._on_switch)
         self.create_service(Trigger, '~/list_controllers', self._on_list)
         self._msg = Float64()
@@ -199,10 +205,21 @@ class ControllerManager(common.GraphNode):
                             'effective_step': None,
                             'last_command': getattr(self, '_last_forwarded', None)}
         self.get_logger().info(f'active controller: {previous} -> {name} ({reason})')
+        self._event('switch', previous=previous, active=name, reason=reason)
         self._publish_active()
         if self.lockstep:
             self._forward_lockstep()
+        else:
+            # The new candidate may have answered this step already (the old one not yet):
+            # forward that answer now instead of waiting a period for its next one (no gap).
+            cand = self.candidates[name]
+            if cand.last_wall is not None and cand.last_wall > self._last_forward_wall:
+                self._forward(cand.last_value)
         self.publish_diagnostics()
+
+    def _event(self, kind, **fields):
+        self._events_pub.publish(String(data=json.dumps(
+            {'event': kind, 'time_s': self._now_s(), 'step': self.forwarded, **fields})))
 
     def _check_pending(self):
         if self.pending is None:
@@ -226,6 +243,7 @@ class ControllerManager(common.GraphNode):
         result = self.handle_switch(args)
         response.results = [SetParametersResult(successful=result['result'] != 'rejected',
                                                 reason=json.dumps(result))]
+        self._event('request', request=args, **result)
         if result['result'] == 'switched' and self.last_switch is not None:
             self.last_switch['service_ms'] = (time.monotonic() - self._switch_wall) * 1e3
             self.last_switch['since_last_forward_ms'] = (
