@@ -18,7 +18,7 @@ PERIOD_S = 0.01
 def switched_run(tmp_path_factory):
     from conftest import Spawned
     tmp = tmp_path_factory.mktemp('switch')
-    lap = write_test_lap(tmp / 'steady.csv', duration_s=24.0, constant=True)
+    lap = write_test_lap(tmp / 'steady.csv', duration_s=36.0, constant=True)
     bag = tmp / 'bag'
     # These tests are about switching: a longer watchdog than the default 3 periods keeps this
     # shared machine's 30-100 ms stalls from tripping it (test_graph_faults tests the default).

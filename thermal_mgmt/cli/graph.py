@@ -171,15 +171,16 @@ class _Client:
         self.node = rclpy.create_node('thermal_mgmt_cli', start_parameter_services=False)
         self.clients = {}
 
-    def call(self, srv_type, name, request, timeout_s=3.0):
+    def call(self, srv_type, name, request, timeout_s=3.0, discovery_s=10.0):
         client = self.clients.get(name)
         if client is None:
             client = self.clients[name] = self.node.create_client(srv_type, name)
-            deadline = time.monotonic() + timeout_s
+            # A new participant in a graph of ten processes: discovery can take several seconds.
+            deadline = time.monotonic() + discovery_s
             while not client.wait_for_service(timeout_sec=0.1):
                 if time.monotonic() > deadline:
-                    raise UserError(f'no graph answers on {name} (is `thermal-mgmt run` running, '
-                                    'same --domain-id?)')
+                    raise UserError(f'no graph answers on {name} within {discovery_s:g} s (is '
+                                    '`thermal-mgmt run` running, same --domain-id?)')
             # wait_for_service sees the server's request reader; give discovery time to match its
             # response writer with our reader too, else the server's rmw blocks its (single)
             # thread on the first response and the manager misses a period.

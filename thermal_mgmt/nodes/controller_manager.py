@@ -29,7 +29,8 @@ Watchdog: the active candidate silent for more than `watchdog_periods` periods (
 lock-step `lockstep_timeout_s` of wall time) -> switch to `fallback` (default mechanical) if it is
 fresh; if nothing fresh is left, forwarding stops and the pump goes fail-safe. A watchdog tick
 that comes a timeout after the previous one (the manager itself was stalled) defers its verdict
-by one tick, so commands queued during the stall are seen first.
+by one tick, so commands queued during the stall are seen first; and silence counts only while
+the fallback keeps answering (a stall of the whole ring silences every candidate alike).
 """
 import json
 import math
@@ -76,6 +77,7 @@ class ControllerManager(common.GraphNode):
         self.declare_parameter('discovery_period_s', 1.0)
         self.fallback = self.get_parameter('fallback').value
         self.timeout_s = float(self.get_parameter('watchdog_periods').value) * self.dt
+        self.watchdog_steps = math.ceil(float(self.get_parameter('watchdog_periods').value))
         self.lockstep_timeout_s = float(self.get_parameter('lockstep_timeout_s').value)
         self.candidates = {}
         for name in self.get_parameter('candidates').value:
@@ -88,6 +90,7 @@ class ControllerManager(common.GraphNode):
         self.switches = 0
         self.watchdog_trips = 0
         self._last_tick_s = None
+        self._fallback_count_at_active = 0   # fallback messages seen when the active last spoke
         self.last_switch = None
         self.pending = None
         self._tripped = None
@@ -165,7 +168,12 @@ class ControllerManager(common.GraphNode):
             cand.count += 1
             self._check_pending()
             if cand.name == self.active:
+                self._mark_active_spoke()
                 self._forward(value)
+
+    def _mark_active_spoke(self):
+        fallback = self.candidates.get(self.fallback)
+        self._fallback_count_at_active = fallback.count if fallback is not None else 0
 
     def _forward_lockstep(self):
         cand = self.candidates.get(self.active)
@@ -206,6 +214,7 @@ class ControllerManager(common.GraphNode):
                             'last_command': getattr(self, '_last_forwarded', None)}
         self.get_logger().info(f'active controller: {previous} -> {name} ({reason})')
         self._event('switch', previous=previous, active=name, reason=reason)
+        self._mark_active_spoke()
         self._publish_active()
         if self.lockstep:
             self._forward_lockstep()
@@ -332,6 +341,14 @@ class ControllerManager(common.GraphNode):
                 return
             silent = now - cand.last_s
             if silent <= self.timeout_s:
+                return
+            # Silence counts only while the graph goes on without the active candidate: the
+            # fallback has answered watchdog_periods steps since the active one last did. A
+            # stall of the whole ring (every candidate is driven by the plant's temperature)
+            # silences all alike and is no controller failure.
+            fallback = self.candidates.get(self.fallback)
+            if fallback is not None and self.active != self.fallback and \
+                    fallback.count - self._fallback_count_at_active < self.watchdog_steps:
                 return
         if self.active == self.fallback or self._tripped == self.active:
             return
