@@ -12,30 +12,32 @@ pump_actuator:
   ros__parameters:
     command_timeout_periods: 6.0  # silence before fail-safe (ramp to max flow); > the manager watchdog
     lockstep_timeout_s: 0.5
-# The running PID nodes default to back-calculation anti-windup (offline `simulate` keeps the
+# The running PID nodes default to conditional integration (offline `simulate` keeps the
 # paper's `none`): on a rig a long saturation (infeasible target, pump fail-safe, start-up)
-# would otherwise wind the integral up without bound and take minutes to unwind; with
-# back-calculation it recovers within tracking_time_s, the same mechanism as the bumpless
-# tracking of inactive candidates. `thermal-mgmt run --anti-windup none` reproduces the paper.
+# would otherwise wind the integral up without bound and take minutes to unwind. Conditional
+# integration freezes it while it would push further into saturation; on the default lap (FF +
+# PID at 407 K) that costs 1.4 K of lap mean (405.7 K, std 2.53 K) where back-calculation, which
+# bleeds the integral through every coasting saturation, costs 6.3 K (400.8 K, std 2.04 K).
+# `thermal-mgmt run --anti-windup none` reproduces the paper (407.0 K, std 2.70 K).
 pid_controller:
   ros__parameters:
     input_timeout_periods: 3.0    # temperature older than this: STALE, not fresh
     control:
       pid:
-        anti_windup: back_calculation
+        anti_windup: conditional
 ff_pid_controller:
   ros__parameters:
     input_timeout_periods: 3.0
     control:
       pid:
-        anti_windup: back_calculation
+        anti_windup: conditional
 anticyclical_controller:
   ros__parameters:
     input_timeout_periods: 3.0
     control:
       target_coasting_k: 420.0    # anticyclical: a higher target while coasting
       pid:
-        anti_windup: back_calculation
+        anti_windup: conditional
 recorder:
   ros__parameters:
     discovery_period_s: 0.2

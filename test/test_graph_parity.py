@@ -50,7 +50,7 @@ def test_lockstep_multiprocess_parity(lockstep_run, lap_file):
     result, bag = lockstep_run
     assert result['ok'] and result['crashed'] == []
     assert result['run']['steps'] == 4000 and not result['run']['single_process']
-    assert result['run']['anti_windup'] == 'back_calculation'  # the running nodes' default
+    assert result['run']['anti_windup'] == 'conditional'  # the running nodes' default
     reference = offline(lap_file, 'pid', result['run'])
     assert_parity(result['metrics'], reference)
     # lock-step reproduces the kernel's step order exactly

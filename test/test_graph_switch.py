@@ -124,7 +124,7 @@ def test_bag_records_switch_events_and_parameters(switched_run):
     assert switch and switch[0]['previous'] == 'mechanical' and switch[0]['active'] == 'ff_pid'
     assert switch[0]['time_s'] >= requests[0]['requested_at_s']
     params = start[-1]['parameters']
-    assert params['pid_controller']['ros__parameters']['control']['pid']['anti_windup'] == 'back_calculation'
+    assert params['pid_controller']['ros__parameters']['control']['pid']['anti_windup'] == 'conditional'
     assert params['/**']['ros__parameters']['engine']['wall_thickness_m'] == 0.015
 
 

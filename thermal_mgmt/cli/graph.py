@@ -35,7 +35,7 @@ def _common_run_args(p):
     p.add_argument('--keep-logs', action='store_true', help='keep the node logs')
     p.add_argument('--anti-windup', choices=('none', 'conditional', 'back_calculation'),
                    help='PID anti-windup of the running nodes (default: config/graph.yaml, '
-                        'back_calculation; `simulate` defaults to the paper\'s none)')
+                        'conditional; `simulate` defaults to the paper\'s none)')
     p.add_argument('--compression', choices=('none', 'zstd', 'lz4'), default='none',
                    help='MCAP chunk compression of the bag (default none)')
     p.add_argument('--plot', metavar='PNG', help='plot the last lap from the recorded bag')
