@@ -23,17 +23,21 @@ def register(subparsers):
     _add_plot(subparsers)
 
 
+def _add_run_bag_args(p, reference_help, lap_verb):
+    p.add_argument('bag', help='run bag (directory or .mcap file)')
+    p.add_argument('--reference', metavar='BAG', help=reference_help)
+    p.add_argument('--lap', type=int, default=None, metavar='N',
+                   help=f'lap to {lap_verb}, 1-based (default: the last recorded lap)')
+    p.add_argument('--config', metavar='FILE',
+                   help='model params-file for bags without run facts (default: shipped config)')
+
+
 def _add_analyze(subparsers):
     p = subparsers.add_parser('analyze', help='metrics of a recorded run (the simulate schema)',
                               description='Metrics of one lap of a run bag, with the definitions '
                                           'of `simulate`; with --reference, the heat saving and '
                                           'the differences against a reference run.')
-    p.add_argument('bag', help='run bag (directory or .mcap file)')
-    p.add_argument('--reference', metavar='BAG', help='reference run, e.g. the mechanical pump')
-    p.add_argument('--lap', type=int, default=None, metavar='N',
-                   help='lap to score, 1-based (default: the last recorded lap)')
-    p.add_argument('--config', metavar='FILE',
-                   help='model params-file for bags without run facts (default: shipped config)')
+    _add_run_bag_args(p, 'reference run, e.g. the mechanical pump', 'score')
     p.add_argument('--json', action='store_true', help='print JSON instead of a table')
     p.set_defaults(func=cmd_analyze)
 
@@ -43,11 +47,7 @@ def _add_plot(subparsers):
                               description='Head and water temperature, flow and heat flow over '
                                           'one lap of a run bag, controller switches marked; '
                                           'with --reference, a second run in grey.')
-    p.add_argument('bag', help='run bag (directory or .mcap file)')
-    p.add_argument('--reference', metavar='BAG', help='a second run drawn in grey')
-    p.add_argument('--lap', type=int, default=None, metavar='N',
-                   help='lap to plot, 1-based (default: the last recorded lap)')
-    p.add_argument('--config', metavar='FILE', help='model params-file for bags without run facts')
+    _add_run_bag_args(p, 'a second run drawn in grey', 'plot')
     p.add_argument('-o', '--output', required=True, metavar='PNG', help='output PNG')
     p.set_defaults(func=cmd_plot)
 

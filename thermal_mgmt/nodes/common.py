@@ -22,6 +22,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Temperature
 
 from thermal_mgmt import paths, topics
 from thermal_mgmt.errors import UserError
@@ -45,6 +46,24 @@ OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, Diagnostic
 def model_config_path():
     """The params-file whose model values are the declared defaults."""
     return os.environ.get(CONFIG_ENV) or str(paths.default_config_path())
+
+
+class TargetPublisher:
+    """A controller's target (sensor_msgs/Temperature, degC), published when it changes."""
+
+    def __init__(self, node, topic):
+        self._node = node
+        self._pub = node.create_publisher(Temperature, topic, DATA_QOS)
+        self._msg = Temperature()
+        self._last_k = None
+
+    def publish(self, target_k):
+        """Publish if `target_k` differs from the last one (and at the first step)."""
+        if target_k != self._last_k:
+            self._last_k = target_k
+            self._msg.header.stamp = self._node.get_clock().now().to_msg()
+            self._msg.temperature = topics.kelvin_to_celsius(target_k)
+            self._pub.publish(self._msg)
 
 
 def wall_clock():

@@ -9,7 +9,6 @@ control.target_k at full load, control.target_coasting_k coasting) on
 """
 import sys
 
-from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64
 
 from thermal_mgmt import topics
@@ -34,15 +33,13 @@ class FeedforwardController(common.GraphNode):
         self._nominal_pub = self.create_publisher(Float64, topics.NOMINAL_FLOW, common.DATA_QOS)
         self._cmd_pub = (self.create_publisher(Float64, topics.candidate_command_topic(self.name),
                                                common.DATA_QOS) if self.publish_candidate else None)
-        self._target_pub = self.create_publisher(Temperature, topics.TARGET_TEMPERATURE,
-                                                 common.DATA_QOS)
+        self._target = common.TargetPublisher(self, topics.TARGET_TEMPERATURE)
         self.create_subscription(Float64, topics.ENGINE_SPEED,
                                  lambda m: self._on_input(SPEED, m.data), common.DATA_QOS)
         self.create_subscription(Bool, topics.ENGINE_FULL_LOAD,
                                  lambda m: self._on_input(LOAD, m.data), common.DATA_QOS)
-        self._msg, self._target = Float64(), Temperature()
+        self._msg = Float64()
         self.last = float('nan')
-        self._last_target = None
         self.count = 0
 
     def _on_input(self, name, value):
@@ -64,11 +61,7 @@ class FeedforwardController(common.GraphNode):
         self._nominal_pub.publish(self._msg)
         if self.publish_candidate:
             self._cmd_pub.publish(self._msg)
-        if target != self._last_target:   # published on change (and at the first step)
-            self._last_target = target
-            self._target.header.stamp = self.get_clock().now().to_msg()
-            self._target.temperature = topics.kelvin_to_celsius(target)
-            self._target_pub.publish(self._target)
+        self._target.publish(target)
         self.count += 1
 
     def diagnostic_status(self):

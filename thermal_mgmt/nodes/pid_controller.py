@@ -55,13 +55,11 @@ class PidController(common.GraphNode):
         self.feedforward = 0.0
         self.target_k = self.config.control.target_k
         self.count = 0
-        self._last_target = None
         self.fresh = False
         self._last_input_s = None
         self._pub = self.create_publisher(Float64, topics.candidate_command_topic(self.name),
                                           common.DATA_QOS)
-        self._target_pub = self.create_publisher(
-            Temperature, f'/controller/{self.name}/target_temperature', common.DATA_QOS)
+        self._target = common.TargetPublisher(self, f'/controller/{self.name}/target_temperature')
         self.create_subscription(Temperature, topics.HEAD_TEMPERATURE,
                                  lambda m: self._on_input(TEMP, topics.celsius_to_kelvin(m.temperature)),
                                  common.DATA_QOS)
@@ -74,7 +72,7 @@ class PidController(common.GraphNode):
         self.create_subscription(String, self.get_parameter('active_topic').value,
                                  self._on_active, common.LATCHED_QOS)
         self.create_timer(5 * self.dt, self._check_fresh)
-        self._msg, self._target_msg = Float64(), Temperature()
+        self._msg = Float64()
 
     def apply_config(self, config):
         self.pid.params = config.control.pid  # validated again by Pid
@@ -117,11 +115,7 @@ class PidController(common.GraphNode):
             return
         self._msg.data = self.output
         self._pub.publish(self._msg)
-        if target != self._last_target:   # published on change (and at the first step)
-            self._last_target = target
-            self._target_msg.header.stamp = self.get_clock().now().to_msg()
-            self._target_msg.temperature = topics.kelvin_to_celsius(target)
-            self._target_pub.publish(self._target_msg)
+        self._target.publish(target)
         self.count += 1
 
     def _check_fresh(self):
