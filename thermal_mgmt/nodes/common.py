@@ -110,6 +110,19 @@ class StepInputs:
             return {n: self._queues[n].popleft() for n in names}
         return {n: self.latest[n] for n in names}
 
+    def feed(self, name, value, trigger, compute):
+        """Store a value, then call compute(**values) for every step that is complete.
+
+        Lock-step: each step whose every queue holds a value. Real time: one step per message of
+        the `trigger` input, with the latest value of every other input.
+        """
+        self.put(name, value)
+        if self.lockstep:
+            while self.ready():
+                compute(**self.take())
+        elif name == trigger and self.ready():
+            compute(**self.take())
+
 
 def key_values(values):
     """Diagnostic key/values from a dict (floats with 6 significant digits)."""

@@ -43,12 +43,7 @@ class FeedforwardController(common.GraphNode):
         self.count = 0
 
     def _on_input(self, name, value):
-        self.inputs.put(name, value)
-        if self.lockstep:
-            while self.inputs.ready():
-                self._compute(**self.inputs.take())
-        elif name == SPEED and self.inputs.ready():
-            self._compute(**self.inputs.take())
+        self.inputs.feed(name, value, SPEED, self._compute)
 
     def _compute(self, speed, load):
         c, e, p = self.config.control, self.config.engine, self.config.pump

@@ -86,12 +86,7 @@ class PidController(common.GraphNode):
             self.applied = min(max(msg.data, p.min_flow_kg_s), p.max_flow_kg_s)
 
     def _on_input(self, name, value):
-        self.inputs.put(name, value)
-        if self.lockstep:
-            while self.inputs.ready():
-                self._compute(**self.inputs.take())
-        elif name == TEMP and self.inputs.ready():
-            self._compute(**self.inputs.take())
+        self.inputs.feed(name, value, TEMP, self._compute)
 
     def _compute(self, temperature, load, nominal=0.0):
         self._last_input_s = self.get_clock().now().nanoseconds * 1e-9
