@@ -18,22 +18,32 @@ T0 = 1_700_000_000 * 10**9
 _ATTEMPTS = 4
 
 
-@pytest.fixture(scope='module')
-def bag_dir(tmp_path_factory):
-    """300 messages 5..15 ms apart (irregular, so timing is really reproduced) + another topic."""
-    path = tmp_path_factory.mktemp('play') / 'src'
+def _write_bag(path, count):
+    """`count` messages 5..15 ms apart (irregular, so timing is really reproduced) + another topic."""
     rng = random.Random(1)
     with BagWriter(path) as bag:
         qos = [profile_to_dict(QoSProfile(depth=10))]
         bag.add_topic(TOPIC, 'std_msgs/msg/Float64', qos)
         bag.add_topic(OTHER, 'std_msgs/msg/Float64', qos)
         t = T0
-        for k in range(300):
+        for k in range(count):
             bag.write_message(TOPIC, Float64(data=float(k)), t)
             if k % 10 == 0:
                 bag.write_message(OTHER, Float64(data=float(k)), t + 1)
             t += rng.randint(5_000_000, 15_000_000)
     return path
+
+
+@pytest.fixture(scope='module')
+def bag_dir(tmp_path_factory):
+    """3 s of messages."""
+    return _write_bag(tmp_path_factory.mktemp('play') / 'src', 300)
+
+
+@pytest.fixture(scope='module')
+def long_bag_dir(tmp_path_factory):
+    """30 s of messages: 3 s at rate 10, so a p99 at rate 10 rests on as many samples as at 1."""
+    return _write_bag(tmp_path_factory.mktemp('play_long') / 'src', 3000)
 
 
 @pytest.fixture
@@ -49,9 +59,10 @@ def _recorded_intervals_ns(bag_dir):
 
 
 def _play_and_measure(graph, bag_dir, rate, expected):
+    count = len(expected) + 1
     received = []
     sub = graph.node.create_subscription(
-        Float64, TOPIC, lambda m: received.append((time.perf_counter_ns(), m.data)), 1000)
+        Float64, TOPIC, lambda m: received.append((time.perf_counter_ns(), m.data)), count)
     proc = spawn(['thermal-mgmt', 'play', str(bag_dir), '--rate', str(rate),
                   '--topics', TOPIC, '--wait-subscribers', '10'])
     graph.spin_until(lambda: proc.poll() is not None, 60)
@@ -59,18 +70,21 @@ def _play_and_measure(graph, bag_dir, rate, expected):
     code, out = stop(proc)
     graph.node.destroy_subscription(sub)
     assert code == 0, out
-    assert [d for _, d in received] == [float(k) for k in range(300)]
+    assert [d for _, d in received] == [float(k) for k in range(count)]
     error_ms = np.abs(np.diff([t for t, _ in received]) - expected / rate) / 1e6
     return np.percentile(error_ms, [50, 99, 100])
 
 
-@pytest.mark.parametrize('rate', [1.0, 10.0])
-def test_play_timing(graph, bag_dir, rate):
+@pytest.mark.parametrize('rate, bag', [(1.0, 'bag_dir'), (10.0, 'long_bag_dir')])
+def test_play_timing(graph, request, rate, bag):
     """p99 of |received interval - recorded interval / rate| <= 1 ms.
 
-    The machine is shared: another process's CPU burst preempts player or listener for a
-    scheduler slice (4-16 ms seen with a plain busy loop), so a run that misses is repeated.
+    The machine is shared: another process's CPU burst preempts player, listener or a DDS
+    thread for a scheduler slice (3-16 ms seen), and every message queued behind it counts;
+    the playback lasts 3 s at either rate so that one such burst is not 1 % of the samples,
+    and a run that still misses is repeated.
     """
+    bag_dir = request.getfixturevalue(bag)
     expected = _recorded_intervals_ns(bag_dir)
     runs = []
     for _ in range(_ATTEMPTS):

@@ -3,8 +3,10 @@
 Messages go out as raw CDR bytes on publishers created with the recorded offered QoS
 (`qos.playback_profile`), at `log_time` deltas divided by `rate`. With `clock_hz`, /clock
 (rosgraph_msgs/Clock) is published at that rate on bag time. Waits are done by spinning the
-given executor (so other nodes in the process keep running) and busy-waiting the last
-`_BUSY_WAIT_S`, because executor and sleep wake-ups are too coarse for sub-millisecond timing.
+given executor (so other nodes in the process keep running) up to `_EXECUTOR_MARGIN_S` before
+the deadline (its wake-ups are coarse), then sleeping up to `_SLEEP_MARGIN_S` before it (a
+sleep oversleeps ~0.1-0.3 ms here), then busy-waiting: the player holds a core only for the
+last fraction of a millisecond, which leaves CPU to the subscribers it is timed against.
 """
 import itertools
 import time
@@ -16,7 +18,8 @@ from rosgraph_msgs.msg import Clock
 from thermal_mgmt.bag import msgdefs, qos
 from thermal_mgmt.bag.errors import BagError, UnknownTypeError
 
-_BUSY_WAIT_S = 0.002
+_EXECUTOR_MARGIN_S = 0.002
+_SLEEP_MARGIN_S = 0.0004
 _SETTLE_S = 0.2
 _CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 CLOCK_TOPIC = '/clock'
@@ -86,8 +89,10 @@ class Player:
                 return
             if clock_state is not None:
                 remaining = min(remaining, clock_state['next'] - now)
-            if remaining > _BUSY_WAIT_S:
-                self._idle(remaining - _BUSY_WAIT_S, executor)
+            if remaining > _EXECUTOR_MARGIN_S:
+                self._idle(remaining - _EXECUTOR_MARGIN_S, executor)
+            elif remaining > _SLEEP_MARGIN_S:
+                time.sleep(remaining - _SLEEP_MARGIN_S)
 
     def _publish_clock(self, clock_state, now):
         bag_ns = self.start_ns + int((now - clock_state['t0']) * self.rate * 1e9)
