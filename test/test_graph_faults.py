@@ -1,4 +1,5 @@
-"""Faults: invalid commands, pump fail-safe, a killed controller, Ctrl-C and SIGKILL of `run`."""
+"""Faults: invalid commands, pump fail-safe, a killed controller (fallback keeps the head below
+the mechanical pump's maximum), Ctrl-C and SIGKILL of `run`."""
 import json
 import math
 import signal
@@ -9,7 +10,10 @@ import time
 import pytest
 
 from conftest import alive, cli_command, descendants, wait_for_line, write_test_lap
-from thermal_mgmt import analysis
+from thermal_mgmt import analysis, paths
+from thermal_mgmt.model.lap import load_lap
+from thermal_mgmt.model.params import load_config
+from thermal_mgmt.model.simulate import Simulator
 
 
 @pytest.fixture
@@ -116,6 +120,32 @@ def test_killed_controller_falls_back_within_timeout(spawned, tmp_path):
     cmd_times = [t for t, _ in series.command]
     gaps = [b - a for a, b in zip(cmd_times, cmd_times[1:]) if a >= pid_times[-1] - 0.1]
     assert max(gaps[:20]) < 0.1
+    # the engine is protected: after the fallback the head stays below the maximum the
+    # mechanical pump reaches on this lap (same ratio as the run's mechanical candidate)
+    cfg = load_config(paths.default_config_path())
+    limit_k = Simulator(cfg, load_lap(lap), cfg.control.period_s, 1).run(
+        'mechanical', ratio=result['run']['ratio_kg_s_rpm']).metrics['max_temperature_k']
+    after = series.temperature_k[series.log_s >= switches[0][0]]
+    assert after.size > 100 and after.max() < limit_k, (after.max(), limit_k)
+
+
+def test_killed_controller_falls_back_in_lockstep(spawned, tmp_path):
+    """Lock-step waits for the active controller; its death must not hang the ring."""
+    lap = write_test_lap(tmp_path / 'lap.csv', duration_s=60.0)
+    bag = tmp_path / 'kill_lockstep'
+    proc, _ = _launch(spawned, '--controller', 'pid', '--lockstep', '--laps', 1, '--lap', lap,
+                      '--bag', bag)
+    time.sleep(1.0)
+    import os
+    os.kill(_child_pid(proc, 'pid_controller'), signal.SIGKILL)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err
+    result = json.loads(out)
+    assert [c['node'] for c in result['crashed']] == ['pid_controller']
+    series = analysis.read_run(bag)
+    assert series.temperature_k.size == result['run']['steps']   # every step was answered
+    assert [name for _, name in series.active][-1] == 'mechanical'
+    assert result['stats']['controller_manager']['values']['watchdog_trips'] == '1'
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGKILL])

@@ -90,6 +90,7 @@ class ControllerManager(common.GraphNode):
         self.switches = 0
         self.watchdog_trips = 0
         self._last_tick_s = None
+        self._last_tick_wall = None
         self._fallback_count_at_active = 0   # fallback messages seen when the active last spoke
         self.last_switch = None
         self.pending = None
@@ -327,7 +328,18 @@ class ControllerManager(common.GraphNode):
         if self.lockstep:
             if cand is not None and self.next_step in cand.buffer:
                 return
-            silent = time.monotonic() - self._last_forward_wall
+            now = time.monotonic()
+            # As in real time: a tick after a manager stall judges nothing (answers may be
+            # queued), and silence counts only once the fallback has answered this step, so a
+            # stall upstream of every candidate (plant, lap player) is no controller failure.
+            stalled = self._last_tick_wall is not None and \
+                now - self._last_tick_wall > self.lockstep_timeout_s
+            self._last_tick_wall = now
+            fallback = self.candidates.get(self.fallback)
+            if stalled or fallback is not None and self.active != self.fallback and \
+                    self.next_step not in fallback.buffer:
+                return
+            silent = now - self._last_forward_wall
             if silent <= self.lockstep_timeout_s or self.forwarded == 0 and cand.last_s is None:
                 return
         else:
