@@ -2,6 +2,10 @@
 # `thermal-mgmt run` merges: the model's `/**` section, these sections, the run's options.
 # Every node also has: lockstep (bool, set by run), wait_for_start (bool, set by run),
 # diagnostics_period_s (wall s, 1.0), use_sim_time (set by run for --rate > 1 and --lockstep).
+lap_player:
+  ros__parameters:
+    lookahead_steps: 40           # lock-step: operating points sent ahead of the plant, in bursts
+                                  # (> 2x the plant's clock_every_steps, which run sets to 10)
 controller_manager:
   ros__parameters:
     fallback: mechanical          # watchdog target when the active controller goes silent

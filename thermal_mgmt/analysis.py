@@ -75,7 +75,8 @@ def read_run(path):
         missing = [t for t in NEEDED if t not in present]
         if missing:
             raise UserError(f'{path}: missing topic(s) {", ".join(missing)} (not a graph run bag?)')
-        for m, msg in bag.decoded([t for t in wanted if t in present]):
+        # per-topic lists: file order is each topic's receive order (and reads 3x faster)
+        for m, msg in bag.decoded([t for t in wanted if t in present], log_time_order=False):
             data[m.topic].append((m.log_time_ns * 1e-9, msg))
     info = {}
     if data[START_TOPIC]:
@@ -197,7 +198,8 @@ def lap_from_bag(path, dt_s):
                 raise UserError(f'{path}: no {needed} recorded: cannot replay its lap')
         speed, load, info = [], [], {}
         for m, msg in bag.decoded([topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD] +
-                                  ([START_TOPIC] if START_TOPIC in present else [])):
+                                  ([START_TOPIC] if START_TOPIC in present else []),
+                                  log_time_order=False):
             if m.topic == topics.ENGINE_SPEED:
                 speed.append(msg.data)
             elif m.topic == topics.ENGINE_FULL_LOAD:

@@ -138,20 +138,25 @@ class Bag:
         """Total size of the MCAP files."""
         return sum(f.stat().st_size for f in self.files)
 
-    def messages(self, topics=None):
-        """BagMessage of each message on `topics` (all if None), in log-time order per file."""
+    def messages(self, topics=None, log_time_order=True):
+        """BagMessage of each message on `topics` (all if None), in log-time order per file.
+
+        `log_time_order=False`: in file (write) order, which per topic is the recorder's
+        receive order, and several times faster to read (no merge of the chunks by time).
+        """
         wanted = None if topics is None else list(topics)
         for reader, summary, file in zip(self._readers, self._summaries, self.files):
             try:
-                for schema, channel, message in reader.iter_messages(topics=wanted):
+                for schema, channel, message in reader.iter_messages(
+                        topics=wanted, log_time_order=log_time_order):
                     yield BagMessage(channel.topic, schema.name if schema else '',
                                      message.log_time, message.publish_time, message.data)
             except (McapError, EOFError, ValueError) as exc:
                 raise BagError(f'{file}: unreadable message data ({exc})') from None
 
-    def decoded(self, topics=None):
+    def decoded(self, topics=None, log_time_order=True):
         """(BagMessage, rclpy message) pairs; UnknownTypeError for a type not installed here."""
-        for m in self.messages(topics):
+        for m in self.messages(topics, log_time_order):
             yield m, deserialize_message(m.data, msgdefs.message_class(m.type))
 
     def close(self):

@@ -12,6 +12,7 @@ stops the nodes (the recorder last, so the bag is complete) and computes the met
 bag. A node that exits early is reported; the run goes on if it can and the result is not ok.
 """
 import copy
+import gc
 import json
 import os
 import shutil
@@ -34,6 +35,8 @@ CONTROLLERS = ('mechanical', 'feedforward', 'pid', 'ff_pid')
 CANDIDATES = ('mechanical', 'feedforward', 'pid', 'ff_pid', 'anticyclical')
 START_TOPIC = topics.GRAPH_START
 RECORDER_READY = '/recorder/ready'
+# lock-step: the plant sends /clock every this many steps (the lap player follows it)
+LOCKSTEP_CLOCK_EVERY = 10
 # candidate -> (node name, module, class, extra params)
 CANDIDATE_NODES = {
     'mechanical': ('mechanical_pump', 'mechanical_pump', 'MechanicalPump', {}),
@@ -188,6 +191,12 @@ class GraphPlan:
             'anti_windup', self.config.control.pid.anti_windup)
         if self.anti_windup not in mparams.ANTI_WINDUP_MODES:
             raise UserError(f'anti_windup "{self.anti_windup}" (allowed: {", ".join(mparams.ANTI_WINDUP_MODES)})')
+        ahead = self.graph_cfg.get('lap_player', {}).get('ros__parameters', {}).get(
+            'lookahead_steps', 40)
+        if opts.lockstep and not (isinstance(ahead, int) and ahead > 2 * LOCKSTEP_CLOCK_EVERY):
+            raise UserError(f'{graph_path}: lap_player lookahead_steps {ahead!r}: must be an '
+                            f'integer > {2 * LOCKSTEP_CLOCK_EVERY} (twice the lock-step /clock '
+                            f'interval in steps)')
         self.candidates = self._candidates()
         self.ratio = self._ratio()
         self.bag_dir = str(opts.bag_dir or _default_bag_dir()) if opts.record else None
@@ -228,12 +237,12 @@ class GraphPlan:
                           **({'replay_bag': str(self.opts.replay_bag)} if self.opts.replay_bag
                              else {'lap_file': str(self.lap.source)})),
                      pubs=(topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD),
-                     subs=(topics.HEAD_TEMPERATURE,)),
+                     subs=(topics.CLOCK if self.opts.lockstep else topics.HEAD_TEMPERATURE,)),
             NodeSpec('engine_plant', 'engine_plant', 'EnginePlant',
                      dict(mode, steps=self.steps, wait_for_start=True,
                           rate=float(self.opts.rate or 1.0), publish_clock=self.sim_time,
                           answer_timeout_s=0.1 if self.sim_time and not self.opts.lockstep else 0.0,
-                          clock_every_steps=10 if self.opts.lockstep else 1),
+                          clock_every_steps=LOCKSTEP_CLOCK_EVERY if self.opts.lockstep else 1),
                      pubs=(topics.HEAD_TEMPERATURE, topics.WATER_TEMPERATURE, topics.HEAT_FLOW)
                      + ((topics.CLOCK,) if self.sim_time else ()),
                      subs=(topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD, topics.PUMP_FLOW)),
@@ -522,6 +531,8 @@ def run_graph(opts):
         monitor = _make_monitor(plan)
         run.monitor = monitor
         executor.add_node(monitor)
+        gc.collect()   # as in every node process: the long-lived setup out of the cyclic GC
+        gc.freeze()
 
         def check_children():
             for name, code in run.processes.poll_exited():

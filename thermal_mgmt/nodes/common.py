@@ -287,7 +287,12 @@ def finite(value):
 
 
 def spin_nodes(nodes, should_stop=lambda: False, timeout_s=0.05, executor=None):
-    """Spin nodes with one EventsExecutor via spin_once (its spin() busy-loops here)."""
+    """Spin nodes with one EventsExecutor via spin_once (its spin() busy-loops here).
+
+    `timeout_s` bounds how late `should_stop` is seen; a shutdown (SIGINT/SIGTERM) wakes
+    spin_once at once, so a node that only waits for that spins with a long timeout (each
+    empty wake-up costs CPU: 0.4 % of a core per node at 20 Hz).
+    """
     from rclpy.experimental import EventsExecutor
     executor = executor or EventsExecutor()
     for node in nodes:
@@ -299,6 +304,7 @@ def spin_nodes(nodes, should_stop=lambda: False, timeout_s=0.05, executor=None):
 
 def run_node(factory, args=None):
     """`main()` of a node: init, spin until SIGINT/SIGTERM or shutdown, clean up."""
+    import gc
     import sys
     set_parent_death_signal()
     rclpy.init(args=args)
@@ -306,7 +312,11 @@ def run_node(factory, args=None):
     code = 0
     try:
         node = factory()
-        spin_nodes([node])
+        # Everything built so far lives as long as the node: keep it out of the cyclic GC, whose
+        # full collections would otherwise scan it all (a pause of milliseconds, a late step).
+        gc.collect()
+        gc.freeze()
+        spin_nodes([node], timeout_s=1.0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except UserError as exc:

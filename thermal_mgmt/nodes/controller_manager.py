@@ -27,10 +27,11 @@ Services (standard types only, JSON in strings):
 
 Watchdog: the active candidate silent for more than `watchdog_periods` periods (node clock; in
 lock-step `lockstep_timeout_s` of wall time) -> switch to `fallback` (default mechanical) if it is
-fresh; if nothing fresh is left, forwarding stops and the pump goes fail-safe. A watchdog tick
-that comes a timeout after the previous one (the manager itself was stalled) defers its verdict
-by one tick, so commands queued during the stall are seen first; and silence counts only while
-the fallback keeps answering (a stall of the whole ring silences every candidate alike).
+fresh; if nothing fresh is left, forwarding stops and the pump goes fail-safe. Silence counts
+only while the fallback keeps answering (a stall of the whole ring silences every candidate
+alike), so the check runs on each fallback message in real time (on a 10 ms wall timer in
+lock-step); a check that comes a timeout after the previous one (the manager itself was
+stalled) defers its verdict, so commands queued during the stall are seen first.
 """
 import json
 import math
@@ -106,8 +107,9 @@ class ControllerManager(common.GraphNode):
         self._msg = Float64()
         if self.lockstep:
             self.create_timer(0.01, self._watchdog, clock=common.wall_clock())
-        else:
-            self.create_timer(self.dt, self._watchdog)
+        # Real time: no timer. Silence only counts once the fallback has answered
+        # watchdog_periods steps meanwhile, so the check runs on each fallback message (one
+        # wake-up per step fewer); with a silent fallback too the pump's own watchdog acts.
         period = float(self.get_parameter('discovery_period_s').value)
         if period > 0:
             self.create_timer(period, self._discover, clock=common.wall_clock())
@@ -171,6 +173,8 @@ class ControllerManager(common.GraphNode):
             if cand.name == self.active:
                 self._mark_active_spoke()
                 self._forward(value)
+            elif cand.name == self.fallback:
+                self._watchdog()
 
     def _mark_active_spoke(self):
         fallback = self.candidates.get(self.fallback)

@@ -1,26 +1,33 @@
 """lap_player: engine speed (rpm) and load state of a lap file or a recorded bag, step by step.
 
 Publishes the operating point of step k (`/engine/speed` std_msgs/Float64 rpm, `/engine/full_load`
-std_msgs/Bool) one step ahead of the plant: op_0 at start, op_{k+1} when the plant's T_k arrives,
-so the plant and the controllers never wait for it. The sample of step k is `lap.sample(k * dt)`.
+std_msgs/Bool) ahead of the plant, so the plant and the controllers never wait for it. Real
+time: op_0 at start, op_{k+1} when the plant's T_k arrives (nodes there use the latest value).
+Lock-step (nodes queue every input, the k-th message is step k): op_0 .. op_{N-1} at start
+(N = `lookahead_steps`), then, following the plant's /clock (k * dt, which the plant sends every
+`clock_every_steps`, fewer than N/2), up to op_{k+N} in bursts, so the nodes downstream wake
+once per burst instead of once per step. The sample of step k is `lap.sample(k * dt)`.
 
 Parameters: lap_file (str, default config/default_lap.csv), replay_bag (str, default '': take
-the lap from a bag's /engine/speed and /engine/full_load instead), steps (int, 0 = forever).
+the lap from a bag's /engine/speed and /engine/full_load instead), steps (int, 0 = forever),
+lookahead_steps (int >= 2, default 40; lock-step only).
 """
 import sys
 
 import numpy as np
 
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64
 
 from thermal_mgmt import paths, topics
+from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import lap as lapmod
 from thermal_mgmt.nodes import common
 
 
 class LapPlayer(common.GraphNode):
-    """Publishes op_k; driven by the plant's temperature samples."""
+    """Publishes op_k; driven by the plant's temperature samples (lock-step: its /clock)."""
 
     LEAN = True
 
@@ -42,19 +49,28 @@ class LapPlayer(common.GraphNode):
         self._table = (self.lap.sample(np.arange(self.steps) * self.dt) if self.steps else None)
         self._speed_pub = self.create_publisher(Float64, topics.ENGINE_SPEED, common.DATA_QOS)
         self._load_pub = self.create_publisher(Bool, topics.ENGINE_FULL_LOAD, common.DATA_QOS)
-        self.create_subscription(Temperature, topics.HEAD_TEMPERATURE, self._on_temperature,
-                                 common.DATA_QOS)
+        self.declare_parameter('lookahead_steps', 40)
+        self._ahead = int(self.get_parameter('lookahead_steps').value) if self.lockstep else 1
+        if self._ahead < 2 and self.lockstep:
+            raise UserError(f'lap_player: lookahead_steps must be >= 2, got {self._ahead}')
+        if self.lockstep:
+            self.create_subscription(Clock, topics.CLOCK, self._on_clock, common.DATA_QOS)
+        else:
+            self.create_subscription(Temperature, topics.HEAD_TEMPERATURE, self._on_temperature,
+                                     common.DATA_QOS)
         self._speed = Float64()
         self._load = Bool()
         if self.started:
             self.on_start()
 
     def on_start(self):
-        self._publish_next()
+        self._publish_up_to(self._ahead)
+
+    def _publish_up_to(self, k_end):
+        while self.k < k_end and not (self.steps and self.k >= self.steps):
+            self._publish_next()
 
     def _publish_next(self):
-        if self.steps and self.k >= self.steps:
-            return
         if self._table is not None:
             speed, full = self._table[0][self.k], self._table[1][self.k]
         else:
@@ -67,7 +83,13 @@ class LapPlayer(common.GraphNode):
 
     def _on_temperature(self, msg):
         if self.started:
-            self._publish_next()
+            self._publish_up_to(self.k + 1)
+
+    def _on_clock(self, msg):
+        # the plant is at step k: refill to k + N once half of the lookahead is used up
+        k = round((msg.clock.sec * 10**9 + msg.clock.nanosec) / (self.dt * 1e9))
+        if self.started and self.k - k <= self._ahead // 2:
+            self._publish_up_to(k + self._ahead)
 
     def diagnostic_status(self):
         return common.OK, 'playing', {'step': self.k, 'lap_duration_s': self.lap.duration_s,

@@ -7,8 +7,9 @@ applied: the step holds the last valid command; an out-of-range command is clamp
 [min, max]; both are counted and reported on /diagnostics.
 
 Watchdog: when no command arrives for `command_timeout_periods` periods (node clock; on wall time
-`lockstep_timeout_s` in lock-step) the pump enters fail-safe: it steps itself every period with
-the maximum flow as command (engine protection) until commands come back.
+`lockstep_timeout_s` in lock-step; checked every half timeout) the pump enters fail-safe: it
+steps itself every period (10 ms of wall time in lock-step) with the maximum flow as command
+(engine protection) until commands come back.
 """
 import math
 import sys
@@ -46,10 +47,15 @@ class PumpActuator(common.GraphNode):
         self._gaps = []  # wall time between commands, s (bench / no-gap check)
         if self.lockstep:
             self.timeout_s = float(self.get_parameter('lockstep_timeout_s').value)
-            self.create_timer(0.01, self._watchdog, clock=common.wall_clock())
+            clock, step_s = common.wall_clock(), 0.01
         else:
             self.timeout_s = float(self.get_parameter('command_timeout_periods').value) * self.dt
-            self.create_timer(self.dt, self._watchdog)
+            clock, step_s = self.get_clock(), self.dt
+        # Silence is checked twice per timeout (not every period: a wake-up per step less);
+        # only in fail-safe does the pump step itself every period.
+        self.create_timer(self.timeout_s / 2, self._watchdog, clock=clock)
+        self._fail_safe_timer = self.create_timer(step_s, self._fail_safe_step, clock=clock)
+        self._fail_safe_timer.cancel()
         if self.started:
             self.on_start()
 
@@ -87,6 +93,7 @@ class PumpActuator(common.GraphNode):
             self.last_command = command
         if self.fail_safe:
             self.fail_safe = False
+            self._fail_safe_timer.cancel()
             self.get_logger().info('commands are back: fail-safe ended')
         self._last_ns = self._now_s()
         if self.started:
@@ -96,13 +103,17 @@ class PumpActuator(common.GraphNode):
         if not self.started or self._last_ns is None:
             return
         silent = self._now_s() - self._last_ns
-        if silent > self.timeout_s:
-            if not self.fail_safe:
-                self.fail_safe = True
-                self.fail_safe_entries += 1
-                self.get_logger().warning(
-                    f'no flow command for {silent:.3f} s: fail-safe, ramping to max flow')
-                self.publish_diagnostics()
+        if silent > self.timeout_s and not self.fail_safe:
+            self.fail_safe = True
+            self.fail_safe_entries += 1
+            self.get_logger().warning(
+                f'no flow command for {silent:.3f} s: fail-safe, ramping to max flow')
+            self.publish_diagnostics()
+            self._fail_safe_step()
+            self._fail_safe_timer.reset()
+
+    def _fail_safe_step(self):
+        if self.fail_safe:
             self.fail_safe_steps += 1
             self._step(self._limits[2])
 

@@ -7,7 +7,8 @@ Parameters:
   record_rosout (bool, default False): /rosout is log traffic (kept in the ROS logs), so it is
       skipped unless this is set. /parameter_events is recorded (parameter changes matter).
   discovery_period_s (float, default 0.5): period of the topic discovery, on wall time.
-  drain_period_s (float, default 0.005): period of taking received messages, on wall time.
+  drain_period_s (float, default 0.02): period of taking received messages, on wall time
+  (KEEP_ALL queues hold what arrives meanwhile; a longer period means fewer wake-ups).
   compression (str, default `none`): MCAP chunk compression, `none`, `zstd` or `lz4` (inside the
       file, as rosbag2's mcap storage does it; every MCAP reader decompresses it).
 
@@ -79,7 +80,7 @@ class RecorderNode(Node):
         self.declare_parameter('exclude_regex', '')
         self.declare_parameter('record_rosout', False)
         self.declare_parameter('discovery_period_s', 0.5)
-        self.declare_parameter('drain_period_s', 0.005)
+        self.declare_parameter('drain_period_s', 0.02)
         self.declare_parameter('compression', 'none')
         self.bag_dir = self.get_parameter('bag_dir').value or default_bag_dir()
         self._include = re.compile(self.get_parameter('include_regex').value)
