@@ -21,10 +21,11 @@ def switched_run(tmp_path_factory):
     lap = write_test_lap(tmp / 'steady.csv', duration_s=36.0, constant=True)
     bag = tmp / 'bag'
     # These tests are about switching: a longer watchdog than the default 3 periods keeps this
-    # shared machine's 30-100 ms stalls from tripping it (test_graph_faults tests the default).
+    # shared machine's stalls of one process (30-350 ms seen) from tripping it
+    # (test_graph_faults tests the default).
     graph = yaml.safe_load((pathlib.Path(paths.config_dir()) / 'graph.yaml').read_text())
-    graph['controller_manager']['ros__parameters']['watchdog_periods'] = 20.0
-    graph['pump_actuator']['ros__parameters']['command_timeout_periods'] = 40.0
+    graph['controller_manager']['ros__parameters']['watchdog_periods'] = 100.0
+    graph['pump_actuator']['ros__parameters']['command_timeout_periods'] = 150.0
     graph_file = tmp / 'graph.yaml'
     graph_file.write_text(yaml.safe_dump(graph))
     spawned = Spawned()

@@ -26,3 +26,8 @@ def default_config_path():
 def default_lap_path():
     """The default race lap."""
     return config_dir() / 'default_lap.csv'
+
+
+def fastdds_profile_path():
+    """The Fast DDS XML profile of the graph (faster discovery at start-up)."""
+    return config_dir() / 'fastdds.xml'

@@ -35,6 +35,8 @@ CONTROLLERS = ('mechanical', 'feedforward', 'pid', 'ff_pid')
 CANDIDATES = ('mechanical', 'feedforward', 'pid', 'ff_pid', 'anticyclical')
 START_TOPIC = topics.GRAPH_START
 RECORDER_READY = '/recorder/ready'
+# the discovery profile (config/fastdds.xml) unless the user has one
+FASTDDS_PROFILE_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 # lock-step: the plant sends /clock every this many steps (the lap player follows it)
 LOCKSTEP_CLOCK_EVERY = 10
 # candidate -> (node name, module, class, extra params)
@@ -247,7 +249,7 @@ class GraphPlan:
                      + ((topics.CLOCK,) if self.sim_time else ()),
                      subs=(topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD, topics.PUMP_FLOW)),
             NodeSpec('pump_actuator', 'pump_actuator', 'PumpActuator',
-                     dict(mode, wait_for_start=True),
+                     dict(mode, steps=self.steps, wait_for_start=True),
                      pubs=(topics.PUMP_FLOW,), subs=(topics.PUMP_COMMAND,)),
             NodeSpec('controller_manager', 'controller_manager', 'ControllerManager',
                      dict(mode, candidates=list(self.candidates), active=self.opts.controller),
@@ -373,13 +375,16 @@ class GraphRun:
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET',
                                                 'off': 'OFF', 'system': 'SYSTEM_DEFAULT'}[o.discovery]
         env['THERMAL_MGMT_CONFIG'] = self.plan.config_path
+        env.setdefault(FASTDDS_PROFILE_ENV, str(paths.fastdds_profile_path()))
         env.setdefault('PYTHONUNBUFFERED', '1')
         return env
 
     def out_of_process(self):
-        """Specs run as child processes: all, or only the recorder with --single-process."""
+        """Specs run as child processes: all, or none with --single-process (the recorder in
+        the same process too: its in-process deliveries cost less than a copy to another
+        process for every message, 30x instead of 24x in lock-step)."""
         if self.plan.opts.single_process:
-            return [s for s in self.plan.nodes if s.name == 'recorder']
+            return []
         return list(self.plan.nodes)
 
     def start_processes(self):
@@ -495,7 +500,8 @@ def run_graph(opts):
     workdir = tempfile.mkdtemp(prefix='thermal_mgmt_run_')
     run = GraphRun(plan, workdir)
     env = run.environment()
-    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'THERMAL_MGMT_CONFIG'):
+    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'THERMAL_MGMT_CONFIG',
+                FASTDDS_PROFILE_ENV):
         if key in env:
             os.environ[key] = env[key]
     t0 = time.monotonic()

@@ -9,7 +9,8 @@ applied: the step holds the last valid command; an out-of-range command is clamp
 Watchdog: when no command arrives for `command_timeout_periods` periods (node clock; on wall time
 `lockstep_timeout_s` in lock-step; checked every half timeout) the pump enters fail-safe: it
 steps itself every period (10 ms of wall time in lock-step) with the maximum flow as command
-(engine protection) until commands come back.
+(engine protection) until commands come back. With `steps` (int, 0 = forever: the run's
+length, set by `run`) the watchdog ends after the last step's command.
 """
 import math
 import sys
@@ -31,6 +32,9 @@ class PumpActuator(common.GraphNode):
         super().__init__(node_name, **kwargs)
         self.declare_parameter("command_timeout_periods", 6.0)
         self.declare_parameter('lockstep_timeout_s', 0.5)
+        self.declare_parameter('steps', 0)
+        self.steps = int(self.get_parameter('steps').value)
+        self.done = False
         pump = self.config.pump
         self._limits = (pump.time_constant_s, pump.min_flow_kg_s, pump.max_flow_kg_s)
         self.flow = self.config.initial_flow_kg_s
@@ -98,9 +102,12 @@ class PumpActuator(common.GraphNode):
         self._last_ns = self._now_s()
         if self.started:
             self._step(command)
+        if self.steps and self.commands >= self.steps and not self.done:
+            self.done = True    # the run's last step: silence from now on is no fault
+            self.publish_diagnostics()
 
     def _watchdog(self):
-        if not self.started or self._last_ns is None:
+        if not self.started or self._last_ns is None or self.done:
             return
         silent = self._now_s() - self._last_ns
         if silent > self.timeout_s and not self.fail_safe:
@@ -128,7 +135,7 @@ class PumpActuator(common.GraphNode):
             return common.ERROR, 'fail-safe: no commands, max flow', values
         if self.rejected or self.clamped:
             return common.WARN, 'invalid commands seen', values
-        return common.OK, 'running', values
+        return common.OK, 'done' if self.done else 'running', values
 
 
 def main(args=None):
