@@ -1,6 +1,6 @@
 """Benchmark of the node graph: real-time quality at 10 ms, lock-step speed.
 
-    /work/venv/bin/python bench/bench_graph.py [--duration 60] [--skip-realtime] [--skip-lockstep]
+    .venv/bin/python bench/bench_graph.py [--duration 60] [--skip-realtime] [--skip-lockstep]
                                                 [--controller ff_pid] [--json]
 
 1. Real time (`--rate 1`), one process per node, all five candidates, the recorder on, for
@@ -10,8 +10,11 @@
    extra hops cancel; p50/p99/max), missed periods (steps whose pump answer was not in before the
    next tick, plus ticks more than half a period late), CPU of all node processes (utime+stime
    over the run, % of one core).
-2. Lock-step real-time factor over one default lap (114 s), multi-process and --single-process,
-   start-up included and excluded.
+2. Lock-step real-time factor over one default lap (114 s), multi-process and --single-process:
+   the run alone, and from the call to the lap's last step (planning and start-up included; the
+   stop and the metrics from the bag after it are reported apart).
+
+See bench/bench_floor.py for what bare rclpy rings reach on the same machine.
 """
 import argparse
 import json
@@ -116,10 +119,13 @@ def lockstep(single_process, controller):
                                   single_process=single_process, bag_dir=str(bag)))
     wall = time.monotonic() - t0
     sim = result.info['simulated_s']
+    # from the call to the lap's last step: planning, start-up and run (stop and metrics excluded)
+    to_lap_end = wall - result.wall_s + result.startup_s + result.run_s
     return {'single_process': single_process, 'controller': controller, 'ok': result.ok,
             'simulated_s': sim, 'run_s': result.run_s, 'startup_s': result.startup_s,
-            'wall_s': wall, 'rtf_run': sim / result.run_s if result.run_s else None,
-            'rtf_incl_startup': sim / wall, 'mean_temperature_k':
+            'to_lap_end_s': to_lap_end, 'wall_s': wall,
+            'rtf_run': sim / result.run_s if result.run_s else None,
+            'rtf_incl_startup': sim / to_lap_end, 'mean_temperature_k':
                 result.metrics.get('mean_temperature_k')}
 
 
@@ -160,7 +166,8 @@ def main():
             r = out[key]
             print(f'lock-step {"single process" if r["single_process"] else "multi-process"}: '
                   f'{r["simulated_s"]:g} s lap in {r["run_s"]:.2f} s run ({r["rtf_run"]:.1f}x), '
-                  f'{r["wall_s"]:.2f} s with start-up ({r["rtf_incl_startup"]:.1f}x)')
+                  f'{r["to_lap_end_s"]:.2f} s with start-up ({r["rtf_incl_startup"]:.1f}x), '
+                  f'{r["wall_s"]:.2f} s with stop and metrics')
     print(f'load average before {out["load_average_before"][0]:.2f}, after '
           f'{out["load_average_after"][0]:.2f} (2 cores, shared machine)')
 

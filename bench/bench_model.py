@@ -1,6 +1,6 @@
 """Speed and memory of the lumped model (issue 2, section 6). Prints a table; asserts nothing.
 
-    /work/venv/bin/python bench/bench_model.py [--sets 10000] [--baseline-sets 3] [--cold-jit]
+    .venv/bin/python bench/bench_model.py [--sets 10000] [--baseline-sets 3] [--cold-jit]
 
 Measured, all in this one run (the machine is shared and noisy, so compare ratios):
 1. JIT: the first `Simulator.run` in this process (numba loading its on-disk cache, or compiling

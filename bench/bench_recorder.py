@@ -1,6 +1,6 @@
 """Recorder benchmark: in-graph throughput without drops, and bag size of one 110 s lap.
 
-    /work/venv/bin/python bench/bench_recorder.py [--rates 2000 5000 10000 15000] [--seconds 3]
+    .venv/bin/python bench/bench_recorder.py [--rates 2000 5000 10000 15000] [--seconds 3]
 
 Throughput: for each offered rate (msg/s over 10 Float64 topics), a recorder process records
 publishers of this process for `--seconds`; drops = published - recorded (RELIABLE, deep

@@ -171,8 +171,13 @@ def test_stopping_run_leaves_no_process(spawned, tmp_path, sig):
     (['--lap', '/nonexistent/lap.csv'], 'cannot read lap file'),
     (['--config', '/nonexistent/model.yaml'], 'cannot read config'),
     (['--lockstep', '--rate', '5'], 'not allowed with'),
+    (['--lockstep', '--graph-config', 'SHORT_LOOKAHEAD'], 'lookahead_steps 10: must be'),
 ])
-def test_bad_input_is_one_line_exit_2(args, needle):
+def test_bad_input_is_one_line_exit_2(args, needle, tmp_path):
+    if 'SHORT_LOOKAHEAD' in args:   # a lap player that would wait for /clock forever
+        graph = tmp_path / 'graph.yaml'
+        graph.write_text('lap_player:\n  ros__parameters:\n    lookahead_steps: 10\n')
+        args = [str(graph) if a == 'SHORT_LOOKAHEAD' else a for a in args]
     proc = subprocess.run(cli_command('run', *args), capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2, proc.stderr
     assert needle in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
