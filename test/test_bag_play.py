@@ -15,7 +15,7 @@ from thermal_mgmt.bag.qos import profile_to_dict
 TOPIC = '/bag_play_test/f'
 OTHER = '/bag_play_test/g'
 T0 = 1_700_000_000 * 10**9
-_ATTEMPTS = 4
+_ATTEMPTS = 8   # the shared machine has noisy spells of 10-20 s: runs of 3 s, retried
 
 
 def _write_bag(path, count):
