@@ -166,6 +166,27 @@ def test_stopping_run_leaves_no_process(spawned, tmp_path, sig):
         assert proc.returncode == 130
 
 
+_STUCK_NODE = """
+import time, rclpy
+from thermal_mgmt.nodes import common
+rclpy.init()
+node = rclpy.create_node('stuck_node')
+node.create_timer(0.1, lambda: time.sleep(600))   # the main loop never comes back
+common._spin(node)
+"""
+
+
+def test_stuck_node_process_exits(spawned):
+    """A node whose main loop hangs (e.g. blocked in the middleware) ends itself: no orphan."""
+    from thermal_mgmt.nodes.common import HANG_EXIT_S
+    proc = spawned.start([sys.executable, '-c', _STUCK_NODE])
+    t0 = time.monotonic()
+    _, err = proc.communicate(timeout=HANG_EXIT_S + 20)
+    assert proc.returncode != 0
+    assert HANG_EXIT_S - 1 <= time.monotonic() - t0 <= HANG_EXIT_S + 15
+    assert b'Timeout' in err and b'<lambda>' in err, err[-2000:]   # where it hung, in the log
+
+
 @pytest.mark.parametrize('args, needle', [
     (['--controller', 'nonsense'], 'unknown controller'),
     (['--lap', '/nonexistent/lap.csv'], 'cannot read lap file'),

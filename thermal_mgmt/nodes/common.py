@@ -13,6 +13,7 @@ import ctypes
 import math
 import os
 import signal
+import time
 from collections import deque
 
 import rclpy
@@ -38,6 +39,9 @@ LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DIAG_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+
+# a node process whose main loop (or clean-up) is stuck this long exits (s)
+HANG_EXIT_S = 10.0
 
 OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
                           DiagnosticStatus.STALE)
@@ -286,24 +290,32 @@ def finite(value):
     return isinstance(value, float) and math.isfinite(value)
 
 
-def spin_nodes(nodes, should_stop=lambda: False, timeout_s=0.05, executor=None):
-    """Spin nodes with one EventsExecutor via spin_once (its spin() busy-loops here).
+def _spin(node):
+    """Spin `node` with an EventsExecutor via spin_once (its spin() busy-loops here) until
+    shutdown; a main loop stuck for HANG_EXIT_S ends the process.
 
-    `timeout_s` bounds how late `should_stop` is seen; a shutdown (SIGINT/SIGTERM) wakes
-    spin_once at once, so a node that only waits for that spins with a long timeout (each
-    empty wake-up costs CPU: 0.4 % of a core per node at 20 Hz).
+    A shutdown (SIGINT/SIGTERM) wakes spin_once at once, so the timeout is long (each empty
+    wake-up costs CPU: 0.4 % of a core per node at 20 Hz). The hang guard is faulthandler's
+    watchdog thread, which needs no GIL: a node blocked inside the middleware (e.g. on a lock of
+    a SIGKILLed peer) still exits, with every thread's traceback in its log, instead of
+    outliving the launcher.
     """
+    import faulthandler
     from rclpy.experimental import EventsExecutor
-    executor = executor or EventsExecutor()
-    for node in nodes:
-        executor.add_node(node)
-    while rclpy.ok() and not should_stop():
-        executor.spin_once(timeout_sec=timeout_s)
-    return executor
+    executor = EventsExecutor()
+    executor.add_node(node)
+    armed_s = -math.inf
+    while rclpy.ok():
+        now = time.monotonic()
+        if now - armed_s > 1.0:          # re-arm once a second, not per event
+            faulthandler.dump_traceback_later(HANG_EXIT_S, exit=True)
+            armed_s = now
+        executor.spin_once(timeout_sec=1.0)
 
 
 def run_node(factory, args=None):
     """`main()` of a node: init, spin until SIGINT/SIGTERM or shutdown, clean up."""
+    import faulthandler
     import gc
     import sys
     set_parent_death_signal()
@@ -316,17 +328,21 @@ def run_node(factory, args=None):
         # full collections would otherwise scan it all (a pause of milliseconds, a late step).
         gc.collect()
         gc.freeze()
-        spin_nodes([node], timeout_s=1.0)
+        _spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except UserError as exc:
         print(f'{sys.argv[0]}: error: {exc}', file=sys.stderr)
         code = 2
     finally:
-        if node is not None:
-            try:
-                node.close()
-            finally:
-                node.destroy_node()
-        rclpy.try_shutdown()
+        faulthandler.dump_traceback_later(HANG_EXIT_S, exit=True)   # clean-up may hang too
+        try:
+            if node is not None:
+                try:
+                    node.close()
+                finally:
+                    node.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            faulthandler.cancel_dump_traceback_later()
     return code
