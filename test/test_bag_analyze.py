@@ -10,6 +10,7 @@ from rosbags.rosbag2 import Reader
 
 from thermal_mgmt import paths
 from thermal_mgmt.analysis import run_metrics
+from thermal_mgmt.bag import open_bag
 from thermal_mgmt.bag.writer import BagWriter
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.metrics import METRIC_KEYS
@@ -56,6 +57,14 @@ def test_replay_against_mechanical_and_compare(tmp_path):
                  '--json', timeout=180)
     assert result.returncode == 0, result.stderr[-2000:]
     assert 'replayed lap' in json.loads(result.stdout)['run']['lap']
+    # the fastest graph there is (the mechanical law runs ahead of the plant): nothing lost
+    steps = json.loads(result.stdout)['run']['steps']
+    with open_bag(mech) as bag:
+        counts = {t.name: t.message_count for t in bag.topics()}
+    for topic in ('/engine/speed', '/engine/full_load', '/engine/cylinder_head_temperature',
+                  '/engine/water_temperature', '/engine/heat_flow', '/pump/flow',
+                  '/pump/flow_command', '/controller/mechanical/flow_command'):
+        assert counts[topic] == steps, (topic, counts[topic], steps)
     compared = cli('analyze', SAMPLE, '--reference', mech, '--json')
     assert compared.returncode == 0, compared.stderr
     out = json.loads(compared.stdout)

@@ -31,7 +31,7 @@ def _common_run_args(p):
                         'network; subnet to reach a rig)')
     p.add_argument('--nice', type=int, default=-5,
                    help='priority adjustment of the node processes (default -5: ahead of other '
-                        'load when permitted; 0 = off; the recorder stays at 0)')
+                        'load when permitted; 0 = off; the recorder stays at 0 in real time)')
     p.add_argument('--keep-logs', action='store_true', help='keep the node logs')
     p.add_argument('--anti-windup', choices=('none', 'conditional', 'back_calculation'),
                    help='PID anti-windup of the running nodes (default: config/graph.yaml, '
@@ -122,10 +122,11 @@ def _report(args, result):
                 print(f'  {key:24s} {result.metrics[key]:12.4f}')
         if result.bag:
             print(f'bag: {result.bag}')
-        for c in result.crashed:
-            print(f'FAILED: {json.dumps(c)}', file=sys.stderr)
-        if result.logs:
-            print(f'node logs: {result.logs}', file=sys.stderr)
+    # what went wrong goes to stderr with --json too (stdout holds only the JSON)
+    for c in result.crashed:
+        print(f'FAILED: {json.dumps(c)}', file=sys.stderr)
+    if result.logs:
+        print(f'node logs: {result.logs}', file=sys.stderr)
     if result.interrupted:
         return 130
     if args.plot and result.metrics:

@@ -83,7 +83,7 @@ class RunOptions:
     on_started: object = None    # callable(GraphRun) once the graph runs (tests, bench)
     on_finished: object = None   # callable(GraphRun) after the last step, before the stop
     max_steps: int = None        # stop after this many steps (bench; metrics need a full lap)
-    nice: int = -5               # priority of the node processes (recorder: 0); ignored if not permitted
+    nice: int = -5               # priority of the node processes (recorder: 0 in real time); ignored if not permitted
     compression: str = 'none'    # MCAP chunk compression of the bag
     anti_windup: str = None      # PID anti-windup of the running nodes (default: config/graph.yaml)
 
@@ -393,7 +393,9 @@ class GraphRun:
         for spec in self.out_of_process():
             cmd = [sys.executable, '-m', f'thermal_mgmt.nodes.{spec.module}', '--ros-args',
                    '-r', f'__node:={spec.name}', '--params-file', self.params_file]
-            nice = self.plan.opts.nice if spec.name != 'recorder' else 0
+            # In real time the control ring goes first; in lock-step there is no deadline and a
+            # recorder starved by the ring falls behind it (and would lose samples): same priority.
+            nice = self.plan.opts.nice if spec.name != 'recorder' or self.plan.opts.lockstep else 0
             self.processes.spawn(spec.name, cmd, env, nice=nice)
 
     def create_in_process(self, context_args):

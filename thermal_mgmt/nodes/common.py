@@ -35,6 +35,11 @@ READY_TOPIC = topics.GRAPH_READY      # std_msgs/String JSON matched endpoint co
 # Data topics: reliable, keep-last deep enough that lock-step never loses a step.
 DATA_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
+# Lock-step runs as fast as the ring goes, 3500 steps/s with the mechanical law: a writer keeps
+# the last `depth` samples for a reader that lags (the recorder), so 100 were 30 ms of slack.
+LOCKSTEP_DATA_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                               history=HistoryPolicy.KEEP_LAST,
+                               durability=DurabilityPolicy.VOLATILE)
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -57,7 +62,7 @@ class TargetPublisher:
 
     def __init__(self, node, topic):
         self._node = node
-        self._pub = node.create_publisher(Temperature, topic, DATA_QOS)
+        self._pub = node.create_publisher(Temperature, topic, node.data_qos)
         self._msg = Temperature()
         self._last_k = None
 
@@ -157,6 +162,7 @@ class GraphNode(Node):
         self.declare_parameter('wait_for_start', False)
         self.declare_parameter('diagnostics_period_s', 1.0)
         self.lockstep = bool(self.get_parameter('lockstep').value)
+        self.data_qos = LOCKSTEP_DATA_QOS if self.lockstep else DATA_QOS
         if model:
             self._declare_model()
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DIAG_QOS)

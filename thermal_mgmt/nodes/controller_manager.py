@@ -97,7 +97,7 @@ class ControllerManager(common.GraphNode):
         self.pending = None
         self._tripped = None
         self._last_forward_wall = time.monotonic()
-        self._cmd_pub = self.create_publisher(Float64, topics.PUMP_COMMAND, common.DATA_QOS)
+        self._cmd_pub = self.create_publisher(Float64, topics.PUMP_COMMAND, self.data_qos)
         self._active_pub = self.create_publisher(String, '~/active_controller', common.LATCHED_QOS)
         # Every switch request with its result, and every switch (watchdog ones too), so a bag
         # explains itself: std_msgs/String JSON.
@@ -125,7 +125,7 @@ class ControllerManager(common.GraphNode):
     def _add(self, name, topic, builtin=False):
         cand = Candidate(name, topic, builtin)
         cand.subscription = self.create_subscription(
-            Float64, topic, lambda m, c=cand: self._on_candidate(c, m.data), common.DATA_QOS)
+            Float64, topic, lambda m, c=cand: self._on_candidate(c, m.data), self.data_qos)
         self.candidates[name] = cand
         return cand
 

@@ -60,17 +60,17 @@ class EnginePlant(common.GraphNode):
         self.k = 0
         self.done = False
         self.inputs = common.StepInputs(self.lockstep, (SPEED, LOAD, FLOW))
-        self._t_pub = self.create_publisher(Temperature, topics.HEAD_TEMPERATURE, common.DATA_QOS)
-        self._w_pub = self.create_publisher(Temperature, topics.WATER_TEMPERATURE, common.DATA_QOS)
-        self._q_pub = self.create_publisher(Float64, topics.HEAT_FLOW, common.DATA_QOS)
-        self._clock_pub = (self.create_publisher(ClockMsg, topics.CLOCK, common.DATA_QOS)
+        self._t_pub = self.create_publisher(Temperature, topics.HEAD_TEMPERATURE, self.data_qos)
+        self._w_pub = self.create_publisher(Temperature, topics.WATER_TEMPERATURE, self.data_qos)
+        self._q_pub = self.create_publisher(Float64, topics.HEAT_FLOW, self.data_qos)
+        self._clock_pub = (self.create_publisher(ClockMsg, topics.CLOCK, self.data_qos)
                            if self.publish_clock else None)
         self.create_subscription(Float64, topics.ENGINE_SPEED,
-                                 lambda m: self._on_input(SPEED, m.data), common.DATA_QOS)
+                                 lambda m: self._on_input(SPEED, m.data), self.data_qos)
         self.create_subscription(Bool, topics.ENGINE_FULL_LOAD,
-                                 lambda m: self._on_input(LOAD, m.data), common.DATA_QOS)
+                                 lambda m: self._on_input(LOAD, m.data), self.data_qos)
         self.create_subscription(Float64, topics.PUMP_FLOW,
-                                 lambda m: self._on_input(FLOW, m.data), common.DATA_QOS)
+                                 lambda m: self._on_input(FLOW, m.data), self.data_qos)
         self._timer = None
         self._t_msg, self._w_msg, self._q_msg = Temperature(), Temperature(), Float64()
         self._clock_msg = ClockMsg()

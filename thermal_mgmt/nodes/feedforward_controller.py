@@ -30,14 +30,14 @@ class FeedforwardController(common.GraphNode):
         self.publish_candidate = bool(self.get_parameter('publish_candidate').value)
         self.combustion = CombustionModel(self.config.combustion)
         self.inputs = common.StepInputs(self.lockstep, (SPEED, LOAD))
-        self._nominal_pub = self.create_publisher(Float64, topics.NOMINAL_FLOW, common.DATA_QOS)
+        self._nominal_pub = self.create_publisher(Float64, topics.NOMINAL_FLOW, self.data_qos)
         self._cmd_pub = (self.create_publisher(Float64, topics.candidate_command_topic(self.name),
-                                               common.DATA_QOS) if self.publish_candidate else None)
+                                               self.data_qos) if self.publish_candidate else None)
         self._target = common.TargetPublisher(self, topics.TARGET_TEMPERATURE)
         self.create_subscription(Float64, topics.ENGINE_SPEED,
-                                 lambda m: self._on_input(SPEED, m.data), common.DATA_QOS)
+                                 lambda m: self._on_input(SPEED, m.data), self.data_qos)
         self.create_subscription(Bool, topics.ENGINE_FULL_LOAD,
-                                 lambda m: self._on_input(LOAD, m.data), common.DATA_QOS)
+                                 lambda m: self._on_input(LOAD, m.data), self.data_qos)
         self._msg = Float64()
         self.last = float('nan')
         self.count = 0

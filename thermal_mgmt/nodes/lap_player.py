@@ -47,17 +47,17 @@ class LapPlayer(common.GraphNode):
         self.k = 0  # next step to publish
         # the samples of a finite run, computed once exactly as Simulator does
         self._table = (self.lap.sample(np.arange(self.steps) * self.dt) if self.steps else None)
-        self._speed_pub = self.create_publisher(Float64, topics.ENGINE_SPEED, common.DATA_QOS)
-        self._load_pub = self.create_publisher(Bool, topics.ENGINE_FULL_LOAD, common.DATA_QOS)
+        self._speed_pub = self.create_publisher(Float64, topics.ENGINE_SPEED, self.data_qos)
+        self._load_pub = self.create_publisher(Bool, topics.ENGINE_FULL_LOAD, self.data_qos)
         self.declare_parameter('lookahead_steps', 40)
         self._ahead = int(self.get_parameter('lookahead_steps').value) if self.lockstep else 1
         if self._ahead < 2 and self.lockstep:
             raise UserError(f'lap_player: lookahead_steps must be >= 2, got {self._ahead}')
         if self.lockstep:
-            self.create_subscription(Clock, topics.CLOCK, self._on_clock, common.DATA_QOS)
+            self.create_subscription(Clock, topics.CLOCK, self._on_clock, self.data_qos)
         else:
             self.create_subscription(Temperature, topics.HEAD_TEMPERATURE, self._on_temperature,
-                                     common.DATA_QOS)
+                                     self.data_qos)
         self._speed = Float64()
         self._load = Bool()
         if self.started:

@@ -37,8 +37,8 @@ class MechanicalPump(common.GraphNode):
             self.get_logger().info(f'calibrated ratio {self.ratio:.6g} kg/s/rpm')
         self.name = self.get_parameter('candidate').value
         self._pub = self.create_publisher(Float64, topics.candidate_command_topic(self.name),
-                                          common.DATA_QOS)
-        self.create_subscription(Float64, topics.ENGINE_SPEED, self._on_speed, common.DATA_QOS)
+                                          self.data_qos)
+        self.create_subscription(Float64, topics.ENGINE_SPEED, self._on_speed, self.data_qos)
         self._msg = Float64()
         self.count = 0
         self.last = float('nan')

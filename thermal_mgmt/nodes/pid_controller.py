@@ -58,17 +58,17 @@ class PidController(common.GraphNode):
         self.fresh = False
         self._last_input_s = None
         self._pub = self.create_publisher(Float64, topics.candidate_command_topic(self.name),
-                                          common.DATA_QOS)
+                                          self.data_qos)
         self._target = common.TargetPublisher(self, f'/controller/{self.name}/target_temperature')
         self.create_subscription(Temperature, topics.HEAD_TEMPERATURE,
                                  lambda m: self._on_input(TEMP, topics.celsius_to_kelvin(m.temperature)),
-                                 common.DATA_QOS)
+                                 self.data_qos)
         self.create_subscription(Bool, topics.ENGINE_FULL_LOAD,
-                                 lambda m: self._on_input(LOAD, m.data), common.DATA_QOS)
+                                 lambda m: self._on_input(LOAD, m.data), self.data_qos)
         if self.use_ff:
             self.create_subscription(Float64, topics.NOMINAL_FLOW,
-                                     lambda m: self._on_input(NOMINAL, m.data), common.DATA_QOS)
-        self.create_subscription(Float64, topics.PUMP_COMMAND, self._on_applied, common.DATA_QOS)
+                                     lambda m: self._on_input(NOMINAL, m.data), self.data_qos)
+        self.create_subscription(Float64, topics.PUMP_COMMAND, self._on_applied, self.data_qos)
         self.create_subscription(String, self.get_parameter('active_topic').value,
                                  self._on_active, common.LATCHED_QOS)
         self.create_timer(5 * self.dt, self._check_fresh)

@@ -45,10 +45,14 @@ class PumpActuator(common.GraphNode):
         self.fail_safe_steps = 0
         self._last_ns = None
         self._last_wall = None
-        self._pub = self.create_publisher(Float64, topics.PUMP_FLOW, common.DATA_QOS)
-        self.create_subscription(Float64, topics.PUMP_COMMAND, self._on_command, common.DATA_QOS)
+        self._pub = self.create_publisher(Float64, topics.PUMP_FLOW, self.data_qos)
+        self.create_subscription(Float64, topics.PUMP_COMMAND, self._on_command, self.data_qos)
         self._msg = Float64()
         self._gaps = []  # wall time between commands, s (bench / no-gap check)
+        # Lock-step: commands that come before this node has the start signal (the other nodes
+        # may have it first, and the mechanical law answers the lap player's first burst at
+        # once); the k-th command is step k, so they are applied at the start, not dropped.
+        self._early = []
         if self.lockstep:
             self.timeout_s = float(self.get_parameter('lockstep_timeout_s').value)
             clock, step_s = common.wall_clock(), 0.01
@@ -70,6 +74,9 @@ class PumpActuator(common.GraphNode):
 
     def on_start(self):
         self._last_ns = self._now_s()
+        for command in self._early:
+            self._step(command)
+        self._early.clear()
 
     def _publish(self):
         self._msg.data = self.flow
@@ -102,6 +109,8 @@ class PumpActuator(common.GraphNode):
         self._last_ns = self._now_s()
         if self.started:
             self._step(command)
+        elif self.lockstep:
+            self._early.append(command)
         if self.steps and self.commands >= self.steps and not self.done:
             self.done = True    # the run's last step: silence from now on is no fault
             self.publish_diagnostics()
