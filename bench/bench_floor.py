@@ -102,11 +102,18 @@ def multi_process(n, steps):
         executor = EventsExecutor()
         node, pub, counter = _ring_node(0, n)
         executor.add_node(node)
-        _spin_until(executor, lambda: pub.get_subscription_count() and
-                    node.count_publishers('/floor_ring_0'), 30)
-        # every member matched its neighbour too: a first message makes it round
-        pub.publish(Float64())
-        _spin_until(executor, lambda: counter['k'] >= 1, 30)
+        _spin_until(executor, lambda: all(
+            node.count_publishers(f'/floor_ring_{i}') and node.count_subscribers(f'/floor_ring_{i}')
+            for i in range(n)), 30)
+        # One token goes round. Discovery is seen before every member has matched its
+        # neighbour, so a token can be lost: kick again until one has made it round.
+        for _ in range(15):
+            pub.publish(Float64())
+            try:
+                _spin_until(executor, lambda: counter['k'] >= 1, 2)
+                break
+            except RuntimeError:
+                continue
         start = counter['k']
         t0 = time.perf_counter()
         _spin_until(executor, lambda: counter['k'] >= start + steps, 300)
