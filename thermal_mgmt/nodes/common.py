@@ -32,7 +32,7 @@ from thermal_mgmt.model import params
 CONFIG_ENV = 'THERMAL_MGMT_CONFIG'
 START_TOPIC = topics.GRAPH_START      # std_msgs/String JSON run info, transient local
 READY_TOPIC = topics.GRAPH_READY      # std_msgs/String JSON matched endpoint counts, until start
-# Data topics: reliable, keep-last deep enough that lock-step never loses a step.
+# Data topics in real time: reliable, keep last 100 (1 s at 100 Hz; nodes use the latest value).
 DATA_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
 # Lock-step runs as fast as the ring goes, 3500 steps/s with the mechanical law: a writer keeps
