@@ -29,7 +29,8 @@ measured latency carried over onto the sim clock.
 Readiness: every time the set of recorded topics grows, the node logs `recording N topics: ...`
 and publishes the sorted topic list as JSON (std_msgs/String, transient local) on `~/ready`;
 in-process users read `RecorderNode.recorded_topics`. The open chunk is flushed every 0.1 s of
-wall time (at most 0.35 s lost on SIGKILL); SIGINT/SIGTERM close the bag completely.
+wall time (at most 0.37 s lost on SIGKILL: 0.35 s of chunk, one drain period); SIGINT/SIGTERM
+close the bag completely.
 """
 import datetime
 import json
