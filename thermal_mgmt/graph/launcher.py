@@ -193,8 +193,9 @@ class GraphPlan:
             'anti_windup', self.config.control.pid.anti_windup)
         if self.anti_windup not in mparams.ANTI_WINDUP_MODES:
             raise UserError(f'anti_windup "{self.anti_windup}" (allowed: {", ".join(mparams.ANTI_WINDUP_MODES)})')
+        from thermal_mgmt.nodes.lap_player import LOOKAHEAD_STEPS
         ahead = self.graph_cfg.get('lap_player', {}).get('ros__parameters', {}).get(
-            'lookahead_steps', 40)
+            'lookahead_steps', LOOKAHEAD_STEPS)
         if opts.lockstep and not (isinstance(ahead, int) and ahead > 2 * LOCKSTEP_CLOCK_EVERY):
             raise UserError(f'{graph_path}: lap_player lookahead_steps {ahead!r}: must be an '
                             f'integer > {2 * LOCKSTEP_CLOCK_EVERY} (twice the lock-step /clock '

@@ -25,6 +25,8 @@ from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import lap as lapmod
 from thermal_mgmt.nodes import common
 
+LOOKAHEAD_STEPS = 40   # lock-step default of `lookahead_steps`
+
 
 class LapPlayer(common.GraphNode):
     """Publishes op_k; driven by the plant's temperature samples (lock-step: its /clock)."""
@@ -49,7 +51,7 @@ class LapPlayer(common.GraphNode):
         self._table = (self.lap.sample(np.arange(self.steps) * self.dt) if self.steps else None)
         self._speed_pub = self.create_publisher(Float64, topics.ENGINE_SPEED, self.data_qos)
         self._load_pub = self.create_publisher(Bool, topics.ENGINE_FULL_LOAD, self.data_qos)
-        self.declare_parameter('lookahead_steps', 40)
+        self.declare_parameter('lookahead_steps', LOOKAHEAD_STEPS)
         self._ahead = int(self.get_parameter('lookahead_steps').value) if self.lockstep else 1
         if self._ahead < 2 and self.lockstep:
             raise UserError(f'lap_player: lookahead_steps must be >= 2, got {self._ahead}')
