@@ -31,7 +31,7 @@ setup(
         'pyyaml>=6,<7',
         'tqdm>=4.60,<5',
     ],
-    extras_require={'test': ['pytest>=8,<10', 'rosbags>=0.10,<1']},
+    extras_require={'test': ['pytest>=8,<10', 'rosbags>=0.10,<1', 'ruff>=0.6']},
     zip_safe=True,
     maintainer='thermal_mgmt developers',
     maintainer_email='thermal-mgmt@example.com',
