@@ -88,7 +88,9 @@ def _child_pid(proc, node_name):
             cmdline = open(f'/proc/{pid}/cmdline', 'rb').read().split(b'\0')
         except OSError:
             continue
-        if f'__node:={node_name}'.encode() in cmdline:
+        # the node's own process (`-r MODULE:__node:=NAME`) or a container (`MODULE:CLASS:NAME`)
+        if any(arg.endswith((f'__node:={node_name}'.encode(), f':{node_name}'.encode()))
+               for arg in cmdline):
             return pid
     raise AssertionError(f'no process for {node_name}')
 

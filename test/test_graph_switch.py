@@ -105,6 +105,9 @@ def test_status_lists_candidates(switched_run):
     assert names['ff_pid']['state'] == 'active' and names['pid']['state'] == 'inactive'
     assert names['pid']['messages'] > 0 and names['mechanical']['messages'] > 0
     assert any(n.endswith('/engine_plant') for n in listing['nodes']), listing['nodes']
+    # one name per node: the recorder's helper node is not renamed to /recorder too
+    assert len(set(listing['nodes'])) == len(listing['nodes']), listing['nodes']
+    assert {'/recorder', '/recorder_taker'} <= set(listing['nodes'])
 
 
 def test_runtime_gain_validation(switched_run):

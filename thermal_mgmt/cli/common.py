@@ -1,11 +1,11 @@
 """Options and helpers shared by the offline subcommands."""
 import argparse
 import json
-import math
 
+from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.metrics import METRIC_KEYS
-from thermal_mgmt.model.params import ANTI_WINDUP_MODES, load_config
+from thermal_mgmt.model.params import ANTI_WINDUP_MODES, check_temperature_k, load_config
 from thermal_mgmt.model.simulate import STRATEGIES, Simulator
 from thermal_mgmt.paths import default_config_path, default_lap_path
 
@@ -52,12 +52,9 @@ def make_simulator(args):
 def temperature_option(value):
     """argparse type for a temperature in K."""
     try:
-        number = float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'"{value}" is not a temperature in K') from None
-    if not math.isfinite(number) or not 250.0 < number < 1000.0:
-        raise argparse.ArgumentTypeError(f'{value}: a temperature in K must be in (250, 1000)')
-    return number
+        return check_temperature_k(value, 'temperature')
+    except UserError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def format_metrics(metrics, extra=()):

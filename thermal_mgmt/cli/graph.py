@@ -5,8 +5,11 @@ import time
 
 from thermal_mgmt import topics
 from thermal_mgmt.errors import UserError
+from thermal_mgmt.graph.candidates import CONTROLLERS
+from thermal_mgmt.graph.plan import DISCOVERY_RANGES
 
 MANAGER = '/controller_manager'
+DISCOVERY_CHOICES = tuple(DISCOVERY_RANGES)
 
 
 def _common_run_args(p):
@@ -18,15 +21,21 @@ def _common_run_args(p):
                            help='1 = wall clock (HIL, default); R > 1: sim time on /clock, R x real time')
     time_mode.add_argument('--lockstep', action='store_true',
                            help='as fast as possible, each step waits for the controllers')
+    p.add_argument('--processes', metavar='LAYOUT',
+                   help='nodes into processes: per-node, single, a shipped layout (config/'
+                        'layouts/NAME.yaml, e.g. ring) or a FILE (a YAML list of groups of node '
+                        'names); default per-node in real time, the lockstep layout in lock-step')
     p.add_argument('--single-process', action='store_true',
-                   help='all nodes in this process, one executor (fast)')
+                   help='all nodes in this process, one executor (= --processes single)')
+    p.add_argument('--switch', action='append', metavar='TIME:STRATEGY',
+                   help='lock-step: switch the active controller at step round(TIME / period), '
+                        'with the live swap\'s handover (repeatable)')
     p.add_argument('--config', help='model params-file (default config/thermal_mgmt.yaml)')
     p.add_argument('--graph-config', help='node params-file (default config/graph.yaml)')
     p.add_argument('--candidates', help='comma-separated candidate controllers to start '
                    '(default: all five; in --lockstep only the chosen one and the fallback)')
     p.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID of the graph (default: inherited)')
-    p.add_argument('--discovery', choices=('localhost', 'subnet', 'system', 'off'),
-                   default='localhost',
+    p.add_argument('--discovery', choices=DISCOVERY_CHOICES, default='localhost',
                    help='ROS_AUTOMATIC_DISCOVERY_RANGE (default localhost: no commands from the '
                         'network; subnet to reach a rig)')
     p.add_argument('--nice', type=int, default=-5,
@@ -46,7 +55,7 @@ def register(sub):
     """Add run, replay, switch, status."""
     p = sub.add_parser('run', help='start the node graph, drive N laps, record a bag, print metrics')
     p.add_argument('--controller', default='mechanical',
-                   help='active controller: mechanical, feedforward, pid, ff_pid (default mechanical)')
+                   help=f'active controller: {", ".join(CONTROLLERS)} (default mechanical)')
     p.add_argument('--lap', help='lap file (default config/default_lap.csv)')
     p.add_argument('--laps', type=int, help='number of laps (default: config simulation.laps)')
     p.add_argument('--bag', help='bag directory to record (default bags/run_<time>)')
@@ -56,8 +65,7 @@ def register(sub):
 
     p = sub.add_parser('replay', help="drive the plant from a recorded bag's lap under a controller")
     p.add_argument('source_bag', metavar='BAG', help='a run bag (its /engine/speed and /engine/full_load)')
-    p.add_argument('--controller', required=True,
-                   help='mechanical, feedforward, pid, ff_pid')
+    p.add_argument('--controller', required=True, help=', '.join(CONTROLLERS))
     p.add_argument('--laps', type=int, help='laps (default: as recorded)')
     p.add_argument('--bag', required=True, help='the new bag directory')
     _common_run_args(p)
@@ -72,13 +80,13 @@ def register(sub):
                    help='seconds to wait for NAME to be fresh and for the switch to take effect')
     p.add_argument('--topic', help='register NAME as an external candidate on this topic')
     p.add_argument('--domain-id', type=int)
-    p.add_argument('--discovery', choices=('localhost', 'subnet', 'system', 'off'), default='localhost')
+    p.add_argument('--discovery', choices=DISCOVERY_CHOICES, default='localhost')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_switch)
 
     p = sub.add_parser('status', help='inspect a running graph: nodes, active controller, candidates')
     p.add_argument('--domain-id', type=int)
-    p.add_argument('--discovery', choices=('localhost', 'subnet', 'system', 'off'), default='localhost')
+    p.add_argument('--discovery', choices=DISCOVERY_CHOICES, default='localhost')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_status)
 
@@ -96,7 +104,8 @@ def _options(args, **extra):
     return RunOptions(controller=args.controller, target_k=args.target,
                       target_coasting_k=args.target_coasting, laps=args.laps,
                       rate=None if args.lockstep else args.rate, lockstep=args.lockstep,
-                      single_process=args.single_process, config_path=args.config,
+                      single_process=args.single_process, processes=args.processes,
+                      switches=args.switch, config_path=args.config,
                       graph_config=args.graph_config, domain_id=args.domain_id,
                       discovery=args.discovery, candidates=cands, keep_logs=args.keep_logs,
                       nice=args.nice, compression=args.compression, anti_windup=args.anti_windup,
@@ -110,7 +119,8 @@ def _report(args, result):
     else:
         info = result.info
         mode = 'lock-step' if info['lockstep'] else f'rate {info["rate"]:g}'
-        procs = 'single process' if info['single_process'] else 'one process per node'
+        procs = {'single': 'single process', 'per-node': 'one process per node'}.get(
+            info['processes'], f'{len(info["process_groups"])} processes ({info["processes"]})')
         rtf = result.to_dict()['real_time_factor']
         print(f'{info["controller"]} target {info["target_k"]:g} K, {info["laps"]} lap(s) of '
               f'{info["lap_duration_s"]:g} s, {mode}, {procs}: {result.run_s:.1f} s run '
@@ -164,9 +174,7 @@ class _Client:
         from rclpy.signals import SignalHandlerOptions
         if getattr(args, 'domain_id', None) is not None:
             os.environ['ROS_DOMAIN_ID'] = str(args.domain_id)
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = {
-            'localhost': 'LOCALHOST', 'subnet': 'SUBNET', 'system': 'SYSTEM_DEFAULT',
-            'off': 'OFF'}[args.discovery]
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY_RANGES[args.discovery]
         rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
         self.rclpy = rclpy
         self.node = rclpy.create_node('thermal_mgmt_cli', start_parameter_services=False)

@@ -9,10 +9,24 @@ from dataclasses import dataclass, fields, replace
 
 import yaml
 
-from thermal_mgmt.errors import ConfigError
+from thermal_mgmt.errors import ConfigError, UserError
 
 WILDCARD = '/**'
 ANTI_WINDUP_MODES = ('none', 'conditional', 'back_calculation')
+# a temperature given on the command line (targets), K: open interval
+TEMPERATURE_RANGE_K = (250.0, 1000.0)
+
+
+def check_temperature_k(value, what):
+    """`value` as a float temperature in K; UserError (naming `what`) outside the range."""
+    low, high = TEMPERATURE_RANGE_K
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise UserError(f'{what} "{value}": not a temperature in K') from None
+    if not (math.isfinite(number) and low < number < high):
+        raise UserError(f'{what} {value}: a temperature in K must be in ({low:g}, {high:g})')
+    return number
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.model import kernel
+from thermal_mgmt.model import kernel, params
 from thermal_mgmt.model.combustion import CombustionModel
 from thermal_mgmt.model.lap import steps_per_lap
 from thermal_mgmt.model.metrics import lap_metrics
@@ -76,8 +76,7 @@ class Simulator:
         target_k = self.config.control.target_k if target_k is None else float(target_k)
         target_coasting_k = target_k if target_coasting_k is None else float(target_coasting_k)
         for name, value in (('target', target_k), ('target-coasting', target_coasting_k)):
-            if not 250.0 < value < 1000.0:
-                raise UserError(f'--{name} {value}: a target temperature in K must be in (250, 1000)')
+            params.check_temperature_k(value, f'--{name}')
         targets = np.where(self.full_load, target_k, target_coasting_k)
         return target_k, target_coasting_k, targets
 

@@ -45,9 +45,9 @@ from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
 from thermal_mgmt import topics
+from thermal_mgmt.graph.candidates import CANDIDATES
 from thermal_mgmt.nodes import common
 
-BUILTIN = ('mechanical', 'feedforward', 'pid', 'ff_pid', 'anticyclical')
 _PREFIX, _SUFFIX = '/controller/', '/flow_command'
 
 
@@ -70,7 +70,7 @@ class ControllerManager(common.GraphNode):
 
     def __init__(self, node_name='controller_manager', **kwargs):
         super().__init__(node_name, **kwargs)
-        self.declare_parameter('candidates', list(BUILTIN))
+        self.declare_parameter('candidates', list(CANDIDATES))
         self.declare_parameter('active', 'mechanical')
         self.declare_parameter('fallback', 'mechanical')
         self.declare_parameter('watchdog_periods', 3.0)

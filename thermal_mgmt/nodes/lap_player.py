@@ -22,10 +22,9 @@ from std_msgs.msg import Bool, Float64
 
 from thermal_mgmt import paths, topics
 from thermal_mgmt.errors import UserError
+from thermal_mgmt.graph.plan import LOOKAHEAD_STEPS
 from thermal_mgmt.model import lap as lapmod
 from thermal_mgmt.nodes import common
-
-LOOKAHEAD_STEPS = 40   # lock-step default of `lookahead_steps`
 
 
 class LapPlayer(common.GraphNode):

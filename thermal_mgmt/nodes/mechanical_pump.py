@@ -2,23 +2,18 @@
 
 Publishes on `/controller/mechanical/flow_command` (candidate name parameter `candidate`) one
 command per `/engine/speed` sample. Parameter `ratio_kg_s_rpm` (kg/s per rpm); 0 (default)
-calibrates it at start with `Simulator.mechanical_ratio(control.reference_max_temperature_k)` on
-the lap of `lap_file` (the launcher computes it once and passes it instead).
+calibrates it at start with `candidates.calibrated_ratio` (lap maximum =
+control.reference_max_temperature_k) on the lap of `lap_file` (the launcher computes it once and
+passes it instead).
 """
 import sys
 
 from std_msgs.msg import Float64
 
 from thermal_mgmt import paths, topics
+from thermal_mgmt.graph.candidates import calibrated_ratio
 from thermal_mgmt.model import physics
 from thermal_mgmt.nodes import common
-
-
-def calibrated_ratio(config, lap, laps=None):
-    """The mechanical ratio whose lap maximum is control.reference_max_temperature_k."""
-    from thermal_mgmt.model.simulate import Simulator
-    sim = Simulator(config, lap, config.control.period_s, laps)
-    return sim.mechanical_ratio(config.control.reference_max_temperature_k)
 
 
 class MechanicalPump(common.GraphNode):

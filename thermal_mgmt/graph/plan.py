@@ -1,0 +1,446 @@
+"""The plan of a graph run, pure (no rclpy): options, nodes, parameters, process layout, checks.
+
+    plan = GraphPlan(RunOptions(controller='pid', laps=1, lockstep=True))
+    plan.nodes            # NodeSpec of every node, its topics and parameters
+    plan.tree             # the params-file of the run (model `/**`, node sections, overrides)
+    plan.groups           # the node processes: lists of NodeSpec (empty: all in the launcher)
+
+Every check of the user's options is here, so bad input ends as one UserError line (exit 2)
+before anything starts: controller and candidate names, rate and lock-step, targets, laps, the
+lap player's lookahead, the bag directory, the process layout (`--processes per-node | single |
+FILE`), the switch schedule (`--switch TIME:STRATEGY`).
+"""
+import copy
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from thermal_mgmt import paths, topics
+from thermal_mgmt.errors import UserError
+from thermal_mgmt.graph import candidates as cands
+from thermal_mgmt.model import lap as lapmod
+from thermal_mgmt.model import params as mparams
+
+# lock-step: the plant sends /clock every this many steps (the lap player follows it)
+LOCKSTEP_CLOCK_EVERY = 10
+# lock-step: operating points the lap player sends ahead of the plant (its parameter's default)
+LOOKAHEAD_STEPS = 40
+# `--discovery` -> ROS_AUTOMATIC_DISCOVERY_RANGE
+DISCOVERY_RANGES = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET', 'system': 'SYSTEM_DEFAULT',
+                    'off': 'OFF'}
+# the named layouts; a FILE is a YAML list of groups of node names (config/layouts/*.yaml)
+PER_NODE, SINGLE = 'per-node', 'single'
+# the layout of a run without --processes: real time one process per node (a node's stall
+# delays only itself); lock-step the shipped `lockstep` layout (the fastest here, docs)
+REALTIME_LAYOUT, LOCKSTEP_LAYOUT = PER_NODE, PER_NODE
+# the nodes that are not candidates, in ring order (lap player first, recorder last)
+CORE_NODES = ('lap_player', 'engine_plant', 'controller_manager', 'pump_actuator')
+FEEDFORWARD_NODE = 'feedforward_controller'
+RECORDER_NODE = 'recorder'
+# without these the run cannot go on (a candidate that dies is the manager's watchdog's case)
+ESSENTIAL_NODES = CORE_NODES + (RECORDER_NODE,)
+
+
+def known_nodes():
+    """Every node name a graph run can have."""
+    return CORE_NODES + (FEEDFORWARD_NODE,) + tuple(
+        n for n, *_ in cands.CANDIDATE_NODES.values() if n != FEEDFORWARD_NODE) + (RECORDER_NODE,)
+
+
+def default_graph_config():
+    """config/graph.yaml: node sections (rates, watchdog, fallback)."""
+    return paths.config_dir() / 'graph.yaml'
+
+
+def layouts_dir():
+    """config/layouts: the shipped process layouts (`--processes NAME`)."""
+    return paths.config_dir() / 'layouts'
+
+
+@dataclass
+class RunOptions:
+    """What `thermal-mgmt run` / `replay` asks for."""
+
+    controller: str = 'mechanical'
+    target_k: float = None
+    target_coasting_k: float = None
+    lap_file: str = None
+    replay_bag: str = None
+    laps: int = None
+    rate: float = 1.0
+    lockstep: bool = False
+    single_process: bool = False  # the short form of processes='single'
+    processes: str = None        # 'per-node', 'single', a layout name or FILE (default: by mode)
+    switches: list = None        # lock-step switch schedule: ['TIME:STRATEGY', ...] (s, name)
+    bag_dir: str = None
+    record: bool = True
+    config_path: str = None
+    graph_config: str = None
+    domain_id: int = None
+    discovery: str = 'localhost'
+    candidates: list = None
+    discovery_timeout_s: float = 40.0
+    stall_timeout_s: float = 15.0
+    keep_logs: bool = False
+    progress: object = None      # callable(str) for status lines, or None
+    on_started: object = None    # callable(GraphRun) once the graph runs (tests, bench)
+    on_finished: object = None   # callable(GraphRun) after the last step, before the stop
+    max_steps: int = None        # stop after this many steps (bench; metrics need a full lap)
+    nice: int = -5               # priority of the node processes (recorder: 0 in real time);
+    #                              ignored if not permitted
+    compression: str = 'none'    # MCAP chunk compression of the bag
+    anti_windup: str = None      # PID anti-windup of the running nodes (default: graph.yaml)
+
+
+@dataclass
+class NodeSpec:
+    """One node of the graph: name, `thermal_mgmt.nodes.<module>.<cls>`, parameters, topics.
+
+    The module's own node (and console script) is named after the module; `name` may differ
+    (`ff_pid_controller` is a `pid_controller`).
+    """
+
+    name: str
+    module: str
+    cls: str
+    params: dict = field(default_factory=dict)
+    pubs: tuple = ()
+    subs: tuple = ()
+
+
+def _set(tree, dotted, value):
+    node = tree
+    *parents, leaf = dotted.split('.')
+    for p in parents:
+        node = node.setdefault(p, {})
+    node[leaf] = value
+
+
+def read_yaml(path, what, kind=dict):
+    """A YAML file's content, checked to be a `kind` (one UserError line otherwise)."""
+    try:
+        with open(path, encoding='utf-8') as f:
+            data = yaml.safe_load(f)
+    except OSError as exc:
+        raise UserError(f'{path}: cannot read {what} ({exc.strerror})') from None
+    except yaml.YAMLError:
+        raise UserError(f'{path}: not valid YAML ({what})') from None
+    if data is None:
+        data = kind()
+    if not isinstance(data, kind):
+        raise UserError(f'{path}: {what} must be a {"mapping" if kind is dict else "list"}')
+    return data
+
+
+def _default_bag_dir():
+    return str(Path('bags') / time.strftime('run_%Y-%m-%d_%H-%M-%S'))
+
+
+def parse_switches(items, dt_s, steps):
+    """`TIME:STRATEGY` strings -> sorted [(step k = round(TIME / dt), name)], validated."""
+    schedule = []
+    for item in items or ():
+        time_text, sep, name = str(item).partition(':')
+        try:
+            time_s = float(time_text) if sep else float('nan')
+        except ValueError:
+            time_s = float('nan')
+        if not time_s == time_s:  # nan: not TIME:STRATEGY
+            raise UserError(f'--switch {item}: expected TIME:STRATEGY (seconds:candidate, '
+                            f'e.g. 20.4:pid)')
+        if name not in cands.CANDIDATES:
+            raise UserError(f'--switch {item}: unknown candidate "{name}" (allowed: '
+                            f'{", ".join(cands.CANDIDATES)})')
+        step = int(round(time_s / dt_s))
+        if not 1 <= step < steps:
+            raise UserError(f'--switch {item}: the time must fall in the run, step 1..{steps - 1} '
+                            f'(0 < TIME < {steps * dt_s:g} s; the start is --controller)')
+        schedule.append((step, name))
+    schedule.sort()
+    for (k0, _), (k1, _) in zip(schedule, schedule[1:]):
+        if k0 == k1:
+            raise UserError(f'--switch: two switches at step {k0} ({k0 * dt_s:g} s)')
+    return schedule
+
+
+def schedule_parameter(schedule):
+    """The manager's `switch_schedule` parameter: 'STEP:NAME,STEP:NAME' ('' for none)."""
+    return ','.join(f'{k}:{name}' for k, name in schedule)
+
+
+def read_layout(path, nodes):
+    """The process groups of a layout file for these nodes (names not in this run are skipped).
+
+    The file is a YAML list of groups, each a list of node names (ROS 2 composition's
+    containers). Unknown names, a node in two groups and a node of the run in none are errors.
+    """
+    data = read_yaml(path, 'process layout', kind=list)
+    known = set(known_nodes())
+    seen = {}
+    for i, group in enumerate(data):
+        if not (isinstance(group, list) and group and all(isinstance(n, str) for n in group)):
+            raise UserError(f'{path}: group {i + 1} must be a non-empty list of node names '
+                            f'(a layout is a YAML list of groups)')
+        for name in group:
+            if name not in known:
+                raise UserError(f'{path}: unknown node "{name}" (nodes: '
+                                f'{", ".join(known_nodes())})')
+            if name in seen:
+                raise UserError(f'{path}: node "{name}" is in two groups '
+                                f'({seen[name] + 1} and {i + 1})')
+            seen[name] = i
+    by_name = {spec.name: spec for spec in nodes}
+    missing = [name for name in by_name if name not in seen]
+    if missing:
+        raise UserError(f'{path}: node "{missing[0]}" of this run is in no group')
+    groups = [[by_name[n] for n in group if n in by_name] for group in data]
+    return [g for g in groups if g]
+
+
+class GraphPlan:
+    """The validated plan of a run: config, lap, nodes, params-file tree, layout, run info."""
+
+    def __init__(self, opts):
+        self.opts = opts
+        if opts.controller not in cands.CANDIDATES:
+            raise UserError(f'unknown controller "{opts.controller}" '
+                            f'(allowed: {", ".join(cands.CONTROLLERS)})')
+        if opts.lockstep and opts.rate not in (None, 1.0):
+            raise UserError('--rate and --lockstep exclude each other')
+        if not opts.lockstep and not (opts.rate and opts.rate > 0):
+            raise UserError(f'--rate {opts.rate}: must be > 0')
+        if opts.switches and not opts.lockstep:
+            raise UserError('--switch needs --lockstep (a live run switches with '
+                            '`thermal-mgmt switch`)')
+        self.config_path = str(opts.config_path or paths.default_config_path())
+        self.config = mparams.load_config(self.config_path)
+        dt = self.config.control.period_s
+        if opts.replay_bag:
+            from thermal_mgmt import analysis
+            self.lap, recorded = analysis.lap_from_bag(opts.replay_bag, dt)
+            laps = opts.laps if opts.laps is not None else (recorded.get('laps')
+                                                            or self.config.laps)
+        else:
+            self.lap = lapmod.load_lap(opts.lap_file or paths.default_lap_path())
+            laps = opts.laps if opts.laps is not None else self.config.laps
+        if laps < 1:
+            raise UserError(f'--laps {laps}: at least 1')
+        self.laps = int(laps)
+        self.steps_per_lap = lapmod.steps_per_lap(self.lap, dt)
+        self.steps = self.steps_per_lap * self.laps
+        if opts.max_steps:
+            self.steps = min(self.steps, int(opts.max_steps))
+        c = self.config.control
+        self.target_k = mparams.check_temperature_k(
+            opts.target_k if opts.target_k is not None else c.target_k, '--target')
+        self.target_coasting_k = mparams.check_temperature_k(
+            opts.target_coasting_k if opts.target_coasting_k is not None else self.target_k,
+            '--target-coasting')
+        graph_path = opts.graph_config or default_graph_config()
+        self.graph_cfg = read_yaml(graph_path, 'graph config') if Path(graph_path).exists() \
+            else {}
+        self.sim_time = bool(opts.lockstep or (opts.rate or 1.0) > 1.0)
+        self.anti_windup = opts.anti_windup or self._section('pid_controller').get(
+            'control', {}).get('pid', {}).get('anti_windup', c.pid.anti_windup)
+        if self.anti_windup not in mparams.ANTI_WINDUP_MODES:
+            raise UserError(f'anti_windup "{self.anti_windup}" '
+                            f'(allowed: {", ".join(mparams.ANTI_WINDUP_MODES)})')
+        ahead = self._section('lap_player').get('lookahead_steps', LOOKAHEAD_STEPS)
+        if opts.lockstep and not (isinstance(ahead, int) and ahead > 2 * LOCKSTEP_CLOCK_EVERY):
+            raise UserError(f'{graph_path}: lap_player lookahead_steps {ahead!r}: must be an '
+                            f'integer > {2 * LOCKSTEP_CLOCK_EVERY} (twice the lock-step /clock '
+                            f'interval in steps)')
+        self.schedule = parse_switches(opts.switches, dt, self.steps)
+        self.candidates = self._candidates()
+        self.ratio = float(cands.calibrated_ratio(self.config, self.lap, self.laps))
+        self.bag_dir = str(opts.bag_dir or _default_bag_dir()) if opts.record else None
+        if self.bag_dir and Path(self.bag_dir).exists() and any(Path(self.bag_dir).iterdir()):
+            raise UserError(f'--bag {self.bag_dir}: exists and is not empty; '
+                            f'choose a new directory')
+        self.nodes = self._nodes()
+        self.layout, self.groups = self._layout()
+        self.tree = self._tree()
+        self.info = dict(self._info(), parameters=self.tree)  # every node's parameters at start
+
+    def _section(self, node):
+        return self.graph_cfg.get(node, {}).get('ros__parameters', {})
+
+    # -- what runs ----------------------------------------------------------------------------
+    def _candidates(self):
+        opts = self.opts
+        if opts.candidates:
+            names = list(dict.fromkeys(opts.candidates))
+        elif opts.lockstep:
+            names = [opts.controller]
+        else:
+            names = list(cands.CANDIDATES)
+        for name in names:
+            if name not in cands.CANDIDATES:
+                raise UserError(f'unknown candidate "{name}" '
+                                f'(allowed: {", ".join(cands.CANDIDATES)})')
+        fallback = self._section('controller_manager').get('fallback', 'mechanical')
+        # the scheduled candidates run from the start: each tracks the applied command until
+        # its switch, as in a live swap
+        for needed in [opts.controller, fallback] + [name for _, name in self.schedule]:
+            if needed not in names:
+                names.append(needed)
+        return names
+
+    def _nodes(self):
+        mode = {'lockstep': self.opts.lockstep}
+        cand_topics = [topics.candidate_command_topic(c) for c in self.candidates]
+        manager = dict(mode, candidates=list(self.candidates), active=self.opts.controller)
+        if self.schedule:
+            manager['switch_schedule'] = schedule_parameter(self.schedule)
+        nodes = [
+            NodeSpec('lap_player', 'lap_player', 'LapPlayer',
+                     dict(mode, steps=self.steps, wait_for_start=True,
+                          **({'replay_bag': str(self.opts.replay_bag)} if self.opts.replay_bag
+                             else {'lap_file': str(self.lap.source)})),
+                     pubs=(topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD),
+                     subs=(topics.CLOCK if self.opts.lockstep else topics.HEAD_TEMPERATURE,)),
+            NodeSpec('engine_plant', 'engine_plant', 'EnginePlant',
+                     dict(mode, steps=self.steps, wait_for_start=True,
+                          rate=float(self.opts.rate or 1.0), publish_clock=self.sim_time,
+                          answer_timeout_s=0.1 if self.sim_time and not self.opts.lockstep
+                          else 0.0,
+                          clock_every_steps=LOCKSTEP_CLOCK_EVERY if self.opts.lockstep else 1),
+                     pubs=(topics.HEAD_TEMPERATURE, topics.WATER_TEMPERATURE, topics.HEAT_FLOW)
+                     + ((topics.CLOCK,) if self.sim_time else ()),
+                     subs=(topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD, topics.PUMP_FLOW)),
+            NodeSpec('controller_manager', 'controller_manager', 'ControllerManager', manager,
+                     pubs=(topics.PUMP_COMMAND,), subs=tuple(cand_topics)),
+            NodeSpec('pump_actuator', 'pump_actuator', 'PumpActuator',
+                     dict(mode, steps=self.steps, wait_for_start=True),
+                     pubs=(topics.PUMP_FLOW,), subs=(topics.PUMP_COMMAND,)),
+        ]
+        targets = {'control.target_k': self.target_k,
+                   'control.target_coasting_k': self.target_coasting_k}
+        if any(c in cands.USES_FEEDFORWARD for c in self.candidates):
+            ff_candidate = 'feedforward' in self.candidates
+            nodes.append(NodeSpec(FEEDFORWARD_NODE, 'feedforward_controller',
+                                  'FeedforwardController',
+                                  dict(mode, publish_candidate=ff_candidate, **targets),
+                                  pubs=(topics.NOMINAL_FLOW,) + (
+                                      (topics.candidate_command_topic('feedforward'),)
+                                      if ff_candidate else ()),
+                                  subs=(topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD)))
+        for cand in self.candidates:
+            if cand == 'feedforward':
+                continue
+            name, module, cls, extra = cands.CANDIDATE_NODES[cand]
+            p = dict(mode, **extra)
+            if cand == 'mechanical':
+                p['ratio_kg_s_rpm'] = self.ratio
+                pubs, subs = (topics.candidate_command_topic(cand),), (topics.ENGINE_SPEED,)
+            else:
+                p['control.pid.anti_windup'] = self.anti_windup
+                if cand in ('pid', 'ff_pid'):
+                    p.update(targets)
+                elif self.opts.target_k is not None:
+                    p['control.target_k'] = self.target_k
+                    if self.opts.target_coasting_k is not None:
+                        p['control.target_coasting_k'] = self.target_coasting_k
+                pubs = (topics.candidate_command_topic(cand),)
+                subs = (topics.HEAD_TEMPERATURE, topics.ENGINE_FULL_LOAD) + (
+                    (topics.NOMINAL_FLOW,) if cand == 'ff_pid' else ())
+            nodes.append(NodeSpec(name, module, cls, p, pubs=pubs, subs=subs))
+        if self.bag_dir:
+            nodes.append(NodeSpec(RECORDER_NODE, 'recorder', 'RecorderNode',
+                                  {'bag_dir': self.bag_dir, 'compression': self.opts.compression}))
+        return nodes
+
+    def _layout(self):
+        """(label, groups): the node processes; no groups = every node in the launcher."""
+        opts = self.opts
+        choice = opts.processes
+        if opts.single_process:
+            if choice not in (None, SINGLE):
+                raise UserError(f'--single-process and --processes {choice} exclude each other')
+            choice = SINGLE
+        if choice is None:
+            choice = LOCKSTEP_LAYOUT if opts.lockstep else REALTIME_LAYOUT
+        if choice == PER_NODE:
+            return PER_NODE, [[spec] for spec in self.nodes]
+        if choice == SINGLE:
+            return SINGLE, []
+        path = Path(choice)
+        shipped = layouts_dir() / f'{choice}.yaml'
+        if not path.exists() and '/' not in choice and shipped.exists():
+            path = shipped
+        if not path.exists():
+            names = sorted(p.stem for p in layouts_dir().glob('*.yaml'))
+            raise UserError(f'--processes {choice}: no such layout file (allowed: {PER_NODE}, '
+                            f'{SINGLE}, a YAML file or a shipped layout: {", ".join(names)})')
+        return str(choice), read_layout(path, self.nodes)
+
+    @property
+    def single_process(self):
+        """Every node in the launcher's process."""
+        return not self.groups
+
+    # -- the params-file and the run info ---------------------------------------------------
+    def _info(self):
+        o = self.opts
+        hyd = self.config.hydraulics
+        return {'controller': o.controller, 'target_k': self.target_k,
+                'anti_windup': self.anti_windup,
+                'target_coasting_k': self.target_coasting_k, 'laps': self.laps,
+                'steps_per_lap': self.steps_per_lap, 'steps': self.steps,
+                'lap_duration_s': self.lap.duration_s, 'dt_s': self.config.control.period_s,
+                'simulated_s': self.steps * self.config.control.period_s,
+                'lockstep': bool(o.lockstep), 'rate': None if o.lockstep else float(o.rate or 1.0),
+                'single_process': self.single_process, 'processes': self.layout,
+                'process_groups': [[s.name for s in g] for g in self.groups],
+                'switch_schedule': [{'step': k, 'time_s': k * self.config.control.period_s,
+                                     'to': name} for k, name in self.schedule],
+                'ratio_kg_s_rpm': self.ratio,
+                'lap': str(self.lap.source), 'config': self.config_path,
+                'candidates': list(self.candidates), 'bag': self.bag_dir,
+                'nodes': [spec.name for spec in self.nodes],
+                'hydraulics': {'reference_pressure_drop_pa': hyd.reference_pressure_drop_pa,
+                               'reference_flow_kg_s': hyd.reference_flow_kg_s,
+                               'water_density_kg_m3': hyd.water_density_kg_m3}}
+
+    def _tree(self):
+        model = read_yaml(self.config_path, 'config')[mparams.WILDCARD]['ros__parameters']
+        everyone = copy.deepcopy(model)
+        # Lock-step nodes need no ROS time (stamps come from the plant, watchdogs use wall
+        # time), so only the recorder follows /clock: 1 instead of N clock callbacks per step.
+        everyone['use_sim_time'] = self.sim_time and not self.opts.lockstep
+        tree = {mparams.WILDCARD: {'ros__parameters': everyone}}
+        for spec in self.nodes:
+            section = copy.deepcopy(self._section(spec.name))
+            for key, value in spec.params.items():
+                _set(section, key, value)
+            if spec.name == RECORDER_NODE:
+                # Log times on the graph's clock: /clock in the sim-time modes (in lock-step
+                # the plant sends it every `clock_every_steps`, so log times are that coarse;
+                # analysis aligns samples by step, not by log time).
+                section['use_sim_time'] = self.sim_time
+            tree[spec.name] = {'ros__parameters': section}
+        return tree
+
+    def expected_endpoints(self):
+        """{topic: (publishers, subscribers)} the launcher waits for (recorder included)."""
+        out = {}
+        if self.bag_dir:
+            for t in self.recorded_topics():
+                out[t] = (0, 1)
+        for spec in self.nodes:
+            for t in spec.pubs:
+                p, s = out.get(t, (0, 0))
+                out[t] = (p + 1, s)
+            for t in spec.subs:
+                p, s = out.get(t, (0, 0))
+                out[t] = (p, s + 1)
+        return out
+
+    def recorded_topics(self):
+        """Topics the recorder must have subscribed before the start."""
+        names = set()
+        for spec in self.nodes:
+            names.update(spec.pubs)
+        return sorted(names)
