@@ -4,8 +4,8 @@ import sys
 
 import pytest
 import yaml
-
 from conftest import write_test_lap
+
 from thermal_mgmt import topics
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.graph import plan as planmod
@@ -24,7 +24,7 @@ def make(lap, **kw):
 
 
 def test_plan_imports_no_ros():
-    code = ('import sys, thermal_mgmt.graph.plan; '
+    code = ('import sys, thermal_mgmt.graph.plan, thermal_mgmt.graph.manager_rules; '
             'sys.exit(any(m.split(".")[0] in ("rclpy", "rcl_interfaces", "std_msgs") '
             'for m in sys.modules))')
     assert subprocess.run([sys.executable, '-c', code]).returncode == 0
