@@ -17,7 +17,8 @@
       water_wetted_area_m2: 0.2021          # fitted: sets heat flow in W and the water heating
       inlet_water_temperature_k: 374.9       # fitted: pressurised race coolant; paper's T_w0 = 373 K
       water_heat_capacity_j_kg_k: 4180.0    # chosen: water (the paper says water, no value)
-      initial_temperature_k: 400.0          # chosen: start of warm-up; forgotten after one lap
+      initial_temperature_k: 400.0          # chosen: the head at the start of a run (docs/control.md, "The start")
+      coolant_pressure_pa: 350000.0         # chosen: absolute coolant system pressure (race cap ~2.5 bar gauge); saturation 412.0 K (IAPWS-IF97); the models have no boiling, metrics report the margin
     combustion:
       # Cycle-averaged <alpha_c> and ACT T_mod = <alpha_c T_gas>/<alpha_c> (paper eq. 2 and text),
       # conditioned on speed and load state (part load neglected, as in the paper). Derived by

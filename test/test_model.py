@@ -105,7 +105,8 @@ def _pid(config, **changes):
 
 def test_pid_sign_and_terms(config):
     pid = _pid(config)
-    pid.reset(1.0, 407.0, 407.0)
+    pid.start(1.0)
+    assert pid.update(407.0, 407.0, 0.01) == pytest.approx(1.0)  # the bias at zero error
     hot = pid.update(407.0, 410.0, 0.01)
     assert hot > 1.0  # hotter than the target: more flow
     p, i, d = pid.components
@@ -117,7 +118,7 @@ def test_pid_sign_and_terms(config):
 def test_anti_windup_modes(config, mode):
     """Held hot for 60 s then at target: without anti-windup the integral runs away."""
     pid = _pid(config, anti_windup=mode)
-    pid.reset(2.0, 407.0, 407.0)
+    pid.start(2.0)
     for _ in range(6000):
         out = pid.update(407.0, 420.0, 0.01)
         assert out == 4.5
@@ -130,7 +131,7 @@ def test_anti_windup_modes(config, mode):
 
 def test_pid_rejects_bad_input_and_keeps_state(config):
     pid = _pid(config)
-    pid.reset(1.5, 407.0, 405.0)
+    pid.start(1.5)
     state = pid.integral_kg_s
     for bad in ((407.0, math.nan, 0.01), (407.0, 405.0, 0.0), (407.0, 405.0, -0.01),
                 (math.inf, 405.0, 0.01), (407.0, 405.0, math.nan)):
@@ -142,17 +143,25 @@ def test_pid_rejects_bad_input_and_keeps_state(config):
     assert math.isfinite(pid.update(407.0, 405.0, 0.01))
 
 
-def test_bumpless_track_and_reset(config):
-    """An inactive PID that tracks the applied flow takes over without a jump."""
+def test_track_and_take_over_by_hand(config):
+    """Take-over = the last applied command + the change of P and D over one step + kI e dt."""
     pid = _pid(config)
+    kp, ki, kd = -1.4, -0.05, -1.0
+
     def temperature(k):
         return 407.0 + 2.0 * math.sin(k * 0.01)
     for k in range(500):
-        pid.track(1.3, 407.0, temperature(k), 0.01)
-    first = pid.update(407.0, temperature(500), 0.01)
+        assert pid.track(1.3, 407.0, temperature(k), 0.01, feedforward_kg_s=0.4) == 1.3
+    p_before, _, d_before = pid.components
+    first = pid.take_over(1.3, 407.0, temperature(500), 0.01, feedforward_kg_s=0.4)
+    p_after, _, d_after = pid.components
+    error = 407.0 - temperature(500)
+    assert p_after == pytest.approx(kp * error)
+    assert p_before == pytest.approx(kp * (407.0 - temperature(499)))
+    expected = 1.3 + (p_after - p_before) + (d_after - d_before) + ki * error * 0.01
+    assert first == pytest.approx(expected, abs=1e-12)
+    assert d_after == pytest.approx(kd * pid._filtered)
     assert abs(first - 1.3) < 0.05
-    pid.reset(2.2, 407.0, 410.0, feedforward_kg_s=0.5)
-    assert abs(pid.update(407.0, 410.0, 0.01, feedforward_kg_s=0.5) - 2.2) < 0.01
 
 
 def test_headline_flow_saturation(sim):

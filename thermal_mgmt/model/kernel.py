@@ -44,7 +44,9 @@ _pump_advance = _physics['pump_advance']
 _pump_decay = _physics['pump_decay']
 _hydraulic_power_w = _physics['hydraulic_power_w']
 _feedforward_flow = _physics['feedforward_flow']
+_mechanical_flow = _physics['mechanical_flow']
 _pid_step = _pid['pid_step']
+_start_bias = _pid['start_bias']
 
 # Indices of the accumulated metrics in run_sets' output.
 (M_MEAN_T, M_STD_T, M_MIN_T, M_MAX_T, M_MEAN_FLOW, M_MEAN_HEAT, M_MEAN_HYD, M_MAX_HYD) = range(8)
@@ -59,7 +61,7 @@ def _step(strategy, speed, alpha_c, act, target, feedforward, temperature, flow,
     Returns (T_{k+1}, m_{k+1}, integral, filtered derivative, command, water T, heat flow).
     """
     if strategy == MECHANICAL:
-        command = ratio * speed
+        command = _mechanical_flow(speed, ratio)
     elif strategy == FEEDFORWARD:
         command = feedforward
     else:
@@ -89,12 +91,10 @@ def feedforward_series(alpha_c, act, target, eng, pmp):
 
 
 @njit(cache=True)
-def _initial_integral(strategy, temperature, flow, target0, feedforward0, kp):
-    """Bumpless start of the PID from the initial flow (the integral that makes output == flow)."""
-    if strategy == FF_PID:
-        return flow - feedforward0 - kp * (target0 - temperature)
-    if strategy == PID:
-        return flow - kp * (target0 - temperature)
+def _initial_integral(strategy, flow):
+    """The PID's integral at the start of a run (`pid.start_bias`; 0 for the other laws)."""
+    if strategy == PID or strategy == FF_PID:
+        return _start_bias(strategy == FF_PID, flow)
     return 0.0
 
 
@@ -106,7 +106,7 @@ def run_series(strategy, state0, speed, alpha_c, act, target, feedforward, dt, r
     out = np.empty((5, speed.size - record_from))
     decay = _pump_decay(dt, pmp[0])
     temperature, flow = state0[0], state0[1]
-    integral = _initial_integral(strategy, temperature, flow, target[0], feedforward[0], gains[0])
+    integral = _initial_integral(strategy, flow)
     filtered, previous = 0.0, temperature
     for k in range(speed.size):
         current = temperature
@@ -144,8 +144,7 @@ def run_sets(strategy, state0, speed, alpha_c, act, target, feedforward, dt, rat
         filtered = np.zeros(size)
         integral = np.empty(size)
         for b in range(size):
-            integral[b] = _initial_integral(strategy, state0[0], state0[1], target[0],
-                                            feedforward[0], gains_sets[first + b, 0])
+            integral[b] = _initial_integral(strategy, state0[1])
         acc = np.zeros((size, N_METRICS))
         acc[:, M_MIN_T] = np.inf
         acc[:, M_MAX_T] = -np.inf

@@ -30,6 +30,7 @@ class EngineParams:
     inlet_water_temperature_k: float
     water_heat_capacity_j_kg_k: float
     initial_temperature_k: float
+    coolant_pressure_pa: float
 
     @property
     def capacity_j_m2_k(self):
@@ -214,6 +215,9 @@ def parse_config(params, source='<dict>'):
         nonnegative={'area_ratio_chi'})
     if engine.initial_temperature_k <= engine.inlet_water_temperature_k:
         raise ConfigError(f'{where}.engine.initial_temperature_k must exceed inlet_water_temperature_k')
+    if not 1e3 <= engine.coolant_pressure_pa <= 2e7:
+        raise ConfigError(f'{where}.engine.coolant_pressure_pa: {engine.coolant_pressure_pa!r} must '
+                          'be within 1e3..2e7 Pa (absolute)')
 
     comb = _section(tree, 'combustion', where)
     cwhere = f'{where}.combustion'

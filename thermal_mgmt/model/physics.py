@@ -92,6 +92,23 @@ def feedforward_flow(combustion_htc_w_m2_k, act_k, target_k, area_ratio_chi, ref
     return min(max(flow, min_flow_kg_s), max_flow_kg_s)
 
 
+# IAPWS-IF97 saturation-temperature equation (eq. 31), coefficients n1..n10.
+_IF97_N = (0.11670521452767e4, -0.72421316703206e6, -0.17073846940092e2, 0.12020824702470e5,
+           -0.32325550322333e7, 0.14915108613530e2, -0.48232657361591e4, 0.40511340542057e6,
+           -0.23855557567849, 0.65017534844798e3)
+
+
+def saturation_temperature_k(pressure_pa):
+    """Saturation temperature of water at a pressure (IAPWS-IF97 eq. 31, 611 Pa..22.064 MPa), K."""
+    n1, n2, n3, n4, n5, n6, n7, n8, n9, n10 = _IF97_N
+    beta = (pressure_pa / 1e6) ** 0.25
+    e = beta * beta + n3 * beta + n6
+    f = n1 * beta * beta + n4 * beta + n7
+    g = n2 * beta * beta + n5 * beta + n8
+    d = 2.0 * g / (-f - math.sqrt(f * f - 4.0 * e * g))
+    return (n10 + d - math.sqrt((n10 + d) ** 2 - 4.0 * (n9 + n10 * d))) / 2.0
+
+
 def mechanical_flow(speed_rpm, ratio_kg_s_rpm):
     """The mechanical reference pump: flow proportional to engine speed."""
     return ratio_kg_s_rpm * speed_rpm

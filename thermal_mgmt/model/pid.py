@@ -1,12 +1,25 @@
-"""The paper's parallel PID kP + kI/s + kD*s with limits, anti-windup and bumpless transfer.
+"""The paper's parallel PID kP + kI/s + kD*s with limits, anti-windup, start and handover.
 
-`pid_step` and `pid_track` are pure functions of floats (numba compiles them for the offline
-loops); `Pid` wraps them for the nodes with an API after simple-pid: one object, explicit dt,
-output limits, and a bumpless start from a given output.
+`pid_step`, `pid_terms`, `pid_track` and `start_bias` are pure functions of floats (numba
+compiles them for the offline loops); `Pid` wraps them for the nodes and the offline switch runs
+with an API after simple-pid: one object, explicit dt, output limits.
 
 Conventions: error = target - temperature (K); negative gains (hotter -> more flow); the integral
 state is kept in output units (kg/s) so gain changes do not bump it; the derivative acts on the
 measurement (no kick on a target change) through a first-order filter.
+
+The start (docs/control.md, "The start"): a run starts with the integral at the controller's
+bias, `start_bias`: m_0 (the reference flow) for a PID alone, 0 for a PID on top of the
+feed-forward (the feed-forward is its operating point). The bias does not depend on the initial
+temperature, so a P-only controller (kI = 0) is u = bias + kP e + kD d, a fixed documented bias,
+and with kI < 0 the warm-up laps forget the start.
+
+The handover (docs/control.md, "Switching"): an inactive PID `track`s the command applied at the
+previous step. Its integral is set so that its own terms of that previous step (FF + P + D) plus
+the integral equal that command, then it computes the terms of the current step. At its first
+active step `take_over` does the same alignment with the last applied command and updates: its
+first command is the last applied one plus the change of its own terms over one step (and the
+integral's increment), and every term (P, I, D, FF) is continuous.
 """
 import math
 
@@ -20,9 +33,21 @@ def anti_windup_code(name):
     return ANTI_WINDUP_MODES.index(name)
 
 
+def start_bias(use_feedforward, initial_flow_kg_s):
+    """The integral at the start of a run: m_0 for a PID alone, 0 on top of the feed-forward."""
+    return 0.0 if use_feedforward else initial_flow_kg_s
+
+
 def _derivative(temperature_k, previous_k, has_previous, filtered, dt_s, filter_s):
     raw = -(temperature_k - previous_k) / dt_s if has_previous else 0.0
     return filtered + (raw - filtered) * dt_s / (filter_s + dt_s)
+
+
+def pid_terms(previous_k, filtered_k_s, has_previous, target_k, temperature_k, dt_s, kp, kd,
+              filter_s):
+    """The P and D terms of a step and the new filtered derivative: (P, D, filtered)."""
+    filtered = _derivative(temperature_k, previous_k, has_previous, filtered_k_s, dt_s, filter_s)
+    return kp * (target_k - temperature_k), kd * filtered, filtered
 
 
 def pid_step(integral_kg_s, previous_k, filtered_k_s, has_previous, target_k, temperature_k,
@@ -33,12 +58,12 @@ def pid_step(integral_kg_s, previous_k, filtered_k_s, has_previous, target_k, te
     The feed-forward flow is added inside the saturation, so anti-windup sees the total command.
     Modes: none (the paper's runs: the integral winds up freely), conditional integration
     (freeze the integral while it would push further into saturation), back-calculation
-    (bleed the integral with (u_sat - u) / T_t).
+    (bleed the integral with (sat(v) - v) / T_t, v = FF + I + D: the integral path without the
+    proportional term, so the integral never absorbs a large P term of a long saturation).
     """
     error_k = target_k - temperature_k
-    filtered = _derivative(temperature_k, previous_k, has_previous, filtered_k_s, dt_s, filter_s)
-    p_term = kp * error_k
-    d_term = kd * filtered
+    p_term, d_term, filtered = pid_terms(previous_k, filtered_k_s, has_previous, target_k,
+                                         temperature_k, dt_s, kp, kd, filter_s)
     increment = ki * error_k * dt_s
     unsaturated = feedforward_kg_s + p_term + integral_kg_s + increment + d_term
     output = min(max(unsaturated, min_flow_kg_s), max_flow_kg_s)
@@ -48,21 +73,25 @@ def pid_step(integral_kg_s, previous_k, filtered_k_s, has_previous, target_k, te
                 or (unsaturated < min_flow_kg_s and increment < 0.0)):
             integral_kg_s += increment
     elif mode == BACK_CALCULATION:
-        integral_kg_s += increment + (output - unsaturated) * dt_s / tracking_time_s
+        path = feedforward_kg_s + integral_kg_s + increment + d_term
+        excess = min(max(path, min_flow_kg_s), max_flow_kg_s) - path
+        integral_kg_s += increment + excess * dt_s / tracking_time_s
     else:
         integral_kg_s += increment
     return output, integral_kg_s, filtered, p_term, d_term, saturated
 
 
-def pid_track(applied_kg_s, previous_k, filtered_k_s, has_previous, target_k, temperature_k,
-              feedforward_kg_s, dt_s, kp, kd, filter_s):
-    """Follow an applied flow while inactive: back-calculate the integral so output == applied.
+def pid_track(applied_kg_s, last_terms_kg_s, previous_k, filtered_k_s, has_previous, target_k,
+              temperature_k, dt_s, kp, kd, filter_s):
+    """While inactive: the integral that made `applied_kg_s` from the previous step's terms.
 
-    Returns (integral, filtered derivative); the switch to this controller is then bumpless.
+    `last_terms_kg_s` is FF + P + D of the step at which the applied command was computed.
+    Returns (integral, P, D, filtered) with P, D of the current step.
     """
-    filtered = _derivative(temperature_k, previous_k, has_previous, filtered_k_s, dt_s, filter_s)
-    integral = applied_kg_s - feedforward_kg_s - kp * (target_k - temperature_k) - kd * filtered
-    return integral, filtered
+    integral = applied_kg_s - last_terms_kg_s
+    p_term, d_term, filtered = pid_terms(previous_k, filtered_k_s, has_previous, target_k,
+                                         temperature_k, dt_s, kp, kd, filter_s)
+    return integral, p_term, d_term, filtered
 
 
 def _check(name, value):
@@ -73,9 +102,10 @@ def _check(name, value):
 class Pid:
     """A PID controller for the flow command (kg/s) from a temperature (K), simple-pid style.
 
-    `update` runs it, `track` keeps it aligned with a flow applied by someone else (inactive
-    controller), `reset` is a bumpless start from a given output. Non-finite inputs and dt <= 0
-    raise ValueError and leave the state untouched, so the output is never NaN.
+    `start` sets the integral to a bias (the start of a run), `update` runs it, `track` keeps
+    it aligned with a flow applied by someone else (inactive controller; see the module
+    docstring). Non-finite inputs and dt <= 0 raise ValueError and leave the state untouched,
+    so the output is never NaN.
     """
 
     def __init__(self, params, min_flow_kg_s, max_flow_kg_s):
@@ -84,7 +114,7 @@ class Pid:
         self.params = params
         self.output_limits = (float(min_flow_kg_s), float(max_flow_kg_s))
         self.integral_kg_s = 0.0
-        self.p_term = self.d_term = 0.0
+        self.p_term = self.d_term = self.feedforward_kg_s = 0.0
         self.saturated = False
         self._previous_k = 0.0
         self._filtered = 0.0
@@ -110,6 +140,14 @@ class Pid:
         if dt_s <= 0:
             raise ValueError(f'dt_s = {dt_s!r} must be > 0')
 
+    def start(self, bias_kg_s):
+        """Start of a run: integral = bias (see `start_bias`), derivative without history."""
+        _check('bias_kg_s', bias_kg_s)
+        self.integral_kg_s = float(bias_kg_s)
+        self._filtered = 0.0
+        self._has_previous = False
+        self.p_term = self.d_term = self.feedforward_kg_s = 0.0
+
     def update(self, target_k, temperature_k, dt_s, feedforward_kg_s=0.0):
         """Compute the flow command for this step."""
         self._inputs(target_k, temperature_k, dt_s, feedforward_kg_s)
@@ -119,31 +157,39 @@ class Pid:
             self.integral_kg_s, self._previous_k, self._filtered, self._has_previous, target_k,
             temperature_k, feedforward_kg_s, dt_s, p.kp_kg_k_s, p.ki_kg_k_s2, p.kd_kg_k,
             p.derivative_filter_s, self._mode, p.tracking_time_s, *self.output_limits)
+        self.feedforward_kg_s = feedforward_kg_s
         self._previous_k, self._has_previous = temperature_k, True
         return output
 
     def track(self, applied_kg_s, target_k, temperature_k, dt_s, feedforward_kg_s=0.0):
-        """While inactive: align the state so the next output equals the applied flow."""
+        """While inactive at step k: align to the command applied at step k - 1, return it.
+
+        The integral becomes applied - (FF + P + D) of this controller's previous step (of
+        this step on the first call, when there is no previous one), then P and D of step k
+        are computed, so the first `update` after the switch continues without a jump.
+        """
         self._inputs(target_k, temperature_k, dt_s, feedforward_kg_s)
         _check('applied_kg_s', applied_kg_s)
         p = self._params
-        self.integral_kg_s, self._filtered = pid_track(
-            applied_kg_s, self._previous_k, self._filtered, self._has_previous, target_k,
-            temperature_k, feedforward_kg_s, dt_s, p.kp_kg_k_s, p.kd_kg_k, p.derivative_filter_s)
-        self.p_term = p.kp_kg_k_s * (target_k - temperature_k)
-        self.d_term = p.kd_kg_k * self._filtered
+        first = not self._has_previous
+        last_terms = self.feedforward_kg_s + self.p_term + self.d_term
+        self.integral_kg_s, self.p_term, self.d_term, self._filtered = pid_track(
+            applied_kg_s, last_terms, self._previous_k, self._filtered, self._has_previous,
+            target_k, temperature_k, dt_s, p.kp_kg_k_s, p.kd_kg_k, p.derivative_filter_s)
+        self.feedforward_kg_s = feedforward_kg_s
+        if first:
+            self.integral_kg_s = applied_kg_s - feedforward_kg_s - self.p_term - self.d_term
         self.saturated = False
         self._previous_k, self._has_previous = temperature_k, True
         return applied_kg_s
 
-    def reset(self, output_kg_s, target_k, temperature_k, feedforward_kg_s=0.0):
-        """Bumpless start: the first update continues from `output_kg_s` (derivative restarts)."""
-        for name, value in (('output_kg_s', output_kg_s), ('target_k', target_k),
-                            ('temperature_k', temperature_k), ('feedforward_kg_s', feedforward_kg_s)):
-            _check(name, value)
-        self._filtered = 0.0
-        self.integral_kg_s = output_kg_s - feedforward_kg_s - self._params.kp_kg_k_s * (target_k - temperature_k)
-        self._previous_k, self._has_previous = temperature_k, True
+    def take_over(self, applied_kg_s, target_k, temperature_k, dt_s, feedforward_kg_s=0.0):
+        """First active step after tracking: align to the command applied at k - 1, update."""
+        self._inputs(target_k, temperature_k, dt_s, feedforward_kg_s)
+        _check('applied_kg_s', applied_kg_s)
+        if self._has_previous:
+            self.integral_kg_s = applied_kg_s - (self.feedforward_kg_s + self.p_term + self.d_term)
+        return self.update(target_k, temperature_k, dt_s, feedforward_kg_s)
 
     @property
     def components(self):

@@ -1,9 +1,17 @@
 """Offline lap simulation: strategies over N laps, metrics of the last (periodic steady state).
 
-The first N-1 laps are warm-up: the lumped head forgets its initial state within a few time
-constants (2-20 s), so two warm-up laps of ~110 s leave the scored lap periodic. A PID without
-anti-windup has no periodic state when its target is infeasible: its integral keeps winding up,
-exactly as in the paper's runs.
+The start (docs/control.md): the head at `engine.initial_temperature_k`, the pump at m_0, a PID's
+integral at its bias (`pid.start_bias`, independent of the initial temperature). The first N-1
+laps are warm-up: the head forgets its start within a few time constants (2-20 s), the integral
+within a few closed-loop integral times. Whether the scored lap is periodic is measured, not
+assumed: `lap_change_k` is the largest change of the temperature metrics (mean, std, min, max)
+from lap N-1 to lap N and `periodic` is lap_change_k <= PERIODIC_TOLERANCE_K (false with a single
+lap: nothing to compare). A PID without anti-windup has no periodic state when its target is
+infeasible (its integral keeps winding up, as in the paper's runs), and neither has an
+integral-only controller near the Monte Carlo box edge kP = 0 (a limit cycle).
+
+Switch schedules (`run_switched`, `model.switching`) run in Python with the nodes' `Pid` objects
+and the same physics functions as the compiled kernel, so the handover is the graph's.
 """
 from dataclasses import dataclass
 
@@ -15,9 +23,14 @@ from thermal_mgmt.model import kernel
 from thermal_mgmt.model.combustion import CombustionModel
 from thermal_mgmt.model.lap import steps_per_lap
 from thermal_mgmt.model.metrics import lap_metrics
+from thermal_mgmt.model import physics
 from thermal_mgmt.model.pid import anti_windup_code
+from thermal_mgmt.model.switching import PidCandidate
 
 STRATEGIES = tuple(kernel.STRATEGIES)
+PERIODIC_TOLERANCE_K = 0.01
+TEMPERATURE_METRICS = ('mean_temperature_k', 'std_temperature_k', 'min_temperature_k',
+                       'max_temperature_k')
 SERIES_KEYS = ('temperature_k', 'water_temperature_k', 'heat_flow_w', 'flow_kg_s', 'command_kg_s')
 
 
@@ -31,6 +44,9 @@ class Result:
     target_k: float
     target_coasting_k: float
     ratio_kg_s_rpm: float
+    periodic: bool = False
+    lap_change_k: float = None
+    run_series: dict = None     # run_switched: every step of the run, terms per PID candidate
 
 
 def engine_vector(engine):
@@ -71,6 +87,8 @@ class Simulator:
                               hyd.water_density_kg_m3])
         self._state0 = np.array([config.engine.initial_temperature_k, config.initial_flow_kg_s])
         self._record_from = (self.laps - 1) * self.steps_per_lap
+        # run() records the previous lap too, for the lap-to-lap change
+        self._series_from = max(self.laps - 2, 0) * self.steps_per_lap
 
     def _targets(self, target_k, target_coasting_k):
         target_k = self.config.control.target_k if target_k is None else float(target_k)
@@ -97,17 +115,86 @@ class Simulator:
         gains = gains_vector(pid_params or self.config.control.pid)
         out = kernel.run_series(kernel.STRATEGIES[strategy], self._state0, self.speed_rpm,
                                 self.alpha_c, self.act, targets, ff, self.dt_s, ratio, gains,
-                                self._eng, self._pmp, self._record_from)
-        series = dict(zip(SERIES_KEYS, out))
-        scored = slice(self._record_from, None)
-        series['speed_rpm'] = self.speed_rpm[scored]
-        series['full_load'] = self.full_load[scored]
-        series['target_k'] = targets[scored]
-        series['nominal_flow_kg_s'] = ff[scored]
-        metrics = lap_metrics(series['temperature_k'], series['flow_kg_s'], series['heat_flow_w'],
-                              self.lap.duration_s, self.config.hydraulics)
+                                self._eng, self._pmp, self._series_from)
+        return self._result(dict(zip(SERIES_KEYS, out)), self._series_from, targets, ff,
+                            target_k, target_coasting_k, ratio)
+
+    def _metrics(self, series, first, stop):
+        return lap_metrics(series['temperature_k'][first:stop], series['flow_kg_s'][first:stop],
+                           series['heat_flow_w'][first:stop], self.lap.duration_s,
+                           self.config.hydraulics, series['water_temperature_k'][first:stop],
+                           self.config.engine.coolant_pressure_pa)
+
+    def _result(self, recorded, recorded_from, targets, ff, target_k, target_coasting_k, ratio,
+                run_series=None):
+        """The Result of the scored lap from series recorded from step `recorded_from` on."""
+        scored = self._record_from - recorded_from
+        series = {key: values[scored:] for key, values in recorded.items()}
+        steps = slice(self._record_from, None)
+        series['speed_rpm'] = self.speed_rpm[steps]
+        series['full_load'] = self.full_load[steps]
+        series['target_k'] = targets[steps]
+        series['nominal_flow_kg_s'] = ff[steps]
+        metrics = self._metrics(series, 0, None)
+        periodic, change = False, None
+        if scored >= self.steps_per_lap:
+            previous = self._metrics(recorded, scored - self.steps_per_lap, scored)
+            change = max(abs(metrics[k] - previous[k]) for k in TEMPERATURE_METRICS)
+            periodic = change <= PERIODIC_TOLERANCE_K
         time_s = np.arange(self.steps_per_lap) * self.dt_s
-        return Result(time_s, series, metrics, target_k, target_coasting_k, ratio)
+        return Result(time_s, series, metrics, target_k, target_coasting_k, ratio, periodic,
+                      change, run_series)
+
+    def run_switched(self, schedule, target_k=None, target_coasting_k=None, pid_params=None,
+                     ratio=None):
+        """Simulate a switch schedule (`model.switching`); the Result holds the last lap and,
+        in `run_series`, every step of the run with the terms of each PID candidate."""
+        for name in schedule.strategies:
+            if name not in kernel.STRATEGIES:
+                raise UserError(f'unknown strategy "{name}" (allowed: {", ".join(STRATEGIES)})')
+        if 'mechanical' in schedule.strategies and ratio is None:
+            ratio = self.mechanical_ratio(self.config.control.reference_max_temperature_k)
+        target_k, target_coasting_k, targets, ff, _ = self._inputs(
+            'pid', target_k, target_coasting_k, 0.0)
+        ratio = float(ratio or 0.0)
+        params = pid_params or self.config.control.pid
+        pump, engine = self.config.pump, self.config.engine
+        m0 = self.config.initial_flow_kg_s
+        pids = {name: PidCandidate(params, pump.min_flow_kg_s, pump.max_flow_kg_s,
+                                   name == 'ff_pid', m0) for name in ('pid', 'ff_pid')}
+        n, dt = self.speed_rpm.size, self.dt_s
+        keys = SERIES_KEYS + ('active',) + tuple(
+            f'{name}_{term}_kg_s' for name in pids for term in ('p', 'i', 'd', 'ff', 'output'))
+        out = {key: np.empty(n) for key in keys}
+        decay = physics.pump_decay(dt, pump.time_constant_s)
+        plant = engine.plant_args()
+        codes = {name: i for i, name in enumerate(STRATEGIES)}
+        temperature, flow, applied = self._state0[0], self._state0[1], m0
+        for k in range(n):
+            active = schedule.active(k)
+            answers = {'mechanical': physics.mechanical_flow(self.speed_rpm[k], ratio),
+                       'feedforward': ff[k]}
+            for name, cand in pids.items():
+                answers[name] = cand.step(active == name, applied, targets[k], temperature, dt,
+                                          ff[k])
+                p, i, d, f = cand.terms
+                out[f'{name}_p_kg_s'][k], out[f'{name}_i_kg_s'][k] = p, i
+                out[f'{name}_d_kg_s'][k], out[f'{name}_ff_kg_s'][k] = d, f
+                out[f'{name}_output_kg_s'][k] = answers[name]
+            applied = answers[active]
+            flow = physics.pump_advance(flow, applied, decay, pump.min_flow_kg_s,
+                                        pump.max_flow_kg_s)
+            out['temperature_k'][k] = temperature
+            temperature, water, heat = physics.plant_step(
+                temperature, flow, self.alpha_c[k], self.act[k], dt, *plant)
+            out['water_temperature_k'][k], out['heat_flow_w'][k] = water, heat
+            out['flow_kg_s'][k], out['command_kg_s'][k] = flow, applied
+            out['active'][k] = codes[active]
+        recorded = {key: out[key] for key in SERIES_KEYS}
+        run_series = dict(out, time_s=np.arange(n) * dt, target_k=targets, full_load=self.full_load,
+                          nominal_flow_kg_s=ff)
+        return self._result(recorded, 0, targets, ff, target_k, target_coasting_k, ratio,
+                            run_series)
 
     def run_sets(self, strategy, gain_sets, target_k=None, target_coasting_k=None):
         """Metrics array (sets x kernel.N_METRICS) for many PID gain sets, in parallel."""

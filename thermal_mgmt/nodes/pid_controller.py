@@ -6,10 +6,11 @@ T_k it publishes u_k on `/controller/<candidate>/flow_command`; the target by lo
 control.target_k (full load) / control.target_coasting_k (coasting), published on
 `/controller/<candidate>/target_temperature` when it changes.
 
-Bumpless: while the manager's `~/active_controller` names another candidate, the PID `track`s the
-flow command actually forwarded to the pump (its integral is back-calculated so its output equals
-it) and publishes that value; the first update after a switch continues from it. The first step
-is a bumpless start from m_0 (`reset(m_0, target_0, T_0, ff_0)`), as in the offline kernel.
+Handover (`model.switching.PidCandidate`, the rules of `simulate --switch`): while the manager's
+`~/active_controller` names another candidate, the PID `track`s the last command forwarded to
+the pump (u_{k-1}; m_0 before the first) and publishes that value; its first active step
+`take_over`s from it, so P, I, D and FF are each continuous. Active from the first step, it
+starts from its bias (`pid.start_bias`), as the offline kernel does.
 
 Stale input: without a temperature for `input_timeout_periods` periods it reports STALE and, being
 driven by the temperature, stops publishing, so the manager's watchdog treats it as failed.
@@ -24,7 +25,7 @@ from std_msgs.msg import Bool, Float64, String
 
 from thermal_mgmt import topics
 from thermal_mgmt.model import physics
-from thermal_mgmt.model.pid import Pid
+from thermal_mgmt.model.switching import PidCandidate
 from thermal_mgmt.nodes import common
 
 TEMP, LOAD, NOMINAL = 'temperature', 'load', 'nominal'
@@ -44,12 +45,14 @@ class PidController(common.GraphNode):
         self.use_ff = bool(self.get_parameter('use_feedforward').value)
         self.input_timeout_s = float(self.get_parameter('input_timeout_periods').value) * self.dt
         pump = self.config.pump
-        self.pid = Pid(self.config.control.pid, pump.min_flow_kg_s, pump.max_flow_kg_s)
+        self.candidate = PidCandidate(self.config.control.pid, pump.min_flow_kg_s,
+                                      pump.max_flow_kg_s, self.use_ff,
+                                      self.config.initial_flow_kg_s)
+        self.pid = self.candidate.pid
         names = (TEMP, LOAD, NOMINAL) if self.use_ff else (TEMP, LOAD)
         self.inputs = common.StepInputs(self.lockstep, names)
         self.active = None          # name of the manager's active candidate
         self.applied = None         # last forwarded command (kg/s)
-        self.initialised = False
         self.tracking = False
         self.output = float('nan')
         self.feedforward = 0.0
@@ -95,16 +98,11 @@ class PidController(common.GraphNode):
         target = physics.target_for_load(load, c.target_k, c.target_coasting_k)
         ff = nominal if self.use_ff else 0.0
         self.feedforward, self.target_k = ff, target
+        active = self.active is None or self.active == self.name
+        applied = self.config.initial_flow_kg_s if self.applied is None else self.applied
         try:
-            if not self.initialised:
-                self.pid.reset(self.config.initial_flow_kg_s, target, temperature, ff)
-                self.initialised = True
-            if self.active is not None and self.active != self.name and self.applied is not None:
-                self.tracking = True
-                self.output = self.pid.track(self.applied, target, temperature, self.dt, ff)
-            else:
-                self.tracking = False
-                self.output = self.pid.update(target, temperature, self.dt, ff)
+            self.output = self.candidate.step(active, applied, target, temperature, self.dt, ff)
+            self.tracking = self.candidate.tracking
         except ValueError as exc:
             self.get_logger().warning(f'input rejected: {exc}')
             return
