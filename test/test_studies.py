@@ -196,12 +196,14 @@ def test_montecarlo_cli_end_to_end(tmp_path, capsys):
     assert code == 0
     assert 'Pareto' in capsys.readouterr().out
     expected = ['samples.csv', 'best.csv', 'pareto.csv', 'map_kp_ki_std.png', 'map_kp_kd_std.png',
-                'map_kp_ki_hydraulic.png', 'map_kp_kd_hydraulic.png', 'pareto.png']
+                'map_kp_ki_hydraulic.png', 'map_kp_kd_hydraulic.png',
+                'map_kp_ki_hydraulic_std.png', 'pareto.png']
     assert sorted(os.listdir(out)) == sorted(expected)  # no temp files left
     assert not [p for p in os.listdir(tmp_path) if p.startswith('.')]
     for name in expected[3:]:
         assert (out / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
-    columns = ['index', 'kp_kg_k_s', 'ki_kg_k_s2', 'kd_kg_k', *METRIC_KEYS, 'score']
+    columns = ['index', 'kp_kg_k_s', 'ki_kg_k_s2', 'kd_kg_k', *METRIC_KEYS, 'lap_change_k',
+               'periodic', 'score']
     samples = read_csv(out / 'samples.csv')
     assert len(samples) == 48 and list(samples[0]) == columns
     kp = np.array([float(r['kp_kg_k_s']) for r in samples])

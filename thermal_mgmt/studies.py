@@ -44,7 +44,12 @@ _RUN_SETS_COLUMNS = {
     'min_temperature_k': kernel.M_MIN_T, 'max_temperature_k': kernel.M_MAX_T,
     'mean_flow_kg_s': kernel.M_MEAN_FLOW, 'mean_heat_flow_kw': kernel.M_MEAN_HEAT,
     'mean_hydraulic_power_w': kernel.M_MEAN_HYD, 'max_hydraulic_power_w': kernel.M_MAX_HYD,
+    'std_hydraulic_power_w': kernel.M_STD_HYD, 'lap_change_k': kernel.M_LAP_CHANGE,
 }
+# Monte Carlo table columns: the metrics schema and the lap-to-lap change of the temperature
+# metrics (`simulate`'s lap_change_k; NaN with one lap). A set is periodic when it is at most
+# PERIODIC_TOLERANCE_K.
+MC_KEYS = METRIC_KEYS + ('lap_change_k',)
 _NUMBER = r'[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?'
 
 
@@ -93,14 +98,15 @@ def metrics_from_row(row, duration_s):
     out = {key: float(row[col]) for key, col in _RUN_SETS_COLUMNS.items()}
     out['mean_heat_flow_kw'] /= 1e3
     out['duration_s'] = float(duration_s)
+    del out['lap_change_k']
     return out
 
 
 def metrics_table(rows, duration_s):
-    """run_sets output (n, N_METRICS) -> (n, len(METRIC_KEYS)) in METRIC_KEYS order, heat in kW."""
+    """run_sets output (n, N_METRICS) -> (n, len(MC_KEYS)) in MC_KEYS order, heat in kW."""
     rows = np.asarray(rows, dtype=float)
-    out = np.empty((rows.shape[0], len(METRIC_KEYS)))
-    for j, key in enumerate(METRIC_KEYS):
+    out = np.empty((rows.shape[0], len(MC_KEYS)))
+    for j, key in enumerate(MC_KEYS):
         if key == 'duration_s':
             out[:, j] = duration_s
         else:
@@ -200,12 +206,12 @@ def gain_sets(kpkikd, pid_params):
 
 def run_gain_sets(simulator, strategy, kpkikd, target_k, target_coasting_k=None, pid_params=None,
                   chunk=2048, progress=None):
-    """Metrics table (n, len(METRIC_KEYS)) for the kP, kI, kD rows, chunked (bounded memory)."""
+    """Metrics table (n, len(MC_KEYS)) for the kP, kI, kD rows, chunked (bounded memory)."""
     if strategy not in ('pid', 'ff_pid'):
         raise UserError(f'--strategy {strategy}: the Monte Carlo varies PID gains (pid or ff_pid)')
     pid_params = pid_params or simulator.config.control.pid
     kpkikd = np.asarray(kpkikd, dtype=float)
-    out = np.empty((len(kpkikd), len(METRIC_KEYS)))
+    out = np.empty((len(kpkikd), len(MC_KEYS)))
     for start in range(0, len(kpkikd), chunk):
         part = gain_sets(kpkikd[start:start + chunk], pid_params)
         rows = simulator.run_sets(strategy, part, target_k, target_coasting_k)
@@ -217,7 +223,7 @@ def run_gain_sets(simulator, strategy, kpkikd, target_k, target_coasting_k=None,
 
 def column(table, key):
     """One metric column of a metrics table."""
-    return table[:, METRIC_KEYS.index(key)]
+    return table[:, MC_KEYS.index(key)]
 
 
 def _normalise(values):

@@ -1,4 +1,6 @@
 """`simulate` and `tune`: one strategy over a lap, and the linear design point."""
+import sys
+
 import numpy as np
 
 from thermal_mgmt.atomic import atomic_output
@@ -30,8 +32,15 @@ def register(sub):
                         'a --target-coasting offset is kept')
     p.add_argument('--reference-max', type=temperature_option, default=None, metavar='K',
                    help='lap maximum of the mechanical reference (default: config, 407 K)')
-    p.add_argument('--csv', metavar='FILE', help='write the last lap time series')
+    p.add_argument('--switch', action='append', default=[], metavar='TIME:STRATEGY',
+                   help='switch to STRATEGY at TIME s from the run start (repeatable; --strategy '
+                        'is the first); the handover of the graph (docs/control.md)')
+    p.add_argument('--csv', metavar='FILE', help='write the last lap time series (with --switch: '
+                                                 'every step of the run and each PID term)')
     p.add_argument('--plot', metavar='PNG', help='plot the last lap against the reference')
+    p.add_argument('--switch-plot', metavar='PNG',
+                   help='with --switch: P, I, D, FF of the incoming controller over the first '
+                        'second of each switch')
     p.set_defaults(func=simulate)
 
     t = sub.add_parser('tune', help='linearise at an operating point; Kessler PID gains',
@@ -42,39 +51,82 @@ def register(sub):
                    help='closed-loop time constant (default 10 s)')
     t.add_argument('--speed', type=float, default=None, metavar='RPM',
                    help='full-load engine speed of the point (default: lap mean at full load)')
+    t.add_argument('--paper-point', action='store_true',
+                   help="linearise at the paper's operating point (T_w0 373 K, T_cyl0 419 K) "
+                        "instead of the model's steady state of --flow")
     t.add_argument('--config', default=None, metavar='FILE', help='model params-file')
     t.add_argument('--lap', default=None, metavar='FILE', help='lap CSV for the default speed')
     t.add_argument('--json', action='store_true', help='print JSON')
     t.set_defaults(func=tune)
 
 
+def _schedule(args, sim):
+    from thermal_mgmt.model.simulate import STRATEGIES
+    from thermal_mgmt.model.switching import SwitchSchedule, parse_switch
+    if not args.switch:
+        return None
+    if args.match_max is not None:
+        raise UserError('--switch and --match-max: choose one (the target search runs one law)')
+    switches = [parse_switch(text, STRATEGIES) for text in args.switch]
+    return SwitchSchedule(args.strategy, switches, sim.dt_s, steps=sim.speed_rpm.size)
+
+
 def run_case(args):
     """Simulate the requested case and its mechanical reference; (result, reference, sim)."""
     sim = make_simulator(args)
+    schedule = _schedule(args, sim)
     control = sim.config.control
     reference_max = args.reference_max or control.reference_max_temperature_k
     reference = sim.run('mechanical', ratio=sim.mechanical_ratio(reference_max))
-    if args.strategy == 'mechanical':
-        ratio = reference.ratio_kg_s_rpm if args.match_max is None else sim.mechanical_ratio(args.match_max)
-        return sim.run('mechanical', ratio=ratio), reference, sim
     target = args.target if args.target is not None else control.target_k
     offset = (args.target_coasting if args.target_coasting is not None else target) - target
+    if schedule is not None:
+        return sim.run_switched(schedule, target_k=target, target_coasting_k=target + offset,
+                                ratio=reference.ratio_kg_s_rpm), reference, sim
+    if args.strategy == 'mechanical':
+        ratio = (reference.ratio_kg_s_rpm if args.match_max is None
+                 else sim.mechanical_ratio(args.match_max))
+        return sim.run('mechanical', ratio=ratio), reference, sim
     if args.match_max is not None:
         target = sim.target_for_max(args.strategy, args.match_max, offset_coasting_k=offset)
     coasting = target + offset
     return sim.run(args.strategy, target_k=target, target_coasting_k=coasting), reference, sim
 
 
+def warn_boiling(metrics, config, where=''):
+    """One stderr line when the water crossed saturation (the models have no boiling)."""
+    from thermal_mgmt.model.metrics import BOILING_KEY
+    margin = metrics.get(BOILING_KEY)
+    if margin is not None and margin < 0:
+        print(f'thermal-mgmt: warning: {where}the water exceeds its saturation temperature at '
+              f'{config.engine.coolant_pressure_pa / 1e5:g} bar by {-margin:.1f} K '
+              '(subcooled boiling; neither model has boiling, so results there are not '
+              'physical)', file=sys.stderr)
+
+
 def simulate(args):
     """Run `simulate`."""
+    if args.switch_plot and not args.switch:
+        raise UserError('--switch-plot needs at least one --switch')
     result, reference, sim = run_case(args)
     saving_kw, share = heat_saving(result.metrics, reference.metrics)
     metrics = dict(result.metrics, heat_saving_kw=saving_kw)
+    warn_boiling(metrics, sim.config)
     if args.csv:
-        series = dict(result.series, time_s=result.time_s)
+        if result.run_series is not None:
+            series = result.run_series
+            columns = ('time_s', 'active') + tuple(
+                c for c in CSV_COLUMNS if c != 'time_s') + tuple(
+                k for k in series if k.startswith(('pid_', 'ff_pid_')))
+        else:
+            series, columns = dict(result.series, time_s=result.time_s), CSV_COLUMNS
         with atomic_output(args.csv) as tmp:
-            np.savetxt(tmp, np.column_stack([series[c] for c in CSV_COLUMNS]), delimiter=',',
-                       header=','.join(CSV_COLUMNS), comments='', fmt='%.6g')
+            np.savetxt(tmp, np.column_stack([series[c] for c in columns]), delimiter=',',
+                       header=','.join(columns), comments='', fmt='%.10g')
+    if args.switch_plot:
+        from thermal_mgmt.plots.studies import plot_switch_terms
+        schedule = _schedule(args, sim)
+        plot_switch_terms(result.run_series, schedule.changes, args.switch_plot)
     if args.plot:
         from thermal_mgmt.plots.lap import plot_lap_series
         with atomic_output(args.plot) as tmp:
@@ -86,11 +138,15 @@ def simulate(args):
         'target_coasting_k': result.target_coasting_k, 'laps': sim.laps, 'dt_s': sim.dt_s,
         'anti_windup': sim.config.control.pid.anti_windup, 'lap': sim.lap.source,
         'metrics': metrics, 'heat_saving_share': share,
+        'periodic': result.periodic, 'lap_change_k': result.lap_change_k,
         'reference': {'strategy': 'mechanical', 'ratio_kg_s_rpm': reference.ratio_kg_s_rpm,
                       'metrics': reference.metrics},
     }
     if args.strategy == 'mechanical':
         payload['ratio_kg_s_rpm'] = result.ratio_kg_s_rpm
+    if args.switch:
+        payload['switches'] = [{'time_s': step * sim.dt_s, 'step': step, 'strategy': name}
+                               for step, name in _schedule(args, sim).changes]
     if args.json:
         print_json(payload)
         return 0
@@ -102,6 +158,11 @@ def simulate(args):
             target_text += f' (coasting {result.target_coasting_k:.2f} K)'
         print(f'target {target_text}')
     print(format_metrics(metrics, [('heat_saving_share', share)]))
+    if result.lap_change_k is None:
+        print('periodic: not checked (one lap: nothing to compare; use --laps >= 2)')
+    else:
+        print(f'periodic: {"yes" if result.periodic else "NO"} (temperature metrics changed by '
+              f'{result.lap_change_k:.3g} K from lap {sim.laps - 1} to lap {sim.laps})')
     print(f'reference: mechanical pump {reference.ratio_kg_s_rpm * 1000:.4f} kg/s per 1000 rpm, '
           f'max {reference.metrics["max_temperature_k"]:.1f} K, '
           f'{reference.metrics["mean_heat_flow_kw"]:.2f} kW to the water')

@@ -18,6 +18,7 @@ from thermal_mgmt.atomic import atomic_write_text, umask
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.metrics import METRIC_KEYS
 from thermal_mgmt.model.params import ANTI_WINDUP_MODES
+from thermal_mgmt.model.simulate import PERIODIC_TOLERANCE_K
 
 _NEGATIVE_VALUE = re.compile(r'^-(?:\d|\.\d)')
 SWEEP_COLUMNS = ('target_k', 'target_coasting_k') + METRIC_KEYS + ('heat_saving_kw', 'heat_saving_share')
@@ -186,11 +187,13 @@ def _montecarlo(args):
     by_std, by_score, score = studies.best_sets(table, args.target, args.best)
     front = studies.pareto_front(studies.column(table, 'std_temperature_k'),
                                  studies.column(table, 'mean_hydraulic_power_w'))
-    columns = ('index',) + studies.GAIN_COLUMNS + METRIC_KEYS + ('score',)
+    columns = ('index',) + studies.GAIN_COLUMNS + studies.MC_KEYS + ('periodic', 'score')
+    periodic = studies.column(table, 'lap_change_k') <= PERIODIC_TOLERANCE_K
 
     def rows(indices):
         for i in indices:
-            yield [str(int(i))] + list(gains[i]) + list(table[i]) + [score[i]]
+            yield ([str(int(i))] + list(gains[i]) + list(table[i])
+                   + [str(bool(periodic[i])).lower(), score[i]])
 
     def write(directory):
         def put(name, text):
@@ -202,8 +205,10 @@ def _montecarlo(args):
         put('best.csv', csv_text(('ranking', 'rank') + columns, ranked))
         put('pareto.csv', csv_text(columns, rows(front)))
         names = list(MC_FILES)
-        names += plots.plot_montecarlo(gains, table, METRIC_KEYS, ranges, args.target, directory)
-        plots.plot_pareto(table, METRIC_KEYS, front, args.target, os.path.join(directory, plots.PARETO_PNG))
+        names += plots.plot_montecarlo(gains, table, studies.MC_KEYS, ranges, args.target,
+                                       directory)
+        plots.plot_pareto(table, studies.MC_KEYS, front, args.target,
+                          os.path.join(directory, plots.PARETO_PNG))
         names.append(plots.PARETO_PNG)
         return names
 
@@ -211,7 +216,8 @@ def _montecarlo(args):
 
     def describe(i):
         return {'index': int(i), **dict(zip(studies.GAIN_COLUMNS, map(float, gains[i]))),
-                **dict(zip(METRIC_KEYS, map(float, table[i]))), 'score': float(score[i])}
+                **dict(zip(studies.MC_KEYS, map(float, table[i]))),
+                'periodic': bool(periodic[i]), 'score': float(score[i])}
     summary = {
         'samples': int(len(gains)), 'seed': args.seed, 'sampler': args.sampler,
         'strategy': args.strategy, 'target_k': args.target,
@@ -223,6 +229,7 @@ def _montecarlo(args):
         'out': os.path.abspath(args.out), 'files': names,
         'best_by_std': describe(by_std[0]), 'best_by_score': describe(by_score[0]),
         'pareto_size': int(len(front)),
+        'periodic_sets': int(periodic.sum()),
     }
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -237,6 +244,11 @@ def _montecarlo(args):
               f'{studies.column(table, "mean_temperature_k")[i]:.2f} K, P_hyd '
               f'{studies.column(table, "mean_hydraulic_power_w")[i]:.1f} W, score {score[i]:.3f}')
     print(f'Pareto front (std vs mean hydraulic power): {len(front)} sets')
+    if simulator.laps > 1:
+        print(f'periodic (lap-to-lap change <= {PERIODIC_TOLERANCE_K:g} K): '
+              f'{int(periodic.sum())} of {len(gains)} sets')
+    else:
+        print('one lap: periodicity not checked (use --laps >= 2)')
     print(f'wrote {os.path.abspath(args.out)}: {", ".join(names)}')
     return 0
 

@@ -48,9 +48,14 @@ _mechanical_flow = _physics['mechanical_flow']
 _pid_step = _pid['pid_step']
 _start_bias = _pid['start_bias']
 
-# Indices of the accumulated metrics in run_sets' output.
-(M_MEAN_T, M_STD_T, M_MIN_T, M_MAX_T, M_MEAN_FLOW, M_MEAN_HEAT, M_MEAN_HYD, M_MAX_HYD) = range(8)
-N_METRICS = 8
+# Columns of run_sets' output.
+(M_MEAN_T, M_STD_T, M_MIN_T, M_MAX_T, M_MEAN_FLOW, M_MEAN_HEAT, M_MEAN_HYD, M_MAX_HYD, M_STD_HYD,
+ M_LAP_CHANGE) = range(10)
+N_METRICS = 10
+# Rows of run_sets' accumulators (per set): sums over the scored lap, and the lap before it.
+(A_SUM_T, A_SUM_T2, A_MIN_T, A_MAX_T, A_SUM_FLOW, A_SUM_HEAT, A_SUM_HYD, A_SUM_HYD2, A_MAX_HYD,
+ A_PREV_SUM_T, A_PREV_SUM_T2, A_PREV_MIN_T, A_PREV_MAX_T) = range(13)
+N_ACC = 13
 
 
 @njit(cache=True)
@@ -120,62 +125,104 @@ def run_series(strategy, state0, speed, alpha_c, act, target, feedforward, dt, r
     return out
 
 
-# Sets advanced together by one thread: a closed-loop step is one serial chain of dependent
-# operations (T -> PID -> pump -> pow/exp -> T), so its cost is latency; interleaving independent
-# sets lets the CPU overlap their chains (about 2x faster than one set at a time).
-BLOCK = 8
+# Sets per parallel task. Within a task the step loop is outer and the sets inner: every set
+# of a step uses the same lap inputs and no set waits on another, so the CPU overlaps the sets'
+# dependent chains (T -> PID -> pump -> pow/exp -> T) and the compiler keeps the loop tight.
+CHUNK = 256
 
 
 @njit(cache=True, parallel=True)
 def run_sets(strategy, state0, speed, alpha_c, act, target, feedforward, dt, ratio, gains_sets,
-             eng, pmp, hyd, record_from):
-    """Metrics (N_METRICS columns; heat in W) of every gain set (rows of gains_sets), in parallel."""
+             eng, pmp, hyd, record_from, steps_per_lap):
+    """Metrics (N_METRICS columns; heat in W) of every gain set (rows of gains_sets), in parallel.
+
+    M_LAP_CHANGE is the largest change of the temperature metrics (mean, std, min, max) from the
+    lap before the scored one (NaN with a single lap). Every row must share one anti-windup mode.
+    """
     n_sets = gains_sets.shape[0]
     out = np.empty((n_sets, N_METRICS))
     n = speed.size - record_from
+    previous_from = record_from - steps_per_lap
     decay = _pump_decay(dt, pmp[0])
     shift = state0[0]
-    for block in prange((n_sets + BLOCK - 1) // BLOCK):
-        first = block * BLOCK
-        size = min(BLOCK, n_sets - first)
+    mode = int(gains_sets[0, 4]) if n_sets else 0
+    pid_law = strategy == PID or strategy == FF_PID
+    for chunk in prange((n_sets + CHUNK - 1) // CHUNK):
+        first = chunk * CHUNK
+        size = min(CHUNK, n_sets - first)
+        kp = np.ascontiguousarray(gains_sets[first:first + size, 0])
+        ki = np.ascontiguousarray(gains_sets[first:first + size, 1])
+        kd = np.ascontiguousarray(gains_sets[first:first + size, 2])
+        filter_s = np.ascontiguousarray(gains_sets[first:first + size, 3])
+        tracking_s = np.ascontiguousarray(gains_sets[first:first + size, 5])
         temperature = np.full(size, state0[0])
         flow = np.full(size, state0[1])
         previous = np.full(size, state0[0])
         filtered = np.zeros(size)
-        integral = np.empty(size)
-        for b in range(size):
-            integral[b] = _initial_integral(strategy, state0[1])
-        acc = np.zeros((size, N_METRICS))
-        acc[:, M_MIN_T] = np.inf
-        acc[:, M_MAX_T] = -np.inf
+        integral = np.full(size, _initial_integral(strategy, state0[1]))
+        acc = np.zeros((N_ACC, size))
+        acc[A_MIN_T] = np.inf
+        acc[A_MAX_T] = -np.inf
+        acc[A_PREV_MIN_T] = np.inf
+        acc[A_PREV_MAX_T] = -np.inf
         for k in range(speed.size):
+            ff = feedforward[k] if strategy == FF_PID else 0.0
+            if strategy == MECHANICAL:
+                fixed_command = _mechanical_flow(speed[k], ratio)
+            else:
+                fixed_command = feedforward[k]
+            scored = k >= record_from
+            before = k >= previous_from and not scored
             for b in range(size):
                 current = temperature[b]
-                temperature[b], flow[b], integral[b], filtered[b], _, _, heat = _step(
-                    strategy, speed[k], alpha_c[k], act[k], target[k], feedforward[k], current,
-                    flow[b], integral[b], previous[b], filtered[b], dt, ratio,
-                    gains_sets[first + b], eng, pmp, decay)
+                if pid_law:
+                    command, integral[b], filtered[b], _, _, _ = _pid_step(
+                        integral[b], previous[b], filtered[b], True, target[k], current, ff, dt,
+                        kp[b], ki[b], kd[b], filter_s[b], mode, tracking_s[b], pmp[1], pmp[2])
+                else:
+                    command = fixed_command
+                flow[b] = _pump_advance(flow[b], command, decay, pmp[1], pmp[2])
+                temperature[b], _, heat = _plant_step(
+                    current, flow[b], alpha_c[k], act[k], dt,
+                    eng[0], eng[1], eng[2], eng[3], eng[4], eng[5], eng[6], eng[7])
                 previous[b] = current
-                if k >= record_from:
-                    dev = current - shift
-                    acc[b, M_MEAN_T] += dev
-                    acc[b, M_STD_T] += dev * dev
-                    acc[b, M_MIN_T] = min(acc[b, M_MIN_T], current)
-                    acc[b, M_MAX_T] = max(acc[b, M_MAX_T], current)
-                    acc[b, M_MEAN_FLOW] += flow[b]
-                    acc[b, M_MEAN_HEAT] += heat
+                dev = current - shift
+                if scored:
                     power = _hydraulic_power_w(flow[b], hyd[0], hyd[1], hyd[2])
-                    acc[b, M_MEAN_HYD] += power
-                    acc[b, M_MAX_HYD] = max(acc[b, M_MAX_HYD], power)
+                    acc[A_SUM_T, b] += dev
+                    acc[A_SUM_T2, b] += dev * dev
+                    acc[A_MIN_T, b] = min(acc[A_MIN_T, b], current)
+                    acc[A_MAX_T, b] = max(acc[A_MAX_T, b], current)
+                    acc[A_SUM_FLOW, b] += flow[b]
+                    acc[A_SUM_HEAT, b] += heat
+                    acc[A_SUM_HYD, b] += power
+                    acc[A_SUM_HYD2, b] += power * power
+                    acc[A_MAX_HYD, b] = max(acc[A_MAX_HYD, b], power)
+                elif before:
+                    acc[A_PREV_SUM_T, b] += dev
+                    acc[A_PREV_SUM_T2, b] += dev * dev
+                    acc[A_PREV_MIN_T, b] = min(acc[A_PREV_MIN_T, b], current)
+                    acc[A_PREV_MAX_T, b] = max(acc[A_PREV_MAX_T, b], current)
         for b in range(size):
-            mean_dev = acc[b, M_MEAN_T] / n
             row = out[first + b]
+            mean_dev = acc[A_SUM_T, b] / n
             row[M_MEAN_T] = shift + mean_dev
-            row[M_STD_T] = np.sqrt(max(acc[b, M_STD_T] / n - mean_dev * mean_dev, 0.0))
-            row[M_MIN_T] = acc[b, M_MIN_T]
-            row[M_MAX_T] = acc[b, M_MAX_T]
-            row[M_MEAN_FLOW] = acc[b, M_MEAN_FLOW] / n
-            row[M_MEAN_HEAT] = acc[b, M_MEAN_HEAT] / n
-            row[M_MEAN_HYD] = acc[b, M_MEAN_HYD] / n
-            row[M_MAX_HYD] = acc[b, M_MAX_HYD]
+            row[M_STD_T] = np.sqrt(max(acc[A_SUM_T2, b] / n - mean_dev * mean_dev, 0.0))
+            row[M_MIN_T] = acc[A_MIN_T, b]
+            row[M_MAX_T] = acc[A_MAX_T, b]
+            row[M_MEAN_FLOW] = acc[A_SUM_FLOW, b] / n
+            row[M_MEAN_HEAT] = acc[A_SUM_HEAT, b] / n
+            mean_hyd = acc[A_SUM_HYD, b] / n
+            row[M_MEAN_HYD] = mean_hyd
+            row[M_MAX_HYD] = acc[A_MAX_HYD, b]
+            row[M_STD_HYD] = np.sqrt(max(acc[A_SUM_HYD2, b] / n - mean_hyd * mean_hyd, 0.0))
+            if previous_from >= 0:
+                prev_dev = acc[A_PREV_SUM_T, b] / steps_per_lap
+                prev_std = np.sqrt(max(acc[A_PREV_SUM_T2, b] / steps_per_lap
+                                       - prev_dev * prev_dev, 0.0))
+                row[M_LAP_CHANGE] = max(abs(mean_dev - prev_dev), abs(row[M_STD_T] - prev_std),
+                                        abs(row[M_MIN_T] - acc[A_PREV_MIN_T, b]),
+                                        abs(row[M_MAX_T] - acc[A_PREV_MAX_T, b]))
+            else:
+                row[M_LAP_CHANGE] = np.nan
     return out

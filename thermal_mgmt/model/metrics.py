@@ -9,7 +9,7 @@ from thermal_mgmt.model.physics import hydraulic_power_w, saturation_temperature
 
 METRIC_KEYS = ('mean_temperature_k', 'std_temperature_k', 'min_temperature_k', 'max_temperature_k',
                'mean_flow_kg_s', 'mean_heat_flow_kw', 'mean_hydraulic_power_w',
-               'max_hydraulic_power_w', 'duration_s')
+               'max_hydraulic_power_w', 'std_hydraulic_power_w', 'duration_s')
 # Reported where the water temperature is known (simulate, sweep); not a Monte Carlo column.
 BOILING_KEY = 'min_boiling_margin_k'
 
@@ -35,6 +35,7 @@ def lap_metrics(temperature_k, flow_kg_s, heat_flow_w, duration_s, hydraulics,
         'mean_heat_flow_kw': float(np.mean(heat_flow_w)) / 1e3,
         'mean_hydraulic_power_w': float(power_w.mean()),
         'max_hydraulic_power_w': float(power_w.max()),
+        'std_hydraulic_power_w': float(power_w.std()),
         'duration_s': float(duration_s),
     }
     if water_temperature_k is not None and coolant_pressure_pa is not None:

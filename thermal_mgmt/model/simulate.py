@@ -192,17 +192,22 @@ class Simulator:
             out['active'][k] = codes[active]
         recorded = {key: out[key] for key in SERIES_KEYS}
         run_series = dict(out, time_s=np.arange(n) * dt, target_k=targets, full_load=self.full_load,
-                          nominal_flow_kg_s=ff)
+                          nominal_flow_kg_s=ff, speed_rpm=self.speed_rpm)
         return self._result(recorded, 0, targets, ff, target_k, target_coasting_k, ratio,
                             run_series)
 
     def run_sets(self, strategy, gain_sets, target_k=None, target_coasting_k=None):
         """Metrics array (sets x kernel.N_METRICS) for many PID gain sets, in parallel."""
         _, _, targets, ff, ratio = self._inputs(strategy, target_k, target_coasting_k, 0.0)
-        return kernel.run_sets(kernel.STRATEGIES[strategy], self._state0, self.speed_rpm,
-                               self.alpha_c, self.act, targets, ff, self.dt_s, ratio,
-                               np.ascontiguousarray(gain_sets, dtype=float), self._eng, self._pmp,
-                               self._hyd, self._record_from)
+        gain_sets = np.ascontiguousarray(np.atleast_2d(gain_sets), dtype=float)
+        out = np.empty((gain_sets.shape[0], kernel.N_METRICS))
+        for mode in np.unique(gain_sets[:, 4]):    # one anti-windup mode per compiled call
+            rows = gain_sets[:, 4] == mode
+            out[rows] = kernel.run_sets(
+                kernel.STRATEGIES[strategy], self._state0, self.speed_rpm, self.alpha_c,
+                self.act, targets, ff, self.dt_s, ratio, np.ascontiguousarray(gain_sets[rows]),
+                self._eng, self._pmp, self._hyd, self._record_from, self.steps_per_lap)
+        return out
 
     def _max_temperature(self, strategy, **kwargs):
         return self.run(strategy, **kwargs).metrics['max_temperature_k']

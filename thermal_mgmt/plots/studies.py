@@ -21,6 +21,8 @@ MC_MAPS = (
     ('map_kp_kd_std.png', 'kp', 'kd', 'std_temperature_k', 'temperature std (K)'),
     ('map_kp_ki_hydraulic.png', 'kp', 'ki', 'mean_hydraulic_power_w', 'mean hydraulic power (W)'),
     ('map_kp_kd_hydraulic.png', 'kp', 'kd', 'mean_hydraulic_power_w', 'mean hydraulic power (W)'),
+    ('map_kp_ki_hydraulic_std.png', 'kp', 'ki', 'std_hydraulic_power_w',
+     'hydraulic power std (W)'),
 )
 PARETO_PNG = 'pareto.png'
 _LABELS = {'kp': r'$k_P$ (kg/(K s))', 'ki': r'$k_I$ (kg/(K s$^2$))', 'kd': r'$k_D$ (kg/K)'}
@@ -104,11 +106,12 @@ def plot_gain_map(gains, values, x, y, label, ranges, target_k, path, title_metr
 
 
 def plot_montecarlo(gains, table, metric_keys, ranges, target_k, directory):
-    """The four heat maps of the paper's Monte Carlo figures; returns the file names written."""
+    """The paper's Monte Carlo heat maps and the hydraulic power std; returns the file names."""
     names = []
     for name, x, y, key, label in MC_MAPS:
         values = table[:, metric_keys.index(key)]
-        metric = 'temperature spread' if key.startswith('std') else 'hydraulic power'
+        metric = {'std_temperature_k': 'temperature spread',
+                  'std_hydraulic_power_w': 'hydraulic power spread'}.get(key, 'hydraulic power')
         plot_gain_map(gains, values, x, y, label, ranges, target_k, os.path.join(directory, name), metric)
         names.append(name)
     return names
@@ -126,5 +129,39 @@ def plot_pareto(table, metric_keys, front, target_k, path):
     ax.set_title(f'Monte Carlo, target {target_k:g} K: spread vs pumping cost', fontsize=10)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
+    figure.tight_layout()
+    save_figure(figure, path)
+
+
+def plot_switch_terms(run_series, changes, path, before_s=0.2, after_s=1.0):
+    """Each switch's first second: P, I, D, FF of the incoming PID and the applied command.
+
+    `changes` are the schedule's (effective step, strategy); a non-PID incoming strategy shows
+    the command only. Terms are drawn relative to their value at the step before the switch,
+    so the small changes stay visible next to large absolute terms.
+    """
+    time_s = run_series['time_s']
+    dt = time_s[1] - time_s[0]
+    figure, axes = plt.subplots(len(changes), 1, figsize=(8, 3.2 * len(changes)), squeeze=False)
+    for ax, (step, strategy) in zip(axes[:, 0], changes):
+        window = slice(max(step - round(before_s / dt), 1), step + round(after_s / dt))
+        t = time_s[window] - time_s[step]
+        command = run_series['command_kg_s'][window]
+        ax.plot(t, command - run_series['command_kg_s'][step - 1], 'k-', lw=2,
+                label='applied command')
+        if strategy in ('pid', 'ff_pid'):
+            for term, colour in (('p', 'tab:blue'), ('i', 'tab:orange'), ('d', 'tab:green'),
+                                 ('ff', 'tab:red')):
+                values = run_series[f'{strategy}_{term}_kg_s']
+                ax.plot(t, values[window] - values[step - 1], color=colour, lw=1.2,
+                        label=f'{term.upper()} ({values[step - 1]:+.2f} kg/s before)')
+        ax.axvline(0.0, color='grey', ls='--', lw=1)
+        load = 'full load' if run_series['full_load'][step] else 'coasting'
+        ax.set_title(f'switch to {strategy} at {time_s[step]:.2f} s ({load}); change from the '
+                     'step before the switch', fontsize=9)
+        ax.set_xlabel('time from the switch (s)')
+        ax.set_ylabel('change (kg/s)')
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc='best')
     figure.tight_layout()
     save_figure(figure, path)
