@@ -11,6 +11,7 @@ the step start) keeps the sampled loop's dt error small: a PID lap std moves by 
 dt = 10 ms to 5 ms. The samples of step k are T_k, the flow of the step m_{k+1}, and the water
 temperature and heat flow at T_k with that flow.
 """
+import hashlib
 import os
 import types
 
@@ -24,6 +25,24 @@ from thermal_mgmt.model import physics, pid
 # (a single lap ran 10x slower); numba's own workqueue layer sleeps instead.
 if 'NUMBA_THREADING_LAYER' not in os.environ:
     numba.config.THREADING_LAYER = 'workqueue'
+
+
+
+def _keyed_cache_dir():
+    """numba's on-disk cache checks only the stamp of the file that defines a function, but the
+    kernel inlines `physics` and `pid`: key its cache directory by the three sources, so an edit
+    of a law never runs a stale compiled kernel. Returns the previous setting."""
+    digest = hashlib.sha256()
+    for path in (physics.__file__, pid.__file__, __file__):
+        with open(path, 'rb') as stream:
+            digest.update(stream.read())
+    previous = numba.config.CACHE_DIR
+    base = previous or os.path.join(os.path.dirname(os.path.abspath(__file__)), '__pycache__')
+    numba.config.CACHE_DIR = os.path.join(base, 'numba-' + digest.hexdigest()[:16])
+    return previous
+
+
+_previous_cache_dir = _keyed_cache_dir()   # restored at the end of this module
 
 MECHANICAL, FEEDFORWARD, PID, FF_PID = 0, 1, 2, 3
 STRATEGIES = {'mechanical': MECHANICAL, 'feedforward': FEEDFORWARD, 'pid': PID, 'ff_pid': FF_PID}
@@ -226,3 +245,6 @@ def run_sets(strategy, state0, speed, alpha_c, act, target, feedforward, dt, rat
             else:
                 row[M_LAP_CHANGE] = np.nan
     return out
+
+
+numba.config.CACHE_DIR = _previous_cache_dir

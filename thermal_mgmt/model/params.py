@@ -106,6 +106,7 @@ class ModelConfig:
     hydraulics: HydraulicParams
     control: ControlParams
     laps: int
+    max_laps: int
     source: str = '<defaults>'
 
     @property
@@ -257,11 +258,16 @@ def parse_config(params, source='<dict>'):
     _validate_control(control, source)
 
     sim = _section(tree, 'simulation', where)
-    laps = sim.get('laps')
+    unknown = sorted(set(sim) - {'laps', 'max_laps'})
+    if unknown:
+        raise ConfigError(f'{where}.simulation: unknown key "{unknown[0]}" (allowed: laps, max_laps)')
+    laps, max_laps = sim.get('laps'), sim.get('max_laps')
     if isinstance(laps, bool) or not isinstance(laps, int) or laps < 1:
         raise ConfigError(f'{where}.simulation.laps: {laps!r} must be an integer >= 1')
+    if isinstance(max_laps, bool) or not isinstance(max_laps, int) or max_laps < laps:
+        raise ConfigError(f'{where}.simulation.max_laps: {max_laps!r} must be an integer >= laps')
     return ModelConfig(engine=engine, combustion=maps, pump=pump, hydraulics=hydraulics,
-                       control=control, laps=laps, source=source)
+                       control=control, laps=laps, max_laps=max_laps, source=source)
 
 
 def load_config(path):

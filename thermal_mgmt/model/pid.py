@@ -59,7 +59,8 @@ def pid_step(integral_kg_s, previous_k, filtered_k_s, has_previous, target_k, te
     Modes: none (the paper's runs: the integral winds up freely), conditional integration
     (freeze the integral while it would push further into saturation), back-calculation
     (bleed the integral with (sat(v) - v) / T_t, v = FF + I + D: the integral path without the
-    proportional term, so the integral never absorbs a large P term of a long saturation).
+    proportional term, so the integral never absorbs a large P term of a long saturation; with
+    kI = 0 there is no integrator and the bias stays).
     """
     error_k = target_k - temperature_k
     p_term, d_term, filtered = pid_terms(previous_k, filtered_k_s, has_previous, target_k,
@@ -72,7 +73,7 @@ def pid_step(integral_kg_s, previous_k, filtered_k_s, has_previous, target_k, te
         if not ((unsaturated > max_flow_kg_s and increment > 0.0)
                 or (unsaturated < min_flow_kg_s and increment < 0.0)):
             integral_kg_s += increment
-    elif mode == BACK_CALCULATION:
+    elif mode == BACK_CALCULATION and ki != 0.0:   # kI = 0: the integral is a fixed bias
         path = feedforward_kg_s + integral_kg_s + increment + d_term
         excess = min(max(path, min_flow_kg_s), max_flow_kg_s) - path
         integral_kg_s += increment + excess * dt_s / tracking_time_s

@@ -6,7 +6,10 @@ laps are warm-up: the head forgets its start within a few time constants (2-20 s
 within a few closed-loop integral times. Whether the scored lap is periodic is measured, not
 assumed: `lap_change_k` is the largest change of the temperature metrics (mean, std, min, max)
 from lap N-1 to lap N and `periodic` is lap_change_k <= PERIODIC_TOLERANCE_K (false with a single
-lap: nothing to compare). A PID without anti-windup has no periodic state when its target is
+lap: nothing to compare). Without an explicit number of laps (`laps=None`: the config's
+`simulation.laps`), a run that is not periodic is re-run with twice the laps, up to
+`simulation.max_laps`; an explicit number of laps (as a graph run has) is run as given. A PID
+without anti-windup has no periodic state when its target is
 infeasible (its integral keeps winding up, as in the paper's runs), and neither has an
 integral-only controller near the Monte Carlo box edge kP = 0 (a limit cycle).
 
@@ -47,6 +50,7 @@ class Result:
     periodic: bool = False
     lap_change_k: float = None
     run_series: dict = None     # run_switched: every step of the run, terms per PID candidate
+    laps: int = None            # laps run (more than asked when a longer run was needed)
 
 
 def engine_vector(engine):
@@ -73,6 +77,8 @@ class Simulator:
         self.config, self.lap = config, lap
         self.dt_s = float(dt_s if dt_s is not None else config.control.period_s)
         self.laps = int(laps if laps is not None else config.laps)
+        self.extend = laps is None      # re-run a non-periodic case with more warm-up laps
+        self._longer = None
         if not self.dt_s > 0 or self.dt_s > 1.0:
             raise UserError(f'--dt {self.dt_s}: the step must be in (0, 1] s')
         if self.laps < 1:
@@ -108,8 +114,26 @@ class Simulator:
             ratio = self.mechanical_ratio(self.config.control.reference_max_temperature_k)
         return target_k, target_coasting_k, targets, ff, float(ratio or 0.0)
 
+    def longer(self):
+        """The same case with twice the laps (at most `simulation.max_laps`), or None."""
+        if not self.extend or self.laps >= self.config.max_laps:
+            return None
+        if self._longer is None:
+            self._longer = Simulator(self.config, self.lap, self.dt_s,
+                                     min(2 * self.laps, self.config.max_laps))
+            self._longer.extend = True
+        return self._longer
+
     def run(self, strategy, target_k=None, target_coasting_k=None, pid_params=None, ratio=None):
-        """Simulate one strategy; the Result holds the last lap."""
+        """Simulate one strategy; the Result holds the last lap (of a longer run if the first
+        was not periodic, see the module docstring)."""
+        result = self._run(strategy, target_k, target_coasting_k, pid_params, ratio)
+        longer = self.longer()
+        if result.periodic or result.lap_change_k is None or longer is None:
+            return result
+        return longer.run(strategy, target_k, target_coasting_k, pid_params, ratio)
+
+    def _run(self, strategy, target_k, target_coasting_k, pid_params, ratio):
         target_k, target_coasting_k, targets, ff, ratio = self._inputs(
             strategy, target_k, target_coasting_k, ratio)
         gains = gains_vector(pid_params or self.config.control.pid)
@@ -143,7 +167,7 @@ class Simulator:
             periodic = change <= PERIODIC_TOLERANCE_K
         time_s = np.arange(self.steps_per_lap) * self.dt_s
         return Result(time_s, series, metrics, target_k, target_coasting_k, ratio, periodic,
-                      change, run_series)
+                      change, run_series, self.laps)
 
     def run_switched(self, schedule, target_k=None, target_coasting_k=None, pid_params=None,
                      ratio=None):
@@ -197,9 +221,18 @@ class Simulator:
                             run_series)
 
     def run_sets(self, strategy, gain_sets, target_k=None, target_coasting_k=None):
-        """Metrics array (sets x kernel.N_METRICS) for many PID gain sets, in parallel."""
-        _, _, targets, ff, ratio = self._inputs(strategy, target_k, target_coasting_k, 0.0)
+        """Metrics array (sets x kernel.N_METRICS) for many PID gain sets, in parallel; the sets
+        that are not periodic are re-run with more laps as `run` does."""
         gain_sets = np.ascontiguousarray(np.atleast_2d(gain_sets), dtype=float)
+        out = self._run_sets(strategy, gain_sets, target_k, target_coasting_k)
+        longer = self.longer()
+        redo = out[:, kernel.M_LAP_CHANGE] > PERIODIC_TOLERANCE_K
+        if longer is not None and redo.any():
+            out[redo] = longer.run_sets(strategy, gain_sets[redo], target_k, target_coasting_k)
+        return out
+
+    def _run_sets(self, strategy, gain_sets, target_k, target_coasting_k):
+        _, _, targets, ff, ratio = self._inputs(strategy, target_k, target_coasting_k, 0.0)
         out = np.empty((gain_sets.shape[0], kernel.N_METRICS))
         for mode in np.unique(gain_sets[:, 4]):    # one anti-windup mode per compiled call
             rows = gain_sets[:, 4] == mode
