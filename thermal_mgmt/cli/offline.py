@@ -8,7 +8,7 @@ from thermal_mgmt.cli.common import (add_model_options, format_metrics, make_sim
                                      temperature_option)
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.lap import load_lap
-from thermal_mgmt.model.linear import kessler_gains, linearise
+from thermal_mgmt.model.linear import controller_time_constants, kessler_gains, linearise
 from thermal_mgmt.model.metrics import heat_saving
 from thermal_mgmt.paths import default_lap_path
 
@@ -189,8 +189,19 @@ def tune(args):
         raise UserError(f'--speed {speed}: must be > 0 rpm')
     lin = linearise(config, args.flow, speed)
     tau_p = pump.time_constant_s
+    if args.paper_point:
+        from dataclasses import replace
+
+        from thermal_mgmt.model.linear import (PAPER_TEMPERATURE_K, PAPER_WATER_TEMPERATURE_K,
+                                               paper_point)
+        tau_e, k_se = paper_point(config, args.flow)
+        lin = replace(lin, temperature_k=PAPER_TEMPERATURE_K,
+                      water_temperature_k=PAPER_WATER_TEMPERATURE_K, paper_tau_e_s=tau_e,
+                      paper_k_se_k_s_kg=k_se)
     paper = kessler_gains(lin.paper_tau_e_s, lin.paper_k_se_k_s_kg, tau_p, args.tau_c)
     exact = kessler_gains(lin.exact_tau_e_s, lin.exact_k_se_k_s_kg, tau_p, args.tau_c)
+    pid = config.control.pid
+    implied = controller_time_constants(pid.kp_kg_k_s, pid.ki_kg_k_s2, pid.kd_kg_k)
     payload = {
         'operating_point': {'flow_kg_s': lin.flow_kg_s, 'speed_rpm': lin.speed_rpm,
                             'temperature_k': lin.temperature_k,
@@ -202,12 +213,21 @@ def tune(args):
                   'kp_kg_k_s': exact[0], 'ki_kg_k_s2': exact[1], 'kd_kg_k': exact[2]},
         'ratio_exact_to_paper': {'tau_e': lin.exact_tau_e_s / lin.paper_tau_e_s,
                                  'k_se': lin.exact_k_se_k_s_kg / lin.paper_k_se_k_s_kg},
+        'point': 'paper' if args.paper_point else 'model',
+        # The configured gains (the paper's) as time constants of G_c = kI (1+T1 s)(1+T2 s)/s:
+        # Kessler's rule compensates tau_e and tau_p, so it would give T_R2 = tau_p.
+        'configured_gains': {'kp_kg_k_s': pid.kp_kg_k_s, 'ki_kg_k_s2': pid.ki_kg_k_s2,
+                             'kd_kg_k': pid.kd_kg_k,
+                             't_r1_s': implied[0] if implied else None,
+                             't_r2_s': implied[1] if implied else None},
     }
     if args.json:
         print_json(payload)
         return 0
+    where = ("the paper's point" if args.paper_point else 'steady')
     print(f'operating point: flow {lin.flow_kg_s:.3g} kg/s, full load {lin.speed_rpm:.0f} rpm, '
-          f'steady T_cyl {lin.temperature_k:.1f} K, T_w {lin.water_temperature_k:.1f} K')
+          f'{where} T_cyl {lin.temperature_k:.1f} K, T_w {lin.water_temperature_k:.1f} K'
+          + (' (paper column; exact column at the steady state)' if args.paper_point else ''))
     print(f'{"":22}{"paper":>12}{"exact":>12}{"exact/paper":>13}')
     rows = [('tau_e [s]', lin.paper_tau_e_s, lin.exact_tau_e_s),
             ('k_se [K s/kg]', lin.paper_k_se_k_s_kg, lin.exact_k_se_k_s_kg),
@@ -217,4 +237,8 @@ def tune(args):
         print(f'{name:<22}{a:>12.4g}{b:>12.4g}{b / a:>13.3f}')
     print(f'Kessler rule with tau_p = {tau_p} s, tau_c = {args.tau_c} s. The paper drops the '
           'combustion-side conductance from tau_e and the water heating from k_se.')
+    if implied:
+        print(f'configured gains kP {pid.kp_kg_k_s:g}, kI {pid.ki_kg_k_s2:g}, kD {pid.kd_kg_k:g} '
+              f'imply T_R1 = {implied[0]:.1f} s, T_R2 = {implied[1]:.2f} s: not the Kessler gains '
+              f'of the rule (T_R2 = tau_p = {tau_p} s, T_R1 = tau_e)')
     return 0

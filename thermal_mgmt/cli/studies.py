@@ -21,7 +21,8 @@ from thermal_mgmt.model.params import ANTI_WINDUP_MODES
 from thermal_mgmt.model.simulate import PERIODIC_TOLERANCE_K
 
 _NEGATIVE_VALUE = re.compile(r'^-(?:\d|\.\d)')
-SWEEP_COLUMNS = ('target_k', 'target_coasting_k') + METRIC_KEYS + ('heat_saving_kw', 'heat_saving_share')
+SWEEP_COLUMNS = ('target_k', 'target_coasting_k') + METRIC_KEYS + (
+    'min_boiling_margin_k', 'heat_saving_kw', 'heat_saving_share')
 
 
 # ----------------------------------------------------------------------------- shared helpers
@@ -95,6 +96,12 @@ def _sweep(args):
                                coasting_offset_k=args.target_coasting_offset,
                                std_limit_k=args.std_limit, pid_params=pid_params,
                                reference_max_k=args.reference_max, progress=bar.update)
+    boiling = [r['target_k'] for r in result['rows'] if r.get('min_boiling_margin_k', 0) < 0]
+    if boiling:
+        print(f'thermal-mgmt: warning: the water exceeds its saturation temperature at '
+              f'{simulator.config.engine.coolant_pressure_pa / 1e5:g} bar for {len(boiling)} '
+              f'target(s) ({min(boiling):g}..{max(boiling):g} K; no boiling in the models, '
+              'results there are not physical)', file=sys.stderr)
     if args.csv:
         atomic_write_text(args.csv, csv_text(SWEEP_COLUMNS, ([r[c] for c in SWEEP_COLUMNS]
                                                              for r in result['rows'])))
@@ -253,8 +260,50 @@ def _montecarlo(args):
     return 0
 
 
+# ----------------------------------------------------------------------------- study anticyclical
+DEFAULT_PAIRS = ('385:400', '395:415', '407:427')
+
+
+def _anticyclical(args):
+    from thermal_mgmt import studies
+    from thermal_mgmt.cli import common
+    pairs = [studies.parse_pair(text) for text in (args.pair or DEFAULT_PAIRS)]
+    simulator = common.make_simulator(args)
+    with _progress(len(pairs), 'anticyclical') as bar:
+        result = studies.anticyclical_study(simulator, args.strategy, pairs,
+                                            pid_params=simulator.config.control.pid,
+                                            progress=bar.update)
+    if args.plot:
+        from thermal_mgmt.plots.studies import plot_anticyclical
+        plot_anticyclical(result, args.plot)
+    if args.csv:
+        columns = ('target_k', 'target_coasting_k', 'constant_target_k', 'mean_temperature_k',
+                   'anticyclical_std_k', 'constant_std_k', 'std_difference_k',
+                   'anticyclical_hydraulic_w', 'constant_hydraulic_w')
+        atomic_write_text(args.csv, csv_text(columns, ([
+            r['target_k'], r['target_coasting_k'], r['constant_target_k'],
+            r['anticyclical']['mean_temperature_k'], r['anticyclical']['std_temperature_k'],
+            r['constant']['std_temperature_k'], r['std_difference_k'],
+            r['anticyclical']['mean_hydraulic_power_w'], r['constant']['mean_hydraulic_power_w']]
+            for r in result['rows'])))
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f'anticyclical vs constant target at equal lap mean ({args.strategy}, anti-windup '
+          f'{simulator.config.control.pid.anti_windup}):')
+    print(f'{"targets K":>12} {"lap mean K":>10} {"std anti K":>10} {"const K":>8} '
+          f'{"std const K":>11} {"smoother":>9}')
+    for r in result['rows']:
+        print(f'{r["target_k"]:>5g}/{r["target_coasting_k"]:<6g} '
+              f'{r["anticyclical"]["mean_temperature_k"]:10.2f} '
+              f'{r["anticyclical"]["std_temperature_k"]:10.3f} {r["constant_target_k"]:8.2f} '
+              f'{r["constant"]["std_temperature_k"]:11.3f} '
+              f'{"anti" if r["std_difference_k"] < 0 else "constant":>9}')
+    return 0
+
+
 def register(subparsers):
-    """Add `sweep` and `montecarlo`."""
+    """Add `sweep`, `montecarlo` and `study anticyclical`."""
     from thermal_mgmt import studies
     from thermal_mgmt.cli import common
     sweep = subparsers.add_parser(
@@ -307,6 +356,21 @@ def register(subparsers):
                     help='sets per compiled call (bounds memory; default 2048)')
     add_model_options(mc)
     mc.set_defaults(func=_montecarlo)
+
+    study = subparsers.add_parser('study', help="studies of the paper's claims",
+                                  description="Studies that test the paper's claims.")
+    kinds = study.add_subparsers(dest='study', required=True, metavar='STUDY')
+    anti = kinds.add_parser(
+        'anticyclical', help='anticyclical targets vs a constant target of equal lap mean',
+        description='For each --pair FULL:COASTING run the anticyclical targets, find the '
+                    'constant target with the same lap mean, and compare the lap std (the '
+                    'paper: a higher coasting target smooths the temperature).')
+    anti.add_argument('--pair', action='append', metavar='FULL:COASTING',
+                      help=f'targets in K (repeatable; default {" ".join(DEFAULT_PAIRS)})')
+    anti.add_argument('--csv', metavar='FILE', help='write the rows as CSV')
+    anti.add_argument('--plot', metavar='PNG', help='std against lap mean, both kinds')
+    common.add_model_options(anti)
+    anti.set_defaults(func=_anticyclical)
     # Let negative ranges such as `--kp -3:-0.5` through as values (argparse only knows plain
     # negative numbers); the form `--kp=-3:-0.5` works in any case.
     for parser in (sweep, mc):

@@ -5,6 +5,7 @@ its gain neglects the water heating; `linearise` returns the paper's values (wit
 reference term alpha_ref / m_ref^m) and the exact linearisation of the full model at the same
 point, so the difference is visible.
 """
+import math
 from dataclasses import dataclass
 
 from thermal_mgmt.model.combustion import CombustionModel
@@ -47,6 +48,42 @@ def linearise(config, flow_kg_s, speed_rpm, full_load=True):
     exact_gain = d_alpha * (e.inlet_water_temperature_k - temperature_k) / conductance
     return Linearisation(flow_kg_s, speed_rpm, temperature_k, water_k, paper_tau, paper_gain,
                          exact_tau, exact_gain)
+
+
+# The paper's representative operating point for tau_e and k_se (section "Control strategy").
+PAPER_WATER_TEMPERATURE_K = 373.0
+PAPER_TEMPERATURE_K = 419.0
+
+
+def paper_point(config, flow_kg_s, water_temperature_k=PAPER_WATER_TEMPERATURE_K,
+                temperature_k=PAPER_TEMPERATURE_K):
+    """The paper's eqs. LinearI/LinearII at its stated point (T_w0, T_cyl0) and flow m_0.
+
+    Returns (tau_e s, k_se K s/kg): tau_e = C / alpha_w0, k_se = (T_w0 - T_cyl0) / alpha_w0 *
+    m alpha_ref m_0^(m-1) / m_ref^m.
+    """
+    e = config.engine
+    m = e.reynolds_exponent
+    alpha_w0 = water_htc(flow_kg_s, e.reference_htc_w_m2_k, e.reference_flow_kg_s, m)
+    gain = ((water_temperature_k - temperature_k) / alpha_w0 * m * flow_kg_s ** (m - 1)
+            * e.reference_htc_w_m2_k / e.reference_flow_kg_s ** m)
+    return e.capacity_j_m2_k / alpha_w0, gain
+
+
+def controller_time_constants(kp, ki, kd):
+    """T_R1 >= T_R2 of G_c = kI (1 + T_R1 s)(1 + T_R2 s) / s (paper eq. Controler_Basic_Mod).
+
+    kP = kI (T_R1 + T_R2), kD = kI T_R1 T_R2: the roots of x^2 - (kP/kI) x + kD/kI. None when
+    kI = 0 or the roots are not real.
+    """
+    if ki == 0:
+        return None
+    total, product = kp / ki, kd / ki
+    discriminant = total * total - 4.0 * product
+    if discriminant < 0:
+        return None
+    root = math.sqrt(discriminant)
+    return (total + root) / 2.0, (total - root) / 2.0
 
 
 def kessler_gains(tau_e_s, k_se_k_s_kg, tau_p_s, tau_c_s):

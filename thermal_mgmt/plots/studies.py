@@ -165,3 +165,27 @@ def plot_switch_terms(run_series, changes, path, before_s=0.2, after_s=1.0):
         ax.legend(fontsize=7, loc='best')
     figure.tight_layout()
     save_figure(figure, path)
+
+
+def plot_anticyclical(result, path):
+    """Lap std against lap mean: anticyclical pairs and the constant targets of equal mean."""
+    rows = result['rows']
+    figure, ax = plt.subplots(figsize=(6.5, 4.5))
+    for key, marker, colour, label in (('anticyclical', 'o', 'tab:red', 'anticyclical target'),
+                                       ('constant', 's', 'tab:blue', 'constant target')):
+        ax.plot([r[key]['mean_temperature_k'] for r in rows],
+                [r[key]['std_temperature_k'] for r in rows], marker, color=colour, label=label)
+    for r in rows:
+        ax.annotate(f'{r["target_k"]:g}/{r["target_coasting_k"]:g} K vs '
+                    f'{r["constant_target_k"]:.1f} K',
+                    (r['anticyclical']['mean_temperature_k'],
+                     r['anticyclical']['std_temperature_k']),
+                    textcoords='offset points', xytext=(6, 4), fontsize=7)
+    ax.set_xlabel('lap mean head temperature (K)')
+    ax.set_ylabel('lap std of head temperature (K)')
+    ax.set_title(f'{result["strategy"]}: anticyclical vs constant target at equal lap mean',
+                 fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    figure.tight_layout()
+    save_figure(figure, path)
