@@ -17,7 +17,8 @@
       water_wetted_area_m2: 0.2021          # fitted: sets heat flow in W and the water heating
       inlet_water_temperature_k: 374.9       # fitted: pressurised race coolant; paper's T_w0 = 373 K
       water_heat_capacity_j_kg_k: 4180.0    # chosen: water (the paper says water, no value)
-      initial_temperature_k: 400.0          # chosen: start of warm-up; forgotten after one lap
+      initial_temperature_k: 400.0          # chosen: the head at the start of a run (docs/control.md, "The start")
+      coolant_pressure_pa: 350000.0         # chosen: absolute coolant system pressure (race cap ~2.5 bar gauge); saturation 412.0 K (IAPWS-IF97); the models have no boiling, metrics report the margin
     combustion:
       # Cycle-averaged <alpha_c> and ACT T_mod = <alpha_c T_gas>/<alpha_c> (paper eq. 2 and text),
       # conditioned on speed and load state (part load neglected, as in the paper). Derived by
@@ -53,7 +54,8 @@
         kd_kg_k: -1.0                       # paper
         derivative_filter_s: 0.05           # chosen: 5 periods; D on the measurement
         anti_windup: none                   # paper's runs (offline default); graph: see graph.yaml
-        tracking_time_s: 5.0                # chosen: back-calculation time constant, ~sqrt(Ti Td)
+        tracking_time_s: 0.3                # chosen: back-calculation time constant; the tracking acts on FF + I + D (not P), and T_t <= 0.3 s keeps the mean error inside the limits within 0.3 K on three laps (docs/control.md)
     simulation:
       laps: 3                               # chosen: 2 warm-up laps, metrics from the last
+      max_laps: 12                          # chosen: a run whose last two laps differ by more than 0.01 K is re-run with twice the laps, up to this (docs/control.md)
 

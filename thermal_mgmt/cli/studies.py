@@ -18,9 +18,11 @@ from thermal_mgmt.atomic import atomic_write_text, umask
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.metrics import METRIC_KEYS
 from thermal_mgmt.model.params import ANTI_WINDUP_MODES
+from thermal_mgmt.model.simulate import PERIODIC_TOLERANCE_K
 
 _NEGATIVE_VALUE = re.compile(r'^-(?:\d|\.\d)')
-SWEEP_COLUMNS = ('target_k', 'target_coasting_k') + METRIC_KEYS + ('heat_saving_kw', 'heat_saving_share')
+SWEEP_COLUMNS = ('target_k', 'target_coasting_k') + METRIC_KEYS + (
+    'min_boiling_margin_k', 'heat_saving_kw', 'heat_saving_share')
 
 
 # ----------------------------------------------------------------------------- shared helpers
@@ -94,6 +96,12 @@ def _sweep(args):
                                coasting_offset_k=args.target_coasting_offset,
                                std_limit_k=args.std_limit, pid_params=pid_params,
                                reference_max_k=args.reference_max, progress=bar.update)
+    boiling = [r['target_k'] for r in result['rows'] if r.get('min_boiling_margin_k', 0) < 0]
+    if boiling:
+        print(f'thermal-mgmt: warning: the water exceeds its saturation temperature at '
+              f'{simulator.config.engine.coolant_pressure_pa / 1e5:g} bar for {len(boiling)} '
+              f'target(s) ({min(boiling):g}..{max(boiling):g} K; no boiling in the models, '
+              'results there are not physical)', file=sys.stderr)
     if args.csv:
         atomic_write_text(args.csv, csv_text(SWEEP_COLUMNS, ([r[c] for c in SWEEP_COLUMNS]
                                                              for r in result['rows'])))
@@ -186,11 +194,13 @@ def _montecarlo(args):
     by_std, by_score, score = studies.best_sets(table, args.target, args.best)
     front = studies.pareto_front(studies.column(table, 'std_temperature_k'),
                                  studies.column(table, 'mean_hydraulic_power_w'))
-    columns = ('index',) + studies.GAIN_COLUMNS + METRIC_KEYS + ('score',)
+    columns = ('index',) + studies.GAIN_COLUMNS + studies.MC_KEYS + ('periodic', 'score')
+    periodic = studies.column(table, 'lap_change_k') <= PERIODIC_TOLERANCE_K
 
     def rows(indices):
         for i in indices:
-            yield [str(int(i))] + list(gains[i]) + list(table[i]) + [score[i]]
+            yield ([str(int(i))] + list(gains[i]) + list(table[i])
+                   + [str(bool(periodic[i])).lower(), score[i]])
 
     def write(directory):
         def put(name, text):
@@ -202,8 +212,10 @@ def _montecarlo(args):
         put('best.csv', csv_text(('ranking', 'rank') + columns, ranked))
         put('pareto.csv', csv_text(columns, rows(front)))
         names = list(MC_FILES)
-        names += plots.plot_montecarlo(gains, table, METRIC_KEYS, ranges, args.target, directory)
-        plots.plot_pareto(table, METRIC_KEYS, front, args.target, os.path.join(directory, plots.PARETO_PNG))
+        names += plots.plot_montecarlo(gains, table, studies.MC_KEYS, ranges, args.target,
+                                       directory)
+        plots.plot_pareto(table, studies.MC_KEYS, front, args.target,
+                          os.path.join(directory, plots.PARETO_PNG))
         names.append(plots.PARETO_PNG)
         return names
 
@@ -211,7 +223,8 @@ def _montecarlo(args):
 
     def describe(i):
         return {'index': int(i), **dict(zip(studies.GAIN_COLUMNS, map(float, gains[i]))),
-                **dict(zip(METRIC_KEYS, map(float, table[i]))), 'score': float(score[i])}
+                **dict(zip(studies.MC_KEYS, map(float, table[i]))),
+                'periodic': bool(periodic[i]), 'score': float(score[i])}
     summary = {
         'samples': int(len(gains)), 'seed': args.seed, 'sampler': args.sampler,
         'strategy': args.strategy, 'target_k': args.target,
@@ -223,6 +236,7 @@ def _montecarlo(args):
         'out': os.path.abspath(args.out), 'files': names,
         'best_by_std': describe(by_std[0]), 'best_by_score': describe(by_score[0]),
         'pareto_size': int(len(front)),
+        'periodic_sets': int(periodic.sum()),
     }
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -237,12 +251,59 @@ def _montecarlo(args):
               f'{studies.column(table, "mean_temperature_k")[i]:.2f} K, P_hyd '
               f'{studies.column(table, "mean_hydraulic_power_w")[i]:.1f} W, score {score[i]:.3f}')
     print(f'Pareto front (std vs mean hydraulic power): {len(front)} sets')
+    if simulator.laps > 1:
+        print(f'periodic (lap-to-lap change <= {PERIODIC_TOLERANCE_K:g} K): '
+              f'{int(periodic.sum())} of {len(gains)} sets')
+    else:
+        print('one lap: periodicity not checked (use --laps >= 2)')
     print(f'wrote {os.path.abspath(args.out)}: {", ".join(names)}')
     return 0
 
 
+# ----------------------------------------------------------------------------- study anticyclical
+DEFAULT_PAIRS = ('385:400', '395:415', '407:427')
+
+
+def _anticyclical(args):
+    from thermal_mgmt import studies
+    from thermal_mgmt.cli import common
+    pairs = [studies.parse_pair(text) for text in (args.pair or DEFAULT_PAIRS)]
+    simulator = common.make_simulator(args)
+    with _progress(len(pairs), 'anticyclical') as bar:
+        result = studies.anticyclical_study(simulator, args.strategy, pairs,
+                                            pid_params=simulator.config.control.pid,
+                                            progress=bar.update)
+    if args.plot:
+        from thermal_mgmt.plots.studies import plot_anticyclical
+        plot_anticyclical(result, args.plot)
+    if args.csv:
+        columns = ('target_k', 'target_coasting_k', 'constant_target_k', 'mean_temperature_k',
+                   'anticyclical_std_k', 'constant_std_k', 'std_difference_k',
+                   'anticyclical_hydraulic_w', 'constant_hydraulic_w')
+        atomic_write_text(args.csv, csv_text(columns, ([
+            r['target_k'], r['target_coasting_k'], r['constant_target_k'],
+            r['anticyclical']['mean_temperature_k'], r['anticyclical']['std_temperature_k'],
+            r['constant']['std_temperature_k'], r['std_difference_k'],
+            r['anticyclical']['mean_hydraulic_power_w'], r['constant']['mean_hydraulic_power_w']]
+            for r in result['rows'])))
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f'anticyclical vs constant target at equal lap mean ({args.strategy}, anti-windup '
+          f'{simulator.config.control.pid.anti_windup}):')
+    print(f'{"targets K":>12} {"lap mean K":>10} {"std anti K":>10} {"const K":>8} '
+          f'{"std const K":>11} {"smoother":>9}')
+    for r in result['rows']:
+        print(f'{r["target_k"]:>5g}/{r["target_coasting_k"]:<6g} '
+              f'{r["anticyclical"]["mean_temperature_k"]:10.2f} '
+              f'{r["anticyclical"]["std_temperature_k"]:10.3f} {r["constant_target_k"]:8.2f} '
+              f'{r["constant"]["std_temperature_k"]:11.3f} '
+              f'{"anti" if r["std_difference_k"] < 0 else "constant":>9}')
+    return 0
+
+
 def register(subparsers):
-    """Add `sweep` and `montecarlo`."""
+    """Add `sweep`, `montecarlo` and `study anticyclical`."""
     from thermal_mgmt import studies
     from thermal_mgmt.cli import common
     sweep = subparsers.add_parser(
@@ -295,6 +356,21 @@ def register(subparsers):
                     help='sets per compiled call (bounds memory; default 2048)')
     add_model_options(mc)
     mc.set_defaults(func=_montecarlo)
+
+    study = subparsers.add_parser('study', help="studies of the paper's claims",
+                                  description="Studies that test the paper's claims.")
+    kinds = study.add_subparsers(dest='study', required=True, metavar='STUDY')
+    anti = kinds.add_parser(
+        'anticyclical', help='anticyclical targets vs a constant target of equal lap mean',
+        description='For each --pair FULL:COASTING run the anticyclical targets, find the '
+                    'constant target with the same lap mean, and compare the lap std (the '
+                    'paper: a higher coasting target smooths the temperature).')
+    anti.add_argument('--pair', action='append', metavar='FULL:COASTING',
+                      help=f'targets in K (repeatable; default {" ".join(DEFAULT_PAIRS)})')
+    anti.add_argument('--csv', metavar='FILE', help='write the rows as CSV')
+    anti.add_argument('--plot', metavar='PNG', help='std against lap mean, both kinds')
+    common.add_model_options(anti)
+    anti.set_defaults(func=_anticyclical)
     # Let negative ranges such as `--kp -3:-0.5` through as values (argparse only knows plain
     # negative numbers); the form `--kp=-3:-0.5` works in any case.
     for parser in (sweep, mc):

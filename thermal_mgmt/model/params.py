@@ -44,6 +44,7 @@ class EngineParams:
     inlet_water_temperature_k: float
     water_heat_capacity_j_kg_k: float
     initial_temperature_k: float
+    coolant_pressure_pa: float
 
     @property
     def capacity_j_m2_k(self):
@@ -119,6 +120,7 @@ class ModelConfig:
     hydraulics: HydraulicParams
     control: ControlParams
     laps: int
+    max_laps: int
     source: str = '<defaults>'
 
     @property
@@ -228,6 +230,9 @@ def parse_config(params, source='<dict>'):
         nonnegative={'area_ratio_chi'})
     if engine.initial_temperature_k <= engine.inlet_water_temperature_k:
         raise ConfigError(f'{where}.engine.initial_temperature_k must exceed inlet_water_temperature_k')
+    if not 1e3 <= engine.coolant_pressure_pa <= 2e7:
+        raise ConfigError(f'{where}.engine.coolant_pressure_pa: {engine.coolant_pressure_pa!r} must '
+                          'be within 1e3..2e7 Pa (absolute)')
 
     comb = _section(tree, 'combustion', where)
     cwhere = f'{where}.combustion'
@@ -267,11 +272,16 @@ def parse_config(params, source='<dict>'):
     _validate_control(control, source)
 
     sim = _section(tree, 'simulation', where)
-    laps = sim.get('laps')
+    unknown = sorted(set(sim) - {'laps', 'max_laps'})
+    if unknown:
+        raise ConfigError(f'{where}.simulation: unknown key "{unknown[0]}" (allowed: laps, max_laps)')
+    laps, max_laps = sim.get('laps'), sim.get('max_laps')
     if isinstance(laps, bool) or not isinstance(laps, int) or laps < 1:
         raise ConfigError(f'{where}.simulation.laps: {laps!r} must be an integer >= 1')
+    if isinstance(max_laps, bool) or not isinstance(max_laps, int) or max_laps < laps:
+        raise ConfigError(f'{where}.simulation.max_laps: {max_laps!r} must be an integer >= laps')
     return ModelConfig(engine=engine, combustion=maps, pump=pump, hydraulics=hydraulics,
-                       control=control, laps=laps, source=source)
+                       control=control, laps=laps, max_laps=max_laps, source=source)
 
 
 def load_config(path):
