@@ -68,11 +68,11 @@ def test_realtime_plan_starts_every_candidate(lap):
     ({'processes': 'nope'}, '--processes nope: no such layout file'),
     ({'processes': 'per-node', 'single_process': True}, 'exclude each other'),
     ({'switches': ['10:pid']}, '--switch needs --lockstep'),
-    ({'lockstep': True, 'switches': ['ten:pid']}, 'expected TIME:STRATEGY'),
-    ({'lockstep': True, 'switches': ['10:bogus']}, 'unknown candidate "bogus"'),
-    ({'lockstep': True, 'switches': ['25:pid']}, 'the time must fall in the run'),
-    ({'lockstep': True, 'switches': ['0.001:pid']}, 'the time must fall in the run'),
-    ({'lockstep': True, 'switches': ['5:pid', '5.001:ff_pid']}, 'two switches at step 500'),
+    ({'lockstep': True, 'switches': ['10pid']}, 'expected TIME:STRATEGY'),
+    ({'lockstep': True, 'switches': ['ten:pid']}, 'TIME must be a number of seconds'),
+    ({'lockstep': True, 'switches': ['10:bogus']}, 'unknown strategy "bogus"'),
+    ({'lockstep': True, 'switches': ['25:pid']}, 'after the end of the run'),
+    ({'lockstep': True, 'switches': ['5:pid', '4.995:ff_pid']}, 'falls on the step of the prev'),
 ])
 def test_bad_options_are_one_user_error(lap, kw, needle):
     with pytest.raises(UserError) as err:
@@ -81,14 +81,23 @@ def test_bad_options_are_one_user_error(lap, kw, needle):
 
 
 def test_switch_schedule_steps_and_candidates(lap):
+    """The model's step rule (the first step k with k dt >= TIME), as `simulate --switch`."""
     p = make(lap, controller='mechanical', lockstep=True,
              switches=['12.345:ff_pid', '4.004:pid', '15:mechanical'])
-    assert p.schedule == [(400, 'pid'), (1234, 'ff_pid'), (1500, 'mechanical')]
+    assert p.schedule == [(401, 'pid'), (1235, 'ff_pid'), (1500, 'mechanical')]
     # every scheduled candidate runs from the start (it tracks until its switch)
     assert set(p.candidates) == {'mechanical', 'pid', 'ff_pid'}
     manager = p.tree['controller_manager']['ros__parameters']
-    assert manager['switch_schedule'] == '400:pid,1234:ff_pid,1500:mechanical'
-    assert p.info['switch_schedule'][1] == {'step': 1234, 'time_s': 12.34, 'to': 'ff_pid'}
+    assert manager['switch_schedule'] == '401:pid,1235:ff_pid,1500:mechanical'
+    assert manager['active'] == 'mechanical'
+    # the PID candidates know who answers each step
+    pid = p.tree['ff_pid_controller']['ros__parameters']
+    assert pid['active'] == 'mechanical' and pid['switch_schedule'] == manager['switch_schedule']
+    assert p.info['switch_schedule'][1] == {'step': 1235, 'time_s': 12.35, 'to': 'ff_pid'}
+    # a switch at TIME 0 replaces the initial controller
+    p = make(lap, controller='mechanical', lockstep=True, switches=['0:pid', '5:ff_pid'])
+    assert p.initial_active == 'pid' and p.schedule == [(500, 'ff_pid')]
+    assert p.tree['controller_manager']['ros__parameters']['active'] == 'pid'
 
 
 def test_single_process_is_the_short_form(lap):

@@ -77,6 +77,16 @@ def parse_schedule(text):
     return tuple(out)
 
 
+def active_at(step, initial, schedule):
+    """The candidate active at `step` under ((step, name), ...) from `initial`."""
+    name = initial
+    for first, candidate in schedule:
+        if step < first:
+            break
+        name = candidate
+    return name
+
+
 class SwitchRules:
     """Candidates, the active one, forwarding, switch requests, pending switches, watchdog.
 

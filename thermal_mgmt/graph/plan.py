@@ -138,31 +138,16 @@ def _default_bag_dir():
     return str(Path('bags') / time.strftime('run_%Y-%m-%d_%H-%M-%S'))
 
 
-def parse_switches(items, dt_s, steps):
-    """`TIME:STRATEGY` strings -> sorted [(step k = round(TIME / dt), name)], validated."""
-    schedule = []
-    for item in items or ():
-        time_text, sep, name = str(item).partition(':')
-        try:
-            time_s = float(time_text) if sep else float('nan')
-        except ValueError:
-            time_s = float('nan')
-        if not time_s == time_s:  # nan: not TIME:STRATEGY
-            raise UserError(f'--switch {item}: expected TIME:STRATEGY (seconds:candidate, '
-                            f'e.g. 20.4:pid)')
-        if name not in cands.CANDIDATES:
-            raise UserError(f'--switch {item}: unknown candidate "{name}" (allowed: '
-                            f'{", ".join(cands.CANDIDATES)})')
-        step = int(round(time_s / dt_s))
-        if not 1 <= step < steps:
-            raise UserError(f'--switch {item}: the time must fall in the run, step 1..{steps - 1} '
-                            f'(0 < TIME < {steps * dt_s:g} s; the start is --controller)')
-        schedule.append((step, name))
-    schedule.sort()
-    for (k0, _), (k1, _) in zip(schedule, schedule[1:]):
-        if k0 == k1:
-            raise UserError(f'--switch: two switches at step {k0} ({k0 * dt_s:g} s)')
-    return schedule
+def parse_switches(items, initial, dt_s, steps):
+    """`TIME:STRATEGY` strings -> (active at step 0, [(step, name), ...] after it), validated.
+
+    The step of a switch is the model's (`model.switching.switch_step`, as `simulate --switch`):
+    the first step k with k dt >= TIME; a switch at step 0 replaces `initial`.
+    """
+    from thermal_mgmt.model.switching import SwitchSchedule, parse_switch
+    schedule = SwitchSchedule(initial, [parse_switch(t, cands.CANDIDATES) for t in items or ()],
+                              dt_s, steps=steps)
+    return schedule.active(0), [(k, name) for k, name in schedule.changes if k > 0]
 
 
 def schedule_parameter(schedule):
@@ -252,7 +237,9 @@ class GraphPlan:
             raise UserError(f'{graph_path}: lap_player lookahead_steps {ahead!r}: must be an '
                             f'integer > {2 * LOCKSTEP_CLOCK_EVERY} (twice the lock-step /clock '
                             f'interval in steps)')
-        self.schedule = parse_switches(opts.switches, dt, self.steps)
+        # the candidate active at step 0 (a switch at TIME 0 replaces --controller) and after
+        self.initial_active, self.schedule = parse_switches(opts.switches, opts.controller, dt,
+                                                            self.steps)
         self.candidates = self._candidates()
         self.ratio = float(cands.calibrated_ratio(self.config, self.lap, self.laps))
         self.bag_dir = str(opts.bag_dir or _default_bag_dir()) if opts.record else None
@@ -283,7 +270,7 @@ class GraphPlan:
         fallback = self._section('controller_manager').get('fallback', 'mechanical')
         # the scheduled candidates run from the start: each tracks the applied command until
         # its switch, as in a live swap
-        for needed in [opts.controller, fallback] + [name for _, name in self.schedule]:
+        for needed in [self.initial_active, fallback] + [name for _, name in self.schedule]:
             if needed not in names:
                 names.append(needed)
         return names
@@ -291,9 +278,13 @@ class GraphPlan:
     def _nodes(self):
         mode = {'lockstep': self.opts.lockstep}
         cand_topics = [topics.candidate_command_topic(c) for c in self.candidates]
-        manager = dict(mode, candidates=list(self.candidates), active=self.opts.controller)
+        manager = dict(mode, candidates=list(self.candidates), active=self.initial_active)
+        # lock-step: every PID candidate knows who is active at each step (deterministic handover)
+        schedule = {'active': self.initial_active,
+                    'switch_schedule': schedule_parameter(self.schedule)} \
+            if self.opts.lockstep else {}
         if self.schedule:
-            manager['switch_schedule'] = schedule_parameter(self.schedule)
+            manager['switch_schedule'] = schedule['switch_schedule']
         nodes = [
             NodeSpec('lap_player', 'lap_player', 'LapPlayer',
                      dict(mode, steps=self.steps, wait_for_start=True,
@@ -337,6 +328,7 @@ class GraphPlan:
                 pubs, subs = (topics.candidate_command_topic(cand),), (topics.ENGINE_SPEED,)
             else:
                 p['control.pid.anti_windup'] = self.anti_windup
+                p.update(schedule)
                 if cand in ('pid', 'ff_pid'):
                     p.update(targets)
                 elif self.opts.target_k is not None:

@@ -12,6 +12,11 @@ the pump (u_{k-1}; m_0 before the first) and publishes that value; its first act
 `take_over`s from it, so P, I, D and FF are each continuous. Active from the first step, it
 starts from its bias (`pid.start_bias`), as the offline kernel does.
 
+Lock-step (`active` set, as `run` does): the candidate active at step k is known in advance, the
+run's controller `active` and then `switch_schedule` ('STEP:NAME,...', the manager's), and the
+command applied at step k-1 is the (k-1)-th on `/pump/flow_command` (m_0 before the first), a
+step input like the temperature: the handover is the offline one (`simulate --switch`) exactly.
+
 Stale input: without a temperature for `input_timeout_periods` periods it reports STALE and, being
 driven by the temperature, stops publishing, so the manager's watchdog treats it as failed.
 Gains and targets (control.pid.*, control.target_k, control.target_coasting_k) can be set at run
@@ -24,11 +29,13 @@ from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64, String
 
 from thermal_mgmt import topics
+from thermal_mgmt.errors import UserError
+from thermal_mgmt.graph.manager_rules import active_at, parse_schedule
 from thermal_mgmt.model import physics
 from thermal_mgmt.model.switching import PidCandidate
 from thermal_mgmt.nodes import common
 
-TEMP, LOAD, NOMINAL = 'temperature', 'load', 'nominal'
+TEMP, LOAD, NOMINAL, APPLIED = 'temperature', 'load', 'nominal', 'applied'
 ACTIVE_TOPIC = topics.ACTIVE_CONTROLLER
 
 
@@ -41,6 +48,8 @@ class PidController(common.GraphNode):
         self.declare_parameter('use_feedforward', False)
         self.declare_parameter('input_timeout_periods', 3.0)
         self.declare_parameter('active_topic', ACTIVE_TOPIC)
+        self.declare_parameter('active', '')
+        self.declare_parameter('switch_schedule', '')
         self.name = self.get_parameter('candidate').value
         self.use_ff = bool(self.get_parameter('use_feedforward').value)
         self.input_timeout_s = float(self.get_parameter('input_timeout_periods').value) * self.dt
@@ -50,7 +59,19 @@ class PidController(common.GraphNode):
                                       self.config.initial_flow_kg_s)
         self.pid = self.candidate.pid
         names = (TEMP, LOAD, NOMINAL) if self.use_ff else (TEMP, LOAD)
+        initial = self.get_parameter('active').value
+        self.schedule = None        # lock-step: (initial active, ((step, name), ...))
+        if self.lockstep and initial:
+            try:
+                self.schedule = (initial, parse_schedule(
+                    self.get_parameter('switch_schedule').value))
+            except ValueError as exc:
+                raise UserError(f'{self.get_name()}: {exc}') from None
+            names += (APPLIED,)
         self.inputs = common.StepInputs(self.lockstep, names)
+        if self.schedule is not None:
+            self.inputs.put(APPLIED, self.config.initial_flow_kg_s)   # u_{-1} = m_0
+        self.step = 0
         self.active = None          # name of the manager's active candidate
         self.applied = None         # last forwarded command (kg/s)
         self.tracking = False
@@ -84,22 +105,29 @@ class PidController(common.GraphNode):
         self.active = msg.data
 
     def _on_applied(self, msg):
-        if math.isfinite(msg.data):
+        if math.isfinite(msg.data):     # the pump holds its last valid command otherwise
             p = self.config.pump
             self.applied = min(max(msg.data, p.min_flow_kg_s), p.max_flow_kg_s)
+        if self.schedule is not None:
+            value = self.config.initial_flow_kg_s if self.applied is None else self.applied
+            self.inputs.feed(APPLIED, value, TEMP, self._compute)
 
     def _on_input(self, name, value):
         self.inputs.feed(name, value, TEMP, self._compute)
 
-    def _compute(self, temperature, load, nominal=0.0):
+    def _compute(self, temperature, load, nominal=0.0, applied=None):
         self._last_input_s = self.get_clock().now().nanoseconds * 1e-9
         self.fresh = True
         c = self.config.control
         target = physics.target_for_load(load, c.target_k, c.target_coasting_k)
         ff = nominal if self.use_ff else 0.0
         self.feedforward, self.target_k = ff, target
-        active = self.active is None or self.active == self.name
-        applied = self.config.initial_flow_kg_s if self.applied is None else self.applied
+        if self.schedule is not None:       # lock-step: this step's active and u_{k-1}
+            active = active_at(self.step, *self.schedule) == self.name
+        else:
+            active = self.active is None or self.active == self.name
+            applied = self.config.initial_flow_kg_s if self.applied is None else self.applied
+        self.step += 1
         try:
             self.output = self.candidate.step(active, applied, target, temperature, self.dt, ff)
             self.tracking = self.candidate.tracking
