@@ -1,0 +1,114 @@
+"""The real-time process setup (thermal_mgmt.realtime): what the kernel really gives, read back.
+
+Runs as root here, so SCHED_FIFO and mlockall really take effect; every test restores
+SCHED_OTHER and unlocked memory. The probes run in a child process where they change the
+scheduling of the whole process (the pytest process itself must not stay real-time).
+"""
+import os
+import subprocess
+import sys
+import threading
+
+import pytest
+
+from thermal_mgmt import realtime
+from thermal_mgmt.errors import UserError
+
+pytestmark = pytest.mark.skipif(realtime.fifo_permission(10) != '',
+                                reason='SCHED_FIFO not permitted here')
+
+
+@pytest.fixture
+def restored():
+    """Leave the test process as it was: SCHED_OTHER, memory unlocked, every CPU."""
+    cpus = os.sched_getaffinity(0)
+    yield
+    realtime.restore()
+    os.sched_setaffinity(0, cpus)
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
+def test_fifo_every_thread_memory_locked(restored):
+    """Threads that exist before apply and threads made after it all run SCHED_FIFO 37."""
+    stop = threading.Event()
+    before = threading.Thread(target=stop.wait, name='before')
+    before.start()
+    try:
+        setup = realtime.apply(realtime.Request(policy='on', priority=37))
+        seen = {}
+        after = threading.Thread(target=lambda: seen.update(
+            s=os.sched_getscheduler(0), p=os.sched_getparam(0).sched_priority))
+        after.start()
+        after.join()
+        report = setup.report()
+        assert (report['policy'], report['priority']) == ('SCHED_FIFO', 37)
+        assert report['threads'] == report['threads_fifo'] >= 2
+        assert os.sched_getscheduler(before.native_id) == os.SCHED_FIFO
+        assert seen == {'s': os.SCHED_FIFO, 'p': 37}      # inherited by a new thread
+        assert report['memory_locked'] and report['locked_kib'] > 1000
+        assert not setup.warning
+    finally:
+        stop.set()
+        before.join()
+
+
+def test_off_changes_nothing(restored):
+    """policy off: SCHED_OTHER stays, nothing locked."""
+    setup = realtime.apply(realtime.Request(policy='off', priority=50))
+    report = setup.report()
+    assert (report['policy'], report['priority'], report['threads_fifo']) == ('SCHED_OTHER', 0, 0)
+    assert not report['memory_locked']
+
+
+def test_affinity_read_back(restored):
+    """The CPU list is applied to the process and read back from the kernel."""
+    setup = realtime.apply(realtime.Request(policy='off', cpus=(0,)))
+    assert setup.report()['cpu_affinity'] == '0'
+    assert os.sched_getaffinity(0) == {0}
+
+
+_UNPRIVILEGED = r'''
+import os, resource, sys
+from thermal_mgmt import realtime
+from thermal_mgmt.errors import UserError
+os.setgroups([]); os.setgid(65534); os.setuid(65534)     # nobody: rtprio limit 0, no capability
+setup = realtime.apply(realtime.Request(policy='auto', priority=50))
+print(setup.report()['policy'])
+print(setup.warning)
+try:
+    realtime.apply(realtime.Request(policy='on', priority=50))
+except UserError as exc:
+    print('on:', exc)
+'''
+
+
+def test_not_permitted_auto_warns_on_fails():
+    """As an unprivileged user: auto keeps SCHED_OTHER with one line that says how to grant it;
+    on fails with that line."""
+    out = subprocess.run([sys.executable, '-c', _UNPRIVILEGED], capture_output=True, text=True,
+                         timeout=30, cwd=os.path.dirname(os.path.dirname(__file__)))
+    assert out.returncode == 0, out.stderr
+    policy, warning, failure = out.stdout.strip().splitlines()
+    assert policy == 'SCHED_OTHER'
+    for line in (warning, failure):
+        assert 'not permitted' in line and 'rtprio' in line and 'limits.conf' in line
+        assert 'CAP_SYS_NICE' in line
+
+
+def test_ladder_and_checks():
+    """The ladder: plant highest, then pump, manager, controllers; lap player below; clipped."""
+    p = {n: realtime.ladder_priority(n, 50) for n in realtime.LADDER}
+    assert p['engine_plant'] > p['pump_actuator'] > p['controller_manager'] > p['pid_controller']
+    assert p['pid_controller'] > p['lap_player']
+    assert realtime.ladder_priority('engine_plant', 95) == 99
+    assert realtime.ladder_priority('lap_player', 1) == 1
+    assert realtime.parse_cpus('0-1') == (0, 1)
+    assert realtime.format_cpus([0, 1, 3]) == '0-1,3'
+    for bad in ('x', '1-0', '-1', '999'):
+        with pytest.raises(UserError):
+            realtime.parse_cpus(bad)
+    for bad in (-1, 100, 1.5, True):
+        with pytest.raises(UserError):
+            realtime.check_priority(bad)
+    with pytest.raises(UserError):
+        realtime.check_policy('yes')
