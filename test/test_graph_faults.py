@@ -172,7 +172,7 @@ from thermal_mgmt.nodes import common
 rclpy.init()
 node = rclpy.create_node('stuck_node')
 node.create_timer(0.1, lambda: time.sleep(600))   # the main loop never comes back
-common._spin(node)
+common.spin(node)
 """
 
 

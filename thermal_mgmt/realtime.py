@@ -8,7 +8,8 @@ Pure Linux (os, resource, ctypes; no ROS import), used by the node runtime and t
 Policy `auto` uses SCHED_FIFO where permitted and otherwise keeps SCHED_OTHER with one warning
 line (`GRANT_HINT`: why, and how to grant it); `on` raises UserError with that line when it is not
 permitted (the CLI exits 2); `off` changes nothing. Memory is locked (mlockall, current and
-future pages) where permitted: no page fault in a control step once the process is warm.
+future pages, each locked on its first touch) where permitted: once the process is warm no page
+of it is evicted, so no control step waits for a page to come back.
 
 Linux schedules threads, not processes: a thread inherits the policy of the thread that creates
 it. `apply` sets every thread listed in /proc/self/task, so it also covers the middleware's
@@ -30,7 +31,7 @@ from thermal_mgmt.errors import UserError
 POLICIES = ('auto', 'on', 'off')
 DEFAULT_PRIORITY = 50
 MIN_PRIORITY, MAX_PRIORITY = 1, 99   # SCHED_FIFO's range on Linux (0 is SCHED_OTHER's only)
-_MCL_CURRENT, _MCL_FUTURE = 1, 2
+_MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4
 _PR_SET_PDEATHSIG = 1
 _CAP_IPC_LOCK, _CAP_SYS_NICE = 14, 23
 
@@ -193,6 +194,35 @@ def set_parent_death_signal(sig):
         pass
 
 
+def _fallback_line(why):
+    return f'real-time scheduling: {why}; running SCHED_OTHER; {GRANT_HINT}'
+
+
+def resolve(policy, base_priority, where='--realtime'):
+    """(on|off for the ring's nodes, warning line or '') of a run's policy, checked once.
+
+    The highest rung of the ladder is probed; `on` and not permitted raises UserError.
+    """
+    check_policy(policy, where)
+    check_priority(base_priority)
+    if policy == 'off' or base_priority == 0:
+        return 'off', ''
+    why = fifo_permission(ladder_priority('engine_plant', base_priority))
+    if not why:
+        return 'on', ''
+    if policy == 'on':
+        raise UserError(f'{where} on: {why}; {GRANT_HINT}')
+    return 'off', _fallback_line(why)
+
+
+def node_parameters(node_name, policy, base_priority, cpus=''):
+    """The real-time ROS parameters of one node of a run (the recorder: off)."""
+    off_ring = node_name in OFF_RING
+    return {'realtime': 'off' if off_ring else policy,
+            'rt_priority': 0 if off_ring else ladder_priority(node_name, base_priority),
+            'cpu_affinity': cpus or ''}
+
+
 @dataclass
 class Request:
     """What a process asks for: policy auto|on|off, FIFO priority, memory lock, CPU list."""
@@ -248,12 +278,13 @@ def apply(request):
         return Setup(request, fifo=False)
     why = fifo_permission(priority)
     if why:
-        line = f'real-time scheduling: {why}; running SCHED_OTHER; {GRANT_HINT}'
         if request.policy == 'on':
             raise UserError(f'{request.where} on: {why}; {GRANT_HINT}')
-        return Setup(request, fifo=False, warning=line)
+        return Setup(request, fifo=False, warning=_fallback_line(why))
     warnings = []
-    if request.lock_memory and _libc().mlockall(_MCL_CURRENT | _MCL_FUTURE) != 0:
+    # ONFAULT: pages are locked once touched, not all populated at once (every thread's 8 MiB
+    # stack and the allocator's reserve made ~1 GB of locked memory per node process).
+    if request.lock_memory and _libc().mlockall(_MCL_CURRENT | _MCL_FUTURE | _MCL_ONFAULT) != 0:
         err = ctypes.get_errno()
         soft, _ = resource.getrlimit(resource.RLIMIT_MEMLOCK)
         warnings.append(f'real-time scheduling: memory not locked ({os.strerror(err)}; memlock '

@@ -32,6 +32,14 @@ def _common_run_args(p):
     p.add_argument('--nice', type=int, default=-5,
                    help='priority adjustment of the node processes (default -5: ahead of other '
                         'load when permitted; 0 = off; the recorder stays at 0 in real time)')
+    p.add_argument('--realtime', choices=('auto', 'on', 'off'), default='auto',
+                   help='SCHED_FIFO and locked memory for the control ring (default auto: where '
+                        'permitted, else one warning; on: exit 2 if not permitted; lock-step: off)')
+    p.add_argument('--rt-priority', type=int, default=50, metavar='N',
+                   help='base FIFO priority 1..99 of the ring\'s priority ladder (default 50; '
+                        'see docs/realtime.md)')
+    p.add_argument('--cpu-affinity', default='', metavar='LIST',
+                   help='CPUs of the node processes, e.g. 1 or 0-1 (default: unchanged)')
     p.add_argument('--keep-logs', action='store_true', help='keep the node logs')
     p.add_argument('--anti-windup', choices=('none', 'conditional', 'back_calculation'),
                    help='PID anti-windup of the running nodes (default: config/graph.yaml, '
@@ -100,6 +108,8 @@ def _options(args, **extra):
                       graph_config=args.graph_config, domain_id=args.domain_id,
                       discovery=args.discovery, candidates=cands, keep_logs=args.keep_logs,
                       nice=args.nice, compression=args.compression, anti_windup=args.anti_windup,
+                      realtime=args.realtime, rt_priority=args.rt_priority,
+                      cpu_affinity=args.cpu_affinity,
                       progress=_progress(args), **extra)
 
 

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import yaml
 
-from thermal_mgmt import paths, topics
+from thermal_mgmt import paths, realtime, topics
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import lap as lapmod
 from thermal_mgmt.model import params as mparams
@@ -86,6 +86,9 @@ class RunOptions:
     nice: int = -5               # priority of the node processes (recorder: 0 in real time); ignored if not permitted
     compression: str = 'none'    # MCAP chunk compression of the bag
     anti_windup: str = None      # PID anti-windup of the running nodes (default: config/graph.yaml)
+    realtime: str = 'auto'       # SCHED_FIFO of the ring's processes: auto|on|off (thermal_mgmt.realtime)
+    rt_priority: int = 50        # base of the priority ladder
+    cpu_affinity: str = ''       # CPU list of the node processes ('' = unchanged)
 
 
 @dataclass
@@ -200,6 +203,10 @@ class GraphPlan:
             raise UserError(f'{graph_path}: lap_player lookahead_steps {ahead!r}: must be an '
                             f'integer > {2 * LOCKSTEP_CLOCK_EVERY} (twice the lock-step /clock '
                             f'interval in steps)')
+        # lock-step has no deadline, and a ring busy at FIFO priority would take both cores
+        self.rt_policy, self.rt_warning = realtime.resolve(
+            'off' if opts.lockstep else opts.realtime, opts.rt_priority)
+        realtime.parse_cpus(opts.cpu_affinity)
         self.candidates = self._candidates()
         self.ratio = self._ratio()
         self.bag_dir = str(opts.bag_dir or _default_bag_dir()) if opts.record else None
@@ -307,6 +314,8 @@ class GraphPlan:
                 'lap': str(self.lap.source), 'config': self.config_path,
                 'candidates': list(self.candidates), 'bag': self.bag_dir,
                 'nodes': [spec.name for spec in self.nodes],
+                'realtime': {'policy': self.rt_policy, 'requested': o.realtime,
+                             'rt_priority': o.rt_priority, 'cpu_affinity': o.cpu_affinity},
                 'hydraulics': {'reference_pressure_drop_pa': hyd.reference_pressure_drop_pa,
                                'reference_flow_kg_s': hyd.reference_flow_kg_s,
                                'water_density_kg_m3': hyd.water_density_kg_m3}}
@@ -322,6 +331,8 @@ class GraphPlan:
             section = copy.deepcopy(self.graph_cfg.get(spec.name, {}).get('ros__parameters', {}))
             for key, value in spec.params.items():
                 _set(section, key, value)
+            section.update(realtime.node_parameters(spec.name, self.rt_policy,
+                                                    self.opts.rt_priority, self.opts.cpu_affinity))
             if spec.name == 'recorder':
                 # Log times on the graph's clock: /clock in the sim-time modes (in lock-step
                 # the plant sends it every `clock_every_steps`, so log times are that coarse;
@@ -378,6 +389,7 @@ class GraphRun:
         env['THERMAL_MGMT_CONFIG'] = self.plan.config_path
         env.setdefault(FASTDDS_PROFILE_ENV, str(paths.fastdds_profile_path()))
         env.setdefault('PYTHONUNBUFFERED', '1')
+        env.setdefault('OPENBLAS_NUM_THREADS', '1')   # no idle BLAS threads (locked stacks)
         return env
 
     def out_of_process(self):
@@ -491,6 +503,8 @@ def _make_monitor(plan):
 
         def go(self):
             info = dict(plan.info, started_wall_s=time.time())
+            info['realtime'] = dict(info['realtime'], nodes={   # what each node really got
+                name: r.get('realtime', {}) for name, r in sorted(self.reports.items())})
             self.start_pub.publish(String(data=json.dumps(info)))
 
     return Monitor()
@@ -500,6 +514,8 @@ def run_graph(opts):
     """Run the graph as planned by `opts`; returns a RunResult (raises UserError on bad input)."""
     plan = GraphPlan(opts)
     say = opts.progress or (lambda text: None)
+    if plan.rt_warning:
+        say(plan.rt_warning)
     workdir = tempfile.mkdtemp(prefix='thermal_mgmt_run_')
     run = GraphRun(plan, workdir)
     env = run.environment()

@@ -4,14 +4,13 @@ Every child runs `setpgid` into the group of the first child and `prctl(PR_SET_P
 SIGTERM)` before exec, so a SIGKILLed launcher still takes its nodes down (rclpy turns SIGTERM
 into a clean shutdown, the recorder closes its bag). Output goes to one log file per node.
 """
-import ctypes
 import os
 import signal
 import subprocess
 import time
 from pathlib import Path
 
-PR_SET_PDEATHSIG = 1
+from thermal_mgmt.realtime import set_parent_death_signal
 
 
 def _preexec(group, parent_pid, nice):
@@ -22,10 +21,7 @@ def _preexec(group, parent_pid, nice):
                 os.nice(nice)     # negative: ahead of other load (needs privileges; else ignored)
             except OSError:
                 pass
-        try:
-            ctypes.CDLL('libc.so.6', use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-        except OSError:
-            pass
+        set_parent_death_signal(signal.SIGTERM)
         if os.getppid() != parent_pid:   # the launcher died before prctl took effect
             os._exit(1)
     return run
@@ -99,7 +95,7 @@ class Supervisor:
         return [p for p in procs if p.poll() is None]
 
     def stop(self, first=(), last=()):
-        """SIGINT the nodes group by group (`first`, the others, `last`); escalate to SIGTERM, SIGKILL."""
+        """SIGINT the nodes group by group (`first`, others, `last`); escalate to SIGTERM, SIGKILL."""
         self._stopping = True
         named = set(first) | set(last)
         groups = ([p for n, p in self.children.items() if n in first],

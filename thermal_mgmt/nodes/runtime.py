@@ -1,0 +1,88 @@
+"""The process runtime of a node: real-time setup, the main loop, hang guard, clean shutdown.
+
+    def main(args=None):
+        return runtime.run_node(EnginePlant, args)
+
+`run_node` builds the node, then sets the process up for real time as its parameters ask
+(`realtime`, `rt_priority`, `cpu_affinity`; see thermal_mgmt.realtime): every thread that
+exists by then (the middleware's too) gets SCHED_FIFO and later threads inherit it; memory is
+locked. Then it freezes the start-up objects out of the cyclic GC and spins until SIGINT/SIGTERM
+or shutdown. A main loop or clean-up stuck for HANG_EXIT_S ends the process.
+"""
+import faulthandler
+import gc
+import math
+import sys
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+
+from thermal_mgmt import realtime
+from thermal_mgmt.errors import UserError
+
+# a node process whose main loop (or clean-up) is stuck this long exits (s)
+HANG_EXIT_S = 10.0
+
+
+def setup_realtime(node):
+    """Apply the node's real-time parameters to this process; warns once if not permitted."""
+    node.realtime_setup = realtime.apply(node.realtime_request())
+    if node.realtime_setup.warning:
+        node.get_logger().warning(node.realtime_setup.warning)
+    return node.realtime_setup
+
+
+def spin(node):
+    """Run `node`'s callbacks until shutdown; a main loop stuck for HANG_EXIT_S ends the process.
+
+    An EventsExecutor driven by spin_once (its spin() busy-loops here).
+
+    A shutdown (SIGINT/SIGTERM) wakes spin_once at once, so the timeout is long (each empty
+    wake-up costs CPU: 0.4 % of a core per node at 20 Hz). The hang guard is faulthandler's
+    watchdog thread, which needs no GIL: a node blocked inside the middleware (e.g. on a lock of
+    a SIGKILLed peer) still exits, with every thread's traceback in its log, instead of
+    outliving the launcher.
+    """
+    from rclpy.experimental import EventsExecutor
+    executor = EventsExecutor()
+    executor.add_node(node)
+    armed_s = -math.inf
+    while rclpy.ok():
+        now = time.monotonic()
+        if now - armed_s > 1.0:          # re-arm once a second, not per event
+            faulthandler.dump_traceback_later(HANG_EXIT_S, exit=True)
+            armed_s = now
+        executor.spin_once(timeout_sec=1.0)
+
+
+def run_node(factory, args=None):
+    """`main()` of a node: init, real-time setup, spin until SIGINT/SIGTERM/shutdown, clean up."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        setup_realtime(node)
+        # Everything built so far lives as long as the node: keep it out of the cyclic GC, whose
+        # full collections would otherwise scan it all (a pause of milliseconds, a late step).
+        gc.collect()
+        gc.freeze()
+        spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except UserError as exc:
+        print(f'{sys.argv[0]}: error: {exc}', file=sys.stderr)
+        code = 2
+    finally:
+        faulthandler.dump_traceback_later(HANG_EXIT_S, exit=True)   # clean-up may hang too
+        try:
+            if node is not None:
+                try:
+                    node.close()
+                finally:
+                    node.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            faulthandler.cancel_dump_traceback_later()
+    return code
