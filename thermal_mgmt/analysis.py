@@ -1,4 +1,4 @@
-"""A recorded graph run (bag) -> per-step series -> lap metrics, with the definitions of `simulate`.
+"""A recorded graph run (bag) -> per-step series -> lap metrics, with the definitions of simulate.
 
 Samples (one per control step, as the offline kernel records them): T_k from
 `/engine/cylinder_head_temperature` (ordered by header stamp), the heat flow of step k from
@@ -7,6 +7,14 @@ the pump's answer to u_k: in lock-step the k-th `/pump/flow` message; in timed m
 `/pump/flow` logged no later than T_{k+1} (the log clock is the graph's, quantised to the step in
 sim time, so the flow is exact to a step; the temperature and heat flow are exact). A lap is
 `steps_per_lap` steps; the scored lap is the last complete one unless one is named.
+
+Timing of a real-time run (rate 1; `timing_metrics`), from the stamps the nodes write, not from
+log times (the recorder runs at normal priority): the plant's T_k header stamps (its clock when
+it published T_k, at each tick) and the pump's `/pump/flow_stamp` (its clock when it published
+each answer; both nodes read the same system clock). Jitter is |s_{k+1} - s_k - dt|; a gap of n
+periods between two ticks is n - 1 missed periods; a step whose pump answer (the first answer
+stamped at or after s_k) is not in before s_{k+1} is missed too (the plant closed it with a stale
+flow); sensor-to-actuator latency of step k is that answer's stamp minus s_k.
 
 The run's facts (period, lap duration, laps, controller, hydraulics) come from the launcher's
 `/graph/start` message (std_msgs/String JSON, recorded with the run); a bag without it needs them
@@ -41,6 +49,8 @@ class RunSeries:
     full_load: np.ndarray
     water_temperature_k: np.ndarray = None
     log_s: np.ndarray = None                          # log time of each T_k message
+    stamps_ns: np.ndarray = None                      # header stamp of each T_k, ns (int)
+    answer_stamps_ns: np.ndarray = None               # /pump/flow_stamp stamps, ns (int)
     command: list = field(default_factory=list)       # (log_time_s, value) forwarded commands
     active: list = field(default_factory=list)        # (log_time_s, name) active controller
     counts: dict = field(default_factory=dict)
@@ -68,13 +78,15 @@ def _open(path):
 def read_run(path):
     """Read the series of a run bag (UserError if it misses the topics the metrics need)."""
     wanted = list(NEEDED) + [START_TOPIC, topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD,
-                             topics.PUMP_COMMAND, ACTIVE_TOPIC, topics.WATER_TEMPERATURE]
+                             topics.PUMP_COMMAND, ACTIVE_TOPIC, topics.WATER_TEMPERATURE,
+                             topics.PUMP_FLOW_STAMP]
     data = {name: [] for name in wanted}
     with _open(path) as bag:
         present = {t.name for t in bag.topics()}
         missing = [t for t in NEEDED if t not in present]
         if missing:
-            raise UserError(f'{path}: missing topic(s) {", ".join(missing)} (not a graph run bag?)')
+            raise UserError(f'{path}: missing topic(s) {", ".join(missing)} '
+                            '(not a graph run bag?)')
         # per-topic lists: file order is each topic's receive order (and reads 3x faster)
         for m, msg in bag.decoded([t for t in wanted if t in present], log_time_order=False):
             data[m.topic].append((m.log_time_ns * 1e-9, msg))
@@ -91,6 +103,10 @@ def read_run(path):
     n = min(len(temps), len(heat))
     temperature = np.array([x[2] for x in temps[:n]])
     stamps = np.array([x[0] for x in temps[:n]])
+    stamps_ns = np.array(sorted(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+                                for _, msg in data[topics.HEAD_TEMPERATURE]), dtype=np.int64)
+    answers_ns = np.array(sorted(msg.stamp.sec * 10**9 + msg.stamp.nanosec
+                                 for _, msg in data[topics.PUMP_FLOW_STAMP]), dtype=np.int64)
     flow_msgs = data[topics.PUMP_FLOW]
     if info.get('lockstep'):
         flow = np.array([msg.data for _, msg in flow_msgs[:n]])
@@ -112,10 +128,45 @@ def read_run(path):
                       for _, msg in data[topics.WATER_TEMPERATURE]][:n])
     return RunSeries(info=info, temperature_k=temperature, heat_flow_w=heat[:n], flow_kg_s=flow,
                      stamps_s=stamps, speed_rpm=speed, full_load=load, water_temperature_k=water,
-                     log_s=np.array([x[1] for x in temps[:n]]),
+                     log_s=np.array([x[1] for x in temps[:n]]), stamps_ns=stamps_ns,
+                     answer_stamps_ns=answers_ns,
                      command=[(t, msg.data) for t, msg in data[topics.PUMP_COMMAND]],
                      active=[(t, msg.data) for t, msg in data[ACTIVE_TOPIC]],
                      counts={k: len(v) for k, v in data.items()})
+
+
+TIMING_KEYS = ('missed_periods', 'missed_pct', 'period_jitter_p50_ms', 'period_jitter_p99_ms',
+               'period_jitter_max_ms', 'sensor_to_actuator_p99_ms')
+
+
+def timing_metrics(series, dt_s=None):
+    """Timing of a real-time (rate 1) run from its stamps, keys TIMING_KEYS; {} for other runs."""
+    info = series.info
+    if info.get('lockstep') or float(info.get('rate') or 1.0) != 1.0:
+        return {}
+    stamps = series.stamps_ns
+    answers = series.answer_stamps_ns
+    if stamps is None or stamps.size < 3 or answers is None or not answers.size:
+        return {}
+    period = int(round(float(dt_s or info.get('dt_s') or 0.01) * 1e9))
+    intervals = np.diff(stamps)
+    jitter_ms = np.abs(intervals - period) / 1e6
+    skipped = np.where(intervals > 1.5 * period, np.rint(intervals / period) - 1, 0).sum()
+    first = np.searchsorted(answers, stamps[:-1], side='left')   # first answer at or after s_k
+    answered = first < answers.size
+    never = np.iinfo(np.int64).max
+    answer = np.where(answered, answers[np.minimum(first, answers.size - 1)], never)
+    stale = int((answer >= stamps[1:]).sum())
+    latency_ms = (answer[answered] - stamps[:-1][answered]) / 1e6
+    periods = int(intervals.size + skipped)
+    missed = int(skipped) + stale
+    return {'missed_periods': missed, 'missed_pct': 100.0 * missed / periods,
+            'period_jitter_p50_ms': float(np.percentile(jitter_ms, 50)),
+            'period_jitter_p99_ms': float(np.percentile(jitter_ms, 99)),
+            'period_jitter_max_ms': float(jitter_ms.max()),
+            'sensor_to_actuator_p99_ms': float(np.percentile(latency_ms, 99))
+            if latency_ms.size else float('nan'),
+            'periods': periods, 'stale_steps': stale, 'skipped_periods': int(skipped)}
 
 
 def _hydraulics(info, config):
@@ -133,7 +184,8 @@ def scored_lap(series, steps_per_lap=None, lap=None):
     spl = int(steps_per_lap or series.info.get('steps_per_lap') or series.temperature_k.size)
     n = series.temperature_k.size
     if n < spl:
-        raise UserError(f'the bag holds {n} steps, less than one lap ({spl} steps): run cut short?')
+        raise UserError(f'the bag holds {n} steps, less than one lap ({spl} steps): '
+                        'run cut short?')
     laps = min(n // spl, int(series.info.get('laps') or n // spl))
     lap = laps if lap is None else lap
     if not 1 <= lap <= laps:
@@ -146,7 +198,7 @@ def _period_s(series, config):
 
 
 def run_metrics(path, config=None, steps_per_lap=None, lap=None):
-    """(metrics dict in the `simulate` schema, RunSeries) of one lap of a run bag (default the last).
+    """(metrics in the `simulate` schema, RunSeries) of one lap of a run bag (default the last).
 
     The RunSeries gets `scored_lap` (1-based) and `laps_recorded`.
     """

@@ -11,6 +11,7 @@ WATER_TEMPERATURE = '/engine/water_temperature'         # sensor_msgs/Temperatur
 HEAT_FLOW = '/engine/heat_flow'               # std_msgs/Float64, W (solid to water)
 PUMP_FLOW = '/pump/flow'                      # std_msgs/Float64, kg/s (actual, after lag)
 PUMP_COMMAND = '/pump/flow_command'           # std_msgs/Float64, kg/s (what the pump obeys)
+PUMP_FLOW_STAMP = '/pump/flow_stamp'          # std_msgs/Header, when each /pump/flow went out
 TARGET_TEMPERATURE = '/controller/target_temperature'  # sensor_msgs/Temperature, degC
 NOMINAL_FLOW = '/controller/nominal_flow'     # std_msgs/Float64, kg/s (feed-forward output)
 CLOCK = '/clock'                              # rosgraph_msgs/Clock

@@ -123,7 +123,8 @@ def cmd_bag_info(args):
              label('Files:', ', '.join(info['files'])),
              label('Bag size:', _size(info['size_bytes'])),
              label('Storage id:', info['storage_id']),
-             label('Duration:', f"{info['duration_ns'] // 10**9}.{info['duration_ns'] % 10**9:09d}s")]
+             label('Duration:',
+                   f"{info['duration_ns'] // 10**9}.{info['duration_ns'] % 10**9:09d}s")]
     if info['message_count']:
         lines += [label('Start:', _stamp(info['start_ns'])), label('End:', _stamp(info['end_ns']))]
     lines.append(label('Messages:', info['message_count']))
@@ -208,19 +209,31 @@ def cmd_analyze(args):
     config = _config(args)
     metrics, series = run_metrics(args.bag, config=config, lap=args.lap)
     payload = {'bag': args.bag, 'lap': series.scored_lap, 'run': series.info, 'metrics': metrics}
+    from thermal_mgmt.analysis import timing_metrics
+    timing = timing_metrics(series)
+    if timing:
+        payload['timing'] = timing
     extra = []
     if args.reference:
         reference, ref_series = run_metrics(args.reference, config=config, lap=args.lap)
         saving_kw, share = heat_saving(metrics, reference)
         metrics['heat_saving_kw'] = saving_kw
         payload['heat_saving_share'] = share
-        payload['reference'] = {'bag': args.reference, 'run': ref_series.info, 'metrics': reference}
+        payload['reference'] = {'bag': args.reference, 'run': ref_series.info,
+                                'metrics': reference}
         payload['differences'] = {k: metrics[k] - reference[k] for k in METRIC_KEYS}
         extra = [('heat_saving_share', share)]
     if args.json:
         print_json(payload)
         return 0
-    print(f'{_run_label(series.info, args.bag)}: lap {series.scored_lap} of {series.laps_recorded}')
+    print(f'{_run_label(series.info, args.bag)}: lap {series.scored_lap} of '
+          f'{series.laps_recorded}')
+    if timing:
+        print(f'timing (whole run): missed {timing["missed_periods"]} of {timing["periods"]} '
+              f'periods ({timing["missed_pct"]:.3f} %), jitter p50 '
+              f'{timing["period_jitter_p50_ms"]:.3f} / p99 {timing["period_jitter_p99_ms"]:.3f} / '
+              f'max {timing["period_jitter_max_ms"]:.2f} ms, sensor-to-actuator p99 '
+              f'{timing["sensor_to_actuator_p99_ms"]:.3f} ms')
     if not args.reference:
         print(format_metrics(metrics))
         return 0

@@ -132,6 +132,7 @@ def _report(args, result):
                 print(f'  {key:24s} {result.metrics[key]:12.4f}')
         if result.bag:
             print(f'bag: {result.bag}')
+        _print_nodes({k: v['values'] for k, v in result.stats.items()})
     # what went wrong goes to stderr with --json too (stdout holds only the JSON)
     for c in result.crashed:
         print(f'FAILED: {json.dumps(c)}', file=sys.stderr)
@@ -223,6 +224,24 @@ class _Client:
         except ValueError:
             return {}
 
+    def diagnostics(self, timeout_s=1.5):
+        """{node: latest /diagnostics values} heard within timeout_s (nodes report every 1 s)."""
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from thermal_mgmt.nodes.qos import DIAG_QOS
+        got = {}
+
+        def on_diag(msg):
+            for status in msg.status:
+                got[status.hardware_id] = {kv.key: kv.value for kv in status.values}
+        sub = self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diag,
+                                            DIAG_QOS)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+        self.node.destroy_subscription(sub)
+        return got
+
     def listing(self):
         from std_srvs.srv import Trigger
         reply = self.call(Trigger, f'{MANAGER}/list_controllers', Trigger.Request())
@@ -242,6 +261,24 @@ def _param(name, value):
     else:
         v = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=str(value))
     return Parameter(name=name, value=v)
+
+
+_NODE_KEYS = ('sched_policy', 'sched_priority', 'memory_locked', 'threads_fifo', 'threads',
+              'missed_periods', 'late_periods', 'worst_late_ms')
+
+
+def _print_nodes(values):
+    """Scheduling each node really got and its overrun counts, one line per node."""
+    rows = {n: v for n, v in sorted(values.items()) if 'sched_policy' in v}
+    if not rows:
+        return
+    print(f'  {"node":24s} {"policy":11s} {"prio":>4s} {"mlock":5s} {"FIFO thr":>8s} '
+          f'{"missed":>6s} {"late":>5s} {"worst late ms":>13s}')
+    for name, v in rows.items():
+        threads = f'{v.get("threads_fifo", "-")}/{v.get("threads", "-")}'
+        print(f'  {name:24s} {v["sched_policy"]:11s} {v.get("sched_priority", "-"):>4s} '
+              f'{v.get("memory_locked", "-"):5s} {threads:>8s} {v.get("missed_periods", "-"):>6s} '
+              f'{v.get("late_periods", "-"):>5s} {v.get("worst_late_ms", "-"):>13s}')
 
 
 def cmd_switch(args):
@@ -309,8 +346,10 @@ def cmd_status(args):
                 break
             time.sleep(0.1)
         listing = client.listing()
+        diags = client.diagnostics()
         if args.json:
-            print(json.dumps({'nodes': nodes, **listing}, indent=2))
+            print(json.dumps({'nodes': nodes, **listing, 'scheduling': {
+                n: {k: v.get(k) for k in _NODE_KEYS} for n, v in diags.items()}}, indent=2))
             return 0
         print(f'nodes ({len(nodes)}): {", ".join(nodes)}')
         print(f'active controller: {listing["active"]} (fallback {listing["fallback"]}), '
@@ -320,7 +359,9 @@ def cmd_status(args):
         for c in listing['candidates']:
             age = '-' if c['age_s'] is None else f'{c["age_s"] * 1e3:9.1f}'
             cmd = '-' if c['last_command'] is None else f'{c["last_command"]:13.4f}'
-            print(f'  {c["name"]:14s} {c["state"]:9s} {str(c["fresh"]):6s} {age:>9s} {cmd:>13s}  {c["topic"]}')
+            print(f'  {c["name"]:14s} {c["state"]:9s} {str(c["fresh"]):6s} {age:>9s} {cmd:>13s}  '
+                  f'{c["topic"]}')
+        _print_nodes(diags)
         return 0
     finally:
         client.close()

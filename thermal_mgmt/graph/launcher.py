@@ -258,7 +258,9 @@ class GraphPlan:
                      subs=(topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD, topics.PUMP_FLOW)),
             NodeSpec('pump_actuator', 'pump_actuator', 'PumpActuator',
                      dict(mode, steps=self.steps, wait_for_start=True),
-                     pubs=(topics.PUMP_FLOW,), subs=(topics.PUMP_COMMAND,)),
+                     pubs=(topics.PUMP_FLOW,) + (() if self.opts.lockstep
+                                                 else (topics.PUMP_FLOW_STAMP,)),
+                     subs=(topics.PUMP_COMMAND,)),
             NodeSpec('controller_manager', 'controller_manager', 'ControllerManager',
                      dict(mode, candidates=list(self.candidates), active=self.opts.controller),
                      pubs=(topics.PUMP_COMMAND,), subs=tuple(cand_topics)),

@@ -105,6 +105,7 @@ class ControllerManager(common.GraphNode):
         self.create_service(SetParameters, '~/switch_controller', self._on_switch)
         self.create_service(Trigger, '~/list_controllers', self._on_list)
         self._msg = Float64()
+        self.count_periods(self.dt)   # forwarded commands, real time
         if self.lockstep:
             self.create_timer(0.01, self._watchdog, clock=common.wall_clock())
         # Real time: no timer. Silence only counts once the fallback has answered
@@ -193,6 +194,8 @@ class ControllerManager(common.GraphNode):
     def _forward(self, value):
         self._msg.data = value
         self._cmd_pub.publish(self._msg)
+        if self.periods is not None:
+            self.periods.tick(time.monotonic_ns())
         wall = time.monotonic()
         if self.last_switch is not None and self.last_switch.get('effective_at_s') is None:
             self.last_switch.update(

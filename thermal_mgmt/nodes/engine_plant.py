@@ -1,4 +1,4 @@
-"""engine_plant: the lumped cylinder head, stepped with `physics.plant_step` (the model of simulate).
+"""engine_plant: the lumped cylinder head, stepped with physics.plant_step (as in simulate).
 
 Step k (the ring of the offline kernel): the plant publishes T_k
 (`/engine/cylinder_head_temperature`, sensor_msgs/Temperature degC, header.stamp = step time);
@@ -11,11 +11,15 @@ timer of period dt / `rate` that closes the step with the latest inputs. With `a
 > 0 (sim time, `--rate R > 1`) a step closes at its tick only once the pump's answer m_{k+1} is
 in (else it closes when the answer arrives), waiting at most that long (wall) before going on
 with the latest flow; one tick starts at most one step, so sim time runs at R x real time or as
-fast as the ring answers, whichever is slower, and the result
-does not depend on the machine's load (unless a node fails, which the watchdogs then handle). With `publish_clock` it publishes /clock =
-k * dt before each step (every `clock_every_steps` steps: lock-step nodes do not need it). `steps` (0 = forever) ends the run; the plant
-then reports `done` on /diagnostics. Statistics for the bench (period jitter, stale flow steps)
-are in its diagnostics.
+fast as the ring answers, whichever is slower, and the result does not depend on the machine's
+load (unless a node fails, which the watchdogs then handle). With `publish_clock` it publishes
+/clock = k * dt before each step (every `clock_every_steps` steps: lock-step nodes do not need
+it). `steps` (0 = forever) ends the run; the plant then reports `done` on /diagnostics.
+
+At rate 1 its diagnostics carry the tick's period jitter, the steps closed without a fresh pump
+answer (`stale_flow_steps`) and its missed and late periods against the timer's own schedule
+(`periods.PeriodCounter`: the slot of each tick is the timer's, so a tick that rcl skipped is a
+missed period).
 """
 import sys
 import time
@@ -77,8 +81,9 @@ class EnginePlant(common.GraphNode):
         # bench statistics
         self._tick_ns = []
         self.stale_steps = 0
-        self.late_steps = 0
         self._period_ns = int(round(self.dt / self.rate * 1e9))
+        if self.answer_timeout_s <= 0:       # paced by the tick alone: every tick is a step
+            self.count_periods(self.dt / self.rate)
         self._start_ns = 0
         if self.started:
             self.on_start()
@@ -93,6 +98,7 @@ class EnginePlant(common.GraphNode):
                 self._close_paced(time.monotonic_ns())
 
     def on_start(self):
+        """Publish T_0; lock-step: step as inputs come; else: start the timer."""
         if self.lockstep:
             self._publish_temperature()
             self._advance_lockstep()
@@ -125,10 +131,11 @@ class EnginePlant(common.GraphNode):
     def _close_paced(self, now):
         self._waiting_since = None
         self._tick_ns.append(now)
-        if self.answer_timeout_s <= 0 and self._tick_ns and len(self._tick_ns) > 1:
-            interval = now - self._tick_ns[-2]
-            if interval > 1.5 * self._period_ns:   # a tick came late: periods were missed
-                self.late_steps += max(int(round(interval / self._period_ns)) - 1, 1)
+        if self.periods is not None:
+            # the slot rcl scheduled this tick for (it keeps the phase and skips missed slots)
+            until_ns = self._timer.time_until_next_call()
+            if until_ns is not None:
+                self.periods.observe(now + until_ns - self._period_ns, now)
         if not self._flow_new:
             self.stale_steps += 1
         self._flow_new = False
@@ -193,8 +200,9 @@ class EnginePlant(common.GraphNode):
                 'jitter_max_ms': float(dev.max()), 'periods': int(dev.size)}
 
     def diagnostic_status(self):
+        """Step, temperature, stale answers, tick jitter."""
         values = {'step': self.k, 'done': self.done, 'temperature_k': self.temperature_k,
-                  'stale_flow_steps': self.stale_steps, 'late_steps': self.late_steps}
+                  'stale_flow_steps': self.stale_steps}
         values.update(self.jitter_stats())
         level = common.OK if not self.stale_steps else common.WARN
         return level, 'done' if self.done else ('running' if self.k else 'waiting'), values

@@ -2,12 +2,13 @@
 
 For each operating point (speed and load of step k) publishes the nominal flow on
 `/controller/nominal_flow` (used by the ff_pid candidate) and the same value as candidate
-`feedforward` on `/controller/feedforward/flow_command` (unless `publish_candidate` is false: then only the
-nominal flow for ff_pid); the target it used (by load state:
+`feedforward` on `/controller/feedforward/flow_command` (unless `publish_candidate` is false:
+then only the nominal flow for ff_pid); the target it used (by load state:
 control.target_k at full load, control.target_coasting_k coasting) on
 `/controller/target_temperature` (sensor_msgs/Temperature degC) when it changes.
 """
 import sys
+import time
 
 from std_msgs.msg import Bool, Float64
 
@@ -41,11 +42,14 @@ class FeedforwardController(common.GraphNode):
         self._msg = Float64()
         self.last = float('nan')
         self.count = 0
+        self.count_periods(self.dt)
 
     def _on_input(self, name, value):
         self.inputs.feed(name, value, SPEED, self._compute)
 
     def _compute(self, speed, load):
+        if self.periods is not None:
+            self.periods.tick(time.monotonic_ns())
         c, e, p = self.config.control, self.config.engine, self.config.pump
         target = physics.target_for_load(load, c.target_k, c.target_coasting_k)
         alpha_c, act = self.combustion.point(speed, load)
@@ -60,6 +64,7 @@ class FeedforwardController(common.GraphNode):
         self.count += 1
 
     def diagnostic_status(self):
+        """Nominal flow, saturation, targets, commands."""
         p = self.config.pump
         saturated = self.last in (p.min_flow_kg_s, p.max_flow_kg_s)
         return common.OK, 'running', {'FF': self.last, 'saturated': saturated,

@@ -13,9 +13,9 @@ the lap from a bag's /engine/speed and /engine/full_load instead), steps (int, 0
 lookahead_steps (int >= 2, default 40; lock-step only).
 """
 import sys
+import time
 
 import numpy as np
-
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64
@@ -62,10 +62,12 @@ class LapPlayer(common.GraphNode):
                                      self.data_qos)
         self._speed = Float64()
         self._load = Bool()
+        self.count_periods(self.dt)
         if self.started:
             self.on_start()
 
     def on_start(self):
+        """op_0 (real time) or the first lookahead burst (lock-step)."""
         self._publish_up_to(self._ahead)
 
     def _publish_up_to(self, k_end):
@@ -84,6 +86,8 @@ class LapPlayer(common.GraphNode):
         self.k += 1
 
     def _on_temperature(self, msg):
+        if self.periods is not None:
+            self.periods.tick(time.monotonic_ns())
         if self.started:
             self._publish_up_to(self.k + 1)
 
@@ -94,6 +98,7 @@ class LapPlayer(common.GraphNode):
             self._publish_up_to(k + self._ahead)
 
     def diagnostic_status(self):
+        """Step and lap."""
         return common.OK, 'playing', {'step': self.k, 'lap_duration_s': self.lap.duration_s,
                                       'lap': self.lap.source}
 

@@ -6,6 +6,7 @@ calibrates it at start with `Simulator.mechanical_ratio(control.reference_max_te
 the lap of `lap_file` (the launcher computes it once and passes it instead).
 """
 import sys
+import time
 
 from std_msgs.msg import Float64
 
@@ -42,25 +43,31 @@ class MechanicalPump(common.GraphNode):
         self._msg = Float64()
         self.count = 0
         self.last = float('nan')
+        self.count_periods(self.dt)
 
     def check_node_parameters(self, changes):
+        """ratio_kg_s_rpm must be a float > 0."""
         for p in changes:
             if p.name == 'ratio_kg_s_rpm' and not (isinstance(p.value, float) and p.value > 0):
                 return 'ratio_kg_s_rpm must be a float > 0'
         return ''
 
     def apply_node_parameters(self, changes):
+        """A new ratio_kg_s_rpm."""
         for p in changes:
             if p.name == 'ratio_kg_s_rpm':
                 self.ratio = p.value
 
     def _on_speed(self, msg):
+        if self.periods is not None:
+            self.periods.tick(time.monotonic_ns())
         self.last = physics.mechanical_flow(msg.data, self.ratio)
         self._msg.data = self.last
         self._pub.publish(self._msg)
         self.count += 1
 
     def diagnostic_status(self):
+        """The last command and the ratio."""
         return common.OK, 'running', {'FF': self.last, 'ratio_kg_s_rpm': self.ratio,
                                       'commands': self.count, 'saturated': False}
 

@@ -18,6 +18,7 @@ time; they are validated by the model (a rejected value keeps the old one, the r
 """
 import math
 import sys
+import time
 
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64, String
@@ -61,7 +62,8 @@ class PidController(common.GraphNode):
                                           self.data_qos)
         self._target = common.TargetPublisher(self, f'/controller/{self.name}/target_temperature')
         self.create_subscription(Temperature, topics.HEAD_TEMPERATURE,
-                                 lambda m: self._on_input(TEMP, topics.celsius_to_kelvin(m.temperature)),
+                                 lambda m: self._on_input(
+                                     TEMP, topics.celsius_to_kelvin(m.temperature)),
                                  self.data_qos)
         self.create_subscription(Bool, topics.ENGINE_FULL_LOAD,
                                  lambda m: self._on_input(LOAD, m.data), self.data_qos)
@@ -73,8 +75,10 @@ class PidController(common.GraphNode):
                                  self._on_active, common.LATCHED_QOS)
         self.create_timer(5 * self.dt, self._check_fresh)
         self._msg = Float64()
+        self.count_periods(self.dt)
 
     def apply_config(self, config):
+        """New gains (validated again by Pid)."""
         self.pid.params = config.control.pid  # validated again by Pid
 
     def _on_active(self, msg):
@@ -89,6 +93,8 @@ class PidController(common.GraphNode):
         self.inputs.feed(name, value, TEMP, self._compute)
 
     def _compute(self, temperature, load, nominal=0.0):
+        if self.periods is not None:
+            self.periods.tick(time.monotonic_ns())
         self._last_input_s = self.get_clock().now().nanoseconds * 1e-9
         self.fresh = True
         c = self.config.control
@@ -123,6 +129,7 @@ class PidController(common.GraphNode):
             self.publish_diagnostics()
 
     def diagnostic_status(self):
+        """PID components, tracking, freshness."""
         p, i, d = self.pid.components
         values = {'P': p, 'I': i, 'D': d, 'FF': self.feedforward, 'output': self.output,
                   'saturated': self.pid.saturated, 'tracking': self.tracking,

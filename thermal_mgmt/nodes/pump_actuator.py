@@ -1,8 +1,11 @@
-"""pump_actuator: the electric pump, a first-order lag with limits (`physics.pump_step`), fail-safe.
+"""pump_actuator: the electric pump, a first-order lag with limits (physics.pump_step), fail-safe.
 
 Each command on `/pump/flow_command` (std_msgs/Float64 kg/s) advances the pump by one step,
 m_{k+1} = pump_step(m_k, u_k, dt), and publishes `/pump/flow` (kg/s): the k-th flow message is
-m_{k+1}, the answer to u_k (m_0, the engine's reference flow clipped, is the initial state). A command that is not finite (NaN, inf) is rejected, never
+m_{k+1}, the answer to u_k (m_0, the engine's reference flow clipped, is the initial state).
+In real time each answer's time goes out too, on `/pump/flow_stamp` (std_msgs/Header, the node
+clock when m_{k+1} was published): `analyze` measures sensor-to-actuator latency from it.
+A command that is not finite (NaN, inf) is rejected, never
 applied: the step holds the last valid command; an out-of-range command is clamped to
 [min, max]; both are counted and reported on /diagnostics.
 
@@ -16,7 +19,7 @@ import math
 import sys
 import time
 
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Header
 
 from thermal_mgmt import topics
 from thermal_mgmt.model import physics
@@ -48,6 +51,10 @@ class PumpActuator(common.GraphNode):
         self._pub = self.create_publisher(Float64, topics.PUMP_FLOW, self.data_qos)
         self.create_subscription(Float64, topics.PUMP_COMMAND, self._on_command, self.data_qos)
         self._msg = Float64()
+        self._stamp_pub = (None if self.lockstep else self.create_publisher(
+            Header, topics.PUMP_FLOW_STAMP, self.data_qos))
+        self._stamp = Header(frame_id=self.get_name())
+        self.count_periods(self.dt)
         self._gaps = []  # wall time between commands, s (bench / no-gap check)
         # Lock-step: commands that come before this node has the start signal (the other nodes
         # may have it first, and the mechanical law answers the lap player's first burst at
@@ -73,6 +80,7 @@ class PumpActuator(common.GraphNode):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def on_start(self):
+        """Apply the commands that came before the start (lock-step)."""
         self._last_ns = self._now_s()
         for command in self._early:
             self._step(command)
@@ -81,6 +89,9 @@ class PumpActuator(common.GraphNode):
     def _publish(self):
         self._msg.data = self.flow
         self._pub.publish(self._msg)
+        if self._stamp_pub is not None:
+            self._stamp.stamp = self.get_clock().now().to_msg()
+            self._stamp_pub.publish(self._stamp)
 
     def _step(self, command):
         self.flow = physics.pump_step(self.flow, command, self.dt, *self._limits)
@@ -88,6 +99,8 @@ class PumpActuator(common.GraphNode):
 
     def _on_command(self, msg):
         wall = time.monotonic()
+        if self.periods is not None:
+            self.periods.tick(time.monotonic_ns())
         if self._last_wall is not None:
             self._gaps.append(wall - self._last_wall)
         self._last_wall = wall
@@ -134,6 +147,7 @@ class PumpActuator(common.GraphNode):
             self._step(self._limits[2])
 
     def diagnostic_status(self):
+        """Flow, command counts, fail-safe."""
         values = {'flow_kg_s': self.flow, 'commands': self.commands, 'rejected': self.rejected,
                   'clamped': self.clamped, 'fail_safe': self.fail_safe,
                   'fail_safe_entries': self.fail_safe_entries,
