@@ -112,3 +112,19 @@ def test_ladder_and_checks():
             realtime.check_priority(bad)
     with pytest.raises(UserError):
         realtime.check_policy('yes')
+
+
+def test_period_counter_hand_counted():
+    """Slots 0, 10, 20, 50 ms (two skipped), the 20 ms step 3 ms late: counted by hand."""
+    from thermal_mgmt.periods import PeriodCounter
+    ms = 1_000_000
+    c = PeriodCounter(10 * ms)
+    for slot, ran in ((0, 0.2), (10, 10.5), (20, 23.0), (50, 50.1)):
+        c.observe(slot * ms, int(ran * ms))
+    assert c.values() == {'steps_counted': 4, 'missed_periods': 2, 'late_periods': 1,
+                          'worst_late_ms': 3.0}
+    t = PeriodCounter(10 * ms)      # event driven: due one period after the previous step
+    for ran in (0, 10, 21.5, 31.5, 61.5):
+        t.tick(int(ran * ms))
+    assert t.values() == {'steps_counted': 5, 'missed_periods': 2, 'late_periods': 2,
+                          'worst_late_ms': 20.0}
