@@ -1,15 +1,19 @@
-"""Benchmark of the node graph: real-time quality at 10 ms, lock-step speed.
+"""Benchmark of the node graph: real-time quality at 10 ms under load, lock-step speed.
 
-    .venv/bin/python bench/bench_graph.py [--duration 60] [--skip-realtime] [--skip-lockstep]
-                                                [--controller ff_pid] [--json]
+    .venv/bin/python bench/bench_graph.py [--duration 60] [--load N] [--realtime on|off|both]
+                                          [--cpu-affinity LIST] [--skip-realtime]
+                                          [--skip-lockstep] [--json]
 
 1. Real time (`--rate 1`), one process per node, all five candidates, the recorder on, for
-   --duration seconds of the default lap: plant period jitter |period - 10 ms| (p50/p99/max,
-   from the plant's own steady-clock ticks), sensor-to-actuator latency (T_k received -> the
-   pump's answer m_{k+1} received, both by a probe node in the launcher process, so the two
-   extra hops cancel; p50/p99/max), missed periods (steps whose pump answer was not in before the
-   next tick, plus ticks more than half a period late), CPU of all node processes (utime+stime
-   over the run, % of one core).
+   --duration seconds of the default lap, with N busy-loop processes at normal priority competing
+   for the CPUs (`--load N`; bounded in time, always stopped), once per --realtime mode (both:
+   on and off, printed side by side). The ring runs on the CPUs of --cpu-affinity (default: the
+   last CPU; the recorder and the launcher on the others; '' = anywhere). Figures from the run's
+   bag, as `analyze` computes them from the nodes' own stamps (analysis.timing_metrics): plant
+   period jitter |period - 10 ms| (p50/p99/max), sensor-to-actuator latency (T_k stamp -> the
+   pump's answer stamp, p50/p99/max), missed periods (skipped ticks + steps closed without the
+   answer); the nodes' own overrun counts; CPU of all node processes (utime+stime over the run,
+   % of one core).
 2. Lock-step real-time factor over one default lap (114 s), multi-process and --single-process:
    the run alone, and from the call to the lap's last step (planning and start-up included; the
    stop and the metrics from the bag after it are reported apart).
@@ -19,6 +23,8 @@ See bench/bench_floor.py for what bare rclpy rings reach on the same machine.
 import argparse
 import json
 import os
+import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -28,7 +34,35 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from thermal_mgmt import analysis, realtime  # noqa: E402
 from thermal_mgmt.graph.launcher import RunOptions, run_graph  # noqa: E402
+
+TARGETS = {'period_jitter_p99_ms': 0.2, 'period_jitter_max_ms': 5.0,
+           'sensor_to_actuator_p99_ms': 2.0, 'missed_pct': 0.02, 'cpu_pct_of_one_core': 35.0}
+# a busy loop that ends itself at a deadline (argv[1], monotonic s) even if nobody stops it
+_BUSY = 'import sys, time\nend = float(sys.argv[1])\nwhile time.monotonic() < end:\n    pass\n'
+
+
+class Load:
+    """N busy-loop processes at normal priority; killed on exit, on the bench's death too."""
+
+    def __init__(self, n, seconds):
+        self.procs = []
+        end = time.monotonic() + seconds
+        for _ in range(n):
+            self.procs.append(subprocess.Popen(
+                [sys.executable, '-c', _BUSY, repr(end)], start_new_session=True,
+                preexec_fn=lambda: realtime.set_parent_death_signal(signal.SIGKILL)))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        for p in self.procs:
+            if p.poll() is None:
+                p.kill()
+        for p in self.procs:
+            p.wait(5)
 
 
 def _cpu_ticks(pids, per=None):
@@ -44,37 +78,11 @@ def _cpu_ticks(pids, per=None):
     return total
 
 
-class Probe:
-    """T_k and m_{k+1} receive times, in the launcher's executor."""
-
-    def __init__(self, run):
-        from sensor_msgs.msg import Temperature
-        from std_msgs.msg import Float64
-
-        from thermal_mgmt import topics
-        from thermal_mgmt.nodes import common
-        self.t_temp, self.t_flow = [], []
-        mon = run.monitor
-        mon.create_subscription(Temperature, topics.HEAD_TEMPERATURE,
-                                lambda m: self.t_temp.append(time.monotonic_ns()), common.DATA_QOS)
-        mon.create_subscription(Float64, topics.PUMP_FLOW,
-                                lambda m: self.t_flow.append(time.monotonic_ns()), common.DATA_QOS)
-
-    def latencies_ms(self):
-        temp, flow = np.asarray(self.t_temp), np.asarray(self.t_flow)
-        if temp.size < 10 or flow.size < 10:
-            return np.array([])
-        idx = np.searchsorted(flow, temp, side='left')
-        ok = idx < flow.size
-        lat = (flow[idx[ok]] - temp[ok]) / 1e6
-        return lat[lat < 1000.0]
-
-
-def realtime(duration_s, controller):
+def realtime_run(duration_s, controller, mode, load, cpus):
+    """One real-time run; its timing from the bag, CPU and the nodes' overrun counts."""
     state = {}
 
     def started(run):
-        state['probe'] = Probe(run)
         state['names'] = {pid: name for name, pid in run.processes.pids().items()}
         state['pids'] = list(state['names'])
         state['per0'], state['per1'] = {}, {}
@@ -85,31 +93,41 @@ def realtime(duration_s, controller):
         state['cpu1'] = _cpu_ticks(state['pids'], state['per1'])
         state['t1'] = time.monotonic()
 
-    bag = Path(tempfile.mkdtemp(prefix='bench_graph_')) / 'realtime'
+    bag = Path(tempfile.mkdtemp(prefix='bench_graph_')) / f'realtime_{mode}'
     steps = int(round(duration_s / 0.01))
-    result = run_graph(RunOptions(controller=controller, rate=1.0, laps=1000, max_steps=steps,
-                                  bag_dir=str(bag), on_started=started, on_finished=finished))
-    plant = result.stats.get('engine_plant', {}).get('values', {})
+    with Load(load, duration_s + 90):
+        result = run_graph(RunOptions(controller=controller, rate=1.0, laps=1000,
+                                      max_steps=steps, bag_dir=str(bag), realtime=mode,
+                                      cpu_affinity=cpus,
+                                      on_started=started, on_finished=finished,
+                                      progress=lambda text: print(f'  [{mode}] {text}',
+                                                                  file=sys.stderr)))
+    if result.interrupted or 't1' not in state:
+        raise KeyboardInterrupt
+    series = analysis.read_run(bag)
+    timing = analysis.timing_metrics(series)
+    stamps, answers = series.stamps_ns, series.answer_stamps_ns
+    first = np.searchsorted(answers, stamps, side='left')
+    ok = first < answers.size
+    lat = (answers[first[ok]] - stamps[ok]) / 1e6
     hz = os.sysconf('SC_CLK_TCK')
-    cpu_pct = 100.0 * (state['cpu1'] - state['cpu0']) / hz / (state['t1'] - state['t0'])
-    lat = state['probe'].latencies_ms()
-    periods = int(plant.get('periods', steps))
-    missed = int(plant.get('stale_flow_steps', 0)) + int(plant.get('late_steps', 0))
-    return {
-        'duration_s': duration_s, 'steps': steps, 'controller': controller,
-        'processes': len(state['pids']), 'ok': result.ok, 'crashed': result.crashed,
-        'jitter_ms': {k: float(plant[f'jitter_{k}_ms']) for k in ('p50', 'p99', 'max')
-                      if f'jitter_{k}_ms' in plant},
-        'latency_ms': ({'p50': float(np.percentile(lat, 50)), 'p99': float(np.percentile(lat, 99)),
-                        'max': float(lat.max()), 'samples': int(lat.size)} if lat.size else {}),
-        'missed_periods': missed, 'stale_flow_steps': int(plant.get('stale_flow_steps', 0)),
-        'late_steps': int(plant.get('late_steps', 0)),
-        'missed_pct': 100.0 * missed / max(periods, 1),
-        'cpu_pct_of_one_core': cpu_pct, 'bag': str(bag),
-        'cpu_pct_per_node': {state['names'][pid]: round(100.0 * (state['per1'].get(pid, 0) - t0)
-                                                        / hz / (state['t1'] - state['t0']), 1)
-                             for pid, t0 in state['per0'].items()},
-    }
+    span = state['t1'] - state['t0']
+    stats = {k: v['values'] for k, v in result.stats.items()}
+    return dict(
+        timing, mode=mode, load=load, duration_s=duration_s, steps=steps, ok=result.ok,
+        crashed=result.crashed, controller=controller, processes=len(state['pids']),
+        cpu_affinity=cpus,
+        sensor_to_actuator_p50_ms=float(np.percentile(lat, 50)),
+        sensor_to_actuator_max_ms=float(lat.max()),
+        cpu_pct_of_one_core=100.0 * (state['cpu1'] - state['cpu0']) / hz / span,
+        cpu_pct_per_node={state['names'][pid]: round(100.0 * (state['per1'].get(pid, 0) - t0)
+                                                     / hz / span, 1)
+                          for pid, t0 in state['per0'].items()},
+        scheduling={n: f'{v.get("sched_policy", "?")} {v.get("sched_priority", "")}'
+                    for n, v in stats.items() if 'sched_policy' in v},
+        overruns={n: {k: v[k] for k in ('missed_periods', 'late_periods', 'worst_late_ms')}
+                  for n, v in stats.items() if 'missed_periods' in v},
+        bag=str(bag))
 
 
 def lockstep(single_process, controller):
@@ -129,38 +147,69 @@ def lockstep(single_process, controller):
                 result.metrics.get('mean_temperature_k')}
 
 
+def _table(runs):
+    rows = [('period jitter p50 ms', 'period_jitter_p50_ms', '.3f'),
+            ('period jitter p99 ms', 'period_jitter_p99_ms', '.3f'),
+            ('period jitter max ms', 'period_jitter_max_ms', '.2f'),
+            ('sensor->actuator p50 ms', 'sensor_to_actuator_p50_ms', '.3f'),
+            ('sensor->actuator p99 ms', 'sensor_to_actuator_p99_ms', '.3f'),
+            ('sensor->actuator max ms', 'sensor_to_actuator_max_ms', '.2f'),
+            ('missed periods', 'missed_periods', 'd'),
+            ('missed %', 'missed_pct', '.3f'),
+            ('graph CPU % of one core', 'cpu_pct_of_one_core', '.1f')]
+    print(f'  {"":26s}' + ''.join(f'{"realtime " + r["mode"]:>14s}' for r in runs)
+          + f'{"target":>10s}')
+    for label, key, fmt in rows:
+        target = TARGETS.get(key)
+        print(f'  {label:26s}' + ''.join(f'{format(r[key], fmt):>14s}' for r in runs)
+              + (f'{"<= " + format(target, "g"):>10s}' if target is not None else ''))
+    for r in runs:
+        worst = sorted(r['overruns'].items(), key=lambda kv: -float(kv[1]['worst_late_ms']))
+        print(f'  realtime {r["mode"]}: nodes\' own counts (missed/late/worst ms): ' + ', '.join(
+            f'{n} {v["missed_periods"]}/{v["late_periods"]}/{float(v["worst_late_ms"]):.1f}'
+            for n, v in worst[:4]))
+        print(f'  realtime {r["mode"]}: CPU per node: ' + ', '.join(
+            f'{k} {v}' for k, v in sorted(r['cpu_pct_per_node'].items(), key=lambda kv: -kv[1])))
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     p.add_argument('--duration', type=float, default=60.0, help='real-time run, s (default 60)')
+    p.add_argument('--load', type=int, default=0, metavar='N',
+                   help='busy-loop processes at normal priority during the real-time runs')
+    p.add_argument('--realtime', choices=('on', 'off', 'both'), default='both',
+                   help='real-time scheduling of the ring in the real-time runs (default both)')
+    last_cpu = str(max(os.sched_getaffinity(0)))
+    p.add_argument('--cpu-affinity', default=last_cpu if len(os.sched_getaffinity(0)) > 1
+                   else '', metavar='LIST',
+                   help=f'CPUs of the ring (default {last_cpu}, the last one; \'\' = anywhere)')
     p.add_argument('--controller', default='ff_pid')
     p.add_argument('--skip-realtime', action='store_true')
     p.add_argument('--skip-lockstep', action='store_true')
     p.add_argument('--json', action='store_true')
     args = p.parse_args()
     out = {'load_average_before': os.getloadavg()}
-    if not args.skip_realtime:
-        out['realtime'] = realtime(args.duration, args.controller)
-    if not args.skip_lockstep:
-        out['lockstep_multi'] = lockstep(False, args.controller)
-        out['lockstep_single'] = lockstep(True, args.controller)
+    try:
+        if not args.skip_realtime:
+            modes = ('on', 'off') if args.realtime == 'both' else (args.realtime,)
+            out['realtime'] = [realtime_run(args.duration, args.controller, m, args.load,
+                                            args.cpu_affinity) for m in modes]
+        if not args.skip_lockstep:
+            out['lockstep_multi'] = lockstep(False, args.controller)
+            out['lockstep_single'] = lockstep(True, args.controller)
+    except KeyboardInterrupt:
+        print('interrupted', file=sys.stderr)
+        return 130
     out['load_average_after'] = os.getloadavg()
     if args.json:
         print(json.dumps(out, indent=2))
-        return
+        return 0
     if 'realtime' in out:
-        r = out['realtime']
-        j, lat = r['jitter_ms'], r['latency_ms']
-        print(f'real time, {r["processes"]} processes, {r["controller"]} active, {r["duration_s"]:g} s:')
-        print(f'  plant period jitter  p50 {j.get("p50", 0):.3f}  p99 {j.get("p99", 0):.3f}  '
-              f'max {j.get("max", 0):.2f} ms   (target p99 <= 0.5 ms)')
-        if lat:
-            print(f'  sensor->actuator     p50 {lat["p50"]:.3f}  p99 {lat["p99"]:.3f}  '
-                  f'max {lat["max"]:.2f} ms   (target p99 <= 2.5 ms)')
-        print(f'  missed periods       {r["missed_periods"]} of {r["steps"]} ({r["missed_pct"]:.3f} %; '
-              f'{r["stale_flow_steps"]} late answers, {r["late_steps"]} late ticks; target <= 0.1 %)')
-        print(f'  CPU of the graph     {r["cpu_pct_of_one_core"]:.1f} % of one core (target < 40 %): '
-              + ', '.join(f'{k} {v}' for k, v in sorted(r['cpu_pct_per_node'].items(),
-                                                         key=lambda kv: -kv[1])))
+        r = out['realtime'][0]
+        print(f'real time, {r["processes"]} processes, {r["controller"]} active, '
+              f'{r["duration_s"]:g} s, --load {r["load"]}, ring on CPUs '
+              f'{r["cpu_affinity"] or "any"}:')
+        _table(out['realtime'])
     for key in ('lockstep_multi', 'lockstep_single'):
         if key in out:
             r = out[key]
@@ -170,7 +219,8 @@ def main():
                   f'{r["wall_s"]:.2f} s with stop and metrics')
     print(f'load average before {out["load_average_before"][0]:.2f}, after '
           f'{out["load_average_after"][0]:.2f} (2 cores, shared machine)')
+    return 0
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())
