@@ -51,7 +51,58 @@ LADDER = {
     'mechanical_pump': 2, 'feedforward_controller': 2,
     'lap_player': -2,
 }
-OFF_RING = ('recorder',)   # normal priority whatever the policy: no deadline, a deep queue
+OFF_RING = ('recorder',)
+# The recorder and the launcher read what the ring writes: at normal priority, preempted by other
+# load, they lag; below the whole ring they never delay it (see place_off_ring).
+OFF_RING_OFFSET = -20
+
+
+def place_off_ring(pids, base, ring_cpus=''):
+    """The recorder and launcher processes `pids`: SCHED_FIFO below the ring, off its CPUs.
+
+    Below the ring, above other load: they keep up (the recorder loses nothing) and never delay
+    a ring node. Off the ring's CPUs (when the ring has an affinity and CPUs are left): the
+    kernel here is not preemptible (PREEMPT_NONE), so a ring node woken on the CPU where the
+    recorder is inside a write() waits for it to finish (measured: a 4-6 ms late tick every
+    100 ms, at each flush of the recorder, with both on any CPU).
+    """
+    priority = min(max(base + OFF_RING_OFFSET, MIN_PRIORITY), MAX_PRIORITY)
+    if os.getpid() in pids:
+        _placed.append(os.sched_getaffinity(0))
+    ring = set(parse_cpus(ring_cpus))
+    others = tuple(sorted(os.sched_getaffinity(0) - ring)) if ring else ()
+    for pid in pids:
+        set_process(pid, os.SCHED_FIFO, priority)
+        if others:
+            for tid in _tids_of(pid):
+                try:
+                    os.sched_setaffinity(tid, others)
+                except OSError:
+                    pass
+    return priority
+
+
+_placed = []   # this process's CPUs before place_off_ring moved it
+
+
+def leave_off_ring():
+    """Undo place_off_ring for this process: SCHED_OTHER on its former CPUs."""
+    if not _placed:
+        return
+    cpus = _placed.pop()
+    set_threads(os.SCHED_OTHER, 0)
+    for tid in thread_ids():
+        try:
+            os.sched_setaffinity(tid, cpus)
+        except OSError:
+            pass
+
+
+def _tids_of(pid):
+    try:
+        return [int(t) for t in os.listdir(f'/proc/{pid}/task')]
+    except OSError:
+        return []
 
 
 def ladder_priority(node_name, base):
@@ -217,7 +268,7 @@ def resolve(policy, base_priority, where='--realtime'):
 
 def node_parameters(node_name, policy, base_priority, cpus=''):
     """The real-time ROS parameters of one node of a run (the recorder: off)."""
-    off_ring = node_name in OFF_RING
+    off_ring = node_name in OFF_RING     # set up from outside: place_off_ring
     return {'realtime': 'off' if off_ring else policy,
             'rt_priority': 0 if off_ring else ladder_priority(node_name, base_priority),
             'cpu_affinity': cpus or ''}
@@ -291,6 +342,18 @@ def apply(request):
                         f'limit {soft} B); {GRANT_HINT}')
     set_threads(os.SCHED_FIFO, priority)
     return Setup(request, fifo=True, warning='; '.join(warnings))
+
+
+def set_process(pid, policy, priority):
+    """Give every thread of process `pid` `policy` at `priority` (its later threads inherit)."""
+    done = 0
+    for tid in _tids_of(pid):
+        try:
+            os.sched_setscheduler(tid, policy, os.sched_param(priority))
+            done += 1
+        except ProcessLookupError:
+            pass
+    return done
 
 
 def set_threads(policy, priority):

@@ -585,6 +585,10 @@ def run_graph(opts):
         settle = time.monotonic() + 0.3
         while time.monotonic() < settle:
             executor.spin_once(timeout_sec=0.02)
+        if plan.rt_policy == 'on' and not opts.single_process:   # recorder and launcher
+            realtime.place_off_ring([p.pid for n, p in run.processes.children.items()
+                                     if n in realtime.OFF_RING] + [os.getpid()],
+                                    opts.rt_priority, opts.cpu_affinity)
         t_start = time.monotonic()
         monitor.go()
         say(f'graph up in {t_start - t0:.1f} s; running {plan.laps} lap(s), {plan.steps} steps')
@@ -621,6 +625,7 @@ def run_graph(opts):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         try:
             _stop(run, context_ok)
+            realtime.leave_off_ring()     # the launcher's analysis of the bag: normal priority
         finally:
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
