@@ -1,8 +1,9 @@
 """Shared test fixtures: an isolated ROS 2 domain per test session, localhost-only discovery.
 
-The domain id is set before anything imports rclpy (pytest_configure), from
-THERMAL_MGMT_TEST_DOMAIN or the session's pid, so concurrent sessions on one machine do not see
-each other. Graph tests get helpers to run the CLI and to make sure no process survives.
+The domain id is set before anything imports rclpy (pytest_configure), by `test_domain_id`:
+THERMAL_MGMT_TEST_DOMAIN or the session's pid, within 0..101 (the safe range on Linux), so
+concurrent sessions on one machine do not see each other. Graph tests get helpers to run the
+CLI and to make sure no process survives.
 """
 import os
 import signal
@@ -16,10 +17,26 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 
 
+DOMAIN_ENV = 'THERMAL_MGMT_TEST_DOMAIN'
+MAX_DOMAIN_ID = 101    # Linux: higher ids put DDS ports into the ephemeral range
+
+
+def test_domain_id():
+    """The session's ROS domain id: THERMAL_MGMT_TEST_DOMAIN, else 1..101 from the pid."""
+    chosen = os.environ.get(DOMAIN_ENV)
+    if chosen is None:
+        return 1 + os.getpid() % MAX_DOMAIN_ID
+    if not chosen.isdigit() or int(chosen) > MAX_DOMAIN_ID:
+        raise pytest.UsageError(f'{DOMAIN_ENV}={chosen}: must be an integer in 0..{MAX_DOMAIN_ID}')
+    return int(chosen)
+
+
+test_domain_id.__test__ = False   # a helper, not a test
+
+
 def pytest_configure(config):
     """Isolate the session's DDS traffic (before rclpy is imported by any test module)."""
-    domain = os.environ.get('THERMAL_MGMT_TEST_DOMAIN') or str(100 + os.getpid() % 120)
-    os.environ['ROS_DOMAIN_ID'] = domain
+    os.environ['ROS_DOMAIN_ID'] = str(test_domain_id())
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 

@@ -4,7 +4,7 @@ import subprocess
 import sys
 import time
 
-os.environ.setdefault('ROS_DOMAIN_ID', str(10 + os.getpid() % 90))
+# ROS_DOMAIN_ID: the session's, set by conftest.test_domain_id before this import
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 import rclpy  # noqa: E402  (after the environment is set)
