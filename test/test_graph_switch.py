@@ -47,12 +47,9 @@ def switched_run(tmp_path_factory):
             r = subprocess.run(cli_command('switch', name, '--json', '--timeout', '2'),
                                capture_output=True, text=True, timeout=30)
             replies[name] = r
-        params = _set_params()
+        params = _set_params(switches=('pid', 'mechanical', 'pid', 'ff_pid'))  # 5 in all
         status = subprocess.run(cli_command('status', '--json'), capture_output=True, text=True,
                                 timeout=30)
-        for name in ('pid', 'mechanical', 'ff_pid', 'mechanical'):   # more switches for the gap
-            subprocess.run(cli_command('switch', name, '--json', '--timeout', '2'),
-                           capture_output=True, text=True, timeout=30)
         out, err = proc.communicate(timeout=60)
         yield {'proc': proc, 'out': out, 'err': err, 'bag': bag, 'replies': replies,
                'status': status, 'params': params}
@@ -60,8 +57,11 @@ def switched_run(tmp_path_factory):
         spawned.cleanup()
 
 
-def _set_params():
-    """Run-time gains: a positive kp is rejected with a reason, a valid one accepted."""
+def _set_params(switches=()):
+    """Run-time gains: a positive kp is rejected with a reason, a valid one accepted.
+
+    Then `switches` through the manager's service, 0.5 s apart (one client: no discovery each).
+    """
     import rclpy
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
@@ -80,6 +80,15 @@ def _set_params():
                 parameters=[Parameter(name='control.pid.kp_kg_k_s', value=value)]))
             rclpy.spin_until_future_complete(node, future, timeout_sec=10)
             results.append(future.result().results[0])
+        switch = node.create_client(SetParameters, '/controller_manager/switch_controller')
+        assert switch.wait_for_service(timeout_sec=10)
+        for name in switches:
+            value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=name)
+            future = switch.call_async(SetParameters.Request(
+                parameters=[Parameter(name='activate', value=value)]))
+            rclpy.spin_until_future_complete(node, future, timeout_sec=10)
+            assert json.loads(future.result().results[0].reason)['result'] == 'switched'
+            time.sleep(0.5)
         return results
     finally:
         node.destroy_node()

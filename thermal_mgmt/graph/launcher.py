@@ -203,9 +203,10 @@ class GraphPlan:
             raise UserError(f'{graph_path}: lap_player lookahead_steps {ahead!r}: must be an '
                             f'integer > {2 * LOCKSTEP_CLOCK_EVERY} (twice the lock-step /clock '
                             f'interval in steps)')
-        # lock-step has no deadline, and a ring busy at FIFO priority would take both cores
+        # Real-time scheduling is for the wall-clock modes: lock-step and --rate R > 1 run as
+        # fast as they can, and a ring busy at FIFO priority would starve the recorder
         self.rt_policy, self.rt_warning = realtime.resolve(
-            'off' if opts.lockstep else opts.realtime, opts.rt_priority)
+            'off' if self.sim_time else opts.realtime, opts.rt_priority)
         realtime.parse_cpus(opts.cpu_affinity)
         self.candidates = self._candidates()
         self.ratio = self._ratio()

@@ -1,12 +1,20 @@
-"""Child processes of the launcher: one process group, parent-death signal, ordered stop.
+"""Child processes of the launcher: one process group, parent-death signal, reaper, ordered stop.
 
 Every child runs `setpgid` into the group of the first child and `prctl(PR_SET_PDEATHSIG,
 SIGTERM)` before exec, so a SIGKILLed launcher still takes its nodes down (rclpy turns SIGTERM
 into a clean shutdown, the recorder closes its bag). Output goes to one log file per node.
+
+A node stuck where SIGTERM cannot end it (inside the middleware, say) must not outlive the
+launcher either: with the first child the launcher starts a reaper, a small process (no rclpy)
+in its own session that holds the read end of a pipe only the launcher writes to. The launcher's
+death, however it dies, closes the pipe: the reaper sees EOF, gives the group GRACE_S to end
+cleanly, then SIGKILLs what is left, and exits. That bound needs neither the GIL nor rclpy's
+signal handling of any node.
 """
 import os
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -27,6 +35,43 @@ def _preexec(group, parent_pid, nice):
     return run
 
 
+GRACE_S = 2.0   # after the launcher's death: clean SIGTERM shutdown, then SIGKILL
+
+_REAPER = """
+import os, signal, sys, time
+fd, group, grace = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
+while os.read(fd, 64):
+    pass
+end = time.monotonic() + grace
+while time.monotonic() < end:
+    try:
+        os.killpg(group, 0)
+    except ProcessLookupError:
+        sys.exit(0)
+    time.sleep(0.02)
+try:
+    os.killpg(group, signal.SIGKILL)
+except ProcessLookupError:
+    pass
+"""
+
+
+def start_reaper(group, grace_s=GRACE_S):
+    """Start the reaper of process group `group`; returns (process, write end of its pipe).
+
+    Keep the write end open for as long as the group may live; closing it (or dying) starts
+    the reaper's grace period.
+    """
+    read_fd, write_fd = os.pipe()
+    try:
+        proc = subprocess.Popen([sys.executable, '-S', '-c', _REAPER, str(read_fd), str(group),
+                                 str(grace_s)], pass_fds=(read_fd,), start_new_session=True,
+                                stdin=subprocess.DEVNULL)
+    finally:
+        os.close(read_fd)
+    return proc, write_fd
+
+
 class Supervisor:
     """Spawns, watches and stops the node processes."""
 
@@ -36,6 +81,7 @@ class Supervisor:
         self.group = 0
         self._reported = set()
         self._stopping = False
+        self.reaper = self._reaper_pipe = None
 
     def spawn(self, name, cmd, env, nice=0):
         """Start one node process (nice: priority adjustment, e.g. -5 for the control ring)."""
@@ -47,6 +93,7 @@ class Supervisor:
         log.close()
         if not self.group:
             self.group = proc.pid
+            self.reaper, self._reaper_pipe = start_reaper(self.group)
         self.children[name] = proc
         return proc
 
@@ -73,12 +120,6 @@ class Supervisor:
             return ''
         return ' | '.join(text[-lines:])
 
-    def kill(self, name, sig=signal.SIGKILL):
-        """Signal one child (tests: crash a node)."""
-        proc = self.children[name]
-        if proc.poll() is None:
-            proc.send_signal(sig)
-
     def _signal_wait(self, procs, sig, timeout_s):
         for p in procs:
             if p.poll() is None:
@@ -95,7 +136,7 @@ class Supervisor:
         return [p for p in procs if p.poll() is None]
 
     def stop(self, first=(), last=()):
-        """SIGINT the nodes group by group (`first`, others, `last`); escalate to SIGTERM, SIGKILL."""
+        """SIGINT the nodes group by group (`first`, others, `last`); then SIGTERM, SIGKILL."""
         self._stopping = True
         named = set(first) | set(last)
         groups = ([p for n, p in self.children.items() if n in first],
@@ -110,3 +151,10 @@ class Supervisor:
                 os.killpg(self.group, signal.SIGKILL)   # anything a node spawned
             except (ProcessLookupError, PermissionError):
                 pass
+        if self._reaper_pipe is not None:   # the group is gone: the reaper ends at once
+            os.close(self._reaper_pipe)
+            self._reaper_pipe = None
+            try:
+                self.reaper.wait(GRACE_S + 1.0)
+            except subprocess.TimeoutExpired:
+                self.reaper.kill()
