@@ -20,8 +20,9 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from thermal_mgmt import realtime
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.nodes import common
+from thermal_mgmt.nodes.runtime import HANG_EXIT_S
 
 RECORDER_CLASS = 'RecorderNode'
 
@@ -55,6 +56,19 @@ def close_nodes(nodes):
             pass
 
 
+def setup_realtime(nodes):
+    """One real-time setup for the process: the most demanding request of its nodes."""
+    requests = [n.realtime_request() for n in nodes if hasattr(n, 'realtime_request')]
+    if not requests:
+        return None
+    setup = realtime.apply(max(requests, key=lambda r: (r.policy != 'off', r.priority)))
+    for node in nodes:
+        node.realtime_setup = setup
+    if setup.warning:
+        nodes[0].get_logger().warning(setup.warning)
+    return setup
+
+
 def main(argv=None):
     """Run the named nodes until SIGINT/SIGTERM (exit 2 with one line on bad parameters)."""
     argv = list(sys.argv if argv is None else argv)
@@ -63,7 +77,6 @@ def main(argv=None):
     if not entries or any(len(e) != 3 for e in entries):
         print(f'{argv[0]}: error: give MODULE:CLASS:NAME for each node', file=sys.stderr)
         return 2
-    common.set_parent_death_signal()
     stop = []
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     for signum in (signal.SIGINT, signal.SIGTERM):
@@ -74,13 +87,14 @@ def main(argv=None):
         executor = EventsExecutor()
         for node in nodes:
             executor.add_node(node)
-        gc.collect()   # the long-lived setup out of the cyclic GC (as common.run_node)
+        setup_realtime(nodes)
+        gc.collect()   # the long-lived setup out of the cyclic GC (as runtime.run_node)
         gc.freeze()
         armed_s = -math.inf
         while not stop and rclpy.ok():
             now = time.monotonic()
             if now - armed_s > 1.0:   # a loop stuck HANG_EXIT_S ends the process (no orphan)
-                faulthandler.dump_traceback_later(common.HANG_EXIT_S, exit=True)
+                faulthandler.dump_traceback_later(HANG_EXIT_S, exit=True)
                 armed_s = now
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -89,7 +103,7 @@ def main(argv=None):
         print(f'{argv[0]}: error: {exc}', file=sys.stderr)
         code = 2
     finally:
-        faulthandler.dump_traceback_later(common.HANG_EXIT_S, exit=True)   # clean-up may hang
+        faulthandler.dump_traceback_later(HANG_EXIT_S, exit=True)   # clean-up may hang
         try:
             close_nodes(nodes)
             rclpy.try_shutdown()

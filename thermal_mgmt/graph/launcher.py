@@ -23,7 +23,7 @@ from pathlib import Path
 
 import yaml
 
-from thermal_mgmt import paths
+from thermal_mgmt import paths, realtime
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.graph import supervisor
 from thermal_mgmt.graph.plan import (
@@ -87,6 +87,7 @@ class GraphRun:
         env['THERMAL_MGMT_CONFIG'] = self.plan.config_path
         env.setdefault(FASTDDS_PROFILE_ENV, str(paths.fastdds_profile_path()))
         env.setdefault('PYTHONUNBUFFERED', '1')
+        env.setdefault('OPENBLAS_NUM_THREADS', '1')   # no idle BLAS threads (locked stacks)
         return env
 
     def command(self, group):
@@ -124,6 +125,8 @@ def run_graph(opts):
     plan = GraphPlan(opts)
     from thermal_mgmt.graph.monitor import Monitor
     say = opts.progress or (lambda text: None)
+    if plan.rt_warning:
+        say(plan.rt_warning)
     workdir = tempfile.mkdtemp(prefix='thermal_mgmt_run_')
     run = GraphRun(plan, workdir)
     env = run.environment()
@@ -191,6 +194,10 @@ def run_graph(opts):
         settle = time.monotonic() + 0.3
         while time.monotonic() < settle:
             executor.spin_once(timeout_sec=0.02)
+        if plan.rt_policy == 'on':   # the recorder's own process and the launcher
+            realtime.place_off_ring([p.pid for n, p in run.processes.children.items()
+                                     if n in realtime.OFF_RING] + [os.getpid()],
+                                    opts.rt_priority, opts.cpu_affinity)
         t_start = time.monotonic()
         monitor.go()
         say(f'graph up in {t_start - t0:.1f} s; running {plan.laps} lap(s), {plan.steps} steps')
@@ -227,6 +234,7 @@ def run_graph(opts):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         try:
             _stop(run, context_ok)
+            realtime.leave_off_ring()     # the launcher's analysis of the bag: normal priority
         finally:
             for sig, handler in previous.items():
                 signal.signal(sig, handler)

@@ -99,6 +99,8 @@ class Monitor(Node):
     def go(self):
         """Publish the run info on /graph/start: every node starts."""
         info = dict(self.plan.info, started_wall_s=time.time())
+        info['realtime'] = dict(info['realtime'], nodes={   # what each node really got
+            name: r.get('realtime', {}) for name, r in sorted(self.reports.items())})
         self.start_pub.publish(String(data=json.dumps(info)))
 
     def statistics(self):

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import yaml
 
-from thermal_mgmt import paths, topics
+from thermal_mgmt import paths, realtime, topics
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.graph import candidates as cands
 from thermal_mgmt.model import lap as lapmod
@@ -92,6 +92,9 @@ class RunOptions:
     #                              ignored if not permitted
     compression: str = 'none'    # MCAP chunk compression of the bag
     anti_windup: str = None      # PID anti-windup of the running nodes (default: graph.yaml)
+    realtime: str = 'auto'       # SCHED_FIFO of the ring's processes: auto|on|off
+    rt_priority: int = 50        # base of the priority ladder (thermal_mgmt.realtime)
+    cpu_affinity: str = ''       # CPU list of the node processes ('' = unchanged)
 
 
 @dataclass
@@ -237,6 +240,10 @@ class GraphPlan:
             raise UserError(f'{graph_path}: lap_player lookahead_steps {ahead!r}: must be an '
                             f'integer > {2 * LOCKSTEP_CLOCK_EVERY} (twice the lock-step /clock '
                             f'interval in steps)')
+        # lock-step has no deadline, and a ring busy at FIFO priority would take both cores
+        self.rt_policy, self.rt_warning = realtime.resolve(
+            'off' if opts.lockstep else opts.realtime, opts.rt_priority)
+        realtime.parse_cpus(opts.cpu_affinity)
         # the candidate active at step 0 (a switch at TIME 0 replaces --controller) and after
         self.initial_active, self.schedule = parse_switches(opts.switches, opts.controller, dt,
                                                             self.steps)
@@ -305,7 +312,9 @@ class GraphPlan:
                      pubs=(topics.PUMP_COMMAND,), subs=tuple(cand_topics)),
             NodeSpec('pump_actuator', 'pump_actuator', 'PumpActuator',
                      dict(mode, steps=self.steps, wait_for_start=True),
-                     pubs=(topics.PUMP_FLOW,), subs=(topics.PUMP_COMMAND,)),
+                     pubs=(topics.PUMP_FLOW,) + (() if self.opts.lockstep
+                                                 else (topics.PUMP_FLOW_STAMP,)),
+                     subs=(topics.PUMP_COMMAND,)),
         ]
         targets = {'control.target_k': self.target_k,
                    'control.target_coasting_k': self.target_coasting_k}
@@ -392,6 +401,8 @@ class GraphPlan:
                 'lap': str(self.lap.source), 'config': self.config_path,
                 'candidates': list(self.candidates), 'bag': self.bag_dir,
                 'nodes': [spec.name for spec in self.nodes],
+                'realtime': {'policy': self.rt_policy, 'requested': o.realtime,
+                             'rt_priority': o.rt_priority, 'cpu_affinity': o.cpu_affinity},
                 'hydraulics': {'reference_pressure_drop_pa': hyd.reference_pressure_drop_pa,
                                'reference_flow_kg_s': hyd.reference_flow_kg_s,
                                'water_density_kg_m3': hyd.water_density_kg_m3}}
@@ -407,6 +418,8 @@ class GraphPlan:
             section = copy.deepcopy(self._section(spec.name))
             for key, value in spec.params.items():
                 _set(section, key, value)
+            section.update(realtime.node_parameters(spec.name, self.rt_policy,
+                                                    self.opts.rt_priority, self.opts.cpu_affinity))
             if spec.name == RECORDER_NODE:
                 # Log times on the graph's clock: /clock in the sim-time modes (in lock-step
                 # the plant sends it every `clock_every_steps`, so log times are that coarse;
