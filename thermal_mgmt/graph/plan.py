@@ -240,9 +240,14 @@ class GraphPlan:
             raise UserError(f'{graph_path}: lap_player lookahead_steps {ahead!r}: must be an '
                             f'integer > {2 * LOCKSTEP_CLOCK_EVERY} (twice the lock-step /clock '
                             f'interval in steps)')
-        # lock-step has no deadline, and a ring busy at FIFO priority would take both cores
+        # Only the wall clock has deadlines. In the sim-time modes (lock-step, --rate R > 1)
+        # the ring runs as fast as it can: at FIFO priority it would take both cores and starve
+        # the recorder, which must lose nothing.
+        if self.sim_time and opts.realtime == 'on':
+            raise UserError('--realtime on: only at --rate 1 (wall clock); lock-step and '
+                            '--rate R > 1 run on sim time without deadlines (use auto or off)')
         self.rt_policy, self.rt_warning = realtime.resolve(
-            'off' if opts.lockstep else opts.realtime, opts.rt_priority)
+            'off' if self.sim_time else opts.realtime, opts.rt_priority)
         realtime.parse_cpus(opts.cpu_affinity)
         # the candidate active at step 0 (a switch at TIME 0 replaces --controller) and after
         self.initial_active, self.schedule = parse_switches(opts.switches, opts.controller, dt,
