@@ -1,4 +1,10 @@
-"""The graph gives the offline model's numbers: lock-step, --rate 10, single process, replay."""
+"""The graph gives the offline model's numbers: lock-step, --rate 10, single process, replay.
+
+The tolerances are the ones docs/graph.md states ("Parity"): lock-step, in one process or many,
+is the kernel's step order exactly (1e-6 K); `--rate 10` is a timed mode: a controller uses the
+latest value of each input and the plant closes a step without the pump's answer after 0.1 s of
+wall time, so a busy machine shifts the lap a little (0.1 K, 1 % of the heat flow).
+"""
 import json
 import subprocess
 
@@ -10,7 +16,11 @@ from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.model.simulate import Simulator
 
-TOL_MEAN_K, TOL_STD_K, TOL_HEAT = 0.3, 0.3, 0.02
+TEMPERATURES = ('mean_temperature_k', 'std_temperature_k', 'min_temperature_k',
+                'max_temperature_k')
+FLOWS = ('mean_flow_kg_s', 'mean_heat_flow_kw', 'mean_hydraulic_power_w')
+EXACT_K, EXACT_REL = 1e-6, 1e-6        # lock-step: the same arithmetic in the same order
+RATE_K, RATE_HEAT = 0.1, 0.01          # --rate 10: K on mean and std, relative on the heat flow
 
 
 @pytest.fixture(scope='module')
@@ -32,10 +42,12 @@ def run_json(*args, timeout=150):
     return json.loads(proc.stdout)
 
 
-def assert_parity(graph, reference):
-    assert abs(graph['mean_temperature_k'] - reference['mean_temperature_k']) <= TOL_MEAN_K
-    assert abs(graph['std_temperature_k'] - reference['std_temperature_k']) <= TOL_STD_K
-    assert abs(graph['mean_heat_flow_kw'] / reference['mean_heat_flow_kw'] - 1) <= TOL_HEAT
+def assert_exact(graph, reference, abs_k=EXACT_K, rel=EXACT_REL):
+    """Every metric equal: temperatures to `abs_k`, flows and powers to `rel`."""
+    for key in TEMPERATURES:
+        assert graph[key] == pytest.approx(reference[key], rel=0, abs=abs_k), key
+    for key in FLOWS:
+        assert graph[key] == pytest.approx(reference[key], rel=rel), key
     assert graph['duration_s'] == reference['duration_s']
 
 
@@ -51,11 +63,7 @@ def test_lockstep_multiprocess_parity(lockstep_run, lap_file):
     assert result['ok'] and result['crashed'] == []
     assert result['run']['steps'] == 4000 and not result['run']['single_process']
     assert result['run']['anti_windup'] == 'conditional'  # the running nodes' default
-    reference = offline(lap_file, 'pid', result['run'])
-    assert_parity(result['metrics'], reference)
-    # lock-step reproduces the kernel's step order exactly
-    assert result['metrics']['mean_temperature_k'] == pytest.approx(
-        reference['mean_temperature_k'], abs=1e-6)
+    assert_exact(result['metrics'], offline(lap_file, 'pid', result['run']))
     assert (bag / f'{bag.name}_0.mcap').exists() and (bag / 'metadata.yaml').exists()
 
 
@@ -65,14 +73,19 @@ def test_rate10_parity(lap_file, tmp_path):
                       '--bag', tmp_path / 'ff_pid_rate10')
     assert result['ok']
     assert result['run']['rate'] == 10.0 and result['run']['anti_windup'] == 'none'
-    assert_parity(result['metrics'], offline(lap_file, 'ff_pid', result['run']))
+    graph, reference = result['metrics'], offline(lap_file, 'ff_pid', result['run'])
+    for key in ('mean_temperature_k', 'std_temperature_k'):
+        assert graph[key] == pytest.approx(reference[key], abs=RATE_K), key
+    heat = graph['mean_heat_flow_kw']
+    assert heat == pytest.approx(reference['mean_heat_flow_kw'], rel=RATE_HEAT)
+    assert graph['duration_s'] == reference['duration_s']
 
 
 def test_single_process_lockstep_parity(lap_file, tmp_path):
     result = run_json('--controller', 'mechanical', '--lockstep', '--single-process', '--laps', 1,
                       '--lap', lap_file, '--bag', tmp_path / 'mech')
     assert result['ok'] and result['run']['single_process']
-    assert_parity(result['metrics'], offline(lap_file, 'mechanical', result['run']))
+    assert_exact(result['metrics'], offline(lap_file, 'mechanical', result['run']))
 
 
 def test_replay_reproduces_metrics(lockstep_run, tmp_path):
@@ -84,6 +97,4 @@ def test_replay_reproduces_metrics(lockstep_run, tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     replay = json.loads(proc.stdout)
     assert replay['run']['laps'] == 2 and 'replayed lap' in replay['run']['lap']
-    assert_parity(replay['metrics'], result['metrics'])
-    assert replay['metrics']['mean_temperature_k'] == pytest.approx(
-        result['metrics']['mean_temperature_k'], abs=1e-9)
+    assert_exact(replay['metrics'], result['metrics'], abs_k=1e-9, rel=1e-12)

@@ -1,0 +1,406 @@
+"""Generate the tables of docs/ from the code, so the docs cannot drift from it.
+
+Blocks between `<!-- generated:NAME -->` and `<!-- end generated:NAME -->` in docs/*.md are
+rewritten from:
+
+- `topics`: the topic constants of thermal_mgmt/topics.py (their comments say type and unit) and
+  every `create_publisher` / `create_subscription` call in the package that names one of them;
+- `node-parameters`: every `declare_parameter('name', default[, ParameterDescriptor(...)])` call
+  in the package, by node class;
+- `graph-config`: the node sections of config/graph.yaml, with their comments;
+- `model-parameters`: the `/**` section of config/thermal_mgmt.yaml, with their comments;
+- `layering`: the imports between the package's parts, as a Mermaid graph.
+
+The code is read (ast), never imported, so the script needs neither ROS nor numba. Usage:
+`python tools/gen_docs.py` rewrites the blocks; `--check` only reports stale ones (exit 1).
+"""
+import argparse
+import ast
+import re
+import sys
+import tokenize
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / 'thermal_mgmt'
+DOCS = ROOT / 'docs'
+_BLOCK = re.compile(r'(<!-- generated:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- end generated:'
+                    r'(?P=name) -->)', re.S)
+
+
+# ----------------------------------------------------------------------------- source reading
+class Module:
+    """One parsed module: its tree, its comments by line, its imports and module constants."""
+
+    def __init__(self, path):
+        self.path = path
+        self.name = '.'.join(path.relative_to(ROOT).with_suffix('').parts)
+        if self.name.endswith('.__init__'):
+            self.name = self.name[:-len('.__init__')]
+        self.text = path.read_text(encoding='utf-8')
+        self.tree = ast.parse(self.text)
+        self.comments = {}
+        with path.open('rb') as stream:
+            for tok in tokenize.tokenize(stream.readline):
+                if tok.type == tokenize.COMMENT:
+                    self.comments[tok.start[0]] = tok.string.lstrip('#').strip()
+        self.modules = {}      # local alias -> module name (import x.y as z, from x import y)
+        self.names = {}        # local alias -> (module name, name) (from x.y import name)
+        for node in ast.walk(self.tree):
+            if isinstance(node, ast.Import):
+                for alias in node.names:
+                    self.modules[alias.asname or alias.name.split('.')[0]] = (
+                        alias.name if alias.asname else alias.name.split('.')[0])
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                for alias in node.names:
+                    local = alias.asname or alias.name
+                    self.modules.setdefault(local, f'{node.module}.{alias.name}')
+                    self.names[local] = (node.module, alias.name)
+        self.constants = {}
+        for node in self.tree.body:
+            if isinstance(node, ast.Assign) and len(node.targets) == 1 \
+                    and isinstance(node.targets[0], ast.Name):
+                self.constants[node.targets[0].id] = node.value
+
+    def imported_type(self, expr):
+        """`pkg/msg/Type` of a message class expression, or its source text."""
+        if isinstance(expr, ast.Name) and expr.id in self.names:
+            module, name = self.names[expr.id]
+            return module.replace('.msg', '').replace('.', '/') + '/' + name
+        return ast.unparse(expr)
+
+
+def read_package():
+    """{module name: Module} of every module of the package."""
+    return {m.name: m for m in (Module(p) for p in sorted(PACKAGE.rglob('*.py')))}
+
+
+class Resolver:
+    """Resolves an expression to a topic name or a constant across the package's modules."""
+
+    def __init__(self, modules):
+        self.modules = modules
+        topics = modules['thermal_mgmt.topics']
+        # functions of topics.py that build a topic name: their f-string with <arg> holes
+        self.patterns = {}
+        for node in topics.tree.body:
+            if isinstance(node, ast.FunctionDef):
+                for ret in ast.walk(node):
+                    if isinstance(ret, ast.Return) and isinstance(ret.value, ast.JoinedStr):
+                        self.patterns[node.name] = ''.join(
+                            part.value if isinstance(part, ast.Constant)
+                            else f'<{ast.unparse(part.value)}>' for part in ret.value.values)
+
+    def value(self, module, expr, depth=0):
+        """The constant value of `expr` in `module` (str/number/bool), or None."""
+        if depth > 8:
+            return None
+        if isinstance(expr, ast.Constant):
+            return expr.value
+        if isinstance(expr, ast.Name):
+            if expr.id in module.constants:
+                return self.value(module, module.constants[expr.id], depth + 1)
+            if expr.id in module.names:
+                source, name = module.names[expr.id]
+                other = self.modules.get(source)
+                if other and name in other.constants:
+                    return self.value(other, other.constants[name], depth + 1)
+            return None
+        if isinstance(expr, ast.Attribute) and isinstance(expr.value, ast.Name):
+            other = self.modules.get(module.modules.get(expr.value.id, ''))
+            if other and expr.attr in other.constants:
+                return self.value(other, other.constants[expr.attr], depth + 1)
+            return None
+        if isinstance(expr, ast.Call):
+            func = expr.func
+            name = func.attr if isinstance(func, ast.Attribute) else getattr(func, 'id', None)
+            return self.patterns.get(name)
+        return None
+
+
+def _node_name(cls):
+    """The default `node_name` of a node class's __init__, or None."""
+    for item in cls.body:
+        if isinstance(item, ast.FunctionDef) and item.name == '__init__':
+            args = item.args.args + item.args.kwonlyargs
+            defaults = ([None] * (len(item.args.args) - len(item.args.defaults))
+                        + list(item.args.defaults) + list(item.args.kw_defaults))
+            for arg, default in zip(args, defaults):
+                if arg.arg == 'node_name' and isinstance(default, ast.Constant):
+                    return default.value
+    return None
+
+
+def _classes(module):
+    """(class node, node name) of every class of a module, methods searched inside."""
+    return [(node, _node_name(node)) for node in ast.walk(module.tree)
+            if isinstance(node, ast.ClassDef)]
+
+
+def _cell(text):
+    return str(text).replace('|', '\\|').replace('\n', ' ')
+
+
+def _short(module_name):
+    return module_name.removeprefix('thermal_mgmt.')
+
+
+# ----------------------------------------------------------------------------- topics
+def _endpoint_kind(call):
+    """The kind of endpoint a call creates: 'pub', 'sub', 'helper' or None.
+
+    'pub'/'sub': create_publisher/create_subscription(type, topic, ...); 'helper': a publisher
+    class of the package called as XxxPublisher(node, topic).
+    """
+    if not isinstance(call, ast.Call) or len(call.args) < 2:
+        return None
+    func = call.func
+    name = func.attr if isinstance(func, ast.Attribute) else getattr(func, 'id', '')
+    if name == 'create_publisher':
+        return 'pub'
+    if name == 'create_subscription':
+        return 'sub'
+    return 'helper' if name.endswith('Publisher') and name[:1].isupper() else None
+
+
+def topics_table(modules):
+    """The topic table: topics.py's constants and who publishes and subscribes each."""
+    topics = modules['thermal_mgmt.topics']
+    resolver = Resolver(modules)
+    rows = {}
+    for node in topics.tree.body:
+        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Constant) \
+                and isinstance(node.value.value, str) and node.value.value.startswith('/'):
+            rows[node.value.value] = {'const': node.targets[0].id,
+                                      'meaning': topics.comments.get(node.lineno, ''),
+                                      'types': set(), 'pubs': set(), 'subs': set()}
+    for func in (n for n in topics.tree.body if isinstance(n, ast.FunctionDef)):
+        if func.name in resolver.patterns:
+            doc = (ast.get_docstring(func) or '').split('\n')[0]
+            rows[resolver.patterns[func.name]] = {'const': f'{func.name}()', 'meaning': doc,
+                                                  'types': set(), 'pubs': set(), 'subs': set()}
+    for module in modules.values():
+        for cls, node_name in _classes(module) or [(module.tree, None)]:
+            for call in ast.walk(cls):
+                kind = _endpoint_kind(call)
+                if kind is None:
+                    continue
+                topic = resolver.value(module, call.args[1])
+                if isinstance(topic, str) and topic.startswith('~/') and node_name:
+                    topic = f'/{node_name}/{topic[2:]}'
+                if topic not in rows:
+                    continue
+                row = rows[topic]
+                if kind != 'helper':
+                    row['types'].add(module.imported_type(call.args[0]))
+                row['subs' if kind == 'sub' else 'pubs'].add(_short(module.name))
+    lines = ['| topic | type | unit, meaning (topics.py) | published in | subscribed in |',
+             '|---|---|---|---|---|']
+    for topic, row in rows.items():
+        declared = row['meaning'].split(',')[0].split(' ')[0]
+        types = ', '.join(sorted(t for t in row['types'] if '/' in t)) or (
+            declared if '/' in declared else '-')
+        lines.append(f'| `{topic}` | {types} | {_cell(row["meaning"])} | '
+                     f'{", ".join(sorted(row["pubs"])) or "-"} | '
+                     f'{", ".join(sorted(row["subs"])) or "-"} |')
+    return '\n'.join(lines) + '\n'
+
+
+# ----------------------------------------------------------------------------- parameters
+def _descriptor_text(descriptor, func):
+    """Description and ranges of a ParameterDescriptor(...) expression (or a local name of one)."""
+    if isinstance(descriptor, ast.Name):
+        for node in ast.walk(func):
+            if isinstance(node, ast.Assign) and any(
+                    isinstance(t, ast.Name) and t.id == descriptor.id for t in node.targets):
+                descriptor = node.value
+    if not isinstance(descriptor, ast.Call):
+        return ''
+    parts = []
+    for kw in descriptor.keywords:
+        if kw.arg == 'description' and isinstance(kw.value, ast.Constant):
+            parts.append(str(kw.value.value))
+        elif kw.arg in ('floating_point_range', 'integer_range'):
+            for rng in ast.walk(kw.value):
+                if isinstance(rng, ast.Call):
+                    bounds = {k.arg: ast.unparse(k.value) for k in rng.keywords}
+                    if 'from_value' in bounds or 'to_value' in bounds:
+                        parts.append(f'range {bounds.get("from_value", "?")}..'
+                                     f'{bounds.get("to_value", "?")}')
+        elif kw.arg == 'read_only' and isinstance(kw.value, ast.Constant) and kw.value.value:
+            parts.append('read-only')
+        elif kw.arg == 'dynamic_typing' and isinstance(kw.value, ast.Constant) and kw.value.value:
+            parts.append('any type')
+    return '; '.join(parts)
+
+
+def _default_text(resolver, module, expr):
+    value = resolver.value(module, expr)
+    if value is not None and not isinstance(expr, ast.Call):
+        return repr(value)
+    return ast.unparse(expr)
+
+
+def parameter_table(modules):
+    """Every literally named parameter the package's classes declare, by class."""
+    resolver = Resolver(modules)
+    lines = ['| node | module | parameter | default | descriptor |', '|---|---|---|---|---|']
+    for module in modules.values():
+        for cls, node_name in _classes(module):
+            for func in (f for f in cls.body if isinstance(f, ast.FunctionDef)):
+                for call in ast.walk(func):
+                    if not (isinstance(call, ast.Call) and isinstance(call.func, ast.Attribute)
+                            and call.func.attr == 'declare_parameter' and call.args
+                            and isinstance(call.args[0], ast.Constant)):
+                        continue
+                    default = (_default_text(resolver, module, call.args[1])
+                               if len(call.args) > 1 else '-')
+                    descriptor = call.args[2] if len(call.args) > 2 else next(
+                        (k.value for k in call.keywords if k.arg == 'descriptor'), None)
+                    owner = node_name or f'every {cls.name}'
+                    lines.append(f'| {_cell(owner)} | {_short(module.name)} | '
+                                 f'`{call.args[0].value}` | '
+                                 f'`{_cell(default)}` | '
+                                 f'{_cell(_descriptor_text(descriptor, func)) or "-"} |')
+    return '\n'.join(lines) + '\n'
+
+
+# ----------------------------------------------------------------------------- YAML files
+def _yaml_rows(path, root_keys=None):
+    """(dotted key, value text, comment) of every scalar or list in a YAML mapping file."""
+    text = path.read_text(encoding='utf-8')
+    lines = text.splitlines()
+
+    def comment_at(line_no):
+        line = lines[line_no]
+        if '#' not in line:
+            return ''
+        column = line.index('#')
+        parts = [line[column + 1:].strip()]
+        for follow in lines[line_no + 1:]:      # a comment continued below, at the same column
+            if follow.strip().startswith('#') and follow.index('#') == column:
+                parts.append(follow[column + 1:].strip())
+            else:
+                break
+        return ' '.join(parts)
+
+    rows = []
+
+    def walk(node, prefix):
+        for key_node, value in node.value:
+            key = f'{prefix}{key_node.value}'
+            if isinstance(value, yaml.MappingNode):
+                walk(value, key + '.')
+            elif isinstance(value, yaml.SequenceNode):
+                items = [v.value for v in value.value]
+                shown = (f'[{items[0]} .. {items[-1]}] ({len(items)} values)' if len(items) > 4
+                         else '[' + ', '.join(items) + ']')
+                rows.append((key, shown, comment_at(key_node.start_mark.line)))
+            else:
+                rows.append((key, value.value, comment_at(key_node.start_mark.line)))
+
+    root = yaml.compose(text)
+    for key_node, value in root.value:
+        if root_keys is None or key_node.value in root_keys:
+            walk(value, f'{key_node.value}.')
+    return rows
+
+
+def graph_config_table(_modules):
+    """The node sections of config/graph.yaml."""
+    lines = ['| node section | parameter | value | comment |', '|---|---|---|---|']
+    for key, value, comment in _yaml_rows(ROOT / 'config' / 'graph.yaml'):
+        section, _, name = key.partition('.ros__parameters.')
+        lines.append(f'| {section} | `{name}` | `{_cell(value)}` | {_cell(comment) or "-"} |')
+    return '\n'.join(lines) + '\n'
+
+
+def model_parameter_table(_modules):
+    """The model parameters (`/**` of config/thermal_mgmt.yaml)."""
+    lines = ['| parameter | value | source, why (the file\'s comment) |', '|---|---|---|']
+    for key, value, comment in _yaml_rows(ROOT / 'config' / 'thermal_mgmt.yaml', {'/**'}):
+        name = key.removeprefix('/**.ros__parameters.')
+        lines.append(f'| `{name}` | `{_cell(value)}` | {_cell(comment) or "-"} |')
+    return '\n'.join(lines) + '\n'
+
+
+# ----------------------------------------------------------------------------- layering
+def _part(module_name):
+    """The part of the package a module belongs to: its subpackage or top-level module."""
+    parts = module_name.split('.')
+    return parts[1] if len(parts) > 1 else None
+
+
+def layering_graph(modules):
+    """A Mermaid graph of which part of the package imports which (function-local included)."""
+    edges = set()
+    for module in modules.values():
+        source = _part(module.name)
+        for node in ast.walk(module.tree):
+            targets = []
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                targets = [node.module] + [f'{node.module}.{a.name}' for a in node.names]
+            for target in targets:
+                if target in modules or target.startswith('thermal_mgmt.'):
+                    part = _part(target)
+                    if part and source and part != source and (
+                            target in modules or f'thermal_mgmt.{part}' in modules):
+                        edges.add((source, part))
+    lines = ['```mermaid', 'graph LR']
+    lines += [f'    {a} --> {b}' for a, b in sorted(edges)]
+    lines.append('```')
+    return '\n'.join(lines) + '\n'
+
+
+GENERATORS = {'topics': topics_table, 'node-parameters': parameter_table,
+              'graph-config': graph_config_table, 'model-parameters': model_parameter_table,
+              'layering': layering_graph}
+
+
+# ----------------------------------------------------------------------------- rewriting
+def render(text, modules):
+    """`text` with every generated block rewritten; ValueError on an unknown block name."""
+    def replace(match):
+        name = match.group('name')
+        if name not in GENERATORS:
+            raise ValueError(f'unknown generated block "{name}" (known: {", ".join(GENERATORS)})')
+        return match.group(1) + GENERATORS[name](modules) + match.group(4)
+    return _BLOCK.sub(replace, text)
+
+
+def stale_pages(write=False):
+    """Pages of docs/ whose generated blocks differ from the code (rewritten if `write`)."""
+    modules = read_package()
+    stale = []
+    for page in sorted(DOCS.glob('*.md')):
+        text = page.read_text(encoding='utf-8')
+        new = render(text, modules)
+        if new != text:
+            stale.append(page)
+            if write:
+                page.write_text(new, encoding='utf-8')
+    return stale
+
+
+def main(argv=None):
+    """Rewrite the generated blocks of docs/ (or, with --check, list the stale pages)."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--check', action='store_true',
+                        help='only report stale pages (exit 1 if any)')
+    args = parser.parse_args(argv)
+    stale = stale_pages(write=not args.check)
+    for page in stale:
+        verb = 'stale' if args.check else 'rewrote'
+        print(f'{verb}: {page.relative_to(ROOT)}', file=sys.stderr if args.check else sys.stdout)
+    if args.check and stale:
+        print('run `python tools/gen_docs.py` to regenerate', file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
