@@ -106,6 +106,9 @@ def test_play_clock_and_offset(graph, bag_dir):
     graph.spin_for(0.2)
     code, out = stop(proc)
     assert code == 0, out
-    assert data and all(d >= 60 for d in data)  # offset 1 s skips the first ~100 messages
+    with open_bag(bag_dir) as bag:   # every message from 1 s into the bag on, none before
+        expected = [msg.data for m, msg in bag.decoded([OTHER], log_time_order=True)
+                    if m.log_time_ns >= T0 + 10**9]
+    assert data == expected
     assert len(clocks) >= 10 and clocks == sorted(clocks)
     assert T0 + 10**9 <= clocks[0] <= T0 + 10**9 + 10**8

@@ -3,6 +3,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import yaml
 
@@ -118,11 +119,18 @@ def test_simulate_outputs(tmp_path):
                  '--plot', str(png), '--json')
     assert result.returncode == 0, result.stderr
     payload = yaml.safe_load(result.stdout)
-    assert payload['metrics']['heat_saving_kw'] == pytest.approx(
-        payload['reference']['metrics']['mean_heat_flow_kw'] - payload['metrics']['mean_heat_flow_kw'])
     header = csv.read_text().splitlines()[0].split(',')
     assert header[:5] == ['time_s', 'speed_rpm', 'full_load', 'target_k', 'temperature_k']
-    assert len(csv.read_text().splitlines()) == 1 + 11400
+    # one row per control step of the lap: its duration over the config's period
+    config = load_config(default_config_path())
+    steps = round(load_lap(default_lap_path()).duration_s / config.control.period_s)
+    series = np.genfromtxt(csv, delimiter=',', names=True)
+    assert series.size == steps
+    # the metrics are those of the written series (the CSV rounds to 6 digits)
+    metrics = payload['metrics']
+    assert metrics['mean_temperature_k'] == pytest.approx(series['temperature_k'].mean(), abs=1e-3)
+    assert metrics['mean_heat_flow_kw'] == pytest.approx(series['heat_flow_w'].mean() / 1e3,
+                                                         rel=1e-5)
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     assert sorted(p.name for p in tmp_path.iterdir()) == ['lap.csv', 'lap.png']
     umask = os.umask(0)
@@ -139,4 +147,27 @@ def test_tune_reports_paper_and_exact():
         assert gains['ki_kg_k_s2'] < 0 and gains['kp_kg_k_s'] < 0 and gains['kd_kg_k'] < 0
         assert gains['kp_kg_k_s'] == pytest.approx(gains['ki_kg_k_s2'] * (gains['tau_e_s'] + 0.2))
         assert 1.0 / (gains['ki_kg_k_s2'] * gains['k_se_k_s_kg']) == pytest.approx(5.0)
-    assert out['ratio_exact_to_paper']['tau_e'] != pytest.approx(1.0, abs=0.05)
+    # tau_e at 1.2 kg/s and the lap's mean full-load speed, from the paper's equations here:
+    # paper C/alpha_w0, exact C/(chi alpha_c + alpha_eff); the docs quote 1.58x and 1.85x
+    config = load_config(default_config_path())
+    e, c = config.engine, config.combustion
+    speed = out['operating_point']['speed_rpm']
+    alpha_c = np.interp(speed, c.speed_rpm, c.full_load_htc_w_m2_k)
+    alpha_w0 = e.reference_htc_w_m2_k * (1.2 / e.reference_flow_kg_s) ** e.reynolds_exponent
+    alpha_eff = alpha_w0 / (1 + e.water_wetted_area_m2 * alpha_w0 / (1.2 * e.water_heat_capacity_j_kg_k))
+    capacity = e.solid_heat_capacity_j_kg_k * e.solid_density_kg_m3 * e.wall_thickness_m
+    assert out['paper']['tau_e_s'] == pytest.approx(capacity / alpha_w0, rel=1e-12)
+    assert out['exact']['tau_e_s'] == pytest.approx(
+        capacity / (e.area_ratio_chi * alpha_c + alpha_eff), rel=1e-12)
+    # the exact gain is the slope of the steady state over the flow (central difference)
+    act = np.interp(speed, c.speed_rpm, c.full_load_act_k)
+
+    def steady_k(flow):
+        a_w = e.reference_htc_w_m2_k * (flow / e.reference_flow_kg_s) ** e.reynolds_exponent
+        a_eff = a_w / (1 + e.water_wetted_area_m2 * a_w / (flow * e.water_heat_capacity_j_kg_k))
+        gas = e.area_ratio_chi * alpha_c
+        return (gas * act + a_eff * e.inlet_water_temperature_k) / (gas + a_eff)
+    slope = (steady_k(1.2 + 1e-6) - steady_k(1.2 - 1e-6)) / 2e-6
+    assert out['exact']['k_se_k_s_kg'] == pytest.approx(slope, rel=1e-6)
+    assert out['ratio_exact_to_paper']['tau_e'] == pytest.approx(1.58, abs=0.005)
+    assert out['ratio_exact_to_paper']['k_se'] == pytest.approx(1.85, abs=0.005)

@@ -1,8 +1,14 @@
-"""The pure model: physics, pump, laws, PID, and the paper's lumped-model headlines."""
+"""The pure model: physics, pump, laws, PID, and the paper's lumped-model headlines.
+
+Each check is against a quantity computed here, independently of the code under test: an RK4
+integration of the ODE, the lap's energy balance, the steady state of a constant lap, a PID step
+by hand, the paper's figures.
+"""
 import math
 
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
 from thermal_mgmt.model import physics
 from thermal_mgmt.model.lap import load_lap
@@ -113,6 +119,19 @@ def test_pid_sign_and_terms(config):
     assert d > 0  # rising temperature: derivative on the measurement adds flow
 
 
+def test_pid_two_steps_by_hand(config):
+    """kP -1.4, kI -0.05, kD -1.0, filter 0.05 s, dt 0.01 s, from a bumpless start at 1 kg/s.
+
+    Step 1, T 407 -> 407.01 K: error -0.01 K, P = 0.014; raw derivative of -T: -1 K/s, filtered
+    -1 * 0.01/0.06 = -1/6, D = 1/6; I = 1 + (-0.05)(-0.01)(0.01) = 1.000005.
+    Step 2, T held: raw 0, filtered -1/6 * (1 - 1/6) = -5/36, D = 5/36; I = 1.00001.
+    """
+    pid = _pid(config)
+    pid.reset(1.0, 407.0, 407.0)
+    assert pid.update(407.0, 407.01, 0.01) == pytest.approx(0.014 + 1.000005 + 1 / 6, abs=1e-12)
+    assert pid.update(407.0, 407.01, 0.01) == pytest.approx(0.014 + 1.00001 + 5 / 36, abs=1e-12)
+
+
 @pytest.mark.parametrize('mode', ['none', 'conditional', 'back_calculation'])
 def test_anti_windup_modes(config, mode):
     """Held hot for 60 s then at target: without anti-windup the integral runs away."""
@@ -173,11 +192,101 @@ def test_headline_mechanical_and_feedforward(sim, reference):
     assert ff.metrics['std_temperature_k'] < 0.6 * reference.metrics['std_temperature_k']
 
 
-def test_headline_heat_saving(sim, reference):
-    """Shifting the target to 470 K saves 5 +/- 1.5 kW, 10 +/- 3 % of the heat to the water."""
-    kw, share = heat_saving(sim.run('pid', target_k=470.0).metrics, reference.metrics)
-    assert kw == pytest.approx(5.0, abs=1.5)
-    assert share == pytest.approx(0.10, abs=0.03)
+def _gas_side_heat_kw(config, result):
+    """Lap mean of the heat the combustion side puts into the head, A chi <alpha_c> (T_mod - T).
+
+    In a periodic lap the head stores nothing net, so this equals the heat to the water. The
+    maps are interpolated here from the config arrays, T by the trapezoid over each step.
+    """
+    e, c, s = config.engine, config.combustion, result.series
+    full, speed = s['full_load'], s['speed_rpm']
+    htc = np.where(full, np.interp(speed, c.speed_rpm, c.full_load_htc_w_m2_k),
+                   np.interp(speed, c.speed_rpm, c.coasting_htc_w_m2_k))
+    act = np.where(full, np.interp(speed, c.speed_rpm, c.full_load_act_k),
+                   np.interp(speed, c.speed_rpm, c.coasting_act_k))
+    temperature = s['temperature_k']
+    step_mean = (temperature + np.r_[temperature[1:], temperature[0]]) / 2
+    return float(np.mean(e.water_wetted_area_m2 * e.area_ratio_chi * htc * (act - step_mean))) / 1e3
+
+
+@pytest.mark.parametrize('strategy, target', [('mechanical', None), ('pid', 407.0),
+                                              ('pid', 470.0), ('ff_pid', 407.0)])
+def test_heat_to_the_water_is_the_lap_energy_balance(config, sim, reference, strategy, target):
+    """The heat the plant reports leaving to the water equals the heat the gas puts in (1e-4)."""
+    result = reference if strategy == 'mechanical' else sim.run(strategy, target_k=target)
+    assert result.metrics['mean_heat_flow_kw'] == pytest.approx(
+        _gas_side_heat_kw(config, result), rel=1e-4)
+
+
+def test_headline_heat_saving(config, sim, reference):
+    """Shifting the target to 470 K saves 5 +/- 1.5 kW, 10 +/- 3 % of the heat to the water.
+
+    The saving is checked on the energy balance (heat the gas puts in, mechanical minus 470 K),
+    not on the code's own difference of means.
+    """
+    hot = sim.run('pid', target_k=470.0)
+    kw, share = heat_saving(hot.metrics, reference.metrics)
+    balance_ref = _gas_side_heat_kw(config, reference)
+    balance_kw = balance_ref - _gas_side_heat_kw(config, hot)
+    assert kw == pytest.approx(balance_kw, abs=0.01)
+    assert share == pytest.approx(balance_kw / balance_ref, abs=0.001)
+    assert balance_kw == pytest.approx(5.0, abs=1.5)
+    assert balance_kw / balance_ref == pytest.approx(0.10, abs=0.03)
+
+
+# --------------------------------------------------------------- the root finders, analytically
+SPEED_RPM, MAX_K = 7000.0, 410.0    # a map node of the config: no interpolation
+
+
+@pytest.fixture(scope='module')
+def constant_lap(tmp_path_factory):
+    """A lap at constant speed and full load: the last lap sits at the steady state."""
+    path = tmp_path_factory.mktemp('lap') / 'constant.csv'
+    path.write_text(f'time_s,speed_rpm,load\n0,{SPEED_RPM},full_load\n100,{SPEED_RPM},full_load\n')
+    return load_lap(path)
+
+
+def _steady_state_inputs(config):
+    """(chi <alpha_c>, T_mod, alpha_w(m), alpha_eff(m)) of the constant lap, from the paper's eqs."""
+    e, c = config.engine, config.combustion
+    i = list(c.speed_rpm).index(SPEED_RPM)
+    gas = e.area_ratio_chi * c.full_load_htc_w_m2_k[i]
+
+    def alpha_w(flow):
+        return e.reference_htc_w_m2_k * (flow / e.reference_flow_kg_s) ** e.reynolds_exponent
+
+    def alpha_eff(flow):   # T_w = T_wi + Q/(m c_pw), Q = A alpha_w (T - T_w), solved for T_w
+        return alpha_w(flow) / (1 + e.water_wetted_area_m2 * alpha_w(flow)
+                                / (flow * e.water_heat_capacity_j_kg_k))
+    return gas, c.full_load_act_k[i], alpha_w, alpha_eff
+
+
+def _flow_for_steady_state(config, temperature_k):
+    """The flow whose steady state is `temperature_k`: chi a_c (T_mod - T) = alpha_eff (T - T_wi)."""
+    gas, act, _, alpha_eff = _steady_state_inputs(config)
+    t_wi = config.engine.inlet_water_temperature_k
+    needed = gas * (act - temperature_k) / (temperature_k - t_wi)
+    return brentq(lambda m: alpha_eff(m) - needed, 0.01, 100.0, xtol=1e-15, rtol=1e-15)
+
+
+def test_mechanical_ratio_on_a_constant_lap(config, constant_lap):
+    """The ratio whose lap maximum is 410 K: the steady-state flow over the speed."""
+    flow = _flow_for_steady_state(config, MAX_K)
+    assert config.pump.min_flow_kg_s < flow < config.pump.max_flow_kg_s
+    ratio = Simulator(config, constant_lap).mechanical_ratio(MAX_K)
+    assert ratio == pytest.approx(flow / SPEED_RPM, rel=1e-7)
+
+
+def test_feedforward_target_for_max_on_a_constant_lap(config, constant_lap):
+    """The feed-forward target whose maximum is 410 K: the target at which the law, neglecting
+    the water heating (T_w = T_wi), asks for the flow whose true steady state is 410 K."""
+    flow = _flow_for_steady_state(config, MAX_K)
+    gas, act, alpha_w, _ = _steady_state_inputs(config)
+    t_wi = config.engine.inlet_water_temperature_k
+    target = (gas * act + alpha_w(flow) * t_wi) / (gas + alpha_w(flow))
+    assert target < MAX_K       # the law's bias: the head runs hotter than its target
+    found = Simulator(config, constant_lap).target_for_max('feedforward', MAX_K)
+    assert found == pytest.approx(target, abs=1e-5)
 
 
 def test_anticyclical_target_raises_coasting_temperature(sim):
@@ -192,6 +301,7 @@ def test_mechanical_flow_is_proportional_to_speed(sim, reference):
     ratio = reference.ratio_kg_s_rpm
     command = reference.series['command_kg_s']
     assert np.allclose(command, ratio * reference.series['speed_rpm'])
+
 
 
 def test_periodic_steady_state(config):

@@ -1,6 +1,8 @@
 """The ament_python package: package.xml format 3, setup.py entry points, installed data."""
 import importlib
 import pathlib
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 from importlib.metadata import entry_points
 
@@ -36,8 +38,15 @@ def test_setup_cfg_installs_scripts_where_ros2_run_looks():
 
 
 def test_model_package_has_no_ros_import():
-    """One source of truth for physics and laws, usable without ROS."""
-    for path in (ROOT / 'thermal_mgmt' / 'model').glob('*.py'):
-        text = path.read_text()
-        for banned in ('import rclpy', 'from rclpy', '_msgs'):
-            assert banned not in text, f'{path.name}: {banned}'
+    """One source of truth usable without ROS: importing every model module in a fresh
+    interpreter loads no rclpy, rcl* or message package."""
+    code = ('import importlib, pkgutil, sys\n'
+            'import thermal_mgmt.model as m\n'
+            'for info in pkgutil.walk_packages(m.__path__, m.__name__ + "."):\n'
+            '    importlib.import_module(info.name)\n'
+            'print(" ".join(sorted(n for n in sys.modules if n.split(".")[0].startswith("rcl")'
+            ' or n.split(".")[0].endswith(("_msgs", "_interfaces")))))')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == []

@@ -1,5 +1,6 @@
 """Offline studies: the paper's Monte Carlo trends and feasible ranges, computed from the default
-config; the two simulation code paths agree; the CLI writes what it promises; bad input exits 2.
+config; the compiled Monte Carlo path against an independent step-by-step loop of the model's
+functions (the nodes' way); the CLI writes what it promises; bad input exits 2.
 
 Everything here is computed from the shipped config and lap (nothing hard-coded but the paper's
 statements and their tolerances).
@@ -12,10 +13,13 @@ import pytest
 
 from thermal_mgmt import paths, studies
 from thermal_mgmt.cli import main
+from thermal_mgmt.model import physics
+from thermal_mgmt.model.combustion import CombustionModel
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.metrics import METRIC_KEYS
 from thermal_mgmt.model.params import load_config
-from thermal_mgmt.model.simulate import Simulator, gains_vector
+from thermal_mgmt.model.pid import Pid
+from thermal_mgmt.model.simulate import Simulator
 
 TARGET_K = 407.0  # the paper's Monte Carlo target
 
@@ -112,32 +116,72 @@ def test_range_with_std_within_6_k_is_60_k(pid_sweep):
     assert 50.0 <= limited['span_k'] <= 70.0, f'std <= 6 K range {limited["span_k"]:.2f} K (paper: 60 K)'
 
 
-def test_sweep_rows_and_reference(pid_sweep):
+def test_sweep_rows_and_reference(pid_sweep, simulator):
     rows = pid_sweep['rows']
     assert [r['target_k'] for r in rows] == pytest.approx(np.arange(360.0, 501.0))
     for row in rows:
         assert set(METRIC_KEYS) <= set(row)
+    # the saving at a target is the mechanical pump's heat minus that target's, each run alone
+    mechanical = simulator.run('mechanical', ratio=simulator.mechanical_ratio(407.0)).metrics
+    for row in rows[::35]:
+        alone = simulator.run('pid', target_k=row['target_k']).metrics
         assert row['heat_saving_kw'] == pytest.approx(
-            pid_sweep['reference']['mean_heat_flow_kw'] - row['mean_heat_flow_kw'])
+            mechanical['mean_heat_flow_kw'] - alone['mean_heat_flow_kw'], rel=1e-9, abs=1e-9)
     assert pid_sweep['reference']['max_temperature_k'] == pytest.approx(407.0, abs=1e-6)
     means = [r['mean_temperature_k'] for r in rows]
     assert pid_sweep['feasible_range']['span_k'] == pytest.approx(max(means) - min(means))
 
 
-# ----------------------------------------------------------------------------- code paths agree
+# ----------------------------------------------------------------------------- two code paths
+def stepwise_lap(config, lap, strategy, kp, ki, kd, target_k):
+    """One lap the way the nodes run it: Pid object, pump and plant steps, one step at a time.
+
+    The step order of docs/graph.md: T_k -> command u_k -> pump m_{k+1} -> plant T_{k+1} with
+    m_{k+1} held; samples T_k, m_{k+1}, the heat of step k. Metrics computed here with numpy.
+    """
+    e, p, h = config.engine, config.pump, config.hydraulics
+    dt = config.control.period_s
+    pid = Pid(config.with_pid(kp_kg_k_s=kp, ki_kg_k_s2=ki, kd_kg_k=kd).control.pid,
+              p.min_flow_kg_s, p.max_flow_kg_s)
+    combustion = CombustionModel(config.combustion)
+    ff_args = (e.area_ratio_chi, e.reference_htc_w_m2_k, e.reference_flow_kg_s,
+               e.reynolds_exponent, e.inlet_water_temperature_k, p.min_flow_kg_s, p.max_flow_kg_s)
+
+    def feedforward(speed, full):
+        if strategy != 'ff_pid':
+            return 0.0
+        return physics.feedforward_flow(*combustion.point(speed, full), target_k, *ff_args)
+    speeds, loads = lap.steps(dt)
+    temperature, flow = e.initial_temperature_k, config.initial_flow_kg_s
+    pid.reset(flow, target_k, temperature, feedforward_kg_s=feedforward(speeds[0], loads[0]))
+    samples = []
+    for speed, full in zip(speeds, loads):
+        command = pid.update(target_k, temperature, dt, feedforward_kg_s=feedforward(speed, full))
+        flow = physics.pump_step(flow, command, dt, p.time_constant_s, p.min_flow_kg_s,
+                                 p.max_flow_kg_s)
+        following, _, heat = physics.plant_step(temperature, flow, *combustion.point(speed, full),
+                                                dt, *e.plant_args())
+        samples.append((temperature, flow, heat))
+        temperature = following
+    t, m, q = np.array(samples).T
+    power = h.reference_pressure_drop_pa * (m / h.reference_flow_kg_s) ** 2 * m / h.water_density_kg_m3
+    return {'mean_temperature_k': t.mean(), 'std_temperature_k': t.std(),
+            'min_temperature_k': t.min(), 'max_temperature_k': t.max(), 'mean_flow_kg_s': m.mean(),
+            'mean_heat_flow_kw': q.mean() / 1e3, 'mean_hydraulic_power_w': power.mean(),
+            'max_hydraulic_power_w': power.max(), 'duration_s': lap.duration_s}
+
+
 @pytest.mark.parametrize('strategy', ['pid', 'ff_pid'])
-def test_run_sets_equals_run(simulator, config, strategy):
+def test_monte_carlo_path_equals_a_stepwise_loop(config, strategy):
+    """The compiled, blocked, parallel Monte Carlo gives each set the metrics of a plain loop."""
+    lap = load_lap(paths.default_lap_path())
     sets = [(-1.4, -0.05, -1.0), (-0.3, -0.2, -0.1), (-2.5, 0.0, -1.8)]
-    table = studies.run_gain_sets(simulator, strategy, np.array(sets), TARGET_K)
-    for row, (kp, ki, kd) in zip(table, sets):
-        pid = config.with_pid(kp_kg_k_s=kp, ki_kg_k_s2=ki, kd_kg_k=kd).control.pid
-        single = simulator.run(strategy, target_k=TARGET_K, pid_params=pid).metrics
+    table = studies.run_gain_sets(Simulator(config, lap, laps=1), strategy, np.array(sets),
+                                  TARGET_K)
+    for row, gains in zip(table, sets):
+        expected = stepwise_lap(config, lap, strategy, *gains, TARGET_K)
         for j, key in enumerate(METRIC_KEYS):
-            assert row[j] == pytest.approx(single[key], rel=1e-9, abs=1e-9), key
-    # and the raw run_sets path with the vector of the config's own parameters
-    raw = simulator.run_sets(strategy, gains_vector(config.control.pid)[None, :], TARGET_K)
-    assert studies.metrics_from_row(raw[0], simulator.lap.duration_s)['std_temperature_k'] == \
-        pytest.approx(simulator.run(strategy, target_k=TARGET_K).metrics['std_temperature_k'], rel=1e-9)
+            assert row[j] == pytest.approx(expected[key], rel=1e-9, abs=1e-9), (gains, key)
 
 
 # ----------------------------------------------------------------------------- pieces
