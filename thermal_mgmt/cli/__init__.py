@@ -1,7 +1,12 @@
 """`thermal-mgmt`: one console script, one module per group of subcommands.
 
 Each module in SUBCOMMAND_MODULES exposes `register(subparsers)`, which adds its subcommands and
-sets `func(args) -> int` on each. A UserError anywhere becomes one line on stderr and exit 2.
+sets `func(args) -> int` on each, and may list in NEGATIVE_VALUE_OPTIONS the options whose
+values can start with '-'. A UserError anywhere becomes one line on stderr and exit 2.
+
+Imports: the modules import at the top what building the parser needs anyway; a subcommand
+imports inside its function only what costs start-up time for the others or is optional there
+(rclpy and the graph launcher, matplotlib, tqdm, the bag player).
 """
 import argparse
 import importlib
@@ -9,15 +14,34 @@ import sys
 
 from thermal_mgmt.errors import UserError
 
-SUBCOMMAND_MODULES = ('thermal_mgmt.cli.offline', 'thermal_mgmt.cli.studies', 'thermal_mgmt.cli.graph',
-                      'thermal_mgmt.cli.bags')
+SUBCOMMAND_MODULES = ('thermal_mgmt.cli.offline', 'thermal_mgmt.cli.studies',
+                      'thermal_mgmt.cli.graph', 'thermal_mgmt.cli.bags')
 
 
 class _OneLineParser(argparse.ArgumentParser):
     """Usage errors as one line (what is wrong and what is allowed) and exit 2."""
 
+    negative_value_options = frozenset()
+
     def error(self, message):
+        """Print one line and exit 2."""
         self.exit(2, f'{self.prog}: error: {message}\n')
+
+    def parse_known_args(self, args=None, namespace=None):
+        """Parse, reading `--kp -3:-0.5` as argparse's documented `--kp=-3:-0.5`.
+
+        argparse takes an argument that starts with '-' and is not a plain negative number for
+        an option, so such values are joined to their option with '='.
+        """
+        args = list(sys.argv[1:] if args is None else args)
+        joined = []
+        for arg in args:
+            if (joined and joined[-1] in self.negative_value_options
+                    and arg.startswith('-') and (arg[1:2].isdigit() or arg[1:2] == '.')):
+                joined[-1] = f'{joined[-1]}={arg}'
+            else:
+                joined.append(arg)
+        return super().parse_known_args(joined, namespace)
 
 
 def build_parser():
@@ -34,9 +58,8 @@ def build_parser():
                 raise
             continue  # a group not built yet
         module.register(sub)
+        parser.negative_value_options |= set(getattr(module, 'NEGATIVE_VALUE_OPTIONS', ()))
     return parser
-
-
 
 
 def main(argv=None):

@@ -10,6 +10,7 @@ import sys
 
 from thermal_mgmt.bag import open_bag, recover_bag
 from thermal_mgmt.bag.errors import BagError
+from thermal_mgmt.cli.output import format_metrics, print_json
 
 
 def register(subparsers):
@@ -203,7 +204,6 @@ def _run_label(info, path):
 def cmd_analyze(args):
     """Run `analyze`."""
     from thermal_mgmt.analysis import run_metrics
-    from thermal_mgmt.cli.common import format_metrics, print_json
     from thermal_mgmt.model.metrics import METRIC_KEYS, heat_saving
     config = _config(args)
     metrics, series = run_metrics(args.bag, config=config, lap=args.lap)

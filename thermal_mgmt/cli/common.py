@@ -1,17 +1,22 @@
-"""Options and helpers shared by the offline subcommands."""
+"""The model options of the offline subcommands and the Simulator they describe."""
 import argparse
-import json
 import math
 
+from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.lap import load_lap
-from thermal_mgmt.model.metrics import METRIC_KEYS
 from thermal_mgmt.model.params import ANTI_WINDUP_MODES, load_config
 from thermal_mgmt.model.simulate import STRATEGIES, Simulator
 from thermal_mgmt.paths import default_config_path, default_lap_path
 
+_GAIN_OVERRIDES = (('kp', 'kp_kg_k_s'), ('ki', 'ki_kg_k_s2'), ('kd', 'kd_kg_k'))
 
-def add_model_options(parser, strategy=True):
-    """--config, --lap, --dt, --laps, --anti-windup, gains (and --strategy)."""
+
+def add_model_options(parser, strategy=True, gains=True):
+    """Add the model options: --config, --lap, --laps, --dt, --anti-windup, --json.
+
+    Also --strategy and the gain overrides --kp/--ki/--kd, unless the subcommand gives those a
+    meaning of its own (`montecarlo`: sampling ranges).
+    """
     if strategy:
         parser.add_argument('--strategy', required=True, choices=STRATEGIES,
                             help='flow strategy')
@@ -20,37 +25,38 @@ def add_model_options(parser, strategy=True):
     parser.add_argument('--lap', default=None, metavar='FILE',
                         help='lap CSV (default: config/default_lap.csv)')
     parser.add_argument('--laps', type=int, default=None, metavar='N',
-                        help='laps to run; metrics from the last (default: config simulation.laps)')
+                        help='laps to run, metrics of the last (default: config simulation.laps)')
     parser.add_argument('--dt', type=float, default=None, metavar='S',
                         help='control step in s (default: config control.period_s)')
     parser.add_argument('--anti-windup', choices=ANTI_WINDUP_MODES, default=None,
                         help='PID anti-windup (default: config; the paper used none)')
-    parser.add_argument('--kp', type=float, default=None, help='kP, kg/(K s) (<= 0)')
-    parser.add_argument('--ki', type=float, default=None, help='kI, kg/(K s^2) (<= 0)')
-    parser.add_argument('--kd', type=float, default=None, help='kD, kg/K (<= 0)')
+    if gains:
+        parser.add_argument('--kp', type=float, default=None, help='kP, kg/(K s) (<= 0)')
+        parser.add_argument('--ki', type=float, default=None, help='kI, kg/(K s^2) (<= 0)')
+        parser.add_argument('--kd', type=float, default=None, help='kD, kg/K (<= 0)')
     parser.add_argument('--json', action='store_true', help='print JSON instead of a table')
 
 
-def load_inputs(args):
-    """(ModelConfig with the command-line PID overrides, Lap) from the common options."""
+def load_inputs(args, gains=True):
+    """(ModelConfig with the command-line PID overrides, Lap) from the model options."""
     config = load_config(args.config or default_config_path())
-    changes = {name: value for name, value in (
-        ('kp_kg_k_s', args.kp), ('ki_kg_k_s2', args.ki), ('kd_kg_k', args.kd),
-        ('anti_windup', args.anti_windup)) if value is not None}
+    changes = {'anti_windup': args.anti_windup} if args.anti_windup is not None else {}
+    if gains:
+        changes.update({name: getattr(args, option) for option, name in _GAIN_OVERRIDES
+                        if getattr(args, option) is not None})
     if changes:
         config = config.with_pid(**changes)
-    lap = load_lap(args.lap or default_lap_path())
-    return config, lap
+    return config, load_lap(args.lap or default_lap_path())
 
 
-def make_simulator(args):
-    """A Simulator for the common options."""
-    config, lap = load_inputs(args)
+def make_simulator(args, gains=True):
+    """A Simulator for the model options (`gains`: apply --kp/--ki/--kd as overrides)."""
+    config, lap = load_inputs(args, gains)
     return Simulator(config, lap, dt_s=args.dt, laps=args.laps)
 
 
 def temperature_option(value):
-    """argparse type for a temperature in K."""
+    """The argparse type of a temperature in K."""
     try:
         number = float(value)
     except ValueError:
@@ -60,14 +66,8 @@ def temperature_option(value):
     return number
 
 
-def format_metrics(metrics, extra=()):
-    """A two-column table of the metrics schema (plus extra (key, value) rows)."""
-    rows = [(key, metrics[key]) for key in METRIC_KEYS if key in metrics] + list(extra)
-    width = max(len(key) for key, _ in rows)
-    return '\n'.join(f'{key:<{width}}  {value:.4g}' if isinstance(value, float) else
-                     f'{key:<{width}}  {value}' for key, value in rows)
-
-
-def print_json(payload):
-    """Print a JSON document (sorted keys, stable for scripts)."""
-    print(json.dumps(payload, indent=2, sort_keys=True))
+def at_least(option, value, low=1):
+    """`value` if it is >= low, else a UserError naming the option."""
+    if value < low:
+        raise UserError(f'{option} {value}: must be >= {low}')
+    return value

@@ -2,13 +2,14 @@
 import numpy as np
 
 from thermal_mgmt.atomic import atomic_output
-from thermal_mgmt.cli.common import (add_model_options, format_metrics, make_simulator, print_json,
-                                     temperature_option)
+from thermal_mgmt.cli.common import add_model_options, make_simulator, temperature_option
+from thermal_mgmt.cli.output import format_metrics, print_json
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.linear import kessler_gains, linearise
 from thermal_mgmt.model.metrics import heat_saving
-from thermal_mgmt.paths import default_lap_path
+from thermal_mgmt.model.params import load_config
+from thermal_mgmt.paths import default_config_path, default_lap_path
 
 CSV_COLUMNS = ('time_s', 'speed_rpm', 'full_load', 'target_k', 'temperature_k',
                'water_temperature_k', 'heat_flow_w', 'flow_kg_s', 'command_kg_s',
@@ -110,8 +111,6 @@ def simulate(args):
 
 def tune(args):
     """Run `tune`."""
-    from thermal_mgmt.model.params import load_config
-    from thermal_mgmt.paths import default_config_path
     config = load_config(args.config or default_config_path())
     pump = config.pump
     if not pump.min_flow_kg_s <= args.flow <= pump.max_flow_kg_s:

@@ -1,87 +1,27 @@
 """`thermal-mgmt sweep` and `thermal-mgmt montecarlo`: the offline studies of the paper.
 
-`sweep` takes the options of `simulate` (`cli.common.add_model_options`: --strategy, --config,
---lap, --laps, --dt, --anti-windup, --kp/--ki/--kd overrides, --json). `montecarlo` takes the same
-model options except that --kp/--ki/--kd are sampling ranges A:B (`add_model_options` here).
+Both take the model options of `cli.common.add_model_options`; `montecarlo` reads --kp/--ki/--kd
+as sampling ranges A:B instead of gain overrides.
 """
-import csv
-import io
-import json
 import os
-import re
-import shutil
-import sys
-import tempfile
 import time
 
-from thermal_mgmt.atomic import atomic_write_text, umask
+from thermal_mgmt import studies
+from thermal_mgmt.atomic import atomic_directory, atomic_write_text
+from thermal_mgmt.cli import common
+from thermal_mgmt.cli.output import csv_text, print_json, progress
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.metrics import METRIC_KEYS
-from thermal_mgmt.model.params import ANTI_WINDUP_MODES
 
-_NEGATIVE_VALUE = re.compile(r'^-(?:\d|\.\d)')
-SWEEP_COLUMNS = ('target_k', 'target_coasting_k') + METRIC_KEYS + ('heat_saving_kw', 'heat_saving_share')
-
-
-# ----------------------------------------------------------------------------- shared helpers
-def add_model_options(parser):
-    """--config, --lap, --dt, --laps, --anti-windup, --json (the names of `cli.common`, no gains)."""
-    parser.add_argument('--config', metavar='FILE', help='model params-file (default: shipped config)')
-    parser.add_argument('--lap', metavar='FILE', help='lap CSV (default: shipped race lap)')
-    parser.add_argument('--dt', type=float, metavar='S', help='control/integration step, s (default: config)')
-    parser.add_argument('--laps', type=int, metavar='N',
-                        help='laps simulated, metrics over the last (default: config)')
-    parser.add_argument('--anti-windup', choices=ANTI_WINDUP_MODES,
-                        help='PID anti-windup (default: config, the paper: none)')
-    parser.add_argument('--json', action='store_true', help='print the result as JSON')
-
-
-def load_simulator(args):
-    """(Simulator, PidParams) from the common options."""
-    from thermal_mgmt import paths
-    from thermal_mgmt.model.lap import load_lap
-    from thermal_mgmt.model.params import load_config
-    from thermal_mgmt.model.simulate import Simulator
-    config_path = args.config or paths.default_config_path()
-    lap_path = args.lap or paths.default_lap_path()
-    for option, path in (('--config', config_path), ('--lap', lap_path)):
-        if not os.path.isfile(path):
-            raise UserError(f'{option} {path}: no such file')
-    config = load_config(config_path)
-    if args.anti_windup:
-        config = config.with_pid(anti_windup=args.anti_windup)
-    simulator = Simulator(config, load_lap(lap_path), dt_s=args.dt, laps=args.laps)
-    return simulator, config.control.pid
-
-
-def csv_text(columns, rows):
-    """CSV text: header, then rows (sequences), floats with full precision."""
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator='\n')
-    writer.writerow(columns)
-    for row in rows:
-        writer.writerow([v if isinstance(v, str) else repr(float(v)) for v in row])
-    return buffer.getvalue()
-
-
-def _progress(total, label):
-    from tqdm import tqdm
-    return tqdm(total=total, desc=label, unit='set', file=sys.stderr, leave=False,
-                disable=not sys.stderr.isatty() and os.environ.get('THERMAL_MGMT_PROGRESS') != '1',
-                dynamic_ncols=True)
-
-
-def _positive_int(option, value, low=1):
-    if value < low:
-        raise UserError(f'{option} {value}: must be >= {low}')
-    return value
+SWEEP_COLUMNS = (('target_k', 'target_coasting_k') + METRIC_KEYS
+                 + ('heat_saving_kw', 'heat_saving_share'))
+#: options whose values may start with '-' (negative gain ranges such as `--kp -3:-0.5`)
+NEGATIVE_VALUE_OPTIONS = tuple(f'--{gain}' for gain in studies.GAINS)
 
 
 # ----------------------------------------------------------------------------- sweep
 def _sweep(args):
-    from thermal_mgmt import studies
     targets = studies.parse_targets(args.targets)
-    from thermal_mgmt.cli import common
     simulator = common.make_simulator(args)
     pid_params = simulator.config.control.pid
     for target in (targets[0], targets[-1]):
@@ -89,7 +29,7 @@ def _sweep(args):
             simulator._targets(target, target + args.target_coasting_offset)
         except UserError as exc:
             raise UserError(f'--targets {args.targets}: {exc}') from None
-    with _progress(len(targets), 'sweep') as bar:
+    with progress(len(targets), 'sweep', unit='target') as bar:
         result = studies.sweep(simulator, args.strategy, targets,
                                coasting_offset_k=args.target_coasting_offset,
                                std_limit_k=args.std_limit, pid_params=pid_params,
@@ -98,22 +38,23 @@ def _sweep(args):
         atomic_write_text(args.csv, csv_text(SWEEP_COLUMNS, ([r[c] for c in SWEEP_COLUMNS]
                                                              for r in result['rows'])))
     if args.plot:
-        from thermal_mgmt.plots.studies import plot_sweep
+        from thermal_mgmt.plots.studies import plot_sweep  # matplotlib: only when plotting
         plot_sweep(result, args.plot)
     result['config'] = {'dt_s': simulator.dt_s, 'laps': simulator.laps,
                         'lap': simulator.lap.source, 'config': simulator.config.source,
                         'kp_kg_k_s': pid_params.kp_kg_k_s, 'ki_kg_k_s2': pid_params.ki_kg_k_s2,
                         'kd_kg_k': pid_params.kd_kg_k, 'anti_windup': pid_params.anti_windup}
     if args.json:
-        print(json.dumps(result, indent=2))
+        print_json(result)
         return 0
     print(f'sweep {args.strategy}: {len(targets)} targets, dt {simulator.dt_s:g} s, '
           f'metrics over lap {simulator.laps} of {simulator.laps}')
     print(f'{"target K":>9} {"mean K":>8} {"std K":>7} {"min K":>8} {"max K":>8} '
           f'{"flow kg/s":>9} {"heat kW":>8} {"P_hyd W":>8} {"saving kW":>9}')
     for r in result['rows']:
-        print(f'{r["target_k"]:9.2f} {r["mean_temperature_k"]:8.2f} {r["std_temperature_k"]:7.3f} '
-              f'{r["min_temperature_k"]:8.2f} {r["max_temperature_k"]:8.2f} {r["mean_flow_kg_s"]:9.3f} '
+        print(f'{r["target_k"]:9.2f} {r["mean_temperature_k"]:8.2f} '
+              f'{r["std_temperature_k"]:7.3f} {r["min_temperature_k"]:8.2f} '
+              f'{r["max_temperature_k"]:8.2f} {r["mean_flow_kg_s"]:9.3f} '
               f'{r["mean_heat_flow_kw"]:8.2f} {r["mean_hydraulic_power_w"]:8.1f} '
               f'{r["heat_saving_kw"]:9.2f}')
     ref = result['reference']
@@ -125,7 +66,8 @@ def _sweep(args):
           f'({feasible["low_k"]:.2f}..{feasible["high_k"]:.2f} K)')
     limited = result['std_limited_range']
     if limited:
-        note = '' if result['std_limited_contiguous'] else ' (targets within the limit are not contiguous)'
+        note = ('' if result['std_limited_contiguous']
+                else ' (targets within the limit are not contiguous)')
         print(f'range with std <= {args.std_limit:g} K: {limited["span_k"]:.2f} K '
               f'({limited["low_k"]:.2f}..{limited["high_k"]:.2f} K, targets '
               f'{limited["target_low_k"]:g}..{limited["target_high_k"]:g} K){note}')
@@ -138,47 +80,23 @@ def _sweep(args):
 MC_FILES = ('samples.csv', 'best.csv', 'pareto.csv')
 
 
-def _write_directory(out, write):
-    """Write everything into a temp directory beside `out`, then move it into place."""
-    out = os.path.abspath(os.fspath(out))
-    parent = os.path.dirname(out)
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise UserError(f'--out {out}: exists and is not a directory')
-    if not os.path.isdir(parent):
-        raise UserError(f'--out {out}: parent directory {parent} does not exist')
-    temp = tempfile.mkdtemp(dir=parent, prefix='.' + os.path.basename(out) + '.')
-    try:
-        os.chmod(temp, 0o777 & ~umask())
-        names = write(temp)
-        if not os.path.exists(out):
-            os.rename(temp, out)
-        else:  # an existing directory: replace our files one by one (each rename atomic)
-            for name in names:
-                os.replace(os.path.join(temp, name), os.path.join(out, name))
-            shutil.rmtree(temp)
-    except BaseException:
-        shutil.rmtree(temp, ignore_errors=True)
-        raise
-    return names
-
-
 def _montecarlo(args):
-    from thermal_mgmt import studies
-    from thermal_mgmt.plots import studies as plots
+    from thermal_mgmt.plots import studies as plots  # matplotlib: only for this subcommand
     ranges = dict(studies.DEFAULT_RANGES)
     for gain in studies.GAINS:
         text = getattr(args, gain)
         if text is not None:
             ranges[gain] = studies.parse_gain_range(text, gain)
-    _positive_int('--samples', args.samples)
-    _positive_int('--seed', args.seed, 0)
-    _positive_int('--best', args.best)
-    _positive_int('--chunk', args.chunk)
-    simulator, pid_params = load_simulator(args)
+    common.at_least('--samples', args.samples)
+    common.at_least('--seed', args.seed, 0)
+    common.at_least('--best', args.best)
+    common.at_least('--chunk', args.chunk)
+    simulator = common.make_simulator(args, gains=False)
+    pid_params = simulator.config.control.pid
     simulator._targets(args.target, args.target_coasting)  # validate before the long run
     gains = studies.sample_gains(args.samples, args.seed, ranges, args.sampler)
     started = time.perf_counter()
-    with _progress(len(gains), 'montecarlo') as bar:
+    with progress(len(gains), 'montecarlo') as bar:
         table = studies.run_gain_sets(simulator, args.strategy, gains, args.target,
                                       args.target_coasting, pid_params, chunk=args.chunk,
                                       progress=bar.update)
@@ -197,17 +115,19 @@ def _montecarlo(args):
             with open(os.path.join(directory, name), 'w', encoding='utf-8', newline='') as stream:
                 stream.write(text)
         put('samples.csv', csv_text(columns, rows(range(len(gains)))))
-        ranked = ([['std', str(rank)] + row for rank, row in enumerate(rows(by_std), start=1)]
-                  + [['score', str(rank)] + row for rank, row in enumerate(rows(by_score), start=1)])
+        ranked = [[ranking, str(rank)] + row
+                  for ranking, order in (('std', by_std), ('score', by_score))
+                  for rank, row in enumerate(rows(order), start=1)]
         put('best.csv', csv_text(('ranking', 'rank') + columns, ranked))
         put('pareto.csv', csv_text(columns, rows(front)))
         names = list(MC_FILES)
         names += plots.plot_montecarlo(gains, table, METRIC_KEYS, ranges, args.target, directory)
-        plots.plot_pareto(table, METRIC_KEYS, front, args.target, os.path.join(directory, plots.PARETO_PNG))
+        plots.plot_pareto(table, METRIC_KEYS, front, args.target,
+                          os.path.join(directory, plots.PARETO_PNG))
         names.append(plots.PARETO_PNG)
         return names
 
-    names = _write_directory(args.out, write)
+    names = atomic_directory(args.out, write)
 
     def describe(i):
         return {'index': int(i), **dict(zip(studies.GAIN_COLUMNS, map(float, gains[i]))),
@@ -218,17 +138,19 @@ def _montecarlo(args):
         'target_coasting_k': args.target if args.target_coasting is None else args.target_coasting,
         'ranges': {g: list(ranges[g]) for g in studies.GAINS},
         'dt_s': simulator.dt_s, 'laps': simulator.laps, 'elapsed_s': elapsed,
-        'score': 'n(std_temperature_k) + n(|mean_temperature_k - target|) + n(mean_hydraulic_power_w), '
-                 'n = min-max normalisation over the samples; lower is better',
+        'score': 'n(std_temperature_k) + n(|mean_temperature_k - target|) + '
+                 'n(mean_hydraulic_power_w), n = min-max normalisation over the samples; '
+                 'lower is better',
         'out': os.path.abspath(args.out), 'files': names,
         'best_by_std': describe(by_std[0]), 'best_by_score': describe(by_score[0]),
         'pareto_size': int(len(front)),
     }
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print_json(summary)
         return 0
-    print(f'montecarlo {args.strategy}: {len(gains)} sets ({args.sampler}, seed {args.seed}), target '
-          f'{args.target:g} K, dt {simulator.dt_s:g} s, {simulator.laps} laps: {elapsed:.2f} s')
+    print(f'montecarlo {args.strategy}: {len(gains)} sets ({args.sampler}, seed {args.seed}), '
+          f'target {args.target:g} K, dt {simulator.dt_s:g} s, {simulator.laps} laps: '
+          f'{elapsed:.2f} s')
     print('ranges: ' + ', '.join(f'{g} {ranges[g][0]:g}..{ranges[g][1]:g} {studies.GAIN_UNITS[g]}'
                                  for g in studies.GAINS))
     for label, i in (('best by std', by_std[0]), ('best by score', by_score[0])):
@@ -243,8 +165,6 @@ def _montecarlo(args):
 
 def register(subparsers):
     """Add `sweep` and `montecarlo`."""
-    from thermal_mgmt import studies
-    from thermal_mgmt.cli import common
     sweep = subparsers.add_parser(
         'sweep', help='sweep the target: feasible temperature range and spread per target',
         description='Run one strategy over a range of targets (one row per target, the metrics '
@@ -262,12 +182,14 @@ def register(subparsers):
                        help='lap maximum of the mechanical reference (default: config, 407 K)')
     sweep.add_argument('--csv', metavar='FILE', help='write the rows as CSV')
     sweep.add_argument('--plot', metavar='PNG', help='write the feasible-range figure')
-    common.add_model_options(sweep)  # --strategy, --config, --lap, --laps, --dt, --anti-windup, --kp/--ki/--kd, --json
+    common.add_model_options(sweep)
     sweep.set_defaults(func=_sweep)
 
     mc = subparsers.add_parser(
-        'montecarlo', help='Monte Carlo over the PID gains (kP, kI, kD): CSV, heat maps, best sets',
-        description='Sample (kP, kI, kD) space-filling in a box (scrambled Sobol seeded by --seed, '
+        'montecarlo',
+        help='Monte Carlo over the PID gains (kP, kI, kD): CSV, heat maps, best sets',
+        description='Sample (kP, kI, kD) space-filling in a box (scrambled Sobol seeded by '
+                    '--seed, '
                     'or a seeded Latin hypercube), simulate every set (compiled, parallel, '
                     'chunked), and write DIR/samples.csv (every set), DIR/best.csv (the best '
                     'sets by std and by the combined score), DIR/pareto.csv (Pareto front of '
@@ -290,12 +212,9 @@ def register(subparsers):
                     help='coasting target (default: the target)')
     mc.add_argument('--strategy', choices=('pid', 'ff_pid'), default='pid')
     mc.add_argument('--out', required=True, metavar='DIR')
-    mc.add_argument('--best', type=int, default=10, metavar='N', help='sets per ranking in best.csv')
+    mc.add_argument('--best', type=int, default=10, metavar='N',
+                    help='sets per ranking in best.csv')
     mc.add_argument('--chunk', type=int, default=2048, metavar='N',
                     help='sets per compiled call (bounds memory; default 2048)')
-    add_model_options(mc)
+    common.add_model_options(mc, strategy=False, gains=False)
     mc.set_defaults(func=_montecarlo)
-    # Let negative ranges such as `--kp -3:-0.5` through as values (argparse only knows plain
-    # negative numbers); the form `--kp=-3:-0.5` works in any case.
-    for parser in (sweep, mc):
-        parser._negative_number_matcher = _NEGATIVE_VALUE

@@ -1,23 +1,26 @@
-"""Typed, validated model parameters, loaded once from a ROS 2 params-file.
+"""Typed model parameters, loaded once from a ROS 2 params-file (the checks: `validation`).
 
 The file has the `node_name: ros__parameters: ...` layout, so the same YAML serves
 `--ros-args --params-file` for the nodes. Model parameters sit under the wildcard node `/**`
-(every node sees them); node-specific sections are read by the nodes themselves.
+(every node sees them); node-specific sections are read by the nodes themselves. The nodes hold
+them as dotted ROS parameter names (`flatten`, `parse_flat`, `config_parameters`).
 """
-import math
 from dataclasses import dataclass, fields, replace
 
 import yaml
 
 from thermal_mgmt.errors import ConfigError
+from thermal_mgmt.model import validation as check
+# Part of this module's API: the modes, and the PID check under the name model.pid imports.
+from thermal_mgmt.model.validation import ANTI_WINDUP_MODES  # noqa: F401
+from thermal_mgmt.model.validation import validate_pid as _validate_pid  # noqa: F401
 
 WILDCARD = '/**'
-ANTI_WINDUP_MODES = ('none', 'conditional', 'back_calculation')
 
 
 @dataclass(frozen=True)
 class EngineParams:
-    """Lumped-capacity cylinder head and its water jacket (paper eqs. DGL_MOdelLumped, TW_Approx)."""
+    """Lumped cylinder head and its water jacket (paper eqs. DGL_MOdelLumped, TW_Approx)."""
 
     solid_heat_capacity_j_kg_k: float
     solid_density_kg_m3: float
@@ -45,7 +48,7 @@ class EngineParams:
 
 @dataclass(frozen=True)
 class CombustionMaps:
-    """Cycle-averaged combustion-side HTC <alpha_c> and ACT T_mod over engine speed, per load state."""
+    """Cycle-averaged combustion-side HTC <alpha_c> and ACT T_mod over speed, per load state."""
 
     speed_rpm: tuple
     full_load_htc_w_m2_k: tuple
@@ -110,92 +113,20 @@ class ModelConfig:
     @property
     def initial_flow_kg_s(self):
         """m_0: the reference flow clipped to the pump limits (start of every run)."""
-        return min(max(self.engine.reference_flow_kg_s, self.pump.min_flow_kg_s), self.pump.max_flow_kg_s)
+        return min(max(self.engine.reference_flow_kg_s, self.pump.min_flow_kg_s),
+                   self.pump.max_flow_kg_s)
 
     def with_pid(self, **changes):
         """A copy with some PID parameters replaced (validated)."""
         pid = replace(self.control.pid, **changes)
-        _validate_pid(pid, self.source)
+        check.validate_pid(pid, self.source)
         return replace(self, control=replace(self.control, pid=pid))
 
     def with_control(self, **changes):
         """A copy with some control parameters replaced (validated)."""
         control = replace(self.control, **changes)
-        _validate_control(control, self.source)
+        check.validate_control(control, self.source)
         return replace(self, control=control)
-
-
-def _section(tree, key, where):
-    value = tree.get(key)
-    if not isinstance(value, dict):
-        raise ConfigError(f'{where}: missing section "{key}" (a mapping)')
-    return value
-
-
-def _number(section, key, where, positive=False, nonnegative=False):
-    if key not in section:
-        raise ConfigError(f'{where}: missing key "{key}" (a number)')
-    value = section[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConfigError(f'{where}.{key}: {value!r} is not a finite number')
-    if positive and value <= 0:
-        raise ConfigError(f'{where}.{key}: {value!r} must be > 0')
-    if nonnegative and value < 0:
-        raise ConfigError(f'{where}.{key}: {value!r} must be >= 0')
-    return float(value)
-
-
-def _numbers(section, key, where, positive=False):
-    value = section.get(key)
-    if not isinstance(value, list) or len(value) < 2:
-        raise ConfigError(f'{where}.{key}: must be a list of at least 2 numbers')
-    out = []
-    for i, item in enumerate(value):
-        if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
-            raise ConfigError(f'{where}.{key}[{i}]: {item!r} is not a finite number')
-        if positive and item <= 0:
-            raise ConfigError(f'{where}.{key}[{i}]: {item!r} must be > 0')
-        out.append(float(item))
-    return tuple(out)
-
-
-def _dataclass_from(cls, section, where, positive=(), nonnegative=(), strings=()):
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(section) - known)
-    if unknown:
-        raise ConfigError(f'{where}: unknown key "{unknown[0]}" (allowed: {", ".join(sorted(known))})')
-    values = {}
-    for f in fields(cls):
-        if f.name in strings:
-            if not isinstance(section.get(f.name), str):
-                raise ConfigError(f'{where}: missing key "{f.name}" (a string)')
-            values[f.name] = section[f.name]
-        else:
-            values[f.name] = _number(section, f.name, where, positive=f.name in positive,
-                                     nonnegative=f.name in nonnegative)
-    return cls(**values)
-
-
-def _validate_pid(pid, where):
-    if pid.anti_windup not in ANTI_WINDUP_MODES:
-        raise ConfigError(f'{where}: control.pid.anti_windup "{pid.anti_windup}" '
-                          f'(allowed: {", ".join(ANTI_WINDUP_MODES)})')
-    for name in ('kp_kg_k_s', 'ki_kg_k_s2', 'kd_kg_k'):
-        value = getattr(pid, name)
-        if not math.isfinite(value) or value > 0:
-            raise ConfigError(f'{where}: control.pid.{name} = {value!r} must be finite and <= 0 '
-                              '(error = target - temperature; hotter must mean more flow)')
-    if not (pid.derivative_filter_s >= 0 and math.isfinite(pid.derivative_filter_s)):
-        raise ConfigError(f'{where}: control.pid.derivative_filter_s must be >= 0')
-    if not (pid.tracking_time_s > 0 and math.isfinite(pid.tracking_time_s)):
-        raise ConfigError(f'{where}: control.pid.tracking_time_s must be > 0')
-
-
-def _validate_control(control, where):
-    for name in ('target_k', 'target_coasting_k', 'reference_max_temperature_k', 'period_s'):
-        value = getattr(control, name)
-        if not (math.isfinite(value) and value > 0):
-            raise ConfigError(f'{where}: control.{name} = {value!r} must be finite and > 0')
 
 
 def parse_config(params, source='<dict>'):
@@ -208,54 +139,38 @@ def parse_config(params, source='<dict>'):
     tree = node['ros__parameters']
     where = f'{source}: {WILDCARD}.ros__parameters'
 
-    engine = _dataclass_from(
-        EngineParams, _section(tree, 'engine', where), f'{where}.engine',
+    engine = check.dataclass_from(
+        EngineParams, check.section(tree, 'engine', where), f'{where}.engine',
         positive={f.name for f in fields(EngineParams)} - {'area_ratio_chi'},
         nonnegative={'area_ratio_chi'})
-    if engine.initial_temperature_k <= engine.inlet_water_temperature_k:
-        raise ConfigError(f'{where}.engine.initial_temperature_k must exceed inlet_water_temperature_k')
+    check.validate_engine(engine, where)
 
-    comb = _section(tree, 'combustion', where)
+    comb = check.section(tree, 'combustion', where)
     cwhere = f'{where}.combustion'
-    known = {f.name for f in fields(CombustionMaps)}
-    unknown = sorted(set(comb) - known)
-    if unknown:
-        raise ConfigError(f'{cwhere}: unknown key "{unknown[0]}" (allowed: {", ".join(sorted(known))})')
-    maps = CombustionMaps(**{f.name: _numbers(comb, f.name, cwhere, positive=True)
+    check.no_unknown_keys(comb, {f.name for f in fields(CombustionMaps)}, cwhere)
+    maps = CombustionMaps(**{f.name: check.numbers(comb, f.name, cwhere, positive=True)
                              for f in fields(CombustionMaps)})
-    if any(b <= a for a, b in zip(maps.speed_rpm, maps.speed_rpm[1:])):
-        raise ConfigError(f'{cwhere}.speed_rpm: must be strictly increasing')
-    for f in fields(CombustionMaps):
-        if len(getattr(maps, f.name)) != len(maps.speed_rpm):
-            raise ConfigError(f'{cwhere}.{f.name}: needs {len(maps.speed_rpm)} values, one per speed_rpm')
+    check.validate_maps(maps, cwhere)
 
-    pump = _dataclass_from(PumpParams, _section(tree, 'pump', where), f'{where}.pump',
-                           positive={'time_constant_s', 'min_flow_kg_s', 'max_flow_kg_s'})
-    if pump.min_flow_kg_s >= pump.max_flow_kg_s:
-        raise ConfigError(f'{where}.pump: min_flow_kg_s ({pump.min_flow_kg_s}) must be below '
-                          f'max_flow_kg_s ({pump.max_flow_kg_s})')
-    hydraulics = _dataclass_from(HydraulicParams, _section(tree, 'hydraulics', where),
-                                 f'{where}.hydraulics',
-                                 positive={f.name for f in fields(HydraulicParams)})
+    pump = check.dataclass_from(PumpParams, check.section(tree, 'pump', where), f'{where}.pump',
+                                positive={'time_constant_s', 'min_flow_kg_s', 'max_flow_kg_s'})
+    check.validate_pump(pump, where)
+    hydraulics = check.dataclass_from(HydraulicParams, check.section(tree, 'hydraulics', where),
+                                      f'{where}.hydraulics',
+                                      positive={f.name for f in fields(HydraulicParams)})
 
-    ctl = _section(tree, 'control', where)
-    pid_section = _section(ctl, 'pid', f'{where}.control')
-    pid = _dataclass_from(PidParams, pid_section, f'{where}.control.pid', strings={'anti_windup'})
-    _validate_pid(pid, source)
-    ctl_values = {k: v for k, v in ctl.items() if k != 'pid'}
-    control_fields = [f for f in fields(ControlParams) if f.name != 'pid']
-    allowed = {f.name for f in control_fields} | {'pid'}
-    unknown = sorted(set(ctl) - allowed)
-    if unknown:
-        raise ConfigError(f'{where}.control: unknown key "{unknown[0]}" (allowed: {", ".join(sorted(allowed))})')
-    control = ControlParams(pid=pid, **{f.name: _number(ctl_values, f.name, f'{where}.control', positive=True)
-                                        for f in control_fields})
-    _validate_control(control, source)
+    ctl = check.section(tree, 'control', where)
+    pid = check.dataclass_from(PidParams, check.section(ctl, 'pid', f'{where}.control'),
+                               f'{where}.control.pid', strings={'anti_windup'})
+    check.validate_pid(pid, source)
+    control_fields = [f.name for f in fields(ControlParams) if f.name != 'pid']
+    check.no_unknown_keys(ctl, set(control_fields) | {'pid'}, f'{where}.control')
+    control = ControlParams(pid=pid, **{name: check.number(ctl, name, f'{where}.control',
+                                                           positive=True)
+                                        for name in control_fields})
+    check.validate_control(control, source)
 
-    sim = _section(tree, 'simulation', where)
-    laps = sim.get('laps')
-    if isinstance(laps, bool) or not isinstance(laps, int) or laps < 1:
-        raise ConfigError(f'{where}.simulation.laps: {laps!r} must be an integer >= 1')
+    laps = check.laps(check.section(tree, 'simulation', where).get('laps'), where)
     return ModelConfig(engine=engine, combustion=maps, pump=pump, hydraulics=hydraulics,
                        control=control, laps=laps, source=source)
 
@@ -294,7 +209,8 @@ def parse_flat(flat, source='ROS parameters'):
         *parents, leaf = name.split('.')
         for part in parents:
             node = node.setdefault(part, {})
-        node[leaf] = list(value) if isinstance(value, (tuple, list)) or hasattr(value, 'tolist') else value
+        listed = isinstance(value, (tuple, list)) or hasattr(value, 'tolist')
+        node[leaf] = list(value) if listed else value
     return parse_config({WILDCARD: {'ros__parameters': tree}}, source=source)
 
 

@@ -1,0 +1,129 @@
+"""Checks of parameter values, each failing with a ConfigError that names the file and the key.
+
+`params.parse_config` reads a params-file's mapping with these; `ModelConfig.with_pid` and
+`with_control` re-check a changed section with `validate_pid` / `validate_control`.
+"""
+import math
+from dataclasses import fields
+
+from thermal_mgmt.errors import ConfigError
+
+ANTI_WINDUP_MODES = ('none', 'conditional', 'back_calculation')
+
+
+def _finite_number(value):
+    return (not isinstance(value, bool) and isinstance(value, (int, float))
+            and math.isfinite(value))
+
+
+def section(tree, key, where):
+    """The mapping `tree[key]` (ConfigError if it is missing or not a mapping)."""
+    value = tree.get(key)
+    if not isinstance(value, dict):
+        raise ConfigError(f'{where}: missing section "{key}" (a mapping)')
+    return value
+
+
+def no_unknown_keys(mapping, allowed, where):
+    """ConfigError naming the first key of `mapping` that is not in `allowed`."""
+    unknown = sorted(set(mapping) - set(allowed))
+    if unknown:
+        raise ConfigError(f'{where}: unknown key "{unknown[0]}" '
+                          f'(allowed: {", ".join(sorted(allowed))})')
+
+
+def number(mapping, key, where, positive=False, nonnegative=False):
+    """`mapping[key]` as a float: present, finite, and > 0 or >= 0 if asked."""
+    if key not in mapping:
+        raise ConfigError(f'{where}: missing key "{key}" (a number)')
+    value = mapping[key]
+    if not _finite_number(value):
+        raise ConfigError(f'{where}.{key}: {value!r} is not a finite number')
+    if positive and value <= 0:
+        raise ConfigError(f'{where}.{key}: {value!r} must be > 0')
+    if nonnegative and value < 0:
+        raise ConfigError(f'{where}.{key}: {value!r} must be >= 0')
+    return float(value)
+
+
+def numbers(mapping, key, where, positive=False):
+    """`mapping[key]` as a tuple of at least 2 finite floats (> 0 if asked)."""
+    value = mapping.get(key)
+    if not isinstance(value, list) or len(value) < 2:
+        raise ConfigError(f'{where}.{key}: must be a list of at least 2 numbers')
+    for i, item in enumerate(value):
+        if not _finite_number(item):
+            raise ConfigError(f'{where}.{key}[{i}]: {item!r} is not a finite number')
+        if positive and item <= 0:
+            raise ConfigError(f'{where}.{key}[{i}]: {item!r} must be > 0')
+    return tuple(float(item) for item in value)
+
+
+def dataclass_from(cls, mapping, where, positive=(), nonnegative=(), strings=()):
+    """An instance of the dataclass `cls` from a mapping with exactly its field names."""
+    no_unknown_keys(mapping, {f.name for f in fields(cls)}, where)
+    values = {}
+    for f in fields(cls):
+        if f.name in strings:
+            if not isinstance(mapping.get(f.name), str):
+                raise ConfigError(f'{where}: missing key "{f.name}" (a string)')
+            values[f.name] = mapping[f.name]
+        else:
+            values[f.name] = number(mapping, f.name, where, positive=f.name in positive,
+                                    nonnegative=f.name in nonnegative)
+    return cls(**values)
+
+
+def validate_engine(engine, where):
+    """The head must start above the inlet water."""
+    if engine.initial_temperature_k <= engine.inlet_water_temperature_k:
+        raise ConfigError(f'{where}.engine.initial_temperature_k must exceed '
+                          'inlet_water_temperature_k')
+
+
+def validate_maps(maps, where):
+    """Speeds strictly increasing, one value per speed in every map."""
+    if any(b <= a for a, b in zip(maps.speed_rpm, maps.speed_rpm[1:])):
+        raise ConfigError(f'{where}.speed_rpm: must be strictly increasing')
+    for f in fields(maps):
+        if len(getattr(maps, f.name)) != len(maps.speed_rpm):
+            raise ConfigError(f'{where}.{f.name}: needs {len(maps.speed_rpm)} values, '
+                              'one per speed_rpm')
+
+
+def validate_pump(pump, where):
+    """The flow limits in order."""
+    if pump.min_flow_kg_s >= pump.max_flow_kg_s:
+        raise ConfigError(f'{where}.pump: min_flow_kg_s ({pump.min_flow_kg_s}) must be below '
+                          f'max_flow_kg_s ({pump.max_flow_kg_s})')
+
+
+def validate_pid(pid, where):
+    """A known anti-windup mode, finite gains <= 0, a filter >= 0 and a tracking time > 0."""
+    if pid.anti_windup not in ANTI_WINDUP_MODES:
+        raise ConfigError(f'{where}: control.pid.anti_windup "{pid.anti_windup}" '
+                          f'(allowed: {", ".join(ANTI_WINDUP_MODES)})')
+    for name in ('kp_kg_k_s', 'ki_kg_k_s2', 'kd_kg_k'):
+        value = getattr(pid, name)
+        if not math.isfinite(value) or value > 0:
+            raise ConfigError(f'{where}: control.pid.{name} = {value!r} must be finite and <= 0 '
+                              '(error = target - temperature; hotter must mean more flow)')
+    if not (pid.derivative_filter_s >= 0 and math.isfinite(pid.derivative_filter_s)):
+        raise ConfigError(f'{where}: control.pid.derivative_filter_s must be >= 0')
+    if not (pid.tracking_time_s > 0 and math.isfinite(pid.tracking_time_s)):
+        raise ConfigError(f'{where}: control.pid.tracking_time_s must be > 0')
+
+
+def validate_control(control, where):
+    """Targets, the reference maximum and the period finite and > 0."""
+    for name in ('target_k', 'target_coasting_k', 'reference_max_temperature_k', 'period_s'):
+        value = getattr(control, name)
+        if not (math.isfinite(value) and value > 0):
+            raise ConfigError(f'{where}: control.{name} = {value!r} must be finite and > 0')
+
+
+def laps(value, where):
+    """The number of laps: an integer >= 1."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigError(f'{where}.simulation.laps: {value!r} must be an integer >= 1')
+    return value
