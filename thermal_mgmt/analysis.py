@@ -43,6 +43,7 @@ class RunSeries:
     log_s: np.ndarray = None                          # log time of each T_k message
     command: list = field(default_factory=list)       # (log_time_s, value) forwarded commands
     active: list = field(default_factory=list)        # (log_time_s, name) active controller
+    switches: list = field(default_factory=list)      # the manager's switch events (dicts)
     counts: dict = field(default_factory=dict)
 
 
@@ -54,7 +55,8 @@ class LapSeries:
     series: dict
     info: dict
     lap: int
-    events: list                                      # (time in lap s, text): controller switches
+    events: list            # (time in lap s, text, kind 'switch' | 'watchdog') in this lap
+    controllers: list       # the active controllers of the whole run, in order
 
 
 def _open(path):
@@ -68,7 +70,8 @@ def _open(path):
 def read_run(path):
     """Read the series of a run bag (UserError if it misses the topics the metrics need)."""
     wanted = list(NEEDED) + [START_TOPIC, topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD,
-                             topics.PUMP_COMMAND, ACTIVE_TOPIC, topics.WATER_TEMPERATURE]
+                             topics.PUMP_COMMAND, ACTIVE_TOPIC, topics.WATER_TEMPERATURE,
+                             topics.SWITCH_EVENTS]
     data = {name: [] for name in wanted}
     with _open(path) as bag:
         present = {t.name for t in bag.topics()}
@@ -115,7 +118,52 @@ def read_run(path):
                      log_s=np.array([x[1] for x in temps[:n]]),
                      command=[(t, msg.data) for t, msg in data[topics.PUMP_COMMAND]],
                      active=[(t, msg.data) for t, msg in data[ACTIVE_TOPIC]],
+                     switches=_json_events(data[topics.SWITCH_EVENTS], 'switch'),
                      counts={k: len(v) for k, v in data.items()})
+
+
+def _json_events(messages, kind):
+    """The JSON documents of (log time, std_msgs/String) messages whose "event" is `kind`."""
+    out = []
+    for _, msg in messages:
+        try:
+            event = json.loads(msg.data)
+        except ValueError:
+            continue
+        if isinstance(event, dict) and event.get('event') == kind:
+            out.append(event)
+    return out
+
+
+def controllers_in_order(series):
+    """The active controllers of a run in the order they were active (repeats collapsed)."""
+    names = [name for _, name in series.active] or (
+        [series.info['controller']] if series.info.get('controller') else [])
+    return [name for i, name in enumerate(names) if i == 0 or name != names[i - 1]]
+
+
+def switch_marks(series, scored, dt):
+    """(time in lap s, text, kind) of every controller switch within the steps `scored`.
+
+    From the manager's switch events, placed by the step they took effect at (watchdog trips
+    are kind 'watchdog'); a bag without them falls back to the active-controller topic, placed
+    at the first step whose temperature was logged after the change.
+    """
+    marks = []
+    if series.switches:
+        for event in series.switches:
+            step = event.get('step')
+            if isinstance(step, int) and scored.start <= step < scored.stop:
+                kind = 'watchdog' if str(event.get('reason', '')).startswith('watchdog') \
+                    else 'switch'
+                text = f'{"watchdog " if kind == "watchdog" else ""}-> {event.get("active")}'
+                marks.append(((step - scored.start) * dt, text, kind))
+        return marks
+    for t, name in series.active[1:]:
+        k = int(np.searchsorted(series.log_s, t))
+        if scored.start <= k < scored.stop:
+            marks.append(((k - scored.start) * dt, f'-> {name}', 'switch'))
+    return marks
 
 
 def _hydraulics(info, config):
@@ -163,7 +211,7 @@ def run_metrics(path, config=None, steps_per_lap=None, lap=None):
 
 
 def lap_series(path, config=None, lap=None):
-    """One lap of a run bag as a LapSeries (for `plot`), controller switches as events."""
+    """One lap of a run bag as a LapSeries (for `plot`): switches and watchdog trips marked."""
     series = read_run(path)
     scored, lap, _ = scored_lap(series, None, lap)
     dt = _period_s(series, config)
@@ -176,13 +224,8 @@ def lap_series(path, config=None, lap=None):
         out['full_load'] = series.full_load[scored]
     if len(series.command) >= scored.stop:
         out['command_kg_s'] = np.array([value for _, value in series.command[scored]])
-    # A switch belongs to the first step whose temperature was logged after it.
-    events = []
-    for t, name in series.active[1:]:
-        k = int(np.searchsorted(series.log_s, t))
-        if scored.start <= k < scored.stop:
-            events.append(((k - scored.start) * dt, f'-> {name}'))
-    return LapSeries((steps - scored.start) * dt, out, series.info, lap, events)
+    return LapSeries((steps - scored.start) * dt, out, series.info, lap,
+                     switch_marks(series, scored, dt), controllers_in_order(series))
 
 
 def lap_from_bag(path, dt_s):

@@ -16,6 +16,7 @@ NOMINAL_FLOW = '/controller/nominal_flow'     # std_msgs/Float64, kg/s (feed-for
 CLOCK = '/clock'                              # rosgraph_msgs/Clock
 DIAGNOSTICS = '/diagnostics'                  # diagnostic_msgs/DiagnosticArray
 ACTIVE_CONTROLLER = '/controller_manager/active_controller'  # std_msgs/String, latched
+SWITCH_EVENTS = '/controller_manager/switch_events'  # std_msgs/String JSON: requests, switches
 GRAPH_START = '/graph/start'                  # std_msgs/String JSON run info, latched (launcher)
 GRAPH_READY = '/graph/ready'                  # std_msgs/String JSON matched endpoints, per node
 

@@ -1,7 +1,7 @@
 """rosbag2-compatible MCAP bags: write, read, recover, play.
 
 Modules: `writer` (BagWriter), `reader` (open_bag, Bag, BagMessage), `recover` (recover_bag),
-`player` (Player, play_bag), `metadata` (BagMetadata YAML), `qos` (profile dicts),
+`player` (Player), `metadata` (BagMetadata YAML), `qos` (profile dicts),
 `msgdefs` (schema text, type hashes), `errors` (BagError and subclasses, all UserErrors).
 """
 from thermal_mgmt.bag.errors import (BagError, BagNotFoundError, NotMcapError,

@@ -1,4 +1,4 @@
-"""Republish a bag with its original timing: `Player(node, bag, ...)` and `play_bag(...)`.
+"""Republish a bag with its original timing: `Player(node, bag, ...)`.
 
 Messages go out as raw CDR bytes on publishers created with the recorded offered QoS
 (`qos.playback_profile`), at `log_time` deltas divided by `rate`. With `clock_hz`, /clock
@@ -132,12 +132,3 @@ class Player:
             if not self.play_once(executor) or not loop:
                 return self.published
 
-
-def play_bag(node, bag, *, executor=None, rate=1.0, loop=False, topics=None,
-             start_offset_s=0.0, clock_hz=0.0, wait_subscribers_s=0.0):
-    """Create a Player on `node` for the open `bag` and play it; returns messages sent."""
-    player = Player(node, bag, rate=rate, topics=topics, start_offset_s=start_offset_s,
-                    clock_hz=clock_hz)
-    if wait_subscribers_s:
-        player.wait_for_subscribers(wait_subscribers_s, executor)
-    return player.play(executor, loop=loop)

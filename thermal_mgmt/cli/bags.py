@@ -234,11 +234,17 @@ def cmd_analyze(args):
     return 0
 
 
+def bag_label(bag, lap):
+    """What a run is: its bag's name and its controllers in order (`run_A: mechanical -> pid`)."""
+    name = os.path.basename(os.path.normpath(os.fspath(bag)))
+    return f'{name}: {" -> ".join(lap.controllers) or "?"}'
+
+
 def plot_bag(bag, output, reference=None, config=None, lap=None):
     """Write the lap figure of a run bag (and a reference run in grey) to `output`."""
     from thermal_mgmt.analysis import lap_series
     from thermal_mgmt.atomic import atomic_output
-    from thermal_mgmt.plots.lap import plot_lap_series
+    from thermal_mgmt.plots.lap import plot_lap_series  # matplotlib: only when plotting
     run = lap_series(bag, config=config, lap=lap)
     ref = lap_series(reference, config=config, lap=lap) if reference else None
     with atomic_output(output, suffix='.png') as temp:
@@ -246,9 +252,9 @@ def plot_bag(bag, output, reference=None, config=None, lap=None):
                         reference=ref.series if ref else None,
                         reference_time_s=ref.time_s if ref else None,
                         title=f'{_run_label(run.info, bag)}, lap {run.lap}',
-                        label=run.info.get('controller', 'run'),
-                        reference_label=ref.info.get('controller', 'reference') if ref else '',
-                        events=run.events)
+                        label=bag_label(bag, run),
+                        reference_label=bag_label(reference, ref) if ref else '',
+                        events=run.events, reference_events=ref.events if ref else ())
     print(f'plot: {output}')
 
 

@@ -224,14 +224,26 @@ class _Client:
 
 
 def _param(name, value):
-    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-    if isinstance(value, bool):
-        v = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
-    elif isinstance(value, float):
-        v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
-    else:
-        v = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=str(value))
-    return Parameter(name=name, value=v)
+    """An rcl_interfaces/Parameter of the switch request (type from the Python value)."""
+    from rclpy.parameter import Parameter
+    return Parameter(name, value=value).to_parameter_msg()
+
+
+def _flow(value):
+    """A flow for people: 1 g/s resolution (JSON keeps full precision)."""
+    return '-' if value is None else f'{value:.3f}'
+
+
+def run_position(step, info):
+    """Where step `step` is in the run, from the run facts of /graph/start (dt, lap length)."""
+    dt, per_lap = info.get('dt_s'), info.get('steps_per_lap')
+    if step is None or not dt:
+        return f'step {step}'
+    text = f'step {step}, {step * dt:.2f} s into the run'
+    if per_lap:
+        lap, in_lap = divmod(int(step), int(per_lap))
+        text += f' (lap {lap + 1} at {in_lap * dt:.2f} s)'
+    return text
 
 
 def cmd_switch(args):
@@ -266,10 +278,11 @@ def cmd_switch(args):
             print(json.dumps(out, indent=2))
         elif effective:
             delay = (effective['effective_at_s'] - effective['requested_at_s']) * 1e3
-            print(f'switched {effective["from"]} -> {effective["to"]}: took effect at '
-                  f't={effective["effective_at_s"]:.3f} s (graph clock), step '
-                  f'{effective["effective_step"]}, {delay:.1f} ms after the request; command '
-                  f'{effective.get("last_command")} -> {effective.get("first_command")} kg/s, '
+            where = run_position(effective['effective_step'], client.run_info(timeout_s=1.0))
+            print(f'switched {effective["from"]} -> {effective["to"]}: took effect at {where}, '
+                  f't={effective["effective_at_s"]:.3f} s (graph clock), {delay:.1f} ms after '
+                  f'the request; command {_flow(effective.get("last_command"))} -> '
+                  f'{_flow(effective.get("first_command"))} kg/s, '
                   f'gap {effective.get("gap_ms", 0):.1f} ms')
         else:
             print(f'switch to {args.name}: {result["result"]} ({result["message"]}); '
@@ -284,7 +297,8 @@ def cmd_status(args):
     client = _Client(args)
     try:
         listing = client.listing()          # waits for the manager: discovery is under way
-        expected = set(client.run_info().get('nodes', ()))
+        info = client.run_info()
+        expected = set(info.get('nodes', ()))
         nodes, stable_since, deadline = [], time.monotonic(), time.monotonic() + 10.0
         while time.monotonic() < deadline:
             now = sorted(f'{ns.rstrip("/")}/{n}' for n, ns in
@@ -304,13 +318,14 @@ def cmd_status(args):
             return 0
         print(f'nodes ({len(nodes)}): {", ".join(nodes)}')
         print(f'active controller: {listing["active"]} (fallback {listing["fallback"]}), '
-              f'{listing["switches"]} switch(es), {listing["watchdog_trips"]} watchdog trip(s), '
-              f'step {listing["step"]}, t={listing["time_s"]:.3f} s')
-        print(f'  {"candidate":14s} {"state":9s} {"fresh":6s} {"age ms":>9s} {"command kg/s":>13s}  topic')
+              f'{listing["switches"]} switch(es), {listing["watchdog_trips"]} watchdog trip(s)')
+        print(f'{run_position(listing["step"], info)}, t={listing["time_s"]:.3f} s (graph clock)')
+        print(f'  {"candidate":14s} {"state":9s} {"fresh":6s} {"age ms":>9s} '
+              f'{"command kg/s":>13s}  topic')
         for c in listing['candidates']:
             age = '-' if c['age_s'] is None else f'{c["age_s"] * 1e3:9.1f}'
-            cmd = '-' if c['last_command'] is None else f'{c["last_command"]:13.4f}'
-            print(f'  {c["name"]:14s} {c["state"]:9s} {str(c["fresh"]):6s} {age:>9s} {cmd:>13s}  {c["topic"]}')
+            print(f'  {c["name"]:14s} {c["state"]:9s} {str(c["fresh"]):6s} {age:>9s} '
+                  f'{_flow(c["last_command"]):>13s}  {c["topic"]}')
         return 0
     finally:
         client.close()

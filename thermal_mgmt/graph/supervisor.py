@@ -77,12 +77,6 @@ class Supervisor:
             return ''
         return ' | '.join(text[-lines:])
 
-    def kill(self, name, sig=signal.SIGKILL):
-        """Signal one child (tests: crash a node)."""
-        proc = self.children[name]
-        if proc.poll() is None:
-            proc.send_signal(sig)
-
     def _signal_wait(self, procs, sig, timeout_s):
         for p in procs:
             if p.poll() is None:

@@ -1,4 +1,4 @@
-"""Lap metrics, one schema for simulate, sweep, montecarlo and analyze (see DESIGN.md).
+"""Lap metrics, one schema for simulate, sweep, montecarlo and analyze (docs/model.md).
 
 Samples are the values at the start of every control step of the scored lap (a bag gives the
 same: one plant message per step); the standard deviation is the population one.

@@ -17,11 +17,26 @@ def _shade_coasting(ax, time_s, full_load):
         ax.axvspan(time_s[start], time_s[min(stop, len(time_s) - 1)], color='0.9', lw=0)
 
 
+_EVENT_COLOURS = {'switch': 'tab:purple', 'watchdog': 'tab:red'}
+
+
+def _mark(axes, events, prefix, style):
+    """Vertical lines at (time_s, text[, kind]) events, annotated on the top panel."""
+    for event in events:
+        t, text = event[0], event[1]
+        colour = _EVENT_COLOURS.get(event[2] if len(event) > 2 else 'switch', 'tab:purple')
+        for ax in axes:
+            ax.axvline(t, color=colour, lw=0.8, ls=style)
+        axes[0].annotate(prefix + text, (t, 1.0), xycoords=('data', 'axes fraction'),
+                         rotation=90, va='top', ha='right', fontsize=7, color=colour)
+
+
 def plot_lap_series(path, time_s, series, reference=None, reference_time_s=None, title='',
-                    label='run', reference_label='reference', events=()):
+                    label='run', reference_label='reference', events=(), reference_events=()):
     """Write a PNG of one lap. `series`/`reference` map SERIES keys to arrays (K, W, kg/s).
 
-    `events` is a sequence of (time_s, text) marks, e.g. controller switches.
+    `events` and `reference_events` are sequences of (time_s, text[, kind]) marks, kind
+    'switch' (purple) or 'watchdog' (red): the run's solid, the reference's dashed.
     """
     fig, axes = plt.subplots(4, 1, figsize=(11, 9), sharex=True, constrained_layout=True)
     ref_t = time_s if reference_time_s is None else reference_time_s
@@ -44,13 +59,11 @@ def plot_lap_series(path, time_s, series, reference=None, reference_time_s=None,
         if key == 'flow_kg_s' and 'command_kg_s' in series:
             ax.plot(time_s, series['command_kg_s'], color='tab:blue', lw=0.6, alpha=0.6,
                     label='command')
-        for t, text in events:
-            ax.axvline(t, color='tab:purple', lw=0.8)
-            if ax is axes[0]:
-                ax.annotate(text, (t, 1.0), xycoords=('data', 'axes fraction'), rotation=90,
-                            va='top', ha='right', fontsize=7, color='tab:purple')
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
+    _mark(axes, events, '', '-')
+    if reference is not None:
+        _mark(axes, reference_events, 'reference ', '--')
     axes[0].legend(loc='upper right', fontsize=8, ncol=4)
     axes[2].legend(loc='upper right', fontsize=8, ncol=3)
     axes[-1].set_xlabel('time in lap [s] (grey: coasting)')
