@@ -3,7 +3,7 @@
 # `--ros-args --params-file config/thermal_mgmt.yaml` configures the graph exactly as `simulate`.
 # SI units, temperatures in K. "paper" = given by Hoelz et al.; "chosen" = left open by the paper
 # and set by us; "fitted" = left open and fitted (with the combustion maps' single HTC scale) so
-# the lumped model reproduces the paper's lumped-model headlines (README, "Calibration").
+# the lumped model reproduces the paper's lumped-model headlines (docs/model.md, "Calibration").
 /**:
   ros__parameters:
     engine:
@@ -26,7 +26,7 @@
       # (200 cycles, seed 1967); coasting is the same engine motored, throttled, fuel cut. The
       # HTC columns are the raw Woschni means x 1.373 (one factor for both load states: the lumped
       # coefficient is referred to the water-wetted area and a representative head location);
-      # the ACT columns are as derived. See README, "Calibration" and "Woschni maps".
+      # the ACT columns are as derived. See docs/model.md, "Calibration" and "Woschni maps".
       speed_rpm: [4000.0, 5000.0, 6000.0, 7000.0, 8000.0, 9000.0, 10000.0]
       full_load_htc_w_m2_k: [875.6, 1015.6, 1152.9, 1285.0, 1415.5, 1538.2, 1660.5]
       full_load_act_k: [1271.7, 1248.4, 1235.5, 1226.1, 1219.8, 1208.6, 1203.5]

@@ -1,4 +1,4 @@
-"""The docs match the code: generated tables current, every relative link resolves, README short."""
+"""The docs match the code: generated tables current, links resolve, README short."""
 import importlib.util
 import re
 from pathlib import Path

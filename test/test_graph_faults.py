@@ -53,7 +53,8 @@ def test_pump_rejects_invalid_commands_and_fails_safe(ros, spawned):
     node.create_subscription(Float64, topics.PUMP_FLOW, lambda m: flows.append(m.data),
                              common.DATA_QOS)
     node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, lambda m: diags.extend(
-        {kv.key: kv.value for kv in s.values} for s in m.status if s.hardware_id == 'pump_actuator'),
+        {kv.key: kv.value for kv in s.values}
+        for s in m.status if s.hardware_id == 'pump_actuator'),
         common.DIAG_QOS)
     pub = node.create_publisher(Float64, topics.PUMP_COMMAND, common.DATA_QOS)
     spin_for(rclpy, node, 15, until=lambda: pub.get_subscription_count() > 0 and diags)

@@ -30,8 +30,9 @@ def switched_run(tmp_path_factory):
     graph_file.write_text(yaml.safe_dump(graph))
     spawned = Spawned()
     try:
-        proc = spawned.start(cli_command('run', '--json', '--controller', 'mechanical', '--laps', 1,
-                                         '--lap', lap, '--bag', bag, '--graph-config', graph_file,
+        proc = spawned.start(cli_command('run', '--json', '--controller', 'mechanical',
+                                         '--laps', 1, '--lap', lap, '--bag', bag,
+                                         '--graph-config', graph_file,
                                          '--candidates', 'mechanical,ff_pid,pid'))
         wait_for_line(proc.stderr, 'graph up', 60)
         time.sleep(6.0)   # steady state under the mechanical law
@@ -116,7 +117,8 @@ def test_runtime_gain_validation(switched_run):
 def test_bag_records_switch_events_and_parameters(switched_run):
     from thermal_mgmt.bag import open_bag
     with open_bag(switched_run['bag']) as bag:
-        events = [json.loads(msg.data) for _, msg in bag.decoded(['/controller_manager/switch_events'])]
+        events = [json.loads(msg.data)
+                  for _, msg in bag.decoded(['/controller_manager/switch_events'])]
         start = [json.loads(msg.data) for _, msg in bag.decoded(['/graph/start'])]
     requests = [e for e in events if e['event'] == 'request']
     assert {(e['request'].get('activate'), e['result']) for e in requests} >= {
@@ -125,7 +127,8 @@ def test_bag_records_switch_events_and_parameters(switched_run):
     assert switch and switch[0]['previous'] == 'mechanical' and switch[0]['active'] == 'ff_pid'
     assert switch[0]['time_s'] >= requests[0]['requested_at_s']
     params = start[-1]['parameters']
-    assert params['pid_controller']['ros__parameters']['control']['pid']['anti_windup'] == 'conditional'
+    pid_section = params['pid_controller']['ros__parameters']
+    assert pid_section['control']['pid']['anti_windup'] == 'conditional'
     assert params['/**']['ros__parameters']['engine']['wall_thickness_m'] == 0.015
 
 

@@ -28,15 +28,20 @@ def _config_with(tmp_path, edit):
 
 @pytest.mark.parametrize('edit, message', [
     (lambda p: p['engine'].pop('water_wetted_area_m2'), 'missing key "water_wetted_area_m2"'),
-    (lambda p: p['engine'].update(water_wetted_area_m2=-0.1), 'water_wetted_area_m2: -0.1 must be > 0'),
+    (lambda p: p['engine'].update(water_wetted_area_m2=-0.1),
+     'water_wetted_area_m2: -0.1 must be > 0'),
     (lambda p: p['engine'].update(reynolds_exponent=0.0), 'reynolds_exponent: 0.0 must be > 0'),
-    (lambda p: p['pump'].update(min_flow_kg_s=5.0), 'min_flow_kg_s (5.0) must be below max_flow_kg_s'),
+    (lambda p: p['pump'].update(min_flow_kg_s=5.0),
+     'min_flow_kg_s (5.0) must be below max_flow_kg_s'),
     (lambda p: p['control']['pid'].update(anti_windup='sometimes'), 'anti_windup "sometimes"'),
-    (lambda p: p['control']['pid'].update(kp_kg_k_s=1.4), 'kp_kg_k_s = 1.4 must be finite and <= 0'),
+    (lambda p: p['control']['pid'].update(kp_kg_k_s=1.4),
+     'kp_kg_k_s = 1.4 must be finite and <= 0'),
     (lambda p: p['engine'].update(typo_k=1.0), 'unknown key "typo_k"'),
     (lambda p: p['combustion'].update(coasting_act_k=[400.0]), 'coasting_act_k: must be a list'),
-    (lambda p: p['combustion'].update(speed_rpm=[9000.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0]), 'strictly increasing'),
-    (lambda p: p['engine'].update(inlet_water_temperature_k='hot'), "'hot' is not a finite number"),
+    (lambda p: p['combustion'].update(speed_rpm=[9000.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0]),
+     'strictly increasing'),
+    (lambda p: p['engine'].update(inlet_water_temperature_k='hot'),
+     "'hot' is not a finite number"),
     (lambda p: p.pop('pump'), 'missing section "pump"'),
 ])
 def test_config_errors_name_file_and_key(tmp_path, edit, message):
@@ -58,8 +63,10 @@ def test_config_not_a_params_file(tmp_path):
 
 @pytest.mark.parametrize('body, message', [
     # Line numbers are of the file: line 1 is a comment, line 2 the header.
-    ('0,5000,full_load\n1,5000,full_load\n1,5100,coasting\n', ':5: column 1 (time_s): 1.0 does not increase'),
-    ('0,5000,full_load\n1,nan,coasting\n', ':4: column 2 (speed_rpm): "nan" is not a finite number'),
+    ('0,5000,full_load\n1,5000,full_load\n1,5100,coasting\n',
+     ':5: column 1 (time_s): 1.0 does not increase'),
+    ('0,5000,full_load\n1,nan,coasting\n',
+     ':4: column 2 (speed_rpm): "nan" is not a finite number'),
     ('0,5000,full_load\n1,5000,braking\n', ':4: column 3 (load): "braking" is not a load state'),
     ('0,5000,full_load\n1,-3,coasting\n', ':4: column 2 (speed_rpm): "-3" must be > 0'),
     ('0,5000\n', ':3: expected 3 columns'),
@@ -91,11 +98,14 @@ def test_default_lap_is_valid_race_lap():
 @pytest.mark.parametrize('args, message', [
     (['simulate', '--strategy', 'bang_bang'], "invalid choice: 'bang_bang'"),
     (['simulate', '--strategy', 'pid', '--target', 'warm'], '"warm" is not a temperature in K'),
-    (['simulate', '--strategy', 'pid', '--dt', '-0.01'], '--dt -0.01: the step must be in (0, 1] s'),
+    (['simulate', '--strategy', 'pid', '--dt', '-0.01'],
+     '--dt -0.01: the step must be in (0, 1] s'),
     (['simulate', '--strategy', 'pid', '--dt', '0.007'], 'is not a whole number of 0.007 s steps'),
     (['simulate', '--strategy', 'pid', '--kp', '2'], 'kp_kg_k_s = 2.0 must be finite and <= 0'),
-    (['simulate', '--strategy', 'pid', '--lap', '/no/such/lap.csv'], '/no/such/lap.csv: cannot read lap file'),
-    (['simulate', '--strategy', 'mechanical', '--reference-max', '300'], 'cannot reach it within the flow limits'),
+    (['simulate', '--strategy', 'pid', '--lap', '/no/such/lap.csv'],
+     '/no/such/lap.csv: cannot read lap file'),
+    (['simulate', '--strategy', 'mechanical', '--reference-max', '300'],
+     'cannot reach it within the flow limits'),
     (['tune', '--flow', '9'], '--flow 9.0: must be within the pump limits'),
 ])
 def test_cli_bad_input_is_one_line_exit_2(args, message):
@@ -154,7 +164,8 @@ def test_tune_reports_paper_and_exact():
     speed = out['operating_point']['speed_rpm']
     alpha_c = np.interp(speed, c.speed_rpm, c.full_load_htc_w_m2_k)
     alpha_w0 = e.reference_htc_w_m2_k * (1.2 / e.reference_flow_kg_s) ** e.reynolds_exponent
-    alpha_eff = alpha_w0 / (1 + e.water_wetted_area_m2 * alpha_w0 / (1.2 * e.water_heat_capacity_j_kg_k))
+    alpha_eff = alpha_w0 / (1 + e.water_wetted_area_m2 * alpha_w0
+                            / (1.2 * e.water_heat_capacity_j_kg_k))
     capacity = e.solid_heat_capacity_j_kg_k * e.solid_density_kg_m3 * e.wall_thickness_m
     assert out['paper']['tau_e_s'] == pytest.approx(capacity / alpha_w0, rel=1e-12)
     assert out['exact']['tau_e_s'] == pytest.approx(

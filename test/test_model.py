@@ -39,9 +39,12 @@ def test_water_heating_is_solved_exactly(config):
     e = config.engine
     temperature, flow = 420.0, 0.6
     _, water, heat = physics.plant_step(temperature, flow, 1500.0, 1100.0, 0.01, *e.plant_args())
-    assert water == pytest.approx(e.inlet_water_temperature_k + heat / (flow * e.water_heat_capacity_j_kg_k), rel=1e-12)
-    alpha_w = physics.water_htc(flow, e.reference_htc_w_m2_k, e.reference_flow_kg_s, e.reynolds_exponent)
-    assert heat == pytest.approx(e.water_wetted_area_m2 * alpha_w * (temperature - water), rel=1e-12)
+    assert water == pytest.approx(
+        e.inlet_water_temperature_k + heat / (flow * e.water_heat_capacity_j_kg_k), rel=1e-12)
+    alpha_w = physics.water_htc(flow, e.reference_htc_w_m2_k, e.reference_flow_kg_s,
+                                e.reynolds_exponent)
+    assert heat == pytest.approx(e.water_wetted_area_m2 * alpha_w * (temperature - water),
+                                 rel=1e-12)
 
 
 def test_plant_step_matches_ode_solution(config):
@@ -52,7 +55,8 @@ def test_plant_step_matches_ode_solution(config):
     exact, _, _ = physics.plant_step(t, flow, alpha_c, act, dt, *eng)
 
     def rhs(temp):
-        alpha_eff, _ = physics.effective_water_htc(flow, e.reference_htc_w_m2_k, e.reference_flow_kg_s,
+        alpha_eff, _ = physics.effective_water_htc(flow, e.reference_htc_w_m2_k,
+                                                   e.reference_flow_kg_s,
                                                    e.reynolds_exponent, e.water_wetted_area_m2,
                                                    e.water_heat_capacity_j_kg_k)
         return (e.area_ratio_chi * alpha_c * (act - temp)
@@ -81,10 +85,13 @@ def test_step_size_convergence(config):
 
 def test_pump_lag_and_limits(config):
     p = config.pump
-    flow = physics.pump_step(1.0, 3.0, p.time_constant_s, p.time_constant_s, p.min_flow_kg_s, p.max_flow_kg_s)
+    flow = physics.pump_step(1.0, 3.0, p.time_constant_s, p.time_constant_s, p.min_flow_kg_s,
+                             p.max_flow_kg_s)
     assert flow == pytest.approx(3.0 - 2.0 * math.exp(-1.0))
-    assert physics.pump_step(4.4, 99.0, 10.0, p.time_constant_s, p.min_flow_kg_s, p.max_flow_kg_s) == pytest.approx(4.5)
-    assert physics.pump_step(0.3, -5.0, 10.0, p.time_constant_s, p.min_flow_kg_s, p.max_flow_kg_s) == pytest.approx(0.25)
+    assert physics.pump_step(4.4, 99.0, 10.0, p.time_constant_s, p.min_flow_kg_s,
+                             p.max_flow_kg_s) == pytest.approx(4.5)
+    assert physics.pump_step(0.3, -5.0, 10.0, p.time_constant_s, p.min_flow_kg_s,
+                             p.max_flow_kg_s) == pytest.approx(0.25)
 
 
 def test_feedforward_law(config):
@@ -94,13 +101,16 @@ def test_feedforward_law(config):
     target = 410.0
     flow = physics.feedforward_flow(1500.0, 1100.0, target, *args)
     # Steady state of the paper's ODE with T_w = T_wi at that flow holds the target.
-    alpha_w = physics.water_htc(flow, e.reference_htc_w_m2_k, e.reference_flow_kg_s, e.reynolds_exponent)
-    balance = e.area_ratio_chi * 1500.0 * (1100.0 - target) + alpha_w * (e.inlet_water_temperature_k - target)
+    alpha_w = physics.water_htc(flow, e.reference_htc_w_m2_k, e.reference_flow_kg_s,
+                                e.reynolds_exponent)
+    balance = (e.area_ratio_chi * 1500.0 * (1100.0 - target)
+               + alpha_w * (e.inlet_water_temperature_k - target))
     assert p.min_flow_kg_s < flow < p.max_flow_kg_s
     assert balance == pytest.approx(0.0, abs=1e-6 * alpha_w * target)
     # Coasting below the target, or a target under the inlet water: minimum flow.
     assert physics.feedforward_flow(400.0, 400.0, target, *args) == p.min_flow_kg_s
-    assert physics.feedforward_flow(1500.0, 1100.0, e.inlet_water_temperature_k - 1, *args) == p.min_flow_kg_s
+    assert physics.feedforward_flow(1500.0, 1100.0, e.inlet_water_temperature_k - 1,
+                                    *args) == p.min_flow_kg_s
     assert physics.feedforward_flow(5e5, 1100.0, target, *args) == p.max_flow_kg_s
 
 
@@ -206,7 +216,8 @@ def _gas_side_heat_kw(config, result):
                    np.interp(speed, c.speed_rpm, c.coasting_act_k))
     temperature = s['temperature_k']
     step_mean = (temperature + np.r_[temperature[1:], temperature[0]]) / 2
-    return float(np.mean(e.water_wetted_area_m2 * e.area_ratio_chi * htc * (act - step_mean))) / 1e3
+    gas_side_w = e.water_wetted_area_m2 * e.area_ratio_chi * htc * (act - step_mean)
+    return float(np.mean(gas_side_w)) / 1e3
 
 
 @pytest.mark.parametrize('strategy, target', [('mechanical', None), ('pid', 407.0),
@@ -247,7 +258,7 @@ def constant_lap(tmp_path_factory):
 
 
 def _steady_state_inputs(config):
-    """(chi <alpha_c>, T_mod, alpha_w(m), alpha_eff(m)) of the constant lap, from the paper's eqs."""
+    """(chi <alpha_c>, T_mod, alpha_w(m), alpha_eff(m)) of the constant lap (paper's eqs.)."""
     e, c = config.engine, config.combustion
     i = list(c.speed_rpm).index(SPEED_RPM)
     gas = e.area_ratio_chi * c.full_load_htc_w_m2_k[i]
@@ -262,7 +273,7 @@ def _steady_state_inputs(config):
 
 
 def _flow_for_steady_state(config, temperature_k):
-    """The flow whose steady state is `temperature_k`: chi a_c (T_mod - T) = alpha_eff (T - T_wi)."""
+    """The flow of steady state `temperature_k`: chi a_c (T_mod - T) = alpha_eff (T - T_wi)."""
     gas, act, _, alpha_eff = _steady_state_inputs(config)
     t_wi = config.engine.inlet_water_temperature_k
     needed = gas * (act - temperature_k) / (temperature_k - t_wi)
@@ -293,7 +304,8 @@ def test_anticyclical_target_raises_coasting_temperature(sim):
     flat = sim.run('pid', target_k=407.0)
     anti = sim.run('pid', target_k=407.0, target_coasting_k=420.0)
     coasting = ~flat.series['full_load']
-    assert anti.series['temperature_k'][coasting].mean() > flat.series['temperature_k'][coasting].mean()
+    hot, cool = anti.series['temperature_k'][coasting], flat.series['temperature_k'][coasting]
+    assert hot.mean() > cool.mean()
     assert np.all(anti.series['target_k'][coasting] == 420.0)
 
 

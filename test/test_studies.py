@@ -113,7 +113,8 @@ def test_feasible_mean_temperature_range_is_80_k(pid_sweep):
 def test_range_with_std_within_6_k_is_60_k(pid_sweep):
     limited = pid_sweep['std_limited_range']
     assert limited is not None, 'no target keeps the std within 6 K'
-    assert 50.0 <= limited['span_k'] <= 70.0, f'std <= 6 K range {limited["span_k"]:.2f} K (paper: 60 K)'
+    span = limited['span_k']
+    assert 50.0 <= span <= 70.0, f'std <= 6 K range {span:.2f} K (paper: 60 K)'
 
 
 def test_sweep_rows_and_reference(pid_sweep, simulator):
@@ -164,7 +165,8 @@ def stepwise_lap(config, lap, strategy, kp, ki, kd, target_k):
         samples.append((temperature, flow, heat))
         temperature = following
     t, m, q = np.array(samples).T
-    power = h.reference_pressure_drop_pa * (m / h.reference_flow_kg_s) ** 2 * m / h.water_density_kg_m3
+    power = (h.reference_pressure_drop_pa * (m / h.reference_flow_kg_s) ** 2 * m
+             / h.water_density_kg_m3)
     return {'mean_temperature_k': t.mean(), 'std_temperature_k': t.std(),
             'min_temperature_k': t.min(), 'max_temperature_k': t.max(), 'mean_flow_kg_s': m.mean(),
             'mean_heat_flow_kw': q.mean() / 1e3, 'mean_hydraulic_power_w': power.mean(),
@@ -235,8 +237,9 @@ def read_csv(path):
 
 def test_montecarlo_cli_end_to_end(tmp_path, capsys):
     out = tmp_path / 'mc'
-    code = main(['montecarlo', '--samples', '48', '--seed', '3', '--target', '407', '--out', str(out),
-                 '--kp', '-2:-0.2', '--ki=-0.2:-0.01', '--laps', '1', '--best', '5', '--chunk', '20'])
+    code = main(['montecarlo', '--samples', '48', '--seed', '3', '--target', '407',
+                 '--out', str(out), '--kp', '-2:-0.2', '--ki=-0.2:-0.01', '--laps', '1',
+                 '--best', '5', '--chunk', '20'])
     assert code == 0
     assert 'Pareto' in capsys.readouterr().out
     expected = ['samples.csv', 'best.csv', 'pareto.csv', 'map_kp_ki_std.png', 'map_kp_kd_std.png',
@@ -271,7 +274,8 @@ def test_montecarlo_cli_end_to_end(tmp_path, capsys):
         s, p = float(r['std_temperature_k']), float(r['mean_hydraulic_power_w'])
         assert not np.any((std < s) & (power <= p) | (std <= s) & (power < p))
     # rerun into the existing directory replaces the files, same seed -> same samples
-    assert main(['montecarlo', '--samples', '48', '--seed', '3', '--target', '407', '--out', str(out),
+    assert main(['montecarlo', '--samples', '48', '--seed', '3', '--target', '407', '--out',
+                 str(out),
                  '--kp', '-2:-0.2', '--ki=-0.2:-0.01', '--laps', '1', '--json']) == 0
     assert read_csv(out / 'samples.csv') == samples
 

@@ -124,7 +124,8 @@ def cmd_bag_info(args):
              label('Files:', ', '.join(info['files'])),
              label('Bag size:', _size(info['size_bytes'])),
              label('Storage id:', info['storage_id']),
-             label('Duration:', f"{info['duration_ns'] // 10**9}.{info['duration_ns'] % 10**9:09d}s")]
+             label('Duration:',
+                   f"{info['duration_ns'] // 10**9}.{info['duration_ns'] % 10**9:09d}s")]
     if info['message_count']:
         lines += [label('Start:', _stamp(info['start_ns'])), label('End:', _stamp(info['end_ns']))]
     lines.append(label('Messages:', info['message_count']))
@@ -214,13 +215,15 @@ def cmd_analyze(args):
         saving_kw, share = heat_saving(metrics, reference)
         metrics['heat_saving_kw'] = saving_kw
         payload['heat_saving_share'] = share
-        payload['reference'] = {'bag': args.reference, 'run': ref_series.info, 'metrics': reference}
+        payload['reference'] = {'bag': args.reference, 'run': ref_series.info,
+                                'metrics': reference}
         payload['differences'] = {k: metrics[k] - reference[k] for k in METRIC_KEYS}
         extra = [('heat_saving_share', share)]
     if args.json:
         print_json(payload)
         return 0
-    print(f'{_run_label(series.info, args.bag)}: lap {series.scored_lap} of {series.laps_recorded}')
+    print(f'{_run_label(series.info, args.bag)}: '
+          f'lap {series.scored_lap} of {series.laps_recorded}')
     if not args.reference:
         print(format_metrics(metrics))
         return 0

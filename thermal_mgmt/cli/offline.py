@@ -20,7 +20,8 @@ def register(sub):
     """Add `simulate` and `tune`."""
     p = sub.add_parser('simulate', help='offline lap(s) with one strategy; prints the metrics',
                        description='Simulate N laps of one strategy; metrics over the last lap, '
-                                   'heat saving against the mechanical pump calibrated on the same lap.')
+                                   'heat saving against the mechanical pump calibrated on the '
+                                   'same lap.')
     add_model_options(p)
     p.add_argument('--target', type=temperature_option, default=None, metavar='K',
                    help='target temperature (default: config control.target_k)')
@@ -36,8 +37,9 @@ def register(sub):
     p.set_defaults(func=simulate)
 
     t = sub.add_parser('tune', help='linearise at an operating point; Kessler PID gains',
-                       description='tau_e and k_se at the steady state of a flow (paper formula and '
-                                   'exact linearisation of the full model) and Kessler gains.')
+                       description='tau_e and k_se at the steady state of a flow (paper formula '
+                                   'and exact linearisation of the full model) and Kessler '
+                                   'gains.')
     t.add_argument('--flow', type=float, required=True, metavar='KG_S', help='operating flow m_0')
     t.add_argument('--tau-c', type=float, default=10.0, metavar='S',
                    help='closed-loop time constant (default 10 s)')
@@ -56,7 +58,8 @@ def run_case(args):
     reference_max = args.reference_max or control.reference_max_temperature_k
     reference = sim.run('mechanical', ratio=sim.mechanical_ratio(reference_max))
     if args.strategy == 'mechanical':
-        ratio = reference.ratio_kg_s_rpm if args.match_max is None else sim.mechanical_ratio(args.match_max)
+        ratio = (reference.ratio_kg_s_rpm if args.match_max is None
+                 else sim.mechanical_ratio(args.match_max))
         return sim.run('mechanical', ratio=ratio), reference, sim
     target = args.target if args.target is not None else control.target_k
     offset = (args.target_coasting if args.target_coasting is not None else target) - target
@@ -81,7 +84,8 @@ def simulate(args):
         with atomic_output(args.plot) as tmp:
             plot_lap_series(tmp, result.time_s, result.series, reference=reference.series,
                             title=f'{args.strategy}, target {result.target_k:.1f} K',
-                            reference_label=f'mechanical, max {reference.metrics["max_temperature_k"]:.0f} K')
+                            reference_label='mechanical, max '
+                                            f'{reference.metrics["max_temperature_k"]:.0f} K')
     payload = {
         'strategy': args.strategy, 'target_k': result.target_k,
         'target_coasting_k': result.target_coasting_k, 'laps': sim.laps, 'dt_s': sim.dt_s,

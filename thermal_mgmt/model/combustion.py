@@ -7,7 +7,7 @@ import numpy as np
 
 
 class CombustionModel:
-    """Look-up of (<alpha_c> W/(m^2 K), T_mod K) for speed (rpm) and load state, scalar or array."""
+    """Look-up of (<alpha_c> W/(m^2 K), T_mod K) at speed (rpm) and load state, scalar or array."""
 
     def __init__(self, maps):
         self.speed_rpm = np.asarray(maps.speed_rpm)

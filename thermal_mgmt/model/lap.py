@@ -40,7 +40,7 @@ class Lap:
         return speed, self.full_load[np.clip(index, 0, len(self.time_s) - 1)]
 
     def steps(self, dt_s, laps=1):
-        """Per-step (speed, full_load) for `laps` laps at step dt (steps = round(duration / dt))."""
+        """Per-step (speed, full_load) of `laps` laps at step dt (steps = round(duration / dt))."""
         n = steps_per_lap(self, dt_s)
         return self.sample(np.arange(n * laps) * dt_s)
 
@@ -55,7 +55,7 @@ def steps_per_lap(lap, dt_s):
 
 
 def load_lap(path):
-    """Read and validate a lap CSV; ConfigError names file, line and column of the first problem."""
+    """Read and validate a lap CSV; ConfigError names file, line and column of a problem."""
     try:
         with open(path, encoding='utf-8', newline='') as stream:
             lines = stream.read().splitlines()
@@ -75,25 +75,29 @@ def load_lap(path):
     for number, line in rows[1:]:
         cells = [c.strip() for c in next(csv.reader([line]))]
         if len(cells) != 3:
-            raise ConfigError(f'{path}:{number}: expected 3 columns ({",".join(HEADER)}), got {len(cells)}')
+            raise ConfigError(f'{path}:{number}: expected 3 columns ({",".join(HEADER)}), '
+                              f'got {len(cells)}')
         for column, (name, cell) in enumerate(zip(HEADER[:2], cells[:2]), 1):
             try:
                 value = float(cell)
             except ValueError:
                 value = math.nan
             if not math.isfinite(value):
-                raise ConfigError(f'{path}:{number}: column {column} ({name}): "{cell}" is not a finite number')
+                raise ConfigError(f'{path}:{number}: column {column} ({name}): "{cell}" is not '
+                                  'a finite number')
         t, n = float(cells[0]), float(cells[1])
         if n <= 0:
             raise ConfigError(f'{path}:{number}: column 2 (speed_rpm): "{cells[1]}" must be > 0')
         if cells[2] not in LOAD_STATES:
-            raise ConfigError(f'{path}:{number}: column 3 (load): "{cells[2]}" is not a load state '
+            raise ConfigError(f'{path}:{number}: column 3 (load): "{cells[2]}" is not a load '
+                              'state '
                               f'(allowed: {", ".join(LOAD_STATES)})')
         if times and t <= times[-1]:
             raise ConfigError(f'{path}:{number}: column 1 (time_s): {t} does not increase '
                               f'(previous {times[-1]})')
         if not times and t != 0:
-            raise ConfigError(f'{path}:{number}: column 1 (time_s): the lap must start at 0, got {t}')
+            raise ConfigError(f'{path}:{number}: column 1 (time_s): the lap must start at 0, '
+                              f'got {t}')
         times.append(t)
         speeds.append(n)
         loads.append(LOAD_STATES[cells[2]])

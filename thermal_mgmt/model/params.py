@@ -11,6 +11,7 @@ import yaml
 
 from thermal_mgmt.errors import ConfigError
 from thermal_mgmt.model import validation as check
+
 # Part of this module's API: the modes, and the PID check under the name model.pid imports.
 from thermal_mgmt.model.validation import ANTI_WINDUP_MODES  # noqa: F401
 from thermal_mgmt.model.validation import validate_pid as _validate_pid  # noqa: F401

@@ -11,7 +11,8 @@ module produces those traces with a simple single-zone model of a turbocharged S
   gives the motored pressure of Woschni's combustion term;
 * gas exchange: blowdown from EVO to BDC (pressure blended to the exhaust back pressure,
   isentropic temperature), exhaust stroke at the exhaust back pressure, intake stroke at the intake
-  pressure and the mixed charge temperature (fresh charge + residual gas, iterated to a fixed point);
+  pressure and the mixed charge temperature (fresh charge + residual gas, iterated to a fixed
+  point);
 * coasting (fuel cut): the same engine motored, throttled intake, no heat release;
 * cycle-to-cycle variation: per cycle a random Wiebe start and duration (firing) and a random
   trapped charge (both states), drawn from a seeded ``numpy.random.Generator``.
@@ -42,14 +43,17 @@ class EngineGeometry:
 
     @property
     def piston_area_m2(self) -> float:
+        """Piston crown area, m^2."""
         return np.pi * self.bore_m ** 2 / 4.0
 
     @property
     def displacement_m3(self) -> float:
+        """Swept volume V_d, m^3."""
         return self.piston_area_m2 * self.stroke_m
 
     @property
     def clearance_m3(self) -> float:
+        """Clearance volume V_c = V_d / (CR - 1), m^3."""
         return self.displacement_m3 / (self.compression_ratio - 1.0)
 
     def volume_m3(self, theta_deg):
@@ -57,7 +61,8 @@ class EngineGeometry:
         crank_m = self.stroke_m / 2.0
         rod_m = crank_m / self.rod_ratio
         theta = np.radians(theta_deg)
-        travel_m = rod_m + crank_m - crank_m * np.cos(theta) - np.sqrt(rod_m ** 2 - (crank_m * np.sin(theta)) ** 2)
+        travel_m = (rod_m + crank_m - crank_m * np.cos(theta)
+                    - np.sqrt(rod_m ** 2 - (crank_m * np.sin(theta)) ** 2))
         return self.clearance_m3 + self.piston_area_m2 * travel_m
 
     def dvolume_m3_deg(self, theta_deg):
@@ -66,7 +71,8 @@ class EngineGeometry:
         rod_m = crank_m / self.rod_ratio
         theta = np.radians(theta_deg)
         root = np.sqrt(rod_m ** 2 - (crank_m * np.sin(theta)) ** 2)
-        dv_rad = self.piston_area_m2 * crank_m * np.sin(theta) * (1.0 + crank_m * np.cos(theta) / root)
+        dv_rad = (self.piston_area_m2 * crank_m * np.sin(theta)
+                  * (1.0 + crank_m * np.cos(theta) / root))
         return dv_rad * np.pi / 180.0
 
     def wall_area_m2(self, theta_deg):
@@ -74,6 +80,7 @@ class EngineGeometry:
         return 2.0 * self.piston_area_m2 + 4.0 * self.volume_m3(theta_deg) / self.bore_m
 
     def mean_piston_speed_m_s(self, speed_rpm):
+        """c_m = 2 stroke n, m/s."""
         return 2.0 * self.stroke_m * np.asarray(speed_rpm, dtype=float) / 60.0
 
 
@@ -104,14 +111,16 @@ class LoadState:
 
 
 def full_load_state() -> LoadState:
-    """Full load: 2.5 bar absolute boost, intercooled charge, turbine back pressure equal to the boost."""
-    return LoadState(name='full_load', firing=True, intake_pressure_pa=2.5e5, intake_temperature_k=320.0,
+    """Full load: 2.5 bar absolute boost, intercooled charge, back pressure equal to the boost."""
+    return LoadState(name='full_load', firing=True, intake_pressure_pa=2.5e5,
+                     intake_temperature_k=320.0,
                      exhaust_pressure_pa=2.5e5)
 
 
 def coasting_state() -> LoadState:
     """Coasting (fuel cut, throttle closed): 0.4 bar manifold, motored, atmospheric exhaust."""
-    return LoadState(name='coasting', firing=False, intake_pressure_pa=0.4e5, intake_temperature_k=305.0,
+    return LoadState(name='coasting', firing=False, intake_pressure_pa=0.4e5,
+                     intake_temperature_k=305.0,
                      exhaust_pressure_pa=1.05e5)
 
 
@@ -127,10 +136,11 @@ def woschni_htc_w_m2_k(bore_m, pressure_pa, temperature_k, velocity_m_s):
 
 
 def woschni_velocity_m_s(c1, mean_piston_speed_m_s, pressure_pa=0.0, motored_pressure_pa=0.0,
-                         displacement_m3=0.0, reference_temperature_k=1.0, reference_pressure_pa=1.0,
-                         reference_volume_m3=1.0, c2_m_s_k=0.0):
-    """w = C1 c_m + C2 V_d T_r / (p_r V_r) (p - p_mot), reference state at IVC."""
-    combustion = (c2_m_s_k * displacement_m3 * reference_temperature_k / (reference_pressure_pa * reference_volume_m3)
+                         displacement_m3=0.0, reference_temperature_k=1.0,
+                         reference_pressure_pa=1.0, reference_volume_m3=1.0, c2_m_s_k=0.0):
+    """Woschni's gas velocity w = C1 c_m + C2 V_d T_r / (p_r V_r) (p - p_mot), reference at IVC."""
+    combustion = (c2_m_s_k * displacement_m3 * reference_temperature_k
+                  / (reference_pressure_pa * reference_volume_m3)
                   * np.maximum(np.asarray(pressure_pa) - motored_pressure_pa, 0.0))
     return c1 * np.asarray(mean_piston_speed_m_s) + combustion
 
@@ -176,10 +186,12 @@ class CycleEnsemble:
 
     @property
     def peak_pressure_pa(self) -> np.ndarray:
+        """Peak cylinder pressure of every cycle, Pa."""
         return self.pressure_pa.max(axis=-1)
 
 
-def _closed_rhs(theta_deg, temperature_k, motored_temperature_k, mass_kg, geometry, state, omega_deg_s,
+def _closed_rhs(theta_deg, temperature_k, motored_temperature_k, mass_kg, geometry, state,
+                omega_deg_s,
                 mean_piston_speed_m_s, heat_j, start_deg, duration_deg, reference):
     """dT/dtheta of the fired zone and its motored twin (closed valves)."""
     volume_m3 = geometry.volume_m3(theta_deg)
@@ -187,14 +199,18 @@ def _closed_rhs(theta_deg, temperature_k, motored_temperature_k, mass_kg, geomet
     area_m2 = geometry.wall_area_m2(theta_deg)
     pressure_pa = mass_kg * GAS_CONSTANT_J_KG_K * temperature_k / volume_m3
     motored_pa = mass_kg * GAS_CONSTANT_J_KG_K * motored_temperature_k / volume_m3
-    velocity = woschni_velocity_m_s(C1_COMPRESSION_EXPANSION, mean_piston_speed_m_s, pressure_pa, motored_pa,
-                                    geometry.displacement_m3, *reference, c2_m_s_k=C2_COMBUSTION_M_S_K)
+    velocity = woschni_velocity_m_s(C1_COMPRESSION_EXPANSION, mean_piston_speed_m_s, pressure_pa,
+                                    motored_pa,
+                                    geometry.displacement_m3, *reference,
+                                    c2_m_s_k=C2_COMBUSTION_M_S_K)
     h_fired = woschni_htc_w_m2_k(geometry.bore_m, pressure_pa, temperature_k, velocity)
     h_motored = woschni_htc_w_m2_k(geometry.bore_m, motored_pa, motored_temperature_k,
                                    C1_COMPRESSION_EXPANSION * mean_piston_speed_m_s)
-    release = heat_j * wiebe_rate_per_deg(theta_deg, start_deg, duration_deg, state.wiebe_a, state.wiebe_m)
+    release = heat_j * wiebe_rate_per_deg(theta_deg, start_deg, duration_deg, state.wiebe_a,
+                                          state.wiebe_m)
     wall = h_fired * area_m2 * (temperature_k - state.wall_temperature_k) / omega_deg_s
-    wall_motored = h_motored * area_m2 * (motored_temperature_k - state.wall_temperature_k) / omega_deg_s
+    wall_motored = (h_motored * area_m2 * (motored_temperature_k - state.wall_temperature_k)
+                    / omega_deg_s)
     cv = GAS_CONSTANT_J_KG_K / (gamma_of_temperature(temperature_k) - 1.0)
     cv_motored = GAS_CONSTANT_J_KG_K / (gamma_of_temperature(motored_temperature_k) - 1.0)
     d_temperature = (release - wall - pressure_pa * dvolume_m3) / (mass_kg * cv)
@@ -202,16 +218,19 @@ def _closed_rhs(theta_deg, temperature_k, motored_temperature_k, mass_kg, geomet
     return d_temperature, d_motored
 
 
-def simulate_cycles(speed_rpm, state: LoadState, geometry: EngineGeometry = EngineGeometry(), n_cycles: int = 200,
-                    rng: np.random.Generator | None = None, step_deg: float = 0.5, residual_iterations: int = 4,
+def simulate_cycles(speed_rpm, state: LoadState, geometry: EngineGeometry = EngineGeometry(),
+                    n_cycles: int = 200,
+                    rng: np.random.Generator | None = None, step_deg: float = 0.5,
+                    residual_iterations: int = 4,
                     cyclic_variation: bool = True) -> CycleEnsemble:
-    """Run ``n_cycles`` cycles at each speed of ``speed_rpm`` (vectorised over speeds and cycles)."""
+    """Run ``n_cycles`` cycles at each speed of ``speed_rpm`` (vectorised over both)."""
     speeds = np.atleast_1d(np.asarray(speed_rpm, dtype=float))
     rng = np.random.default_rng(0) if rng is None else rng
     # residual gas: fixed point of the nominal cycle's exhaust temperature, per speed
     exhaust_k = np.full(speeds.shape, 1000.0 if state.firing else 400.0)
     for _ in range(residual_iterations):
-        nominal = _run(speeds, state, geometry, exhaust_k, np.zeros((speeds.size, 1)), np.zeros((speeds.size, 1)),
+        nominal = _run(speeds, state, geometry, exhaust_k, np.zeros((speeds.size, 1)),
+                       np.zeros((speeds.size, 1)),
                        np.zeros((speeds.size, 1)), step_deg)
         exhaust_k = nominal[1]
     shape = (speeds.size, n_cycles)
@@ -226,16 +245,18 @@ def simulate_cycles(speed_rpm, state: LoadState, geometry: EngineGeometry = Engi
 
 
 def _run(speeds, state, geometry, exhaust_k, d_start, d_duration, d_charge, step_deg):
-    """One pass of the cycle; returns the ensemble and the mean exhaust-stroke temperature per speed."""
+    """One pass of the cycle: the ensemble and the mean exhaust-stroke temperature per speed."""
     speed = speeds[:, None]
     omega_deg_s = 6.0 * speed
     piston = geometry.mean_piston_speed_m_s(speed)
     residual_k = exhaust_k[:, None]
     v_ivc = geometry.volume_m3(state.ivc_deg)
     # trapped charge: intake pressure at IVC; residual in the clearance volume at exhaust pressure
-    m_residual = state.exhaust_pressure_pa * geometry.clearance_m3 / (GAS_CONSTANT_J_KG_K * residual_k)
+    m_residual = (state.exhaust_pressure_pa * geometry.clearance_m3
+                  / (GAS_CONSTANT_J_KG_K * residual_k))
     fresh_k = state.intake_temperature_k + state.charge_heating_k
-    # mixed temperature T (ideal gas, equal c_p): p V_ivc = (m_f + m_r) R T, m_f R fresh = p V_ivc - m_r R T
+    # mixed temperature T (ideal gas, equal c_p): p V_ivc = (m_f + m_r) R T,
+    # m_f R fresh = p V_ivc - m_r R T
     # -> energy balance m T = m_f fresh + m_r residual, with m = p V_ivc / (R T): solve for T
     p_ivc = state.intake_pressure_pa * (1.0 + d_charge)
     total_rt = p_ivc * v_ivc / GAS_CONSTANT_J_KG_K        # = m T
@@ -258,8 +279,10 @@ def _run(speeds, state, geometry, exhaust_k, d_start, d_duration, d_charge, step
     for k in range(closed.size - 1):          # classical RK4 in crank angle
         th = closed[k]
         k1, l1 = _closed_rhs(th, temp, temp_m, *args)
-        k2, l2 = _closed_rhs(th + step_deg / 2, temp + step_deg / 2 * k1, temp_m + step_deg / 2 * l1, *args)
-        k3, l3 = _closed_rhs(th + step_deg / 2, temp + step_deg / 2 * k2, temp_m + step_deg / 2 * l2, *args)
+        k2, l2 = _closed_rhs(th + step_deg / 2, temp + step_deg / 2 * k1,
+                             temp_m + step_deg / 2 * l1, *args)
+        k3, l3 = _closed_rhs(th + step_deg / 2, temp + step_deg / 2 * k2,
+                             temp_m + step_deg / 2 * l2, *args)
         k4, l4 = _closed_rhs(th + step_deg, temp + step_deg * k3, temp_m + step_deg * l3, *args)
         temp = temp + step_deg / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         temp_m = temp_m + step_deg / 6 * (l1 + 2 * l2 + 2 * l3 + l4)
@@ -267,7 +290,8 @@ def _run(speeds, state, geometry, exhaust_k, d_start, d_duration, d_charge, step
     vol_closed = geometry.volume_m3(closed)
     p_closed = mass[..., None] * GAS_CONSTANT_J_KG_K * temps / vol_closed
     pm_closed = mass[..., None] * GAS_CONSTANT_J_KG_K * temps_m / vol_closed
-    velocity = woschni_velocity_m_s(C1_COMPRESSION_EXPANSION, piston[..., None], p_closed, pm_closed,
+    velocity = woschni_velocity_m_s(C1_COMPRESSION_EXPANSION, piston[..., None], p_closed,
+                                    pm_closed,
                                     geometry.displacement_m3, *(r[..., None] for r in reference),
                                     c2_m_s_k=C2_COMBUSTION_M_S_K)
     h_closed = woschni_htc_w_m2_k(geometry.bore_m, p_closed, temps, velocity)
@@ -305,7 +329,7 @@ def _run(speeds, state, geometry, exhaust_k, d_start, d_duration, d_charge, step
 
 @dataclass
 class DerivedMaps:
-    """<alpha_c> and ACT over speed per load state, raw Woschni values (no area/location scaling)."""
+    """<alpha_c> and ACT over speed per load state, raw Woschni values (no area/location scale)."""
 
     speed_rpm: np.ndarray
     full_load_htc_w_m2_k: np.ndarray
@@ -318,13 +342,16 @@ class DerivedMaps:
     coasting: CycleEnsemble
 
 
-def derive_maps(speed_rpm, n_cycles: int = 200, seed: int = 1967, geometry: EngineGeometry = EngineGeometry(),
+def derive_maps(speed_rpm, n_cycles: int = 200, seed: int = 1967,
+                geometry: EngineGeometry = EngineGeometry(),
                 full_load: LoadState | None = None, coasting: LoadState | None = None,
                 step_deg: float = 0.5) -> DerivedMaps:
     """Derive both load states' maps over ``speed_rpm`` with a seeded Generator."""
     rng = np.random.default_rng(seed)
-    full = simulate_cycles(speed_rpm, full_load or full_load_state(), geometry, n_cycles, rng, step_deg)
-    coast = simulate_cycles(speed_rpm, coasting or coasting_state(), geometry, n_cycles, rng, step_deg)
+    full = simulate_cycles(speed_rpm, full_load or full_load_state(), geometry, n_cycles, rng,
+                           step_deg)
+    coast = simulate_cycles(speed_rpm, coasting or coasting_state(), geometry, n_cycles, rng,
+                            step_deg)
     return DerivedMaps(
         speed_rpm=np.asarray(speed_rpm, dtype=float),
         full_load_htc_w_m2_k=full.mean_htc_w_m2_k, full_load_act_k=full.act_k,
@@ -351,7 +378,9 @@ def speed_exponent(speed_rpm, htc) -> float:
     return float(np.polyfit(np.log(speed_rpm), np.log(htc), 1)[0])
 
 
-__all__ = ['EngineGeometry', 'LoadState', 'CycleEnsemble', 'DerivedMaps', 'full_load_state', 'coasting_state',
+__all__ = ['EngineGeometry', 'LoadState', 'CycleEnsemble', 'DerivedMaps', 'full_load_state',
+           'coasting_state',
            'woschni_htc_w_m2_k', 'woschni_velocity_m_s', 'wiebe_fraction', 'wiebe_rate_per_deg',
-           'gamma_of_temperature', 'simulate_cycles', 'derive_maps', 'scale_factor', 'shape_deviation',
+           'gamma_of_temperature', 'simulate_cycles', 'derive_maps', 'scale_factor',
+           'shape_deviation',
            'speed_exponent']
