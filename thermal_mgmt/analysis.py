@@ -78,7 +78,7 @@ def read_run(path):
         missing = [t for t in NEEDED if t not in present]
         if missing:
             raise UserError(f'{path}: missing topic(s) {", ".join(missing)} (not a graph run bag?)')
-        # per-topic lists: file order is each topic's receive order (and reads 3x faster)
+        # per-topic lists: file order is each topic's receive order (no merge by log time)
         for m, msg in bag.decoded([t for t in wanted if t in present], log_time_order=False):
             data[m.topic].append((m.log_time_ns * 1e-9, msg))
     info = {}
