@@ -1,4 +1,4 @@
-"""A recorded graph run (bag) -> per-step series -> lap metrics, with the definitions of `simulate`.
+"""A recorded graph run (bag) -> per-step series -> lap metrics, with the definitions of simulate.
 
 Samples (one per control step, as the offline kernel records them): T_k from
 `/engine/cylinder_head_temperature` (ordered by header stamp), the heat flow of step k from
@@ -77,7 +77,8 @@ def read_run(path):
         present = {t.name for t in bag.topics()}
         missing = [t for t in NEEDED if t not in present]
         if missing:
-            raise UserError(f'{path}: missing topic(s) {", ".join(missing)} (not a graph run bag?)')
+            raise UserError(f'{path}: missing topic(s) {", ".join(missing)} '
+                            '(not a graph run bag?)')
         # per-topic lists: file order is each topic's receive order (no merge by log time)
         for m, msg in bag.decoded([t for t in wanted if t in present], log_time_order=False):
             data[m.topic].append((m.log_time_ns * 1e-9, msg))
@@ -181,7 +182,8 @@ def scored_lap(series, steps_per_lap=None, lap=None):
     spl = int(steps_per_lap or series.info.get('steps_per_lap') or series.temperature_k.size)
     n = series.temperature_k.size
     if n < spl:
-        raise UserError(f'the bag holds {n} steps, less than one lap ({spl} steps): run cut short?')
+        raise UserError(f'the bag holds {n} steps, less than one lap ({spl} steps): '
+                        'run cut short?')
     laps = min(n // spl, int(series.info.get('laps') or n // spl))
     lap = laps if lap is None else lap
     if not 1 <= lap <= laps:
@@ -194,7 +196,7 @@ def _period_s(series, config):
 
 
 def run_metrics(path, config=None, steps_per_lap=None, lap=None):
-    """(metrics dict in the `simulate` schema, RunSeries) of one lap of a run bag (default the last).
+    """(metrics in the `simulate` schema, RunSeries) of one lap of a run bag (default the last).
 
     The RunSeries gets `scored_lap` (1-based) and `laps_recorded`.
     """
