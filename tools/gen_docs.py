@@ -9,9 +9,11 @@ rewritten from:
   in the package, by node class;
 - `graph-config`: the node sections of config/graph.yaml, with their comments;
 - `model-parameters`: the `/**` section of config/thermal_mgmt.yaml, with their comments;
-- `layering`: the imports between the package's parts, as a Mermaid graph.
+- `layering`: the imports between the package's parts, as a Mermaid graph;
+- `help-COMMAND` (`help-run`, `help-bag-info`): what `thermal-mgmt COMMAND --help` prints.
 
-The code is read (ast), never imported, so the script needs neither ROS nor numba. Usage:
+The code is read (ast), not imported, except the CLI's parser for `help-*` (no ROS is started).
+Usage:
 `python tools/gen_docs.py` rewrites the blocks; `--check` only reports stale ones (exit 1).
 """
 import argparse
@@ -356,6 +358,29 @@ def layering_graph(modules):
     return '\n'.join(lines) + '\n'
 
 
+def command_help(command):
+    """The `--help` text of a subcommand (words joined by '-': `bag-info`), 99 columns."""
+    import contextlib
+    import io
+    import os
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from thermal_mgmt.cli import build_parser
+    out, columns = io.StringIO(), os.environ.get('COLUMNS')
+    os.environ['COLUMNS'] = '99'           # argparse wraps to the terminal's width
+    try:
+        with contextlib.redirect_stdout(out):
+            build_parser().parse_args(command.split('-') + ['--help'])
+    except SystemExit:
+        pass
+    finally:
+        if columns is None:
+            del os.environ['COLUMNS']
+        else:
+            os.environ['COLUMNS'] = columns
+    return '```text\n' + out.getvalue().rstrip() + '\n```\n'
+
+
 GENERATORS = {'topics': topics_table, 'node-parameters': parameter_table,
               'graph-config': graph_config_table, 'model-parameters': model_parameter_table,
               'layering': layering_graph}
@@ -366,8 +391,11 @@ def render(text, modules):
     """`text` with every generated block rewritten; ValueError on an unknown block name."""
     def replace(match):
         name = match.group('name')
+        if name.startswith('help-'):
+            return match.group(1) + command_help(name[len('help-'):]) + match.group(4)
         if name not in GENERATORS:
-            raise ValueError(f'unknown generated block "{name}" (known: {", ".join(GENERATORS)})')
+            raise ValueError(f'unknown generated block "{name}" '
+                             f'(known: {", ".join(GENERATORS)}, help-COMMAND)')
         return match.group(1) + GENERATORS[name](modules) + match.group(4)
     return _BLOCK.sub(replace, text)
 
