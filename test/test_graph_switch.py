@@ -37,8 +37,8 @@ def switched_run(tmp_path_factory):
     spawned = Spawned()
     try:
         proc = spawned.start(cli_command('run', '--json', '--controller', 'mechanical',
-                                         '--laps', 1,
-                                         '--lap', lap, '--bag', bag, '--graph-config', graph_file,
+                                         '--laps', 1, '--lap', lap, '--bag', bag,
+                                         '--graph-config', graph_file,
                                          '--candidates', 'mechanical,ff_pid,pid'))
         wait_for_line(proc.stderr, 'graph up', 60)
         time.sleep(6.0)   # steady state under the mechanical law

@@ -4,13 +4,14 @@ import sys
 import numpy as np
 
 from thermal_mgmt.atomic import atomic_output
-from thermal_mgmt.cli.common import (add_model_options, format_metrics, make_simulator, print_json,
-                                     temperature_option)
+from thermal_mgmt.cli.common import add_model_options, make_simulator, temperature_option
+from thermal_mgmt.cli.output import format_metrics, print_json
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.linear import controller_time_constants, kessler_gains, linearise
 from thermal_mgmt.model.metrics import heat_saving
-from thermal_mgmt.paths import default_lap_path
+from thermal_mgmt.model.params import load_config
+from thermal_mgmt.paths import default_config_path, default_lap_path
 
 CSV_COLUMNS = ('time_s', 'speed_rpm', 'full_load', 'target_k', 'temperature_k',
                'water_temperature_k', 'heat_flow_w', 'flow_kg_s', 'command_kg_s',
@@ -21,7 +22,8 @@ def register(sub):
     """Add `simulate` and `tune`."""
     p = sub.add_parser('simulate', help='offline lap(s) with one strategy; prints the metrics',
                        description='Simulate N laps of one strategy; metrics over the last lap, '
-                                   'heat saving against the mechanical pump calibrated on the same lap.')
+                                   'heat saving against the mechanical pump calibrated on the '
+                                   'same lap.')
     add_model_options(p)
     p.add_argument('--target', type=temperature_option, default=None, metavar='K',
                    help='target temperature (default: config control.target_k)')
@@ -44,8 +46,9 @@ def register(sub):
     p.set_defaults(func=simulate)
 
     t = sub.add_parser('tune', help='linearise at an operating point; Kessler PID gains',
-                       description='tau_e and k_se at the steady state of a flow (paper formula and '
-                                   'exact linearisation of the full model) and Kessler gains.')
+                       description='tau_e and k_se at the steady state of a flow (paper formula '
+                                   'and exact linearisation of the full model) and Kessler '
+                                   'gains.')
     t.add_argument('--flow', type=float, required=True, metavar='KG_S', help='operating flow m_0')
     t.add_argument('--tau-c', type=float, default=10.0, metavar='S',
                    help='closed-loop time constant (default 10 s)')
@@ -132,7 +135,8 @@ def simulate(args):
         with atomic_output(args.plot) as tmp:
             plot_lap_series(tmp, result.time_s, result.series, reference=reference.series,
                             title=f'{args.strategy}, target {result.target_k:.1f} K',
-                            reference_label=f'mechanical, max {reference.metrics["max_temperature_k"]:.0f} K')
+                            reference_label='mechanical, max '
+                                            f'{reference.metrics["max_temperature_k"]:.0f} K')
     payload = {
         'strategy': args.strategy, 'target_k': result.target_k,
         'target_coasting_k': result.target_coasting_k, 'laps': sim.laps, 'dt_s': sim.dt_s,
@@ -171,8 +175,6 @@ def simulate(args):
 
 def tune(args):
     """Run `tune`."""
-    from thermal_mgmt.model.params import load_config
-    from thermal_mgmt.paths import default_config_path
     config = load_config(args.config or default_config_path())
     pump = config.pump
     if not pump.min_flow_kg_s <= args.flow <= pump.max_flow_kg_s:
@@ -192,8 +194,11 @@ def tune(args):
     if args.paper_point:
         from dataclasses import replace
 
-        from thermal_mgmt.model.linear import (PAPER_TEMPERATURE_K, PAPER_WATER_TEMPERATURE_K,
-                                               paper_point)
+        from thermal_mgmt.model.linear import (
+            PAPER_TEMPERATURE_K,
+            PAPER_WATER_TEMPERATURE_K,
+            paper_point,
+        )
         tau_e, k_se = paper_point(config, args.flow)
         lin = replace(lin, temperature_k=PAPER_TEMPERATURE_K,
                       water_temperature_k=PAPER_WATER_TEMPERATURE_K, paper_tau_e_s=tau_e,
