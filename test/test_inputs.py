@@ -97,7 +97,7 @@ def test_default_lap_is_valid_race_lap():
 
 @pytest.mark.parametrize('args, message', [
     (['simulate', '--strategy', 'bang_bang'], "invalid choice: 'bang_bang'"),
-    (['simulate', '--strategy', 'pid', '--target', 'warm'], '"warm" is not a temperature in K'),
+    (['simulate', '--strategy', 'pid', '--target', 'warm'], '"warm": not a temperature in K'),
     (['simulate', '--strategy', 'pid', '--dt', '-0.01'],
      '--dt -0.01: the step must be in (0, 1] s'),
     (['simulate', '--strategy', 'pid', '--dt', '0.007'], 'is not a whole number of 0.007 s steps'),

@@ -131,14 +131,16 @@ def test_pid_sign_and_terms(config):
 
 
 def test_pid_two_steps_by_hand(config):
-    """kP -1.4, kI -0.05, kD -1.0, filter 0.05 s, dt 0.01 s, from a bumpless start at 1 kg/s.
+    """kP -1.4, kI -0.05, kD -1.0, filter 0.05 s, dt 0.01 s, started with a bias of 1 kg/s.
 
+    Step 0, T 407 K at the target, no history: P = 0, D = 0, I = 1.
     Step 1, T 407 -> 407.01 K: error -0.01 K, P = 0.014; raw derivative of -T: -1 K/s, filtered
     -1 * 0.01/0.06 = -1/6, D = 1/6; I = 1 + (-0.05)(-0.01)(0.01) = 1.000005.
     Step 2, T held: raw 0, filtered -1/6 * (1 - 1/6) = -5/36, D = 5/36; I = 1.00001.
     """
     pid = _pid(config)
-    pid.reset(1.0, 407.0, 407.0)
+    pid.start(1.0)
+    assert pid.update(407.0, 407.0, 0.01) == pytest.approx(1.0, abs=1e-12)
     assert pid.update(407.0, 407.01, 0.01) == pytest.approx(0.014 + 1.000005 + 1 / 6, abs=1e-12)
     assert pid.update(407.0, 407.01, 0.01) == pytest.approx(0.014 + 1.00001 + 5 / 36, abs=1e-12)
 

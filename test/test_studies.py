@@ -18,7 +18,7 @@ from thermal_mgmt.model.combustion import CombustionModel
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.metrics import METRIC_KEYS
 from thermal_mgmt.model.params import load_config
-from thermal_mgmt.model.pid import Pid
+from thermal_mgmt.model.pid import Pid, start_bias
 from thermal_mgmt.model.simulate import Simulator
 
 TARGET_K = 407.0  # the paper's Monte Carlo target
@@ -154,7 +154,7 @@ def stepwise_lap(config, lap, strategy, kp, ki, kd, target_k):
         return physics.feedforward_flow(*combustion.point(speed, full), target_k, *ff_args)
     speeds, loads = lap.steps(dt)
     temperature, flow = e.initial_temperature_k, config.initial_flow_kg_s
-    pid.reset(flow, target_k, temperature, feedforward_kg_s=feedforward(speeds[0], loads[0]))
+    pid.start(start_bias(strategy == 'ff_pid', flow))   # the documented start of a run
     samples = []
     for speed, full in zip(speeds, loads):
         command = pid.update(target_k, temperature, dt, feedforward_kg_s=feedforward(speed, full))
