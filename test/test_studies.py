@@ -170,7 +170,8 @@ def stepwise_lap(config, lap, strategy, kp, ki, kd, target_k):
     return {'mean_temperature_k': t.mean(), 'std_temperature_k': t.std(),
             'min_temperature_k': t.min(), 'max_temperature_k': t.max(), 'mean_flow_kg_s': m.mean(),
             'mean_heat_flow_kw': q.mean() / 1e3, 'mean_hydraulic_power_w': power.mean(),
-            'max_hydraulic_power_w': power.max(), 'duration_s': lap.duration_s}
+            'max_hydraulic_power_w': power.max(), 'std_hydraulic_power_w': power.std(),
+            'duration_s': lap.duration_s}
 
 
 @pytest.mark.parametrize('strategy', ['pid', 'ff_pid'])
