@@ -1,4 +1,4 @@
-"""Speed and memory of the lumped model (issue 2, section 6). Prints a table; asserts nothing.
+"""Speed and memory of the lumped model. Prints a table; asserts nothing.
 
     .venv/bin/python bench/bench_model.py [--sets 10000] [--baseline-sets 3] [--cold-jit]
 
@@ -32,9 +32,11 @@ import time
 import tracemalloc
 
 import numpy as np
+from numba import njit, prange
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
+from thermal_mgmt.model import kernel  # noqa: E402
 
 TARGET_K = 407.0
 DT_S = 0.01
@@ -63,6 +65,69 @@ def cold_jit():
         return times
 
 
+def blocked_run_sets(strategy, state0, speed, alpha_c, act, target, feedforward, dt, ratio,
+                     gains_sets, eng, pmp, hyd, record_from):
+    """The previous Monte Carlo kernel (blocks of 8 sets, per-set `kernel._step`), compiled on
+    first use; the eight metric columns of `kernel.run_sets` that it had."""
+    global _blocked
+    if _blocked is None:
+        _blocked = njit(parallel=True)(_blocked_py)
+    return _blocked(strategy, state0, speed, alpha_c, act, target, feedforward, dt, ratio,
+                    gains_sets, eng, pmp, hyd, record_from)
+
+
+_blocked = None
+
+
+def _blocked_py(strategy, state0, speed, alpha_c, act, target, feedforward, dt, ratio,
+                gains_sets, eng, pmp, hyd, record_from):
+    block_size = 8
+    n_sets = gains_sets.shape[0]
+    out = np.empty((n_sets, 8))
+    n = speed.size - record_from
+    decay = kernel._pump_decay(dt, pmp[0])
+    shift = state0[0]
+    for block in prange((n_sets + block_size - 1) // block_size):
+        first = block * block_size
+        size = min(block_size, n_sets - first)
+        temperature = np.full(size, state0[0])
+        flow = np.full(size, state0[1])
+        previous = np.full(size, state0[0])
+        filtered = np.zeros(size)
+        integral = np.full(size, kernel._initial_integral(strategy, state0[1]))
+        acc = np.zeros((size, 8))
+        acc[:, 2] = np.inf
+        acc[:, 3] = -np.inf
+        for k in range(speed.size):
+            for b in range(size):
+                current = temperature[b]
+                temperature[b], flow[b], integral[b], filtered[b], _, _, heat = kernel._step(
+                    strategy, speed[k], alpha_c[k], act[k], target[k], feedforward[k], current,
+                    flow[b], integral[b], previous[b], filtered[b], dt, ratio,
+                    gains_sets[first + b], eng, pmp, decay)
+                previous[b] = current
+                if k >= record_from:
+                    dev = current - shift
+                    power = kernel._hydraulic_power_w(flow[b], hyd[0], hyd[1], hyd[2])
+                    acc[b, 0] += dev
+                    acc[b, 1] += dev * dev
+                    acc[b, 2] = min(acc[b, 2], current)
+                    acc[b, 3] = max(acc[b, 3], current)
+                    acc[b, 4] += flow[b]
+                    acc[b, 5] += heat
+                    acc[b, 6] += power
+                    acc[b, 7] = max(acc[b, 7], power)
+        for b in range(size):
+            mean_dev = acc[b, 0] / n
+            row = out[first + b]
+            row[0] = shift + mean_dev
+            row[1] = np.sqrt(max(acc[b, 1] / n - mean_dev * mean_dev, 0.0))
+            row[2], row[3] = acc[b, 2], acc[b, 3]
+            row[4], row[5], row[6] = acc[b, 4] / n, acc[b, 5] / n, acc[b, 6] / n
+            row[7] = acc[b, 7]
+    return out
+
+
 def maxrss_mib():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
@@ -72,7 +137,7 @@ def baseline_set(sim, kp, ki, kd, target_k, steps=None):
     from scipy.integrate import solve_ivp
 
     from thermal_mgmt.model import physics
-    from thermal_mgmt.model.pid import pid_step, anti_windup_code
+    from thermal_mgmt.model.pid import anti_windup_code, pid_step, start_bias
     from thermal_mgmt.model.metrics import lap_metrics
 
     cfg = sim.config
@@ -82,7 +147,7 @@ def baseline_set(sim, kp, ki, kd, target_k, steps=None):
     n_total = sim.speed_rpm.size if steps is None else steps
     record_from = sim._record_from if steps is None else 0
     temperature, flow = sim._state0[0], sim._state0[1]
-    integral = flow - kp * (target_k - temperature)  # same bumpless start as the kernel
+    integral = start_bias(False, flow)  # the kernel's start
     previous, filtered, has_previous = temperature, 0.0, True
     temps, flows, heats = [], [], []
 
@@ -128,7 +193,6 @@ def main():
     import numba
 
     from thermal_mgmt import paths, studies
-    from thermal_mgmt.model import kernel
     from thermal_mgmt.model.lap import load_lap
     from thermal_mgmt.model.params import load_config
     from thermal_mgmt.model.simulate import Simulator, gains_vector
@@ -189,12 +253,43 @@ def main():
     _, traced_peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     rss_after = maxrss_mib()
-    report(f'Monte Carlo {args.sets} sets x 1 lap (run_gain_sets, chunks 2048)', mc_s, 's', '(target < 5 s)')
+    report(f'Monte Carlo {args.sets} sets x 1 lap (run_gain_sets, chunks 2048)', mc_s, 's',
+           '(target <= 2.0 s)')
     report('  throughput', args.sets / mc_s, 'sets/s')
-    report('  per set-step per core', mc_s * min(numba.get_num_threads(), os.cpu_count()) / (args.sets * steps) * 1e9, 'ns')
-    t = time.perf_counter()
-    sim.run_sets('pid', studies.gain_sets(box, config.control.pid), TARGET_K)
-    report(f'Monte Carlo {args.sets} sets, one run_sets call', time.perf_counter() - t, 's')
+    report('  per set-step per core', mc_s * min(numba.get_num_threads(), os.cpu_count())
+           / (args.sets * steps) * 1e9, 'ns')
+    sets = studies.gain_sets(box, config.control.pid)
+    inputs = (kernel.PID, state0, sim.speed_rpm, sim.alpha_c, sim.act, targets, ff, DT_S, 0.0)
+    blocked_run_sets(*inputs, sets[:8], sim._eng, sim._pmp, sim._hyd, 0)   # compile
+    timed = {}
+    for name in ('current', 'previous (blocked)', 'current', 'previous (blocked)'):
+        wall, cpu = time.perf_counter(), time.process_time()
+        if name == 'current':
+            metrics = kernel.run_sets(*inputs, sets, sim._eng, sim._pmp, sim._hyd, 0, steps)
+        else:
+            metrics = blocked_run_sets(*inputs, sets, sim._eng, sim._pmp, sim._hyd, 0)
+        timed.setdefault(name, []).append((time.perf_counter() - wall,
+                                           time.process_time() - cpu, metrics))
+    for name, runs in timed.items():
+        report(f'kernel {name}, {args.sets} sets: best wall', min(r[0] for r in runs), 's')
+        report(f'kernel {name}: best process CPU', min(r[1] for r in runs), 's')
+    ratio = min(r[1] for r in timed['current']) / min(r[1] for r in timed['previous (blocked)'])
+    report('CPU time current / previous', ratio, 'x')
+    difference = np.abs(timed['current'][0][2][:, :8] - timed['previous (blocked)'][0][2])
+    report('  max |difference| of the metrics, current vs previous', difference.max(), '',
+           '(target <= 1e-9)')
+    with tempfile.TemporaryDirectory() as out:
+        wall = time.perf_counter()
+        proc = subprocess.run([sys.executable, '-m', 'thermal_mgmt.cli', 'montecarlo',
+                               '--samples', str(args.sets), '--laps', '1', '--target',
+                               str(TARGET_K), '--out', os.path.join(out, 'mc'), '--json'],
+                              capture_output=True, text=True, check=True,
+                              env=dict(os.environ, PYTHONPATH=ROOT))
+        report(f'whole command montecarlo --samples {args.sets} --laps 1 (fresh process)',
+               time.perf_counter() - wall, 's', '(target <= 3.5 s)')
+        import json
+        report('  its compute (elapsed_s)', json.loads(proc.stdout)['elapsed_s'], 's',
+               '(target <= 2.0 s)')
 
     # 5. memory
     report('peak RSS before the Monte Carlo', rss_before, 'MiB')

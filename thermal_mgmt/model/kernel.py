@@ -71,10 +71,6 @@ _start_bias = _pid['start_bias']
 (M_MEAN_T, M_STD_T, M_MIN_T, M_MAX_T, M_MEAN_FLOW, M_MEAN_HEAT, M_MEAN_HYD, M_MAX_HYD, M_STD_HYD,
  M_LAP_CHANGE) = range(10)
 N_METRICS = 10
-# Rows of run_sets' accumulators (per set): sums over the scored lap, and the lap before it.
-(A_SUM_T, A_SUM_T2, A_MIN_T, A_MAX_T, A_SUM_FLOW, A_SUM_HEAT, A_SUM_HYD, A_SUM_HYD2, A_MAX_HYD,
- A_PREV_SUM_T, A_PREV_SUM_T2, A_PREV_MIN_T, A_PREV_MAX_T) = range(13)
-N_ACC = 13
 
 
 @njit(cache=True)
@@ -146,8 +142,32 @@ def run_series(strategy, state0, speed, alpha_c, act, target, feedforward, dt, r
 
 # Sets per parallel task. Within a task the step loop is outer and the sets inner: every set
 # of a step uses the same lap inputs and no set waits on another, so the CPU overlaps the sets'
-# dependent chains (T -> PID -> pump -> pow/exp -> T) and the compiler keeps the loop tight.
+# dependent chains (T -> PID -> pump -> pow/exp -> T), and the accumulation is a separate loop
+# of plain arithmetic that the compiler vectorises.
 CHUNK = 256
+
+
+@njit(cache=True)
+def _advance_sets(strategy, mode, k, speed, alpha_c, act, target, feedforward, dt, ratio, eng,
+                  pmp, decay, kp, ki, kd, filter_s, tracking_s, temperature, flow, previous,
+                  filtered, integral, current, heat):
+    """Step k for every set of a chunk: T_k kept in `current`, heat flow in `heat`."""
+    ff = feedforward[k] if strategy == FF_PID else 0.0
+    fixed = _mechanical_flow(speed[k], ratio) if strategy == MECHANICAL else feedforward[k]
+    pid_law = strategy == PID or strategy == FF_PID
+    for b in range(temperature.size):
+        now = temperature[b]
+        command = fixed
+        if pid_law:
+            command, integral[b], filtered[b], _, _, _ = _pid_step(
+                integral[b], previous[b], filtered[b], True, target[k], now, ff, dt, kp[b],
+                ki[b], kd[b], filter_s[b], mode, tracking_s[b], pmp[1], pmp[2])
+        flow[b] = _pump_advance(flow[b], command, decay, pmp[1], pmp[2])
+        temperature[b], _, heat[b] = _plant_step(
+            now, flow[b], alpha_c[k], act[k], dt,
+            eng[0], eng[1], eng[2], eng[3], eng[4], eng[5], eng[6], eng[7])
+        previous[b] = now
+        current[b] = now
 
 
 @njit(cache=True, parallel=True)
@@ -161,11 +181,10 @@ def run_sets(strategy, state0, speed, alpha_c, act, target, feedforward, dt, rat
     n_sets = gains_sets.shape[0]
     out = np.empty((n_sets, N_METRICS))
     n = speed.size - record_from
-    previous_from = record_from - steps_per_lap
+    previous_from = max(record_from - steps_per_lap, 0)
     decay = _pump_decay(dt, pmp[0])
     shift = state0[0]
     mode = int(gains_sets[0, 4]) if n_sets else 0
-    pid_law = strategy == PID or strategy == FF_PID
     for chunk in prange((n_sets + CHUNK - 1) // CHUNK):
         first = chunk * CHUNK
         size = min(CHUNK, n_sets - first)
@@ -179,69 +198,56 @@ def run_sets(strategy, state0, speed, alpha_c, act, target, feedforward, dt, rat
         previous = np.full(size, state0[0])
         filtered = np.zeros(size)
         integral = np.full(size, _initial_integral(strategy, state0[1]))
-        acc = np.zeros((N_ACC, size))
-        acc[A_MIN_T] = np.inf
-        acc[A_MAX_T] = -np.inf
-        acc[A_PREV_MIN_T] = np.inf
-        acc[A_PREV_MAX_T] = -np.inf
+        current = np.empty(size)
+        heat = np.empty(size)
+        sum_t, sum_t2 = np.zeros(size), np.zeros(size)
+        min_t, max_t = np.full(size, np.inf), np.full(size, -np.inf)
+        sum_flow, sum_heat = np.zeros(size), np.zeros(size)
+        sum_hyd, sum_hyd2, max_hyd = np.zeros(size), np.zeros(size), np.zeros(size)
+        prev_t, prev_t2 = np.zeros(size), np.zeros(size)
+        prev_min, prev_max = np.full(size, np.inf), np.full(size, -np.inf)
         for k in range(speed.size):
-            ff = feedforward[k] if strategy == FF_PID else 0.0
-            if strategy == MECHANICAL:
-                fixed_command = _mechanical_flow(speed[k], ratio)
-            else:
-                fixed_command = feedforward[k]
-            scored = k >= record_from
-            before = k >= previous_from and not scored
-            for b in range(size):
-                current = temperature[b]
-                if pid_law:
-                    command, integral[b], filtered[b], _, _, _ = _pid_step(
-                        integral[b], previous[b], filtered[b], True, target[k], current, ff, dt,
-                        kp[b], ki[b], kd[b], filter_s[b], mode, tracking_s[b], pmp[1], pmp[2])
-                else:
-                    command = fixed_command
-                flow[b] = _pump_advance(flow[b], command, decay, pmp[1], pmp[2])
-                temperature[b], _, heat = _plant_step(
-                    current, flow[b], alpha_c[k], act[k], dt,
-                    eng[0], eng[1], eng[2], eng[3], eng[4], eng[5], eng[6], eng[7])
-                previous[b] = current
-                dev = current - shift
-                if scored:
+            _advance_sets(strategy, mode, k, speed, alpha_c, act, target, feedforward, dt,
+                          ratio, eng, pmp, decay, kp, ki, kd, filter_s, tracking_s,
+                          temperature, flow, previous, filtered, integral, current, heat)
+            if k >= record_from:
+                for b in range(size):
+                    dev = current[b] - shift
                     power = _hydraulic_power_w(flow[b], hyd[0], hyd[1], hyd[2])
-                    acc[A_SUM_T, b] += dev
-                    acc[A_SUM_T2, b] += dev * dev
-                    acc[A_MIN_T, b] = min(acc[A_MIN_T, b], current)
-                    acc[A_MAX_T, b] = max(acc[A_MAX_T, b], current)
-                    acc[A_SUM_FLOW, b] += flow[b]
-                    acc[A_SUM_HEAT, b] += heat
-                    acc[A_SUM_HYD, b] += power
-                    acc[A_SUM_HYD2, b] += power * power
-                    acc[A_MAX_HYD, b] = max(acc[A_MAX_HYD, b], power)
-                elif before:
-                    acc[A_PREV_SUM_T, b] += dev
-                    acc[A_PREV_SUM_T2, b] += dev * dev
-                    acc[A_PREV_MIN_T, b] = min(acc[A_PREV_MIN_T, b], current)
-                    acc[A_PREV_MAX_T, b] = max(acc[A_PREV_MAX_T, b], current)
+                    sum_t[b] += dev
+                    sum_t2[b] += dev * dev
+                    min_t[b] = min(min_t[b], current[b])
+                    max_t[b] = max(max_t[b], current[b])
+                    sum_flow[b] += flow[b]
+                    sum_heat[b] += heat[b]
+                    sum_hyd[b] += power
+                    sum_hyd2[b] += power * power
+                    max_hyd[b] = max(max_hyd[b], power)
+            elif k >= previous_from:
+                for b in range(size):
+                    dev = current[b] - shift
+                    prev_t[b] += dev
+                    prev_t2[b] += dev * dev
+                    prev_min[b] = min(prev_min[b], current[b])
+                    prev_max[b] = max(prev_max[b], current[b])
         for b in range(size):
             row = out[first + b]
-            mean_dev = acc[A_SUM_T, b] / n
+            mean_dev = sum_t[b] / n
             row[M_MEAN_T] = shift + mean_dev
-            row[M_STD_T] = np.sqrt(max(acc[A_SUM_T2, b] / n - mean_dev * mean_dev, 0.0))
-            row[M_MIN_T] = acc[A_MIN_T, b]
-            row[M_MAX_T] = acc[A_MAX_T, b]
-            row[M_MEAN_FLOW] = acc[A_SUM_FLOW, b] / n
-            row[M_MEAN_HEAT] = acc[A_SUM_HEAT, b] / n
-            mean_hyd = acc[A_SUM_HYD, b] / n
+            row[M_STD_T] = np.sqrt(max(sum_t2[b] / n - mean_dev * mean_dev, 0.0))
+            row[M_MIN_T] = min_t[b]
+            row[M_MAX_T] = max_t[b]
+            row[M_MEAN_FLOW] = sum_flow[b] / n
+            row[M_MEAN_HEAT] = sum_heat[b] / n
+            mean_hyd = sum_hyd[b] / n
             row[M_MEAN_HYD] = mean_hyd
-            row[M_MAX_HYD] = acc[A_MAX_HYD, b]
-            row[M_STD_HYD] = np.sqrt(max(acc[A_SUM_HYD2, b] / n - mean_hyd * mean_hyd, 0.0))
-            if previous_from >= 0:
-                prev_dev = acc[A_PREV_SUM_T, b] / steps_per_lap
-                prev_std = np.sqrt(max(acc[A_PREV_SUM_T2, b] / steps_per_lap
-                                       - prev_dev * prev_dev, 0.0))
+            row[M_MAX_HYD] = max_hyd[b]
+            row[M_STD_HYD] = np.sqrt(max(sum_hyd2[b] / n - mean_hyd * mean_hyd, 0.0))
+            if record_from >= steps_per_lap:
+                prev_dev = prev_t[b] / steps_per_lap
+                prev_std = np.sqrt(max(prev_t2[b] / steps_per_lap - prev_dev * prev_dev, 0.0))
                 row[M_LAP_CHANGE] = max(abs(mean_dev - prev_dev), abs(row[M_STD_T] - prev_std),
-                                        abs(row[M_MIN_T] - acc[A_PREV_MIN_T, b]),
-                                        abs(row[M_MAX_T] - acc[A_PREV_MAX_T, b]))
+                                        abs(min_t[b] - prev_min[b]), abs(max_t[b] - prev_max[b]))
             else:
                 row[M_LAP_CHANGE] = np.nan
     return out

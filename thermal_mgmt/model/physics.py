@@ -24,8 +24,9 @@ def effective_water_htc(flow_kg_s, reference_htc_w_m2_k, reference_flow_kg_s, re
     Hence q = alpha_w / (1 + r) * (T - T_wi): no iteration, no lag. Returns (alpha_eff, r).
     """
     alpha_w = water_htc(flow_kg_s, reference_htc_w_m2_k, reference_flow_kg_s, reynolds_exponent)
-    ratio = water_wetted_area_m2 * alpha_w / (flow_kg_s * water_heat_capacity_j_kg_k)
-    return alpha_w / (1.0 + ratio), ratio
+    capacity_flow = flow_kg_s * water_heat_capacity_j_kg_k
+    ratio = water_wetted_area_m2 * alpha_w / capacity_flow
+    return alpha_w * capacity_flow / (capacity_flow + water_wetted_area_m2 * alpha_w), ratio
 
 
 def plant_step(temperature_k, flow_kg_s, combustion_htc_w_m2_k, act_k, dt_s,
@@ -45,7 +46,7 @@ def plant_step(temperature_k, flow_kg_s, combustion_htc_w_m2_k, act_k, dt_s,
     gas_side = area_ratio_chi * combustion_htc_w_m2_k
     conductance = gas_side + alpha_eff
     steady_k = (gas_side * act_k + alpha_eff * inlet_water_temperature_k) / conductance
-    decay = math.exp(-conductance * dt_s / capacity_j_m2_k)
+    decay = math.exp(-conductance * (dt_s / capacity_j_m2_k))
     excess_k = temperature_k - inlet_water_temperature_k
     water_k = inlet_water_temperature_k + ratio * excess_k / (1.0 + ratio)
     heat_w = water_wetted_area_m2 * alpha_eff * excess_k

@@ -39,8 +39,9 @@ def start_bias(use_feedforward, initial_flow_kg_s):
 
 
 def _derivative(temperature_k, previous_k, has_previous, filtered, dt_s, filter_s):
-    raw = -(temperature_k - previous_k) / dt_s if has_previous else 0.0
-    return filtered + (raw - filtered) * dt_s / (filter_s + dt_s)
+    # filtered + (raw - filtered) dt / (T_f + dt) with raw = -(T - T_prev) / dt, one division
+    change = previous_k - temperature_k if has_previous else 0.0
+    return filtered + (change - filtered * dt_s) / (filter_s + dt_s)
 
 
 def pid_terms(previous_k, filtered_k_s, has_previous, target_k, temperature_k, dt_s, kp, kd,
