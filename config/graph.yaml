@@ -19,10 +19,11 @@ pump_actuator:
 # The running PID nodes default to conditional integration (offline `simulate` keeps the
 # paper's `none`): on a rig a long saturation (infeasible target, pump fail-safe, start-up)
 # would otherwise wind the integral up without bound and take minutes to unwind. Conditional
-# integration freezes it while it would push further into saturation; on the default lap (FF +
-# PID at 407 K) that costs 1.4 K of lap mean (405.7 K, std 2.53 K) where back-calculation, which
-# bleeds the integral through every coasting saturation, costs 6.3 K (400.8 K, std 2.04 K).
-# `thermal-mgmt run --anti-windup none` reproduces the paper (407.0 K, std 2.70 K).
+# integration freezes it while it would push further into saturation and has no tuning
+# constant. On the default lap (FF + PID at 407 K) it gives 405.66 K, std 2.53 K, 27.5 W;
+# back-calculation (now tracking FF + I + D, T_t 0.3 s) gives 405.76 K, std 2.61 K, 27.7 W;
+# `none` 407.00 K, std 2.70 K, 23.5 W (docs/control.md, "Anti-windup").
+# `thermal-mgmt run --anti-windup none` reproduces the paper.
 pid_controller:
   ros__parameters:
     input_timeout_periods: 3.0    # temperature older than this: STALE, not fresh
