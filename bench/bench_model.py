@@ -47,8 +47,10 @@ from thermal_mgmt import paths
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.simulate import Simulator
-sim = Simulator(load_config(paths.default_config_path()), load_lap(paths.default_lap_path()), dt_s=0.01, laps=1)
-t1 = time.perf_counter(); sim.run('pid', 407.0); sim.run_sets('pid', [[-1.4, -0.05, -1.0, 0.05, 0, 5.0]], 407.0)
+sim = Simulator(load_config(paths.default_config_path()), load_lap(paths.default_lap_path()),
+                dt_s=0.01, laps=1)
+t1 = time.perf_counter(); sim.run('pid', 407.0)
+sim.run_sets('pid', [[-1.4, -0.05, -1.0, 0.05, 0, 0.3]], 407.0)
 print(time.perf_counter() - t1)
 """
 
@@ -137,8 +139,8 @@ def baseline_set(sim, kp, ki, kd, target_k, steps=None):
     from scipy.integrate import solve_ivp
 
     from thermal_mgmt.model import physics
-    from thermal_mgmt.model.pid import anti_windup_code, pid_step, start_bias
     from thermal_mgmt.model.metrics import lap_metrics
+    from thermal_mgmt.model.pid import anti_windup_code, pid_step, start_bias
 
     cfg = sim.config
     eng, pump, pid = cfg.engine, cfg.pump, cfg.control.pid
@@ -174,7 +176,8 @@ def baseline_set(sim, kp, ki, kd, target_k, steps=None):
                 eng.water_wetted_area_m2, eng.water_heat_capacity_j_kg_k)
             temps.append(temperature)
             flows.append(flow)
-            heats.append(eng.water_wetted_area_m2 * alpha_eff * (temperature - eng.inlet_water_temperature_k))
+            heats.append(eng.water_wetted_area_m2 * alpha_eff
+                         * (temperature - eng.inlet_water_temperature_k))
         sol = solve_ivp(rhs, (0.0, DT_S), [temperature, flow], args=(alpha_c, act, command))
         temperature, flow = sol.y[0, -1], sol.y[1, -1]
     elapsed = time.perf_counter() - started
@@ -187,7 +190,8 @@ def main():
     parser.add_argument('--sets', type=int, default=10_000)
     parser.add_argument('--baseline-sets', type=int, default=3)
     parser.add_argument('--repeats', type=int, default=30)
-    parser.add_argument('--cold-jit', action='store_true', help='also time compile and cache load in fresh processes')
+    parser.add_argument('--cold-jit', action='store_true',
+                        help='also time compile and cache load in fresh processes')
     args = parser.parse_args()
 
     import numba
@@ -228,7 +232,8 @@ def main():
         t = time.perf_counter()
         sim.run('pid', TARGET_K)
         times.append(time.perf_counter() - t)
-    report('one lap, one set: Simulator.run (median)', statistics.median(times) * 1e3, 'ms', '(target < 20 ms)')
+    report('one lap, one set: Simulator.run (median)', statistics.median(times) * 1e3, 'ms',
+           '(target < 20 ms)')
     _, _, targets, ff, _ = sim._inputs('pid', TARGET_K, None, 0.0)
     gains = gains_vector(config.control.pid)
     state0 = sim._state0
@@ -307,7 +312,8 @@ def main():
         diffs.append(abs(metrics['std_temperature_k'] - single[1]))
         diffs.append(abs(metrics['mean_temperature_k'] - single[0]))
     per_set = sum(base_times) / len(base_times)
-    report(f'baseline solve_ivp per control step, per set ({len(chosen)} sets timed)', per_set, 's')
+    report(f'baseline solve_ivp per control step, per set ({len(chosen)} sets timed)', per_set,
+           's')
     report(f'  scaled to {args.sets} sets', per_set * args.sets, 's')
     report('  max |difference| of lap mean/std vs kernel', max(diffs), 'K')
     ratio = per_set * args.sets / mc_s

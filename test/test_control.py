@@ -67,9 +67,11 @@ def test_metrics_do_not_depend_on_the_initial_temperature(config, mode):
                        for strategy in ('pid', 'ff_pid')})
     for strategy in ('pid', 'ff_pid'):
         a, b = tables[0][strategy], tables[1][strategy]
-        periodic = (a[:, LAP_CHANGE] <= PERIODIC_TOLERANCE_K) & (b[:, LAP_CHANGE] <= PERIODIC_TOLERANCE_K)
+        periodic = ((a[:, LAP_CHANGE] <= PERIODIC_TOLERANCE_K)
+                    & (b[:, LAP_CHANGE] <= PERIODIC_TOLERANCE_K))
         difference = np.abs(a - b)[:, :4].max(axis=1)   # mean, std, min, max temperature
-        assert np.all(difference[periodic] <= 0.1), (strategy, GRID[periodic][difference[periodic] > 0.1])
+        worst = GRID[periodic][difference[periodic] > 0.1]
+        assert np.all(difference[periodic] <= 0.1), (strategy, worst)
         p_only = GRID[:, 1] == 0.0
         assert np.all(periodic[p_only]), (strategy, GRID[p_only & ~periodic])
         assert np.all(difference[p_only] <= 0.1)

@@ -127,7 +127,7 @@ def _range_of(rows, key='mean_temperature_k'):
 
 def sweep(simulator, strategy, targets, coasting_offset_k=0.0, std_limit_k=6.0, pid_params=None,
           reference_max_k=None, progress=None):
-    """Run a strategy at every target; rows, feasible range, std-limited range, mechanical reference.
+    """Run a strategy at every target: rows, feasible and std-limited range, mechanical reference.
 
     The mechanical reference is calibrated to `reference_max_k` (lap maximum) on the same lap, and
     each row carries its heat saving against it.
@@ -146,7 +146,8 @@ def sweep(simulator, strategy, targets, coasting_offset_k=0.0, std_limit_k=6.0, 
                                target_coasting_k=float(target) + coasting_offset_k,
                                pid_params=pid_params)
         saving_kw, share = heat_saving(result.metrics, reference)
-        rows.append({'target_k': float(target), 'target_coasting_k': float(target) + coasting_offset_k,
+        rows.append({'target_k': float(target),
+                     'target_coasting_k': float(target) + coasting_offset_k,
                      **result.metrics, 'heat_saving_kw': saving_kw, 'heat_saving_share': share})
         if progress is not None:
             progress(1)
@@ -176,8 +177,9 @@ def _contiguous_within(rows, limit):
 
 def sample_gains(samples, seed, ranges, sampler='sobol'):
     """(samples, 3) kP, kI, kD: scrambled Sobol (seeded) or Latin hypercube (seeded) in the box."""
-    from scipy.stats import qmc
     import warnings
+
+    from scipy.stats import qmc
     if not 1 <= samples <= MAX_SAMPLES:
         raise UserError(f'--samples {samples}: must be in 1..{MAX_SAMPLES}')
     if seed < 0:

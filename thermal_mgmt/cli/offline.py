@@ -135,7 +135,7 @@ def simulate(args):
                             reference_label=f'mechanical, max {reference.metrics["max_temperature_k"]:.0f} K')
     payload = {
         'strategy': args.strategy, 'target_k': result.target_k,
-        'target_coasting_k': result.target_coasting_k, 'laps': sim.laps, 'dt_s': sim.dt_s,
+        'target_coasting_k': result.target_coasting_k, 'laps': result.laps, 'dt_s': sim.dt_s,
         'anti_windup': sim.config.control.pid.anti_windup, 'lap': sim.lap.source,
         'metrics': metrics, 'heat_saving_share': share,
         'periodic': result.periodic, 'lap_change_k': result.lap_change_k,
@@ -151,7 +151,7 @@ def simulate(args):
         print_json(payload)
         return 0
     print(f'{args.strategy} on {sim.lap.source} ({sim.lap.duration_s:.1f} s), '
-          f'metrics of lap {sim.laps} of {sim.laps}, dt {sim.dt_s} s')
+          f'metrics of lap {result.laps} of {result.laps}, dt {sim.dt_s} s')
     if args.strategy != 'mechanical':
         target_text = f'{result.target_k:.2f} K'
         if result.target_coasting_k != result.target_k:
@@ -162,7 +162,7 @@ def simulate(args):
         print('periodic: not checked (one lap: nothing to compare; use --laps >= 2)')
     else:
         print(f'periodic: {"yes" if result.periodic else "NO"} (temperature metrics changed by '
-              f'{result.lap_change_k:.3g} K from lap {sim.laps - 1} to lap {sim.laps})')
+              f'{result.lap_change_k:.3g} K from lap {result.laps - 1} to lap {result.laps})')
     print(f'reference: mechanical pump {reference.ratio_kg_s_rpm * 1000:.4f} kg/s per 1000 rpm, '
           f'max {reference.metrics["max_temperature_k"]:.1f} K, '
           f'{reference.metrics["mean_heat_flow_kw"]:.2f} kW to the water')
@@ -192,11 +192,10 @@ def tune(args):
     if args.paper_point:
         from dataclasses import replace
 
-        from thermal_mgmt.model.linear import (PAPER_TEMPERATURE_K, PAPER_WATER_TEMPERATURE_K,
-                                               paper_point)
-        tau_e, k_se = paper_point(config, args.flow)
-        lin = replace(lin, temperature_k=PAPER_TEMPERATURE_K,
-                      water_temperature_k=PAPER_WATER_TEMPERATURE_K, paper_tau_e_s=tau_e,
+        from thermal_mgmt.model import linear
+        tau_e, k_se = linear.paper_point(config, args.flow)
+        lin = replace(lin, temperature_k=linear.PAPER_TEMPERATURE_K,
+                      water_temperature_k=linear.PAPER_WATER_TEMPERATURE_K, paper_tau_e_s=tau_e,
                       paper_k_se_k_s_kg=k_se)
     paper = kessler_gains(lin.paper_tau_e_s, lin.paper_k_se_k_s_kg, tau_p, args.tau_c)
     exact = kessler_gains(lin.exact_tau_e_s, lin.exact_k_se_k_s_kg, tau_p, args.tau_c)

@@ -29,9 +29,12 @@ if 'NUMBA_THREADING_LAYER' not in os.environ:
 
 
 def _keyed_cache_dir():
-    """numba's on-disk cache checks only the stamp of the file that defines a function, but the
-    kernel inlines `physics` and `pid`: key its cache directory by the three sources, so an edit
-    of a law never runs a stale compiled kernel. Returns the previous setting."""
+    """Point numba's cache at a directory keyed by the sources of physics, pid and this module.
+
+    numba's on-disk cache checks only the stamp of the file that defines a function, but the
+    kernel inlines `physics` and `pid`, so an edit of a law would otherwise run a stale compiled
+    kernel. Returns the previous setting.
+    """
     digest = hashlib.sha256()
     for path in (physics.__file__, pid.__file__, __file__):
         with open(path, 'rb') as stream:
@@ -49,11 +52,12 @@ STRATEGIES = {'mechanical': MECHANICAL, 'feedforward': FEEDFORWARD, 'pid': PID, 
 
 
 def _compile(module):
-    """Jitted clones of a module's functions whose globals resolve to each other's jitted clones."""
+    """Jitted clones of a module's functions, their globals resolving to each other's clones."""
     env = dict(vars(module))
     for name, obj in vars(module).items():
         if isinstance(obj, types.FunctionType) and obj.__module__ == module.__name__:
-            env[name] = njit(cache=True)(types.FunctionType(obj.__code__, env, name, obj.__defaults__))
+            env[name] = njit(cache=True)(
+                types.FunctionType(obj.__code__, env, name, obj.__defaults__))
     return env
 
 
@@ -121,8 +125,10 @@ def _initial_integral(strategy, flow):
 @njit(cache=True)
 def run_series(strategy, state0, speed, alpha_c, act, target, feedforward, dt, ratio, gains, eng,
                pmp, record_from):
-    """Run all steps from state0 = (T_0, m_0); record T, water T, heat, flow, command from
-    step `record_from` on."""
+    """Run all steps from state0 = (T_0, m_0).
+
+    Records T, water T, heat, flow and command from step `record_from` on.
+    """
     out = np.empty((5, speed.size - record_from))
     decay = _pump_decay(dt, pmp[0])
     temperature, flow = state0[0], state0[1]
@@ -136,7 +142,8 @@ def run_series(strategy, state0, speed, alpha_c, act, target, feedforward, dt, r
         previous = current
         if k >= record_from:
             j = k - record_from
-            out[0, j], out[1, j], out[2, j], out[3, j], out[4, j] = current, water, heat, flow, command
+            out[0, j], out[1, j], out[2, j] = current, water, heat
+            out[3, j], out[4, j] = flow, command
     return out
 
 

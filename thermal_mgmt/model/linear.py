@@ -31,11 +31,12 @@ def linearise(config, flow_kg_s, speed_rpm, full_load=True):
     e = config.engine
     alpha_c, act = CombustionModel(config.combustion).point(speed_rpm, full_load)
     gas_side = e.area_ratio_chi * alpha_c
-    alpha_eff, ratio = effective_water_htc(flow_kg_s, e.reference_htc_w_m2_k, e.reference_flow_kg_s,
-                                           e.reynolds_exponent, e.water_wetted_area_m2,
-                                           e.water_heat_capacity_j_kg_k)
-    temperature_k = (gas_side * act + alpha_eff * e.inlet_water_temperature_k) / (gas_side + alpha_eff)
-    water_k = e.inlet_water_temperature_k + ratio * (temperature_k - e.inlet_water_temperature_k) / (1 + ratio)
+    alpha_eff, ratio = effective_water_htc(flow_kg_s, e.reference_htc_w_m2_k,
+                                           e.reference_flow_kg_s, e.reynolds_exponent,
+                                           e.water_wetted_area_m2, e.water_heat_capacity_j_kg_k)
+    inlet_k = e.inlet_water_temperature_k
+    temperature_k = (gas_side * act + alpha_eff * inlet_k) / (gas_side + alpha_eff)
+    water_k = inlet_k + ratio * (temperature_k - inlet_k) / (1 + ratio)
     m = e.reynolds_exponent
     alpha_w0 = water_htc(flow_kg_s, e.reference_htc_w_m2_k, e.reference_flow_kg_s, m)
     paper_tau = e.capacity_j_m2_k / alpha_w0

@@ -22,11 +22,10 @@ import numpy as np
 from scipy.optimize import brentq
 
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.model import kernel
+from thermal_mgmt.model import kernel, physics
 from thermal_mgmt.model.combustion import CombustionModel
 from thermal_mgmt.model.lap import steps_per_lap
 from thermal_mgmt.model.metrics import lap_metrics
-from thermal_mgmt.model import physics
 from thermal_mgmt.model.pid import anti_windup_code
 from thermal_mgmt.model.switching import PidCandidate
 
@@ -85,7 +84,8 @@ class Simulator:
             raise UserError(f'--laps {self.laps}: at least 1 lap')
         self.steps_per_lap = steps_per_lap(lap, self.dt_s)
         self.speed_rpm, self.full_load = lap.steps(self.dt_s, self.laps)
-        self.alpha_c, self.act = CombustionModel(config.combustion).at(self.speed_rpm, self.full_load)
+        self.alpha_c, self.act = CombustionModel(config.combustion).at(self.speed_rpm,
+                                                                       self.full_load)
         self._eng = engine_vector(config.engine)
         self._pmp = pump_vector(config.pump)
         hyd = config.hydraulics
@@ -101,7 +101,8 @@ class Simulator:
         target_coasting_k = target_k if target_coasting_k is None else float(target_coasting_k)
         for name, value in (('target', target_k), ('target-coasting', target_coasting_k)):
             if not 250.0 < value < 1000.0:
-                raise UserError(f'--{name} {value}: a target temperature in K must be in (250, 1000)')
+                raise UserError(f'--{name} {value}: a target temperature in K must be in '
+                                '(250, 1000)')
         targets = np.where(self.full_load, target_k, target_coasting_k)
         return target_k, target_coasting_k, targets
 
@@ -125,8 +126,10 @@ class Simulator:
         return self._longer
 
     def run(self, strategy, target_k=None, target_coasting_k=None, pid_params=None, ratio=None):
-        """Simulate one strategy; the Result holds the last lap (of a longer run if the first
-        was not periodic, see the module docstring)."""
+        """Simulate one strategy; the Result holds the last lap.
+
+        That is the last lap of a longer run when the first was not periodic (module docstring).
+        """
         result = self._run(strategy, target_k, target_coasting_k, pid_params, ratio)
         longer = self.longer()
         if result.periodic or result.lap_change_k is None or longer is None:
@@ -171,8 +174,11 @@ class Simulator:
 
     def run_switched(self, schedule, target_k=None, target_coasting_k=None, pid_params=None,
                      ratio=None):
-        """Simulate a switch schedule (`model.switching`); the Result holds the last lap and,
-        in `run_series`, every step of the run with the terms of each PID candidate."""
+        """Simulate a switch schedule (`model.switching`) with the nodes' handover.
+
+        The Result holds the last lap and, in `run_series`, every step of the run with the
+        terms of each PID candidate.
+        """
         for name in schedule.strategies:
             if name not in kernel.STRATEGIES:
                 raise UserError(f'unknown strategy "{name}" (allowed: {", ".join(STRATEGIES)})')
@@ -215,14 +221,17 @@ class Simulator:
             out['flow_kg_s'][k], out['command_kg_s'][k] = flow, applied
             out['active'][k] = codes[active]
         recorded = {key: out[key] for key in SERIES_KEYS}
-        run_series = dict(out, time_s=np.arange(n) * dt, target_k=targets, full_load=self.full_load,
-                          nominal_flow_kg_s=ff, speed_rpm=self.speed_rpm)
+        run_series = dict(out, time_s=np.arange(n) * dt, target_k=targets,
+                          full_load=self.full_load, nominal_flow_kg_s=ff,
+                          speed_rpm=self.speed_rpm)
         return self._result(recorded, 0, targets, ff, target_k, target_coasting_k, ratio,
                             run_series)
 
     def run_sets(self, strategy, gain_sets, target_k=None, target_coasting_k=None):
-        """Metrics array (sets x kernel.N_METRICS) for many PID gain sets, in parallel; the sets
-        that are not periodic are re-run with more laps as `run` does."""
+        """Metrics array (sets x kernel.N_METRICS) for many PID gain sets, in parallel.
+
+        The sets that are not periodic are re-run with more laps, as `run` does.
+        """
         gain_sets = np.ascontiguousarray(np.atleast_2d(gain_sets), dtype=float)
         out = self._run_sets(strategy, gain_sets, target_k, target_coasting_k)
         longer = self.longer()
@@ -254,8 +263,9 @@ class Simulator:
         def excess(ratio):
             return self._max_temperature('mechanical', ratio=ratio) - max_temperature_k
         if excess(low) < 0 or excess(high) > 0:
-            raise UserError(f'--reference-max {max_temperature_k} K: the mechanical pump cannot reach it '
-                            f'within the flow limits {pump.min_flow_kg_s}..{pump.max_flow_kg_s} kg/s')
+            raise UserError(f'--reference-max {max_temperature_k} K: the mechanical pump cannot '
+                            f'reach it within the flow limits {pump.min_flow_kg_s}..'
+                            f'{pump.max_flow_kg_s} kg/s')
         return brentq(excess, low, high, xtol=1e-12, rtol=1e-10)
 
     def target_for_max(self, strategy, max_temperature_k, offset_coasting_k=0.0, pid_params=None):

@@ -38,7 +38,7 @@ def save_figure(figure, path):
 
 
 def plot_sweep(result, path):
-    """Paper fig. FeasibleRange a) and b): mean with min/max band, and std with limit and reference."""
+    """Paper fig. FeasibleRange a) and b): mean with min/max band; std, limit and reference."""
     rows = result['rows']
     target = np.array([r['target_k'] for r in rows])
     mean = np.array([r['mean_temperature_k'] for r in rows])
@@ -95,7 +95,8 @@ def plot_gain_map(gains, values, x, y, label, ranges, target_k, path, title_metr
     vmin, vmax = (np.percentile(finite, [5, 95]) if finite.size else (None, None))
     if vmin is not None and not vmax > vmin:
         vmin = vmax = None
-    mesh = ax.pcolormesh(x_edges, y_edges, stat.T, shading='flat', cmap='viridis', vmin=vmin, vmax=vmax)
+    mesh = ax.pcolormesh(x_edges, y_edges, stat.T, shading='flat', cmap='viridis', vmin=vmin,
+                         vmax=vmax)
     figure.colorbar(mesh, ax=ax, label=f'{label}, binned mean', extend='both')
     ax.set_xlabel(_LABELS[x])
     ax.set_ylabel(_LABELS[y])
@@ -112,7 +113,8 @@ def plot_montecarlo(gains, table, metric_keys, ranges, target_k, directory):
         values = table[:, metric_keys.index(key)]
         metric = {'std_temperature_k': 'temperature spread',
                   'std_hydraulic_power_w': 'hydraulic power spread'}.get(key, 'hydraulic power')
-        plot_gain_map(gains, values, x, y, label, ranges, target_k, os.path.join(directory, name), metric)
+        plot_gain_map(gains, values, x, y, label, ranges, target_k, os.path.join(directory, name),
+                      metric)
         names.append(name)
     return names
 
@@ -123,7 +125,8 @@ def plot_pareto(table, metric_keys, front, target_k, path):
     power = table[:, metric_keys.index('mean_hydraulic_power_w')]
     figure, ax = plt.subplots(figsize=(6, 4.5))
     ax.scatter(std, power, s=4, alpha=0.3, color='grey', label='sets')
-    ax.plot(std[front], power[front], 'o-', color='tab:red', ms=3, label=f'Pareto front ({len(front)})')
+    ax.plot(std[front], power[front], 'o-', color='tab:red', ms=3,
+            label=f'Pareto front ({len(front)})')
     ax.set_xlabel('lap std of head temperature (K)')
     ax.set_ylabel('mean hydraulic power (W)')
     ax.set_title(f'Monte Carlo, target {target_k:g} K: spread vs pumping cost', fontsize=10)
