@@ -207,3 +207,66 @@ def test_boiling_margin_and_warning(config, capsys):
     assert main(['simulate', '--strategy', 'pid', '--target', '470', '--laps', '1']) == 0
     err = capsys.readouterr().err
     assert 'saturation' in err and err.count('\n') == 1
+
+
+# ----------------------------------------------------------------------------- CLI
+def test_simulate_switch_cli(tmp_path, capsys):
+    import json
+
+    from thermal_mgmt.cli import main
+    csv_path, png = tmp_path / 'run.csv', tmp_path / 'switch.png'
+    assert main(['simulate', '--strategy', 'mechanical', '--switch', '20.4:pid',
+                 '--switch', '43.9:ff_pid', '--laps', '1', '--csv', str(csv_path),
+                 '--switch-plot', str(png), '--json']) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert [s['step'] for s in payload['switches']] == [2040, 4390]
+    assert payload['periodic'] is False and payload['lap_change_k'] is None
+    header = csv_path.read_text().splitlines()[0].split(',')
+    expected = {'active', 'pid_p_kg_s', 'ff_pid_i_kg_s', 'ff_pid_d_kg_s', 'ff_pid_ff_kg_s'}
+    assert expected <= set(header)
+    assert png.read_bytes()[:4] == b'\x89PNG'
+
+
+@pytest.mark.parametrize('argv', [
+    ['simulate', '--strategy', 'pid', '--switch', '20'],
+    ['simulate', '--strategy', 'pid', '--switch', '20:nope'],
+    ['simulate', '--strategy', 'pid', '--switch', '9999:ff_pid', '--laps', '1'],
+    ['simulate', '--strategy', 'pid', '--switch-plot', 'x.png'],
+    ['study', 'anticyclical', '--strategy', 'pid', '--pair', '400'],
+])
+def test_switch_and_study_bad_input_exit_2(argv, capsys):
+    from thermal_mgmt.cli import main
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert 'error' in err and '\n' not in err, err
+
+
+def test_anticyclical_study_compares_at_equal_lap_mean(config):
+    sim = Simulator(config, LAPS['twisty'])
+    result = studies.anticyclical_study(sim, 'ff_pid', [(395.0, 415.0)])
+    row = result['rows'][0]
+    assert row['constant']['mean_temperature_k'] == pytest.approx(
+        row['anticyclical']['mean_temperature_k'], abs=1e-3)
+    assert row['std_difference_k'] == pytest.approx(
+        row['anticyclical']['std_temperature_k'] - row['constant']['std_temperature_k'])
+
+
+def test_paper_gains_are_not_kessler_gains(config, capsys):
+    """G_c = kI (1 + T1 s)(1 + T2 s)/s rebuilt from T1, T2 gives the configured kP and kD."""
+    import json
+
+    from thermal_mgmt.cli import main
+    from thermal_mgmt.model.linear import controller_time_constants, paper_point
+    t1, t2 = controller_time_constants(-1.4, -0.05, -1.0)
+    assert (t1, t2) == pytest.approx((27.3, 0.73), abs=0.05)   # the issue's figures
+    assert -0.05 * (t1 + t2) == pytest.approx(-1.4) and -0.05 * t1 * t2 == pytest.approx(-1.0)
+    tau_e, k_se = paper_point(config, 1.2)
+    e = config.engine
+    alpha_w0 = e.reference_htc_w_m2_k * (1.2 / e.reference_flow_kg_s) ** 0.7
+    assert tau_e == pytest.approx(e.capacity_j_m2_k / alpha_w0)
+    assert k_se == pytest.approx((373.0 - 419.0) / alpha_w0 * 0.7 * 1.2 ** -0.3
+                                 * e.reference_htc_w_m2_k / e.reference_flow_kg_s ** 0.7)
+    assert main(['tune', '--flow', '1.2', '--paper-point', '--json']) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert payload['point'] == 'paper' and payload['paper']['tau_e_s'] == pytest.approx(tau_e)
+    assert payload['configured_gains']['t_r2_s'] == pytest.approx(t2)
