@@ -26,7 +26,7 @@ import numpy as np
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import kernel
 from thermal_mgmt.model.metrics import METRIC_KEYS, heat_saving
-from thermal_mgmt.model.simulate import gains_vector
+from thermal_mgmt.model.simulate import PERIODIC_TOLERANCE_K, gains_vector
 
 GAINS = ('kp', 'ki', 'kd')
 GAIN_COLUMNS = ('kp_kg_k_s', 'ki_kg_k_s2', 'kd_kg_k')
@@ -254,11 +254,20 @@ def pareto_front(spread, cost):
 
 
 def best_sets(table, target_k, count=10):
-    """(indices by lowest std, indices by lowest combined score, scores), count each."""
+    """(indices by lowest std, indices by lowest combined score, scores), count each.
+
+    With a lap-to-lap change in the table (two laps or more), only periodic sets are ranked
+    (all sets when none is): a set still drifting is not scored on a transient lap.
+    """
     score = combined_score(table, target_k)
     std = column(table, 'std_temperature_k')
-    by_std = np.argsort(std, kind='stable')[:count]
-    by_score = np.argsort(score, kind='stable')[:count]
+    change = column(table, 'lap_change_k')
+    eligible = change <= PERIODIC_TOLERANCE_K
+    if not eligible.any():
+        eligible = np.ones(len(table), dtype=bool)
+    ranked = np.flatnonzero(eligible)
+    by_std = ranked[np.argsort(std[ranked], kind='stable')[:count]]
+    by_score = ranked[np.argsort(score[ranked], kind='stable')[:count]]
     return by_std, by_score, score
 
 
