@@ -26,7 +26,7 @@ import numpy as np
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import kernel
 from thermal_mgmt.model.metrics import METRIC_KEYS, heat_saving
-from thermal_mgmt.model.simulate import gains_vector
+from thermal_mgmt.model.simulate import PERIODIC_TOLERANCE_K, gains_vector
 
 GAINS = ('kp', 'ki', 'kd')
 GAIN_COLUMNS = ('kp_kg_k_s', 'ki_kg_k_s2', 'kd_kg_k')
@@ -127,7 +127,7 @@ def _range_of(rows, key='mean_temperature_k'):
 
 def sweep(simulator, strategy, targets, coasting_offset_k=0.0, std_limit_k=6.0, pid_params=None,
           reference_max_k=None, progress=None):
-    """Run a strategy at every target; rows, feasible range, std-limited range, mechanical reference.
+    """Run a strategy at every target: rows, feasible and std-limited range, mechanical reference.
 
     The mechanical reference is calibrated to `reference_max_k` (lap maximum) on the same lap, and
     each row carries its heat saving against it.
@@ -146,7 +146,8 @@ def sweep(simulator, strategy, targets, coasting_offset_k=0.0, std_limit_k=6.0, 
                                target_coasting_k=float(target) + coasting_offset_k,
                                pid_params=pid_params)
         saving_kw, share = heat_saving(result.metrics, reference)
-        rows.append({'target_k': float(target), 'target_coasting_k': float(target) + coasting_offset_k,
+        rows.append({'target_k': float(target),
+                     'target_coasting_k': float(target) + coasting_offset_k,
                      **result.metrics, 'heat_saving_kw': saving_kw, 'heat_saving_share': share})
         if progress is not None:
             progress(1)
@@ -176,8 +177,9 @@ def _contiguous_within(rows, limit):
 
 def sample_gains(samples, seed, ranges, sampler='sobol'):
     """(samples, 3) kP, kI, kD: scrambled Sobol (seeded) or Latin hypercube (seeded) in the box."""
-    from scipy.stats import qmc
     import warnings
+
+    from scipy.stats import qmc
     if not 1 <= samples <= MAX_SAMPLES:
         raise UserError(f'--samples {samples}: must be in 1..{MAX_SAMPLES}')
     if seed < 0:
@@ -252,11 +254,20 @@ def pareto_front(spread, cost):
 
 
 def best_sets(table, target_k, count=10):
-    """(indices by lowest std, indices by lowest combined score, scores), count each."""
+    """(indices by lowest std, indices by lowest combined score, scores), count each.
+
+    With a lap-to-lap change in the table (two laps or more), only periodic sets are ranked
+    (all sets when none is): a set still drifting is not scored on a transient lap.
+    """
     score = combined_score(table, target_k)
     std = column(table, 'std_temperature_k')
-    by_std = np.argsort(std, kind='stable')[:count]
-    by_score = np.argsort(score, kind='stable')[:count]
+    change = column(table, 'lap_change_k')
+    eligible = change <= PERIODIC_TOLERANCE_K
+    if not eligible.any():
+        eligible = np.ones(len(table), dtype=bool)
+    ranked = np.flatnonzero(eligible)
+    by_std = ranked[np.argsort(std[ranked], kind='stable')[:count]]
+    by_score = ranked[np.argsort(score[ranked], kind='stable')[:count]]
     return by_std, by_score, score
 
 
