@@ -165,7 +165,7 @@ def graph_lap(layout, controller, laps):
     sim = result.info['simulated_s']
     # from the call to the lap's last step: planning, start-up and run (stop, metrics after it)
     to_lap_end = wall - result.wall_s + result.startup_s + result.run_s
-    return {'ok': result.ok, 'rtf_run': sim / result.run_s if result.run_s else None,
+    return {'ok': result.ok, 'crashed': result.crashed, 'rtf_run': sim / result.run_s if result.run_s else None,
             'to_lap_end_s': to_lap_end, 'startup_s': result.startup_s, 'run_s': result.run_s,
             'simulated_s': sim, 'processes': len(result.info['process_groups']) or 1}
 
@@ -213,7 +213,7 @@ def main():
                   f'hops/step: bare ring {r["ring_rtf"]:5.1f}x, graph {r["rtf_run"]:5.1f}x = '
                   f'{r["ratio"]:.2f} of the ring; {r["simulated_s"]:g} s lap in '
                   f'{r["to_lap_end_s"]:.2f} s from the call ({r["startup_s"]:.2f} s start-up)'
-                  + ('' if r['ok'] else '  (run not ok)'), flush=True)
+                  + ('' if r['ok'] else f'  (run not ok: {r["crashed"]})'), flush=True)
         return 0
     rows = []
     for label, groups in (('4 processes', [[0], [1], [2], [3]]),

@@ -116,7 +116,8 @@ def lockstep(single_process, controller):
     bag = Path(tempfile.mkdtemp(prefix='bench_graph_')) / 'lockstep'
     t0 = time.monotonic()
     result = run_graph(RunOptions(controller=controller, lockstep=True, laps=1,
-                                  single_process=single_process, bag_dir=str(bag)))
+                                  processes='single' if single_process else 'per-node',
+                                  bag_dir=str(bag)))
     wall = time.monotonic() - t0
     sim = result.info['simulated_s']
     # from the call to the lap's last step: planning, start-up and run (stop and metrics excluded)

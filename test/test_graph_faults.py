@@ -136,7 +136,7 @@ def test_killed_controller_falls_back_in_lockstep(spawned, tmp_path):
     lap = write_test_lap(tmp_path / 'lap.csv', duration_s=60.0)
     bag = tmp_path / 'kill_lockstep'
     proc, _ = _launch(spawned, '--controller', 'pid', '--lockstep', '--laps', 1, '--lap', lap,
-                      '--bag', bag)
+                      '--bag', bag, '--processes', 'per-node')
     time.sleep(1.0)
     import os
     os.kill(_child_pid(proc, 'pid_controller'), signal.SIGKILL)

@@ -93,7 +93,8 @@ def test_switch_schedule_hands_over_at_its_step(switched):
     answers the previous applied command (it tracks it); each switch is recorded at its step."""
     result, bag = switched
     applied = np.array([m.data for m in recorded(bag, topics.PUMP_COMMAND)])
-    answers = {name: np.array([m.data for m in recorded(bag, topics.candidate_command_topic(name))])
+    answers = {name: np.array([m.data for m in recorded(
+                                   bag, topics.candidate_command_topic(name))])
                for name in ('feedforward', 'pid', 'ff_pid', 'mechanical')}
     assert all(a.size == 2000 for a in answers.values())
     bounds = [0, 300, 746, 1320, 2000]

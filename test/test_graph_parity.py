@@ -2,9 +2,10 @@
 import json
 import subprocess
 
+import numpy as np
 import pytest
-
 from conftest import cli_command, write_test_lap
+
 from thermal_mgmt import paths
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
@@ -43,13 +44,13 @@ def assert_parity(graph, reference):
 def lockstep_run(lap_file, tmp_path_factory):
     bag = tmp_path_factory.mktemp('bags') / 'pid_lockstep'
     return run_json('--controller', 'pid', '--lockstep', '--laps', 2, '--lap', lap_file,
-                    '--bag', bag), bag
+                    '--processes', 'per-node', '--bag', bag), bag
 
 
 def test_lockstep_multiprocess_parity(lockstep_run, lap_file):
     result, bag = lockstep_run
     assert result['ok'] and result['crashed'] == []
-    assert result['run']['steps'] == 4000 and not result['run']['single_process']
+    assert result['run']['steps'] == 4000 and result['run']['processes'] == 'per-node'
     assert result['run']['anti_windup'] == 'conditional'  # the running nodes' default
     reference = offline(lap_file, 'pid', result['run'])
     assert_parity(result['metrics'], reference)
@@ -57,6 +58,17 @@ def test_lockstep_multiprocess_parity(lockstep_run, lap_file):
     assert result['metrics']['mean_temperature_k'] == pytest.approx(
         reference['mean_temperature_k'], abs=1e-6)
     assert (bag / f'{bag.name}_0.mcap').exists() and (bag / 'metadata.yaml').exists()
+    # step for step, every head temperature (the other layouts: test_graph_lockstep.py)
+    from thermal_mgmt import topics
+    from thermal_mgmt.bag import open_bag
+    from thermal_mgmt.model.switching import SwitchSchedule
+    with open_bag(bag) as b:
+        temps = np.array([topics.celsius_to_kelvin(m.temperature) for _, m in b.decoded(
+            [topics.HEAD_TEMPERATURE], log_time_order=False)])
+    cfg = load_config(paths.default_config_path()).with_pid(anti_windup='conditional')
+    sim = Simulator(cfg, load_lap(lap_file), cfg.control.period_s, 2)
+    ref = sim.run_switched(SwitchSchedule('pid', [], sim.dt_s)).run_series['temperature_k']
+    np.testing.assert_allclose(temps, ref, rtol=0, atol=1e-6)
 
 
 def test_rate10_parity(lap_file, tmp_path):

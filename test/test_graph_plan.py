@@ -100,6 +100,11 @@ def test_switch_schedule_steps_and_candidates(lap):
     assert p.tree['controller_manager']['ros__parameters']['active'] == 'pid'
 
 
+def test_default_layouts():
+    """Real time one process per node; lock-step all in one process."""
+    assert (planmod.REALTIME_LAYOUT, planmod.LOCKSTEP_LAYOUT) == ('per-node', 'single')
+
+
 def test_single_process_is_the_short_form(lap):
     p = make(lap, single_process=True)
     assert p.layout == 'single' and p.groups == [] and p.info['single_process']

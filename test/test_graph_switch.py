@@ -107,7 +107,7 @@ def test_status_lists_candidates(switched_run):
     assert any(n.endswith('/engine_plant') for n in listing['nodes']), listing['nodes']
     # one name per node: the recorder's helper node is not renamed to /recorder too
     assert len(set(listing['nodes'])) == len(listing['nodes']), listing['nodes']
-    assert {'/recorder', '/recorder_taker'} <= set(listing['nodes'])
+    assert '/recorder' in listing['nodes']
 
 
 def test_runtime_gain_validation(switched_run):

@@ -32,9 +32,11 @@ DISCOVERY_RANGES = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET', 'system': 'SYS
                     'off': 'OFF'}
 # the named layouts; a FILE is a YAML list of groups of node names (config/layouts/*.yaml)
 PER_NODE, SINGLE = 'per-node', 'single'
-# the layout of a run without --processes: real time one process per node (a node's stall
-# delays only itself); lock-step the shipped `lockstep` layout (the fastest here, docs)
-REALTIME_LAYOUT, LOCKSTEP_LAYOUT = PER_NODE, PER_NODE
+# the layout of a run without --processes: real time one process per node (a node that stalls
+# delays only itself, a node that dies is replaced by the fallback); lock-step all in one
+# process (no step crosses a process, no discovery at start-up: the shortest lap and the least
+# CPU, docs/graph_layer.md)
+REALTIME_LAYOUT, LOCKSTEP_LAYOUT = PER_NODE, SINGLE
 # the nodes that are not candidates, in ring order (lap player first, recorder last)
 CORE_NODES = ('lap_player', 'engine_plant', 'controller_manager', 'pump_actuator')
 FEEDFORWARD_NODE = 'feedforward_controller'
