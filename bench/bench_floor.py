@@ -145,9 +145,7 @@ def ring_groups(plan):
     from thermal_mgmt.graph.candidates import CANDIDATE_NODES
     controller = CANDIDATE_NODES[plan.opts.controller][0]
     names = [controller if n == 'CONTROLLER' else n for n in RING]
-    if plan.single_process:
-        return [list(range(len(names)))]
-    group_of = {s.name: gi for gi, g in enumerate(plan.groups) for s in g}
+    group_of = {s.name: gi for gi, g in enumerate([plan.in_launcher] + plan.groups) for s in g}
     groups = {}
     for i, name in enumerate(names):
         groups.setdefault(group_of[name], []).append(i)
@@ -167,7 +165,8 @@ def graph_lap(layout, controller, laps):
     to_lap_end = wall - result.wall_s + result.startup_s + result.run_s
     return {'ok': result.ok, 'crashed': result.crashed, 'rtf_run': sim / result.run_s if result.run_s else None,
             'to_lap_end_s': to_lap_end, 'startup_s': result.startup_s, 'run_s': result.run_s,
-            'simulated_s': sim, 'processes': len(result.info['process_groups']) or 1}
+            'simulated_s': sim,
+            'processes': len(result.info['process_groups']) + bool(result.info['in_launcher'])}
 
 
 def compare_graph(layouts, controller, laps, steps):

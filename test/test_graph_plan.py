@@ -108,6 +108,17 @@ def test_default_layouts():
 def test_single_process_is_the_short_form(lap):
     p = make(lap, single_process=True)
     assert p.layout == 'single' and p.groups == [] and p.info['single_process']
+    assert p.in_launcher == p.nodes
+
+
+def test_layout_group_in_the_launcher(lap, tmp_path):
+    """The group that names graph_launcher runs in the launcher's process."""
+    p = make(lap, controller='pid', lockstep=True, processes='lockstep', record=True,
+             bag_dir='/nonexistent/b')
+    assert [s.name for s in p.in_launcher] == ['lap_player', 'engine_plant', 'controller_manager',
+                                               'pump_actuator', 'mechanical_pump',
+                                               'pid_controller']
+    assert p.info['process_groups'] == [['recorder']] and not p.single_process
 
 
 @pytest.mark.parametrize('name', sorted(p.stem for p in planmod.layouts_dir().glob('*.yaml')))
@@ -116,7 +127,7 @@ def test_shipped_layouts_cover_every_run(lap, name):
     for kw in ({'controller': 'ff_pid', 'record': True, 'bag_dir': '/nonexistent/b'},
                {'controller': 'mechanical', 'lockstep': True}):
         p = make(lap, processes=name, **kw)
-        placed = [s.name for g in p.groups for s in g]
+        placed = [s.name for g in [p.in_launcher] + p.groups for s in g]
         assert sorted(placed) == sorted(s.name for s in p.nodes)
 
 

@@ -114,9 +114,9 @@ class GraphRun:
             self.processes.spawn(name, self.command(group), env, nice=nice)
 
     def create_in_process(self):
-        """Every node in this process (`--processes single`)."""
+        """The layout's nodes of this process (every node with `--processes single`)."""
         from thermal_mgmt.graph.container import create_nodes
-        self.in_process = create_nodes((s.module, s.cls, s.name) for s in self.plan.nodes)
+        self.in_process = create_nodes((s.module, s.cls, s.name) for s in self.plan.in_launcher)
 
 
 def run_graph(opts):
@@ -148,9 +148,10 @@ def run_graph(opts):
     t_start = t_end = None
     try:
         run.start_processes()
-        if not plan.single_process:
+        if plan.groups:
             say(f'started {len(plan.groups)} node processes ({plan.layout}; logs in '
                 f'{workdir}/logs)')
+        if not plan.in_launcher:
             rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
         else:
             rclpy.init(args=['--ros-args', '--params-file', run.params_file],
@@ -158,7 +159,7 @@ def run_graph(opts):
         context_ok = True
         executor = EventsExecutor()
         run.executor = executor
-        if plan.single_process:
+        if plan.in_launcher:
             run.create_in_process()
             for node in run.in_process:
                 executor.add_node(node)

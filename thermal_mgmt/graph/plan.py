@@ -3,7 +3,8 @@
     plan = GraphPlan(RunOptions(controller='pid', laps=1, lockstep=True))
     plan.nodes            # NodeSpec of every node, its topics and parameters
     plan.tree             # the params-file of the run (model `/**`, node sections, overrides)
-    plan.groups           # the node processes: lists of NodeSpec (empty: all in the launcher)
+    plan.groups           # the node processes: lists of NodeSpec
+    plan.in_launcher      # the nodes that run in the launcher's own process (with its monitor)
 
 Every check of the user's options is here, so bad input ends as one UserError line (exit 2)
 before anything starts: controller and candidate names, rate and lock-step, targets, laps, the
@@ -41,6 +42,8 @@ REALTIME_LAYOUT, LOCKSTEP_LAYOUT = PER_NODE, SINGLE
 CORE_NODES = ('lap_player', 'engine_plant', 'controller_manager', 'pump_actuator')
 FEEDFORWARD_NODE = 'feedforward_controller'
 RECORDER_NODE = 'recorder'
+# the launcher's own node: a layout group that names it runs in the launcher's process
+LAUNCHER_NODE = 'graph_launcher'
 # without these the run cannot go on (a candidate that dies is the manager's watchdog's case)
 ESSENTIAL_NODES = CORE_NODES + (RECORDER_NODE,)
 
@@ -48,7 +51,8 @@ ESSENTIAL_NODES = CORE_NODES + (RECORDER_NODE,)
 def known_nodes():
     """Every node name a graph run can have."""
     return CORE_NODES + (FEEDFORWARD_NODE,) + tuple(
-        n for n, *_ in cands.CANDIDATE_NODES.values() if n != FEEDFORWARD_NODE) + (RECORDER_NODE,)
+        n for n, *_ in cands.CANDIDATE_NODES.values() if n != FEEDFORWARD_NODE) + (
+        RECORDER_NODE, LAUNCHER_NODE)
 
 
 def default_graph_config():
@@ -158,10 +162,12 @@ def schedule_parameter(schedule):
 
 
 def read_layout(path, nodes):
-    """The process groups of a layout file for these nodes (names not in this run are skipped).
+    """(launcher's nodes, child groups) of a layout file for these nodes.
 
     The file is a YAML list of groups, each a list of node names (ROS 2 composition's
-    containers). Unknown names, a node in two groups and a node of the run in none are errors.
+    containers); the group that names `graph_launcher` runs in the launcher's process. Names of
+    nodes not in this run are skipped; unknown names, a node in two groups and a node of the run
+    in none are errors.
     """
     data = read_yaml(path, 'process layout', kind=list)
     known = set(known_nodes())
@@ -182,8 +188,11 @@ def read_layout(path, nodes):
     missing = [name for name in by_name if name not in seen]
     if missing:
         raise UserError(f'{path}: node "{missing[0]}" of this run is in no group')
-    groups = [[by_name[n] for n in group if n in by_name] for group in data]
-    return [g for g in groups if g]
+    home = [by_name[n] for n in data[seen[LAUNCHER_NODE]] if n in by_name] \
+        if LAUNCHER_NODE in seen else []
+    groups = [[by_name[n] for n in group if n in by_name] for group in data
+              if LAUNCHER_NODE not in group]
+    return home, [g for g in groups if g]
 
 
 class GraphPlan:
@@ -249,7 +258,7 @@ class GraphPlan:
             raise UserError(f'--bag {self.bag_dir}: exists and is not empty; '
                             f'choose a new directory')
         self.nodes = self._nodes()
-        self.layout, self.groups = self._layout()
+        self.layout, self.in_launcher, self.groups = self._layout()
         self.tree = self._tree()
         self.info = dict(self._info(), parameters=self.tree)  # every node's parameters at start
 
@@ -347,7 +356,7 @@ class GraphPlan:
         return nodes
 
     def _layout(self):
-        """(label, groups): the node processes; no groups = every node in the launcher."""
+        """(label, nodes in the launcher's process, child process groups)."""
         opts = self.opts
         choice = opts.processes
         if opts.single_process:
@@ -357,9 +366,9 @@ class GraphPlan:
         if choice is None:
             choice = LOCKSTEP_LAYOUT if opts.lockstep else REALTIME_LAYOUT
         if choice == PER_NODE:
-            return PER_NODE, [[spec] for spec in self.nodes]
+            return PER_NODE, [], [[spec] for spec in self.nodes]
         if choice == SINGLE:
-            return SINGLE, []
+            return SINGLE, list(self.nodes), []
         path = Path(choice)
         shipped = layouts_dir() / f'{choice}.yaml'
         if not path.exists() and '/' not in choice and shipped.exists():
@@ -368,7 +377,7 @@ class GraphPlan:
             names = sorted(p.stem for p in layouts_dir().glob('*.yaml'))
             raise UserError(f'--processes {choice}: no such layout file (allowed: {PER_NODE}, '
                             f'{SINGLE}, a YAML file or a shipped layout: {", ".join(names)})')
-        return str(choice), read_layout(path, self.nodes)
+        return (str(choice),) + read_layout(path, self.nodes)
 
     @property
     def single_process(self):
@@ -388,6 +397,7 @@ class GraphPlan:
                 'lockstep': bool(o.lockstep), 'rate': None if o.lockstep else float(o.rate or 1.0),
                 'single_process': self.single_process, 'processes': self.layout,
                 'process_groups': [[s.name for s in g] for g in self.groups],
+                'in_launcher': [s.name for s in self.in_launcher],
                 'switch_schedule': [{'step': k, 'time_s': k * self.config.control.period_s,
                                      'to': name} for k, name in self.schedule],
                 'ratio_kg_s_rpm': self.ratio,
