@@ -163,7 +163,8 @@ def graph_lap(layout, controller, laps):
     sim = result.info['simulated_s']
     # from the call to the lap's last step: planning, start-up and run (stop, metrics after it)
     to_lap_end = wall - result.wall_s + result.startup_s + result.run_s
-    return {'ok': result.ok, 'crashed': result.crashed, 'rtf_run': sim / result.run_s if result.run_s else None,
+    return {'ok': result.ok, 'crashed': result.crashed,
+            'rtf_run': sim / result.run_s if result.run_s else None,
             'to_lap_end_s': to_lap_end, 'startup_s': result.startup_s, 'run_s': result.run_s,
             'simulated_s': sim,
             'processes': len(result.info['process_groups']) + bool(result.info['in_launcher'])}
