@@ -195,6 +195,8 @@ def test_stuck_node_process_exits(spawned):
     (['--config', '/nonexistent/model.yaml'], 'cannot read config'),
     (['--lockstep', '--rate', '5'], 'not allowed with'),
     (['--lockstep', '--graph-config', 'SHORT_LOOKAHEAD'], 'lookahead_steps 10: must be'),
+    (['--lockstep', '--processes', '/nonexistent/layout.yaml'], 'no such layout file'),
+    (['--switch', '5:pid'], '--switch needs --lockstep'),
 ])
 def test_bad_input_is_one_line_exit_2(args, needle, tmp_path):
     if 'SHORT_LOOKAHEAD' in args:   # a lap player that would wait for /clock forever

@@ -18,18 +18,21 @@ def _common_run_args(p):
                    help='coasting target, K (default: = --target; anticyclical keeps its own)')
     time_mode = p.add_mutually_exclusive_group()
     time_mode.add_argument('--rate', type=float, default=1.0,
-                           help='1 = wall clock (HIL, default); R > 1: sim time on /clock, R x real time')
+                           help='1 = wall clock (HIL, default); R > 1: sim time on /clock, '
+                                'R x real time')
     time_mode.add_argument('--lockstep', action='store_true',
                            help='as fast as possible, each step waits for the controllers')
     p.add_argument('--processes', metavar='LAYOUT',
-                   help='nodes into processes: per-node, single, a shipped layout (config/'
-                        'layouts/NAME.yaml, e.g. ring) or a FILE (a YAML list of groups of node '
-                        'names); default per-node in real time, the lockstep layout in lock-step')
+                   help='nodes into processes: per-node, single, a shipped layout '
+                        '(config/layouts/NAME.yaml, e.g. lockstep) or a FILE (a YAML list of '
+                        'groups of node names); default per-node in real time, single in '
+                        'lock-step')
     p.add_argument('--single-process', action='store_true',
                    help='all nodes in this process, one executor (= --processes single)')
     p.add_argument('--switch', action='append', metavar='TIME:STRATEGY',
-                   help='lock-step: switch the active controller at step round(TIME / period), '
-                        'with the live swap\'s handover (repeatable)')
+                   help='lock-step: switch the active controller at the first step at or after '
+                        'TIME s, with the live swap\'s handover, as simulate --switch '
+                        '(repeatable)')
     p.add_argument('--config', help='model params-file (default config/thermal_mgmt.yaml)')
     p.add_argument('--graph-config', help='node params-file (default config/graph.yaml)')
     p.add_argument('--candidates', help='comma-separated candidate controllers to start '
@@ -53,7 +56,8 @@ def _common_run_args(p):
 
 def register(sub):
     """Add run, replay, switch, status."""
-    p = sub.add_parser('run', help='start the node graph, drive N laps, record a bag, print metrics')
+    p = sub.add_parser('run',
+                       help='start the node graph, drive N laps, record a bag, print metrics')
     p.add_argument('--controller', default='mechanical',
                    help=f'active controller: {", ".join(CONTROLLERS)} (default mechanical)')
     p.add_argument('--lap', help='lap file (default config/default_lap.csv)')
@@ -63,8 +67,10 @@ def register(sub):
     _common_run_args(p)
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser('replay', help="drive the plant from a recorded bag's lap under a controller")
-    p.add_argument('source_bag', metavar='BAG', help='a run bag (its /engine/speed and /engine/full_load)')
+    p = sub.add_parser('replay',
+                       help="drive the plant from a recorded bag's lap under a controller")
+    p.add_argument('source_bag', metavar='BAG',
+                   help='a run bag (its /engine/speed and /engine/full_load)')
     p.add_argument('--controller', required=True, help=', '.join(CONTROLLERS))
     p.add_argument('--laps', type=int, help='laps (default: as recorded)')
     p.add_argument('--bag', required=True, help='the new bag directory')
@@ -84,7 +90,8 @@ def register(sub):
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_switch)
 
-    p = sub.add_parser('status', help='inspect a running graph: nodes, active controller, candidates')
+    p = sub.add_parser('status',
+                       help='inspect a running graph: nodes, active controller, candidates')
     p.add_argument('--domain-id', type=int)
     p.add_argument('--discovery', choices=DISCOVERY_CHOICES, default='localhost')
     p.add_argument('--json', action='store_true')
@@ -314,11 +321,13 @@ def cmd_status(args):
         print(f'active controller: {listing["active"]} (fallback {listing["fallback"]}), '
               f'{listing["switches"]} switch(es), {listing["watchdog_trips"]} watchdog trip(s), '
               f'step {listing["step"]}, t={listing["time_s"]:.3f} s')
-        print(f'  {"candidate":14s} {"state":9s} {"fresh":6s} {"age ms":>9s} {"command kg/s":>13s}  topic')
+        print(f'  {"candidate":14s} {"state":9s} {"fresh":6s} {"age ms":>9s} '
+              f'{"command kg/s":>13s}  topic')
         for c in listing['candidates']:
             age = '-' if c['age_s'] is None else f'{c["age_s"] * 1e3:9.1f}'
             cmd = '-' if c['last_command'] is None else f'{c["last_command"]:13.4f}'
-            print(f'  {c["name"]:14s} {c["state"]:9s} {str(c["fresh"]):6s} {age:>9s} {cmd:>13s}  {c["topic"]}')
+            print(f'  {c["name"]:14s} {c["state"]:9s} {str(c["fresh"]):6s} {age:>9s} '
+                  f'{cmd:>13s}  {c["topic"]}')
         return 0
     finally:
         client.close()
