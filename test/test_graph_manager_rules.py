@@ -194,3 +194,25 @@ def test_parse_schedule():
         parse_schedule('x:pid')
     with pytest.raises(ValueError):
         parse_schedule('40:pid,12:ff_pid')
+
+
+def test_lockstep_no_trip_right_after_a_process_stall():
+    """The process stalled 0.6 s: the first check defers, and silence counts anew from it, so
+    the next check (before the queued answers are taken) does not trip."""
+    r, clock, sent, _ = rules(lockstep=True, active='pid', lockstep_timeout_s=0.5)
+    lockstep_answer(r, 'mechanical', [1.0, 1.1, 1.2])
+    lockstep_answer(r, 'pid', [2.0])
+    r.watchdog()
+    clock.t += 0.6                       # nothing ran, timers included
+    r.watchdog()                         # stalled: defers
+    for _ in range(10):
+        clock.t += 0.01
+        r.watchdog()
+    assert r.active == 'pid' and r.watchdog_trips == 0
+    lockstep_answer(r, 'pid', [2.1])
+    assert sent == [2.0, 2.1]
+    clock.t += 0.6                       # now pid is really silent (the process runs)
+    for _ in range(60):
+        clock.t += 0.01
+        r.watchdog()
+    assert r.active == 'mechanical' and r.watchdog_trips == 1 and sent == [2.0, 2.1, 1.2]

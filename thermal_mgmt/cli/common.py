@@ -52,7 +52,7 @@ def make_simulator(args):
 def temperature_option(value):
     """argparse type for a temperature in K."""
     try:
-        return check_temperature_k(value, 'temperature')
+        return check_temperature_k(value)
     except UserError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
 

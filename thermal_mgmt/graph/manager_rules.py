@@ -25,8 +25,8 @@ Watchdog: the active candidate silent for more than `timeout_s` (lock-step: `loc
 of wall time) -> switch to the fallback if it is fresh, else report once (the pump's own
 watchdog goes fail-safe). Silence counts only while the fallback goes on answering (a stall of
 the whole ring silences every candidate alike), and a check that comes more than a timeout after
-the previous one (the manager itself was stalled) defers its verdict, so commands queued during
-the stall are seen first.
+the previous one (the manager itself was stalled) defers its verdict and silence counts anew from
+it, so commands queued during the stall are seen first.
 """
 import math
 from collections import OrderedDict
@@ -114,6 +114,7 @@ class SwitchRules:
         self.last_forward_wall = wall_s()
         self._last_tick_s = None
         self._last_tick_wall = None
+        self._stall_end = -math.inf    # when the last stalled check came (silence starts anew)
         self._fallback_count_at_active = 0   # fallback commands seen when the active last spoke
         self._tripped = None
 
@@ -172,8 +173,9 @@ class SwitchRules:
         while True:
             if self.schedule and self.schedule[0][0] <= self.next_step:
                 _, name = self.schedule.pop(0)
-                if name in self.candidates:
-                    self._activate(name, f'schedule (step {self.next_step})')
+                previous, reason = self.active, f'schedule (step {self.next_step})'
+                if name in self.candidates and self._activate(name, reason):
+                    self._notify('switch', previous=previous, active=name, reason=reason)
             cand = self.candidates.get(self.active)
             if cand is None or self.next_step not in cand.buffer:
                 return
@@ -197,6 +199,7 @@ class SwitchRules:
 
     # -- switching ----------------------------------------------------------------------------
     def _activate(self, name, reason):
+        """The new active candidate's state (False if it is active already)."""
         previous = self.active
         if name == previous:
             return False
@@ -206,21 +209,24 @@ class SwitchRules:
                             'requested_at_s': self._now_s(), 'effective_at_s': None,
                             'effective_step': None, 'last_command': self.last_forwarded}
         self._mark_active_spoke()
-        self._notify('switch', previous=previous, active=name, reason=reason)
         return True
 
     def switch_to(self, name, reason):
         """Make `name` the active candidate (effective with its next forwarded command)."""
+        previous = self.active
         if not self._activate(name, reason):
             return
         if self.lockstep:
+            self._notify('switch', previous=previous, active=name, reason=reason)
             self._forward_lockstep()
-        else:
-            # The new candidate may have answered this step already (the old one not yet):
-            # forward that answer now instead of waiting a period for its next one (no gap).
-            cand = self.candidates[name]
-            if cand.last_wall is not None and cand.last_wall > self.last_forward_wall:
-                self._forward(cand.last_value)
+            return
+        # The new candidate may have answered this step already (the old one not yet): forward
+        # that answer now instead of waiting a period for its next one (no gap), and only then
+        # tell the others (log, events, the latched active name).
+        cand = self.candidates[name]
+        if cand.last_wall is not None and cand.last_wall > self.last_forward_wall:
+            self._forward(cand.last_value)
+        self._notify('switch', previous=previous, active=name, reason=reason)
 
     def _check_pending(self):
         if self.pending is None:
@@ -285,10 +291,12 @@ class SwitchRules:
             timeout = self.settings.lockstep_timeout_s
             stalled = self._last_tick_wall is not None and now - self._last_tick_wall > timeout
             self._last_tick_wall = now
+            if stalled:
+                self._stall_end = now
             if stalled or fallback is not None and self.active != self.fallback and \
                     self.next_step not in fallback.buffer:
                 return
-            silent = now - self.last_forward_wall
+            silent = now - max(self.last_forward_wall, self._stall_end)
             if silent <= timeout or self.forwarded == 0 and (cand is None or cand.last_s is None):
                 return
         else:
@@ -296,9 +304,11 @@ class SwitchRules:
             timeout = self.settings.timeout_s
             stalled = self._last_tick_s is not None and now - self._last_tick_s > timeout
             self._last_tick_s = now
+            if stalled:
+                self._stall_end = now
             if stalled or cand is None or cand.last_s is None:
                 return
-            silent = now - cand.last_s
+            silent = now - max(cand.last_s, self._stall_end)
             if silent <= timeout:
                 return
             if fallback is not None and self.active != self.fallback and \

@@ -17,15 +17,16 @@ ANTI_WINDUP_MODES = ('none', 'conditional', 'back_calculation')
 TEMPERATURE_RANGE_K = (250.0, 1000.0)
 
 
-def check_temperature_k(value, what):
+def check_temperature_k(value, what=''):
     """`value` as a float temperature in K; UserError (naming `what`) outside the range."""
     low, high = TEMPERATURE_RANGE_K
+    where = f'{what} ' if what else ''
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise UserError(f'{what} "{value}": not a temperature in K') from None
+        raise UserError(f'{where}"{value}" is not a temperature in K') from None
     if not (math.isfinite(number) and low < number < high):
-        raise UserError(f'{what} {value}: a temperature in K must be in ({low:g}, {high:g})')
+        raise UserError(f'{where}{value}: a temperature in K must be in ({low:g}, {high:g})')
     return number
 
 
