@@ -50,7 +50,7 @@ def make_simulator(args):
 
 
 def temperature_option(value):
-    """argparse type for a temperature in K."""
+    """The argparse type of a temperature in K."""
     try:
         return check_temperature_k(value)
     except UserError as exc:
