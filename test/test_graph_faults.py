@@ -137,7 +137,7 @@ def test_killed_controller_falls_back_in_lockstep(spawned, tmp_path):
     lap = write_test_lap(tmp_path / 'lap.csv', duration_s=60.0)
     bag = tmp_path / 'kill_lockstep'
     proc, _ = _launch(spawned, '--controller', 'pid', '--lockstep', '--laps', 1, '--lap', lap,
-                      '--bag', bag)
+                      '--bag', bag, '--processes', 'per-node')
     time.sleep(1.0)
     import os
     os.kill(_child_pid(proc, 'pid_controller'), signal.SIGKILL)
@@ -196,6 +196,8 @@ def test_stuck_node_process_exits(spawned):
     (['--config', '/nonexistent/model.yaml'], 'cannot read config'),
     (['--lockstep', '--rate', '5'], 'not allowed with'),
     (['--lockstep', '--graph-config', 'SHORT_LOOKAHEAD'], 'lookahead_steps 10: must be'),
+    (['--lockstep', '--processes', '/nonexistent/layout.yaml'], 'no such layout file'),
+    (['--switch', '5:pid'], '--switch needs --lockstep'),
 ])
 def test_bad_input_is_one_line_exit_2(args, needle, tmp_path):
     if 'SHORT_LOOKAHEAD' in args:   # a lap player that would wait for /clock forever

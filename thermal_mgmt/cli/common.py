@@ -57,7 +57,7 @@ def make_simulator(args, gains=True):
 def temperature_option(value):
     """The argparse type of a temperature in K."""
     try:
-        return check_temperature_k(value, 'temperature')
+        return check_temperature_k(value)
     except UserError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
