@@ -3,10 +3,11 @@
     .venv/bin/python bench/bench_orphans.py [--trials 100] [--max-delay 6]
 
 Each trial starts `thermal-mgmt run` (real time, two candidates, the recorder on), SIGKILLs the
-launcher after a random delay in [0.3, --max-delay] s (so trials hit every phase: imports,
-middleware start-up, discovery, running), and measures the time from the kill until no process
-of its tree (collected every 20 ms until the kill) is left, zombies counted as gone. Prints every
-trial's figure and the worst; exits 1 if a trial exceeds 3 s.
+launcher a random delay in [0, --max-delay] s after its first node process appeared (so trials
+hit every phase of the nodes: imports, middleware start-up, discovery, running), and measures
+the time from the kill until no process of its tree (collected every 20 ms until the kill) is
+left, zombies counted as gone. Prints every trial's figure and the worst; exits 1 if a trial
+exceeds 3 s.
 """
 import argparse
 import os
@@ -33,6 +34,9 @@ def trial(lap, tmp, delay_s):
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     tree = set()
+    while not tree and proc.poll() is None:       # until the first node process is there
+        tree.update(descendants(proc.pid))
+        time.sleep(0.02)
     end = time.monotonic() + delay_s
     while time.monotonic() < end:
         tree.update(descendants(proc.pid))
@@ -54,7 +58,8 @@ def trial(lap, tmp, delay_s):
 def main():
     p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     p.add_argument('--trials', type=int, default=100)
-    p.add_argument('--max-delay', type=float, default=6.0, help='latest kill, s after start')
+    p.add_argument('--max-delay', type=float, default=8.0,
+                   help='latest kill, s after the first node process appeared (default 8)')
     p.add_argument('--seed', type=int, default=1)
     args = p.parse_args()
     rng = random.Random(args.seed)
@@ -63,11 +68,11 @@ def main():
     times = []
     try:
         for i in range(args.trials):
-            delay = rng.uniform(0.3, args.max_delay)
+            delay = rng.uniform(0.0, args.max_delay)
             seconds, n = trial(lap, tmp, delay)
             times.append(seconds)
-            print(f'trial {i + 1:3d}: killed {delay:4.1f} s after start, {n:2d} processes, '
-                  f'all gone after {seconds:.3f} s', flush=True)
+            print(f'trial {i + 1:3d}: killed {delay:4.1f} s after the first node, {n:2d} '
+                  f'processes, all gone after {seconds:.3f} s', flush=True)
     except KeyboardInterrupt:
         print('interrupted', file=sys.stderr)
     if not times:

@@ -35,7 +35,7 @@ def _preexec(group, parent_pid, nice):
     return run
 
 
-GRACE_S = 2.0   # after the launcher's death: clean SIGTERM shutdown, then SIGKILL
+GRACE_S = 1.5   # after the launcher's death: clean SIGTERM shutdown, then SIGKILL
 
 _REAPER = """
 import os, signal, sys, time
