@@ -65,7 +65,7 @@ class Load:
             p.wait(5)
 
 
-def _cpu_ticks(pids, per=None):
+def _cpu_ticks(pids, per=None, faults=None):
     total = 0
     for pid in pids:
         try:
@@ -75,6 +75,8 @@ def _cpu_ticks(pids, per=None):
         total += int(fields[11]) + int(fields[12])   # utime, stime
         if per is not None:
             per[pid] = int(fields[11]) + int(fields[12])
+        if faults is not None:
+            faults[pid] = (int(fields[7]), int(fields[9]))   # minor, major page faults
     return total
 
 
@@ -85,12 +87,12 @@ def realtime_run(duration_s, controller, mode, load, cpus):
     def started(run):
         state['names'] = {pid: name for name, pid in run.processes.pids().items()}
         state['pids'] = list(state['names'])
-        state['per0'], state['per1'] = {}, {}
-        state['cpu0'] = _cpu_ticks(state['pids'], state['per0'])
+        state['per0'], state['per1'], state['flt0'], state['flt1'] = {}, {}, {}, {}
+        state['cpu0'] = _cpu_ticks(state['pids'], state['per0'], state['flt0'])
         state['t0'] = time.monotonic()
 
     def finished(run):
-        state['cpu1'] = _cpu_ticks(state['pids'], state['per1'])
+        state['cpu1'] = _cpu_ticks(state['pids'], state['per1'], state['flt1'])
         state['t1'] = time.monotonic()
 
     bag = Path(tempfile.mkdtemp(prefix='bench_graph_')) / f'realtime_{mode}'
@@ -123,6 +125,8 @@ def realtime_run(duration_s, controller, mode, load, cpus):
         cpu_pct_per_node={state['names'][pid]: round(100.0 * (state['per1'].get(pid, 0) - t0)
                                                      / hz / span, 1)
                           for pid, t0 in state['per0'].items()},
+        page_faults_per_node={state['names'][pid]: [b - a for a, b in zip(f0, state['flt1'][pid])]
+                              for pid, f0 in state['flt0'].items() if pid in state['flt1']},
         scheduling={n: f'{v.get("sched_policy", "?")} {v.get("sched_priority", "")}'
                     for n, v in stats.items() if 'sched_policy' in v},
         overruns={n: {k: v[k] for k in ('missed_periods', 'late_periods', 'worst_late_ms')}
@@ -168,6 +172,8 @@ def _table(runs):
         print(f'  realtime {r["mode"]}: nodes\' own counts (missed/late/worst ms): ' + ', '.join(
             f'{n} {v["missed_periods"]}/{v["late_periods"]}/{float(v["worst_late_ms"]):.1f}'
             for n, v in worst[:4]))
+        print(f'  realtime {r["mode"]}: page faults during the run (minor/major): ' + ', '.join(
+            f'{k} {v[0]}/{v[1]}' for k, v in sorted(r['page_faults_per_node'].items())))
         print(f'  realtime {r["mode"]}: CPU per node: ' + ', '.join(
             f'{k} {v}' for k, v in sorted(r['cpu_pct_per_node'].items(), key=lambda kv: -kv[1])))
 

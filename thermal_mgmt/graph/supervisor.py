@@ -35,18 +35,31 @@ def _preexec(group, parent_pid, nice):
     return run
 
 
-GRACE_S = 1.5   # after the launcher's death: clean SIGTERM shutdown, then SIGKILL
+GRACE_S = 2.0   # after the launcher's death: clean SIGTERM shutdown, then SIGKILL
 
 _REAPER = """
 import os, signal, sys, time
 fd, group, grace = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
+
+
+def alive():
+    # a member of the group that is not a zombie (zombies wait for init to reap them)
+    for pid in os.listdir('/proc'):
+        try:
+            with open(f'/proc/{pid}/stat', 'rb') as f:
+                fields = f.read().rsplit(b')', 1)[1].split()
+        except (OSError, IndexError, ValueError):
+            continue
+        if int(fields[2]) == group and fields[0] != b'Z':
+            return True
+    return False
+
+
 while os.read(fd, 64):
     pass
 end = time.monotonic() + grace
 while time.monotonic() < end:
-    try:
-        os.killpg(group, 0)
-    except ProcessLookupError:
+    if not alive():
         sys.exit(0)
     time.sleep(0.02)
 try:
