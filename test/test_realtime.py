@@ -128,3 +128,12 @@ def test_period_counter_hand_counted():
         t.tick(int(ran * ms))
     assert t.values() == {'steps_counted': 5, 'missed_periods': 2, 'late_periods': 2,
                           'worst_late_ms': 20.0}
+
+
+def test_pure_modules_load_no_ros():
+    """realtime and periods import no rclpy (a fresh interpreter's modules after the import)."""
+    code = ('import sys, thermal_mgmt.realtime, thermal_mgmt.periods; '
+            'print(sorted(m for m in sys.modules if m.startswith("rcl")))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=30, cwd=os.path.dirname(os.path.dirname(__file__)))
+    assert out.returncode == 0 and out.stdout.strip() == '[]', out.stdout + out.stderr
