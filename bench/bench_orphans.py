@@ -62,6 +62,10 @@ def main():
                    help='latest kill, s after the first node process appeared (default 8)')
     p.add_argument('--seed', type=int, default=1)
     args = p.parse_args()
+    try:   # measure on time: above the machine's other load, below every node of the graph
+        os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(10))
+    except OSError:
+        pass
     rng = random.Random(args.seed)
     tmp = Path(tempfile.mkdtemp(prefix='bench_orphans_'))
     lap = write_test_lap(tmp / 'lap.csv', duration_s=60.0)

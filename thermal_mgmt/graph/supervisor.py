@@ -40,6 +40,10 @@ GRACE_S = 2.0   # after the launcher's death: clean SIGTERM shutdown, then SIGKI
 _REAPER = """
 import os, signal, sys, time
 fd, group, grace = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
+try:   # lowest real-time priority where permitted: other load must not delay the kill
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+except OSError:
+    pass
 
 
 def alive():
