@@ -65,6 +65,16 @@ class Load:
             p.wait(5)
 
 
+def _steal_ticks():
+    """{cpu: steal ticks} from /proc/stat: time the hypervisor ran something else."""
+    out = {}
+    for line in Path('/proc/stat').read_text().splitlines():
+        name, *fields = line.split()
+        if name.startswith('cpu') and name != 'cpu':
+            out[name] = int(fields[7])
+    return out
+
+
 def _cpu_ticks(pids, per=None, faults=None):
     total = 0
     for pid in pids:
@@ -89,10 +99,12 @@ def realtime_run(duration_s, controller, mode, load, cpus):
         state['pids'] = list(state['names'])
         state['per0'], state['per1'], state['flt0'], state['flt1'] = {}, {}, {}, {}
         state['cpu0'] = _cpu_ticks(state['pids'], state['per0'], state['flt0'])
+        state['steal0'] = _steal_ticks()
         state['t0'] = time.monotonic()
 
     def finished(run):
         state['cpu1'] = _cpu_ticks(state['pids'], state['per1'], state['flt1'])
+        state['steal1'] = _steal_ticks()
         state['t1'] = time.monotonic()
 
     bag = Path(tempfile.mkdtemp(prefix='bench_graph_')) / f'realtime_{mode}'
@@ -125,6 +137,8 @@ def realtime_run(duration_s, controller, mode, load, cpus):
         cpu_pct_per_node={state['names'][pid]: round(100.0 * (state['per1'].get(pid, 0) - t0)
                                                      / hz / span, 1)
                           for pid, t0 in state['per0'].items()},
+        steal_ms_per_cpu={c: (state['steal1'][c] - v) * 1000 // hz
+                          for c, v in state['steal0'].items()},
         page_faults_per_node={state['names'][pid]: [b - a for a, b in zip(f0, state['flt1'][pid])]
                               for pid, f0 in state['flt0'].items() if pid in state['flt1']},
         scheduling={n: f'{v.get("sched_policy", "?")} {v.get("sched_priority", "")}'
@@ -172,6 +186,8 @@ def _table(runs):
         print(f'  realtime {r["mode"]}: nodes\' own counts (missed/late/worst ms): ' + ', '.join(
             f'{n} {v["missed_periods"]}/{v["late_periods"]}/{float(v["worst_late_ms"]):.1f}'
             for n, v in worst[:4]))
+        print(f'  realtime {r["mode"]}: hypervisor steal during the run: ' + ', '.join(
+            f'{c} {v} ms' for c, v in sorted(r['steal_ms_per_cpu'].items())))
         print(f'  realtime {r["mode"]}: page faults during the run (minor/major): ' + ', '.join(
             f'{k} {v[0]}/{v[1]}' for k, v in sorted(r['page_faults_per_node'].items())))
         print(f'  realtime {r["mode"]}: CPU per node: ' + ', '.join(
