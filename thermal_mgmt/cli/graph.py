@@ -382,26 +382,15 @@ def cmd_status(args):
             return 0
         print(f'nodes ({len(nodes)}): {", ".join(nodes)}')
         print(f'active controller: {listing["active"]} (fallback {listing["fallback"]}), '
-<<<<<<< HEAD
               f'{listing["switches"]} switch(es), {listing["watchdog_trips"]} watchdog trip(s)')
         print(f'{run_position(listing["step"], info)}, t={listing["time_s"]:.3f} s (graph clock)')
-=======
-              f'{listing["switches"]} switch(es), {listing["watchdog_trips"]} watchdog trip(s), '
-              f'step {listing["step"]}, t={listing["time_s"]:.3f} s')
->>>>>>> graphlayer
         print(f'  {"candidate":14s} {"state":9s} {"fresh":6s} {"age ms":>9s} '
               f'{"command kg/s":>13s}  topic')
         for c in listing['candidates']:
             age = '-' if c['age_s'] is None else f'{c["age_s"] * 1e3:9.1f}'
-<<<<<<< HEAD
             print(f'  {c["name"]:14s} {c["state"]:9s} {str(c["fresh"]):6s} {age:>9s} '
                   f'{_flow(c["last_command"]):>13s}  {c["topic"]}')
         _print_nodes(diags)
-=======
-            cmd = '-' if c['last_command'] is None else f'{c["last_command"]:13.4f}'
-            print(f'  {c["name"]:14s} {c["state"]:9s} {str(c["fresh"]):6s} {age:>9s} '
-                  f'{cmd:>13s}  {c["topic"]}')
->>>>>>> graphlayer
         return 0
     finally:
         client.close()
