@@ -75,6 +75,11 @@ def _add_play(subparsers):
     p.add_argument('--topics', nargs='+', metavar='TOPIC', help='play only these topics')
     p.add_argument('--start-offset', type=float, default=0.0, metavar='S',
                    help='skip the first S seconds of the bag')
+    p.add_argument('--playback-duration', type=float, default=None, metavar='S',
+                   help='play only S seconds of bag time (from the start offset)')
+    p.add_argument('--playback-until', type=float, default=None, metavar='S',
+                   help='stop at bag time S (seconds since the epoch, as the bag info Start/End)')
+    p.add_argument('--quiet', action='store_true', help='no progress line')
     p.add_argument('--wait-subscribers', type=float, default=0.0, metavar='S',
                    help='before playing, wait up to S seconds for a subscriber on every topic')
     p.add_argument('--nice', type=int, default=-5,
@@ -123,7 +128,7 @@ def cmd_bag_info(args):
              label('Files:', ', '.join(info['files'])),
              label('Bag size:', _size(info['size_bytes'])),
              label('Storage id:', info['storage_id']),
-             label('Duration:', f"{info['duration_ns'] // 10**9}.{info['duration_ns'] % 10**9:09d}s")]
+             label('Duration:', f"{info['duration_ns'] / 1e9:.9f}s")]
     if info['message_count']:
         lines += [label('Start:', _stamp(info['start_ns'])), label('End:', _stamp(info['end_ns']))]
     lines.append(label('Messages:', info['message_count']))
@@ -153,7 +158,8 @@ def cmd_play(args):
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
 
-    from thermal_mgmt.bag.player import Player
+    from thermal_mgmt.bag.player import PLAYER_NODE, Keyboard, Player
+    from thermal_mgmt.progress import ProgressLine
 
     if args.rate <= 0:
         raise BagError(f'--rate must be > 0, got {args.rate}')
@@ -162,14 +168,17 @@ def cmd_play(args):
             os.nice(args.nice)  # negative: keep the timing ahead of other load (needs privileges)
         except OSError:
             pass
-    with open_bag(args.bag) as bag:
+    until_ns = None if args.playback_until is None else int(args.playback_until * 1e9)
+    with open_bag(args.bag) as bag, Keyboard() as keyboard:
         rclpy.init()
         try:
-            node = rclpy.create_node('bag_player')
+            node = rclpy.create_node(PLAYER_NODE)
             executor = EventsExecutor()
             executor.add_node(node)
             player = Player(node, bag, rate=args.rate, topics=args.topics,
-                            start_offset_s=args.start_offset, clock_hz=args.clock)
+                            start_offset_s=args.start_offset, clock_hz=args.clock,
+                            duration_s=args.playback_duration, until_ns=until_ns,
+                            progress=ProgressLine(enabled=not args.quiet), keyboard=keyboard)
             try:
                 if args.wait_subscribers:
                     player.wait_for_subscribers(args.wait_subscribers, executor)
@@ -178,6 +187,7 @@ def cmd_play(args):
                 gc.freeze()
                 sent = player.play(executor, loop=args.loop)
             except ExternalShutdownException:
+                player.progress.finish()
                 print(f'thermal-mgmt play: stopped after {player.published} messages',
                       file=sys.stderr)
                 return 130
@@ -214,13 +224,15 @@ def cmd_analyze(args):
         saving_kw, share = heat_saving(metrics, reference)
         metrics['heat_saving_kw'] = saving_kw
         payload['heat_saving_share'] = share
-        payload['reference'] = {'bag': args.reference, 'run': ref_series.info, 'metrics': reference}
+        payload['reference'] = {'bag': args.reference, 'run': ref_series.info,
+                                'metrics': reference}
         payload['differences'] = {k: metrics[k] - reference[k] for k in METRIC_KEYS}
         extra = [('heat_saving_share', share)]
     if args.json:
         print_json(payload)
         return 0
-    print(f'{_run_label(series.info, args.bag)}: lap {series.scored_lap} of {series.laps_recorded}')
+    print(f'{_run_label(series.info, args.bag)}: lap {series.scored_lap} of '
+          f'{series.laps_recorded}')
     if not args.reference:
         print(format_metrics(metrics))
         return 0

@@ -40,6 +40,8 @@ def _common_run_args(p):
                    help='MCAP chunk compression of the bag (default none)')
     p.add_argument('--plot', metavar='PNG', help='plot the last lap from the recorded bag')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
+    p.add_argument('--quiet', action='store_true',
+                   help='no progress line (shown on stderr when not real time)')
 
 
 def register(sub):
@@ -100,7 +102,7 @@ def _options(args, **extra):
                       graph_config=args.graph_config, domain_id=args.domain_id,
                       discovery=args.discovery, candidates=cands, keep_logs=args.keep_logs,
                       nice=args.nice, compression=args.compression, anti_windup=args.anti_windup,
-                      progress=_progress(args), **extra)
+                      progress=_progress(args), quiet=args.quiet, **extra)
 
 
 def _report(args, result):

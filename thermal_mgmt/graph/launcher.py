@@ -29,6 +29,7 @@ from thermal_mgmt import paths, topics
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import lap as lapmod
 from thermal_mgmt.model import params as mparams
+from thermal_mgmt.progress import ProgressLine
 from thermal_mgmt.graph import supervisor
 
 CONTROLLERS = ('mechanical', 'feedforward', 'pid', 'ff_pid')
@@ -86,6 +87,7 @@ class RunOptions:
     nice: int = -5               # priority of the node processes (recorder: 0 in real time); ignored if not permitted
     compression: str = 'none'    # MCAP chunk compression of the bag
     anti_windup: str = None      # PID anti-windup of the running nodes (default: config/graph.yaml)
+    quiet: bool = False          # no progress line (shown for runs that are not real time)
 
 
 @dataclass
@@ -496,6 +498,13 @@ def _make_monitor(plan):
     return Monitor()
 
 
+def _progress_text(plan, step, wall_s):
+    dt = plan.config.control.period_s
+    speed = f'{step * dt / wall_s:.1f}x real time' if wall_s > 0 else ''
+    return (f'step {step}/{plan.steps}  sim time {step * dt:.1f}/{plan.steps * dt:.1f} s  '
+            f'{speed}')
+
+
 def run_graph(opts):
     """Run the graph as planned by `opts`; returns a RunResult (raises UserError on bad input)."""
     plan = GraphPlan(opts)
@@ -574,6 +583,7 @@ def run_graph(opts):
             opts.on_started(run)
         last_step, last_progress = -1, time.monotonic()
         next_poll = 0.0
+        line = ProgressLine(enabled=bool(plan.sim_time and not opts.quiet and opts.progress))
         while not monitor.done:
             executor.spin_once(timeout_sec=0.05)
             now = time.monotonic()
@@ -581,6 +591,8 @@ def run_graph(opts):
                 continue
             next_poll = now + 0.05
             check_children()
+            if line.due(now):
+                line.update(_progress_text(plan, monitor.step, now - t_start))
             if monitor.step != last_step:
                 last_step, last_progress = monitor.step, time.monotonic()
             elif time.monotonic() - last_progress > opts.stall_timeout_s:
@@ -588,6 +600,7 @@ def run_graph(opts):
                 crashed.append({'node': 'graph', 'exit_code': None, 'stalled_at_step': monitor.step})
                 break
         t_end = time.monotonic()
+        line.finish()
         drain = time.monotonic() + 0.5
         while time.monotonic() < drain:
             executor.spin_once(timeout_sec=0.02)
