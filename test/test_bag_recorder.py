@@ -1,14 +1,17 @@
 """Recorder node in a subprocess on real DDS: no loss at 100 Hz, SIGKILL + recover, sim time."""
+import os
 import signal
+import subprocess
 import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import Float64
-from test_bag_support import Graph, spawn, stop
+from test_bag_support import BIN, Graph, spawn, stop
 
 from thermal_mgmt.bag import TruncatedBagError, open_bag, recover_bag
 from thermal_mgmt.cli import main as cli_main
@@ -42,7 +45,14 @@ def _start_recorder(graph, bag_dir, topics, *extra):
 
 
 def _publish(graph, publishers, seconds, hz=100.0, on_tick=None):
-    """Publish on every publisher at `hz`; returns [(k, monotonic time)]."""
+    """Publish on every publisher at `hz`; returns [(k, monotonic time)].
+
+    Starts once every publisher has matched the recorder's reader, plus a settling time (the
+    writer sees the match before the reader takes data): `~/ready` only says subscribed.
+    """
+    assert graph.spin_until(lambda: all(p.get_subscription_count()
+                                        for p in publishers.values()), 10)
+    graph.spin_for(0.2)
     sent = []
     start = time.monotonic()
     k = 0
@@ -131,3 +141,41 @@ def test_log_time_on_sim_time(graph, tmp_path):
     assert early and all(publish == 0 for _, publish in early)
     assert len(times) >= 90
     assert all(sim_start_ns <= t <= sim_start_ns + 2 * 10**9 for t in times), times[:3]
+
+
+def test_message_loss_is_counted(graph, tmp_path):
+    """A stalled recorder behind a best-effort burst: the rmw reports the gap, `bag info` and
+    the bag's custom data carry the count, and recorded + lost = sent."""
+    topic = f'{PREFIX}/f'
+    pub = graph.node.create_publisher(Float64, topic, QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+    proc = _start_recorder(graph, tmp_path / 'lossy', [topic])
+    sent = _publish(graph, {topic: pub}, 0.3)
+    os.kill(proc.pid, signal.SIGSTOP)             # the recorder stalls (DDS threads too)
+    try:
+        burst = 20000
+        for k in range(len(sent), len(sent) + burst):   # far more than its transport buffers
+            pub.publish(Float64(data=float(k)))
+    finally:
+        os.kill(proc.pid, signal.SIGCONT)
+    total = len(sent) + burst
+    # a few more after the stall, slowly: a gap is seen only when a later sample arrives
+    for k in range(total, total + 20):
+        pub.publish(Float64(data=float(k)))
+        graph.spin_for(0.02)
+    total += 20
+    graph.spin_for(0.5)
+    code, out = stop(proc)
+    assert code == 0, out
+    assert 'message(s) lost' in out
+    with open_bag(tmp_path / 'lossy') as bag:
+        recorded = bag.topics()[0].message_count
+        lost = bag.messages_lost
+    assert set(lost) == {topic} and lost[topic] > 0 and recorded < total
+    assert recorded + lost[topic] == total
+    info = subprocess.run([os.path.join(BIN, 'thermal-mgmt'), 'bag', 'info',
+                           str(tmp_path / 'lossy')], capture_output=True, text=True, timeout=60)
+    assert f'Messages lost:     {topic}: {lost[topic]}' in info.stdout, info.stdout
+    # `run` turns it into a failure (exit 1, FAILED on stderr) after the recorder closed
+    from thermal_mgmt.graph.launcher import _losses
+    assert _losses(tmp_path / 'lossy') == [{'node': 'recorder', 'messages_lost': lost}]

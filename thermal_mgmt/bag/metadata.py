@@ -1,6 +1,7 @@
-"""rosbag2 BagMetadata (version 9): the `metadata.yaml` of a bag directory and the MCAP `rosbag2`
-metadata record, both built from the same TopicInfo list so readers that cross-check them
-(rosbags matches channels to metadata topics by name, type and QoS) see identical data.
+"""rosbag2 BagMetadata (version 9): metadata.yaml and the MCAP `rosbag2` metadata record.
+
+Both are built from the same TopicInfo list so readers that cross-check them (rosbags matches
+channels to metadata topics by name, type and QoS) see identical data.
 """
 import dataclasses
 import os
@@ -11,6 +12,8 @@ import yaml
 METADATA_FILE = 'metadata.yaml'
 METADATA_VERSION = 9
 STORAGE_ID = 'mcap'
+# custom_data key: JSON {topic: count} of messages the recorder's subscriptions reported lost
+MESSAGES_LOST_KEY = 'thermal_mgmt.messages_lost'
 
 
 @dataclasses.dataclass
@@ -30,10 +33,34 @@ def ros_distro():
     return os.environ.get('ROS_DISTRO', 'jazzy')
 
 
-def build_metadata(file_name, topics, start_ns, end_ns, message_count):
-    """The BagMetadata mapping (without the `rosbag2_bagfile_information` wrapper)."""
-    duration = max(end_ns - start_ns, 0) if message_count else 0
-    start = start_ns if message_count else 0
+@dataclasses.dataclass
+class FileInfo:
+    """One storage file of a bag: its name (relative to the bag directory), times and count."""
+
+    path: str
+    start_ns: int = 0
+    end_ns: int = 0
+    message_count: int = 0
+
+    def entry(self):
+        """The `files` entry of metadata.yaml."""
+        return {'path': self.path,
+                'starting_time': {'nanoseconds_since_epoch': self.start_ns
+                                  if self.message_count else 0},
+                'duration': {'nanoseconds': max(self.end_ns - self.start_ns, 0)
+                             if self.message_count else 0},
+                'message_count': self.message_count}
+
+
+def build_metadata(files, topics, custom_data=None):
+    """The BagMetadata mapping (without the `rosbag2_bagfile_information` wrapper).
+
+    `files`: FileInfo of every storage file in order; `custom_data`: str -> str or None.
+    """
+    used = [f for f in files if f.message_count]
+    message_count = sum(f.message_count for f in files)
+    start = min((f.start_ns for f in used), default=0)
+    duration = max((f.end_ns for f in used), default=0) - start if used else 0
     return {
         'version': METADATA_VERSION,
         'storage_identifier': STORAGE_ID,
@@ -52,14 +79,9 @@ def build_metadata(file_name, topics, start_ns, end_ns, message_count):
         } for t in topics],
         'compression_format': '',
         'compression_mode': '',
-        'relative_file_paths': [file_name],
-        'files': [{
-            'path': file_name,
-            'starting_time': {'nanoseconds_since_epoch': start},
-            'duration': {'nanoseconds': duration},
-            'message_count': message_count,
-        }],
-        'custom_data': None,
+        'relative_file_paths': [f.path for f in files],
+        'files': [f.entry() for f in files],
+        'custom_data': dict(custom_data) if custom_data else None,
         'ros_distro': ros_distro(),
     }
 

@@ -9,8 +9,10 @@ A file without footer (writer killed) raises TruncatedBagError: run `thermal-mgm
 Topics of types not installed here are listed; only decoding them raises UnknownTypeError.
 """
 import collections
+import json
 from pathlib import Path
 
+import yaml
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from rclpy.serialization import deserialize_message
@@ -41,6 +43,12 @@ def check_mcap_file(path):
                 f'repair it with `thermal-mgmt bag recover {path}`')
 
 
+def _storage_order(path):
+    """`name_10.mcap` after `name_9.mcap` (rosbag2 numbers the files of a split bag)."""
+    stem, _, index = path.stem.rpartition('_')
+    return (stem, int(index)) if index.isdigit() else (path.stem, -1)
+
+
 def bag_files(path):
     """The bag directory (or None) and its MCAP files, for a bag directory or an .mcap path."""
     path = Path(path)
@@ -51,9 +59,10 @@ def bag_files(path):
     meta = md.read_metadata_file(path)
     if meta and meta.get('relative_file_paths'):
         files = [path / Path(p).name for p in meta['relative_file_paths']]
-        files = [f for f in files if f.exists()] or sorted(path.glob('*.mcap'))
+        files = [f for f in files if f.exists()] or sorted(path.glob('*.mcap'),
+                                                            key=_storage_order)
     else:
-        files = sorted(path.glob('*.mcap'))
+        files = sorted(path.glob('*.mcap'), key=_storage_order)
     if not files:
         raise BagError(f'{path} holds no .mcap file')
     return path, files
@@ -108,6 +117,26 @@ class Bag:
     def topics(self):
         """TopicInfo of every topic, sorted by name, with message counts."""
         return [self._topics[name] for name in sorted(self._topics)]
+
+    @property
+    def custom_data(self):
+        """rosbag2's `custom_data` (str -> str): metadata.yaml's, else the files' records."""
+        meta = md.read_metadata_file(self.directory) if self.directory else None
+        if meta and meta.get('custom_data'):
+            return dict(meta['custom_data'])
+        merged = {}
+        for reader in self._readers:
+            for record in reader.iter_metadata():
+                if record.name == 'rosbag2':
+                    data = yaml.safe_load(record.metadata.get('serialized_metadata', '')) or {}
+                    merged.update(data.get('custom_data') or {})
+        return merged
+
+    @property
+    def messages_lost(self):
+        """{topic: messages the recorder's subscription missed} (only topics that lost some)."""
+        text = self.custom_data.get(md.MESSAGES_LOST_KEY)
+        return json.loads(text) if text else {}
 
     @property
     def message_count(self):

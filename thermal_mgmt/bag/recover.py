@@ -3,8 +3,9 @@
 The MCAP file is read sequentially (mcap StreamReader) up to the first incomplete record; every
 schema, channel, metadata record and message of complete chunks is rewritten through BagWriter
 into a temporary directory inside the bag, which then replaces the bag's file and metadata.yaml
-by rename. The original file is kept as `<file>.orig`; nothing is deleted. A bag that is already
-complete only gets its metadata.yaml regenerated from the MCAP file.
+by rename. The original file is kept as `<file>.orig`; nothing is deleted. A split bag is
+repaired file by file (the killed writer's last file is the one without footer). A bag that is
+already complete only gets its metadata.yaml regenerated from the MCAP files.
 """
 import dataclasses
 import os
@@ -80,26 +81,48 @@ def _rewrite(file, tmp_dir):
     return len(messages), stopped_at
 
 
-def _regenerate_metadata(bag_dir, file):
-    with open_bag(file) as bag:
-        meta = md.build_metadata(file.name, bag.topics(), bag.start_ns, bag.end_ns,
-                                 bag.message_count)
-        count = bag.message_count
-    md.write_metadata_file(bag_dir, meta)
-    return count
+def _regenerate_metadata(bag_dir, files):
+    """metadata.yaml from the (complete) files; custom data of an old metadata.yaml is kept."""
+    old = md.read_metadata_file(bag_dir) or {}
+    infos, topics = [], {}
+    for file in files:
+        with open_bag(file) as bag:
+            infos.append(md.FileInfo(file.name, bag.start_ns, bag.end_ns, bag.message_count))
+            for t in bag.topics():
+                if t.name in topics:
+                    topics[t.name].message_count += t.message_count
+                else:
+                    topics[t.name] = t
+    md.write_metadata_file(bag_dir, md.build_metadata(infos, list(topics.values()),
+                                                      old.get('custom_data')))
+    return sum(f.message_count for f in infos)
+
+
+def _complete(file):
+    try:
+        with open_bag(file):
+            return True
+    except TruncatedBagError:
+        return False
 
 
 def recover_bag(path):
-    """Make the bag at `path` (directory or .mcap file) complete; see module docstring."""
+    """Make the bag at `path` (directory or .mcap file) complete; see module docstring.
+
+    Returns the RecoverResult of the repaired file (of the last one if several were), or of
+    the bag's last file if nothing needed repair.
+    """
     bag_dir, files = bag_files(path)
-    if len(files) != 1:
-        raise BagError(f'{path}: recover handles single-file bags, found {len(files)} files')
-    file = files[0]
-    bag_dir = bag_dir or file.parent
-    try:
-        return RecoverResult(file, _regenerate_metadata(bag_dir, file), None)
-    except TruncatedBagError:
-        pass
+    bag_dir = bag_dir or files[0].parent
+    result = None
+    for file in files:
+        if not _complete(file):
+            result = _recover_file(bag_dir, file)
+    count = _regenerate_metadata(bag_dir, files)
+    return result or RecoverResult(files[-1], count, None)
+
+
+def _recover_file(bag_dir, file):
     backup = file.with_name(file.name + BACKUP_SUFFIX)
     if backup.exists():
         raise BagError(f'{backup} exists (an earlier recover?); move it away first')
@@ -109,7 +132,6 @@ def recover_bag(path):
         count, stopped_at = _rewrite(file, tmp_dir)
         os.replace(file, backup)
         os.replace(tmp_dir / file.name, file)
-        os.replace(tmp_dir / md.METADATA_FILE, bag_dir / md.METADATA_FILE)
     finally:
         shutil.rmtree(tmp_dir, ignore_errors=True)
     return RecoverResult(file, count, backup, stopped_at)

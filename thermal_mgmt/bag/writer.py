@@ -5,11 +5,18 @@
         bag.write('/x', cdr_bytes, log_time_ns, publish_time_ns)
         bag.write_message('/x', Float64(data=1.0), log_time_ns)
 
+Splitting (rosbag2's `--max-bag-size` / `--max-bag-duration`): with `max_bag_size` bytes or
+`max_bag_duration_s` seconds of log time, a message that would take the open file past either
+limit goes into the next file `<name>_1.mcap`, `<name>_2.mcap`, ... Every file is a complete MCAP
+file with every schema and channel (so each one opens alone); metadata.yaml lists every file.
+
 Loss on a crash is bounded: the open chunk is written out once it is `flush_period_s` old (on
 the next write or `flush_if_due()`, which a recorder calls from a timer), so a SIGKILL loses at
-most that much wall time. `close()` writes the `rosbag2` metadata record, the summary and
-`metadata.yaml`; a killed writer leaves no footer and no metadata.yaml (see `recover`).
+most that much wall time. Closing a file writes its `rosbag2` metadata record, summary and
+footer; `close()` also writes `metadata.yaml`; a killed writer leaves its open file without
+footer and no metadata.yaml (see `recover`).
 """
+import dataclasses
 import time
 from pathlib import Path
 
@@ -25,41 +32,132 @@ PROFILE = 'ros2'
 LIBRARY = f'thermal_mgmt.bag (rosbag2_storage_mcap layout); mcap-python {mcap.__version__}'
 DEFAULT_FLUSH_PERIOD_S = 0.25
 DEFAULT_CHUNK_SIZE = 1024 * 1024
+# bytes a message adds to a file besides its data: its record (opcode, length, channel, sequence,
+# two times: 31) and its entry in the chunk's message index (time, offset: 16)
+_MESSAGE_OVERHEAD = 47
 
 
-def bag_file_name(bag_dir):
-    """`<name>_0.mcap`, the first (only) storage file rosbag2 names after its directory."""
-    return f'{Path(bag_dir).resolve().name}_0.mcap'
+def bag_file_name(bag_dir, index=0):
+    """`<name>_<index>.mcap`, the storage file names rosbag2 derives from its directory."""
+    return f'{Path(bag_dir).resolve().name}_{index}.mcap'
+
+
+class _FileStats:
+    """What one storage file holds (the `files` entries of metadata.yaml)."""
+
+    def __init__(self, path):
+        self.path = path
+        self.start_ns = None
+        self.end_ns = 0
+        self.count = 0
+        self.topic_counts = {}
+
+    def add(self, topic, log_time_ns):
+        self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns, log_time_ns)
+        self.end_ns = max(self.end_ns, log_time_ns)
+        self.count += 1
+        self.topic_counts[topic] = self.topic_counts.get(topic, 0) + 1
 
 
 class BagWriter:
-    """Writes one rosbag2 bag directory with a single MCAP file (no splitting).
+    """Writes one rosbag2 bag directory: one MCAP file, or several with a split limit.
 
-    `file_name` overrides `<dir name>_0.mcap` (recover writes under a temporary directory).
+    `file_name` overrides `<dir name>_0.mcap` (recover writes under a temporary directory; no
+    splitting then). `max_bag_size` (bytes) and `max_bag_duration_s` (log time) are the split
+    limits, 0 = none. `custom_data` (str -> str) goes into metadata.yaml as rosbag2's
+    `custom_data`.
     """
 
     def __init__(self, bag_dir, *, flush_period_s=DEFAULT_FLUSH_PERIOD_S,
                  chunk_size=DEFAULT_CHUNK_SIZE, compression=CompressionType.NONE,
-                 file_name=None, monotonic=time.monotonic):
+                 file_name=None, monotonic=time.monotonic, max_bag_size=0,
+                 max_bag_duration_s=0.0):
+        if max_bag_size < 0 or max_bag_duration_s < 0:
+            raise BagError('split limits must be >= 0 (0 = no splitting)')
         self.bag_dir = Path(bag_dir)
-        self.path = self.bag_dir / (file_name or bag_file_name(bag_dir))
-        if self.path.exists():
-            raise BagError(f'{self.path} already exists; choose another bag directory')
+        self._file_name = file_name
+        first = self.bag_dir / (file_name or bag_file_name(bag_dir))
+        if first.exists():
+            raise BagError(f'{first} already exists; choose another bag directory')
         self.bag_dir.mkdir(parents=True, exist_ok=True)
-        self._stream = open(self.path, 'wb')
-        self._writer = Writer(self._stream, chunk_size=chunk_size, compression=compression)
-        self._writer.start(profile=PROFILE, library=LIBRARY)
-        self._stream.flush()  # a writer killed before its first chunk still leaves an MCAP file
-        self._schemas = {}      # type name -> schema id
-        self._channels = {}     # topic -> channel id
+        self._chunk_size = chunk_size
+        self._compression = compression
+        self._max_size = int(max_bag_size)
+        self._max_duration_ns = int(max_bag_duration_s * 1e9)
+        self._schemas = {}      # type name -> (encoding, text)  (registered again per file)
         self._topics = {}       # topic -> TopicInfo
-        self._start_ns = None
-        self._end_ns = 0
+        self._channel_args = {}  # topic -> (type name, channel metadata)
+        self._extra_metadata = []   # (name, dict) MCAP metadata records, in every file
+        self.custom_data = {}
+        self._files = []        # _FileStats of every file, the open one last
         self._count = 0
         self._flush_period_s = flush_period_s
         self._monotonic = monotonic
         self._pending_since = None  # monotonic time of the oldest unflushed write
+        self._unflushed_bytes = 0
         self._closed = False
+        self._open_file(first)
+
+    def _open_file(self, path):
+        self.path = path
+        self._stream = open(path, 'wb')
+        self._writer = Writer(self._stream, chunk_size=self._chunk_size,
+                              compression=self._compression)
+        self._writer.start(profile=PROFILE, library=LIBRARY)
+        self._stream.flush()  # a writer killed before its first chunk still leaves an MCAP file
+        self._file_schemas = {}     # type name -> schema id in this file
+        self._channels = {}         # topic -> channel id in this file
+        self._files.append(_FileStats(path))
+        for topic in self._topics:
+            self._register_channel(topic)
+        for name, data in self._extra_metadata:
+            self._writer.add_metadata(name, data)
+
+    def _register_channel(self, topic):
+        type_name, metadata = self._channel_args[topic]
+        if type_name not in self._file_schemas:
+            encoding, text = self._schemas[type_name]
+            self._file_schemas[type_name] = self._writer.register_schema(
+                name=type_name, encoding=encoding, data=text.encode())
+        info = self._topics[topic]
+        self._channels[topic] = self._writer.register_channel(
+            topic=topic, message_encoding=info.serialization_format,
+            schema_id=self._file_schemas[type_name], metadata=metadata)
+
+    def _finish_file(self):
+        """Metadata record, summary and footer of the open file (its own counts and times)."""
+        stats = self._files[-1]
+        topics = [dataclasses.replace(t, message_count=stats.topic_counts.get(t.name, 0))
+                  for t in self._topics.values()]
+        own = md.build_metadata([self._file_entry(stats)], topics, self.custom_data)
+        self._writer.add_metadata('rosbag2', {'serialized_metadata': md.dump_metadata(own)})
+        self._writer.finish()
+        self._stream.close()
+
+    @staticmethod
+    def _file_entry(stats):
+        return md.FileInfo(stats.path.name, stats.start_ns or 0, stats.end_ns, stats.count)
+
+    def _split_due(self, log_time_ns, size):
+        stats = self._files[-1]
+        if not stats.count or self._file_name:
+            return False
+        if self._max_size and self._stream.tell() + self._unflushed_bytes + size \
+                > self._max_size:
+            return True
+        return bool(self._max_duration_ns
+                    and log_time_ns - stats.start_ns >= self._max_duration_ns)
+
+    def _split(self):
+        self._finish_file()
+        self._pending_since = None
+        self._unflushed_bytes = 0
+        self._open_file(self.bag_dir / bag_file_name(self.bag_dir, len(self._files)))
+
+    @property
+    def files(self):
+        """Paths of the storage files written so far, the open one last."""
+        return [f.path for f in self._files]
 
     @property
     def topics(self):
@@ -78,40 +176,40 @@ class BagWriter:
         type_name = msgdefs.normalize_type_name(type_name)
         if type_name not in self._schemas:
             text = msgdefs.message_definition(type_name) if definition is None else definition
-            encoding = definition_encoding if text else ''
-            self._schemas[type_name] = self._writer.register_schema(
-                name=type_name, encoding=encoding, data=text.encode())
+            self._schemas[type_name] = (definition_encoding if text else '', text)
         if type_hash is None:
             type_hash = msgdefs.type_hash(type_name)
         info = md.TopicInfo(name=name, type=type_name, serialization_format=serialization_format,
                             offered_qos_profiles=list(qos_profiles or []), type_hash=type_hash)
-        self._channels[name] = self._writer.register_channel(
-            topic=name, message_encoding=serialization_format, schema_id=self._schemas[type_name],
-            metadata={'offered_qos_profiles': qos.dump_profiles(info.offered_qos_profiles),
-                      'topic_type_hash': type_hash})
         self._topics[name] = info
+        self._channel_args[name] = (type_name, {
+            'offered_qos_profiles': qos.dump_profiles(info.offered_qos_profiles),
+            'topic_type_hash': type_hash})
+        self._register_channel(name)
         self._mark_pending()
         return self._channels[name]
 
     def add_metadata(self, name, data):
-        """Add an MCAP metadata record (str -> str); the name `rosbag2` is reserved."""
+        """Add an MCAP metadata record (str -> str) to every file; `rosbag2` is reserved."""
         if name == 'rosbag2':
             raise BagError('the rosbag2 metadata record is written by close()')
+        self._extra_metadata.append((name, dict(data)))
         self._writer.add_metadata(name, dict(data))
 
     def write(self, topic, data, log_time_ns, publish_time_ns=None):
         """Write one serialized message; publish time defaults to the log time."""
-        channel = self._channels.get(topic)
-        if channel is None:
+        if topic not in self._channels:
             raise BagError(f'topic {topic} was not added to {self.path}')
+        data = bytes(data)
+        if self._split_due(log_time_ns, len(data)):
+            self._split()
         publish_time_ns = log_time_ns if publish_time_ns is None else publish_time_ns
-        self._writer.add_message(channel_id=channel, log_time=log_time_ns, data=bytes(data),
-                                 publish_time=publish_time_ns)
+        self._writer.add_message(channel_id=self._channels[topic], log_time=log_time_ns,
+                                 data=data, publish_time=publish_time_ns)
+        self._unflushed_bytes += len(data) + _MESSAGE_OVERHEAD
         self._topics[topic].message_count += 1
+        self._files[-1].add(topic, log_time_ns)
         self._count += 1
-        self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns,
-                                                                         log_time_ns)
-        self._end_ns = max(self._end_ns, log_time_ns)
         self._mark_pending()
         self.flush_if_due()
 
@@ -130,25 +228,23 @@ class BagWriter:
             self.flush()
 
     def flush(self):
-        """Write out the open chunk and flush the file (survives a process kill, not a power cut)."""
+        """Write out the open chunk and flush the file (survives a kill, not a power cut)."""
         self._writer.flush()
         self._pending_since = None
+        self._unflushed_bytes = 0
 
     def metadata(self):
-        """The BagMetadata mapping of what was written so far."""
-        return md.build_metadata(self.path.name, self.topics, self._start_ns or 0, self._end_ns,
-                                 self._count)
+        """The BagMetadata mapping of what was written so far (every file)."""
+        return md.build_metadata([self._file_entry(f) for f in self._files], self.topics,
+                                 self.custom_data)
 
     def close(self):
-        """Finish the MCAP file (metadata record, summary, footer) and write metadata.yaml."""
+        """Finish the open MCAP file (metadata record, summary, footer), write metadata.yaml."""
         if self._closed:
             return
         self._closed = True
-        bag_metadata = self.metadata()
-        self._writer.add_metadata('rosbag2', {'serialized_metadata': md.dump_metadata(bag_metadata)})
-        self._writer.finish()
-        self._stream.close()
-        md.write_metadata_file(self.bag_dir, bag_metadata)
+        self._finish_file()
+        md.write_metadata_file(self.bag_dir, self.metadata())
 
     def __enter__(self):
         return self

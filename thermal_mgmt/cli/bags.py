@@ -111,6 +111,7 @@ def bag_summary(bag):
         'start_ns': bag.start_ns,
         'end_ns': bag.end_ns,
         'message_count': bag.message_count,
+        'messages_lost': bag.messages_lost,
         'topics': [{'name': t.name, 'type': t.type, 'count': t.message_count,
                     'serialization_format': t.serialization_format} for t in bag.topics()],
     }
@@ -132,6 +133,9 @@ def cmd_bag_info(args):
     if info['message_count']:
         lines += [label('Start:', _stamp(info['start_ns'])), label('End:', _stamp(info['end_ns']))]
     lines.append(label('Messages:', info['message_count']))
+    lost = info['messages_lost']
+    lines.append(label('Messages lost:', ', '.join(f'{t}: {n}' for t, n in lost.items())
+                       if lost else 0))
     topics = [f"Topic: {t['name']} | Type: {t['type']} | Count: {t['count']} | "
               f"Serialization Format: {t['serialization_format']}" for t in info['topics']]
     lines.append(label('Topic information:', topics[0] if topics else ''))

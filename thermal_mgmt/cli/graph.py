@@ -38,6 +38,12 @@ def _common_run_args(p):
                         'conditional; `simulate` defaults to the paper\'s none)')
     p.add_argument('--compression', choices=('none', 'zstd', 'lz4'), default='none',
                    help='MCAP chunk compression of the bag (default none)')
+    p.add_argument('--max-bag-size', type=int, default=0, metavar='BYTES',
+                   help='split the bag into files of at most BYTES (as ros2 bag record -b; '
+                        'default 0: one file)')
+    p.add_argument('--max-bag-duration', type=float, default=0.0, metavar='S',
+                   help='split the bag into files of at most S seconds (as ros2 bag record -d; '
+                        'default 0: one file)')
     p.add_argument('--plot', metavar='PNG', help='plot the last lap from the recorded bag')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
     p.add_argument('--quiet', action='store_true',
@@ -93,6 +99,8 @@ def _progress(args):
 def _options(args, **extra):
     from thermal_mgmt.graph.launcher import RunOptions
     cands = [c.strip() for c in args.candidates.split(',')] if args.candidates else None
+    if args.max_bag_size < 0 or args.max_bag_duration < 0:
+        raise UserError('--max-bag-size / --max-bag-duration: must be >= 0 (0 = no splitting)')
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise UserError(f'--domain-id {args.domain_id}: must be in 0..232')
     return RunOptions(controller=args.controller, target_k=args.target,
@@ -102,7 +110,9 @@ def _options(args, **extra):
                       graph_config=args.graph_config, domain_id=args.domain_id,
                       discovery=args.discovery, candidates=cands, keep_logs=args.keep_logs,
                       nice=args.nice, compression=args.compression, anti_windup=args.anti_windup,
-                      progress=_progress(args), quiet=args.quiet, **extra)
+                      progress=_progress(args), quiet=args.quiet,
+                      max_bag_size=args.max_bag_size, max_bag_duration_s=args.max_bag_duration,
+                      **extra)
 
 
 def _report(args, result):

@@ -36,6 +36,10 @@ CONTROLLERS = ('mechanical', 'feedforward', 'pid', 'ff_pid')
 CANDIDATES = ('mechanical', 'feedforward', 'pid', 'ff_pid', 'anticyclical')
 START_TOPIC = topics.GRAPH_START
 RECORDER_READY = '/recorder/ready'
+RECORDER_COUNTS = '/recorder/counts'
+# after the last step: how long to wait for the recorder to have every step (a lagging
+# recorder loses what the stopped nodes' writers still held)
+RECORDER_CATCH_UP_S = 20.0
 # the discovery profile (config/fastdds.xml) unless the user has one
 FASTDDS_PROFILE_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 # lock-step: the plant sends /clock every this many steps (the lap player follows it)
@@ -88,6 +92,8 @@ class RunOptions:
     compression: str = 'none'    # MCAP chunk compression of the bag
     anti_windup: str = None      # PID anti-windup of the running nodes (default: config/graph.yaml)
     quiet: bool = False          # no progress line (shown for runs that are not real time)
+    max_bag_size: int = 0        # split the bag into files of at most this many bytes (0: no)
+    max_bag_duration_s: float = 0.0  # ... of at most this much log time (0: no)
 
 
 @dataclass
@@ -292,7 +298,9 @@ class GraphPlan:
             nodes.append(NodeSpec(name, module, cls, p, pubs=pubs, subs=subs))
         if self.bag_dir:
             nodes.append(NodeSpec('recorder', 'recorder', 'RecorderNode',
-                                  {'bag_dir': self.bag_dir, 'compression': self.opts.compression}))
+                                  {'bag_dir': self.bag_dir, 'compression': self.opts.compression,
+                                   'max_bag_size': int(self.opts.max_bag_size),
+                                   'max_bag_duration_s': float(self.opts.max_bag_duration_s)}))
         return nodes
 
     def _info(self):
@@ -435,6 +443,8 @@ def _make_monitor(plan):
             self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diag,
                                      common.DIAG_QOS)
             self.create_subscription(String, RECORDER_READY, self._on_ready, common.LATCHED_QOS)
+            self.recorder_counts = {}
+            self.create_subscription(String, RECORDER_COUNTS, self._on_counts, 10)
             self.reports = {}
             self.create_subscription(String, common.READY_TOPIC, self._on_report, QoSProfile(
                 depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -457,6 +467,19 @@ def _make_monitor(plan):
                 if status.hardware_id == 'engine_plant':
                     self.step = int(values.get('step', self.step))
                     self.done = self.done or values.get('done') == 'True'
+
+        def _on_counts(self, msg):
+            try:
+                self.recorder_counts = json.loads(msg.data)
+            except ValueError:
+                pass
+
+        def recorder_behind(self):
+            """True while the recorder has fewer plant steps than the plant sent."""
+            if not plan.bag_dir:
+                return False
+            return any(self.recorder_counts.get(t, 0) < self.step
+                       for t in (topics.HEAD_TEMPERATURE, topics.HEAT_FLOW))
 
         def _on_ready(self, msg):
             try:
@@ -602,7 +625,9 @@ def run_graph(opts):
         t_end = time.monotonic()
         line.finish()
         drain = time.monotonic() + 0.5
-        while time.monotonic() < drain:
+        catch_up = time.monotonic() + RECORDER_CATCH_UP_S
+        while time.monotonic() < drain or (monitor.recorder_behind()
+                                           and time.monotonic() < catch_up):
             executor.spin_once(timeout_sec=0.02)
             check_children()
         stats = {k: {'level': v[0], 'message': v[1], 'values': v[2]}
@@ -629,6 +654,8 @@ def run_graph(opts):
             metrics, series = analysis.run_metrics(plan.bag_dir, plan.config)
         except UserError as exc:
             crashed.append({'node': 'analysis', 'error': str(exc)})
+    if plan.bag_dir and Path(plan.bag_dir, 'metadata.yaml').exists():
+        crashed.extend(_losses(plan.bag_dir))
     ok = not crashed and not interrupted
     logs = None
     if ok and not opts.keep_logs:
@@ -638,6 +665,18 @@ def run_graph(opts):
     return RunResult(ok=ok, metrics=metrics, bag=plan.bag_dir, info=info, crashed=crashed,
                      wall_s=wall, run_s=run_s, startup_s=(t_start - t0) if t_start else wall,
                      interrupted=interrupted, logs=logs, stats=stats)
+
+
+def _losses(bag_dir):
+    """A failure entry if the recorder lost messages of the run (the run is not ok then).
+
+    /graph/ready is the start handshake (each node re-publishes its matched counts on a depth-1
+    latched writer until the start): a report overwritten by a newer one is meant to be skipped.
+    """
+    from thermal_mgmt.bag import open_bag
+    with open_bag(bag_dir) as bag:
+        lost = {t: n for t, n in bag.messages_lost.items() if t != topics.GRAPH_READY}
+    return [{'node': 'recorder', 'messages_lost': lost}] if lost else []
 
 
 def _stop(run, context_ok):

@@ -1,6 +1,6 @@
 """Recorder node: records discovered topics into a rosbag2-compatible MCAP bag.
 
-Parameters:
+ROS parameters:
   bag_dir (str, default `bags/<YYYY-mm-dd_HH-MM-SS>`): bag directory; must not hold a bag yet.
   include_regex (str, default `.*`): record topics whose full name matches (re.fullmatch).
   exclude_regex (str, default ``): skip topics whose name matches, even if included.
@@ -11,6 +11,17 @@ Parameters:
   (KEEP_ALL queues hold what arrives meanwhile; a longer period means fewer wake-ups).
   compression (str, default `none`): MCAP chunk compression, `none`, `zstd` or `lz4` (inside the
       file, as rosbag2's mcap storage does it; every MCAP reader decompresses it).
+  max_bag_size (int, default 0): split the bag into files of at most this many bytes (0: no
+      limit), as `ros2 bag record -b`.
+  max_bag_duration_s (float, default 0): split the bag into files of at most this much log time
+      (0: no limit), as `ros2 bag record -d`.
+
+Message loss is counted, per topic: every subscription has the "message lost" QoS event
+(RMW_EVENT_MESSAGE_LOST; rmw_fastrtps reports the samples its reader saw skipped, e.g. a
+best-effort gap or a keep-last writer overwriting what a stalled reader had not acknowledged).
+It is polled with the flush timer; a new loss is logged as an error; at close the counts go into
+the bag's custom_data (`thermal_mgmt.messages_lost`, JSON {topic: count}) and `bag info` shows
+them. `RecorderNode.messages_lost` has the counts so far.
 
 Topics are subscribed raw (CDR bytes, no deserialisation) with KEEP_ALL history, RELIABLE if
 every publisher is reliable, TRANSIENT_LOCAL if every publisher is; the publishers' offered QoS
@@ -28,7 +39,9 @@ measured latency carried over onto the sim clock.
 
 Readiness: every time the set of recorded topics grows, the node logs `recording N topics: ...`
 and publishes the sorted topic list as JSON (std_msgs/String, transient local) on `~/ready`;
-in-process users read `RecorderNode.recorded_topics`. The open chunk is flushed every 0.1 s of
+in-process users read `RecorderNode.recorded_topics`. Every `_COUNTS_PERIOD_S` the node publishes
+the messages written per topic as JSON on `~/counts` (std_msgs/String): a launcher stops the
+publishers only once the recorder has what they sent. The open chunk is flushed every 0.1 s of
 wall time (at most 0.37 s lost on SIGKILL: 0.35 s of chunk, one drain period); SIGINT/SIGTERM
 close the bag completely.
 """
@@ -38,11 +51,13 @@ import re
 import signal
 from operator import itemgetter
 
-from mcap.writer import CompressionType
 import rclpy
+from mcap.writer import CompressionType
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import QoSSubscriptionEventType, UnsupportedEventTypeError
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.serialization import deserialize_message
@@ -52,13 +67,16 @@ from std_msgs.msg import String
 
 from thermal_mgmt.bag import qos
 from thermal_mgmt.bag.errors import UnknownTypeError
+from thermal_mgmt.bag.metadata import MESSAGES_LOST_KEY
 from thermal_mgmt.bag.msgdefs import message_class
 from thermal_mgmt.bag.writer import BagWriter
 
 ROSOUT = '/rosout'
-COMPRESSION = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4}
+COMPRESSION = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD,
+               'lz4': CompressionType.LZ4}
 CLOCK = '/clock'
 _FLUSH_TIMER_S = 0.1
+_COUNTS_PERIOD_S = 0.2
 _READY_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
@@ -83,6 +101,8 @@ class RecorderNode(Node):
         self.declare_parameter('discovery_period_s', 0.5)
         self.declare_parameter('drain_period_s', 0.02)
         self.declare_parameter('compression', 'none')
+        self.declare_parameter('max_bag_size', 0)
+        self.declare_parameter('max_bag_duration_s', 0.0)
         self.bag_dir = self.get_parameter('bag_dir').value or default_bag_dir()
         self._include = re.compile(self.get_parameter('include_regex').value)
         exclude = self.get_parameter('exclude_regex').value
@@ -91,11 +111,17 @@ class RecorderNode(Node):
         compression = self.get_parameter('compression').value
         if compression not in COMPRESSION:
             raise ValueError(f'compression "{compression}" (allowed: {", ".join(COMPRESSION)})')
-        self.writer = BagWriter(self.bag_dir, compression=COMPRESSION[compression])
+        self.writer = BagWriter(
+            self.bag_dir, compression=COMPRESSION[compression],
+            max_bag_size=self.get_parameter('max_bag_size').value,
+            max_bag_duration_s=float(self.get_parameter('max_bag_duration_s').value))
         self._recorded = {}
+        self._lost_events = {}  # topic -> message-lost event handle (None: not supported)
+        self._lost = {}         # topic -> messages lost so far
         self._skipped = set()   # topics whose type is not installed (warned once)
         self._ready_pub = self.create_publisher(String, '~/ready', _READY_QOS)
-        self._own_topics = {self._ready_pub.topic_name}
+        self._counts_pub = self.create_publisher(String, '~/counts', 10)
+        self._own_topics = {self._ready_pub.topic_name, self._counts_pub.topic_name}
         # Raw subscriptions on a node that no executor spins: drained with their message info.
         self._taker = Node(f'{self.get_name()}_taker', namespace=self.get_namespace(),
                            context=self.context, start_parameter_services=False,
@@ -110,9 +136,46 @@ class RecorderNode(Node):
         self.create_timer(self.get_parameter('discovery_period_s').value, self.discover,
                           clock=wall)
         self.create_timer(self.get_parameter('drain_period_s').value, self.drain, clock=wall)
-        self.create_timer(_FLUSH_TIMER_S, self.writer.flush_if_due, clock=wall)
+        self.create_timer(_FLUSH_TIMER_S, self._on_flush_timer, clock=wall)
+        self.create_timer(_COUNTS_PERIOD_S, self._publish_counts, clock=wall)
         self.get_logger().info(f'recording into {self.writer.path}')
         self.discover()
+
+    @property
+    def messages_lost(self):
+        """{topic: messages lost} for the topics that lost any (counted by the rmw)."""
+        return {t: n for t, n in sorted(self._lost.items()) if n}
+
+    def _publish_counts(self):
+        counts = {t.name: t.message_count for t in self.writer.topics}
+        self._counts_pub.publish(String(data=json.dumps(counts)))
+
+    def _on_flush_timer(self):
+        self.writer.flush_if_due()
+        self.count_losses()
+
+    def _watch_losses(self, name, sub):
+        try:
+            with sub.handle:
+                self._lost_events[name] = _rclpy.EventHandle(
+                    sub.handle, QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST)
+        except UnsupportedEventTypeError:
+            self._lost_events[name] = None
+            self.get_logger().warning(f'{name}: this rmw does not report message loss; '
+                                      f'losses on it are not counted')
+
+    def count_losses(self):
+        """Poll every subscription's message-lost status; log each new loss as an error."""
+        for name, event in self._lost_events.items():
+            if event is None:
+                continue
+            with event:
+                status = event.take_event()
+            total = int(getattr(status, 'total_count', 0) or 0)
+            if total > self._lost.get(name, 0):
+                self.get_logger().error(f'{name}: {total - self._lost.get(name, 0)} message(s) '
+                                        f'lost ({total} in all)')
+                self._lost[name] = total
 
     @property
     def recorded_topics(self):
@@ -154,6 +217,7 @@ class RecorderNode(Node):
             return False
         self._recorded[name] = self._taker.create_subscription(
             msg_class, name, _never_called, qos.recording_profile(offered), raw=True)
+        self._watch_losses(name, self._recorded[name])
         return True
 
     def drain(self):
@@ -182,18 +246,29 @@ class RecorderNode(Node):
                 self._sim_now_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
                 continue
             # Before the first /clock both are 0 (as rosbag2's log time); never negative.
-            write(name, data, self._sim_now_ns, max(self._sim_now_ns - (received_ns - source_ns), 0))
+            write(name, data, self._sim_now_ns,
+                  max(self._sim_now_ns - (received_ns - source_ns), 0))
 
     def close(self):
         """Finalise the bag (MCAP summary, metadata.yaml); the node stays usable for teardown."""
         self.drain()
+        self.count_losses()
+        self.writer.custom_data[MESSAGES_LOST_KEY] = json.dumps(self.messages_lost)
+        for event in self._lost_events.values():
+            if event is not None:
+                event.destroy_when_not_in_use()
+        self._lost_events.clear()
         for sub in list(self._recorded.values()) + [self._clock_sub]:
             if sub is not None:
                 self._taker.destroy_subscription(sub)
         self._recorded.clear()
         self._taker.destroy_node()
         self.writer.close()
-        self.get_logger().info(f'closed {self.writer.path}')
+        lost = self.messages_lost
+        if lost:
+            self.get_logger().error(f'closed {self.writer.path}: messages lost {lost}')
+        else:
+            self.get_logger().info(f'closed {self.writer.path}')
 
 
 def main(args=None):
