@@ -6,7 +6,7 @@ from setuptools import find_packages, setup
 PACKAGE = 'thermal_mgmt'
 NODES = [
     'lap_player', 'engine_plant', 'pump_actuator', 'feedforward_controller',
-    'pid_controller', 'mechanical_pump', 'controller_manager', 'recorder',
+    'pid_controller', 'mechanical_pump', 'controller_manager', 'recorder', 'foxglove_server',
 ]
 
 setup(
@@ -30,8 +30,10 @@ setup(
         'matplotlib>=3.8,<4',
         'pyyaml>=6,<7',
         'tqdm>=4.60,<5',
+        'foxglove-sdk>=0.30,<0.31',
     ],
-    extras_require={'test': ['pytest>=8,<10', 'rosbags>=0.10,<1', 'ruff>=0.6']},
+    extras_require={'test': ['pytest>=8,<10', 'rosbags>=0.10,<1', 'ruff>=0.6',
+                             'websockets>=13,<18']},
     zip_safe=True,
     maintainer='thermal_mgmt developers',
     maintainer_email='thermal-mgmt@example.com',

@@ -2,6 +2,7 @@
 
 One `_add_*` and one `cmd_*` per subcommand.
 """
+import contextlib
 import datetime
 import gc
 import json
@@ -10,6 +11,8 @@ import sys
 
 from thermal_mgmt.bag import open_bag, recover_bag
 from thermal_mgmt.bag.errors import BagError
+
+LIVE_VIEW_WAIT_S = 15.0   # `play --foxglove`: wait this long for the server's subscriptions
 
 
 def register(subparsers):
@@ -80,8 +83,11 @@ def _add_play(subparsers):
     p.add_argument('--playback-until', type=float, default=None, metavar='S',
                    help='stop at bag time S (seconds since the epoch, as the bag info Start/End)')
     p.add_argument('--quiet', action='store_true', help='no progress line')
+    from thermal_mgmt.cli.graph import add_foxglove_options
+    add_foxglove_options(p)
     p.add_argument('--wait-subscribers', type=float, default=0.0, metavar='S',
-                   help='before playing, wait up to S seconds for a subscriber on every topic')
+                   help='before playing, wait up to S seconds for a subscriber on every topic '
+                        f'(default 0; {LIVE_VIEW_WAIT_S:g} with --foxglove: its server)')
     p.add_argument('--nice', type=int, default=-5,
                    help='priority adjustment (default -5: timing ahead of other load when '
                         'permitted; 0 = off)')
@@ -163,19 +169,24 @@ def cmd_play(args):
     from rclpy.experimental import EventsExecutor
 
     from thermal_mgmt.bag.player import PLAYER_NODE, Keyboard, Player
+    from thermal_mgmt.cli.graph import check_foxglove
     from thermal_mgmt.progress import ProgressLine
 
     if args.rate <= 0:
         raise BagError(f'--rate must be > 0, got {args.rate}')
-    if args.nice:
-        try:
-            os.nice(args.nice)  # negative: keep the timing ahead of other load (needs privileges)
-        except OSError:
-            pass
     until_ns = None if args.playback_until is None else int(args.playback_until * 1e9)
-    with open_bag(args.bag) as bag, Keyboard() as keyboard:
+    check_foxglove(args)
+    with open_bag(args.bag) as bag, Keyboard() as keyboard, _live_view(args) as live:
+        if args.nice:   # after the live view started: it stays at normal priority
+            try:
+                os.nice(args.nice)  # negative: timing ahead of other load (needs privileges)
+            except OSError:
+                pass
         rclpy.init()
         try:
+            if live is not None:
+                print(f'thermal-mgmt play: Foxglove server on ws://{args.foxglove_host}:'
+                      f'{args.foxglove}', file=sys.stderr)
             node = rclpy.create_node(PLAYER_NODE)
             executor = EventsExecutor()
             executor.add_node(node)
@@ -184,8 +195,10 @@ def cmd_play(args):
                             duration_s=args.playback_duration, until_ns=until_ns,
                             progress=ProgressLine(enabled=not args.quiet), keyboard=keyboard)
             try:
-                if args.wait_subscribers:
-                    player.wait_for_subscribers(args.wait_subscribers, executor)
+                # the live view subscribes to every topic: wait for it (it then shows it all)
+                wait_s = args.wait_subscribers or (LIVE_VIEW_WAIT_S if live else 0.0)
+                if wait_s:
+                    player.wait_for_subscribers(wait_s, executor)
                 # Everything alive now is permanent: a full garbage collection pass over the
                 # rclpy/numpy heap would stall the timed loop for milliseconds.
                 gc.freeze()
@@ -199,6 +212,26 @@ def cmd_play(args):
         finally:
             rclpy.try_shutdown()
     return 0
+
+
+@contextlib.contextmanager
+def _live_view(args):
+    """The Foxglove server process of `play --foxglove` (None without), stopped at the end."""
+    if args.foxglove is None:
+        yield None
+        return
+    import tempfile
+
+    from thermal_mgmt.graph.supervisor import Supervisor
+    from thermal_mgmt.nodes.foxglove_server import server_command
+    with tempfile.TemporaryDirectory(prefix='thermal_mgmt_play_') as logs:
+        processes = Supervisor(logs)
+        try:
+            processes.spawn('foxglove_server', server_command(
+                args.foxglove, args.foxglove_host, sim_time=bool(args.clock)), dict(os.environ))
+            yield processes
+        finally:
+            processes.stop()
 
 
 def _config(args):

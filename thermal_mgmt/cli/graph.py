@@ -9,6 +9,28 @@ from thermal_mgmt.errors import UserError
 MANAGER = '/controller_manager'
 
 
+def add_foxglove_options(p):
+    """--foxglove [PORT], --foxglove-host (run, replay, play)."""
+    from thermal_mgmt.nodes.foxglove_server import DEFAULT_PORT
+    p.add_argument('--foxglove', nargs='?', type=int, const=DEFAULT_PORT, default=None,
+                   metavar='PORT', help='serve every topic live to Foxglove on ws://HOST:PORT '
+                   f'(default port {DEFAULT_PORT} when given)')
+    p.add_argument('--foxglove-host', default='127.0.0.1', metavar='HOST',
+                   help='address the Foxglove server listens on (default 127.0.0.1: this '
+                        'machine only; 0.0.0.0 opens it to the network, without authentication)')
+
+
+def check_foxglove(args):
+    """One clear line for a port in use; one warning line for a bind beyond this machine."""
+    if args.foxglove is None:
+        return
+    from thermal_mgmt.nodes.foxglove_server import check_port, exposure_warning
+    check_port(args.foxglove_host, args.foxglove)
+    warning = exposure_warning(args.foxglove_host, args.foxglove)
+    if warning:
+        print(f'thermal-mgmt {args.command}: {warning}', file=sys.stderr)
+
+
 def _common_run_args(p):
     p.add_argument('--target', type=float, help='target temperature, K (default: config)')
     p.add_argument('--target-coasting', type=float,
@@ -44,6 +66,7 @@ def _common_run_args(p):
     p.add_argument('--max-bag-duration', type=float, default=0.0, metavar='S',
                    help='split the bag into files of at most S seconds (as ros2 bag record -d; '
                         'default 0: one file)')
+    add_foxglove_options(p)
     p.add_argument('--plot', metavar='PNG', help='plot the last lap from the recorded bag')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
     p.add_argument('--quiet', action='store_true',
@@ -103,6 +126,7 @@ def _options(args, **extra):
         raise UserError('--max-bag-size / --max-bag-duration: must be >= 0 (0 = no splitting)')
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise UserError(f'--domain-id {args.domain_id}: must be in 0..232')
+    check_foxglove(args)
     return RunOptions(controller=args.controller, target_k=args.target,
                       target_coasting_k=args.target_coasting, laps=args.laps,
                       rate=None if args.lockstep else args.rate, lockstep=args.lockstep,
@@ -112,7 +136,7 @@ def _options(args, **extra):
                       nice=args.nice, compression=args.compression, anti_windup=args.anti_windup,
                       progress=_progress(args), quiet=args.quiet,
                       max_bag_size=args.max_bag_size, max_bag_duration_s=args.max_bag_duration,
-                      **extra)
+                      foxglove_port=args.foxglove, foxglove_host=args.foxglove_host, **extra)
 
 
 def _report(args, result):

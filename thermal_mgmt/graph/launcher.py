@@ -94,6 +94,8 @@ class RunOptions:
     quiet: bool = False          # no progress line (shown for runs that are not real time)
     max_bag_size: int = 0        # split the bag into files of at most this many bytes (0: no)
     max_bag_duration_s: float = 0.0  # ... of at most this much log time (0: no)
+    foxglove_port: int = None    # serve the graph live to Foxglove on this port (None: no)
+    foxglove_host: str = '127.0.0.1'
 
 
 @dataclass
@@ -408,6 +410,12 @@ class GraphRun:
             # recorder starved by the ring falls behind it (and would lose samples): same priority.
             nice = self.plan.opts.nice if spec.name != 'recorder' or self.plan.opts.lockstep else 0
             self.processes.spawn(spec.name, cmd, env, nice=nice)
+        if self.plan.opts.foxglove_port is not None:
+            # a viewer: its own process at normal priority, in every layout (never in the ring's)
+            from thermal_mgmt.nodes.foxglove_server import server_command
+            o = self.plan.opts
+            self.processes.spawn('foxglove_server', server_command(
+                o.foxglove_port, o.foxglove_host, self.plan.sim_time), env)
 
     def create_in_process(self, context_args):
         """All nodes in this process (single-process mode)."""
