@@ -67,6 +67,12 @@ def _common_run_args(p):
                    help='split the bag into files of at most S seconds (as ros2 bag record -d; '
                         'default 0: one file)')
     add_foxglove_options(p)
+    p.add_argument('--without', metavar='NODE[,NODE]',
+                   help='do not start these nodes: hardware takes their place (their topics '
+                        'are waited for); real time only')
+    p.add_argument('--only', metavar='NODE[,NODE]',
+                   help='start only these nodes; another launcher with the same options '
+                        'starts the rest (the one with engine_plant gives the start)')
     p.add_argument('--plot', metavar='PNG', help='plot the last lap from the recorded bag')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
     p.add_argument('--quiet', action='store_true',
@@ -119,6 +125,10 @@ def _progress(args):
     return lambda text: print(f'thermal-mgmt {args.command}: {text}', file=sys.stderr, flush=True)
 
 
+def _names(value):
+    return [n.strip() for n in value.split(',') if n.strip()] if value else None
+
+
 def _options(args, **extra):
     from thermal_mgmt.graph.launcher import RunOptions
     cands = [c.strip() for c in args.candidates.split(',')] if args.candidates else None
@@ -136,7 +146,8 @@ def _options(args, **extra):
                       nice=args.nice, compression=args.compression, anti_windup=args.anti_windup,
                       progress=_progress(args), quiet=args.quiet,
                       max_bag_size=args.max_bag_size, max_bag_duration_s=args.max_bag_duration,
-                      foxglove_port=args.foxglove, foxglove_host=args.foxglove_host, **extra)
+                      foxglove_port=args.foxglove, foxglove_host=args.foxglove_host,
+                      without=_names(args.without), only=_names(args.only), **extra)
 
 
 def _report(args, result):

@@ -28,9 +28,10 @@ import yaml
 from thermal_mgmt import paths, topics
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import lap as lapmod
+from thermal_mgmt.graph import supervisor
+from thermal_mgmt.graph.split import GraphSplit
 from thermal_mgmt.model import params as mparams
 from thermal_mgmt.progress import ProgressLine
-from thermal_mgmt.graph import supervisor
 
 CONTROLLERS = ('mechanical', 'feedforward', 'pid', 'ff_pid')
 CANDIDATES = ('mechanical', 'feedforward', 'pid', 'ff_pid', 'anticyclical')
@@ -96,6 +97,8 @@ class RunOptions:
     max_bag_duration_s: float = 0.0  # ... of at most this much log time (0: no)
     foxglove_port: int = None    # serve the graph live to Foxglove on this port (None: no)
     foxglove_host: str = '127.0.0.1'
+    without: list = None         # nodes that hardware replaces (graph/split.py)
+    only: list = None            # start only these; another launcher starts the rest
 
 
 @dataclass
@@ -213,9 +216,12 @@ class GraphPlan:
         self.candidates = self._candidates()
         self.ratio = self._ratio()
         self.bag_dir = str(opts.bag_dir or _default_bag_dir()) if opts.record else None
-        if self.bag_dir and Path(self.bag_dir).exists() and any(Path(self.bag_dir).iterdir()):
-            raise UserError(f'--bag {self.bag_dir}: exists and is not empty; choose a new directory')
         self.nodes = self._nodes()
+        self.split = GraphSplit([spec.name for spec in self.nodes], opts.without, opts.only,
+                                opts.lockstep, opts.rate)
+        if self.bag_dir and 'recorder' in self.split.local and Path(self.bag_dir).exists() \
+                and any(Path(self.bag_dir).iterdir()):
+            raise UserError(f'--bag {self.bag_dir}: exists and is not empty; choose a new directory')
         self.tree = self._tree()
         self.info = dict(self._info(), parameters=self.tree)  # every node's parameters at start
 
@@ -398,7 +404,11 @@ class GraphRun:
         process for every message, 30x instead of 24x in lock-step)."""
         if self.plan.opts.single_process:
             return []
-        return list(self.plan.nodes)
+        return self.local_nodes()
+
+    def local_nodes(self):
+        """Specs this launcher starts (all, unless --without / --only)."""
+        return [spec for spec in self.plan.nodes if spec.name in self.plan.split.local]
 
     def start_processes(self):
         """One child process per node (before rclpy.init of the launcher: fork-safe)."""
@@ -420,7 +430,7 @@ class GraphRun:
     def create_in_process(self, context_args):
         """All nodes in this process (single-process mode)."""
         import importlib
-        for spec in self.plan.nodes:
+        for spec in self.local_nodes():
             if spec in self.out_of_process():
                 continue
             module = importlib.import_module(f'thermal_mgmt.nodes.{spec.module}')
@@ -448,6 +458,8 @@ def _make_monitor(plan):
             self.recorded = set()
             self.status = {}
             self.start_pub = self.create_publisher(String, START_TOPIC, common.LATCHED_QOS)
+            self.started = False      # another launcher's go (a graph split with --only)
+            self.create_subscription(String, START_TOPIC, self._on_start, common.LATCHED_QOS)
             self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diag,
                                      common.DIAG_QOS)
             self.create_subscription(String, RECORDER_READY, self._on_ready, common.LATCHED_QOS)
@@ -476,6 +488,9 @@ def _make_monitor(plan):
                     self.step = int(values.get('step', self.step))
                     self.done = self.done or values.get('done') == 'True'
 
+        def _on_start(self, _msg):
+            self.started = True
+
         def _on_counts(self, msg):
             try:
                 self.recorder_counts = json.loads(msg.data)
@@ -497,7 +512,7 @@ def _make_monitor(plan):
 
         def missing(self):
             names = {n for n, _ in self.get_node_names_and_namespaces()}
-            wanted = {s.name for s in plan.nodes}
+            wanted = set(plan.split.expected)
             missing = sorted(wanted - names)
             if missing:
                 return f'nodes {", ".join(missing)}'
@@ -509,7 +524,7 @@ def _make_monitor(plan):
                 if lacking:
                     return f'recorder subscriptions {", ".join(lacking)}'
             for spec in plan.nodes:   # every node has matched every peer (its own view)
-                if spec.name == 'recorder':
+                if spec.name == 'recorder' or spec.name in plan.split.hardware:
                     continue
                 report = self.reports.get(spec.name)
                 if report is None:
@@ -565,7 +580,7 @@ def run_graph(opts):
     try:
         run.start_processes()
         if not opts.single_process:
-            say(f'started {len(plan.nodes)} node processes (logs in {workdir}/logs)')
+            say(f'started {len(run.out_of_process())} node processes (logs in {workdir}/logs)')
             rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
         else:
             rclpy.init(args=['--ros-args', '--params-file', run.params_file],
@@ -607,8 +622,19 @@ def run_graph(opts):
         settle = time.monotonic() + 0.3
         while time.monotonic() < settle:
             executor.spin_once(timeout_sec=0.02)
+        if plan.split.gives_start:
+            monitor.go()
+        else:
+            say('waiting for the launcher of the engine plant to start the graph')
+            deadline = time.monotonic() + opts.discovery_timeout_s
+            while not monitor.started:
+                executor.spin_once(timeout_sec=0.05)
+                check_children()
+                if time.monotonic() > deadline:
+                    raise UserError(f'no start on {START_TOPIC} within '
+                                    f'{opts.discovery_timeout_s} s: is the launcher of the '
+                                    f'engine plant running (same options, same domain)?')
         t_start = time.monotonic()
-        monitor.go()
         say(f'graph up in {t_start - t0:.1f} s; running {plan.laps} lap(s), {plan.steps} steps')
         if opts.on_started:
             opts.on_started(run)
@@ -655,14 +681,15 @@ def run_graph(opts):
     wall = time.monotonic() - t0
     run_s = (t_end - t_start) if (t_start and t_end) else 0.0
     metrics, info = {}, dict(plan.info)
-    if plan.bag_dir and not interrupted and Path(plan.bag_dir).exists() \
+    records = plan.bag_dir and 'recorder' in plan.split.local
+    if records and not interrupted and Path(plan.bag_dir).exists() \
             and plan.steps >= plan.steps_per_lap:
         from thermal_mgmt import analysis
         try:
             metrics, series = analysis.run_metrics(plan.bag_dir, plan.config)
         except UserError as exc:
             crashed.append({'node': 'analysis', 'error': str(exc)})
-    if plan.bag_dir and Path(plan.bag_dir, 'metadata.yaml').exists():
+    if records and Path(plan.bag_dir, 'metadata.yaml').exists():
         crashed.extend(_losses(plan.bag_dir))
     ok = not crashed and not interrupted
     logs = None
