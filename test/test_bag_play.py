@@ -8,6 +8,7 @@ not judged; real-time priority is also the path where the player must not busy-w
 """
 import json
 import os
+import pty
 import random
 import shutil
 import subprocess
@@ -234,3 +235,37 @@ def test_playback_until(graph, bag_dir):
     assert code == 0, out
     times = _recorded(bag_dir)
     assert data == [float(k) for k, t in enumerate(times) if t <= int(until_s * 1e9)]
+
+
+def test_keyboard_on_a_terminal(graph, long_bag_dir):
+    """Space pauses and resumes, right arrow plays one message, up arrow speeds up by 1.1."""
+    received = []
+    graph.node.create_subscription(Float64, TOPIC, lambda m: received.append(
+        (time.monotonic(), m.data)), 3000)
+    terminal, stdin = pty.openpty()
+    proc = subprocess.Popen([os.path.join(BIN, 'thermal-mgmt'), 'play', str(long_bag_dir),
+                             '--topics', TOPIC, '--wait-subscribers', '10', '--quiet'],
+                            stdin=stdin, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+    os.close(stdin)
+    try:
+        assert graph.spin_until(lambda: len(received) >= 20, 30), 'playback did not start'
+        os.write(terminal, b' ')
+        graph.spin_for(0.5)
+        held = len(received)
+        graph.spin_for(0.5)
+        assert len(received) == held, 'space did not pause'
+        os.write(terminal, b'\x1b[C')
+        assert graph.spin_until(lambda: len(received) == held + 1, 5)
+        os.write(terminal, b'\x1b[A' * 8 + b' ')        # 1.1^8 = 2.14x, then resume
+        start = len(received)
+        assert graph.spin_until(lambda: len(received) >= start + 150, 20)
+        fast = received[start + 20:start + 150]
+        recorded = np.array(_recorded(long_bag_dir))
+        ratio = ((recorded[int(fast[-1][1])] - recorded[int(fast[0][1])]) / 1e9
+                 / (fast[-1][0] - fast[0][0]))
+        assert 1.6 < ratio < 2.8, f'played at {ratio:.2f}x after 8 x up arrow (2.14x)'
+    finally:
+        code, out = stop(proc)
+        os.close(terminal)
+    assert code == 130, out      # stopped with Ctrl-C (SIGINT) before the end
