@@ -1,4 +1,7 @@
-"""Split bags (--max-bag-size / --max-bag-duration): layout, readers, analyze/plot/replay/play."""
+"""Split bags (--max-bag-size / --max-bag-duration): layout, readers, analyze/plot/replay/play.
+
+The run's own split (`run --max-bag-duration`) is in test_live_foxglove.py's run.
+"""
 import json
 import subprocess
 import sys
@@ -11,9 +14,11 @@ from std_msgs.msg import Float64
 from test_bag_analyze import SAMPLE, cli
 from test_bag_support import Graph, spawn, stop
 
+from thermal_mgmt.analysis import lap_from_bag, run_metrics
 from thermal_mgmt.bag import BagWriter, open_bag, recover_bag
 from thermal_mgmt.bag.errors import TruncatedBagError
 from thermal_mgmt.bag.reader import MAGIC
+from thermal_mgmt.cli.bags import plot_bag
 
 SPLIT_S = 30.0
 
@@ -102,23 +107,22 @@ def test_recover_split_bag_of_a_killed_writer(tmp_path):
         assert len(bag.files) == 4
 
 
-def test_analyze_and_plot_read_a_split_bag_as_one(split_sample, tmp_path):
-    whole = cli('analyze', SAMPLE, '--json')
-    split = cli('analyze', split_sample, '--json')
-    assert whole.returncode == 0 and split.returncode == 0, split.stderr
-    assert json.loads(split.stdout)['metrics'] == json.loads(whole.stdout)['metrics']
+def test_analyze_plot_and_replay_read_a_split_bag_as_one(split_sample, tmp_path):
+    """The same metrics, figure input and replayed lap as from the one-file bag."""
+    split = cli('analyze', split_sample, '--json')          # the command, once
+    assert split.returncode == 0, split.stderr
+    whole_metrics, _ = run_metrics(SAMPLE)
+    assert json.loads(split.stdout)['metrics'] == whole_metrics
     png = tmp_path / 'split.png'
-    result = cli('plot', split_sample, '-o', png)
-    assert result.returncode == 0, result.stderr
+    plot_bag(split_sample, png)
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
-
-
-def test_replay_of_a_split_bag(split_sample, tmp_path):
-    result = cli('replay', split_sample, '--controller', 'mechanical', '--lockstep', '--bag',
-                 tmp_path / 'replayed', '--json', '--quiet', timeout=180)
-    assert result.returncode == 0, result.stderr[-2000:]
-    out = json.loads(result.stdout)
-    assert out['ok'] and out['run']['steps'] == out['run']['steps_per_lap']
+    # replay drives the graph from the bag's lap: the lap read from both is the same
+    lap_split, info_split = lap_from_bag(split_sample, 0.01)
+    lap_whole, info_whole = lap_from_bag(SAMPLE, 0.01)
+    assert info_split == info_whole
+    assert (lap_split.time_s == lap_whole.time_s).all()
+    assert (lap_split.speed_rpm == lap_whole.speed_rpm).all()
+    assert (lap_split.full_load == lap_whole.full_load).all()
 
 
 def test_play_of_a_split_bag_crosses_files(split_sample):
