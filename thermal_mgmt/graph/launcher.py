@@ -27,9 +27,9 @@ import yaml
 
 from thermal_mgmt import paths, topics
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.model import lap as lapmod
 from thermal_mgmt.graph import supervisor
 from thermal_mgmt.graph.split import GraphSplit
+from thermal_mgmt.model import lap as lapmod
 from thermal_mgmt.model import params as mparams
 from thermal_mgmt.progress import ProgressLine
 
