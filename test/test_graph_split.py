@@ -91,5 +91,7 @@ def test_two_launchers_and_a_hardware_pump(tmp_path, spawned):
     assert counts[topics.HEAD_TEMPERATURE] == steps
     # the mechanical candidate of launcher B ran through the whole run
     assert counts[topics.candidate_command_topic('mechanical')] >= 0.9 * steps
-    # every recorded pump flow is the rig's answer, the rig answered every step
-    assert flows and set(flows) <= set(answered) and len(answered) >= steps - 1
+    # every recorded pump flow is the rig's answer, and every answer of the rig is recorded; it
+    # answered through the run (the manager, stopped first, may send its last command or two
+    # after the plant's last step was counted)
+    assert set(flows) <= set(answered) and len(flows) == len(answered) >= 0.95 * steps
