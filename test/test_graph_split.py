@@ -71,7 +71,8 @@ def test_two_launchers_and_a_hardware_pump(tmp_path, spawned):
     rig = spawned.start([sys.executable, '-c', HARDWARE_PUMP])
     other = spawned.start(cli_command(*common, '--only', 'mechanical_pump',
                                       '--without', 'pump_actuator'))
-    main = spawned.start(cli_command(*common, '--without', 'pump_actuator,mechanical_pump'))
+    main = spawned.start(cli_command(*common, '--without', 'pump_actuator,mechanical_pump',
+                                     '--single-process'))
     out, err = main.communicate(timeout=240)
     assert main.returncode == 0, err.decode()[-3000:]
     other_out, other_err = other.communicate(timeout=60)

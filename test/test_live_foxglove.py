@@ -20,8 +20,14 @@ from thermal_mgmt import topics
 from thermal_mgmt.bag import msgdefs, open_bag
 
 SUBPROTOCOLS = ['foxglove.sdk.v1', 'foxglove.websocket.v1']
+# A subscription sent in the same instant as the advertisement was seen refused by the SDK's
+# server ("unknown channel") now and then; a client subscribes a moment after it.
+SUBSCRIBE_DELAY_S = 0.3
 SAMPLE = REPO / 'bags' / 'sample_lap'
 STAMPED = (topics.HEAD_TEMPERATURE, topics.WATER_TEMPERATURE)
+# Sim-time stamps here are below this (an hour); wall time is ~1.8e18 ns. Only bounds that
+# another sim-time graph in the same domain cannot break are checked (a shared machine).
+SIM_TIME_LIMIT_NS = 3600 * 10**9
 
 
 def free_port():
@@ -43,14 +49,18 @@ async def _watch(port, proc, connect_timeout_s=90.0):
                 raise AssertionError('no Foxglove server to connect to') from None
             await asyncio.sleep(0.2)
     channels, subscribed, messages, times = {}, {}, {}, []
+    pending, due = [], None     # advertised, subscribed a moment later (as a user would)
     async with ws:
         assert ws.subprotocol in SUBPROTOCOLS
         end = None
         while end is None or time.monotonic() < end:
             if end is None and proc.poll() is not None:
                 end = time.monotonic() + 0.5
+            if pending and time.monotonic() >= due:
+                await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': pending}))
+                pending = []
             try:
-                frame = await asyncio.wait_for(ws.recv(), 0.2)
+                frame = await asyncio.wait_for(ws.recv(), 0.1)
             except asyncio.TimeoutError:
                 continue
             except websockets.ConnectionClosed:
@@ -58,13 +68,12 @@ async def _watch(port, proc, connect_timeout_s=90.0):
             if isinstance(frame, str):
                 op = json.loads(frame)
                 if op['op'] == 'advertise':
-                    new = []
                     for channel in op['channels']:
                         channels[channel['id']] = channel
                         sub_id = len(subscribed) + 1
                         subscribed[sub_id] = channel['topic']
-                        new.append({'id': sub_id, 'channelId': channel['id']})
-                    await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': new}))
+                        pending.append({'id': sub_id, 'channelId': channel['id']})
+                    due = time.monotonic() + SUBSCRIBE_DELAY_S
             elif frame[0] == 1:
                 sub_id, log_time = struct.unpack_from('<IQ', frame, 1)
                 messages.setdefault(subscribed[sub_id], []).append((log_time, frame[13:]))
@@ -99,7 +108,8 @@ def test_run_serves_every_topic_with_the_bag_values(tmp_path, spawned):
     bag_dir, port = tmp_path / 'live', free_port()
     code, out, err, channels, messages, times = _watch_command(cli_command(
         'run', '--controller', 'pid', '--lap', lap, '--laps', '1', '--rate', '10', '--json',
-        '--quiet', '--bag', bag_dir, '--foxglove', port, '--max-bag-duration', '2'),
+        '--quiet', '--bag', bag_dir, '--foxglove', port, '--max-bag-duration', '2',
+        '--single-process'),
         port, spawned)
     assert code == 0, err[-3000:]
     result = json.loads(out)
@@ -122,8 +132,9 @@ def test_run_serves_every_topic_with_the_bag_values(tmp_path, spawned):
         # 100 Hz topics at 10x real time: the viewer keeps up with most of them
         assert len(common) > 0.5 * len(values[name]), (name, len(common), len(values[name]))
         assert all(live[s] == values[name][s] for s in common)
-    sim = [t for t in times if t]
-    assert sim == sorted(sim) and start_ns <= sim[0] and sim[-1] <= end_ns + 10**9
+    # the server's time is the graph's sim clock (not wall time) and reached the run's end
+    assert times and all(t < SIM_TIME_LIMIT_NS for t in times)
+    assert max(times) >= end_ns - 10**9 and start_ns < end_ns
 
 
 def test_play_serves_the_bag(spawned):
@@ -140,7 +151,9 @@ def test_play_serves_the_bag(spawned):
                              messages.get(topics.HEAD_TEMPERATURE, [])))
     assert live and set(live) <= set(values)
     assert all(live[s] == values[s] for s in live)
-    assert times and max(times) <= 10 * 10**9 + 10**8     # the bag's clock, not wall time
+    # the bag's clock (its run started at 0 s), not wall time, up to the playback's end
+    assert times and all(t < SIM_TIME_LIMIT_NS for t in times)
+    assert max(times) >= 9 * 10**9
 
 
 def test_non_local_bind_warns_once_and_busy_port_is_one_line(tmp_path):
