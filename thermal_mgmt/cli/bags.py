@@ -2,6 +2,7 @@
 
 One `_add_*` and one `cmd_*` per subcommand.
 """
+import contextlib
 import datetime
 import gc
 import json
@@ -11,6 +12,8 @@ import sys
 from thermal_mgmt.bag import open_bag, recover_bag
 from thermal_mgmt.bag.errors import BagError
 from thermal_mgmt.cli.output import format_metrics, print_json
+
+LIVE_VIEW_WAIT_S = 15.0   # `play --foxglove`: wait this long for the server's subscriptions
 
 
 def register(subparsers):
@@ -76,8 +79,16 @@ def _add_play(subparsers):
     p.add_argument('--topics', nargs='+', metavar='TOPIC', help='play only these topics')
     p.add_argument('--start-offset', type=float, default=0.0, metavar='S',
                    help='skip the first S seconds of the bag')
+    p.add_argument('--playback-duration', type=float, default=None, metavar='S',
+                   help='play only S seconds of bag time (from the start offset)')
+    p.add_argument('--playback-until', type=float, default=None, metavar='S',
+                   help='stop at bag time S (seconds since the epoch, as the bag info Start/End)')
+    p.add_argument('--quiet', action='store_true', help='no progress line')
+    from thermal_mgmt.cli.graph import add_foxglove_options
+    add_foxglove_options(p)
     p.add_argument('--wait-subscribers', type=float, default=0.0, metavar='S',
-                   help='before playing, wait up to S seconds for a subscriber on every topic')
+                   help='before playing, wait up to S seconds for a subscriber on every topic '
+                        f'(default 0; {LIVE_VIEW_WAIT_S:g} with --foxglove: its server)')
     p.add_argument('--nice', type=int, default=-5,
                    help='priority adjustment (default -5: timing ahead of other load when '
                         'permitted; 0 = off)')
@@ -107,6 +118,7 @@ def bag_summary(bag):
         'start_ns': bag.start_ns,
         'end_ns': bag.end_ns,
         'message_count': bag.message_count,
+        'messages_lost': bag.messages_lost,
         'topics': [{'name': t.name, 'type': t.type, 'count': t.message_count,
                     'serialization_format': t.serialization_format} for t in bag.topics()],
     }
@@ -124,11 +136,13 @@ def cmd_bag_info(args):
              label('Files:', ', '.join(info['files'])),
              label('Bag size:', _size(info['size_bytes'])),
              label('Storage id:', info['storage_id']),
-             label('Duration:',
-                   f"{info['duration_ns'] // 10**9}.{info['duration_ns'] % 10**9:09d}s")]
+             label('Duration:', f"{info['duration_ns'] / 1e9:.9f}s")]
     if info['message_count']:
         lines += [label('Start:', _stamp(info['start_ns'])), label('End:', _stamp(info['end_ns']))]
     lines.append(label('Messages:', info['message_count']))
+    lost = info['messages_lost']
+    lines.append(label('Messages lost:', ', '.join(f'{t}: {n}' for t, n in lost.items())
+                       if lost else 0))
     topics = [f"Topic: {t['name']} | Type: {t['type']} | Count: {t['count']} | "
               f"Serialization Format: {t['serialization_format']}" for t in info['topics']]
     lines.append(label('Topic information:', topics[0] if topics else ''))
@@ -155,31 +169,43 @@ def cmd_play(args):
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
 
-    from thermal_mgmt.bag.player import Player
+    from thermal_mgmt.bag.player import PLAYER_NODE, Keyboard, Player
+    from thermal_mgmt.cli.graph import check_foxglove
+    from thermal_mgmt.progress import ProgressLine
 
     if args.rate <= 0:
         raise BagError(f'--rate must be > 0, got {args.rate}')
-    if args.nice:
-        try:
-            os.nice(args.nice)  # negative: keep the timing ahead of other load (needs privileges)
-        except OSError:
-            pass
-    with open_bag(args.bag) as bag:
+    until_ns = None if args.playback_until is None else int(args.playback_until * 1e9)
+    check_foxglove(args)
+    with open_bag(args.bag) as bag, Keyboard() as keyboard, _live_view(args) as live:
+        if args.nice:   # after the live view started: it stays at normal priority
+            try:
+                os.nice(args.nice)  # negative: timing ahead of other load (needs privileges)
+            except OSError:
+                pass
         rclpy.init()
         try:
-            node = rclpy.create_node('bag_player')
+            if live is not None:
+                print(f'thermal-mgmt play: Foxglove server on ws://{args.foxglove_host}:'
+                      f'{args.foxglove}', file=sys.stderr)
+            node = rclpy.create_node(PLAYER_NODE)
             executor = EventsExecutor()
             executor.add_node(node)
             player = Player(node, bag, rate=args.rate, topics=args.topics,
-                            start_offset_s=args.start_offset, clock_hz=args.clock)
+                            start_offset_s=args.start_offset, clock_hz=args.clock,
+                            duration_s=args.playback_duration, until_ns=until_ns,
+                            progress=ProgressLine(enabled=not args.quiet), keyboard=keyboard)
             try:
-                if args.wait_subscribers:
-                    player.wait_for_subscribers(args.wait_subscribers, executor)
+                # the live view subscribes to every topic: wait for it (it then shows it all)
+                wait_s = args.wait_subscribers or (LIVE_VIEW_WAIT_S if live else 0.0)
+                if wait_s:
+                    player.wait_for_subscribers(wait_s, executor)
                 # Everything alive now is permanent: a full garbage collection pass over the
                 # rclpy/numpy heap would stall the timed loop for milliseconds.
                 gc.freeze()
                 sent = player.play(executor, loop=args.loop)
             except ExternalShutdownException:
+                player.progress.finish()
                 print(f'thermal-mgmt play: stopped after {player.published} messages',
                       file=sys.stderr)
                 return 130
@@ -187,6 +213,26 @@ def cmd_play(args):
         finally:
             rclpy.try_shutdown()
     return 0
+
+
+@contextlib.contextmanager
+def _live_view(args):
+    """The Foxglove server process of `play --foxglove` (None without), stopped at the end."""
+    if args.foxglove is None:
+        yield None
+        return
+    import tempfile
+
+    from thermal_mgmt.graph.supervisor import Supervisor
+    from thermal_mgmt.nodes.foxglove_server import server_command
+    with tempfile.TemporaryDirectory(prefix='thermal_mgmt_play_') as logs:
+        processes = Supervisor(logs)
+        try:
+            processes.spawn('foxglove_server', server_command(
+                args.foxglove, args.foxglove_host, sim_time=bool(args.clock)), dict(os.environ))
+            yield processes
+        finally:
+            processes.stop()
 
 
 def _config(args):

@@ -12,6 +12,28 @@ MANAGER = '/controller_manager'
 DISCOVERY_CHOICES = tuple(DISCOVERY_RANGES)
 
 
+def add_foxglove_options(p):
+    """--foxglove [PORT], --foxglove-host (run, replay, play)."""
+    from thermal_mgmt.nodes.foxglove_server import DEFAULT_PORT
+    p.add_argument('--foxglove', nargs='?', type=int, const=DEFAULT_PORT, default=None,
+                   metavar='PORT', help='serve every topic live to Foxglove on ws://HOST:PORT '
+                   f'(default port {DEFAULT_PORT} when given)')
+    p.add_argument('--foxglove-host', default='127.0.0.1', metavar='HOST',
+                   help='address the Foxglove server listens on (default 127.0.0.1: this '
+                        'machine only; 0.0.0.0 opens it to the network, without authentication)')
+
+
+def check_foxglove(args):
+    """One clear line for a port in use; one warning line for a bind beyond this machine."""
+    if args.foxglove is None:
+        return
+    from thermal_mgmt.nodes.foxglove_server import check_port, exposure_warning
+    check_port(args.foxglove_host, args.foxglove)
+    warning = exposure_warning(args.foxglove_host, args.foxglove)
+    if warning:
+        print(f'thermal-mgmt {args.command}: {warning}', file=sys.stderr)
+
+
 def _common_run_args(p):
     p.add_argument('--target', type=float, help='target temperature, K (default: config)')
     p.add_argument('--target-coasting', type=float,
@@ -58,8 +80,23 @@ def _common_run_args(p):
                         'conditional; `simulate` defaults to the paper\'s none)')
     p.add_argument('--compression', choices=('none', 'zstd', 'lz4'), default='none',
                    help='MCAP chunk compression of the bag (default none)')
+    p.add_argument('--max-bag-size', type=int, default=0, metavar='BYTES',
+                   help='split the bag into files of at most BYTES (as ros2 bag record -b; '
+                        'default 0: one file)')
+    p.add_argument('--max-bag-duration', type=float, default=0.0, metavar='S',
+                   help='split the bag into files of at most S seconds (as ros2 bag record -d; '
+                        'default 0: one file)')
+    add_foxglove_options(p)
+    p.add_argument('--without', metavar='NODE[,NODE]',
+                   help='do not start these nodes: hardware takes their place (their topics '
+                        'are waited for); real time only')
+    p.add_argument('--only', metavar='NODE[,NODE]',
+                   help='start only these nodes; another launcher with the same options '
+                        'starts the rest (the one with engine_plant gives the start)')
     p.add_argument('--plot', metavar='PNG', help='plot the last lap from the recorded bag')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
+    p.add_argument('--quiet', action='store_true',
+                   help='no progress line (shown on stderr when not real time)')
 
 
 def register(sub):
@@ -111,11 +148,18 @@ def _progress(args):
     return lambda text: print(f'thermal-mgmt {args.command}: {text}', file=sys.stderr, flush=True)
 
 
+def _names(value):
+    return [n.strip() for n in value.split(',') if n.strip()] if value else None
+
+
 def _options(args, **extra):
     from thermal_mgmt.graph.launcher import RunOptions
     cands = [c.strip() for c in args.candidates.split(',')] if args.candidates else None
+    if args.max_bag_size < 0 or args.max_bag_duration < 0:
+        raise UserError('--max-bag-size / --max-bag-duration: must be >= 0 (0 = no splitting)')
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise UserError(f'--domain-id {args.domain_id}: must be in 0..232')
+    check_foxglove(args)
     return RunOptions(controller=args.controller, target_k=args.target,
                       target_coasting_k=args.target_coasting, laps=args.laps,
                       rate=None if args.lockstep else args.rate, lockstep=args.lockstep,
@@ -126,7 +170,10 @@ def _options(args, **extra):
                       nice=args.nice, compression=args.compression, anti_windup=args.anti_windup,
                       realtime=args.realtime, rt_priority=args.rt_priority,
                       cpu_affinity=args.cpu_affinity,
-                      progress=_progress(args), **extra)
+                      progress=_progress(args), quiet=args.quiet,
+                      max_bag_size=args.max_bag_size, max_bag_duration_s=args.max_bag_duration,
+                      foxglove_port=args.foxglove, foxglove_host=args.foxglove_host,
+                      without=_names(args.without), only=_names(args.only), **extra)
 
 
 def _report(args, result):

@@ -33,9 +33,13 @@ from thermal_mgmt.graph.plan import (
     GraphPlan,
     RunOptions,  # noqa: F401 - with run_graph, the public API
 )
+from thermal_mgmt.progress import ProgressLine
 
 # the discovery profile (config/fastdds.xml) unless the user has one
 FASTDDS_PROFILE_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+# after the last step: how long to wait for the recorder to have every step (a lagging
+# recorder loses what the stopped nodes' writers still held)
+RECORDER_CATCH_UP_S = 20.0
 
 
 @dataclass
@@ -113,6 +117,12 @@ class GraphRun:
             recorder_only = [spec.name for spec in group] == [RECORDER_NODE]
             nice = self.plan.opts.nice if not recorder_only or self.plan.opts.lockstep else 0
             self.processes.spawn(name, self.command(group), env, nice=nice)
+        if self.plan.opts.foxglove_port is not None:
+            # a viewer: its own process at normal priority, in every layout (never in the ring's)
+            from thermal_mgmt.nodes.foxglove_server import server_command
+            o = self.plan.opts
+            self.processes.spawn('foxglove_server', server_command(
+                o.foxglove_port, o.foxglove_host, self.plan.sim_time), env)
 
     def create_in_process(self):
         """The layout's nodes of this process (every node with `--processes single`)."""
@@ -199,13 +209,25 @@ def run_graph(opts):
             realtime.place_off_ring([p.pid for n, p in run.processes.children.items()
                                      if n in realtime.OFF_RING] + [os.getpid()],
                                     opts.rt_priority, opts.cpu_affinity)
+        if plan.split.gives_start:
+            monitor.go()
+        else:
+            say('waiting for the launcher of the engine plant to start the graph')
+            deadline = time.monotonic() + opts.discovery_timeout_s
+            while not monitor.started:
+                executor.spin_once(timeout_sec=0.05)
+                check_children()
+                if time.monotonic() > deadline:
+                    raise UserError(f'no start on /graph/start within '
+                                    f'{opts.discovery_timeout_s} s: is the launcher of the '
+                                    f'engine plant running (same options, same domain)?')
         t_start = time.monotonic()
-        monitor.go()
         say(f'graph up in {t_start - t0:.1f} s; running {plan.laps} lap(s), {plan.steps} steps')
         if opts.on_started:
             opts.on_started(run)
         last_step, last_progress = -1, time.monotonic()
         next_poll = 0.0
+        line = ProgressLine(enabled=bool(plan.sim_time and not opts.quiet and opts.progress))
         while not monitor.done:
             executor.spin_once(timeout_sec=0.05)
             now = time.monotonic()
@@ -213,6 +235,8 @@ def run_graph(opts):
                 continue
             next_poll = now + 0.05
             check_children()
+            if line.due(now):
+                line.update(_progress_text(plan, monitor.step, now - t_start))
             if monitor.step != last_step:
                 last_step, last_progress = monitor.step, time.monotonic()
             elif time.monotonic() - last_progress > opts.stall_timeout_s:
@@ -221,8 +245,11 @@ def run_graph(opts):
                                 'stalled_at_step': monitor.step})
                 break
         t_end = time.monotonic()
+        line.finish()
         drain = time.monotonic() + 0.5
-        while time.monotonic() < drain:
+        catch_up = time.monotonic() + RECORDER_CATCH_UP_S
+        while time.monotonic() < drain or (monitor.recorder_behind()
+                                           and time.monotonic() < catch_up):
             executor.spin_once(timeout_sec=0.02)
             check_children()
         stats = monitor.statistics()
@@ -242,13 +269,15 @@ def run_graph(opts):
     wall = time.monotonic() - t0
     run_s = (t_end - t_start) if (t_start and t_end) else 0.0
     metrics, info = {}, dict(plan.info)
-    if plan.bag_dir and not interrupted and Path(plan.bag_dir).exists() \
+    if plan.records and not interrupted and Path(plan.bag_dir).exists() \
             and plan.steps >= plan.steps_per_lap:
         from thermal_mgmt import analysis
         try:
             metrics, series = analysis.run_metrics(plan.bag_dir, plan.config)
         except UserError as exc:
             crashed.append({'node': 'analysis', 'error': str(exc)})
+    if plan.records and Path(plan.bag_dir, 'metadata.yaml').exists():
+        crashed.extend(_losses(plan.bag_dir))
     ok = not crashed and not interrupted
     logs = None
     if ok and not opts.keep_logs:
@@ -258,6 +287,26 @@ def run_graph(opts):
     return RunResult(ok=ok, metrics=metrics, bag=plan.bag_dir, info=info, crashed=crashed,
                      wall_s=wall, run_s=run_s, startup_s=(t_start - t0) if t_start else wall,
                      interrupted=interrupted, logs=logs, stats=stats)
+
+
+def _progress_text(plan, step, wall_s):
+    dt = plan.config.control.period_s
+    speed = f'{step * dt / wall_s:.1f}x real time' if wall_s > 0 else ''
+    return (f'step {step}/{plan.steps}  sim time {step * dt:.1f}/{plan.steps * dt:.1f} s  '
+            f'{speed}')
+
+
+def _losses(bag_dir):
+    """A failure entry if the recorder lost messages of the run (the run is not ok then).
+
+    /graph/ready is the start handshake (each node re-publishes its matched counts on a depth-1
+    latched writer until the start): a report overwritten by a newer one is meant to be skipped.
+    """
+    from thermal_mgmt import topics
+    from thermal_mgmt.bag import open_bag
+    with open_bag(bag_dir) as bag:
+        lost = {t: n for t, n in bag.messages_lost.items() if t != topics.GRAPH_READY}
+    return [{'node': 'recorder', 'messages_lost': lost}] if lost else []
 
 
 def _stop(run, context_ok):

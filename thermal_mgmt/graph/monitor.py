@@ -19,6 +19,7 @@ from thermal_mgmt.graph.plan import RECORDER_NODE
 from thermal_mgmt.nodes import common
 
 RECORDER_READY = f'/{RECORDER_NODE}/ready'
+RECORDER_COUNTS = f'/{RECORDER_NODE}/counts'
 _REPORTS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -44,6 +45,26 @@ class Monitor(Node):
                                  common.DIAG_QOS)
         self.create_subscription(String, RECORDER_READY, self._on_ready, common.LATCHED_QOS)
         self.create_subscription(String, common.READY_TOPIC, self._on_report, _REPORTS_QOS)
+        self.started = False      # another launcher's go (a graph split with --only)
+        self.create_subscription(String, topics.GRAPH_START, self._on_start, common.LATCHED_QOS)
+        self.recorder_counts = {}
+        self.create_subscription(String, RECORDER_COUNTS, self._on_counts, 10)
+
+    def _on_start(self, _msg):
+        self.started = True
+
+    def _on_counts(self, msg):
+        try:
+            self.recorder_counts = json.loads(msg.data)
+        except ValueError:
+            pass
+
+    def recorder_behind(self):
+        """True while this launcher's recorder has fewer plant steps than the plant sent."""
+        if not self.plan.records:
+            return False
+        return any(self.recorder_counts.get(t, 0) < self.step
+                   for t in (topics.HEAD_TEMPERATURE, topics.HEAT_FLOW))
 
     def _on_report(self, msg):
         try:
@@ -72,7 +93,7 @@ class Monitor(Node):
         """What the graph still lacks before the start ('' once everything is matched)."""
         plan = self.plan
         names = {n for n, _ in self.get_node_names_and_namespaces()}
-        missing = sorted({s.name for s in plan.nodes} - names)
+        missing = sorted(set(plan.split.expected) - names)
         if missing:
             return f'nodes {", ".join(missing)}'
         for topic, (p, s) in self.endpoints.items():
@@ -83,7 +104,7 @@ class Monitor(Node):
             if lacking:
                 return f'recorder subscriptions {", ".join(lacking)}'
         for spec in plan.nodes:   # every node has matched every peer (its own view)
-            if spec.name == RECORDER_NODE:
+            if spec.name == RECORDER_NODE or spec.name in plan.split.hardware:
                 continue
             report = self.reports.get(spec.name)
             if report is None:

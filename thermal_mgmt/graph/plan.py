@@ -21,6 +21,7 @@ import yaml
 from thermal_mgmt import paths, realtime, topics
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.graph import candidates as cands
+from thermal_mgmt.graph.split import GraphSplit
 from thermal_mgmt.model import lap as lapmod
 from thermal_mgmt.model import params as mparams
 
@@ -101,6 +102,13 @@ class RunOptions:
     realtime: str = 'auto'       # SCHED_FIFO of the ring's processes: auto|on|off
     rt_priority: int = 50        # base of the priority ladder (thermal_mgmt.realtime)
     cpu_affinity: str = ''       # CPU list of the node processes ('' = unchanged)
+    quiet: bool = False          # no progress line (shown for runs that are not real time)
+    max_bag_size: int = 0        # split the bag into files of at most this many bytes (0: no)
+    max_bag_duration_s: float = 0.0  # ... of at most this much log time (0: no)
+    foxglove_port: int = None    # serve the graph live to Foxglove on this port (None: no)
+    foxglove_host: str = '127.0.0.1'
+    without: list = None         # nodes that hardware replaces (graph/split.py)
+    only: list = None            # start only these; another launcher starts the rest
 
 
 @dataclass
@@ -266,10 +274,12 @@ class GraphPlan:
         self.candidates = self._candidates()
         self.ratio = float(cands.calibrated_ratio(self.config, self.lap, self.laps))
         self.bag_dir = str(opts.bag_dir or _default_bag_dir()) if opts.record else None
-        if self.bag_dir and Path(self.bag_dir).exists() and any(Path(self.bag_dir).iterdir()):
+        self.nodes = self._nodes()
+        self.split = GraphSplit([spec.name for spec in self.nodes], opts.without, opts.only,
+                                opts.lockstep, opts.rate)
+        if self.records and Path(self.bag_dir).exists() and any(Path(self.bag_dir).iterdir()):
             raise UserError(f'--bag {self.bag_dir}: exists and is not empty; '
                             f'choose a new directory')
-        self.nodes = self._nodes()
         self.layout, self.in_launcher, self.groups = self._layout()
         self.tree = self._tree()
         self.info = dict(self._info(), parameters=self.tree)  # every node's parameters at start
@@ -366,8 +376,20 @@ class GraphPlan:
             nodes.append(NodeSpec(name, module, cls, p, pubs=pubs, subs=subs))
         if self.bag_dir:
             nodes.append(NodeSpec(RECORDER_NODE, 'recorder', 'RecorderNode',
-                                  {'bag_dir': self.bag_dir, 'compression': self.opts.compression}))
+                                  {'bag_dir': self.bag_dir, 'compression': self.opts.compression,
+                                   'max_bag_size': int(self.opts.max_bag_size),
+                                   'max_bag_duration_s': float(self.opts.max_bag_duration_s)}))
         return nodes
+
+    @property
+    def records(self):
+        """True if this launcher runs the recorder (a bag is written here)."""
+        return bool(self.bag_dir) and RECORDER_NODE in self.split.local
+
+    @property
+    def local_nodes(self):
+        """The planned nodes this launcher starts (all, unless --without / --only)."""
+        return [spec for spec in self.nodes if spec.name in self.split.local]
 
     def _layout(self):
         """(label, nodes in the launcher's process, child process groups)."""
@@ -379,10 +401,11 @@ class GraphPlan:
             choice = SINGLE
         if choice is None:
             choice = LOCKSTEP_LAYOUT if opts.lockstep else REALTIME_LAYOUT
+        local = self.local_nodes
         if choice == PER_NODE:
-            return PER_NODE, [], [[spec] for spec in self.nodes]
+            return PER_NODE, [], [[spec] for spec in local]
         if choice == SINGLE:
-            return SINGLE, list(self.nodes), []
+            return SINGLE, list(local), []
         path = Path(choice)
         shipped = layouts_dir() / f'{choice}.yaml'
         if not path.exists() and '/' not in choice and shipped.exists():
@@ -391,7 +414,7 @@ class GraphPlan:
             names = sorted(p.stem for p in layouts_dir().glob('*.yaml'))
             raise UserError(f'--processes {choice}: no such layout file (allowed: {PER_NODE}, '
                             f'{SINGLE}, a YAML file or a shipped layout: {", ".join(names)})')
-        return (str(choice),) + read_layout(path, self.nodes)
+        return (str(choice),) + read_layout(path, local)
 
     @property
     def single_process(self):
