@@ -1,7 +1,7 @@
 """What rclpy and Fast DDS allow on this machine: lock-step rings of bare nodes, no model work.
 
     .venv/bin/python bench/bench_floor.py [--steps 5000] [--json]
-    .venv/bin/python bench/bench_floor.py --graph [--layouts per-node,single,ring] [--laps 1]
+    .venv/bin/python bench/bench_floor.py --graph [--layouts per-node,single,lockstep] [--laps 1]
 
 A ring of N nodes passes one std_msgs/Float64 around (node i subscribes /floor_ring_i, publishes
 /floor_ring_{i+1}), reliable, depth 100, EventsExecutor spun with spin_once, parameter services
@@ -191,7 +191,7 @@ def main():
     p.add_argument('--steps', type=int, default=5000)
     p.add_argument('--graph', action='store_true',
                    help='the graph in each layout against the bare ring with its process hops')
-    p.add_argument('--layouts', default='per-node,single,ring',
+    p.add_argument('--layouts', default='per-node,single,plant_pump,lockstep',
                    help='comma-separated `run --processes` layouts (with --graph)')
     p.add_argument('--controller', default='ff_pid', help='active controller (with --graph)')
     p.add_argument('--laps', type=int, default=1, help='laps of the graph run (with --graph)')

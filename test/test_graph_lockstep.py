@@ -48,7 +48,7 @@ def offline_series(lap_file, run, strategy=None, switches=()):
     return sim.run_switched(schedule, ratio=run['ratio_kg_s_rpm']).run_series
 
 
-@pytest.mark.parametrize('layout', ['single', 'ring'])
+@pytest.mark.parametrize('layout', ['single', 'plant_pump'])
 def test_lockstep_layouts_match_simulate(lap_file, tmp_path, layout):
     """`single` and a shipped grouped layout (per-node: test_graph_parity)."""
     bag = tmp_path / layout
