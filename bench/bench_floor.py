@@ -20,6 +20,7 @@ from above.
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -156,16 +157,20 @@ def graph_lap(layout, controller, laps):
     """The graph's lock-step run in `layout`: run factor and the lap from the call to its end."""
     from thermal_mgmt.graph.launcher import RunOptions, run_graph
     bag = Path(tempfile.mkdtemp(prefix='bench_floor_')) / 'lockstep'
+    went = []
     t0 = time.monotonic()
     result = run_graph(RunOptions(controller=controller, lockstep=True, laps=laps,
-                                  processes=layout, bag_dir=str(bag)))
-    wall = time.monotonic() - t0
+                                  processes=layout, bag_dir=str(bag),
+                                  on_started=lambda run: went.append(time.monotonic())))
+    shutil.rmtree(bag.parent, ignore_errors=True)
     sim = result.info['simulated_s']
-    # from the call to the lap's last step: planning, start-up and run (stop, metrics after it)
-    to_lap_end = wall - result.wall_s + result.startup_s + result.run_s
+    # from the call to the lap's last step: planning, start-up and run (the stop and the
+    # metrics from the bag come after it)
+    to_lap_end = (went[0] - t0 + result.run_s) if went else None
     return {'ok': result.ok, 'crashed': result.crashed,
             'rtf_run': sim / result.run_s if result.run_s else None,
-            'to_lap_end_s': to_lap_end, 'startup_s': result.startup_s, 'run_s': result.run_s,
+            'to_lap_end_s': to_lap_end, 'startup_s': went[0] - t0 if went else None,
+            'run_s': result.run_s,
             'simulated_s': sim,
             'processes': len(result.info['process_groups']) + bool(result.info['in_launcher'])}
 
@@ -212,7 +217,7 @@ def main():
             print(f'{r["layout"]:10s} {r["processes"]:2d} processes, {r["process_hops"]} process '
                   f'hops/step: bare ring {r["ring_rtf"]:5.1f}x, graph {r["rtf_run"]:5.1f}x = '
                   f'{r["ratio"]:.2f} of the ring; {r["simulated_s"]:g} s lap in '
-                  f'{r["to_lap_end_s"]:.2f} s from the call ({r["startup_s"]:.2f} s start-up)'
+                  f'{r["to_lap_end_s"]:.2f} s from the call ({r["startup_s"]:.2f} s plan and start-up)'
                   + ('' if r['ok'] else f'  (run not ok: {r["crashed"]})'), flush=True)
         return 0
     rows = []
