@@ -217,7 +217,8 @@ def main():
             print(f'{r["layout"]:10s} {r["processes"]:2d} processes, {r["process_hops"]} process '
                   f'hops/step: bare ring {r["ring_rtf"]:5.1f}x, graph {r["rtf_run"]:5.1f}x = '
                   f'{r["ratio"]:.2f} of the ring; {r["simulated_s"]:g} s lap in '
-                  f'{r["to_lap_end_s"]:.2f} s from the call ({r["startup_s"]:.2f} s plan and start-up)'
+                  f'{r["to_lap_end_s"]:.2f} s from the call ({r["startup_s"]:.2f} s plan and '
+                  f'start-up)'
                   + ('' if r['ok'] else f'  (run not ok: {r["crashed"]})'), flush=True)
         return 0
     rows = []
