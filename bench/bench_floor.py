@@ -1,7 +1,7 @@
 """What rclpy and Fast DDS allow on this machine: lock-step rings of bare nodes, no model work.
 
     .venv/bin/python bench/bench_floor.py [--steps 5000] [--json]
-    .venv/bin/python bench/bench_floor.py --graph [--layouts per-node,single,ring] [--laps 1]
+    .venv/bin/python bench/bench_floor.py --graph [--layouts per-node,single,lockstep] [--laps 1]
 
 A ring of N nodes passes one std_msgs/Float64 around (node i subscribes /floor_ring_i, publishes
 /floor_ring_{i+1}), reliable, depth 100, EventsExecutor spun with spin_once, parameter services
@@ -20,6 +20,7 @@ from above.
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -156,16 +157,20 @@ def graph_lap(layout, controller, laps):
     """The graph's lock-step run in `layout`: run factor and the lap from the call to its end."""
     from thermal_mgmt.graph.launcher import RunOptions, run_graph
     bag = Path(tempfile.mkdtemp(prefix='bench_floor_')) / 'lockstep'
+    went = []
     t0 = time.monotonic()
     result = run_graph(RunOptions(controller=controller, lockstep=True, laps=laps,
-                                  processes=layout, bag_dir=str(bag)))
-    wall = time.monotonic() - t0
+                                  processes=layout, bag_dir=str(bag),
+                                  on_started=lambda run: went.append(time.monotonic())))
+    shutil.rmtree(bag.parent, ignore_errors=True)
     sim = result.info['simulated_s']
-    # from the call to the lap's last step: planning, start-up and run (stop, metrics after it)
-    to_lap_end = wall - result.wall_s + result.startup_s + result.run_s
+    # from the call to the lap's last step: planning, start-up and run (the stop and the
+    # metrics from the bag come after it)
+    to_lap_end = (went[0] - t0 + result.run_s) if went else None
     return {'ok': result.ok, 'crashed': result.crashed,
             'rtf_run': sim / result.run_s if result.run_s else None,
-            'to_lap_end_s': to_lap_end, 'startup_s': result.startup_s, 'run_s': result.run_s,
+            'to_lap_end_s': to_lap_end, 'startup_s': went[0] - t0 if went else None,
+            'run_s': result.run_s,
             'simulated_s': sim,
             'processes': len(result.info['process_groups']) + bool(result.info['in_launcher'])}
 
@@ -191,7 +196,7 @@ def main():
     p.add_argument('--steps', type=int, default=5000)
     p.add_argument('--graph', action='store_true',
                    help='the graph in each layout against the bare ring with its process hops')
-    p.add_argument('--layouts', default='per-node,single,ring',
+    p.add_argument('--layouts', default='per-node,single,plant_pump,lockstep',
                    help='comma-separated `run --processes` layouts (with --graph)')
     p.add_argument('--controller', default='ff_pid', help='active controller (with --graph)')
     p.add_argument('--laps', type=int, default=1, help='laps of the graph run (with --graph)')
@@ -212,7 +217,8 @@ def main():
             print(f'{r["layout"]:10s} {r["processes"]:2d} processes, {r["process_hops"]} process '
                   f'hops/step: bare ring {r["ring_rtf"]:5.1f}x, graph {r["rtf_run"]:5.1f}x = '
                   f'{r["ratio"]:.2f} of the ring; {r["simulated_s"]:g} s lap in '
-                  f'{r["to_lap_end_s"]:.2f} s from the call ({r["startup_s"]:.2f} s start-up)'
+                  f'{r["to_lap_end_s"]:.2f} s from the call ({r["startup_s"]:.2f} s plan and '
+                  f'start-up)'
                   + ('' if r['ok'] else f'  (run not ok: {r["crashed"]})'), flush=True)
         return 0
     rows = []
