@@ -7,13 +7,15 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from conftest import alive, cli_command, descendants, wait_for_line, write_test_lap
 from thermal_mgmt import analysis, paths
+from thermal_mgmt.model import physics
+from thermal_mgmt.model.combustion import CombustionModel
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
-from thermal_mgmt.model.simulate import Simulator
 
 
 @pytest.fixture
@@ -123,13 +125,25 @@ def test_killed_controller_falls_back_within_timeout(spawned, tmp_path):
     cmd_times = [t for t, _ in series.command]
     gaps = [b - a for a, b in zip(cmd_times, cmd_times[1:]) if a >= pid_times[-1] - 0.1]
     assert max(gaps[:20]) < 0.1
-    # the engine is protected: after the fallback the head stays below the maximum the
-    # mechanical pump reaches on this lap (same ratio as the run's mechanical candidate)
+    # the engine is protected: after the fallback the head follows the mechanical pump taken
+    # over from the state at the fallback (the model's own steps, from the recorded T and flow)
     cfg = load_config(paths.default_config_path())
-    limit_k = Simulator(cfg, load_lap(lap), cfg.control.period_s, 1).run(
-        'mechanical', ratio=result['run']['ratio_kg_s_rpm']).metrics['max_temperature_k']
-    after = series.temperature_k[series.log_s >= switches[0][0]]
-    assert after.size > 100 and after.max() < limit_k, (after.max(), limit_k)
+    dt, e, p = cfg.control.period_s, cfg.engine, cfg.pump
+    first = int(np.searchsorted(series.log_s, switches[0][0]))
+    temperature, flow = series.temperature_k[first], series.flow_kg_s[first - 1]
+    speeds, loads = load_lap(lap).steps(dt)
+    combustion = CombustionModel(cfg.combustion)
+    limit_k = temperature
+    for speed, full in zip(speeds[first:], loads[first:]):
+        command = physics.mechanical_flow(speed, result['run']['ratio_kg_s_rpm'])
+        flow = physics.pump_step(flow, command, dt, p.time_constant_s, p.min_flow_kg_s,
+                                 p.max_flow_kg_s)
+        temperature = physics.plant_step(temperature, flow, *combustion.point(speed, full), dt,
+                                         *e.plant_args())[0]
+        limit_k = max(limit_k, temperature)
+    after = series.temperature_k[first:]
+    # 0.05 K: the 30-100 ms of the takeover, when the pump still held the dead PID command
+    assert after.size > 100 and after.max() < limit_k + 0.05, (after.max(), limit_k)
 
 
 def test_killed_controller_falls_back_in_lockstep(spawned, tmp_path):
