@@ -92,7 +92,6 @@ def test_two_launchers_and_a_hardware_pump(tmp_path, spawned):
     assert counts[topics.HEAD_TEMPERATURE] == steps
     # the mechanical candidate of launcher B ran through the whole run
     assert counts[topics.candidate_command_topic('mechanical')] >= 0.9 * steps
-    # every recorded pump flow is the rig's answer, and every answer of the rig is recorded; it
-    # answered through the run (the manager, stopped first, may send its last command or two
-    # after the plant's last step was counted)
-    assert set(flows) <= set(answered) and len(flows) == len(answered) >= 0.95 * steps
+    # the recorded pump flows are the rig's answers, in order, through the run (a rig that lags
+    # on a loaded machine may still answer queued commands after the recorder closed)
+    assert flows == answered[:len(flows)] and len(flows) >= 0.95 * steps

@@ -39,6 +39,8 @@ PER_NODE, SINGLE = 'per-node', 'single'
 # process (no step crosses a process, no discovery at start-up: the shortest lap and the least
 # CPU, docs/graph_layer.md)
 REALTIME_LAYOUT, LOCKSTEP_LAYOUT = PER_NODE, SINGLE
+# topics our nodes publish only for the timing metrics (`analysis.timing_metrics`)
+STAMP_TOPICS = (topics.PUMP_FLOW_STAMP,)
 # the nodes that are not candidates, in ring order (lap player first, recorder last)
 CORE_NODES = ('lap_player', 'engine_plant', 'controller_manager', 'pump_actuator')
 FEEDFORWARD_NODE = 'feedforward_controller'
@@ -277,6 +279,11 @@ class GraphPlan:
         self.nodes = self._nodes()
         self.split = GraphSplit([spec.name for spec in self.nodes], opts.without, opts.only,
                                 opts.lockstep, opts.rate)
+        for spec in self.nodes:
+            # hardware in a node's place is expected on the node's interface, not on the stamps
+            # our own node writes for the timing metrics
+            if spec.name in self.split.hardware:
+                spec.pubs = tuple(t for t in spec.pubs if t not in STAMP_TOPICS)
         if self.records and Path(self.bag_dir).exists() and any(Path(self.bag_dir).iterdir()):
             raise UserError(f'--bag {self.bag_dir}: exists and is not empty; '
                             f'choose a new directory')
