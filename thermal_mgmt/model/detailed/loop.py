@@ -1,0 +1,128 @@
+"""Offline closed loop on any `model.plant.Plant`: the lumped kernel's strategies, plant-agnostic.
+
+Strategies are stepped through the plant interface with the control laws' one home (`pid.Pid`,
+the `physics` pump and laws).
+
+The order of a step is the ring's (model/kernel.py): T_k -> command u_k -> pump m_{k+1} ->
+plant.step(m_{k+1}, op_k). The feed-forward law is the lumped one, whatever the plant.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from thermal_mgmt.errors import UserError
+from thermal_mgmt.model import physics
+from thermal_mgmt.model.combustion import CombustionModel
+from thermal_mgmt.model.lap import steps_per_lap
+from thermal_mgmt.model.metrics import lap_metrics
+from thermal_mgmt.model.pid import Pid
+
+STRATEGIES = ('mechanical', 'feedforward', 'pid', 'ff_pid')
+
+
+@dataclass
+class PlantRun:
+    """The scored lap of a run: command-position series and metrics, every position, regions."""
+
+    time_s: np.ndarray
+    series: dict
+    metrics: dict
+    positions: dict
+    position_series_k: np.ndarray
+    region_heat_flow_w: np.ndarray
+
+
+def position_metrics(names, series_k):
+    """{name: {mean, std, min, max temperature K}} of a (positions x samples) array."""
+    return {name: {'mean_temperature_k': float(row.mean()), 'std_temperature_k': float(row.std()),
+                   'min_temperature_k': float(row.min()), 'max_temperature_k': float(row.max())}
+            for name, row in zip(names, series_k)}
+
+
+class PlantLoop:
+    """A lap prepared for closed-loop runs of one plant at one dt."""
+
+    def __init__(self, config, lap, plant, dt_s=None):
+        self.config, self.lap, self.plant = config, lap, plant
+        self.dt_s = float(dt_s if dt_s is not None else config.control.period_s)
+        if not 0 < self.dt_s <= 1.0:
+            raise UserError(f'--dt {self.dt_s}: the step must be in (0, 1] s')
+        self.steps_per_lap = steps_per_lap(lap, self.dt_s)
+        self.speed_rpm, self.full_load = lap.steps(self.dt_s)
+        self.alpha_c, self.act = CombustionModel(config.combustion).at(self.speed_rpm,
+                                                                       self.full_load)
+
+    def feedforward(self, targets):
+        """The lumped feed-forward flow at every step of the lap."""
+        e, p = self.config.engine, self.config.pump
+        return np.array([physics.feedforward_flow(a, t_mod, target, e.area_ratio_chi,
+                                                  e.reference_htc_w_m2_k, e.reference_flow_kg_s,
+                                                  e.reynolds_exponent, e.inlet_water_temperature_k,
+                                                  p.min_flow_kg_s, p.max_flow_kg_s)
+                         for a, t_mod, target in zip(self.alpha_c, self.act, targets)])
+
+    def run(self, strategy, target_k=None, target_coasting_k=None, ratio=None, pid_params=None,
+            laps=1, flow_kg_s=None, state=None):
+        """Run `laps` laps from the plant's current state (or `state`); score the last.
+
+        `flow_kg_s` is the pump's flow at the start (default: the config's initial flow).
+        Returns a PlantRun; the plant is left at the end of the run.
+        """
+        if strategy not in STRATEGIES:
+            raise UserError(f'unknown strategy "{strategy}" (allowed: {", ".join(STRATEGIES)})')
+        if strategy == 'mechanical' and ratio is None:
+            raise UserError('the mechanical strategy needs its ratio (kg/s per rpm)')
+        control, pump = self.config.control, self.config.pump
+        target_k = control.target_k if target_k is None else float(target_k)
+        target_coasting_k = target_k if target_coasting_k is None else float(target_coasting_k)
+        targets = np.where(self.full_load, target_k, target_coasting_k)
+        ff = (self.feedforward(targets) if strategy in ('feedforward', 'ff_pid')
+              else np.zeros(self.steps_per_lap))
+        if state is not None:
+            self.plant.set_state(state)
+        plant = self.plant
+        flow = self.config.initial_flow_kg_s if flow_kg_s is None else float(flow_kg_s)
+        decay = physics.pump_decay(self.dt_s, pump.time_constant_s)
+        pid = None
+        if strategy in ('pid', 'ff_pid'):
+            pid = Pid(pid_params or control.pid, pump.min_flow_kg_s, pump.max_flow_kg_s)
+            pid.reset(flow, targets[0], plant.temperature_k,
+                      ff[0] if strategy == 'ff_pid' else 0.0)
+        n = self.steps_per_lap
+        out = np.empty((5, n))
+        positions = np.empty((len(plant.position_names), n))
+        regions = np.empty((len(plant.region_names), n))
+        for lap_index in range(laps):
+            scored = lap_index == laps - 1
+            current_positions = plant.position_temperatures_k()
+            for k in range(n):
+                current = plant.temperature_k
+                if strategy == 'mechanical':
+                    command = ratio * self.speed_rpm[k]
+                elif strategy == 'feedforward':
+                    command = ff[k]
+                else:
+                    command = pid.update(targets[k], current, self.dt_s,
+                                         ff[k] if strategy == 'ff_pid' else 0.0)
+                flow = physics.pump_advance(flow, command, decay, pump.min_flow_kg_s,
+                                            pump.max_flow_kg_s)
+                result = plant.step(flow, self.speed_rpm[k], bool(self.full_load[k]), self.dt_s)
+                if scored:
+                    out[:, k] = (current, result.water_temperature_k, result.heat_flow_w, flow,
+                                 command)
+                    positions[:, k] = current_positions
+                    regions[:, k] = result.region_heat_flow_w
+                current_positions = result.position_temperatures_k
+        keys = ('temperature_k', 'water_temperature_k', 'heat_flow_w', 'flow_kg_s', 'command_kg_s')
+        series = dict(zip(keys, out))
+        series.update(speed_rpm=self.speed_rpm, full_load=self.full_load, target_k=targets,
+                      nominal_flow_kg_s=ff)
+        metrics = lap_metrics(series['temperature_k'], series['flow_kg_s'], series['heat_flow_w'],
+                              self.lap.duration_s, self.config.hydraulics)
+        return PlantRun(np.arange(n) * self.dt_s, series, metrics,
+                        position_metrics(plant.position_names, positions), positions, regions)
+
+    def region_heat_kw(self, run):
+        """{region: lap-mean gas-side heat flow kW} of a run."""
+        return {name: float(row.mean()) / 1e3
+                for name, row in zip(self.plant.region_names, run.region_heat_flow_w)}

@@ -1,0 +1,158 @@
+"""The engine plant interface: what the offline loop and the engine_plant node step.
+
+A plant holds the solid's state T_k. One `step(flow_kg_s, speed_rpm, full_load, dt_s)` is one
+step of the ring (model/kernel.py, nodes/engine_plant.py): the pump's answer m_{k+1} and the
+operating point op_k are held over the step, and the plant advances T_k -> T_{k+1}. The result
+carries T_{k+1} at the command position and at every measurement position, and the water
+temperature, heat flow to the water and gas-side heat flow per region *of step k*, as the plant's
+integration scheme defines them (the lumped plant: at T_k, as `physics.plant_step` returns them;
+the detailed plant, backward Euler: at T_{k+1}, so its lap energy closes exactly).
+
+Implementations: `lumped` (the paper's lumped capacity, `physics.plant_step`) and `detailed` (the
+3D finite-volume head, `model.detailed`). A third plant (e.g. a user's FMU through fmpy) is any
+class with this interface; `make_plant(config, 'package.module:factory')` imports it, so neither
+nodes nor controllers change (docs/detailed_model.md, "Your own plant").
+"""
+import importlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from thermal_mgmt.errors import UserError
+from thermal_mgmt.model import physics
+from thermal_mgmt.model.combustion import CombustionModel
+
+PLANT_KINDS = ('lumped', 'detailed')
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one plant step reports (SI, K and W).
+
+    `temperature_k` and `position_temperatures_k` are T_{k+1} (after the step);
+    `water_temperature_k`, `heat_flow_w` (solid -> water) and `region_heat_flow_w` (gas -> solid,
+    per region, in `Plant.region_names` order) belong to step k.
+    """
+
+    temperature_k: float
+    water_temperature_k: float
+    heat_flow_w: float
+    position_temperatures_k: np.ndarray
+    region_heat_flow_w: np.ndarray
+
+
+class Plant:
+    """Interface of an engine plant (subclass it or provide the same attributes and methods).
+
+    Attributes: `kind` (str), `position_names` (tuple, fixed order), `command_position` (one of
+    them: the temperature the controllers see), `region_names` (tuple, fixed order).
+    """
+
+    kind = 'abstract'
+    position_names = ()
+    command_position = ''
+    region_names = ()
+
+    def reset(self, initial_temperature_k=None):
+        """Start again from a uniform solid at `initial_temperature_k` (default: config)."""
+        raise NotImplementedError
+
+    @property
+    def temperature_k(self):
+        """T_k at the command position."""
+        raise NotImplementedError
+
+    def position_temperatures_k(self):
+        """T_k at every measurement position (array in `position_names` order)."""
+        raise NotImplementedError
+
+    def get_state(self):
+        """A copy of the solid's state (opaque; for `set_state`, e.g. a periodic start)."""
+        raise NotImplementedError
+
+    def set_state(self, state):
+        """Continue from a state `get_state` returned."""
+        raise NotImplementedError
+
+    def step(self, flow_kg_s, speed_rpm, full_load, dt_s):
+        """Advance one step with the flow m_{k+1} and operating point op_k held; a StepResult."""
+        raise NotImplementedError
+
+
+class LumpedPlant(Plant):
+    """The paper's lumped head (eqs. DGL_MOdelLumped, TW_Approx): one position, one region.
+
+    The region heat flow is the combustion side chi <alpha_c> (T_mod - T_k) A_w.
+    """
+
+    kind = 'lumped'
+    position_names = ('head',)
+    command_position = 'head'
+    region_names = ('head',)
+
+    def __init__(self, config):
+        self.config = config
+        self._combustion = CombustionModel(config.combustion)
+        self._engine = config.engine.plant_args()
+        self.reset()
+
+    def reset(self, initial_temperature_k=None):
+        """Start from `initial_temperature_k` (default: config engine.initial_temperature_k)."""
+        self._t = float(self.config.engine.initial_temperature_k if initial_temperature_k is None
+                        else initial_temperature_k)
+
+    @property
+    def temperature_k(self):
+        """T_k of the lumped head."""
+        return self._t
+
+    def position_temperatures_k(self):
+        """The one position's T_k."""
+        return np.array([self._t])
+
+    def get_state(self):
+        """The head temperature T_k."""
+        return self._t
+
+    def set_state(self, state):
+        """Continue from a head temperature."""
+        self._t = float(state)
+
+    def step(self, flow_kg_s, speed_rpm, full_load, dt_s):
+        """`physics.plant_step` (exact exponential step); water and heat at T_k."""
+        alpha_c, act = self._combustion.point(speed_rpm, full_load)
+        engine = self.config.engine
+        gas_w = engine.area_ratio_chi * alpha_c * (act - self._t) * engine.water_wetted_area_m2
+        t_next, water_k, heat_w = physics.plant_step(self._t, flow_kg_s, alpha_c, act, dt_s,
+                                                     *self._engine)
+        self._t = t_next
+        return StepResult(t_next, water_k, heat_w, np.array([t_next]), np.array([gas_w]))
+
+
+def _import_factory(kind):
+    module_name, _, attribute = kind.partition(':')
+    try:
+        factory = getattr(importlib.import_module(module_name), attribute)
+    except (ImportError, AttributeError) as exc:
+        raise UserError(f'plant "{kind}": cannot import it ({exc}); allowed: '
+                        f'{", ".join(PLANT_KINDS)} or package.module:factory') from None
+    return factory
+
+
+def make_plant(config, kind='lumped', **options):
+    """A plant of `kind`: 'lumped', 'detailed' or 'package.module:factory'.
+
+    A factory is called as factory(config, **options); the detailed plant's options are those of
+    `detailed.plant.DetailedPlant`.
+    """
+    if kind == 'lumped':
+        if options:
+            raise UserError(f'plant "lumped" takes no options (got {", ".join(sorted(options))})')
+        return LumpedPlant(config)
+    if kind == 'detailed':
+        from thermal_mgmt.model.detailed.plant import DetailedPlant
+        return DetailedPlant(config, **options)
+    if ':' in kind:
+        return _import_factory(kind)(config, **options)
+    raise UserError(f'unknown plant "{kind}" (allowed: {", ".join(PLANT_KINDS)} or '
+                    'package.module:factory)')
