@@ -2,6 +2,7 @@
 import numpy as np
 
 from thermal_mgmt.atomic import atomic_output
+from thermal_mgmt.cli import detailed
 from thermal_mgmt.cli.common import (add_model_options, format_metrics, make_simulator, print_json,
                                      temperature_option)
 from thermal_mgmt.errors import UserError
@@ -32,6 +33,7 @@ def register(sub):
                    help='lap maximum of the mechanical reference (default: config, 407 K)')
     p.add_argument('--csv', metavar='FILE', help='write the last lap time series')
     p.add_argument('--plot', metavar='PNG', help='plot the last lap against the reference')
+    detailed.add_plant_options(p)
     p.set_defaults(func=simulate)
 
     t = sub.add_parser('tune', help='linearise at an operating point; Kessler PID gains',
@@ -67,6 +69,8 @@ def run_case(args):
 
 def simulate(args):
     """Run `simulate`."""
+    if detailed.wants_detailed(args):
+        return detailed.simulate(args)
     result, reference, sim = run_case(args)
     saving_kw, share = heat_saving(result.metrics, reference.metrics)
     metrics = dict(result.metrics, heat_saving_kw=saving_kw)

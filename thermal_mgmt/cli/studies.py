@@ -81,7 +81,9 @@ def _positive_int(option, value, low=1):
 def _sweep(args):
     from thermal_mgmt import studies
     targets = studies.parse_targets(args.targets)
-    from thermal_mgmt.cli import common
+    from thermal_mgmt.cli import common, detailed
+    if detailed.wants_detailed(args):
+        return detailed.sweep(args, targets)
     simulator = common.make_simulator(args)
     pid_params = simulator.config.control.pid
     for target in (targets[0], targets[-1]):
@@ -175,6 +177,9 @@ def _montecarlo(args):
     _positive_int('--best', args.best)
     _positive_int('--chunk', args.chunk)
     simulator, pid_params = load_simulator(args)
+    from thermal_mgmt.cli import detailed
+    if detailed.wants_detailed(args):
+        simulator, args.chunk = detailed.SetRunner(args, simulator), 1
     simulator._targets(args.target, args.target_coasting)  # validate before the long run
     gains = studies.sample_gains(args.samples, args.seed, ranges, args.sampler)
     started = time.perf_counter()
@@ -263,6 +268,8 @@ def register(subparsers):
     sweep.add_argument('--csv', metavar='FILE', help='write the rows as CSV')
     sweep.add_argument('--plot', metavar='PNG', help='write the feasible-range figure')
     common.add_model_options(sweep)  # --strategy, --config, --lap, --laps, --dt, --anti-windup, --kp/--ki/--kd, --json
+    from thermal_mgmt.cli.detailed import add_plant_options
+    add_plant_options(sweep)
     sweep.set_defaults(func=_sweep)
 
     mc = subparsers.add_parser(
@@ -294,6 +301,7 @@ def register(subparsers):
     mc.add_argument('--chunk', type=int, default=2048, metavar='N',
                     help='sets per compiled call (bounds memory; default 2048)')
     add_model_options(mc)
+    add_plant_options(mc)
     mc.set_defaults(func=_montecarlo)
     # Let negative ranges such as `--kp -3:-0.5` through as values (argparse only knows plain
     # negative numbers); the form `--kp=-3:-0.5` works in any case.

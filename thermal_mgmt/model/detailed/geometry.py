@@ -1,0 +1,170 @@
+"""The head as a labelled Cartesian grid, generated from `detailed.geometry` and `detailed.mesh`.
+
+Axes: x along the crankshaft (cylinder c's axis at x_c = (c + 1/2) pitch), y across (intake side
+y < 0, exhaust side y > 0), z up from the gas face of the deck (z = 0). Below the deck, the upper
+wet liners (the chamber inside, the block jacket outside); above it, the head: deck, water jacket
+with the ports passing through it (one wall of solid around every port), roof. Every cell gets a
+label: a solid material or a void type. Grid lines are graded: `surface_cell_m` at the gas face
+and at the port roof (so the cell centres there lie 1 mm deep), `max_cell_m` elsewhere; refining
+splits every cell into `refine` equal parts per direction.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+# Void labels (no unknowns) and solid labels (index into SOLIDS + FIRST_SOLID).
+OUTSIDE, CHAMBER, EXHAUST_PORT, INTAKE_PORT, HEAD_JACKET, BLOCK_JACKET = range(6)
+FIRST_SOLID = 10
+SOLIDS = ('head', 'valve', 'seat', 'liner')
+HEAD, VALVE, SEAT, LINER = (FIRST_SOLID + i for i in range(len(SOLIDS)))
+JACKETS = ('head', 'block')
+
+LINER_POSITION_BELOW_DECK_M = 0.005   # liner-top positions: this far below the deck plane
+
+
+@dataclass(frozen=True)
+class Position:
+    """A measurement position: a point on a surface, the inward normal axis, and its depth."""
+
+    name: str
+    surface_point_m: tuple
+    normal_axis: int
+    normal_sign: int
+    depth_m: float
+
+
+@dataclass
+class Grid:
+    """Cell faces per axis (m), cell labels (nx, ny, nz), cylinder index of every cell."""
+
+    edges: tuple
+    labels: np.ndarray
+    cylinder: np.ndarray
+    positions: tuple
+    liner_area_m2: float      # analytic gas-side liner area per cylinder (staircase correction)
+
+    @property
+    def shape(self):
+        """(nx, ny, nz)."""
+        return self.labels.shape
+
+    def centres(self, axis):
+        """Cell centres along an axis (m)."""
+        e = self.edges[axis]
+        return 0.5 * (e[1:] + e[:-1])
+
+    def widths(self, axis):
+        """Cell widths along an axis (m)."""
+        return np.diff(self.edges[axis])
+
+
+def _graded(lo, hi, planes, fine, h_max, h_fine, growth=1.35):
+    """Grid lines on [lo, hi] through every plane; cells grow from h_fine at `fine` planes."""
+    points = sorted({lo, hi, *[p for p in planes if lo < p < hi]})
+    merged = [points[0]]
+    for p in points[1:]:
+        if p - merged[-1] > 0.25 * h_fine:
+            merged.append(p)
+    merged[-1] = hi
+    fine = [f for f in fine if lo - 1e-12 <= f <= hi + 1e-12]
+    lines = [merged[0]]
+    for a, b in zip(merged, merged[1:]):
+        s = np.linspace(a, b, 2001)
+        dist = np.min([np.abs(s - f) for f in fine], axis=0) if fine else np.full(s.size, np.inf)
+        h = np.minimum(h_max, h_fine + (growth - 1.0) * dist)
+        cumulative = np.concatenate([[0.0], np.cumsum(0.5 * (1 / h[1:] + 1 / h[:-1]) * np.diff(s))])
+        n = max(1, int(round(cumulative[-1])))
+        lines.extend(np.interp(np.arange(1, n + 1) * cumulative[-1] / n, cumulative, s)[:-1])
+        lines.append(b)
+    return np.array(lines)
+
+
+def _refine(lines, factor):
+    if factor == 1:
+        return lines
+    parts = [np.linspace(a, b, factor + 1)[:-1] for a, b in zip(lines, lines[1:])]
+    return np.concatenate(parts + [lines[-1:]])
+
+
+def build_grid(params):
+    """The labelled grid of a DetailedParams."""
+    g, mesh = params.geometry, params.mesh
+    h_max, h_fine, factor = mesh['max_cell_m'], mesh['surface_cell_m'], mesh['refine']
+    n_cyl, pitch = g['cylinders'], g['cylinder_pitch_m']
+    radius = g['bore_m'] / 2
+    liner_out = radius + g['liner_thickness_m']
+    jacket_out = liner_out + g['liner_jacket_width_m']
+    half_w = g['head_width_m'] / 2
+    deck, top_jacket = g['deck_thickness_m'], g['deck_thickness_m'] + g['jacket_height_m']
+    top = top_jacket + g['roof_thickness_m']
+    ox, oy = g['valve_offset_x_m'], g['valve_offset_y_m']
+
+    # x: uniform, an odd number of cells per pitch so every cylinder axis is a cell centre.
+    per_pitch = 2 * int(round(pitch / (2 * h_max))) + 1
+    x = np.linspace(0.0, n_cyl * pitch, n_cyl * per_pitch + 1)
+    y_planes = [s * p for s in (-1, 1) for p in (radius, liner_out, jacket_out, oy,
+                                                 half_w - g['wall_thickness_m'])]
+    y = _graded(-half_w, half_w, y_planes, [-radius, radius], h_max, h_fine)
+    # The layer between the jacket floor and the port floor is two cells: water under a port wall.
+    z_planes = [0.0, g['valve_thickness_m'], deck, 0.5 * (deck + g['port_floor_m']), g['port_floor_m'],
+                g['port_roof_m'], top_jacket]
+    z = _graded(-g['liner_length_m'], top, z_planes, [0.0, g['port_roof_m']], h_max, h_fine)
+    edges = tuple(_refine(e, factor) for e in (x, y, z))
+
+    xc, yc, zc = (0.5 * (e[1:] + e[:-1]) for e in edges)
+    X, Y, Z = np.meshgrid(xc, yc, zc, indexing='ij')
+    cylinder = np.clip((X // pitch).astype(int), 0, n_cyl - 1)
+    dx = X - (cylinder + 0.5) * pitch
+    r = np.hypot(dx, Y)
+    labels = np.full(X.shape, OUTSIDE, dtype=np.int8)
+    below = Z < 0
+    labels[below & (r < jacket_out)] = BLOCK_JACKET
+    labels[below & (r < liner_out)] = LINER
+    labels[below & (r < radius)] = CHAMBER
+    # The neighbour cylinder's liner wins over this one's jacket between the bores.
+    for shift in (-1, 1):
+        other = np.hypot(X - (cylinder + shift + 0.5) * pitch, Y)
+        valid = (cylinder + shift >= 0) & (cylinder + shift < n_cyl)
+        labels[below & valid & (other < liner_out) & (labels == BLOCK_JACKET)] = LINER
+
+    head = (Z >= 0) & (np.abs(Y) <= half_w)
+    labels[head] = HEAD
+    ports = np.zeros(X.shape, dtype=bool)
+    for side, port, diameter in ((1, EXHAUST_PORT, g['exhaust_valve_diameter_m']),
+                                 (-1, INTAKE_PORT, g['intake_valve_diameter_m'])):
+        r_valve = diameter / 2
+        mask = np.zeros(X.shape, dtype=bool)
+        for sx in (-1, 1):
+            rv = np.hypot(dx - sx * ox, Y - side * oy)
+            disc = head & (Z < g['valve_thickness_m'])
+            labels[disc & (rv < r_valve + g['seat_width_m'])] = SEAT
+            labels[disc & (rv < r_valve)] = VALVE
+            mask |= (head & (rv < g['port_throat_ratio'] * r_valve) & (Z >= g['valve_thickness_m'])
+                     & (Z < g['port_roof_m']))
+        mask |= (head & (np.abs(dx) < ox) & (side * Y >= oy) & (Z >= g['port_floor_m'])
+                 & (Z < g['port_roof_m']))
+        labels[mask] = port
+        ports |= mask
+    # Port walls: at least one coarse cell of solid between port gas and jacket water.
+    wall_cells = max(1, int(round(g['wall_thickness_m'] / h_max))) * factor
+    walls = ndimage.binary_dilation(ports, structure=ndimage.generate_binary_structure(3, 1),
+                                    iterations=wall_cells) & ~ports
+    outer = ((np.abs(Y) > half_w - g['wall_thickness_m']) | (X < g['wall_thickness_m'])
+             | (X > n_cyl * pitch - g['wall_thickness_m']))
+    jacket = head & (Z >= deck) & (Z < top_jacket) & ~ports & ~walls & ~outer
+    labels[jacket] = HEAD_JACKET
+
+    depth = params.positions['depth_m']
+    positions = []
+    for c in range(n_cyl):
+        x_c = (c + 0.5) * pitch
+        n = c + 1
+        positions += [
+            Position(f'indy_{n}', (x_c, oy, 0.0), 2, 1, depth),
+            Position(f'intake_deck_{n}', (x_c, -oy, 0.0), 2, 1, depth),
+            Position(f'exhaust_roof_{n}', (x_c, 0.5 * (oy + half_w), g['port_roof_m']), 2, 1, depth),
+            Position(f'liner_top_{n}', (x_c, radius, -LINER_POSITION_BELOW_DECK_M), 1, 1, depth),
+        ]
+    return Grid(edges, labels, cylinder, tuple(positions),
+                liner_area_m2=2 * np.pi * radius * g['liner_length_m'])

@@ -1,0 +1,198 @@
+"""The detailed plant as a `model.plant.Plant`: boundary conditions per step, full model or ROM.
+
+Per step (flow m_{k+1}, speed n_k, load state held): gas faces get h = factor_region <alpha_c>(n,
+load) with T_mod (chamber) or the exhaust gas temperature (ports); water faces get h =
+alpha_ref,jacket (m / m_ref)^m with their segment's water temperature. The water warms along each
+jacket (head, block; the flow split by `water.block_flow_fraction`) from the inlet temperature,
+cylinder after cylinder: segment c's temperature is its inlet plus half its own rise, from the
+heat each segment took in the previous step (lagged by one step: the water's own capacity is not
+modelled, so this is the only coupling, and dt 10 -> 5 ms shows it is negligible).
+
+The reported water temperature is the mixed outlet, T_wi + Q / (m c_pw); the heat flows are the
+backward-Euler fluxes of the step (at T_{k+1}), so gas in = water out + stored exactly.
+"""
+import os
+
+import numpy as np
+
+from thermal_mgmt.model.combustion import CombustionModel
+from thermal_mgmt.model.detailed.assemble import GAS, REGIONS, WATER, EXHAUST_GAS, assemble
+from thermal_mgmt.model.detailed.params import load_detailed
+from thermal_mgmt.model.plant import Plant, StepResult
+from thermal_mgmt.paths import config_dir
+
+
+def default_detailed_path():
+    """The shipped detailed-plant params-file."""
+    return config_dir() / 'detailed.yaml'
+
+
+class Boundary:
+    """Group conductances per area and source temperatures of one step."""
+
+    def __init__(self, config, params, system):
+        self.config, self.params, self.system = config, params, system
+        self._combustion = CombustionModel(config.combustion)
+        engine = config.engine
+        self._gas = system.group_kind == GAS
+        self._water = system.group_kind == WATER
+        self._exhaust = self._gas & (system.group_source == EXHAUST_GAS)
+        self._chamber = self._gas & ~self._exhaust
+        self._segment = np.where(self._water, system.group_source, 0)
+        # One id per source temperature: 0 chamber gas, 1 exhaust gas, 2 + water segment.
+        self.source_ids = np.where(self._water, 2 + self._segment, np.where(self._exhaust, 1, 0))
+        self._scale = system.group_scale
+        self._resistance = system.group_resistance
+        self.total_area = np.asarray(system.group_area.sum(axis=1)).ravel()
+        self._region = system.group_region
+        self.n_segments = len(system.segment_names)
+        fraction = params.water['block_flow_fraction']
+        n_cyl = params.geometry['cylinders']
+        self._jacket_fraction = np.repeat([1.0 - fraction, fraction], n_cyl)
+        # Water runs along each jacket from the inlet end: cylinder 1 or cylinder N first.
+        self._direction = 1 if params.water['inlet_end'] == 'first' else -1
+        order = np.arange(self.n_segments).reshape(2, n_cyl)
+        if self._direction < 0:
+            order = order[:, ::-1]
+        self._order = order.ravel()
+        self._first_of_jacket = np.isin(np.arange(self.n_segments), order[:, 0])
+        self._inlet = engine.inlet_water_temperature_k
+        self._cp = engine.water_heat_capacity_j_kg_k
+        self._m_ref, self._exp = engine.reference_flow_kg_s, engine.reynolds_exponent
+        gas = params.gas
+        self._t_exhaust = (gas['exhaust_coasting_temperature_k'], gas['exhaust_full_load_temperature_k'])
+
+    def water_temperatures(self, flow_kg_s, segment_heat_w):
+        """Segment water temperatures from the segments' heat (W) and the flow."""
+        flow_j = self._jacket_fraction * flow_kg_s * self._cp
+        rise = segment_heat_w / flow_j
+        inlet = np.empty(self.n_segments)
+        for s in self._order:
+            upstream = s - self._direction
+            inlet[s] = self._inlet if self._first_of_jacket[s] else inlet[upstream] + rise[upstream]
+        return inlet + 0.5 * rise
+
+    def conditions(self, flow_kg_s, speed_rpm, full_load, segment_heat_w):
+        """(gamma per group W/(m^2 K), source temperature per group K)."""
+        alpha_c, act = self._combustion.point(speed_rpm, full_load)
+        water_scale = (flow_kg_s / self._m_ref) ** self._exp
+        h = self._scale * np.where(self._gas, alpha_c, water_scale)
+        gamma = h / (1.0 + h * self._resistance)
+        t_water = self.water_temperatures(flow_kg_s, segment_heat_w)
+        source = np.where(self._chamber, act, np.where(self._exhaust, self._t_exhaust[int(full_load)],
+                                                       t_water[self._segment]))
+        return gamma, source
+
+    def heat(self, gamma, source, a_dot_t):
+        """Heat into the solid per group (W): gamma (A_g T_g - a_g . T)."""
+        return gamma * (self.total_area * source - a_dot_t)
+
+    def summary(self, group_heat_w):
+        """(per-region gas heat W, per-segment heat to water W)."""
+        regions = np.bincount(self._region[self._gas], group_heat_w[self._gas], len(REGIONS))
+        segments = -np.bincount(self._segment[self._water], group_heat_w[self._water],
+                                self.n_segments)
+        return regions, segments
+
+
+class DetailedPlant(Plant):
+    """The 3D head; `engine` 'rom' (default from config) or 'full'.
+
+    Options: `detailed` (a DetailedParams; default: config/detailed.yaml or the file named by
+    `detailed_path`), `engine`, `mesh_refine`, `command_position`.
+    """
+
+    kind = 'detailed'
+    region_names = REGIONS
+
+    def __init__(self, config, detailed=None, detailed_path=None, engine=None, mesh_refine=None,
+                 command_position=None, rom_cache=True):
+        from thermal_mgmt.errors import UserError
+        params = detailed or load_detailed(detailed_path or default_detailed_path())
+        if mesh_refine is not None:
+            params = params.refined(mesh_refine)
+        if engine is not None:
+            params = params.with_engine(engine)
+        self.config, self.params = config, params
+        self.system = assemble(params)
+        self.position_names = self.system.position_names
+        command = command_position or params.positions['command']
+        if command not in self.position_names:
+            raise UserError(f'{params.source}: detailed.positions.command = {command!r}: not a '
+                            f'position (allowed: {", ".join(self.position_names)})')
+        self.command_position = command
+        self._command = self.position_names.index(command)
+        self.boundary = Boundary(config, params, self.system)
+        if params.solver['engine'] == 'full':
+            from thermal_mgmt.model.detailed.solver import FullModel
+            self.model = FullModel(self.system, params.solver['cg_tolerance_k'])
+        else:
+            from thermal_mgmt.model.detailed.rom import reduced_model
+            self.model = reduced_model(self.system, self.boundary, params, config,
+                                       cache=rom_cache and os.environ.get('THERMAL_MGMT_ROM_CACHE', '1') != '0')
+        self.reset()
+
+    def reset(self, initial_temperature_k=None):
+        """Uniform solid at `initial_temperature_k` (default config), water heat from zero."""
+        t0 = self.config.engine.initial_temperature_k if initial_temperature_k is None else initial_temperature_k
+        self._state = self.model.reset(t0)
+        self._segment_heat = np.zeros(self.boundary.n_segments)
+        self._positions = self.model.outputs(self._state)[0]
+
+    @property
+    def temperature_k(self):
+        """T_k at the command position."""
+        return float(self._positions[self._command])
+
+    def position_temperatures_k(self):
+        """T_k at every position."""
+        return self._positions.copy()
+
+    def get_state(self):
+        """(model state, segment heats): copies."""
+        return self._state.copy(), self._segment_heat.copy()
+
+    def set_state(self, state):
+        """Continue from `get_state`'s value."""
+        self._state, self._segment_heat = state[0].copy(), state[1].copy()
+        self.model.reset(0.0)
+        self._positions = self.model.outputs(self._state)[0]
+
+    def steady_start(self, flow_kg_s, speed_rpm, full_load):
+        """Start from the steady state of the lap-mean boundary at a constant flow.
+
+        The conductances and gamma x source temperatures are averaged over the given steps (a
+        lap); the water heating is iterated to its steady value. A periodic start: one warm-up
+        lap from here leaves the slow modes settled.
+        """
+        segment_heat = np.zeros(self.boundary.n_segments)
+        for _ in range(4):
+            gamma_sum = 0.0
+            weighted_sum = 0.0
+            for speed, full in zip(speed_rpm, full_load):
+                gamma, source = self.boundary.conditions(flow_kg_s, speed, bool(full), segment_heat)
+                gamma_sum = gamma_sum + gamma
+                weighted_sum = weighted_sum + gamma * source
+            gamma, weighted = gamma_sum / len(speed_rpm), weighted_sum / len(speed_rpm)
+            state = self.model.steady(gamma, weighted)
+            a_dot_t = self.model.outputs(state)[1]
+            segment_heat = self.boundary.summary(weighted * self.boundary.total_area - gamma * a_dot_t)[1]
+        self._state, self._segment_heat = state, segment_heat
+        self._positions = self.model.outputs(state)[0]
+
+    def stored_j(self):
+        """Heat stored in the solid, sum C_i T_i (J)."""
+        return self.model.stored_j(self._state)
+
+    def step(self, flow_kg_s, speed_rpm, full_load, dt_s):
+        """One backward-Euler step of the head with flow and operating point held."""
+        gamma, source = self.boundary.conditions(flow_kg_s, speed_rpm, full_load, self._segment_heat)
+        self._state = self.model.solve(self._state, gamma, source, dt_s)
+        self._positions, a_dot_t = self.model.outputs(self._state)
+        regions, segments = self.boundary.summary(self.boundary.heat(gamma, source, a_dot_t))
+        self._segment_heat = segments
+        heat_w = float(segments.sum())
+        water_k = self.config.engine.inlet_water_temperature_k + heat_w / (
+            flow_kg_s * self.config.engine.water_heat_capacity_j_kg_k)
+        return StepResult(float(self._positions[self._command]), water_k, heat_w,
+                          self._positions.copy(), regions)

@@ -1,0 +1,181 @@
+"""Reduced-order model of the detailed head: Galerkin projection on a rational-Krylov basis.
+
+The full system is C dT/dt = -(K + sum_g gamma_g D_g) T + sum_g gamma_g T_g a_g, linear in T with
+the group conductances gamma_g(t) and source temperatures T_g(t) as inputs. The basis spans the
+responses (K + sum_g gamma_g D_g + sigma C)^-1 b_src at sampled flows and operating points for a
+range of shifts sigma (steady state to 10 ms transients), one b_src per source (chamber gas,
+exhaust gas, each water segment), plus the uniform field (so the global energy balance is kept
+exactly). Columns are C-orthonormalised by an SVD and kept above `solver.rom_tolerance` x the
+largest singular value. Projected, every matrix group (same h-scale and half-cell resistance)
+becomes one small dense matrix, so a step costs a dense r x r solve and is exact Galerkin for any
+flow, load and water temperature. The full model stays the reference: the error is measured
+(docs/detailed_model.md, test/test_detailed.py).
+"""
+import hashlib
+import os
+import pathlib
+
+import numpy as np
+from numba import njit
+from scipy import sparse
+from scipy.sparse.linalg import splu
+
+from thermal_mgmt.model.detailed.assemble import GAS
+
+BASIS_FLOWS_KG_S = (0.25, 1.0, 4.5)
+BASIS_POINTS = ((8000.0, True), (6000.0, False))
+BASIS_SHIFTS_1_S = (0.0, 0.03, 0.3, 3.0, 30.0)
+CACHE_VERSION = 1
+
+
+@njit(cache=True)
+def _reduced_step(state, gamma_matrix, gamma_vector, source, base, mats, vecs, dt_s):
+    r = state.size
+    a = base.copy()
+    for i in range(r):
+        a[i, i] += 1.0 / dt_s
+    for g in range(gamma_matrix.size):
+        c = gamma_matrix[g]
+        m = mats[g]
+        for i in range(r):
+            for j in range(r):
+                a[i, j] += c * m[i, j]
+    b = state / dt_s
+    for g in range(gamma_vector.size):
+        w = gamma_vector[g] * source[g]
+        for i in range(r):
+            b[i] += w * vecs[g, i]
+    return np.linalg.solve(a, b)
+
+
+class ReducedModel:
+    """Steps of the projected system; its state is the r reduced coordinates."""
+
+    def __init__(self, basis, conduction_r, mats, matrix_group, vecs, positions_r, energy_r):
+        self.basis = basis                      # (cells x r), C-orthonormal columns
+        self._base = conduction_r               # Phi^T K Phi
+        self._mats = mats                       # (matrix groups x r x r)
+        self._matrix_group = matrix_group       # face group -> matrix group
+        self._vecs = vecs                       # (face groups x r): Phi^T a_g
+        self._positions = positions_r           # (positions x r)
+        self._energy = energy_r                 # Phi^T C 1
+        self.iterations = 0
+
+    @property
+    def rank(self):
+        """Number of basis vectors."""
+        return self.basis.shape[1]
+
+    def reset(self, temperature_k):
+        """Reduced coordinates of a uniform field (exact: the uniform field is in the basis)."""
+        return self._energy * float(temperature_k)
+
+    def solve(self, state, gamma, source_k, dt_s):
+        """One backward-Euler step in reduced coordinates."""
+        gm = np.empty(self._mats.shape[0])
+        gm[self._matrix_group] = gamma   # every face group of a matrix group has the same gamma
+        return _reduced_step(state, gm, gamma, source_k, self._base, self._mats, self._vecs, dt_s)
+
+    def steady(self, gamma, gamma_source):
+        """Reduced steady state for (lap-mean) gamma and gamma x source per face group."""
+        gm = np.empty(self._mats.shape[0])
+        gm[self._matrix_group] = gamma
+        a = self._base + np.tensordot(gm, self._mats, axes=1)
+        return np.linalg.solve(a, self._vecs.T @ gamma_source)
+
+    def outputs(self, state):
+        """(position temperatures, a_g . T per face group)."""
+        return self._positions @ state, self._vecs @ state
+
+    def stored_j(self, state):
+        """Sum C_i T_i (J)."""
+        return float(self._energy @ state)
+
+    def field(self, state):
+        """The full cell temperature field of a reduced state."""
+        return self.basis @ state
+
+
+def _snapshots(system, boundary):
+    """Rational-Krylov responses to every source pattern, over flows, operating points, shifts."""
+    k = system.conduction.tocsc()
+    cap = sparse.diags(system.capacity_j_k)
+    area_t = system.group_area.T.tocsr()
+    sources = [np.flatnonzero(boundary.source_ids == s) for s in np.unique(boundary.source_ids)]
+    columns = [np.ones(system.cells)]
+    zero = np.zeros(boundary.n_segments)
+    for flow in BASIS_FLOWS_KG_S:
+        for speed, full in BASIS_POINTS:
+            gamma, _ = boundary.conditions(flow, speed, full, zero)
+            base = k + sparse.diags(area_t @ gamma)
+            rhs = np.column_stack([area_t @ np.where(np.isin(np.arange(gamma.size), idx), gamma, 0.0)
+                                   for idx in sources])
+            for shift in BASIS_SHIFTS_1_S:
+                lu = splu((base + shift * cap).tocsc())
+                columns.extend(lu.solve(rhs).T)
+    return np.array(columns).T
+
+
+def build(system, boundary, tolerance):
+    """A ReducedModel of `system` (minutes of nothing: a few seconds of sparse solves)."""
+    snapshots = _snapshots(system, boundary)
+    root_c = np.sqrt(system.capacity_j_k)
+    weighted = snapshots * root_c[:, None]
+    weighted /= np.linalg.norm(weighted, axis=0)
+    first = weighted[:, :1]
+    rest = weighted[:, 1:] - first @ (first.T @ weighted[:, 1:])
+    u, s, _ = np.linalg.svd(rest, full_matrices=False)
+    keep = s > tolerance * s[0]
+    basis_w = np.column_stack([first, u[:, keep]])
+    basis = basis_w / root_c[:, None]
+    k_r = basis.T @ (system.conduction @ basis)
+    area = system.group_area.tocsr()
+    # Matrix groups: faces with the same h-scale and resistance share gamma at every step.
+    keys = np.stack([system.group_kind, system.group_scale, system.group_resistance]).T
+    unique, matrix_group = np.unique(keys, axis=0, return_inverse=True)
+    matrix_group = matrix_group.ravel()
+    r = basis.shape[1]
+    mats = np.zeros((unique.shape[0], r, r))
+    for g in range(area.shape[0]):
+        row = area.getrow(g)
+        cells, a = row.indices, row.data
+        sub = basis[cells]
+        mats[matrix_group[g]] += (sub * a[:, None]).T @ sub
+    vecs = np.asarray((area @ basis))
+    positions_r = np.asarray(system.positions @ basis)
+    energy_r = basis.T @ system.capacity_j_k
+    return ReducedModel(basis, k_r, mats, matrix_group, vecs, positions_r, energy_r)
+
+
+def _cache_path(key):
+    root = pathlib.Path(os.environ.get('XDG_CACHE_HOME', pathlib.Path.home() / '.cache'))
+    return root / 'thermal_mgmt' / f'rom-{key}.npz'
+
+
+def reduced_model(system, boundary, params, config, cache=True):
+    """The ReducedModel of a plant, from the on-disk cache when the inputs match."""
+    text = repr((CACHE_VERSION, params.geometry, params.mesh, params.materials, params.gas,
+                 params.water, params.solver['rom_tolerance'], config.engine, config.combustion,
+                 BASIS_FLOWS_KG_S, BASIS_POINTS, BASIS_SHIFTS_1_S, GAS))
+    key = hashlib.sha256(text.encode()).hexdigest()[:20]
+    path = _cache_path(key)
+    if cache and path.is_file():
+        try:
+            with np.load(path) as data:
+                return ReducedModel(*(data[name] for name in
+                                      ('basis', 'k_r', 'mats', 'matrix_group', 'vecs',
+                                       'positions_r', 'energy_r')))
+        except (OSError, ValueError, KeyError):
+            pass   # a damaged cache entry is rebuilt below
+    model = build(system, boundary, params.solver['rom_tolerance'])
+    if cache:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f'.{os.getpid()}.tmp.npz')
+            np.savez(tmp, basis=model.basis, k_r=model._base, mats=model._mats,
+                     matrix_group=model._matrix_group, vecs=model._vecs,
+                     positions_r=model._positions, energy_r=model._energy)
+            os.replace(tmp, path)
+        except OSError:
+            pass   # no cache directory: build again next time
+    return model

@@ -1,0 +1,127 @@
+"""The full model's step: backward Euler, solved by Jacobi-preconditioned CG in compiled code.
+
+(C/dt + K + sum_g gamma_g D_g) T_{k+1} = C/dt T_k + sum_g gamma_g T_g a_g, where D_g = diag(a_g)
+holds group g's face areas per cell, gamma_g its conductance per area this step and T_g its gas or
+water temperature. Only the diagonal changes from step to step, so the system is symmetric
+positive definite with a fixed pattern: CG from the linear extrapolation of the last two steps
+converges in a few iterations.
+"""
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, fastmath=True)
+def _cg(indptr, indices, offdiag, diag, rhs, x, tolerance, max_iterations):
+    """Solve in place; stop when max |r_i / A_ii| < tolerance (K). Returns the iterations."""
+    n = rhs.size
+    r = np.empty(n)
+    z = np.empty(n)
+    d = np.empty(n)
+    q = np.empty(n)
+    rz = 0.0
+    worst = 0.0
+    for i in range(n):
+        s = diag[i] * x[i]
+        for p in range(indptr[i], indptr[i + 1]):
+            s += offdiag[p] * x[indices[p]]
+        r[i] = rhs[i] - s
+        z[i] = r[i] / diag[i]
+        d[i] = z[i]
+        rz += r[i] * z[i]
+        worst = max(worst, abs(z[i]))
+    for iteration in range(max_iterations):
+        if worst < tolerance:
+            return iteration
+        dq = 0.0
+        for i in range(n):
+            s = diag[i] * d[i]
+            for p in range(indptr[i], indptr[i + 1]):
+                s += offdiag[p] * d[indices[p]]
+            q[i] = s
+            dq += d[i] * s
+        alpha = rz / dq
+        rz_new = 0.0
+        worst = 0.0
+        for i in range(n):
+            x[i] += alpha * d[i]
+            r[i] -= alpha * q[i]
+            z[i] = r[i] / diag[i]
+            rz_new += r[i] * z[i]
+            worst = max(worst, abs(z[i]))
+        beta = rz_new / rz
+        rz = rz_new
+        for i in range(n):
+            d[i] = z[i] + beta * d[i]
+    return max_iterations
+
+
+@njit(cache=True)
+def _boundary(face_cell, face_group, face_area, gamma, source_k, n):
+    diag = np.zeros(n)
+    rhs = np.zeros(n)
+    for f in range(face_cell.size):
+        g = face_area[f] * gamma[face_group[f]]
+        diag[face_cell[f]] += g
+        rhs[face_cell[f]] += g * source_k[face_group[f]]
+    return diag, rhs
+
+
+class FullModel:
+    """Backward-Euler steps of the assembled System (state: the cell temperatures)."""
+
+    def __init__(self, system, tolerance_k, max_iterations=500):
+        self.system = system
+        k = system.conduction.tocsr()
+        self._kdiag = k.diagonal().copy()
+        off = k - _diag(self._kdiag)
+        off.eliminate_zeros()
+        off.sort_indices()
+        self._indptr, self._indices, self._offdiag = off.indptr, off.indices, off.data
+        faces = system.group_area.tocoo()
+        self._face_group, self._face_cell, self._face_area = faces.row, faces.col, faces.data
+        self.tolerance_k = tolerance_k
+        self.max_iterations = max_iterations
+        self.iterations = 0
+        self._previous = None
+
+    def reset(self, temperature_k):
+        """Forget the extrapolation history (a new start)."""
+        self._previous = None
+        return np.full(self.system.cells, float(temperature_k))
+
+    def solve(self, state, gamma, source_k, dt_s):
+        """T_{k+1} from T_k = state for this step's group conductances and temperatures."""
+        cap = self.system.capacity_j_k / dt_s
+        diag_b, rhs_b = _boundary(self._face_cell, self._face_group, self._face_area, gamma,
+                                  source_k, state.size)
+        diag = cap + self._kdiag + diag_b
+        rhs = cap * state + rhs_b
+        x = 2.0 * state - self._previous if self._previous is not None else state.copy()
+        self.iterations = _cg(self._indptr, self._indices, self._offdiag, diag, rhs, x,
+                              self.tolerance_k, self.max_iterations)
+        if self.iterations >= self.max_iterations:
+            raise RuntimeError(f'CG did not converge in {self.max_iterations} iterations')
+        self._previous = state
+        return x
+
+    def steady(self, gamma, gamma_source):
+        """Steady state for (lap-mean) gamma and gamma x source per face group (direct solve)."""
+        from scipy import sparse
+        from scipy.sparse.linalg import spsolve
+        area_t = self.system.group_area.T.tocsr()
+        a = (self.system.conduction + sparse.diags(area_t @ gamma)).tocsc()
+        self._previous = None
+        return spsolve(a, area_t @ gamma_source)
+
+    def outputs(self, state):
+        """(position temperatures, a_g . T per group) of a state."""
+        return self.system.positions @ state, self.system.group_area @ state
+
+    def stored_j(self, state):
+        """Sum of C_i T_i (J, relative to 0 K)."""
+        return float(self.system.capacity_j_k @ state)
+
+
+def _diag(values):
+    from scipy import sparse
+    return sparse.diags(values).tocsr()
