@@ -5,6 +5,7 @@ adds `positions`, `heat_flow_by_region_kw` and, against the mechanical reference
 `heat_saving_by_region_kw`. The mechanical reference is calibrated on the detailed plant itself
 (its lap maximum at the command position = --reference-max).
 """
+
 import json
 
 import numpy as np
@@ -16,20 +17,39 @@ PLANTS = ('lumped', 'detailed')
 
 def add_plant_options(parser):
     """--plant, --detailed-config, --mesh-refine, --detailed-engine."""
-    parser.add_argument('--plant', choices=PLANTS, default='lumped',
-                        help='engine plant (default lumped; detailed = the 3D head, '
-                             'docs/detailed_model.md)')
-    parser.add_argument('--detailed-config', metavar='FILE', default=None,
-                        help='detailed-plant params-file (default: config/detailed.yaml)')
-    parser.add_argument('--mesh-refine', type=int, default=None, metavar='F',
-                        help='detailed plant: split every cell into F per direction (default: config)')
-    parser.add_argument('--detailed-engine', choices=('rom', 'full'), default=None,
-                        help='detailed plant: reduced model or full CG solve per step (default: config)')
+    parser.add_argument(
+        '--plant',
+        choices=PLANTS,
+        default='lumped',
+        help='engine plant (default lumped; detailed = the 3D head, docs/detailed_model.md)',
+    )
+    parser.add_argument(
+        '--detailed-config',
+        metavar='FILE',
+        default=None,
+        help='detailed-plant params-file (default: config/detailed.yaml)',
+    )
+    parser.add_argument(
+        '--mesh-refine',
+        type=int,
+        default=None,
+        metavar='F',
+        help='detailed plant: split every cell into F per direction (default: config)',
+    )
+    parser.add_argument(
+        '--detailed-engine',
+        choices=('rom', 'full'),
+        default=None,
+        help='detailed plant: reduced model or full CG solve per step (default: config)',
+    )
 
 
 def _check_lumped(args):
-    for option, value in (('--detailed-config', args.detailed_config),
-                          ('--mesh-refine', args.mesh_refine), ('--detailed-engine', args.detailed_engine)):
+    for option, value in (
+        ('--detailed-config', args.detailed_config),
+        ('--mesh-refine', args.mesh_refine),
+        ('--detailed-engine', args.detailed_engine),
+    ):
         if value is not None:
             raise UserError(f'{option}: only with --plant detailed')
 
@@ -47,9 +67,11 @@ def make_study(args, config, lap):
     from thermal_mgmt.model.detailed.params import load_detailed
     from thermal_mgmt.model.detailed.plant import DetailedPlant, default_detailed_path
     from thermal_mgmt.model.detailed.study import DetailedStudy
+
     params = load_detailed(args.detailed_config or default_detailed_path())
-    plant = DetailedPlant(config, detailed=params, engine=args.detailed_engine,
-                          mesh_refine=args.mesh_refine)
+    plant = DetailedPlant(
+        config, detailed=params, engine=args.detailed_engine, mesh_refine=args.mesh_refine
+    )
     laps = 2 if args.laps is None else args.laps
     if laps < 1:
         raise UserError(f'--laps {laps}: at least 1 lap')
@@ -66,6 +88,7 @@ def simulate(args):
     """`simulate --plant detailed`."""
     from thermal_mgmt.cli.common import format_metrics, load_inputs, print_json
     from thermal_mgmt.model.detailed.study import detailed_payload
+
     if args.match_max is not None or args.csv or args.plot:
         raise UserError('--match-max, --csv and --plot: not yet with --plant detailed')
     config, lap = load_inputs(args)
@@ -77,30 +100,48 @@ def simulate(args):
         run = reference
     else:
         run = study.run(args.strategy, target_k=target, target_coasting_k=coasting)
-    payload = {'strategy': args.strategy, 'plant': 'detailed', 'target_k': target,
-               'target_coasting_k': coasting, 'laps': study.laps, 'dt_s': study.dt_s,
-               'lap': lap.source, 'detailed_config': study.plant.params.source,
-               'engine': study.plant.params.solver['engine'],
-               'mesh_refine': study.plant.params.mesh['refine'],
-               **detailed_payload(study, run, reference),
-               'reference': {'strategy': 'mechanical', 'ratio_kg_s_rpm': ratio,
-                             'metrics': reference.metrics}}
+    payload = {
+        'strategy': args.strategy,
+        'plant': 'detailed',
+        'target_k': target,
+        'target_coasting_k': coasting,
+        'laps': study.laps,
+        'dt_s': study.dt_s,
+        'lap': lap.source,
+        'detailed_config': study.plant.params.source,
+        'engine': study.plant.params.solver['engine'],
+        'mesh_refine': study.plant.params.mesh['refine'],
+        **detailed_payload(study, run, reference),
+        'reference': {
+            'strategy': 'mechanical',
+            'ratio_kg_s_rpm': ratio,
+            'metrics': reference.metrics,
+        },
+    }
     if args.json:
         print_json(payload)
         return 0
-    print(f'{args.strategy} on the detailed plant ({study.plant.system.cells} cells, '
-          f'{payload["engine"]}), command position {study.plant.command_position}, '
-          f'metrics of lap {study.laps} of {study.laps}, dt {study.dt_s} s')
-    print(format_metrics(payload['metrics'], [('heat_saving_share', payload['heat_saving_share'])]))
+    print(
+        f'{args.strategy} on the detailed plant ({study.plant.system.cells} cells, '
+        f'{payload["engine"]}), command position {study.plant.command_position}, '
+        f'metrics of lap {study.laps} of {study.laps}, dt {study.dt_s} s'
+    )
+    print(
+        format_metrics(payload['metrics'], [('heat_saving_share', payload['heat_saving_share'])])
+    )
     print(f'{"position":<16}{"mean K":>9}{"std K":>8}{"min K":>9}{"max K":>9}')
     for name, m in payload['positions'].items():
-        print(f'{name:<16}{m["mean_temperature_k"]:9.2f}{m["std_temperature_k"]:8.3f}'
-              f'{m["min_temperature_k"]:9.2f}{m["max_temperature_k"]:9.2f}')
+        print(
+            f'{name:<16}{m["mean_temperature_k"]:9.2f}{m["std_temperature_k"]:8.3f}'
+            f'{m["min_temperature_k"]:9.2f}{m["max_temperature_k"]:9.2f}'
+        )
     print(f'{"region":<16}{"heat kW":>9}{"saving kW":>10}')
     for name, kw in payload['heat_flow_by_region_kw'].items():
         print(f'{name:<16}{kw:9.3f}{payload["heat_saving_by_region_kw"][name]:10.3f}')
-    print(f'reference: mechanical pump {ratio * 1000:.4f} kg/s per 1000 rpm, max '
-          f'{reference.metrics["max_temperature_k"]:.1f} K at {study.plant.command_position}')
+    print(
+        f'reference: mechanical pump {ratio * 1000:.4f} kg/s per 1000 rpm, max '
+        f'{reference.metrics["max_temperature_k"]:.1f} K at {study.plant.command_position}'
+    )
     return 0
 
 
@@ -110,6 +151,7 @@ def sweep(args, targets):
     from thermal_mgmt.cli.studies import _progress
     from thermal_mgmt.model.detailed.study import detailed_payload
     from thermal_mgmt.studies import _range_of
+
     if args.csv or args.plot:
         raise UserError('--csv and --plot: not yet with --plant detailed')
     config, lap = load_inputs(args)
@@ -118,37 +160,68 @@ def sweep(args, targets):
     rows = []
     with _progress(len(targets), 'sweep detailed') as bar:
         for target in targets:
-            run = study.run(args.strategy, target_k=float(target),
-                            target_coasting_k=float(target) + args.target_coasting_offset)
+            run = study.run(
+                args.strategy,
+                target_k=float(target),
+                target_coasting_k=float(target) + args.target_coasting_offset,
+            )
             payload = detailed_payload(study, run, reference)
-            rows.append({'target_k': float(target),
-                         'target_coasting_k': float(target) + args.target_coasting_offset,
-                         **payload['metrics'], 'heat_saving_share': payload['heat_saving_share'],
-                         'positions': payload['positions'],
-                         'heat_flow_by_region_kw': payload['heat_flow_by_region_kw'],
-                         'heat_saving_by_region_kw': payload['heat_saving_by_region_kw']})
+            rows.append(
+                {
+                    'target_k': float(target),
+                    'target_coasting_k': float(target) + args.target_coasting_offset,
+                    **payload['metrics'],
+                    'heat_saving_share': payload['heat_saving_share'],
+                    'positions': payload['positions'],
+                    'heat_flow_by_region_kw': payload['heat_flow_by_region_kw'],
+                    'heat_saving_by_region_kw': payload['heat_saving_by_region_kw'],
+                }
+            )
             bar.update(1)
     within = [r for r in rows if r['std_temperature_k'] <= args.std_limit]
-    result = {'strategy': args.strategy, 'plant': 'detailed',
-              'command_position': study.plant.command_position, 'rows': rows,
-              'feasible_range': _range_of(rows), 'std_limited_range': _range_of(within),
-              'reference': {'strategy': 'mechanical', 'ratio_kg_s_rpm': ratio,
-                            'max_temperature_k': reference.metrics['max_temperature_k'],
-                            **reference.metrics, 'positions': reference.positions,
-                            'heat_flow_by_region_kw': study.region_heat_kw(reference)},
-              'config': {'dt_s': study.dt_s, 'laps': study.laps, 'lap': lap.source,
-                         'detailed_config': study.plant.params.source}}
+    result = {
+        'strategy': args.strategy,
+        'plant': 'detailed',
+        'command_position': study.plant.command_position,
+        'rows': rows,
+        'feasible_range': _range_of(rows),
+        'std_limited_range': _range_of(within),
+        'reference': {
+            'strategy': 'mechanical',
+            'ratio_kg_s_rpm': ratio,
+            'max_temperature_k': reference.metrics['max_temperature_k'],
+            **reference.metrics,
+            'positions': reference.positions,
+            'heat_flow_by_region_kw': study.region_heat_kw(reference),
+        },
+        'config': {
+            'dt_s': study.dt_s,
+            'laps': study.laps,
+            'lap': lap.source,
+            'detailed_config': study.plant.params.source,
+        },
+    }
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
-    print(f'sweep {args.strategy} on the detailed plant: {len(targets)} targets, command position '
-          f'{study.plant.command_position}')
-    print(f'{"target K":>9} {"mean K":>8} {"std K":>7} {"max K":>8} {"heat kW":>8} {"saving kW":>9}')
+    print(
+        f'sweep {args.strategy} on the detailed plant: {len(targets)} targets, command position '
+        f'{study.plant.command_position}'
+    )
+    print(
+        f'{"target K":>9} {"mean K":>8} {"std K":>7} {"max K":>8} {"heat kW":>8} {"saving kW":>9}'
+    )
     for r in rows:
-        print(f'{r["target_k"]:9.2f} {r["mean_temperature_k"]:8.2f} {r["std_temperature_k"]:7.3f} '
-              f'{r["max_temperature_k"]:8.2f} {r["mean_heat_flow_kw"]:8.2f} {r["heat_saving_kw"]:9.2f}')
+        print(
+            f'{r["target_k"]:9.2f} {r["mean_temperature_k"]:8.2f} {r["std_temperature_k"]:7.3f} '
+            f'{r["max_temperature_k"]:8.2f} {r["mean_heat_flow_kw"]:8.2f} '
+            f'{r["heat_saving_kw"]:9.2f}'
+        )
     f = result['feasible_range']
-    print(f'feasible mean-temperature range: {f["span_k"]:.2f} K ({f["low_k"]:.2f}..{f["high_k"]:.2f} K)')
+    print(
+        f'feasible mean-temperature range: {f["span_k"]:.2f} K '
+        f'({f["low_k"]:.2f}..{f["high_k"]:.2f} K)'
+    )
     return 0
 
 
@@ -157,6 +230,7 @@ class SetRunner:
 
     def __init__(self, args, simulator):
         from thermal_mgmt.model import kernel
+
         self._kernel = kernel
         self._simulator = simulator
         self.study = make_study(args, simulator.config, simulator.lap)
@@ -173,11 +247,20 @@ class SetRunner:
         base = self.config.control.pid
         for i, gains in enumerate(gain_sets):
             from dataclasses import replace
-            pid = replace(base, kp_kg_k_s=float(gains[0]), ki_kg_k_s2=float(gains[1]),
-                          kd_kg_k=float(gains[2]))
-            m = self.study.run(strategy, target_k=target_k, target_coasting_k=target_coasting_k,
-                               pid_params=pid).metrics
-            rows[i, k.M_MEAN_T], rows[i, k.M_STD_T] = m['mean_temperature_k'], m['std_temperature_k']
+
+            pid = replace(
+                base,
+                kp_kg_k_s=float(gains[0]),
+                ki_kg_k_s2=float(gains[1]),
+                kd_kg_k=float(gains[2]),
+            )
+            m = self.study.run(
+                strategy, target_k=target_k, target_coasting_k=target_coasting_k, pid_params=pid
+            ).metrics
+            rows[i, k.M_MEAN_T], rows[i, k.M_STD_T] = (
+                m['mean_temperature_k'],
+                m['std_temperature_k'],
+            )
             rows[i, k.M_MIN_T], rows[i, k.M_MAX_T] = m['min_temperature_k'], m['max_temperature_k']
             rows[i, k.M_MEAN_FLOW] = m['mean_flow_kg_s']
             rows[i, k.M_MEAN_HEAT] = m['mean_heat_flow_kw'] * 1e3

@@ -3,8 +3,13 @@ import numpy as np
 
 from thermal_mgmt.atomic import atomic_output
 from thermal_mgmt.cli import detailed
-from thermal_mgmt.cli.common import (add_model_options, format_metrics, make_simulator, print_json,
-                                     temperature_option)
+from thermal_mgmt.cli.common import (
+    add_model_options,
+    format_metrics,
+    make_simulator,
+    print_json,
+    temperature_option,
+)
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.linear import kessler_gains, linearise

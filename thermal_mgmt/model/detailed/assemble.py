@@ -11,6 +11,7 @@ area is one number at every step, so the reduced model needs one matrix per grou
 Gas groups scale with <alpha_c>(n, load) x their region factor; water groups with
 alpha_ref,jacket (m / m_ref)^m.
 """
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,19 +28,19 @@ CHAMBER_GAS, EXHAUST_GAS = 0, 1
 class System:
     """C dT/dt = -K T + sum over faces G_f (T_f - T_cell): matrices and face groups."""
 
-    capacity_j_k: np.ndarray          # per cell
-    conduction: sparse.csr_matrix     # K (symmetric, zero row sums)
-    group_kind: np.ndarray            # GAS or WATER
-    group_source: np.ndarray          # gas: CHAMBER_GAS / EXHAUST_GAS; water: segment index
-    group_scale: np.ndarray           # gas: region factor; water: alpha_ref W/(m^2 K)
-    group_resistance: np.ndarray      # d/k of the half cell, m^2 K / W
-    group_region: np.ndarray          # gas: index in REGIONS; water: -1
-    group_area: sparse.csr_matrix     # (groups x cells): face area of each group at each cell
-    positions: sparse.csr_matrix      # (positions x cells): interpolation weights
+    capacity_j_k: np.ndarray  # per cell
+    conduction: sparse.csr_matrix  # K (symmetric, zero row sums)
+    group_kind: np.ndarray  # GAS or WATER
+    group_source: np.ndarray  # gas: CHAMBER_GAS / EXHAUST_GAS; water: segment index
+    group_scale: np.ndarray  # gas: region factor; water: alpha_ref W/(m^2 K)
+    group_resistance: np.ndarray  # d/k of the half cell, m^2 K / W
+    group_region: np.ndarray  # gas: index in REGIONS; water: -1
+    group_area: sparse.csr_matrix  # (groups x cells): face area of each group at each cell
+    positions: sparse.csr_matrix  # (positions x cells): interpolation weights
     position_names: tuple
-    segment_names: tuple              # water segments: jacket_cylinder, jacket-major order
+    segment_names: tuple  # water segments: jacket_cylinder, jacket-major order
     cell_volume_m3: np.ndarray
-    material: np.ndarray              # solid label per cell
+    material: np.ndarray  # solid label per cell
 
     @property
     def cells(self):
@@ -92,8 +93,9 @@ def _boundary_faces(grid, index, k_cell, params):
             void = labels[tuple(v_sl)]
             solid = labels[tuple(s_sl)]
             half = 0.5 * widths[axis][:-1] if solid_lo else 0.5 * widths[axis][1:]
-            half = np.broadcast_to(np.expand_dims(half, tuple(a for a in range(3) if a != axis)),
-                                   cell.shape)
+            half = np.broadcast_to(
+                np.expand_dims(half, tuple(a for a in range(3) if a != axis)), cell.shape
+            )
             a = np.broadcast_to(area, cell.shape)
             k = k_cell[tuple(s_sl)]
             cyl = grid.cylinder[tuple(v_sl)]
@@ -107,29 +109,60 @@ def _boundary_faces(grid, index, k_cell, params):
                     region = np.where(valve_like, 1, 2)
                 factor = np.select(
                     [region == 0, region == 1, region == 2, region == 3],
-                    [gas['deck_htc_factor'], gas['valve_htc_factor'], gas['exhaust_htc_factor'],
-                     gas['liner_htc_factor'] * gas['liner_exposure_fraction']])
+                    [
+                        gas['deck_htc_factor'],
+                        gas['valve_htc_factor'],
+                        gas['exhaust_htc_factor'],
+                        gas['liner_htc_factor'] * gas['liner_exposure_fraction'],
+                    ],
+                )
                 if source == EXHAUST_GAS:  # valve backs and seats in the port: both factors
-                    factor = np.where(valve_like, gas['exhaust_htc_factor'] * gas['valve_htc_factor'],
-                                      factor)
-                out.append((cell[mask], a[mask], half[mask] / k[mask], np.full(mask.sum(), GAS),
-                            np.full(mask.sum(), source), factor[mask], region[mask], cyl[mask]))
+                    factor = np.where(
+                        valve_like, gas['exhaust_htc_factor'] * gas['valve_htc_factor'], factor
+                    )
+                out.append(
+                    (
+                        cell[mask],
+                        a[mask],
+                        half[mask] / k[mask],
+                        np.full(mask.sum(), GAS),
+                        np.full(mask.sum(), source),
+                        factor[mask],
+                        region[mask],
+                        cyl[mask],
+                    )
+                )
             for jacket, label in enumerate((geo.HEAD_JACKET, geo.BLOCK_JACKET)):
                 mask = face & (void == label)
-                scale = (water['head_reference_htc_w_m2_k'] if label == geo.HEAD_JACKET
-                         else water['block_reference_htc_w_m2_k'])
+                scale = (
+                    water['head_reference_htc_w_m2_k']
+                    if label == geo.HEAD_JACKET
+                    else water['block_reference_htc_w_m2_k']
+                )
                 scale = np.full(mask.sum(), scale)
                 if label == geo.HEAD_JACKET and axis == 2 and solid_lo:
-                    scale *= water['deck_floor_htc_factor']   # the jacket floor over the deck
-                out.append((cell[mask], a[mask], half[mask] / k[mask],
-                            np.full(mask.sum(), WATER), jacket * n_cyl + cyl[mask],
-                            scale, np.full(mask.sum(), -1), cyl[mask]))
+                    scale *= water['deck_floor_htc_factor']  # the jacket floor over the deck
+                out.append(
+                    (
+                        cell[mask],
+                        a[mask],
+                        half[mask] / k[mask],
+                        np.full(mask.sum(), WATER),
+                        jacket * n_cyl + cyl[mask],
+                        scale,
+                        np.full(mask.sum(), -1),
+                        cyl[mask],
+                    )
+                )
     return [np.concatenate(column) for column in zip(*out)]
 
 
 def _position_weights(grid, index, position):
-    """Weights over solid cells for a position: in-plane the cell(s) holding the point (two at a
-    face, averaged), along the normal linear through the first two solid cell centres."""
+    """Interpolation weights over solid cells for a position.
+
+    In-plane: the cell holding the point (two at a face, averaged); along the normal: linear
+    through the first two solid cell centres beneath the surface.
+    """
     axis, sign = position.normal_axis, position.normal_sign
     point = np.array(position.surface_point_m, dtype=float)
     tangential = [a for a in range(3) if a != axis]
@@ -180,12 +213,15 @@ def assemble(params, grid=None):
     n = int(solid.sum())
 
     r, c, g = _face_conductances(grid, index, k_cell)
-    off = sparse.coo_matrix((np.concatenate([-g, -g]), (np.concatenate([r, c]), np.concatenate([c, r]))),
-                            shape=(n, n)).tocsr()
+    off = sparse.coo_matrix(
+        (np.concatenate([-g, -g]), (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(n, n)
+    ).tocsr()
     conduction = (off - sparse.diags(np.asarray(off.sum(axis=1)).ravel())).tocsr()
     conduction.sum_duplicates()
 
-    cell, area, resist, kind, source, scale, region, cyl = _boundary_faces(grid, index, k_cell, params)
+    cell, area, resist, kind, source, scale, region, cyl = _boundary_faces(
+        grid, index, k_cell, params
+    )
     # Staircase correction: the liners' voxel faces get the analytic cylinder area.
     for cyl_index in range(params.geometry['cylinders']):
         mask = (region == REGIONS.index('liners')) & (cyl == cyl_index) & (kind == GAS)
@@ -205,6 +241,18 @@ def assemble(params, grid=None):
     positions = sparse.coo_matrix((vals, (rows, cols)), shape=(len(grid.positions), n)).tocsr()
     n_cyl = params.geometry['cylinders']
     segments = tuple(f'{jacket}_{c + 1}' for jacket in geo.JACKETS for c in range(n_cyl))
-    return System(capacity, conduction, unique[:, 0].astype(int), unique[:, 1].astype(int),
-                  unique[:, 2], unique[:, 3], unique[:, 4].astype(int), group_area, positions,
-                  tuple(p.name for p in grid.positions), segments, volume[solid], labels[solid])
+    return System(
+        capacity,
+        conduction,
+        unique[:, 0].astype(int),
+        unique[:, 1].astype(int),
+        unique[:, 2],
+        unique[:, 3],
+        unique[:, 4].astype(int),
+        group_area,
+        positions,
+        tuple(p.name for p in grid.positions),
+        segments,
+        volume[solid],
+        labels[solid],
+    )

@@ -8,6 +8,7 @@ label: a solid material or a void type. Grid lines are graded: `surface_cell_m` 
 and at the port roof (so the cell centres there lie 1 mm deep), `max_cell_m` elsewhere; refining
 splits every cell into `refine` equal parts per direction.
 """
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,7 +21,7 @@ SOLIDS = ('head', 'valve', 'seat', 'liner')
 HEAD, VALVE, SEAT, LINER = (FIRST_SOLID + i for i in range(len(SOLIDS)))
 JACKETS = ('head', 'block')
 
-LINER_POSITION_BELOW_DECK_M = 0.005   # liner-top positions: this far below the deck plane
+LINER_POSITION_BELOW_DECK_M = 0.005  # liner-top positions: this far below the deck plane
 
 
 @dataclass(frozen=True)
@@ -42,7 +43,7 @@ class Grid:
     labels: np.ndarray
     cylinder: np.ndarray
     positions: tuple
-    liner_area_m2: float      # analytic gas-side liner area per cylinder (staircase correction)
+    liner_area_m2: float  # analytic gas-side liner area per cylinder (staircase correction)
 
     @property
     def shape(self):
@@ -73,7 +74,9 @@ def _graded(lo, hi, planes, fine, h_max, h_fine, growth=1.35):
         s = np.linspace(a, b, 2001)
         dist = np.min([np.abs(s - f) for f in fine], axis=0) if fine else np.full(s.size, np.inf)
         h = np.minimum(h_max, h_fine + (growth - 1.0) * dist)
-        cumulative = np.concatenate([[0.0], np.cumsum(0.5 * (1 / h[1:] + 1 / h[:-1]) * np.diff(s))])
+        cumulative = np.concatenate(
+            [[0.0], np.cumsum(0.5 * (1 / h[1:] + 1 / h[:-1]) * np.diff(s))]
+        )
         n = max(1, int(round(cumulative[-1])))
         lines.extend(np.interp(np.arange(1, n + 1) * cumulative[-1] / n, cumulative, s)[:-1])
         lines.append(b)
@@ -103,12 +106,22 @@ def build_grid(params):
     # x: uniform, an odd number of cells per pitch so every cylinder axis is a cell centre.
     per_pitch = 2 * int(round(pitch / (2 * h_max))) + 1
     x = np.linspace(0.0, n_cyl * pitch, n_cyl * per_pitch + 1)
-    y_planes = [s * p for s in (-1, 1) for p in (radius, liner_out, jacket_out, oy,
-                                                 half_w - g['wall_thickness_m'])]
+    y_planes = [
+        s * p
+        for s in (-1, 1)
+        for p in (radius, liner_out, jacket_out, oy, half_w - g['wall_thickness_m'])
+    ]
     y = _graded(-half_w, half_w, y_planes, [-radius, radius], h_max, h_fine)
     # The layer between the jacket floor and the port floor is two cells: water under a port wall.
-    z_planes = [0.0, g['valve_thickness_m'], deck, 0.5 * (deck + g['port_floor_m']), g['port_floor_m'],
-                g['port_roof_m'], top_jacket]
+    z_planes = [
+        0.0,
+        g['valve_thickness_m'],
+        deck,
+        0.5 * (deck + g['port_floor_m']),
+        g['port_floor_m'],
+        g['port_roof_m'],
+        top_jacket,
+    ]
     z = _graded(-g['liner_length_m'], top, z_planes, [0.0, g['port_roof_m']], h_max, h_fine)
     edges = tuple(_refine(e, factor) for e in (x, y, z))
 
@@ -131,8 +144,10 @@ def build_grid(params):
     head = (Z >= 0) & (np.abs(Y) <= half_w)
     labels[head] = HEAD
     ports = np.zeros(X.shape, dtype=bool)
-    for side, port, diameter in ((1, EXHAUST_PORT, g['exhaust_valve_diameter_m']),
-                                 (-1, INTAKE_PORT, g['intake_valve_diameter_m'])):
+    for side, port, diameter in (
+        (1, EXHAUST_PORT, g['exhaust_valve_diameter_m']),
+        (-1, INTAKE_PORT, g['intake_valve_diameter_m']),
+    ):
         r_valve = diameter / 2
         mask = np.zeros(X.shape, dtype=bool)
         for sx in (-1, 1):
@@ -140,18 +155,34 @@ def build_grid(params):
             disc = head & (Z < g['valve_thickness_m'])
             labels[disc & (rv < r_valve + g['seat_width_m'])] = SEAT
             labels[disc & (rv < r_valve)] = VALVE
-            mask |= (head & (rv < g['port_throat_ratio'] * r_valve) & (Z >= g['valve_thickness_m'])
-                     & (Z < g['port_roof_m']))
-        mask |= (head & (np.abs(dx) < ox) & (side * Y >= oy) & (Z >= g['port_floor_m'])
-                 & (Z < g['port_roof_m']))
+            mask |= (
+                head
+                & (rv < g['port_throat_ratio'] * r_valve)
+                & (Z >= g['valve_thickness_m'])
+                & (Z < g['port_roof_m'])
+            )
+        mask |= (
+            head
+            & (np.abs(dx) < ox)
+            & (side * Y >= oy)
+            & (Z >= g['port_floor_m'])
+            & (Z < g['port_roof_m'])
+        )
         labels[mask] = port
         ports |= mask
     # Port walls: at least one coarse cell of solid between port gas and jacket water.
     wall_cells = max(1, int(round(g['wall_thickness_m'] / h_max))) * factor
-    walls = ndimage.binary_dilation(ports, structure=ndimage.generate_binary_structure(3, 1),
-                                    iterations=wall_cells) & ~ports
-    outer = ((np.abs(Y) > half_w - g['wall_thickness_m']) | (X < g['wall_thickness_m'])
-             | (X > n_cyl * pitch - g['wall_thickness_m']))
+    walls = (
+        ndimage.binary_dilation(
+            ports, structure=ndimage.generate_binary_structure(3, 1), iterations=wall_cells
+        )
+        & ~ports
+    )
+    outer = (
+        (np.abs(Y) > half_w - g['wall_thickness_m'])
+        | (X < g['wall_thickness_m'])
+        | (X > n_cyl * pitch - g['wall_thickness_m'])
+    )
     jacket = head & (Z >= deck) & (Z < top_jacket) & ~ports & ~walls & ~outer
     labels[jacket] = HEAD_JACKET
 
@@ -163,8 +194,15 @@ def build_grid(params):
         positions += [
             Position(f'indy_{n}', (x_c, oy, 0.0), 2, 1, depth),
             Position(f'intake_deck_{n}', (x_c, -oy, 0.0), 2, 1, depth),
-            Position(f'exhaust_roof_{n}', (x_c, 0.5 * (oy + half_w), g['port_roof_m']), 2, 1, depth),
+            Position(
+                f'exhaust_roof_{n}', (x_c, 0.5 * (oy + half_w), g['port_roof_m']), 2, 1, depth
+            ),
             Position(f'liner_top_{n}', (x_c, radius, -LINER_POSITION_BELOW_DECK_M), 1, 1, depth),
         ]
-    return Grid(edges, labels, cylinder, tuple(positions),
-                liner_area_m2=2 * np.pi * radius * g['liner_length_m'])
+    return Grid(
+        edges,
+        labels,
+        cylinder,
+        tuple(positions),
+        liner_area_m2=2 * np.pi * radius * g['liner_length_m'],
+    )

@@ -6,6 +6,7 @@ the `physics` pump and laws).
 The order of a step is the ring's (model/kernel.py): T_k -> command u_k -> pump m_{k+1} ->
 plant.step(m_{k+1}, op_k). The feed-forward law is the lumped one, whatever the plant.
 """
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,9 +35,15 @@ class PlantRun:
 
 def position_metrics(names, series_k):
     """{name: {mean, std, min, max temperature K}} of a (positions x samples) array."""
-    return {name: {'mean_temperature_k': float(row.mean()), 'std_temperature_k': float(row.std()),
-                   'min_temperature_k': float(row.min()), 'max_temperature_k': float(row.max())}
-            for name, row in zip(names, series_k)}
+    return {
+        name: {
+            'mean_temperature_k': float(row.mean()),
+            'std_temperature_k': float(row.std()),
+            'min_temperature_k': float(row.min()),
+            'max_temperature_k': float(row.max()),
+        }
+        for name, row in zip(names, series_k)
+    }
 
 
 class PlantLoop:
@@ -49,20 +56,42 @@ class PlantLoop:
             raise UserError(f'--dt {self.dt_s}: the step must be in (0, 1] s')
         self.steps_per_lap = steps_per_lap(lap, self.dt_s)
         self.speed_rpm, self.full_load = lap.steps(self.dt_s)
-        self.alpha_c, self.act = CombustionModel(config.combustion).at(self.speed_rpm,
-                                                                       self.full_load)
+        self.alpha_c, self.act = CombustionModel(config.combustion).at(
+            self.speed_rpm, self.full_load
+        )
 
     def feedforward(self, targets):
         """The lumped feed-forward flow at every step of the lap."""
         e, p = self.config.engine, self.config.pump
-        return np.array([physics.feedforward_flow(a, t_mod, target, e.area_ratio_chi,
-                                                  e.reference_htc_w_m2_k, e.reference_flow_kg_s,
-                                                  e.reynolds_exponent, e.inlet_water_temperature_k,
-                                                  p.min_flow_kg_s, p.max_flow_kg_s)
-                         for a, t_mod, target in zip(self.alpha_c, self.act, targets)])
+        return np.array(
+            [
+                physics.feedforward_flow(
+                    a,
+                    t_mod,
+                    target,
+                    e.area_ratio_chi,
+                    e.reference_htc_w_m2_k,
+                    e.reference_flow_kg_s,
+                    e.reynolds_exponent,
+                    e.inlet_water_temperature_k,
+                    p.min_flow_kg_s,
+                    p.max_flow_kg_s,
+                )
+                for a, t_mod, target in zip(self.alpha_c, self.act, targets)
+            ]
+        )
 
-    def run(self, strategy, target_k=None, target_coasting_k=None, ratio=None, pid_params=None,
-            laps=1, flow_kg_s=None, state=None):
+    def run(
+        self,
+        strategy,
+        target_k=None,
+        target_coasting_k=None,
+        ratio=None,
+        pid_params=None,
+        laps=1,
+        flow_kg_s=None,
+        state=None,
+    ):
         """Run `laps` laps from the plant's current state (or `state`); score the last.
 
         `flow_kg_s` is the pump's flow at the start (default: the config's initial flow).
@@ -76,8 +105,11 @@ class PlantLoop:
         target_k = control.target_k if target_k is None else float(target_k)
         target_coasting_k = target_k if target_coasting_k is None else float(target_coasting_k)
         targets = np.where(self.full_load, target_k, target_coasting_k)
-        ff = (self.feedforward(targets) if strategy in ('feedforward', 'ff_pid')
-              else np.zeros(self.steps_per_lap))
+        ff = (
+            self.feedforward(targets)
+            if strategy in ('feedforward', 'ff_pid')
+            else np.zeros(self.steps_per_lap)
+        )
         if state is not None:
             self.plant.set_state(state)
         plant = self.plant
@@ -86,8 +118,9 @@ class PlantLoop:
         pid = None
         if strategy in ('pid', 'ff_pid'):
             pid = Pid(pid_params or control.pid, pump.min_flow_kg_s, pump.max_flow_kg_s)
-            pid.reset(flow, targets[0], plant.temperature_k,
-                      ff[0] if strategy == 'ff_pid' else 0.0)
+            pid.reset(
+                flow, targets[0], plant.temperature_k, ff[0] if strategy == 'ff_pid' else 0.0
+            )
         n = self.steps_per_lap
         out = np.empty((5, n))
         positions = np.empty((len(plant.position_names), n))
@@ -102,27 +135,51 @@ class PlantLoop:
                 elif strategy == 'feedforward':
                     command = ff[k]
                 else:
-                    command = pid.update(targets[k], current, self.dt_s,
-                                         ff[k] if strategy == 'ff_pid' else 0.0)
-                flow = physics.pump_advance(flow, command, decay, pump.min_flow_kg_s,
-                                            pump.max_flow_kg_s)
+                    command = pid.update(
+                        targets[k], current, self.dt_s, ff[k] if strategy == 'ff_pid' else 0.0
+                    )
+                flow = physics.pump_advance(
+                    flow, command, decay, pump.min_flow_kg_s, pump.max_flow_kg_s
+                )
                 result = plant.step(flow, self.speed_rpm[k], bool(self.full_load[k]), self.dt_s)
                 if scored:
-                    out[:, k] = (current, result.water_temperature_k, result.heat_flow_w, flow,
-                                 command)
+                    out[:, k] = (
+                        current,
+                        result.water_temperature_k,
+                        result.heat_flow_w,
+                        flow,
+                        command,
+                    )
                     positions[:, k] = current_positions
                     regions[:, k] = result.region_heat_flow_w
                 current_positions = result.position_temperatures_k
         keys = ('temperature_k', 'water_temperature_k', 'heat_flow_w', 'flow_kg_s', 'command_kg_s')
         series = dict(zip(keys, out))
-        series.update(speed_rpm=self.speed_rpm, full_load=self.full_load, target_k=targets,
-                      nominal_flow_kg_s=ff)
-        metrics = lap_metrics(series['temperature_k'], series['flow_kg_s'], series['heat_flow_w'],
-                              self.lap.duration_s, self.config.hydraulics)
-        return PlantRun(np.arange(n) * self.dt_s, series, metrics,
-                        position_metrics(plant.position_names, positions), positions, regions)
+        series.update(
+            speed_rpm=self.speed_rpm,
+            full_load=self.full_load,
+            target_k=targets,
+            nominal_flow_kg_s=ff,
+        )
+        metrics = lap_metrics(
+            series['temperature_k'],
+            series['flow_kg_s'],
+            series['heat_flow_w'],
+            self.lap.duration_s,
+            self.config.hydraulics,
+        )
+        return PlantRun(
+            np.arange(n) * self.dt_s,
+            series,
+            metrics,
+            position_metrics(plant.position_names, positions),
+            positions,
+            regions,
+        )
 
     def region_heat_kw(self, run):
         """{region: lap-mean gas-side heat flow kW} of a run."""
-        return {name: float(row.mean()) / 1e3
-                for name, row in zip(self.plant.region_names, run.region_heat_flow_w)}
+        return {
+            name: float(row.mean()) / 1e3
+            for name, row in zip(self.plant.region_names, run.region_heat_flow_w)
+        }

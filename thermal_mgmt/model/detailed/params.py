@@ -3,6 +3,7 @@
 Every key is required and checked once here: a bad value raises ConfigError naming the key and
 what is allowed (the CLI turns it into one line and exit 2).
 """
+
 import math
 from dataclasses import dataclass
 
@@ -17,32 +18,60 @@ MATERIALS = ('head', 'valve', 'seat', 'liner')
 # section -> key -> (kind, lower bound (exclusive unless kind ends with '0'), upper bound incl.)
 _SPEC = {
     'geometry': {
-        'cylinders': ('int', 1, 12), 'bore_m': ('m', 0.02, 0.3), 'cylinder_pitch_m': ('m', 0.02, 0.4),
-        'head_width_m': ('m', 0.02, 0.5), 'deck_thickness_m': ('m', 0.002, 0.05),
-        'jacket_height_m': ('m', 0.004, 0.1), 'roof_thickness_m': ('m', 0.002, 0.05),
-        'wall_thickness_m': ('m', 0.001, 0.03), 'intake_valve_diameter_m': ('m', 0.005, 0.15),
-        'exhaust_valve_diameter_m': ('m', 0.005, 0.15), 'valve_offset_x_m': ('m', 0.0, 0.1),
-        'valve_offset_y_m': ('m', 0.0, 0.1), 'valve_thickness_m': ('m', 0.001, 0.02),
-        'seat_width_m': ('m', 0.0005, 0.02), 'port_floor_m': ('m', 0.0, 0.15),
-        'port_roof_m': ('m', 0.0, 0.15), 'port_throat_ratio': ('x', 0.0, 1.0), 'liner_length_m': ('m', 0.005, 0.3),
-        'liner_thickness_m': ('m', 0.001, 0.03), 'liner_jacket_width_m': ('m', 0.001, 0.05)},
-    'mesh': {'max_cell_m': ('m', 0.0005, 0.05), 'surface_cell_m': ('m', 0.0002, 0.05),
-             'refine': ('int', 0, 8)},
-    'gas': {'deck_htc_factor': ('x0', 0.0, 100.0), 'valve_htc_factor': ('x0', 0.0, 100.0),
-            'liner_htc_factor': ('x0', 0.0, 100.0), 'liner_exposure_fraction': ('x0', 0.0, 1.0),
-            'exhaust_htc_factor': ('x0', 0.0, 100.0),
-            'exhaust_full_load_temperature_k': ('K', 250.0, 3000.0),
-            'exhaust_coasting_temperature_k': ('K', 250.0, 3000.0)},
-    'water': {'head_reference_htc_w_m2_k': ('W/(m^2 K)', 0.0, 1e6),
-              'block_reference_htc_w_m2_k': ('W/(m^2 K)', 0.0, 1e6),
-              'deck_floor_htc_factor': ('x', 0.0, 100.0),
-              'block_flow_fraction': ('x', 0.0, 0.95), 'inlet_end': ('choice', ('first', 'last'), None)},
-    'solver': {'engine': ('choice', ENGINES, None), 'cg_tolerance_k': ('K', 0.0, 1.0),
-               'rom_tolerance': ('x', 0.0, 0.1)},
+        'cylinders': ('int', 1, 12),
+        'bore_m': ('m', 0.02, 0.3),
+        'cylinder_pitch_m': ('m', 0.02, 0.4),
+        'head_width_m': ('m', 0.02, 0.5),
+        'deck_thickness_m': ('m', 0.002, 0.05),
+        'jacket_height_m': ('m', 0.004, 0.1),
+        'roof_thickness_m': ('m', 0.002, 0.05),
+        'wall_thickness_m': ('m', 0.001, 0.03),
+        'intake_valve_diameter_m': ('m', 0.005, 0.15),
+        'exhaust_valve_diameter_m': ('m', 0.005, 0.15),
+        'valve_offset_x_m': ('m', 0.0, 0.1),
+        'valve_offset_y_m': ('m', 0.0, 0.1),
+        'valve_thickness_m': ('m', 0.001, 0.02),
+        'seat_width_m': ('m', 0.0005, 0.02),
+        'port_floor_m': ('m', 0.0, 0.15),
+        'port_roof_m': ('m', 0.0, 0.15),
+        'port_throat_ratio': ('x', 0.0, 1.0),
+        'liner_length_m': ('m', 0.005, 0.3),
+        'liner_thickness_m': ('m', 0.001, 0.03),
+        'liner_jacket_width_m': ('m', 0.001, 0.05),
+    },
+    'mesh': {
+        'max_cell_m': ('m', 0.0005, 0.05),
+        'surface_cell_m': ('m', 0.0002, 0.05),
+        'refine': ('int', 0, 8),
+    },
+    'gas': {
+        'deck_htc_factor': ('x0', 0.0, 100.0),
+        'valve_htc_factor': ('x0', 0.0, 100.0),
+        'liner_htc_factor': ('x0', 0.0, 100.0),
+        'liner_exposure_fraction': ('x0', 0.0, 1.0),
+        'exhaust_htc_factor': ('x0', 0.0, 100.0),
+        'exhaust_full_load_temperature_k': ('K', 250.0, 3000.0),
+        'exhaust_coasting_temperature_k': ('K', 250.0, 3000.0),
+    },
+    'water': {
+        'head_reference_htc_w_m2_k': ('W/(m^2 K)', 0.0, 1e6),
+        'block_reference_htc_w_m2_k': ('W/(m^2 K)', 0.0, 1e6),
+        'deck_floor_htc_factor': ('x', 0.0, 100.0),
+        'block_flow_fraction': ('x', 0.0, 0.95),
+        'inlet_end': ('choice', ('first', 'last'), None),
+    },
+    'solver': {
+        'engine': ('choice', ENGINES, None),
+        'cg_tolerance_k': ('K', 0.0, 1.0),
+        'rom_tolerance': ('x', 0.0, 0.1),
+    },
     'positions': {'command': ('str', None, None), 'depth_m': ('m', 0.0, 0.01)},
 }
-_MATERIAL_SPEC = {'conductivity_w_m_k': ('W/(m K)', 0.0, 1e4), 'density_kg_m3': ('kg/m^3', 0.0, 1e5),
-                  'heat_capacity_j_kg_k': ('J/(kg K)', 0.0, 1e5)}
+_MATERIAL_SPEC = {
+    'conductivity_w_m_k': ('W/(m K)', 0.0, 1e4),
+    'density_kg_m3': ('kg/m^3', 0.0, 1e5),
+    'heat_capacity_j_kg_k': ('J/(kg K)', 0.0, 1e5),
+}
 
 
 @dataclass(frozen=True)
@@ -56,7 +85,7 @@ class Material:
 
 @dataclass(frozen=True)
 class DetailedParams:
-    """The validated `detailed` section: plain mappings per section (key -> value) and materials."""
+    """The validated `detailed` section: a mapping per section (key -> value), materials."""
 
     geometry: dict
     mesh: dict
@@ -70,14 +99,30 @@ class DetailedParams:
     def refined(self, factor):
         """A copy with mesh.refine = factor (validated)."""
         _check_value('mesh', 'refine', factor, self.source)
-        return DetailedParams(self.geometry, dict(self.mesh, refine=int(factor)), self.materials,
-                              self.gas, self.water, self.solver, self.positions, self.source)
+        return DetailedParams(
+            self.geometry,
+            dict(self.mesh, refine=int(factor)),
+            self.materials,
+            self.gas,
+            self.water,
+            self.solver,
+            self.positions,
+            self.source,
+        )
 
     def with_engine(self, engine):
         """A copy with solver.engine = engine (rom or full)."""
         _check_value('solver', 'engine', engine, self.source)
-        return DetailedParams(self.geometry, self.mesh, self.materials, self.gas, self.water,
-                              dict(self.solver, engine=engine), self.positions, self.source)
+        return DetailedParams(
+            self.geometry,
+            self.mesh,
+            self.materials,
+            self.gas,
+            self.water,
+            dict(self.solver, engine=engine),
+            self.positions,
+            self.source,
+        )
 
 
 def _allowed(kind, low, high):
@@ -101,9 +146,13 @@ def _check_value(section, key, value, source, spec=None):
     elif kind == 'int':
         ok = isinstance(value, int) and not isinstance(value, bool) and low < value <= high
     else:
-        ok = (isinstance(value, (int, float)) and not isinstance(value, bool)
-              and math.isfinite(value)
-              and ((low <= value) if kind == 'x0' else (low < value)) and value <= high)
+        ok = (
+            isinstance(value, (int, float))
+            and not isinstance(value, bool)
+            and math.isfinite(value)
+            and ((low <= value) if kind == 'x0' else (low < value))
+            and value <= high
+        )
     if not ok:
         raise ConfigError(f'{where}: must be {_allowed(kind, low, high)}')
     return value if kind in ('choice', 'str', 'int') else float(value)
@@ -115,8 +164,9 @@ def _mapping(tree, key, where, allowed):
         raise ConfigError(f'{where}: missing section "{key}" (a mapping)')
     unknown = sorted(set(value) - set(allowed))
     if unknown:
-        raise ConfigError(f'{where}.{key}: unknown key "{unknown[0]}" '
-                          f'(allowed: {", ".join(sorted(allowed))})')
+        raise ConfigError(
+            f'{where}.{key}: unknown key "{unknown[0]}" (allowed: {", ".join(sorted(allowed))})'
+        )
     missing = [k for k in allowed if k not in value]
     if missing:
         raise ConfigError(f'{where}.{key}: missing key "{missing[0]}"')
@@ -126,26 +176,48 @@ def _mapping(tree, key, where, allowed):
 def _check_geometry(g, source):
     def fail(key, text):
         raise ConfigError(f'{source}: detailed.geometry.{key} = {g[key]!r}: {text}')
+
     radius = g['bore_m'] / 2
     for side in ('intake', 'exhaust'):
         key = f'{side}_valve_diameter_m'
-        reach = math.hypot(g['valve_offset_x_m'], g['valve_offset_y_m']) + g[key] / 2 + g['seat_width_m']
+        reach = (
+            math.hypot(g['valve_offset_x_m'], g['valve_offset_y_m'])
+            + g[key] / 2
+            + g['seat_width_m']
+        )
         if reach > radius:
-            fail(key, f'the valve and its seat must fit in the bore (centre distance + radius + '
-                      f'seat {reach * 1e3:.1f} mm > bore radius {radius * 1e3:.1f} mm)')
+            fail(
+                key,
+                f'the valve and its seat must fit in the bore (centre distance + radius + '
+                f'seat {reach * 1e3:.1f} mm > bore radius {radius * 1e3:.1f} mm)',
+            )
         if g[key] / 2 + g['seat_width_m'] >= g['valve_offset_x_m']:
-            fail(key, 'the two valves of a side (at x_c +/- valve_offset_x_m) and their seats '
-                      'must not touch: need diameter/2 + seat_width_m < valve_offset_x_m')
+            fail(
+                key,
+                'the two valves of a side (at x_c +/- valve_offset_x_m) and their seats '
+                'must not touch: need diameter/2 + seat_width_m < valve_offset_x_m',
+            )
     if g['cylinder_pitch_m'] < g['bore_m'] + 2 * g['liner_thickness_m']:
-        fail('cylinder_pitch_m', 'must be at least bore_m + 2 liner_thickness_m (liners may not overlap)')
+        fail(
+            'cylinder_pitch_m',
+            'must be at least bore_m + 2 liner_thickness_m (liners may not overlap)',
+        )
     if g['head_width_m'] < g['bore_m'] + 2 * g['wall_thickness_m']:
         fail('head_width_m', 'must be at least bore_m + 2 wall_thickness_m')
     if not g['valve_thickness_m'] < g['deck_thickness_m']:
         fail('valve_thickness_m', 'must be below deck_thickness_m')
     top = g['deck_thickness_m'] + g['jacket_height_m']
-    if not g['valve_thickness_m'] < g['port_floor_m'] < g['port_roof_m'] < top - g['wall_thickness_m']:
-        fail('port_roof_m', 'need valve_thickness_m < port_floor_m < port_roof_m < deck_thickness_m '
-                            '+ jacket_height_m - wall_thickness_m')
+    if (
+        not g['valve_thickness_m']
+        < g['port_floor_m']
+        < g['port_roof_m']
+        < top - g['wall_thickness_m']
+    ):
+        fail(
+            'port_roof_m',
+            'need valve_thickness_m < port_floor_m < port_roof_m < deck_thickness_m '
+            '+ jacket_height_m - wall_thickness_m',
+        )
 
 
 def parse_detailed(params, source='<dict>'):
@@ -153,15 +225,18 @@ def parse_detailed(params, source='<dict>'):
     try:
         tree = params[WILDCARD]['ros__parameters']['detailed']
     except (KeyError, TypeError):
-        raise ConfigError(f'{source}: expected "{WILDCARD}: ros__parameters: detailed:" '
-                          '(a mapping)') from None
+        raise ConfigError(
+            f'{source}: expected "{WILDCARD}: ros__parameters: detailed:" (a mapping)'
+        ) from None
     where = f'{source}: detailed'
     sections = set(_SPEC) | {'materials'}
     if not isinstance(tree, dict):
         raise ConfigError(f'{where}: must be a mapping')
     unknown = sorted(set(tree) - sections)
     if unknown:
-        raise ConfigError(f'{where}: unknown section "{unknown[0]}" (allowed: {", ".join(sorted(sections))})')
+        raise ConfigError(
+            f'{where}: unknown section "{unknown[0]}" (allowed: {", ".join(sorted(sections))})'
+        )
     values = {}
     for section, spec in _SPEC.items():
         raw = _mapping(tree, section, where, spec)
@@ -170,12 +245,18 @@ def parse_detailed(params, source='<dict>'):
     materials = {}
     for name in MATERIALS:
         entry = _mapping(raw, name, f'{where}.materials', _MATERIAL_SPEC)
-        materials[name] = Material(**{k: _check_value(f'materials.{name}', k, entry[k], source,
-                                                      _MATERIAL_SPEC) for k in _MATERIAL_SPEC})
+        materials[name] = Material(
+            **{
+                k: _check_value(f'materials.{name}', k, entry[k], source, _MATERIAL_SPEC)
+                for k in _MATERIAL_SPEC
+            }
+        )
     _check_geometry(values['geometry'], source)
     if values['mesh']['surface_cell_m'] > values['mesh']['max_cell_m']:
-        raise ConfigError(f'{source}: detailed.mesh.surface_cell_m = {values["mesh"]["surface_cell_m"]}: '
-                          'must not exceed max_cell_m')
+        raise ConfigError(
+            f'{source}: detailed.mesh.surface_cell_m = {values["mesh"]["surface_cell_m"]}: '
+            'must not exceed max_cell_m'
+        )
     return DetailedParams(materials=materials, source=source, **values)
 
 

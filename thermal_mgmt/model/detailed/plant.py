@@ -11,12 +11,13 @@ modelled, so this is the only coupling, and dt 10 -> 5 ms shows it is negligible
 The reported water temperature is the mixed outlet, T_wi + Q / (m c_pw); the heat flows are the
 backward-Euler fluxes of the step (at T_{k+1}), so gas in = water out + stored exactly.
 """
+
 import os
 
 import numpy as np
 
 from thermal_mgmt.model.combustion import CombustionModel
-from thermal_mgmt.model.detailed.assemble import GAS, REGIONS, WATER, EXHAUST_GAS, assemble
+from thermal_mgmt.model.detailed.assemble import EXHAUST_GAS, GAS, REGIONS, WATER, assemble
 from thermal_mgmt.model.detailed.params import load_detailed
 from thermal_mgmt.model.plant import Plant, StepResult
 from thermal_mgmt.paths import config_dir
@@ -60,7 +61,10 @@ class Boundary:
         self._cp = engine.water_heat_capacity_j_kg_k
         self._m_ref, self._exp = engine.reference_flow_kg_s, engine.reynolds_exponent
         gas = params.gas
-        self._t_exhaust = (gas['exhaust_coasting_temperature_k'], gas['exhaust_full_load_temperature_k'])
+        self._t_exhaust = (
+            gas['exhaust_coasting_temperature_k'],
+            gas['exhaust_full_load_temperature_k'],
+        )
 
     def water_temperatures(self, flow_kg_s, segment_heat_w):
         """Segment water temperatures from the segments' heat (W) and the flow."""
@@ -69,7 +73,9 @@ class Boundary:
         inlet = np.empty(self.n_segments)
         for s in self._order:
             upstream = s - self._direction
-            inlet[s] = self._inlet if self._first_of_jacket[s] else inlet[upstream] + rise[upstream]
+            inlet[s] = (
+                self._inlet if self._first_of_jacket[s] else inlet[upstream] + rise[upstream]
+            )
         return inlet + 0.5 * rise
 
     def conditions(self, flow_kg_s, speed_rpm, full_load, segment_heat_w):
@@ -79,8 +85,11 @@ class Boundary:
         h = self._scale * np.where(self._gas, alpha_c, water_scale)
         gamma = h / (1.0 + h * self._resistance)
         t_water = self.water_temperatures(flow_kg_s, segment_heat_w)
-        source = np.where(self._chamber, act, np.where(self._exhaust, self._t_exhaust[int(full_load)],
-                                                       t_water[self._segment]))
+        source = np.where(
+            self._chamber,
+            act,
+            np.where(self._exhaust, self._t_exhaust[int(full_load)], t_water[self._segment]),
+        )
         return gamma, source
 
     def heat(self, gamma, source, a_dot_t):
@@ -90,8 +99,9 @@ class Boundary:
     def summary(self, group_heat_w):
         """(per-region gas heat W, per-segment heat to water W)."""
         regions = np.bincount(self._region[self._gas], group_heat_w[self._gas], len(REGIONS))
-        segments = -np.bincount(self._segment[self._water], group_heat_w[self._water],
-                                self.n_segments)
+        segments = -np.bincount(
+            self._segment[self._water], group_heat_w[self._water], self.n_segments
+        )
         return regions, segments
 
 
@@ -105,9 +115,18 @@ class DetailedPlant(Plant):
     kind = 'detailed'
     region_names = REGIONS
 
-    def __init__(self, config, detailed=None, detailed_path=None, engine=None, mesh_refine=None,
-                 command_position=None, rom_cache=True):
+    def __init__(
+        self,
+        config,
+        detailed=None,
+        detailed_path=None,
+        engine=None,
+        mesh_refine=None,
+        command_position=None,
+        rom_cache=True,
+    ):
         from thermal_mgmt.errors import UserError
+
         params = detailed or load_detailed(detailed_path or default_detailed_path())
         if mesh_refine is not None:
             params = params.refined(mesh_refine)
@@ -118,23 +137,36 @@ class DetailedPlant(Plant):
         self.position_names = self.system.position_names
         command = command_position or params.positions['command']
         if command not in self.position_names:
-            raise UserError(f'{params.source}: detailed.positions.command = {command!r}: not a '
-                            f'position (allowed: {", ".join(self.position_names)})')
+            raise UserError(
+                f'{params.source}: detailed.positions.command = {command!r}: not a '
+                f'position (allowed: {", ".join(self.position_names)})'
+            )
         self.command_position = command
         self._command = self.position_names.index(command)
         self.boundary = Boundary(config, params, self.system)
         if params.solver['engine'] == 'full':
             from thermal_mgmt.model.detailed.solver import FullModel
+
             self.model = FullModel(self.system, params.solver['cg_tolerance_k'])
         else:
             from thermal_mgmt.model.detailed.rom import reduced_model
-            self.model = reduced_model(self.system, self.boundary, params, config,
-                                       cache=rom_cache and os.environ.get('THERMAL_MGMT_ROM_CACHE', '1') != '0')
+
+            self.model = reduced_model(
+                self.system,
+                self.boundary,
+                params,
+                config,
+                cache=rom_cache and os.environ.get('THERMAL_MGMT_ROM_CACHE', '1') != '0',
+            )
         self.reset()
 
     def reset(self, initial_temperature_k=None):
         """Uniform solid at `initial_temperature_k` (default config), water heat from zero."""
-        t0 = self.config.engine.initial_temperature_k if initial_temperature_k is None else initial_temperature_k
+        t0 = (
+            self.config.engine.initial_temperature_k
+            if initial_temperature_k is None
+            else initial_temperature_k
+        )
         self._state = self.model.reset(t0)
         self._segment_heat = np.zeros(self.boundary.n_segments)
         self._positions = self.model.outputs(self._state)[0]
@@ -170,13 +202,17 @@ class DetailedPlant(Plant):
             gamma_sum = 0.0
             weighted_sum = 0.0
             for speed, full in zip(speed_rpm, full_load):
-                gamma, source = self.boundary.conditions(flow_kg_s, speed, bool(full), segment_heat)
+                gamma, source = self.boundary.conditions(
+                    flow_kg_s, speed, bool(full), segment_heat
+                )
                 gamma_sum = gamma_sum + gamma
                 weighted_sum = weighted_sum + gamma * source
             gamma, weighted = gamma_sum / len(speed_rpm), weighted_sum / len(speed_rpm)
             state = self.model.steady(gamma, weighted)
             a_dot_t = self.model.outputs(state)[1]
-            segment_heat = self.boundary.summary(weighted * self.boundary.total_area - gamma * a_dot_t)[1]
+            segment_heat = self.boundary.summary(
+                weighted * self.boundary.total_area - gamma * a_dot_t
+            )[1]
         self._state, self._segment_heat = state, segment_heat
         self._positions = self.model.outputs(state)[0]
 
@@ -186,13 +222,17 @@ class DetailedPlant(Plant):
 
     def step(self, flow_kg_s, speed_rpm, full_load, dt_s):
         """One backward-Euler step of the head with flow and operating point held."""
-        gamma, source = self.boundary.conditions(flow_kg_s, speed_rpm, full_load, self._segment_heat)
+        gamma, source = self.boundary.conditions(
+            flow_kg_s, speed_rpm, full_load, self._segment_heat
+        )
         self._state = self.model.solve(self._state, gamma, source, dt_s)
         self._positions, a_dot_t = self.model.outputs(self._state)
         regions, segments = self.boundary.summary(self.boundary.heat(gamma, source, a_dot_t))
         self._segment_heat = segments
         heat_w = float(segments.sum())
         water_k = self.config.engine.inlet_water_temperature_k + heat_w / (
-            flow_kg_s * self.config.engine.water_heat_capacity_j_kg_k)
-        return StepResult(float(self._positions[self._command]), water_k, heat_w,
-                          self._positions.copy(), regions)
+            flow_kg_s * self.config.engine.water_heat_capacity_j_kg_k
+        )
+        return StepResult(
+            float(self._positions[self._command]), water_k, heat_w, self._positions.copy(), regions
+        )

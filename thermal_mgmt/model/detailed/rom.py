@@ -11,6 +11,7 @@ becomes one small dense matrix, so a step costs a dense r x r solve and is exact
 flow, load and water temperature. The full model stays the reference: the error is measured
 (docs/detailed_model.md, test/test_detailed.py).
 """
+
 import hashlib
 import os
 import pathlib
@@ -28,37 +29,65 @@ BASIS_SHIFTS_1_S = (0.0, 0.03, 0.3, 3.0, 30.0)
 CACHE_VERSION = 1
 
 
-@njit(cache=True)
-def _reduced_step(state, gamma_matrix, gamma_vector, source, base, mats, vecs, dt_s):
+@njit(cache=True, fastmath=True)
+def _reduced_step(state, gm, weight, base, mats, vecs, inv_dt):
+    """Assemble the (SPD) reduced backward-Euler system and solve it by Cholesky, in place.
+
+    Plain loops on one thread: a multithreaded BLAS on a loaded machine costs more than it saves
+    at this size.
+    """
     r = state.size
-    a = base.copy()
+    a = np.empty((r, r))
     for i in range(r):
-        a[i, i] += 1.0 / dt_s
-    for g in range(gamma_matrix.size):
-        c = gamma_matrix[g]
+        for j in range(i + 1):
+            a[i, j] = base[i, j]
+        a[i, i] += inv_dt
+    for g in range(gm.size):
+        c = gm[g]
         m = mats[g]
         for i in range(r):
-            for j in range(r):
+            for j in range(i + 1):
                 a[i, j] += c * m[i, j]
-    b = state / dt_s
-    for g in range(gamma_vector.size):
-        w = gamma_vector[g] * source[g]
+    x = state * inv_dt
+    for g in range(weight.size):
+        w = weight[g]
         for i in range(r):
-            b[i] += w * vecs[g, i]
-    return np.linalg.solve(a, b)
+            x[i] += w * vecs[g, i]
+    for j in range(r):
+        d = a[j, j]
+        for k in range(j):
+            d -= a[j, k] * a[j, k]
+        d = np.sqrt(d)
+        a[j, j] = d
+        for i in range(j + 1, r):
+            s = a[i, j]
+            for k in range(j):
+                s -= a[i, k] * a[j, k]
+            a[i, j] = s / d
+    for i in range(r):
+        s = x[i]
+        for k in range(i):
+            s -= a[i, k] * x[k]
+        x[i] = s / a[i, i]
+    for i in range(r - 1, -1, -1):
+        s = x[i]
+        for k in range(i + 1, r):
+            s -= a[k, i] * x[k]
+        x[i] = s / a[i, i]
+    return x
 
 
 class ReducedModel:
     """Steps of the projected system; its state is the r reduced coordinates."""
 
     def __init__(self, basis, conduction_r, mats, matrix_group, vecs, positions_r, energy_r):
-        self.basis = basis                      # (cells x r), C-orthonormal columns
-        self._base = conduction_r               # Phi^T K Phi
-        self._mats = mats                       # (matrix groups x r x r)
-        self._matrix_group = matrix_group       # face group -> matrix group
-        self._vecs = vecs                       # (face groups x r): Phi^T a_g
-        self._positions = positions_r           # (positions x r)
-        self._energy = energy_r                 # Phi^T C 1
+        self.basis = basis  # (cells x r), C-orthonormal columns
+        self._base = conduction_r  # Phi^T K Phi
+        self._mats = mats  # (matrix groups x r x r)
+        self._matrix_group = matrix_group  # face group -> matrix group
+        self._vecs = vecs  # (face groups x r): Phi^T a_g
+        self._positions = positions_r  # (positions x r)
+        self._energy = energy_r  # Phi^T C 1
         self.iterations = 0
 
     @property
@@ -73,15 +102,17 @@ class ReducedModel:
     def solve(self, state, gamma, source_k, dt_s):
         """One backward-Euler step in reduced coordinates."""
         gm = np.empty(self._mats.shape[0])
-        gm[self._matrix_group] = gamma   # every face group of a matrix group has the same gamma
-        return _reduced_step(state, gm, gamma, source_k, self._base, self._mats, self._vecs, dt_s)
+        gm[self._matrix_group] = gamma  # every face group of a matrix group has the same gamma
+        return _reduced_step(
+            state, gm, gamma * source_k, self._base, self._mats, self._vecs, 1.0 / dt_s
+        )
 
     def steady(self, gamma, gamma_source):
         """Reduced steady state for (lap-mean) gamma and gamma x source per face group."""
         gm = np.empty(self._mats.shape[0])
         gm[self._matrix_group] = gamma
         a = self._base + np.tensordot(gm, self._mats, axes=1)
-        return np.linalg.solve(a, self._vecs.T @ gamma_source)
+        return np.linalg.solve(0.5 * (a + a.T), self._vecs.T @ gamma_source)
 
     def outputs(self, state):
         """(position temperatures, a_g . T per face group)."""
@@ -108,8 +139,12 @@ def _snapshots(system, boundary):
         for speed, full in BASIS_POINTS:
             gamma, _ = boundary.conditions(flow, speed, full, zero)
             base = k + sparse.diags(area_t @ gamma)
-            rhs = np.column_stack([area_t @ np.where(np.isin(np.arange(gamma.size), idx), gamma, 0.0)
-                                   for idx in sources])
+            rhs = np.column_stack(
+                [
+                    area_t @ np.where(np.isin(np.arange(gamma.size), idx), gamma, 0.0)
+                    for idx in sources
+                ]
+            )
             for shift in BASIS_SHIFTS_1_S:
                 lu = splu((base + shift * cap).tocsc())
                 columns.extend(lu.solve(rhs).T)
@@ -154,28 +189,60 @@ def _cache_path(key):
 
 def reduced_model(system, boundary, params, config, cache=True):
     """The ReducedModel of a plant, from the on-disk cache when the inputs match."""
-    text = repr((CACHE_VERSION, params.geometry, params.mesh, params.materials, params.gas,
-                 params.water, params.solver['rom_tolerance'], config.engine, config.combustion,
-                 BASIS_FLOWS_KG_S, BASIS_POINTS, BASIS_SHIFTS_1_S, GAS))
+    text = repr(
+        (
+            CACHE_VERSION,
+            params.geometry,
+            params.mesh,
+            params.materials,
+            params.gas,
+            params.water,
+            params.solver['rom_tolerance'],
+            config.engine,
+            config.combustion,
+            BASIS_FLOWS_KG_S,
+            BASIS_POINTS,
+            BASIS_SHIFTS_1_S,
+            GAS,
+        )
+    )
     key = hashlib.sha256(text.encode()).hexdigest()[:20]
     path = _cache_path(key)
     if cache and path.is_file():
         try:
             with np.load(path) as data:
-                return ReducedModel(*(data[name] for name in
-                                      ('basis', 'k_r', 'mats', 'matrix_group', 'vecs',
-                                       'positions_r', 'energy_r')))
+                return ReducedModel(
+                    *(
+                        data[name]
+                        for name in (
+                            'basis',
+                            'k_r',
+                            'mats',
+                            'matrix_group',
+                            'vecs',
+                            'positions_r',
+                            'energy_r',
+                        )
+                    )
+                )
         except (OSError, ValueError, KeyError):
-            pass   # a damaged cache entry is rebuilt below
+            pass  # a damaged cache entry is rebuilt below
     model = build(system, boundary, params.solver['rom_tolerance'])
     if cache:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = path.with_suffix(f'.{os.getpid()}.tmp.npz')
-            np.savez(tmp, basis=model.basis, k_r=model._base, mats=model._mats,
-                     matrix_group=model._matrix_group, vecs=model._vecs,
-                     positions_r=model._positions, energy_r=model._energy)
+            np.savez(
+                tmp,
+                basis=model.basis,
+                k_r=model._base,
+                mats=model._mats,
+                matrix_group=model._matrix_group,
+                vecs=model._vecs,
+                positions_r=model._positions,
+                energy_r=model._energy,
+            )
             os.replace(tmp, path)
         except OSError:
-            pass   # no cache directory: build again next time
+            pass  # no cache directory: build again next time
     return model

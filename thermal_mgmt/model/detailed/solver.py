@@ -6,6 +6,7 @@ water temperature. Only the diagonal changes from step to step, so the system is
 positive definite with a fixed pattern: CG from the linear extrapolation of the last two steps
 converges in a few iterations.
 """
+
 import numpy as np
 from numba import njit
 
@@ -92,13 +93,22 @@ class FullModel:
     def solve(self, state, gamma, source_k, dt_s):
         """T_{k+1} from T_k = state for this step's group conductances and temperatures."""
         cap = self.system.capacity_j_k / dt_s
-        diag_b, rhs_b = _boundary(self._face_cell, self._face_group, self._face_area, gamma,
-                                  source_k, state.size)
+        diag_b, rhs_b = _boundary(
+            self._face_cell, self._face_group, self._face_area, gamma, source_k, state.size
+        )
         diag = cap + self._kdiag + diag_b
         rhs = cap * state + rhs_b
         x = 2.0 * state - self._previous if self._previous is not None else state.copy()
-        self.iterations = _cg(self._indptr, self._indices, self._offdiag, diag, rhs, x,
-                              self.tolerance_k, self.max_iterations)
+        self.iterations = _cg(
+            self._indptr,
+            self._indices,
+            self._offdiag,
+            diag,
+            rhs,
+            x,
+            self.tolerance_k,
+            self.max_iterations,
+        )
         if self.iterations >= self.max_iterations:
             raise RuntimeError(f'CG did not converge in {self.max_iterations} iterations')
         self._previous = state
@@ -108,6 +118,7 @@ class FullModel:
         """Steady state for (lap-mean) gamma and gamma x source per face group (direct solve)."""
         from scipy import sparse
         from scipy.sparse.linalg import spsolve
+
         area_t = self.system.group_area.T.tocsr()
         a = (self.system.conduction + sparse.diags(area_t @ gamma)).tocsc()
         self._previous = None
@@ -124,4 +135,5 @@ class FullModel:
 
 def _diag(values):
     from scipy import sparse
+
     return sparse.diags(values).tocsr()

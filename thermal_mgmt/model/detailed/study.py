@@ -4,6 +4,7 @@ Every run starts from a periodic start (`DetailedPlant.steady_start`: the steady
 lap-mean boundary at the flow the strategy needs on average), runs `warmup_laps` laps and scores
 the next one, so runs are independent of each other and of their order.
 """
+
 import numpy as np
 from scipy.optimize import brentq
 
@@ -11,7 +12,7 @@ from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.detailed.loop import PlantLoop
 from thermal_mgmt.model.metrics import heat_saving
 
-MEAN_SAMPLE_S = 0.1    # step of the lap-mean boundary used for the periodic start
+MEAN_SAMPLE_S = 0.1  # step of the lap-mean boundary used for the periodic start
 
 
 class DetailedStudy:
@@ -41,6 +42,7 @@ class DetailedStudy:
         def excess(flow):
             self._start(flow)
             return self.plant.temperature_k - target_k
+
         low, high = pump.min_flow_kg_s, pump.max_flow_kg_s
         if excess(low) <= 0:
             return low
@@ -56,12 +58,21 @@ class DetailedStudy:
             if ratio is None:
                 raise UserError('the mechanical strategy needs its ratio (kg/s per rpm)')
             pump = self.config.pump
-            flow = float(np.clip(ratio * self._mean_speed, pump.min_flow_kg_s, pump.max_flow_kg_s).mean())
+            flow = float(
+                np.clip(ratio * self._mean_speed, pump.min_flow_kg_s, pump.max_flow_kg_s).mean()
+            )
             self._start(flow)
         else:
             flow = self._flow_for(target_k)
-        return self.loop.run(strategy, target_k=target_k, target_coasting_k=target_coasting_k,
-                             ratio=ratio, pid_params=pid_params, laps=self.laps, flow_kg_s=flow)
+        return self.loop.run(
+            strategy,
+            target_k=target_k,
+            target_coasting_k=target_coasting_k,
+            ratio=ratio,
+            pid_params=pid_params,
+            laps=self.laps,
+            flow_kg_s=flow,
+        )
 
     def mechanical_ratio(self, max_temperature_k, guess=None):
         """The speed-to-flow ratio whose lap maximum at the command position is the given K."""
@@ -70,15 +81,24 @@ class DetailedStudy:
         low, high = pump.min_flow_kg_s / top, pump.max_flow_kg_s / top
 
         def excess(ratio):
-            return self.run('mechanical', ratio=ratio).metrics['max_temperature_k'] - max_temperature_k
+            return (
+                self.run('mechanical', ratio=ratio).metrics['max_temperature_k']
+                - max_temperature_k
+            )
+
         at_high = excess(high)
         if at_high > 0:
-            raise UserError(f'--reference-max {max_temperature_k} K: the mechanical pump cannot '
-                            f'keep the detailed plant\'s {self.plant.command_position} that cool '
-                            f'within {pump.max_flow_kg_s} kg/s (lap maximum {at_high + max_temperature_k:.1f} K)')
+            raise UserError(
+                f'--reference-max {max_temperature_k} K: the mechanical pump cannot '
+                f"keep the detailed plant's {self.plant.command_position} that cool "
+                f'within {pump.max_flow_kg_s} kg/s '
+                f'(lap maximum {at_high + max_temperature_k:.1f} K)'
+            )
         if excess(low) < 0:
-            raise UserError(f'--reference-max {max_temperature_k} K: the mechanical pump stays '
-                            f'below it even at the minimum ratio')
+            raise UserError(
+                f'--reference-max {max_temperature_k} K: the mechanical pump stays '
+                f'below it even at the minimum ratio'
+            )
         return brentq(excess, low, high, xtol=1e-12, rtol=1e-4)
 
     def region_heat_kw(self, run):
@@ -89,14 +109,18 @@ class DetailedStudy:
 def detailed_payload(study, run, reference=None):
     """The metrics of a run in the DESIGN.md schema plus positions and heat by region."""
     metrics = dict(run.metrics)
-    out = {'metrics': metrics, 'positions': run.positions,
-           'heat_flow_by_region_kw': study.region_heat_kw(run),
-           'command_position': study.plant.command_position}
+    out = {
+        'metrics': metrics,
+        'positions': run.positions,
+        'heat_flow_by_region_kw': study.region_heat_kw(run),
+        'command_position': study.plant.command_position,
+    }
     if reference is not None:
         saving_kw, share = heat_saving(run.metrics, reference.metrics)
         metrics['heat_saving_kw'] = saving_kw
         out['heat_saving_share'] = share
         ref_regions = study.region_heat_kw(reference)
-        out['heat_saving_by_region_kw'] = {k: ref_regions[k] - v
-                                           for k, v in out['heat_flow_by_region_kw'].items()}
+        out['heat_saving_by_region_kw'] = {
+            k: ref_regions[k] - v for k, v in out['heat_flow_by_region_kw'].items()
+        }
     return out

@@ -1,0 +1,127 @@
+"""Benchmark of the detailed plant: step times (full model and ROM), lap time, ROM error, dt, mesh.
+
+    .venv/bin/python bench/bench_detailed.py                 # step and lap times
+    .venv/bin/python bench/bench_detailed.py --compare       # + ROM vs full model over a lap
+    .venv/bin/python bench/bench_detailed.py --dt            # + dt 10 -> 5 ms (ROM)
+    .venv/bin/python bench/bench_detailed.py --mesh          # + mesh refined by 2 (ROM; minutes)
+
+The machine is shared: compare figures as ratios within one run.
+"""
+
+import argparse
+import time
+
+import numpy as np
+
+from thermal_mgmt.model.detailed.loop import PlantLoop
+from thermal_mgmt.model.detailed.plant import DetailedPlant
+from thermal_mgmt.model.detailed.study import DetailedStudy
+from thermal_mgmt.model.lap import load_lap
+from thermal_mgmt.model.params import load_config
+from thermal_mgmt.paths import default_config_path, default_lap_path
+
+RATIO_KG_S_RPM = 2.0 / 8000.0  # an open-loop mechanical pump: the same flows for both models
+
+
+def step_times(plant, lap, steps, dt_s=0.01):
+    """Per-step wall times (ms) over the first `steps` steps of the lap, mechanical flow."""
+    speed, full = lap.steps(dt_s)
+    plant.reset(420.0)
+    times = np.empty(steps)
+    for k in range(steps):
+        i = k % speed.size
+        start = time.perf_counter()
+        plant.step(RATIO_KG_S_RPM * speed[i], speed[i], bool(full[i]), dt_s)
+        times[k] = time.perf_counter() - start
+    return times[20:] * 1e3
+
+
+def lap_run(config, lap, plant, dt_s=0.01):
+    """One lap of PID from 420 K: (wall s, PlantRun)."""
+    plant.reset(420.0)
+    loop = PlantLoop(config, lap, plant, dt_s)
+    start = time.perf_counter()
+    run = loop.run('pid', target_k=430.0, laps=1)
+    return time.perf_counter() - start, run
+
+
+def open_loop(config, lap, plant, dt_s=0.01):
+    """One lap of the fixed mechanical ratio from 420 K (positions x samples)."""
+    plant.reset(420.0)
+    return PlantLoop(config, lap, plant, dt_s).run('mechanical', ratio=RATIO_KG_S_RPM, laps=1)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--steps', type=int, default=2000, help='steps timed per model')
+    parser.add_argument('--compare', action='store_true', help='ROM vs full model over a lap')
+    parser.add_argument('--dt', action='store_true', help='dt 10 ms vs 5 ms on the ROM')
+    parser.add_argument('--mesh', action='store_true', help='mesh refined by 2 (ROM)')
+    args = parser.parse_args()
+    config, lap = load_config(default_config_path()), load_lap(default_lap_path())
+    start = time.perf_counter()
+    rom = DetailedPlant(config)
+    print(
+        f'cells {rom.system.cells}, ROM rank {rom.model.rank}, plant ready in '
+        f'{time.perf_counter() - start:.1f} s (ROM from cache if built before)'
+    )
+    full = DetailedPlant(config, engine='full')
+    for name, plant in (('full', full), ('rom', rom)):
+        t = step_times(plant, lap, args.steps)
+        extra = f', CG iterations last {plant.model.iterations}' if name == 'full' else ''
+        print(
+            f'{name:>4} step: median {np.median(t):.3f} ms, p99 {np.percentile(t, 99):.3f} ms, '
+            f'max {t.max():.3f} ms{extra}'
+        )
+    wall, run = lap_run(config, lap, rom)
+    print(
+        f'one {lap.duration_s:.0f} s lap offline (ROM, PID loop): {wall:.2f} s; '
+        f'Indy 1 mean {run.metrics["mean_temperature_k"]:.2f} K'
+    )
+    if args.compare:
+        wall_full, _ = lap_run(config, lap, full)
+        print(f'one lap offline (full model, PID loop): {wall_full:.2f} s')
+        a, b = open_loop(config, lap, rom), open_loop(config, lap, full)
+        err = np.abs(a.position_series_k - b.position_series_k).max(axis=1)
+        mean_err = np.abs(a.position_series_k.mean(axis=1) - b.position_series_k.mean(axis=1))
+        print(
+            f'ROM vs full over a lap (fixed ratio): max |dT| {err.max():.3f} K '
+            f'({rom.position_names[int(err.argmax())]}), lap means {mean_err.max():.3f} K'
+        )
+    if args.dt:
+        study = {dt: DetailedStudy(config, lap, rom, dt_s=dt) for dt in (0.01, 0.005)}
+        runs = {dt: s.run('pid', target_k=430.0) for dt, s in study.items()}
+        d_mean = max(
+            abs(
+                runs[0.01].positions[n]['mean_temperature_k']
+                - runs[0.005].positions[n]['mean_temperature_k']
+            )
+            for n in rom.position_names
+        )
+        d_std = max(
+            abs(
+                runs[0.01].positions[n]['std_temperature_k']
+                - runs[0.005].positions[n]['std_temperature_k']
+            )
+            for n in rom.position_names
+        )
+        print(
+            f'dt 10 -> 5 ms (PID 430 K, periodic start + 1 lap): lap means change '
+            f'<= {d_mean:.4f} K, '
+            f'std <= {d_std:.4f} K'
+        )
+    if args.mesh:
+        fine = DetailedPlant(config, mesh_refine=2)
+        print(f'refined mesh: {fine.system.cells} cells, ROM rank {fine.model.rank}')
+        runs = [DetailedStudy(config, lap, p).run('pid', target_k=430.0) for p in (rom, fine)]
+        for n in rom.position_names:
+            a, b = runs[0].positions[n], runs[1].positions[n]
+            print(
+                f'  {n:<16} mean {a["mean_temperature_k"]:.2f} -> '
+                f'{b["mean_temperature_k"]:.2f} K, '
+                f'std {a["std_temperature_k"]:.3f} -> {b["std_temperature_k"]:.3f} K'
+            )
+
+
+if __name__ == '__main__':
+    main()

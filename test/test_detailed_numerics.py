@@ -1,0 +1,179 @@
+"""Detailed plant numerics (issue 8, section 2): analytic slab, symmetry, energy, dt, the ROM.
+
+Figures these tests check are in docs/detailed_model.md; the mesh-refinement study runs in
+bench/bench_detailed.py (a refined mesh has 8x the cells: minutes, not a unit test).
+"""
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from thermal_mgmt.errors import ConfigError
+from thermal_mgmt.model.detailed import geometry as geo
+from thermal_mgmt.model.detailed.assemble import GAS, assemble
+from thermal_mgmt.model.detailed.loop import PlantLoop
+from thermal_mgmt.model.detailed.params import DetailedParams, load_detailed, parse_detailed
+from thermal_mgmt.model.detailed.plant import DetailedPlant, default_detailed_path
+from thermal_mgmt.model.detailed.solver import FullModel
+from thermal_mgmt.model.lap import load_lap
+from thermal_mgmt.model.params import load_config
+from thermal_mgmt.paths import default_config_path, default_lap_path
+
+K, RHO, CP = 150.0, 2700.0, 900.0
+H_GAS, H_WATER, T_GAS, T_WATER, T0 = 1200.0, 9000.0, 1100.0, 375.0, 400.0
+THICKNESS = 0.010
+
+
+@pytest.fixture(scope='module')
+def params():
+    return load_detailed(default_detailed_path())
+
+
+@pytest.fixture(scope='module')
+def config():
+    return load_config(default_config_path())
+
+
+@pytest.fixture(scope='module')
+def lap():
+    return load_lap(default_lap_path())
+
+
+def _slab(params, cells):
+    """A column of head cells between the chamber (z = 0) and the head jacket (z = L)."""
+    inner = np.linspace(0.0, THICKNESS, cells + 1)
+    edges = (
+        np.array([0.0, 0.01]),
+        np.array([0.0, 0.01]),
+        np.concatenate([[-0.001], inner, [THICKNESS + 0.001]]),
+    )
+    labels = np.full((1, 1, cells + 2), geo.HEAD, dtype=np.int8)
+    labels[0, 0, 0], labels[0, 0, -1] = geo.CHAMBER, geo.HEAD_JACKET
+    grid = geo.Grid(edges, labels, np.zeros(labels.shape, dtype=int), (), liner_area_m2=1.0)
+    system = assemble(params, grid)
+    gas = system.group_kind == GAS
+    h = np.where(gas, H_GAS, H_WATER)
+    gamma = h / (1.0 + h * system.group_resistance)
+    source = np.where(gas, T_GAS, T_WATER)
+    z = 0.5 * (grid.edges[2][1:-2] + grid.edges[2][2:-1])
+    return system, gamma, source, z
+
+
+def _steady(z):
+    resistance = 1 / H_GAS + THICKNESS / K + 1 / H_WATER
+    q = (T_GAS - T_WATER) / resistance
+    return T_GAS - q * (1 / H_GAS + z / K)
+
+
+def _transient(z, t):
+    """Eigen-series of the slab with convection on both faces, from a uniform T0."""
+    a = K / (RHO * CP)
+
+    def mode(lam, x):
+        return np.cos(lam * x) + H_GAS / (K * lam) * np.sin(lam * x)
+
+    def condition(lam):
+        x = THICKNESS
+        derivative = -lam * np.sin(lam * x) + H_GAS / K * np.cos(lam * x)
+        return K * derivative + H_WATER * mode(lam, x)
+
+    grid = np.linspace(1e-3, 40 * np.pi / THICKNESS, 200000)
+    values = condition(grid)
+    changes = np.flatnonzero(np.sign(values[:-1]) != np.sign(values[1:]))
+    roots = [brentq(condition, grid[i], grid[i + 1]) for i in changes][:40]
+    x = np.linspace(0.0, THICKNESS, 20001)
+    initial = T0 - _steady(x)
+    out = _steady(z)
+    for lam in roots:
+        shape = mode(lam, x)
+        coefficient = np.trapezoid(initial * shape, x) / np.trapezoid(shape * shape, x)
+        out = out + coefficient * mode(lam, z) * np.exp(-a * lam * lam * t)
+    return out
+
+
+def test_slab_matches_the_analytic_steady_and_transient_solution(params):
+    """1D slab, convective both sides: steady and transient (1, 5, 20 s) within 0.1 K."""
+    head = params.materials['head']
+    assert (head.conductivity_w_m_k, head.density_kg_m3, head.heat_capacity_j_kg_k) == (K, RHO, CP)
+    system, gamma, source, z = _slab(params, 50)
+    model = FullModel(system, tolerance_k=1e-10, max_iterations=5000)
+    steady = model.steady(gamma, gamma * source)
+    assert np.abs(steady - _steady(z)).max() < 0.1
+    state, dt, t = model.reset(T0), 0.002, 0.0
+    for check in (1.0, 5.0, 20.0):
+        while t < check - 1e-9:
+            state = model.solve(state, gamma, source, dt)
+            t += dt
+        assert np.abs(state - _transient(z, check)).max() < 0.1, check
+
+
+def test_symmetric_head_gives_a_mirrored_field(params, config):
+    """One cylinder is symmetric about its axis in x: the steady field is too (to 1e-9 K)."""
+    one = DetailedParams(
+        dict(params.geometry, cylinders=1),
+        params.mesh,
+        params.materials,
+        params.gas,
+        params.water,
+        dict(params.solver, engine='full'),
+        dict(params.positions, command='indy_1'),
+        params.source,
+    )
+    plant = DetailedPlant(config, detailed=one)
+    speed, full = np.array([7000.0, 5000.0]), np.array([True, False])
+    plant.steady_start(1.5, speed, full)
+    grid = geo.build_grid(one)
+    solid = grid.labels >= geo.FIRST_SOLID
+    cube = np.full(grid.shape, np.nan)
+    cube[solid] = plant.get_state()[0]
+    assert np.array_equal(solid, solid[::-1]), 'the geometry itself is mirrored'
+    assert np.nanmax(np.abs(cube - cube[::-1])) < 1e-9
+    assert np.nanmax(cube) - np.nanmin(cube) > 50.0, 'a real gradient, not a trivial field'
+
+
+def test_bad_geometry_names_the_key(params):
+    tree = {
+        '/**': {
+            'ros__parameters': {
+                'detailed': {
+                    'geometry': dict(params.geometry, bore_m=-0.08),
+                    'mesh': params.mesh,
+                    'materials': {n: vars(m) for n, m in params.materials.items()},
+                    'gas': params.gas,
+                    'water': params.water,
+                    'solver': params.solver,
+                    'positions': params.positions,
+                }
+            }
+        }
+    }
+    with pytest.raises(
+        ConfigError, match=r'detailed\.geometry\.bore_m = -0\.08: must be a number'
+    ):
+        parse_detailed(tree, 'x.yaml')
+    tree['/**']['ros__parameters']['detailed']['geometry']['bore_m'] = 0.086
+    tree['/**']['ros__parameters']['detailed']['geometry']['intake_valve_diameter_m'] = 0.05
+    with pytest.raises(ConfigError, match=r'intake_valve_diameter_m = 0\.05: the valve'):
+        parse_detailed(tree, 'x.yaml')
+
+
+def test_default_mesh_has_at_least_10000_cells(params, config):
+    assert assemble(params).cells >= 10000
+
+
+@pytest.fixture(scope='module')
+def rom_plant(config):
+    return DetailedPlant(config)
+
+
+def test_lap_energy_closes(rom_plant, config, lap):
+    """Over a lap: gas in = water out + stored, to 0.1 % (backward Euler's fluxes, ROM)."""
+    loop = PlantLoop(config, lap, rom_plant)
+    rom_plant.reset(400.0)
+    before = rom_plant.stored_j()
+    run = loop.run('mechanical', ratio=2.0 / 8000.0, laps=1)
+    stored = rom_plant.stored_j() - before
+    gas_in = run.region_heat_flow_w.sum() * loop.dt_s
+    water_out = run.series['heat_flow_w'].sum() * loop.dt_s
+    assert abs(gas_in - water_out - stored) < 1e-3 * gas_in
+    assert abs(stored) > 0.01 * gas_in, 'the balance has a stored share to close'

@@ -1,0 +1,91 @@
+"""The paper's detailed-model findings, computed on both plants from one config and lap.
+
+`paper_figures` runs what the findings need (PID with the config's gains at both flow limits and
+inside the range, feed-forward and feed-forward + PID, the mechanical reference calibrated to the
+config's reference maximum at the command position) and returns the figures by name; the tests
+(test/test_detailed_paper.py) and `bench/bench_detailed.py --paper` use it, docs quote it.
+"""
+
+import numpy as np
+
+from thermal_mgmt.model.detailed.study import DetailedStudy, detailed_payload
+from thermal_mgmt.model.metrics import heat_saving
+from thermal_mgmt.model.simulate import Simulator
+
+LOW_TARGET_K, HIGH_TARGET_K = 340.0, 600.0  # beyond both flow limits: the range's ends
+INNER_TARGETS_K = (400.0, 420.0, 440.0)
+FF_TARGET_K = 420.0
+NEAR_CHAMBER = (
+    'indy_2',
+    'indy_3',
+    'indy_4',
+    'intake_deck_1',
+    'intake_deck_2',
+    'intake_deck_3',
+    'intake_deck_4',
+)
+
+
+def _mean(run):
+    return run.metrics['mean_temperature_k']
+
+
+def _std(run):
+    return run.metrics['std_temperature_k']
+
+
+def paper_figures(config, lap, plant):
+    """A dict of the section-4 figures (detailed and lumped) and the runs behind them."""
+    study = DetailedStudy(config, lap, plant)
+    reference_max = config.control.reference_max_temperature_k
+    reference = study.run('mechanical', ratio=study.mechanical_ratio(reference_max))
+    targets = (LOW_TARGET_K, *INNER_TARGETS_K, HIGH_TARGET_K)
+    runs = {t: study.run('pid', target_k=t) for t in targets}
+    ff, ff_pid = (
+        study.run('feedforward', target_k=FF_TARGET_K),
+        study.run('ff_pid', target_k=FF_TARGET_K),
+    )
+    lumped = Simulator(config, lap)
+    l_ref = lumped.run('mechanical', ratio=lumped.mechanical_ratio(reference_max))
+    l_runs = {t: lumped.run('pid', target_k=t) for t in targets}
+    l_ff, l_ff_pid = (lumped.run(s, target_k=FF_TARGET_K) for s in ('feedforward', 'ff_pid'))
+
+    top = detailed_payload(study, runs[HIGH_TARGET_K], reference)
+    by_region = top['heat_saving_by_region_kw']
+    total = sum(by_region.values())
+    series = dict(zip(plant.position_names, runs[420.0].position_series_k))
+    command = series[plant.command_position]
+
+    def slope(r):
+        return (_std(r[INNER_TARGETS_K[-1]]) - _std(r[INNER_TARGETS_K[0]])) / (
+            INNER_TARGETS_K[-1] - INNER_TARGETS_K[0]
+        )
+
+    return {
+        'reference_max_k': reference.metrics['max_temperature_k'],
+        'reference_std_k': _std(reference),
+        'feasible_range_k': _mean(runs[HIGH_TARGET_K]) - _mean(runs[LOW_TARGET_K]),
+        'feasible_low_k': _mean(runs[LOW_TARGET_K]),
+        'feasible_high_k': _mean(runs[HIGH_TARGET_K]),
+        'lumped_feasible_range_k': _mean(l_runs[HIGH_TARGET_K]) - _mean(l_runs[LOW_TARGET_K]),
+        'flow_at_low_kg_s': runs[LOW_TARGET_K].metrics['mean_flow_kg_s'],
+        'flow_at_high_kg_s': runs[HIGH_TARGET_K].metrics['mean_flow_kg_s'],
+        'saving_kw': top['metrics']['heat_saving_kw'],
+        'saving_share': top['heat_saving_share'],
+        'lumped_saving_kw': heat_saving(l_runs[HIGH_TARGET_K].metrics, l_ref.metrics)[0],
+        'saving_by_region_kw': by_region,
+        'saving_share_ports_liners': (by_region['exhaust_ports'] + by_region['liners']) / total,
+        'saving_share_deck': by_region['deck'] / total,
+        'saving_share_valves_seats': by_region['valves_seats'] / total,
+        'std_by_target_k': {t: _std(r) for t, r in runs.items()},
+        'lumped_std_by_target_k': {t: _std(r) for t, r in l_runs.items()},
+        'lumped_reference_std_k': _std(l_ref),
+        'std_slope': slope(runs),
+        'lumped_std_slope': slope(l_runs),
+        'correlation_with_command': {
+            n: float(np.corrcoef(command, series[n])[0, 1]) for n in plant.position_names
+        },
+        'ff_gap_k': _std(ff) - _std(ff_pid),
+        'lumped_ff_gap_k': _std(l_ff) - _std(l_ff_pid),
+        'heat_to_water_reference_kw': reference.metrics['mean_heat_flow_kw'],
+    }
