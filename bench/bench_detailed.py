@@ -4,6 +4,7 @@
     .venv/bin/python bench/bench_detailed.py --compare       # + ROM vs full model over a lap
     .venv/bin/python bench/bench_detailed.py --dt            # + dt 10 -> 5 ms (ROM)
     .venv/bin/python bench/bench_detailed.py --mesh          # + mesh refined by 2 (ROM; minutes)
+    .venv/bin/python bench/bench_detailed.py --paper         # the section-4 figures only
 
 The machine is shared: compare figures as ratios within one run.
 """
@@ -13,6 +14,7 @@ import time
 
 import numpy as np
 
+from thermal_mgmt.model.detailed.findings import paper_figures
 from thermal_mgmt.model.detailed.loop import PlantLoop
 from thermal_mgmt.model.detailed.plant import DetailedPlant
 from thermal_mgmt.model.detailed.study import DetailedStudy
@@ -57,8 +59,16 @@ def main():
     parser.add_argument('--compare', action='store_true', help='ROM vs full model over a lap')
     parser.add_argument('--dt', action='store_true', help='dt 10 ms vs 5 ms on the ROM')
     parser.add_argument('--mesh', action='store_true', help='mesh refined by 2 (ROM)')
+    parser.add_argument('--paper', action='store_true', help="the paper's section-4 figures only")
     args = parser.parse_args()
     config, lap = load_config(default_config_path()), load_lap(default_lap_path())
+    if args.paper:
+        start = time.perf_counter()
+        figures = paper_figures(config, lap, DetailedPlant(config))
+        for key, value in figures.items():
+            print(f'{key}: {value}')
+        print(f'computed in {time.perf_counter() - start:.1f} s')
+        return
     start = time.perf_counter()
     rom = DetailedPlant(config)
     print(

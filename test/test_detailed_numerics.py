@@ -15,6 +15,7 @@ from thermal_mgmt.model.detailed.loop import PlantLoop
 from thermal_mgmt.model.detailed.params import DetailedParams, load_detailed, parse_detailed
 from thermal_mgmt.model.detailed.plant import DetailedPlant, default_detailed_path
 from thermal_mgmt.model.detailed.solver import FullModel
+from thermal_mgmt.model.detailed.study import DetailedStudy
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.paths import default_config_path, default_lap_path
@@ -177,3 +178,26 @@ def test_lap_energy_closes(rom_plant, config, lap):
     water_out = run.series['heat_flow_w'].sum() * loop.dt_s
     assert abs(gas_in - water_out - stored) < 1e-3 * gas_in
     assert abs(stored) > 0.01 * gas_in, 'the balance has a stored share to close'
+
+
+def test_dt_halving_changes_lap_statistics_little(rom_plant, config, lap):
+    """dt 10 -> 5 ms: every position's lap mean within 0.05 K, std within 0.02 K (same start)."""
+    runs = {}
+    for dt in (0.01, 0.005):
+        study = DetailedStudy(config, lap, rom_plant, dt_s=dt, warmup_laps=0)
+        runs[dt] = study.run('pid', target_k=430.0)
+    for name in rom_plant.position_names:
+        a, b = runs[0.01].positions[name], runs[0.005].positions[name]
+        assert abs(a['mean_temperature_k'] - b['mean_temperature_k']) < 0.05, name
+        assert abs(a['std_temperature_k'] - b['std_temperature_k']) < 0.02, name
+
+
+def test_reduced_model_follows_the_full_model_over_a_lap(rom_plant, config, lap):
+    """The same flows (a fixed mechanical ratio) on both: every position within 0.5 K all lap."""
+    full = DetailedPlant(config, engine='full')
+    series = []
+    for plant in (rom_plant, full):
+        plant.reset(420.0)
+        series.append(PlantLoop(config, lap, plant).run('mechanical', ratio=2.0 / 8000.0,
+                                                        laps=1).position_series_k)
+    assert np.abs(series[0] - series[1]).max() <= 0.5
