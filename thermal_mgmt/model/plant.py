@@ -6,7 +6,7 @@ operating point op_k are held over the step, and the plant advances T_k -> T_{k+
 carries T_{k+1} at the command position and at every measurement position, and the water
 temperature, heat flow to the water and gas-side heat flow per region *of step k*, as the plant's
 integration scheme defines them (the lumped plant: at T_k, as `physics.plant_step` returns them;
-the detailed plant, backward Euler: at T_{k+1}, so its lap energy closes exactly).
+the detailed plant, Crank-Nicolson: at the step's mid-state, so its lap energy closes exactly).
 
 Implementations: `lumped` (the paper's lumped capacity, `physics.plant_step`) and `detailed` (the
 3D finite-volume head, `model.detailed`). A third plant (e.g. a user's FMU through fmpy) is any

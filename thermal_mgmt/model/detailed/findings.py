@@ -6,6 +6,9 @@ config's reference maximum at the command position) and returns the figures by n
 (test/test_detailed_paper.py) and `bench/bench_detailed.py --paper` use it, docs quote it.
 """
 
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+
 import numpy as np
 
 from thermal_mgmt.model.detailed.study import DetailedStudy, detailed_payload
@@ -34,19 +37,37 @@ def _std(run):
     return run.metrics['std_temperature_k']
 
 
-def paper_figures(config, lap, plant):
-    """A dict of the section-4 figures (detailed and lumped) and the runs behind them."""
+def _task(args):
+    """One detailed run in a worker process (the plant from its on-disk ROM cache)."""
+    config, lap, detailed, (kind, value) = args
+    from thermal_mgmt.model.detailed.plant import DetailedPlant
+    study = DetailedStudy(config, lap, DetailedPlant(config, detailed=detailed))
+    if kind == 'reference':
+        ratio = study.mechanical_ratio(config.control.reference_max_temperature_k, guess=value)
+        return study.run('mechanical', ratio=ratio)
+    return study.run(kind, target_k=value)
+
+
+def paper_figures(config, lap, plant, workers=3):
+    """A dict of the section-4 figures (detailed and lumped).
+
+    The detailed runs are independent (periodic starts), so they run in `workers` processes; the
+    mechanical reference's calibration is the longest chain.
+    """
     study = DetailedStudy(config, lap, plant)
     reference_max = config.control.reference_max_temperature_k
-    reference = study.run('mechanical', ratio=study.mechanical_ratio(reference_max))
-    targets = (LOW_TARGET_K, *INNER_TARGETS_K, HIGH_TARGET_K)
-    runs = {t: study.run('pid', target_k=t) for t in targets}
-    ff, ff_pid = (
-        study.run('feedforward', target_k=FF_TARGET_K),
-        study.run('ff_pid', target_k=FF_TARGET_K),
-    )
     lumped = Simulator(config, lap)
-    l_ref = lumped.run('mechanical', ratio=lumped.mechanical_ratio(reference_max))
+    lumped_ratio = lumped.mechanical_ratio(reference_max)
+    l_ref = lumped.run('mechanical', ratio=lumped_ratio)
+    targets = (LOW_TARGET_K, *INNER_TARGETS_K, HIGH_TARGET_K)
+    tasks = ([('reference', lumped_ratio)] + [('pid', t) for t in targets]
+             + [('feedforward', FF_TARGET_K), ('ff_pid', FF_TARGET_K)])
+    context = multiprocessing.get_context('spawn')
+    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+        results = list(pool.map(_task, [(config, lap, plant.params, t) for t in tasks]))
+    reference = results[0]
+    runs = dict(zip(targets, results[1:1 + len(targets)]))
+    ff, ff_pid = results[-2:]
     l_runs = {t: lumped.run('pid', target_k=t) for t in targets}
     l_ff, l_ff_pid = (lumped.run(s, target_k=FF_TARGET_K) for s in ('feedforward', 'ff_pid'))
 

@@ -9,7 +9,8 @@ heat each segment took in the previous step (lagged by one step: the water's own
 modelled, so this is the only coupling, and dt 10 -> 5 ms shows it is negligible).
 
 The reported water temperature is the mixed outlet, T_wi + Q / (m c_pw); the heat flows are the
-backward-Euler fluxes of the step (at T_{k+1}), so gas in = water out + stored exactly.
+Crank-Nicolson fluxes of the step (at the mid-state (T_k + T_{k+1}) / 2), so gas in = water out +
+stored exactly.
 """
 
 import os
@@ -221,12 +222,14 @@ class DetailedPlant(Plant):
         return self.model.stored_j(self._state)
 
     def step(self, flow_kg_s, speed_rpm, full_load, dt_s):
-        """One backward-Euler step of the head with flow and operating point held."""
+        """One Crank-Nicolson step of the head with flow and operating point held."""
         gamma, source = self.boundary.conditions(
             flow_kg_s, speed_rpm, full_load, self._segment_heat
         )
+        a_dot_old = self.model.outputs(self._state)[1]
         self._state = self.model.solve(self._state, gamma, source, dt_s)
-        self._positions, a_dot_t = self.model.outputs(self._state)
+        self._positions, a_dot_new = self.model.outputs(self._state)
+        a_dot_t = 0.5 * (a_dot_old + a_dot_new)    # the trapezoidal rule's mid-state fluxes
         regions, segments = self.boundary.summary(self.boundary.heat(gamma, source, a_dot_t))
         self._segment_heat = segments
         heat_w = float(segments.sum())

@@ -31,7 +31,7 @@ CACHE_VERSION = 1
 
 @njit(cache=True, fastmath=True)
 def _reduced_step(state, gm, weight, base, mats, vecs, inv_dt):
-    """Assemble the (SPD) reduced backward-Euler system and solve it by Cholesky, in place.
+    """Assemble the (SPD) reduced Crank-Nicolson system and solve it by Cholesky, in place.
 
     Plain loops on one thread: a multithreaded BLAS on a loaded machine costs more than it saves
     at this size.
@@ -41,18 +41,29 @@ def _reduced_step(state, gm, weight, base, mats, vecs, inv_dt):
     for i in range(r):
         for j in range(i + 1):
             a[i, j] = base[i, j]
-        a[i, i] += inv_dt
     for g in range(gm.size):
         c = gm[g]
         m = mats[g]
         for i in range(r):
             for j in range(i + 1):
                 a[i, j] += c * m[i, j]
+    # Crank-Nicolson: (I/dt + A/2) x_new = (I/dt - A/2) x + b, A symmetric (lower half held).
     x = state * inv_dt
+    for i in range(r):
+        s = 0.0
+        for j in range(i + 1):
+            s += a[i, j] * state[j]
+        for j in range(i + 1, r):
+            s += a[j, i] * state[j]
+        x[i] -= 0.5 * s
     for g in range(weight.size):
         w = weight[g]
         for i in range(r):
             x[i] += w * vecs[g, i]
+    for i in range(r):
+        for j in range(i + 1):
+            a[i, j] *= 0.5
+        a[i, i] += inv_dt
     for j in range(r):
         d = a[j, j]
         for k in range(j):
@@ -100,7 +111,7 @@ class ReducedModel:
         return self._energy * float(temperature_k)
 
     def solve(self, state, gamma, source_k, dt_s):
-        """One backward-Euler step in reduced coordinates."""
+        """One Crank-Nicolson step in reduced coordinates."""
         gm = np.empty(self._mats.shape[0])
         gm[self._matrix_group] = gamma  # every face group of a matrix group has the same gamma
         return _reduced_step(

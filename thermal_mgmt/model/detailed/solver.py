@@ -1,10 +1,12 @@
-"""The full model's step: backward Euler, solved by Jacobi-preconditioned CG in compiled code.
+"""The full model's step: Crank-Nicolson, solved by Jacobi-preconditioned CG in compiled code.
 
-(C/dt + K + sum_g gamma_g D_g) T_{k+1} = C/dt T_k + sum_g gamma_g T_g a_g, where D_g = diag(a_g)
-holds group g's face areas per cell, gamma_g its conductance per area this step and T_g its gas or
-water temperature. Only the diagonal changes from step to step, so the system is symmetric
-positive definite with a fixed pattern: CG from the linear extrapolation of the last two steps
-converges in a few iterations.
+(C/dt + A/2) T_{k+1} = (C/dt - A/2) T_k + sum_g gamma_g T_g a_g, A = K + sum_g gamma_g D_g, the
+inputs held over the step (backward Euler's first-order error moved lap means by 0.18 K between
+dt 10 and 5 ms; the trapezoidal rule is second order). D_g = diag(a_g) holds group g's face areas
+per cell, gamma_g its conductance per area this step and T_g its gas or water temperature. Only
+the diagonal changes from step to step, so the system is symmetric positive definite with a
+fixed pattern: CG from the linear extrapolation of the last two steps converges in a few
+iterations.
 """
 
 import numpy as np
@@ -56,6 +58,17 @@ def _cg(indptr, indices, offdiag, diag, rhs, x, tolerance, max_iterations):
     return max_iterations
 
 
+@njit(cache=True, fastmath=True)
+def _matvec(indptr, indices, offdiag, diag, x):
+    out = np.empty(x.size)
+    for i in range(x.size):
+        s = diag[i] * x[i]
+        for p in range(indptr[i], indptr[i + 1]):
+            s += offdiag[p] * x[indices[p]]
+        out[i] = s
+    return out
+
+
 @njit(cache=True)
 def _boundary(face_cell, face_group, face_area, gamma, source_k, n):
     diag = np.zeros(n)
@@ -68,7 +81,7 @@ def _boundary(face_cell, face_group, face_area, gamma, source_k, n):
 
 
 class FullModel:
-    """Backward-Euler steps of the assembled System (state: the cell temperatures)."""
+    """Crank-Nicolson steps of the assembled System (state: the cell temperatures)."""
 
     def __init__(self, system, tolerance_k, max_iterations=500):
         self.system = system
@@ -77,7 +90,8 @@ class FullModel:
         off = k - _diag(self._kdiag)
         off.eliminate_zeros()
         off.sort_indices()
-        self._indptr, self._indices, self._offdiag = off.indptr, off.indices, off.data
+        self._indptr, self._indices = off.indptr, off.indices
+        self._half_off = 0.5 * off.data          # Crank-Nicolson: A/2 on both sides
         faces = system.group_area.tocoo()
         self._face_group, self._face_cell, self._face_area = faces.row, faces.col, faces.data
         self.tolerance_k = tolerance_k
@@ -96,19 +110,12 @@ class FullModel:
         diag_b, rhs_b = _boundary(
             self._face_cell, self._face_group, self._face_area, gamma, source_k, state.size
         )
-        diag = cap + self._kdiag + diag_b
-        rhs = cap * state + rhs_b
+        half = 0.5 * (self._kdiag + diag_b)
+        applied = _matvec(self._indptr, self._indices, self._half_off, half, state)
+        rhs = cap * state - applied + rhs_b
         x = 2.0 * state - self._previous if self._previous is not None else state.copy()
-        self.iterations = _cg(
-            self._indptr,
-            self._indices,
-            self._offdiag,
-            diag,
-            rhs,
-            x,
-            self.tolerance_k,
-            self.max_iterations,
-        )
+        self.iterations = _cg(self._indptr, self._indices, self._half_off, cap + half, rhs, x,
+                              self.tolerance_k, self.max_iterations)
         if self.iterations >= self.max_iterations:
             raise RuntimeError(f'CG did not converge in {self.max_iterations} iterations')
         self._previous = state

@@ -75,17 +75,22 @@ class DetailedStudy:
         )
 
     def mechanical_ratio(self, max_temperature_k, guess=None):
-        """The speed-to-flow ratio whose lap maximum at the command position is the given K."""
+        """The speed-to-flow ratio whose lap maximum at the command position is the given K.
+
+        With a `guess` (e.g. the lumped model's ratio) the root is bracketed around it first,
+        which saves the evaluations (two laps each) of the full bracket.
+        """
         pump = self.config.pump
         top = float(self.loop.speed_rpm.max())
         low, high = pump.min_flow_kg_s / top, pump.max_flow_kg_s / top
 
         def excess(ratio):
-            return (
-                self.run('mechanical', ratio=ratio).metrics['max_temperature_k']
-                - max_temperature_k
-            )
-
+            run = self.run('mechanical', ratio=ratio)
+            return run.metrics['max_temperature_k'] - max_temperature_k
+        if guess is not None:
+            a, b = max(low, 0.8 * guess), min(high, 1.6 * guess)
+            if excess(a) > 0 > excess(b):
+                return brentq(excess, a, b, xtol=1e-12, rtol=1e-4)
         at_high = excess(high)
         if at_high > 0:
             raise UserError(
