@@ -181,11 +181,15 @@ def test_lap_energy_closes(rom_plant, config, lap):
 
 
 def test_dt_halving_changes_lap_statistics_little(rom_plant, config, lap):
-    """dt 10 -> 5 ms: every position's lap mean within 0.05 K, std within 0.02 K (same start)."""
+    """dt 10 -> 5 ms: every position's lap mean within 0.05 K, std within 0.02 K (same start).
+
+    The plant's own discretisation, so the pump is the open-loop mechanical one; with the PID in
+    the loop (430 K) the figures are in docs/detailed_model.md.
+    """
     runs = {}
     for dt in (0.01, 0.005):
         study = DetailedStudy(config, lap, rom_plant, dt_s=dt, warmup_laps=0)
-        runs[dt] = study.run('pid', target_k=430.0)
+        runs[dt] = study.run('mechanical', ratio=2.0 / 8000.0)
     for name in rom_plant.position_names:
         a, b = runs[0.01].positions[name], runs[0.005].positions[name]
         assert abs(a['mean_temperature_k'] - b['mean_temperature_k']) < 0.05, name
