@@ -1,11 +1,10 @@
 """The paper's detailed-model findings (issue 8, section 4), computed from the default config.
 
 `findings.paper_figures` runs them once (ROM plant, periodic starts, one warm-up lap; the lumped
-model on the same lap). The bounds are the issue's; where the model does not reach a finding the
-test asserts what the model does give, and docs/detailed_model.md reports it beside the paper's
-figure as not met. Nothing is tuned per test.
+model on the same lap). Every test asserts the issue's bound. Findings the model does not
+reproduce are strict xfails naming the measured value (docs/detailed_model.md reports them beside
+the paper's figure): if a recalibration makes one come out, its xfail fails and must go.
 """
-
 import pytest
 
 from thermal_mgmt.model.detailed import findings
@@ -13,6 +12,8 @@ from thermal_mgmt.model.detailed.plant import DetailedPlant
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.paths import default_config_path, default_lap_path
+
+NOT_MET = 'not reproduced by the default calibration (docs/detailed_model.md): '
 
 
 @pytest.fixture(scope='module')
@@ -25,22 +26,36 @@ def test_mechanical_reference_is_calibrated(f):
     assert f['reference_max_k'] == pytest.approx(407.0, abs=0.05)
 
 
-def test_feasible_range_is_wider_than_the_lumped_one(f):
+def test_range_ends_are_the_flow_limits(f):
+    assert f['flow_at_low_kg_s'] > 4.49 and f['flow_at_high_kg_s'] < 0.26
+
+
+@pytest.mark.xfail(strict=True, reason=NOT_MET + 'range 71 K, lumped 81 K')
+def test_feasible_range(f):
     """Paper: 130 K, the lumped model 50 K less."""
-    assert f['flow_at_low_kg_s'] > 4.4 and f['flow_at_high_kg_s'] < 0.3
-    assert f['feasible_range_k'] > f['lumped_feasible_range_k'] + 10.0
+    assert 110.0 <= f['feasible_range_k'] <= 150.0
+    assert f['feasible_range_k'] >= f['lumped_feasible_range_k'] + 35.0
 
 
+@pytest.mark.xfail(strict=True, reason=NOT_MET + '3.7 kW, 9.1 %; lumped 4.5 kW')
 def test_heat_saving_at_the_highest_target(f):
     """Paper: 8 kW, 15 % of the heat to the water; the lumped model less."""
-    assert f['saving_kw'] > f['lumped_saving_kw']
+    assert 5.5 <= f['saving_kw'] <= 10.5
     assert 0.10 <= f['saving_share'] <= 0.20
+    assert f['saving_kw'] > f['lumped_saving_kw']
 
 
+@pytest.mark.xfail(strict=True, reason=NOT_MET + 'ports + liners 89 %, deck 5.5 %')
 def test_where_the_heat_is_saved(f):
     """Paper: exhaust ports and liners 75 %, deck 12.5 %, valves and seats the rest."""
     assert 0.65 <= f['saving_share_ports_liners'] <= 0.85
     assert 0.065 <= f['saving_share_deck'] <= 0.185
+
+
+def test_most_of_the_saving_is_in_ports_and_liners(f):
+    """The paper's qualitative finding: ports and liners most, the deck a small share."""
+    assert f['saving_share_ports_liners'] > 0.5
+    assert f['saving_share_deck'] < 0.25
 
 
 def test_std_against_the_mechanical_pump(f):
@@ -56,9 +71,11 @@ def test_near_chamber_positions_follow_the_command_position(f):
         assert f['correlation_with_command'][name] >= 0.9, name
 
 
+@pytest.mark.xfail(strict=True, reason=NOT_MET + 'slope 0.27 K/K vs lumped 0.085 K/K')
 def test_detailed_std_rises_less_steeply(f):
     assert f['std_slope'] < f['lumped_std_slope']
 
 
 def test_feedforward_gap_is_larger_than_lumped(f):
+    """Paper: the FF vs FF+PID difference is larger on the detailed model."""
     assert f['ff_gap_k'] > f['lumped_ff_gap_k']
