@@ -28,7 +28,7 @@
         liner_thickness_m: 0.005            # chosen: wet liner wall
         liner_jacket_width_m: 0.006         # chosen: block water around the liner
       mesh:
-        max_cell_m: 0.006                   # chosen: in-plane cell (x, y) and the coarsest z cell (12.8k solid cells)
+        max_cell_m: 0.006                   # chosen: in-plane cell (x, y) and the coarsest z cell (10,666 solid cells)
         surface_cell_m: 0.002               # chosen: cells at the gas faces (their centre 1 mm deep)
         refine: 1                           # mesh refinement factor per direction (--mesh-refine)
       materials:                            # chosen: handbook values near 400-500 K
@@ -39,19 +39,19 @@
       gas:
         # Combustion side from the lumped maps <alpha_c>(n, load), T_mod(n, load) (config/thermal_mgmt.yaml),
         # referred to the gas-side face here (the lumped chi and its HTC scale belong to the lumped model).
-        deck_htc_factor: 0.45                # calibrated: deck faces get factor x <alpha_c>(n, load)
-        valve_htc_factor: 0.3               # calibrated: valve and seat faces, same base
-        liner_htc_factor: 1.0               # calibrated: liner faces, same base, while exposed
+        deck_htc_factor: 0.45               # calibrated: deck faces get factor x <alpha_c>(n, load); above ~0.55 the 407 K mechanical reference is out of reach
+        valve_htc_factor: 0.3               # chosen: valve and seat faces, same base (a valve is open a third of the cycle)
+        liner_htc_factor: 1.0               # chosen: liner faces, same base, while exposed
         liner_exposure_fraction: 0.4        # chosen: share of the cycle the upper liner sees the gas
-        exhaust_htc_factor: 0.8             # calibrated: exhaust-port HTC = factor x <alpha_c>(n, load)
+        exhaust_htc_factor: 0.8             # chosen: exhaust-port HTC = factor x <alpha_c>(n, load)
         exhaust_full_load_temperature_k: 1150.0  # chosen: port gas, turbocharged SI at full load
         exhaust_coasting_temperature_k: 470.0    # chosen: fuel cut, motored air (about the coasting ACT)
       water:
         # alpha_w = alpha_ref,jacket (m_jacket / m_ref,jacket)^m with m_jacket = fraction x m and
         # m_ref,jacket = fraction x engine.reference_flow_kg_s; m = engine.reynolds_exponent.
-        head_reference_htc_w_m2_k: 12000.0   # calibrated: head jacket at the reference flow (paper: ~1e4)
-        block_reference_htc_w_m2_k: 8000.0  # calibrated: block jacket around the liners
-        deck_floor_htc_factor: 4.0          # calibrated: jacket floor over the deck (jets from the gasket transfer holes)
+        head_reference_htc_w_m2_k: 12000.0  # chosen: head jacket at the reference flow (paper: ~1e4)
+        block_reference_htc_w_m2_k: 8000.0  # chosen: block jacket around the liners
+        deck_floor_htc_factor: 4.0          # calibrated: jacket floor over the deck (jets from the gasket transfer holes); below ~3 the 407 K reference is out of reach
         block_flow_fraction: 0.2            # chosen: share of the flow through the block jacket
         inlet_end: last                     # chosen: water enters at cylinder N, leaves at cylinder 1 (Indy 1 sees the warmest water)
       positions:
