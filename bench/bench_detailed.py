@@ -42,9 +42,9 @@ def lap_run(config, lap, plant, dt_s=0.01):
     """One lap of PID from 420 K: (wall s, PlantRun)."""
     plant.reset(420.0)
     loop = PlantLoop(config, lap, plant, dt_s)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     run = loop.run('pid', target_k=430.0, laps=1)
-    return time.perf_counter() - start, run
+    return time.perf_counter() - start, time.process_time() - cpu, run
 
 
 def open_loop(config, lap, plant, dt_s=0.01):
@@ -83,14 +83,14 @@ def main():
             f'{name:>4} step: median {np.median(t):.3f} ms, p99 {np.percentile(t, 99):.3f} ms, '
             f'max {t.max():.3f} ms{extra}'
         )
-    wall, run = lap_run(config, lap, rom)
+    wall, cpu, run = lap_run(config, lap, rom)
     print(
-        f'one {lap.duration_s:.0f} s lap offline (ROM, PID loop): {wall:.2f} s; '
+        f'one {lap.duration_s:.0f} s lap offline (ROM, PID loop): {wall:.2f} s wall, {cpu:.2f} s CPU; '
         f'Indy 1 mean {run.metrics["mean_temperature_k"]:.2f} K'
     )
     if args.compare:
-        wall_full, _ = lap_run(config, lap, full)
-        print(f'one lap offline (full model, PID loop): {wall_full:.2f} s')
+        wall_full, cpu_full, _ = lap_run(config, lap, full)
+        print(f'one lap offline (full model, PID loop): {wall_full:.2f} s wall, {cpu_full:.2f} s CPU')
         a, b = open_loop(config, lap, rom), open_loop(config, lap, full)
         err = np.abs(a.position_series_k - b.position_series_k).max(axis=1)
         mean_err = np.abs(a.position_series_k.mean(axis=1) - b.position_series_k.mean(axis=1))
