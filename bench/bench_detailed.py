@@ -85,12 +85,14 @@ def main():
         )
     wall, cpu, run = lap_run(config, lap, rom)
     print(
-        f'one {lap.duration_s:.0f} s lap offline (ROM, PID loop): {wall:.2f} s wall, {cpu:.2f} s CPU; '
+        f'one {lap.duration_s:.0f} s lap offline (ROM, PID loop): {wall:.2f} s wall, '
+        f'{cpu:.2f} s CPU; '
         f'Indy 1 mean {run.metrics["mean_temperature_k"]:.2f} K'
     )
     if args.compare:
         wall_full, cpu_full, _ = lap_run(config, lap, full)
-        print(f'one lap offline (full model, PID loop): {wall_full:.2f} s wall, {cpu_full:.2f} s CPU')
+        print(f'one lap offline (full model, PID loop): {wall_full:.2f} s wall, '
+              f'{cpu_full:.2f} s CPU')
         a, b = open_loop(config, lap, rom), open_loop(config, lap, full)
         err = np.abs(a.position_series_k - b.position_series_k).max(axis=1)
         mean_err = np.abs(a.position_series_k.mean(axis=1) - b.position_series_k.mean(axis=1))
