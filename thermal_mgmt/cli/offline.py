@@ -4,6 +4,7 @@ import sys
 import numpy as np
 
 from thermal_mgmt.atomic import atomic_output
+from thermal_mgmt.cli import detailed
 from thermal_mgmt.cli.common import add_model_options, make_simulator, temperature_option
 from thermal_mgmt.cli.output import format_metrics, print_json
 from thermal_mgmt.errors import UserError
@@ -43,6 +44,7 @@ def register(sub):
     p.add_argument('--switch-plot', metavar='PNG',
                    help='with --switch: P, I, D, FF of the incoming controller over the first '
                         'second of each switch')
+    detailed.add_plant_options(p)
     p.set_defaults(func=simulate)
 
     t = sub.add_parser('tune', help='linearise at an operating point; Kessler PID gains',
@@ -111,6 +113,8 @@ def simulate(args):
     """Run `simulate`."""
     if args.switch_plot and not args.switch:
         raise UserError('--switch-plot needs at least one --switch')
+    if detailed.wants_detailed(args):
+        return detailed.simulate(args)
     result, reference, sim = run_case(args)
     saving_kw, share = heat_saving(result.metrics, reference.metrics)
     metrics = dict(result.metrics, heat_saving_kw=saving_kw)

@@ -9,7 +9,7 @@ import time
 
 from thermal_mgmt import studies
 from thermal_mgmt.atomic import atomic_directory, atomic_write_text
-from thermal_mgmt.cli import common
+from thermal_mgmt.cli import common, detailed
 from thermal_mgmt.cli.output import csv_text, print_json, progress
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.metrics import METRIC_KEYS
@@ -24,6 +24,8 @@ NEGATIVE_VALUE_OPTIONS = tuple(f'--{gain}' for gain in studies.GAINS)
 # ----------------------------------------------------------------------------- sweep
 def _sweep(args):
     targets = studies.parse_targets(args.targets)
+    if detailed.wants_detailed(args):
+        return detailed.sweep(args, targets)
     simulator = common.make_simulator(args)
     pid_params = simulator.config.control.pid
     for target in (targets[0], targets[-1]):
@@ -101,6 +103,8 @@ def _montecarlo(args):
     common.at_least('--chunk', args.chunk)
     simulator = common.make_simulator(args, gains=False)
     pid_params = simulator.config.control.pid
+    if detailed.wants_detailed(args):
+        simulator, args.chunk = detailed.SetRunner(args, simulator), 1
     simulator._targets(args.target, args.target_coasting)  # validate before the long run
     gains = studies.sample_gains(args.samples, args.seed, ranges, args.sampler)
     started = time.perf_counter()
@@ -241,6 +245,7 @@ def register(subparsers):
     sweep.add_argument('--csv', metavar='FILE', help='write the rows as CSV')
     sweep.add_argument('--plot', metavar='PNG', help='write the feasible-range figure')
     common.add_model_options(sweep)
+    detailed.add_plant_options(sweep)
     sweep.set_defaults(func=_sweep)
 
     mc = subparsers.add_parser(
@@ -275,6 +280,7 @@ def register(subparsers):
     mc.add_argument('--chunk', type=int, default=2048, metavar='N',
                     help='sets per compiled call (bounds memory; default 2048)')
     common.add_model_options(mc, strategy=False, gains=False)
+    detailed.add_plant_options(mc)
     mc.set_defaults(func=_montecarlo)
 
     study = subparsers.add_parser('study', help="studies of the paper's claims",
