@@ -30,6 +30,8 @@ setup(
         'matplotlib>=3.8,<4',
         'pyyaml>=6,<7',
         'tqdm>=4.60,<5',
+        'dask>=2024.1',
+        'distributed>=2024.1',
     ],
     extras_require={'test': ['pytest>=8,<10', 'rosbags>=0.10,<1', 'ruff>=0.6']},
     zip_safe=True,

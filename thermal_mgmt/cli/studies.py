@@ -162,6 +162,21 @@ def _write_directory(out, write):
     return names
 
 
+def _run_on_scheduler(args, simulator, gains, pid_params, progress):
+    """The metrics table of `run_gain_sets`, one Dask task per chunk (same rows, same order)."""
+    import numpy as np
+
+    from thermal_mgmt import batch, studies
+    starts = range(0, len(gains), args.chunk)
+    tasks = [batch.Task(studies.run_gain_sets,
+                        (simulator, args.strategy, gains[i:i + args.chunk], args.target,
+                         args.target_coasting, pid_params), {'chunk': args.chunk})
+             for i in starts]
+    parts = batch.run_batch(tasks, scheduler=args.scheduler, progress=progress,
+                            weights=[len(gains[i:i + args.chunk]) for i in starts])
+    return np.concatenate(parts)
+
+
 def _montecarlo(args):
     from thermal_mgmt import studies
     from thermal_mgmt.plots import studies as plots
@@ -179,9 +194,12 @@ def _montecarlo(args):
     gains = studies.sample_gains(args.samples, args.seed, ranges, args.sampler)
     started = time.perf_counter()
     with _progress(len(gains), 'montecarlo') as bar:
-        table = studies.run_gain_sets(simulator, args.strategy, gains, args.target,
-                                      args.target_coasting, pid_params, chunk=args.chunk,
-                                      progress=bar.update)
+        if args.scheduler:
+            table = _run_on_scheduler(args, simulator, gains, pid_params, bar.update)
+        else:
+            table = studies.run_gain_sets(simulator, args.strategy, gains, args.target,
+                                          args.target_coasting, pid_params, chunk=args.chunk,
+                                          progress=bar.update)
     elapsed = time.perf_counter() - started
     by_std, by_score, score = studies.best_sets(table, args.target, args.best)
     front = studies.pareto_front(studies.column(table, 'std_temperature_k'),
@@ -218,6 +236,7 @@ def _montecarlo(args):
         'target_coasting_k': args.target if args.target_coasting is None else args.target_coasting,
         'ranges': {g: list(ranges[g]) for g in studies.GAINS},
         'dt_s': simulator.dt_s, 'laps': simulator.laps, 'elapsed_s': elapsed,
+        'scheduler': args.scheduler,
         'score': 'n(std_temperature_k) + n(|mean_temperature_k - target|) + n(mean_hydraulic_power_w), '
                  'n = min-max normalisation over the samples; lower is better',
         'out': os.path.abspath(args.out), 'files': names,
@@ -293,6 +312,10 @@ def register(subparsers):
     mc.add_argument('--best', type=int, default=10, metavar='N', help='sets per ranking in best.csv')
     mc.add_argument('--chunk', type=int, default=2048, metavar='N',
                     help='sets per compiled call (bounds memory; default 2048)')
+    mc.add_argument('--scheduler', metavar='ADDRESS',
+                    help='run the chunks on the Dask cluster of this scheduler (e.g. '
+                         'tcp://host:8786; its workers need thermal_mgmt installed); default: '
+                         'in this process')
     add_model_options(mc)
     mc.set_defaults(func=_montecarlo)
     # Let negative ranges such as `--kp -3:-0.5` through as values (argparse only knows plain
