@@ -73,29 +73,56 @@ def _connect(scheduler):
                         ) from None
 
 
-def run_batch(tasks, workers=None, scheduler=None, progress=None, weights=None):
-    """Results of `tasks` (a sequence of Task) in input order, computed on Dask workers.
+class Cluster:
+    """A context for batches: a LocalCluster started on entry and closed on exit, or `scheduler`.
 
     `workers`: size of the local cluster (default: one per core); ignored with `scheduler`, the
-    address of a running scheduler. `progress(n)` is called as tasks finish with their weight
-    (`weights[i]`, default 1 each).
+    address of a running scheduler, whose cluster is left running.
     """
+
+    def __init__(self, workers=None, scheduler=None):
+        self.workers = default_workers() if workers is None else int(workers)
+        self.scheduler = scheduler
+        self._client = self._cluster = None
+
+    def __enter__(self):
+        if self.scheduler:
+            self._client = _connect(self.scheduler)
+            return self
+        from distributed import Client
+        self._cluster = _local_cluster(self.workers)
+        try:
+            self._client = Client(self._cluster)
+        except BaseException:
+            self._cluster.close()
+            raise
+        return self
+
+    def __exit__(self, *exc_info):
+        try:
+            self._client.close()
+        finally:
+            if self._cluster is not None:
+                self._cluster.close()
+        return False
+
+    def run(self, tasks, progress=None, weights=None):
+        """Results of `tasks` (a sequence of Task) in input order.
+
+        `progress(n)` is called as each task finishes with its weight (`weights[i]`, default 1).
+        """
+        tasks = list(tasks)
+        weights = [1] * len(tasks) if weights is None else list(weights)
+        return _gather(self._client, tasks, progress, weights)
+
+
+def run_batch(tasks, workers=None, scheduler=None, progress=None, weights=None):
+    """Results of `tasks` in input order, on a Cluster(workers, scheduler) for this batch only."""
     tasks = list(tasks)
     if not tasks:
         return []
-    weights = [1] * len(tasks) if weights is None else list(weights)
-    if scheduler:
-        client, cluster = _connect(scheduler), None
-    else:
-        from distributed import Client
-        cluster = _local_cluster(default_workers() if workers is None else int(workers))
-        client = Client(cluster)
-    try:
-        return _gather(client, tasks, progress, weights)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    with Cluster(workers, scheduler) as cluster:
+        return cluster.run(tasks, progress, weights)
 
 
 def _gather(client, tasks, progress, weights):

@@ -136,6 +136,7 @@ def _sweep(args):
 
 # ----------------------------------------------------------------------------- montecarlo
 MC_FILES = ('samples.csv', 'best.csv', 'pareto.csv')
+MC_RUN_FILE = 'montecarlo.json'  # the run's facts (strategy, targets, dt, laps, config, lap)
 
 
 def _write_directory(out, write):
@@ -219,12 +220,21 @@ def _montecarlo(args):
                   + [['score', str(rank)] + row for rank, row in enumerate(rows(by_score), start=1)])
         put('best.csv', csv_text(('ranking', 'rank') + columns, ranked))
         put('pareto.csv', csv_text(columns, rows(front)))
-        names = list(MC_FILES)
+        put(MC_RUN_FILE, json.dumps(run_facts, indent=2) + '\n')
+        names = list(MC_FILES) + [MC_RUN_FILE]
         names += plots.plot_montecarlo(gains, table, METRIC_KEYS, ranges, args.target, directory)
         plots.plot_pareto(table, METRIC_KEYS, front, args.target, os.path.join(directory, plots.PARETO_PNG))
         names.append(plots.PARETO_PNG)
         return names
 
+    # What `twostage --from DIR` needs to re-run these sets on the same case.
+    run_facts = {'strategy': args.strategy, 'target_k': args.target,
+                 'target_coasting_k': (args.target if args.target_coasting is None
+                                       else args.target_coasting),
+                 'dt_s': simulator.dt_s, 'laps': simulator.laps,
+                 'config': simulator.config.source, 'lap': simulator.lap.source,
+                 'anti_windup': pid_params.anti_windup, 'samples': int(len(gains)),
+                 'seed': args.seed, 'sampler': args.sampler}
     names = _write_directory(args.out, write)
 
     def describe(i):
