@@ -3,6 +3,7 @@
 Units are fixed by the topic (std_msgs/Float64 carries no unit) or by the message definition
 (sensor_msgs/Temperature is degrees Celsius: convert with kelvin_to_celsius / celsius_to_kelvin).
 """
+import re
 
 ENGINE_SPEED = '/engine/speed'                # std_msgs/Float64, rpm
 ENGINE_FULL_LOAD = '/engine/full_load'        # std_msgs/Bool, True = full load, False = coasting
@@ -18,6 +19,28 @@ DIAGNOSTICS = '/diagnostics'                  # diagnostic_msgs/DiagnosticArray
 ACTIVE_CONTROLLER = '/controller_manager/active_controller'  # std_msgs/String, latched
 GRAPH_START = '/graph/start'                  # std_msgs/String JSON run info, latched (launcher)
 GRAPH_READY = '/graph/ready'                  # std_msgs/String JSON matched endpoints, per node
+HEAD_POSITIONS = '/engine/head'               # namespace of head_position_topic(position)
+_NAME_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
+
+
+def head_position_topic(position):
+    """Temperature of one position of a resolved plant (sensor_msgs/Temperature, degC).
+
+    header.frame_id = the position; the command position is also on HEAD_TEMPERATURE.
+    """
+    return f'{HEAD_POSITIONS}/{_token(position, "position")}'
+
+
+def region_heat_flow_topic(region):
+    """Gas-side heat flow into one region of a resolved plant (std_msgs/Float64, W)."""
+    return f'{HEAT_FLOW}/{_token(region, "region")}'
+
+
+def _token(name, what):
+    if not _NAME_TOKEN.fullmatch(str(name)):
+        raise ValueError(f'{what} name {name!r} cannot be part of a topic name (allowed: letters, '
+                         'digits and _, not starting with a digit)')
+    return name
 
 
 def candidate_command_topic(controller_name):

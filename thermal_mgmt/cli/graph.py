@@ -38,6 +38,8 @@ def _common_run_args(p):
                         'conditional; `simulate` defaults to the paper\'s none)')
     p.add_argument('--compression', choices=('none', 'zstd', 'lz4'), default='none',
                    help='MCAP chunk compression of the bag (default none)')
+    p.add_argument('--plant', default='lumped', metavar='KIND',
+                   help='engine plant: lumped (default), detailed, or package.module:factory')
     p.add_argument('--plot', metavar='PNG', help='plot the last lap from the recorded bag')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
 
@@ -100,6 +102,7 @@ def _options(args, **extra):
                       graph_config=args.graph_config, domain_id=args.domain_id,
                       discovery=args.discovery, candidates=cands, keep_logs=args.keep_logs,
                       nice=args.nice, compression=args.compression, anti_windup=args.anti_windup,
+                      plant=args.plant,
                       progress=_progress(args), **extra)
 
 

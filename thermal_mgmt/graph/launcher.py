@@ -86,6 +86,7 @@ class RunOptions:
     nice: int = -5               # priority of the node processes (recorder: 0 in real time); ignored if not permitted
     compression: str = 'none'    # MCAP chunk compression of the bag
     anti_windup: str = None      # PID anti-windup of the running nodes (default: config/graph.yaml)
+    plant: str = 'lumped'        # engine_plant's plant: lumped, detailed, package.module:factory
 
 
 @dataclass
@@ -202,6 +203,7 @@ class GraphPlan:
                             f'interval in steps)')
         self.candidates = self._candidates()
         self.ratio = self._ratio()
+        self.plant = self._plant_facts()
         self.bag_dir = str(opts.bag_dir or _default_bag_dir()) if opts.record else None
         if self.bag_dir and Path(self.bag_dir).exists() and any(Path(self.bag_dir).iterdir()):
             raise UserError(f'--bag {self.bag_dir}: exists and is not empty; choose a new directory')
@@ -231,6 +233,15 @@ class GraphPlan:
         from thermal_mgmt.nodes.mechanical_pump import calibrated_ratio
         return float(calibrated_ratio(self.config, self.lap, self.laps))
 
+    def _plant_facts(self):
+        """Kind, positions and regions of the plant (built once here: bad input fails early)."""
+        from thermal_mgmt.model.plant import make_plant
+        plant = make_plant(self.config, self.opts.plant)
+        resolved = plant.kind != 'lumped'   # the node publishes positions and regions then
+        return {'kind': self.opts.plant, 'command_position': plant.command_position,
+                'positions': list(plant.position_names) if resolved else [],
+                'regions': list(plant.region_names) if resolved else []}
+
     def _nodes(self):
         mode = {'lockstep': self.opts.lockstep}
         cand_topics = [topics.candidate_command_topic(c) for c in self.candidates]
@@ -245,9 +256,12 @@ class GraphPlan:
                      dict(mode, steps=self.steps, wait_for_start=True,
                           rate=float(self.opts.rate or 1.0), publish_clock=self.sim_time,
                           answer_timeout_s=0.1 if self.sim_time and not self.opts.lockstep else 0.0,
-                          clock_every_steps=LOCKSTEP_CLOCK_EVERY if self.opts.lockstep else 1),
+                          clock_every_steps=LOCKSTEP_CLOCK_EVERY if self.opts.lockstep else 1,
+                          plant=self.plant['kind']),
                      pubs=(topics.HEAD_TEMPERATURE, topics.WATER_TEMPERATURE, topics.HEAT_FLOW)
-                     + ((topics.CLOCK,) if self.sim_time else ()),
+                     + ((topics.CLOCK,) if self.sim_time else ())
+                     + tuple(map(topics.head_position_topic, self.plant['positions']))
+                     + tuple(map(topics.region_heat_flow_topic, self.plant['regions'])),
                      subs=(topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD, topics.PUMP_FLOW)),
             NodeSpec('pump_actuator', 'pump_actuator', 'PumpActuator',
                      dict(mode, steps=self.steps, wait_for_start=True),
@@ -306,7 +320,7 @@ class GraphPlan:
                 'single_process': bool(o.single_process), 'ratio_kg_s_rpm': self.ratio,
                 'lap': str(self.lap.source), 'config': self.config_path,
                 'candidates': list(self.candidates), 'bag': self.bag_dir,
-                'nodes': [spec.name for spec in self.nodes],
+                'nodes': [spec.name for spec in self.nodes], 'plant': self.plant,
                 'hydraulics': {'reference_pressure_drop_pa': hyd.reference_pressure_drop_pa,
                                'reference_flow_kg_s': hyd.reference_flow_kg_s,
                                'water_density_kg_m3': hyd.water_density_kg_m3}}

@@ -1,4 +1,4 @@
-"""engine_plant: the lumped cylinder head, stepped with `physics.plant_step` (the model of simulate).
+"""engine_plant: the engine plant (`model.plant`, parameter `plant`), stepped as simulate does.
 
 Step k (the ring of the offline kernel): the plant publishes T_k
 (`/engine/cylinder_head_temperature`, sensor_msgs/Temperature degC, header.stamp = step time);
@@ -11,11 +11,17 @@ timer of period dt / `rate` that closes the step with the latest inputs. With `a
 > 0 (sim time, `--rate R > 1`) a step closes at its tick only once the pump's answer m_{k+1} is
 in (else it closes when the answer arrives), waiting at most that long (wall) before going on
 with the latest flow; one tick starts at most one step, so sim time runs at R x real time or as
-fast as the ring answers, whichever is slower, and the result
-does not depend on the machine's load (unless a node fails, which the watchdogs then handle). With `publish_clock` it publishes /clock =
-k * dt before each step (every `clock_every_steps` steps: lock-step nodes do not need it). `steps` (0 = forever) ends the run; the plant
-then reports `done` on /diagnostics. Statistics for the bench (period jitter, stale flow steps)
-are in its diagnostics.
+fast as the ring answers, whichever is slower, and the result does not depend on the machine's
+load (unless a node fails, which the watchdogs then handle). With `publish_clock` it publishes
+/clock = k * dt before each step (every `clock_every_steps` steps: lock-step nodes do not need
+it). `steps` (0 = forever) ends the run; the plant then reports `done` on /diagnostics.
+Statistics for the bench (period jitter, stale flow steps) are in its diagnostics.
+
+Plant (`plant`: lumped (default), detailed or package.module:factory; `model.plant.make_plant`):
+each step is one `Plant.step`, the call of the offline loop. A plant other than the lumped one
+also publishes every position's T_k with T_k (`/engine/head/<position>`, sensor_msgs/Temperature
+degC, frame_id = the position, same stamp) and, with step k's water temperature, its gas-side
+heat flow per region (`/engine/heat_flow/<region>`, std_msgs/Float64, W).
 """
 import sys
 import time
@@ -26,8 +32,7 @@ from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64
 
 from thermal_mgmt import topics
-from thermal_mgmt.model import physics
-from thermal_mgmt.model.combustion import CombustionModel
+from thermal_mgmt.model.plant import make_plant
 from thermal_mgmt.nodes import common
 
 SPEED, LOAD, FLOW = 'speed', 'load', 'flow'
@@ -45,6 +50,7 @@ class EnginePlant(common.GraphNode):
         self.declare_parameter('publish_clock', False)
         self.declare_parameter('answer_timeout_s', 0.0)
         self.declare_parameter('clock_every_steps', 1)
+        self.declare_parameter('plant', 'lumped')
         self.rate = float(self.get_parameter('rate').value)
         if not self.rate > 0:
             raise ValueError('rate must be > 0')
@@ -54,9 +60,10 @@ class EnginePlant(common.GraphNode):
         self.clock_every = max(int(self.get_parameter('clock_every_steps').value), 1)
         self._waiting_since = None
         self._flow_new = False          # a pump answer arrived since the last step closed
-        self.combustion = CombustionModel(self.config.combustion)
-        self._engine = self.config.engine.plant_args()
-        self.temperature_k = self.config.engine.initial_temperature_k
+        self.plant = make_plant(self.config, str(self.get_parameter('plant').value))
+        self.plant.reset(self.config.engine.initial_temperature_k)
+        self.temperature_k = self.plant.temperature_k
+        self._positions = self.plant.position_temperatures_k()
         self.k = 0
         self.done = False
         self.inputs = common.StepInputs(self.lockstep, (SPEED, LOAD, FLOW))
@@ -65,6 +72,15 @@ class EnginePlant(common.GraphNode):
         self._q_pub = self.create_publisher(Float64, topics.HEAT_FLOW, self.data_qos)
         self._clock_pub = (self.create_publisher(ClockMsg, topics.CLOCK, self.data_qos)
                            if self.publish_clock else None)
+        # The lumped plant's one position and region are the head topics already.
+        resolved = self.plant.kind != 'lumped'
+        self._position_pubs = [
+            (self.create_publisher(Temperature, topics.head_position_topic(name), self.data_qos),
+             self._frame(Temperature(), name))
+            for name in (self.plant.position_names if resolved else ())]
+        self._region_pubs = [
+            (self.create_publisher(Float64, topics.region_heat_flow_topic(name), self.data_qos),
+             Float64()) for name in (self.plant.region_names if resolved else ())]
         self.create_subscription(Float64, topics.ENGINE_SPEED,
                                  lambda m: self._on_input(SPEED, m.data), self.data_qos)
         self.create_subscription(Bool, topics.ENGINE_FULL_LOAD,
@@ -93,6 +109,7 @@ class EnginePlant(common.GraphNode):
                 self._close_paced(time.monotonic_ns())
 
     def on_start(self):
+        """Publish T_0 and start stepping."""
         if self.lockstep:
             self._publish_temperature()
             self._advance_lockstep()
@@ -140,6 +157,11 @@ class EnginePlant(common.GraphNode):
             return
         self._integrate(values)
 
+    @staticmethod
+    def _frame(msg, frame_id):
+        msg.header.frame_id = frame_id
+        return msg
+
     def _stamp(self):
         if self._clock_pub is not None:
             stamp_ns = int(round(self.k * self.dt * 1e9))
@@ -155,6 +177,10 @@ class EnginePlant(common.GraphNode):
         self._t_msg.header.stamp.sec, self._t_msg.header.stamp.nanosec = stamp.sec, stamp.nanosec
         self._t_msg.temperature = topics.kelvin_to_celsius(self.temperature_k)
         self._t_pub.publish(self._t_msg)
+        for (pub, msg), value in zip(self._position_pubs, self._positions):
+            msg.header.stamp.sec, msg.header.stamp.nanosec = stamp.sec, stamp.nanosec
+            msg.temperature = topics.kelvin_to_celsius(float(value))
+            pub.publish(msg)
 
     def _integrate(self, values):
         """End of step k: T_{k+1} with the pump's answer m_{k+1} held; water and heat of step k.
@@ -162,15 +188,13 @@ class EnginePlant(common.GraphNode):
         T_{k+1} goes out first (it is on the ring's critical path), then step k's water
         temperature and heat flow.
         """
-        speed, full, flow = values[SPEED], values[LOAD], values[FLOW]
-        alpha_c, act = self.combustion.point(speed, full)
-        t_next, water_k, heat_w = physics.plant_step(
-            self.temperature_k, flow, alpha_c, act, self.dt, *self._engine)
+        result = self.plant.step(values[FLOW], values[SPEED], bool(values[LOAD]), self.dt)
         stamp = self._t_msg.header.stamp
         self._w_msg.header.stamp.sec, self._w_msg.header.stamp.nanosec = stamp.sec, stamp.nanosec
-        self._w_msg.temperature = topics.kelvin_to_celsius(water_k)
-        self._q_msg.data = heat_w
-        self.temperature_k = t_next
+        self._w_msg.temperature = topics.kelvin_to_celsius(result.water_temperature_k)
+        self._q_msg.data = result.heat_flow_w
+        self.temperature_k = result.temperature_k
+        self._positions = result.position_temperatures_k
         self.k += 1
         if self.steps and self.k >= self.steps:
             self.done = True
@@ -180,6 +204,9 @@ class EnginePlant(common.GraphNode):
             self._publish_temperature()
         self._w_pub.publish(self._w_msg)
         self._q_pub.publish(self._q_msg)
+        for (pub, msg), value in zip(self._region_pubs, result.region_heat_flow_w):
+            msg.data = float(value)
+            pub.publish(msg)
         if self.done:
             self.publish_diagnostics()
 
@@ -193,6 +220,7 @@ class EnginePlant(common.GraphNode):
                 'jitter_max_ms': float(dev.max()), 'periods': int(dev.size)}
 
     def diagnostic_status(self):
+        """Step, state and the bench statistics."""
         values = {'step': self.k, 'done': self.done, 'temperature_k': self.temperature_k,
                   'stale_flow_steps': self.stale_steps, 'late_steps': self.late_steps}
         values.update(self.jitter_stats())
