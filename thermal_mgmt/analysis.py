@@ -8,6 +8,10 @@ the pump's answer to u_k: in lock-step the k-th `/pump/flow` message; in timed m
 sim time, so the flow is exact to a step; the temperature and heat flow are exact). A lap is
 `steps_per_lap` steps; the scored lap is the last complete one unless one is named.
 
+A resolved plant's positions (`/engine/head/<position>`, ordered by header stamp like T_k) and
+gas-side heat flow per region (`/engine/heat_flow/<region>`, one per step in order like the heat
+flow) are read too, in the plant's order when the run info names it.
+
 The run's facts (period, lap duration, laps, controller, hydraulics) come from the launcher's
 `/graph/start` message (std_msgs/String JSON, recorded with the run); a bag without it needs them
 given (`steps_per_lap`, `dt_s`, config).
@@ -41,6 +45,8 @@ class RunSeries:
     full_load: np.ndarray
     water_temperature_k: np.ndarray = None
     log_s: np.ndarray = None                          # log time of each T_k message
+    positions_k: dict = field(default_factory=dict)   # {position: T_k array} (resolved plants)
+    region_heat_flow_w: dict = field(default_factory=dict)  # {region: W array, gas side}
     command: list = field(default_factory=list)       # (log_time_s, value) forwarded commands
     active: list = field(default_factory=list)        # (log_time_s, name) active controller
     counts: dict = field(default_factory=dict)
@@ -69,12 +75,15 @@ def read_run(path):
     """Read the series of a run bag (UserError if it misses the topics the metrics need)."""
     wanted = list(NEEDED) + [START_TOPIC, topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD,
                              topics.PUMP_COMMAND, ACTIVE_TOPIC, topics.WATER_TEMPERATURE]
-    data = {name: [] for name in wanted}
     with _open(path) as bag:
         present = {t.name for t in bag.topics()}
         missing = [t for t in NEEDED if t not in present]
         if missing:
             raise UserError(f'{path}: missing topic(s) {", ".join(missing)} (not a graph run bag?)')
+        resolved = sorted(t for t in present if t.startswith((topics.HEAD_POSITIONS + '/',
+                                                              topics.HEAT_FLOW + '/')))
+        wanted += resolved
+        data = {name: [] for name in wanted}
         # per-topic lists: file order is each topic's receive order (and reads 3x faster)
         for m, msg in bag.decoded([t for t in wanted if t in present], log_time_order=False):
             data[m.topic].append((m.log_time_ns * 1e-9, msg))
@@ -110,12 +119,48 @@ def read_run(path):
     # The water temperature of step k goes out with the heat flow of step k, in order.
     water = np.array([topics.celsius_to_kelvin(msg.temperature)
                       for _, msg in data[topics.WATER_TEMPERATURE]][:n])
+    positions, regions = _resolved(info, data, resolved, n)
     return RunSeries(info=info, temperature_k=temperature, heat_flow_w=heat[:n], flow_kg_s=flow,
                      stamps_s=stamps, speed_rpm=speed, full_load=load, water_temperature_k=water,
+                     positions_k=positions, region_heat_flow_w=regions,
                      log_s=np.array([x[1] for x in temps[:n]]),
                      command=[(t, msg.data) for t, msg in data[topics.PUMP_COMMAND]],
                      active=[(t, msg.data) for t, msg in data[ACTIVE_TOPIC]],
                      counts={k: len(v) for k, v in data.items()})
+
+
+def _resolved(info, data, names, n):
+    """({position: T_k K}, {region: W}) of the first n steps, in the plant's order."""
+    plant = info.get('plant') or {}
+    position_prefix, region_prefix = topics.HEAD_POSITIONS + '/', topics.HEAT_FLOW + '/'
+    order = {name: i for i, name in enumerate(
+        [position_prefix + p for p in plant.get('positions', [])]
+        + [region_prefix + r for r in plant.get('regions', [])])}
+    positions, regions = {}, {}
+    for topic in sorted(names, key=lambda t: (order.get(t, len(order)), t)):
+        if topic.startswith(position_prefix):
+            samples = sorted((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, t,
+                              topics.celsius_to_kelvin(msg.temperature))
+                             for t, msg in data[topic])
+            positions[topic[len(position_prefix):]] = np.array([x[2] for x in samples[:n]])
+        else:
+            regions[topic[len(region_prefix):]] = np.array([msg.data for _, msg in
+                                                            data[topic][:n]])
+    return positions, regions
+
+
+def resolved_metrics(series, scored):
+    """(positions {name: lap statistics K}, heat_flow_by_region_kw) of a lap; empty if lumped."""
+    from thermal_mgmt.model.detailed.loop import position_metrics
+    for name, values in list(series.positions_k.items()) + list(series.region_heat_flow_w.items()):
+        if values.size < scored.stop:
+            raise UserError(f'{name}: {values.size} samples recorded, the scored lap needs '
+                            f'{scored.stop} (recording cut short?)')
+    names = list(series.positions_k)
+    positions = position_metrics(names, [series.positions_k[k][scored] for k in names])
+    regions = {name: float(values[scored].mean()) / 1e3
+               for name, values in series.region_heat_flow_w.items()}
+    return positions, regions
 
 
 def _hydraulics(info, config):
@@ -148,7 +193,7 @@ def _period_s(series, config):
 def run_metrics(path, config=None, steps_per_lap=None, lap=None):
     """(metrics dict in the `simulate` schema, RunSeries) of one lap of a run bag (default the last).
 
-    The RunSeries gets `scored_lap` (1-based) and `laps_recorded`.
+    The RunSeries gets `scored_lap` (1-based), `laps_recorded` and `scored` (the steps' slice).
     """
     series = read_run(path)
     scored, series.scored_lap, series.laps_recorded = scored_lap(series, steps_per_lap, lap)
@@ -159,6 +204,7 @@ def run_metrics(path, config=None, steps_per_lap=None, lap=None):
     duration = float(series.info.get('lap_duration_s') or spl * _period_s(series, config))
     metrics = lap_metrics(series.temperature_k[scored], flow, series.heat_flow_w[scored],
                           duration, _hydraulics(series.info, config))
+    series.scored = scored
     return metrics, series
 
 
@@ -176,6 +222,8 @@ def lap_series(path, config=None, lap=None):
         out['full_load'] = series.full_load[scored]
     if len(series.command) >= scored.stop:
         out['command_kg_s'] = np.array([value for _, value in series.command[scored]])
+    if series.positions_k and all(v.size >= scored.stop for v in series.positions_k.values()):
+        out['positions_k'] = {name: v[scored] for name, v in series.positions_k.items()}
     # A switch belongs to the first step whose temperature was logged after it.
     events = []
     for t, name in series.active[1:]:

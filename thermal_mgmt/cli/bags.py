@@ -202,15 +202,22 @@ def _run_label(info, path):
 
 def cmd_analyze(args):
     """Run `analyze`."""
-    from thermal_mgmt.analysis import run_metrics
+    from thermal_mgmt.analysis import resolved_metrics, run_metrics
     from thermal_mgmt.cli.common import format_metrics, print_json
     from thermal_mgmt.model.metrics import METRIC_KEYS, heat_saving
     config = _config(args)
     metrics, series = run_metrics(args.bag, config=config, lap=args.lap)
     payload = {'bag': args.bag, 'lap': series.scored_lap, 'run': series.info, 'metrics': metrics}
+    positions, regions = resolved_metrics(series, series.scored)
+    if positions:
+        payload.update(positions=positions, heat_flow_by_region_kw=regions)
     extra = []
     if args.reference:
         reference, ref_series = run_metrics(args.reference, config=config, lap=args.lap)
+        _, ref_regions = resolved_metrics(ref_series, ref_series.scored)
+        if regions and set(ref_regions) == set(regions):
+            payload['heat_saving_by_region_kw'] = {k: ref_regions[k] - v
+                                                   for k, v in regions.items()}
         saving_kw, share = heat_saving(metrics, reference)
         metrics['heat_saving_kw'] = saving_kw
         payload['heat_saving_share'] = share
@@ -223,6 +230,7 @@ def cmd_analyze(args):
     print(f'{_run_label(series.info, args.bag)}: lap {series.scored_lap} of {series.laps_recorded}')
     if not args.reference:
         print(format_metrics(metrics))
+        _print_resolved(payload)
         return 0
     print(f'reference: {_run_label(ref_series.info, args.reference)}')
     width = max(len(k) for k in METRIC_KEYS)
@@ -231,7 +239,24 @@ def cmd_analyze(args):
         print(f'{key:<{width}}  {metrics[key]:>10.4g}  {reference[key]:>10.4g}  '
               f'{metrics[key] - reference[key]:>+10.4g}')
     print(format_metrics({}, [('heat_saving_kw', metrics['heat_saving_kw'])] + extra))
+    _print_resolved(payload)
     return 0
+
+
+def _print_resolved(payload):
+    """The positions and regions of a resolved plant's run (nothing for the lumped plant)."""
+    if 'positions' not in payload:
+        return
+    width = max(len(name) for name in payload['positions'])
+    print(f'{"position":<{width}}  {"mean K":>8}  {"std K":>6}  {"min K":>8}  {"max K":>8}')
+    for name, m in payload['positions'].items():
+        print(f'{name:<{width}}  {m["mean_temperature_k"]:8.2f}  {m["std_temperature_k"]:6.2f}  '
+              f'{m["min_temperature_k"]:8.2f}  {m["max_temperature_k"]:8.2f}')
+    saving = payload.get('heat_saving_by_region_kw', {})
+    width = max(len(name) for name in payload['heat_flow_by_region_kw'])
+    print(f'{"region":<{width}}  {"gas-side kW":>11}' + (f'  {"saving kW":>9}' if saving else ''))
+    for name, kw in payload['heat_flow_by_region_kw'].items():
+        print(f'{name:<{width}}  {kw:11.3f}' + (f'  {saving[name]:9.3f}' if saving else ''))
 
 
 def plot_bag(bag, output, reference=None, config=None, lap=None):

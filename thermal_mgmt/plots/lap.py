@@ -17,21 +17,42 @@ def _shade_coasting(ax, time_s, full_load):
         ax.axvspan(time_s[start], time_s[min(stop, len(time_s) - 1)], color='0.9', lw=0)
 
 
+def _plot_positions(ax, time_s, series):
+    if 'full_load' in series:
+        _shade_coasting(ax, time_s, series['full_load'])
+    names = list(series['positions_k'])
+    cmap = plt.get_cmap('viridis')
+    for i, name in enumerate(names):
+        ax.plot(time_s, series['positions_k'][name], lw=0.8, label=name,
+                color=cmap(0.85 * i / max(len(names) - 1, 1)))
+    ax.grid(alpha=0.3)
+    ax.legend(loc='center left', bbox_to_anchor=(1.0, 0.5), fontsize=7,
+              ncol=max(1, len(names) // 10 + 1))
+
+
 def plot_lap_series(path, time_s, series, reference=None, reference_time_s=None, title='',
                     label='run', reference_label='reference', events=()):
     """Write a PNG of one lap. `series`/`reference` map SERIES keys to arrays (K, W, kg/s).
 
-    `events` is a sequence of (time_s, text) marks, e.g. controller switches.
+    `events` is a sequence of (time_s, text) marks, e.g. controller switches. A resolved plant's
+    `series['positions_k']` ({position: K}) gets a panel of its own below the head temperature.
     """
-    fig, axes = plt.subplots(4, 1, figsize=(11, 9), sharex=True, constrained_layout=True)
-    ref_t = time_s if reference_time_s is None else reference_time_s
     panels = [
         ('temperature_k', 'cylinder head [K]', 1.0),
         ('water_temperature_k', 'water [K]', 1.0),
         ('flow_kg_s', 'water flow [kg/s]', 1.0),
         ('heat_flow_w', 'heat to water [kW]', 1e-3),
     ]
+    if 'positions_k' in series:
+        panels.insert(1, ('positions_k', 'positions [K]', 1.0))
+    fig, axes = plt.subplots(len(panels), 1, figsize=(11, 2.25 * len(panels)), sharex=True,
+                             constrained_layout=True)
+    ref_t = time_s if reference_time_s is None else reference_time_s
     for ax, (key, ylabel, scale) in zip(axes, panels):
+        if key == 'positions_k':
+            _plot_positions(ax, time_s, series)
+            ax.set_ylabel(ylabel)
+            continue
         if 'full_load' in series:
             _shade_coasting(ax, time_s, series['full_load'])
         if reference is not None and key in reference:
@@ -52,7 +73,8 @@ def plot_lap_series(path, time_s, series, reference=None, reference_time_s=None,
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
     axes[0].legend(loc='upper right', fontsize=8, ncol=4)
-    axes[2].legend(loc='upper right', fontsize=8, ncol=3)
+    axes[[key for key, _, _ in panels].index('flow_kg_s')].legend(loc='upper right', fontsize=8,
+                                                                 ncol=3)
     axes[-1].set_xlabel('time in lap [s] (grey: coasting)')
     if title:
         axes[0].set_title(title)
