@@ -10,9 +10,12 @@ connects to a scheduler the user already runs (`tcp://host:8786`) and leaves tha
 A task that raises makes the whole batch raise that exception (a `UserError` keeps its one-line
 message); the other tasks are cancelled.
 """
+import contextlib
 import logging
 import os
+import signal
 import sys
+import threading
 from dataclasses import dataclass, field
 
 from thermal_mgmt.errors import UserError
@@ -53,13 +56,33 @@ def progress_bar(total, label, unit='run'):
                 dynamic_ncols=True)
 
 
+@contextlib.contextmanager
+def _sigint_ignored():
+    """Ignore SIGINT while worker processes are spawned.
+
+    They inherit it (Python keeps an inherited SIG_IGN), so Ctrl-C at a terminal reaches only
+    this process, which closes the cluster, instead of every worker printing its own traceback.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _local_cluster(workers):
     from distributed import LocalCluster
     if workers < 1:
         raise UserError(f'--workers {workers}: must be >= 1')
-    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                        dashboard_address=None, host='127.0.0.1', silence_logs=logging.ERROR,
-                        env=dict(_WORKER_ENV))
+    # No dashboard; the scheduler's own HTTP endpoint on a free loopback port (the default
+    # 8787 collides with a second cluster and warns).
+    with _sigint_ignored():
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            dashboard_address='127.0.0.1:0', host='127.0.0.1',
+                            silence_logs=logging.CRITICAL, env=dict(_WORKER_ENV))
 
 
 def _connect(scheduler):
@@ -105,6 +128,11 @@ class Cluster:
             if self._cluster is not None:
                 self._cluster.close()
         return False
+
+    @property
+    def client(self):
+        """The dask.distributed Client (e.g. `client.run(f)` on every worker)."""
+        return self._client
 
     def run(self, tasks, progress=None, weights=None):
         """Results of `tasks` (a sequence of Task) in input order.

@@ -1,0 +1,76 @@
+"""Throughput of the batch module (thermal_mgmt.batch): two worker processes against one.
+
+Each task is one closed-loop run (pid, the shipped lap) through `PlantLoop` on the detailed plant
+when it is available (`--plant`), else on the lumped plant with enough laps per task to amortise
+Dask's per-task overhead. Both clusters are started and warmed up first; then rounds alternate
+between them (the machine is shared: alternation spreads a change of load over both), and the
+median ratio of batch times is reported.
+
+    .venv/bin/python bench/bench_batch.py [--tasks 8] [--laps 2] [--rounds 5] [--plant lumped]
+
+Target (issue 8): two workers >= 1.6x the throughput of one.
+"""
+import argparse
+import statistics
+import time
+
+from thermal_mgmt import batch, paths
+from thermal_mgmt.model.lap import load_lap
+from thermal_mgmt.model.params import load_config
+
+
+def one_run(plant_kind, laps, target_k):
+    """A batch task: `laps` laps of pid on a fresh plant; the lap mean (K)."""
+    from thermal_mgmt.model.detailed.loop import PlantLoop
+    from thermal_mgmt.model.plant import make_plant
+    config = load_config(paths.default_config_path())
+    loop = PlantLoop(config, load_lap(paths.default_lap_path()), make_plant(config, plant_kind))
+    return loop.run('pid', target_k=target_k, laps=laps).metrics['mean_temperature_k']
+
+
+def _default_plant():
+    try:
+        from thermal_mgmt.model.plant import make_plant
+        make_plant(load_config(paths.default_config_path()), 'detailed')
+        return 'detailed'
+    except Exception:  # noqa: BLE001 - the detailed plant is not built (yet): fall back
+        return 'lumped'
+
+
+def main():
+    """Run the benchmark and print the ratio."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--tasks', type=int, default=8)
+    parser.add_argument('--laps', type=int, default=None,
+                        help='laps per task (default: 1 detailed, 2 lumped)')
+    parser.add_argument('--rounds', type=int, default=5,
+                        help='alternating rounds of both clusters (the median ratio is reported)')
+    parser.add_argument('--plant', default=None, help='plant kind (default: detailed if built)')
+    args = parser.parse_args()
+    plant = args.plant or _default_plant()
+    laps = args.laps or (1 if plant == 'detailed' else 2)
+    tasks = [batch.Task(one_run, (plant, laps, 400.0 + i)) for i in range(args.tasks)]
+    with batch.Cluster(workers=1) as one, batch.Cluster(workers=2) as two:
+        clusters = {1: one, 2: two}
+        for cluster in clusters.values():
+            cluster.client.run(one_run, plant, 1, 400.0)   # imports and set-up in every worker
+        times, results = {1: [], 2: []}, {}
+        for round_index in range(args.rounds):
+            # Alternate the order so that a change of the machine's load hits both alike.
+            for workers in ((1, 2) if round_index % 2 == 0 else (2, 1)):
+                started = time.perf_counter()
+                results[workers] = clusters[workers].run(tasks)
+                times[workers].append(time.perf_counter() - started)
+    assert results[1] == results[2], 'the two batches disagree'
+    for workers in (1, 2):
+        best = statistics.median(times[workers])
+        print(f'{workers} worker(s): {len(tasks)} tasks ({plant}, {laps} lap(s) each), median '
+              f'{best:.2f} s = {len(tasks) / best:.3f} tasks/s (rounds: '
+              f'{", ".join(f"{t:.2f}" for t in times[workers])} s)')
+    ratios = [a / b for a, b in zip(times[1], times[2])]
+    print(f'throughput ratio 2 workers / 1 worker: median {statistics.median(ratios):.2f} '
+          f'(rounds: {", ".join(f"{r:.2f}" for r in ratios)}; target >= 1.6)')
+
+
+if __name__ == '__main__':
+    main()
