@@ -129,16 +129,90 @@ def mechanical_reference(config, lap, plant_kind, dt_s, laps, max_temperature_k)
     return {'ratio_kg_s_rpm': ratio, **_summary(loop, run(ratio), False)}
 
 
-def run_case(config, lap, plant_kind, dt_s, laps, case, target_k, keep_series=False):
-    """Task: one case at one target on one plant; metrics, positions, region heat (kW)."""
+class _Snapshot:
+    """A plant that keeps a copy of its state after `at_step` steps (for the field picture)."""
+
+    def __init__(self, plant, at_step):
+        self._plant, self._at, self._steps, self.state = plant, at_step, 0, None
+
+    def __getattr__(self, name):
+        return getattr(self._plant, name)
+
+    @property
+    def temperature_k(self):
+        """The plant's T_k at the command position."""
+        return self._plant.temperature_k
+
+    def step(self, *args):
+        """The plant's step; the state is copied once `at_step` steps are done."""
+        result = self._plant.step(*args)
+        self._steps += 1
+        if self._steps == self._at:
+            self.state = self._plant.get_state()
+        return result
+
+
+def run_case(config, lap, plant_kind, dt_s, laps, case, target_k, keep_series=False,
+             field_time_s=None, field_cylinder=1):
+    """Task: one case at one target on one plant; metrics, positions, region heat (kW).
+
+    With `field_time_s` (time in the scored lap) and a plant that has a temperature field, the
+    section through cylinder `field_cylinder` at that time is returned too (`section`).
+    """
     pid = None
     if case.gains is not None:
         kp, ki, kd = case.gains
         pid = config.with_pid(kp_kg_k_s=kp, ki_kg_k_s2=ki, kd_kg_k=kd).control.pid
     loop = _loop(config, lap, plant_kind, dt_s)
+    snapshot = None
+    if field_time_s is not None and has_field(loop.plant):
+        at = (laps - 1) * loop.steps_per_lap + int(round(field_time_s / loop.dt_s))
+        snapshot = loop.plant = _Snapshot(loop.plant, at)
     run = loop.run(case.strategy, target_k=target_k,
                    target_coasting_k=target_k + case.coasting_offset_k, pid_params=pid, laps=laps)
-    return _summary(loop, run, keep_series)
+    out = _summary(loop, run, keep_series)
+    if snapshot is not None:
+        plant = snapshot._plant
+        plant.set_state(snapshot.state)
+        out['section'] = dict(section(plant, field_cylinder), time_s=field_time_s)
+    return out
+
+
+# ----------------------------------------------------------------------------- the field
+def has_field(plant):
+    """Whether the plant has a cell temperature field on a grid (the detailed plant)."""
+    return getattr(plant, 'kind', None) == 'detailed'
+
+
+def temperature_field(plant):
+    """(Grid, (nx, ny, nz) temperatures K, NaN outside the solid) of a detailed plant now."""
+    from thermal_mgmt.model.detailed import geometry
+    grid = geometry.build_grid(plant.params)
+    state = plant.get_state()[0]
+    cells = plant.model.field(state) if hasattr(plant.model, 'field') else state
+    field = np.full(grid.shape, np.nan)
+    field[grid.labels >= geometry.FIRST_SOLID] = cells
+    return grid, field
+
+
+def section(plant, cylinder=1):
+    """The y-z section through cylinder `cylinder`'s axis (1-based): edges, field, positions."""
+    grid, field = temperature_field(plant)
+    columns = np.flatnonzero(grid.cylinder[:, 0, 0] == cylinder - 1)
+    if columns.size == 0:
+        raise UserError(f'--field-cylinder {cylinder}: the head has cylinders '
+                        f'1..{int(grid.cylinder.max()) + 1}')
+    ix = int(columns[columns.size // 2])        # the axis is a cell centre (odd cells per pitch)
+    x = grid.centres(0)[ix]
+    half = grid.widths(0)[ix]
+    marks = []
+    for p in grid.positions:
+        point = np.array(p.surface_point_m, dtype=float)
+        point[p.normal_axis] += p.normal_sign * p.depth_m
+        if abs(point[0] - x) <= half:
+            marks.append((float(point[1]), float(point[2]), p.name))
+    return {'cylinder': cylinder, 'x_m': float(x), 'y_edges_m': grid.edges[1],
+            'z_edges_m': grid.edges[2], 'field_k': field[ix].T, 'marks': marks}
 
 
 # ----------------------------------------------------------------------------- the study
@@ -155,6 +229,8 @@ class Study:
     laps: int
     reference_max_k: float
     featured: str                  # the case whose runs keep their series (pictures)
+    field_time_s: float = None     # time in the lap of the field section (featured case)
+    field_cylinder: int = 1
 
 
 def tasks(study):
@@ -169,9 +245,12 @@ def tasks(study):
     for plant in study.plants:
         for case in study.cases:
             for target in study.targets:
+                featured = case.label == study.featured
                 out.append(Task(run_case, common + (plant, study.dt_s, study.laps, case,
                                                     float(target)),
-                                {'keep_series': case.label == study.featured}))
+                                {'keep_series': featured,
+                                 'field_time_s': study.field_time_s if featured else None,
+                                 'field_cylinder': study.field_cylinder}))
                 keys.append((plant, case.label, float(target)))
     return out, keys
 
@@ -205,7 +284,7 @@ def collect(study, keys, results):
             row['kp_kg_k_s'] = row['ki_kg_k_s2'] = row['kd_kg_k'] = None
         rows.append(row)
         if 'series' in result:
-            series[(plant, target)] = result['series']
+            series[(plant, target)] = dict(result['series'], section=result.get('section'))
     return {
         'plants': list(study.plants), 'targets_k': list(map(float, study.targets)),
         'dt_s': study.dt_s, 'laps': study.laps, 'lap': study.lap.source,

@@ -7,6 +7,8 @@ import json
 import os
 import time
 
+import numpy as np
+
 from thermal_mgmt.errors import UserError
 
 OUT_FILES = ('twostage.json', 'runs.csv', 'positions.csv', 'regions.csv')
@@ -29,7 +31,9 @@ def register(subparsers):
                     'heat saving there, std figures), runs.csv, positions.csv, regions.csv, '
                     'feasible_range.png, std_vs_target.png, heat_saving.png, '
                     'saving_by_region.png and positions.png (the featured case: the best Monte '
-                    f'Carlo set, else ff_pid, at its highest feasible target). A target is '
+                    'Carlo set, else ff_pid, at its highest feasible target), and field.png (a '
+                    'plant with a temperature field: the section through a cylinder at '
+                    f'--field-time of the same run). A target is '
                     f'feasible when the lap mean is within {FEASIBLE_TOLERANCE_K:g} K of the '
                     'lap mean of the target.')
     p.add_argument('--from', dest='from_dir', required=True, metavar='MC_DIR',
@@ -47,6 +51,11 @@ def register(subparsers):
                                      f'(default {DEFAULT_COASTING_OFFSET_K:g})')
     p.add_argument('--reference-max', type=temperature_option, metavar='K',
                    help='lap maximum of the mechanical reference (default: config, 407 K)')
+    p.add_argument('--field-time', type=float, metavar='S',
+                   help='time in the lap of field.png, the temperature section of the featured '
+                        'run (default: the peak full-load speed)')
+    p.add_argument('--field-cylinder', type=int, default=1, metavar='N',
+                   help='cylinder of the section, 1-based (default 1)')
     p.add_argument('--config', metavar='FILE',
                    help="model params-file (default: the Monte Carlo's, else the shipped one)")
     p.add_argument('--lap', metavar='FILE',
@@ -110,7 +119,11 @@ def build_study(args):
                         'package.module:factory)')
     plants = (twostage.LUMPED, args.plant)
     for kind in plants:
-        make_plant(config, kind)   # a bad kind or plant config fails here, in one line
+        plant = make_plant(config, kind)   # a bad kind or plant config fails here, in one line
+    if args.field_cylinder < 1:
+        raise UserError(f'--field-cylinder {args.field_cylinder}: must be >= 1')
+    if twostage.has_field(plant):
+        twostage.section(plant, args.field_cylinder)
     cases = tuple(mc_cases + twostage.paper_cases(args.coasting_offset))
     for target in (targets[0], targets[-1]):
         if not 250.0 < target + args.coasting_offset < 1000.0:
@@ -118,8 +131,15 @@ def build_study(args):
                             f'{target + args.coasting_offset} K outside (250, 1000) K')
     reference_max = args.reference_max or config.control.reference_max_temperature_k
     featured = mc_cases[0].label if mc_cases else 'ff_pid'
+    speed, full = lap.steps(dt_s)
+    field_time = args.field_time
+    if field_time is None:
+        field_time = float(np.argmax(np.where(full, speed, 0.0)) * dt_s)
+    if not 0 <= field_time < lap.duration_s:
+        raise UserError(f'--field-time {field_time}: must be in [0, {lap.duration_s:g}) s '
+                        '(a time in the lap)')
     return twostage.Study(config, lap, plants, cases, targets, dt_s, laps, reference_max,
-                          featured), facts
+                          featured, field_time, args.field_cylinder), facts
 
 
 def cmd_twostage(args):
@@ -193,6 +213,16 @@ def _write(out, study, document, series):
                              title=f'{validation} plant, {study.featured}, target '
                                    f'{featured_target:g} K: every position over the last lap')
         names.append(plots.POSITIONS_PNG)
+        cut = run.get('section')
+        if cut is not None:
+            plots.plot_section(os.path.join(directory, plots.FIELD_PNG), cut['y_edges_m'],
+                               cut['z_edges_m'], cut['field_k'], ('y, across (exhaust > 0)',
+                                                                 'z, up from the deck'),
+                               title=f'{validation} plant, {study.featured} at '
+                                     f'{featured_target:g} K: section through cylinder '
+                                     f'{cut["cylinder"]} at t = {cut["time_s"]:.2f} s of the '
+                                     'lap', marks=cut['marks'])
+            names.append(plots.FIELD_PNG)
         return names
     return _write_directory(out, write)
 

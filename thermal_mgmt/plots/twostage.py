@@ -3,7 +3,7 @@
 `plot_study` draws the side-by-side figures of `twostage` (feasible range, std against target,
 heat saving: one panel per plant, one line per case); `plot_region_saving` the saved heat by
 region (bar chart); `plot_positions` the time series of every measurement position over a lap;
-`plot_section` a temperature field on a section (2D array) with the positions marked.
+`plot_section` a temperature field on a section (graded cells) with the positions marked.
 """
 import matplotlib
 
@@ -25,6 +25,7 @@ STUDY_FIGURES = (
 )
 REGION_PNG = 'saving_by_region.png'
 POSITIONS_PNG = 'positions.png'
+FIELD_PNG = 'field.png'
 
 
 def _colours(labels):
@@ -136,22 +137,22 @@ def plot_positions(path, time_s, names, positions_k, command_position, full_load
     save_figure(figure, path)
 
 
-def plot_section(path, field_k, extent_m, axis_labels, title='', marks=(), solid=None):
-    """A temperature field on a section: `field_k` (rows = second axis, columns = first axis).
+def plot_section(path, u_edges_m, v_edges_m, field_k, axis_labels, title='', marks=()):
+    """A temperature field on a section: `field_k` (len(v) - 1, len(u) - 1) on the cell edges.
 
-    `extent_m` = (x0, x1, y0, y1) in m; `marks` = [(x, y, name)] (positions); `solid` a boolean
-    mask of the cells that are metal (the others are drawn blank).
+    NaN cells (not solid: water, gas, outside) are left blank; `marks` = [(u, v, name)] in m.
     """
-    field = np.ma.masked_array(field_k, mask=None if solid is None else ~np.asarray(solid))
-    figure, ax = plt.subplots(figsize=(8, 5.5))
-    x0, x1, y0, y1 = (1e3 * v for v in extent_m)
-    image = ax.imshow(field, origin='lower', extent=(x0, x1, y0, y1), cmap='inferno',
-                      interpolation='nearest', aspect='equal')
-    for x, y, name in marks:
-        ax.plot(1e3 * x, 1e3 * y, 'c+', ms=8, mew=1.5)
-        ax.annotate(name, (1e3 * x, 1e3 * y), xytext=(4, 4), textcoords='offset points',
-                    fontsize=7, color='c')
-    figure.colorbar(image, ax=ax, label='temperature (K)', shrink=0.85)
+    figure, ax = plt.subplots(figsize=(8.5, 5.5))
+    u, v = 1e3 * np.asarray(u_edges_m), 1e3 * np.asarray(v_edges_m)
+    field = np.ma.masked_invalid(np.asarray(field_k, dtype=float))
+    mesh = ax.pcolormesh(u, v, field, cmap='inferno', shading='flat')
+    for mu, mv, name in marks:
+        ax.plot(1e3 * mu, 1e3 * mv, '+', color='tab:cyan', ms=9, mew=1.6)
+        ax.annotate(name, (1e3 * mu, 1e3 * mv), xytext=(4, 4), textcoords='offset points',
+                    fontsize=7, color='tab:cyan')
+    figure.colorbar(mesh, ax=ax, label='temperature (K)', shrink=0.85)
+    ax.set_aspect('equal')
+    ax.set_facecolor('0.85')
     ax.set_xlabel(f'{axis_labels[0]} (mm)')
     ax.set_ylabel(f'{axis_labels[1]} (mm)')
     ax.set_title(title, fontsize=10)
