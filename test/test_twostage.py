@@ -154,17 +154,25 @@ def test_lockstep_graph_equals_the_offline_loop_at_every_position(graph_bag, lap
     assert info['plant']['positions'] == list(stand_in_plant.POSITIONS)
     config = load_config(paths.default_config_path()).with_pid(anti_windup=info['anti_windup'])
     loop = PlantLoop(config, load_lap(lap_file), stand_in_plant.make(config))
-    offline = loop.run('pid', target_k=info['target_k'], laps=info['laps'])
+    # Both laps offline: a 1-lap and a 2-lap run share their first lap (same start).
+    laps = []
+    for count in (1, 2):
+        loop.plant.reset()
+        laps.append(loop.run('pid', target_k=info['target_k'], laps=count))
+    head = np.concatenate([run.series['temperature_k'] for run in laps])
+    positions = np.concatenate([run.position_series_k for run in laps], axis=1)
+    regions = np.concatenate([run.region_heat_flow_w for run in laps], axis=1)
     series = analysis.read_run(bag)
-    lap = slice(loop.steps_per_lap, 2 * loop.steps_per_lap)
-    np.testing.assert_allclose(series.temperature_k[lap], offline.series['temperature_k'],
-                               rtol=0, atol=1e-6)
+    # Every recorded step, found by its stamp k * dt (the stamps are exact multiples).
+    steps = np.rint(series.stamps_s / info['dt_s']).astype(int)
+    assert steps.size >= loop.steps_per_lap and (np.diff(steps) == 1).all()
+    np.testing.assert_allclose(series.temperature_k, head[steps], rtol=0, atol=1e-6)
     for i, name in enumerate(stand_in_plant.POSITIONS):
-        np.testing.assert_allclose(series.positions_k[name][lap], offline.position_series_k[i],
-                                   rtol=0, atol=1e-6)
+        np.testing.assert_allclose(series.positions_k[name], positions[i, steps], rtol=0,
+                                   atol=1e-6)
     for i, name in enumerate(stand_in_plant.REGIONS):
-        np.testing.assert_allclose(series.region_heat_flow_w[name][lap],
-                                   offline.region_heat_flow_w[i], rtol=1e-9, atol=1e-6)
+        np.testing.assert_allclose(series.region_heat_flow_w[name], regions[i, steps],
+                                   rtol=1e-9, atol=1e-6)
 
 
 def test_analyze_and_plot_of_a_resolved_run(graph_bag, tmp_path, capsys):

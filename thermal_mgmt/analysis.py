@@ -119,7 +119,7 @@ def read_run(path):
     # The water temperature of step k goes out with the heat flow of step k, in order.
     water = np.array([topics.celsius_to_kelvin(msg.temperature)
                       for _, msg in data[topics.WATER_TEMPERATURE]][:n])
-    positions, regions = _resolved(info, data, resolved, n)
+    positions, regions = _resolved(info, data, resolved, stamps)
     return RunSeries(info=info, temperature_k=temperature, heat_flow_w=heat[:n], flow_kg_s=flow,
                      stamps_s=stamps, speed_rpm=speed, full_load=load, water_temperature_k=water,
                      positions_k=positions, region_heat_flow_w=regions,
@@ -129,8 +129,13 @@ def read_run(path):
                      counts={k: len(v) for k, v in data.items()})
 
 
-def _resolved(info, data, names, n):
-    """({position: T_k K}, {region: W}) of the first n steps, in the plant's order."""
+def _resolved(info, data, names, stamps):
+    """({position: T_k K}, {region: W}) of the steps of `stamps`, in the plant's order.
+
+    A position's T_k is the message with the stamp of T_k (NaN if none was recorded); the region
+    heat flows of step k are the k-th messages, as the heat flow's.
+    """
+    n = stamps.size
     plant = info.get('plant') or {}
     position_prefix, region_prefix = topics.HEAD_POSITIONS + '/', topics.HEAT_FLOW + '/'
     order = {name: i for i, name in enumerate(
@@ -139,10 +144,10 @@ def _resolved(info, data, names, n):
     positions, regions = {}, {}
     for topic in sorted(names, key=lambda t: (order.get(t, len(order)), t)):
         if topic.startswith(position_prefix):
-            samples = sorted((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, t,
-                              topics.celsius_to_kelvin(msg.temperature))
-                             for t, msg in data[topic])
-            positions[topic[len(position_prefix):]] = np.array([x[2] for x in samples[:n]])
+            by_stamp = {msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9:
+                        topics.celsius_to_kelvin(msg.temperature) for _, msg in data[topic]}
+            positions[topic[len(position_prefix):]] = np.array(
+                [by_stamp.get(stamp, np.nan) for stamp in stamps])
         else:
             regions[topic[len(region_prefix):]] = np.array([msg.data for _, msg in
                                                             data[topic][:n]])
@@ -153,9 +158,9 @@ def resolved_metrics(series, scored):
     """(positions {name: lap statistics K}, heat_flow_by_region_kw) of a lap; empty if lumped."""
     from thermal_mgmt.model.detailed.loop import position_metrics
     for name, values in list(series.positions_k.items()) + list(series.region_heat_flow_w.items()):
-        if values.size < scored.stop:
-            raise UserError(f'{name}: {values.size} samples recorded, the scored lap needs '
-                            f'{scored.stop} (recording cut short?)')
+        if values.size < scored.stop or np.isnan(values[scored]).any():
+            raise UserError(f'{name}: samples of the scored lap are missing from the bag '
+                            '(recording cut short?)')
     names = list(series.positions_k)
     positions = position_metrics(names, [series.positions_k[k][scored] for k in names])
     regions = {name: float(values[scored].mean()) / 1e3
