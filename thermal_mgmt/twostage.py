@@ -7,7 +7,9 @@ Cases: the paper's strategies (mechanical as the reference, feed-forward, PID an
 PID with the config's gains, anticyclical = feed-forward + PID with the coasting target raised by
 a fixed offset) and the best gain sets of a lumped Monte Carlo (its strategy, its ranking by the
 combined score). Every case runs at every target on both plants through `PlantLoop` (the same
-closed loop and laws on either plant), each run one independent batch task. The mechanical
+closed loop and laws on either plant), each run one independent batch task, each plant's runs
+started as `simulate --plant` starts them (the detailed plant: `DetailedStudy`'s periodic
+start and warm-up laps; others: the config's initial state). The mechanical
 reference of each plant is calibrated so that its lap maximum at the command position equals the
 reference maximum (config, 407 K), and every run's heat saving (total and per region) is taken
 against the reference of its own plant.
@@ -88,20 +90,57 @@ def read_montecarlo(directory, top):
 
 
 # ----------------------------------------------------------------------------- batch tasks
-def _loop(config, lap, plant_kind, dt_s):
-    from thermal_mgmt.model.detailed.loop import PlantLoop
+class _FromInitial:
+    """Runs on a plant as `simulate` runs the lumped plant: from the config's initial state."""
+
+    def __init__(self, config, lap, plant, dt_s, laps):
+        from thermal_mgmt.model.detailed.loop import PlantLoop
+        self.config, self.plant, self.laps = config, plant, laps
+        self.loop = PlantLoop(config, lap, plant, dt_s=dt_s)
+
+    def run(self, strategy, **kwargs):
+        """One run of `laps` laps from the initial state; the PlantRun of the last."""
+        self.plant.reset()
+        return self.loop.run(strategy, laps=self.laps, **kwargs)
+
+    def mechanical_ratio(self, max_temperature_k):
+        """The ratio whose lap maximum at the command position is max_temperature_k."""
+        from scipy.optimize import brentq
+        pump = self.config.pump
+
+        def excess(ratio):
+            return (self.run('mechanical', ratio=ratio).metrics['max_temperature_k']
+                    - max_temperature_k)
+        low = pump.min_flow_kg_s / self.loop.speed_rpm.max()
+        high = pump.max_flow_kg_s / self.loop.speed_rpm.min()
+        if excess(low) < 0 or excess(high) > 0:
+            raise UserError(f'--reference-max {max_temperature_k} K: the mechanical pump cannot '
+                            f'reach it on the {self.plant.kind} plant within the flow limits')
+        return brentq(excess, low, high, rtol=1e-6)   # ~1 mK on the maximum, ~10 runs
+
+
+def _runner(config, lap, plant_kind, dt_s, laps):
+    """Runs of one plant as `simulate --plant` makes them.
+
+    The detailed plant: `DetailedStudy` (periodic start, laps - 1 warm-up laps, its mechanical
+    calibration); any other plant: from the config's initial state, `laps` laps.
+    """
     from thermal_mgmt.model.plant import make_plant
-    return PlantLoop(config, lap, make_plant(config, plant_kind), dt_s=dt_s)
+    plant = make_plant(config, plant_kind)
+    if hasattr(plant, 'steady_start'):
+        from thermal_mgmt.model.detailed.study import DetailedStudy
+        return DetailedStudy(config, lap, plant, dt_s=dt_s, warmup_laps=laps - 1)
+    return _FromInitial(config, lap, plant, dt_s, laps)
 
 
-def _summary(loop, run, keep_series):
+def _summary(runner, run, keep_series):
     out = {'metrics': run.metrics, 'positions': run.positions,
            'mean_target_k': float(np.mean(run.series['target_k'])),
-           'command_position': loop.plant.command_position,
-           'region_heat_kw': loop.region_heat_kw(run)}
+           'command_position': runner.plant.command_position,
+           'region_heat_kw': runner.loop.region_heat_kw(run)}
     if keep_series:
         out['series'] = {'time_s': run.time_s, 'positions_k': run.position_series_k,
-                         'position_names': list(loop.plant.position_names),
+                         'position_names': list(runner.plant.position_names),
                          'full_load': run.series['full_load'],
                          'target_k': run.series['target_k']}
     return out
@@ -109,24 +148,10 @@ def _summary(loop, run, keep_series):
 
 def mechanical_reference(config, lap, plant_kind, dt_s, laps, max_temperature_k):
     """Task: the mechanical ratio whose lap maximum at the command position is the given one."""
-    from scipy.optimize import brentq
-    loop = _loop(config, lap, plant_kind, dt_s)
-    pump = config.pump
-
-    def run(ratio):
-        loop.plant.reset()
-        return loop.run('mechanical', ratio=ratio, laps=laps)
-
-    def excess(ratio):
-        return run(ratio).metrics['max_temperature_k'] - max_temperature_k
-    low = pump.min_flow_kg_s / loop.speed_rpm.max()
-    high = pump.max_flow_kg_s / loop.speed_rpm.min()
-    if excess(low) < 0 or excess(high) > 0:
-        raise UserError(f'--reference-max {max_temperature_k} K: the mechanical pump cannot reach '
-                        f'it on the {plant_kind} plant within the flow limits')
-    # rtol 1e-6 on the ratio keeps the reference maximum within ~1 mK (about 10 runs).
-    ratio = brentq(excess, low, high, rtol=1e-6)
-    return {'ratio_kg_s_rpm': ratio, **_summary(loop, run(ratio), False)}
+    runner = _runner(config, lap, plant_kind, dt_s, laps)
+    ratio = runner.mechanical_ratio(max_temperature_k)
+    return {'ratio_kg_s_rpm': ratio,
+            **_summary(runner, runner.run('mechanical', ratio=ratio), False)}
 
 
 class _Snapshot:
@@ -163,16 +188,16 @@ def run_case(config, lap, plant_kind, dt_s, laps, case, target_k, keep_series=Fa
     if case.gains is not None:
         kp, ki, kd = case.gains
         pid = config.with_pid(kp_kg_k_s=kp, ki_kg_k_s2=ki, kd_kg_k=kd).control.pid
-    loop = _loop(config, lap, plant_kind, dt_s)
-    snapshot = None
-    if field_time_s is not None and has_field(loop.plant):
-        at = (laps - 1) * loop.steps_per_lap + int(round(field_time_s / loop.dt_s))
-        snapshot = loop.plant = _Snapshot(loop.plant, at)
-    run = loop.run(case.strategy, target_k=target_k,
-                   target_coasting_k=target_k + case.coasting_offset_k, pid_params=pid, laps=laps)
-    out = _summary(loop, run, keep_series)
+    runner = _runner(config, lap, plant_kind, dt_s, laps)
+    plant, snapshot = runner.plant, None
+    if field_time_s is not None and has_field(plant):
+        at = (laps - 1) * runner.loop.steps_per_lap + int(round(field_time_s / runner.loop.dt_s))
+        snapshot = runner.loop.plant = _Snapshot(plant, at)
+    run = runner.run(case.strategy, target_k=target_k,
+                     target_coasting_k=target_k + case.coasting_offset_k, pid_params=pid)
+    runner.loop.plant = plant
+    out = _summary(runner, run, keep_series)
     if snapshot is not None:
-        plant = snapshot._plant
         plant.set_state(snapshot.state)
         out['section'] = dict(section(plant, field_cylinder), time_s=field_time_s)
     return out
