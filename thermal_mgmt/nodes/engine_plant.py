@@ -61,6 +61,10 @@ class EnginePlant(common.GraphNode):
         self._waiting_since = None
         self._flow_new = False          # a pump answer arrived since the last step closed
         self.plant = make_plant(self.config, str(self.get_parameter('plant').value))
+        # A compiled plant's first step compiles or loads its kernels (seconds): take it here,
+        # before the graph runs, so that no step of the ring pays for it.
+        self.plant.step(self.config.initial_flow_kg_s, self.config.combustion.speed_rpm[0],
+                        True, self.dt)
         self.plant.reset(self.config.engine.initial_temperature_k)
         self.temperature_k = self.plant.temperature_k
         self._positions = self.plant.position_temperatures_k()
