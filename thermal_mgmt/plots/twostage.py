@@ -105,6 +105,7 @@ def plot_region_saving(path, savings, title=''):
     ax.set_xticks(ticks)
     ax.set_xticklabels(tick_labels, rotation=30, ha='right', fontsize=8)
     ax.axhline(0.0, color='grey', lw=0.8)
+    ax.margins(y=0.15)   # room for the labels above the highest bar
     ax.set_ylabel('saved heat against mechanical (kW, gas side)')
     ax.set_title(title or 'where the heat is saved', fontsize=10)
     ax.legend(fontsize=8)
