@@ -195,12 +195,12 @@ def test_montecarlo_cli_end_to_end(tmp_path, capsys):
                  '--kp', '-2:-0.2', '--ki=-0.2:-0.01', '--laps', '1', '--best', '5', '--chunk', '20'])
     assert code == 0
     assert 'Pareto' in capsys.readouterr().out
-    expected = ['samples.csv', 'best.csv', 'pareto.csv', 'montecarlo.json',
-                'map_kp_ki_std.png', 'map_kp_kd_std.png',
-                'map_kp_ki_hydraulic.png', 'map_kp_kd_hydraulic.png', 'pareto.png']
+    expected = ['samples.csv', 'best.csv', 'pareto.csv', 'map_kp_ki_std.png', 'map_kp_kd_std.png',
+                'map_kp_ki_hydraulic.png', 'map_kp_kd_hydraulic.png', 'pareto.png',
+                'montecarlo.json']
     assert sorted(os.listdir(out)) == sorted(expected)  # no temp files left
     assert not [p for p in os.listdir(tmp_path) if p.startswith('.')]
-    for name in expected[3:]:
+    for name in expected[3:-1]:
         assert (out / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     columns = ['index', 'kp_kg_k_s', 'ki_kg_k_s2', 'kd_kg_k', *METRIC_KEYS, 'score']
     samples = read_csv(out / 'samples.csv')
