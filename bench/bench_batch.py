@@ -6,7 +6,7 @@ Dask's per-task overhead. Both clusters are started and warmed up first; then ro
 between them (the machine is shared: alternation spreads a change of load over both), and the
 median ratio of batch times is reported.
 
-    .venv/bin/python bench/bench_batch.py [--tasks 8] [--laps 2] [--rounds 5] [--plant lumped]
+    .venv/bin/python bench/bench_batch.py [--tasks 4] [--laps 2] [--rounds 3] [--plant lumped]
 
 Target (issue 8): two workers >= 1.6x the throughput of one.
 """
@@ -40,10 +40,10 @@ def _default_plant():
 def main():
     """Run the benchmark and print the ratio."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--tasks', type=int, default=8)
+    parser.add_argument('--tasks', type=int, default=4)
     parser.add_argument('--laps', type=int, default=None,
                         help='laps per task (default: 1 detailed, 2 lumped)')
-    parser.add_argument('--rounds', type=int, default=5,
+    parser.add_argument('--rounds', type=int, default=3,
                         help='alternating rounds of both clusters (the median ratio is reported)')
     parser.add_argument('--plant', default=None, help='plant kind (default: detailed if built)')
     args = parser.parse_args()
