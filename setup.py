@@ -30,6 +30,8 @@ setup(
         'pyyaml>=6,<7',
         'tqdm>=4.60,<5',
         'foxglove-sdk>=0.30,<0.31',
+        'dask>=2024.1',
+        'distributed>=2024.1',
     ],
     # mcap-ros2-support: an independent decoder the bag tests read our bags with
     extras_require={'test': ['pytest>=8,<10', 'rosbags>=0.10,<1', 'mcap-ros2-support>=0.5,<1',

@@ -16,6 +16,10 @@ periods between two ticks is n - 1 missed periods; a step whose pump answer (the
 stamped at or after s_k) is not in before s_{k+1} is missed too (the plant closed it with a stale
 flow); sensor-to-actuator latency of step k is that answer's stamp minus s_k.
 
+A resolved plant's positions (`/engine/head/<position>`, ordered by header stamp like T_k) and
+gas-side heat flow per region (`/engine/heat_flow/<region>`, one per step in order like the heat
+flow) are read too, in the plant's order when the run info names it.
+
 The run's facts (period, lap duration, laps, controller, hydraulics) come from the launcher's
 `/graph/start` message (std_msgs/String JSON, recorded with the run); a bag without it needs them
 given (`steps_per_lap`, `dt_s`, config).
@@ -51,6 +55,8 @@ class RunSeries:
     log_s: np.ndarray = None                          # log time of each T_k message
     stamps_ns: np.ndarray = None                      # header stamp of each T_k, ns (int)
     answer_stamps_ns: np.ndarray = None               # /pump/flow_stamp stamps, ns (int)
+    positions_k: dict = field(default_factory=dict)   # {position: T_k array} (resolved plants)
+    region_heat_flow_w: dict = field(default_factory=dict)  # {region: W array, gas side}
     command: list = field(default_factory=list)       # (log_time_s, value) forwarded commands
     active: list = field(default_factory=list)        # (log_time_s, name) active controller
     switches: list = field(default_factory=list)      # the manager's switch events (dicts)
@@ -82,13 +88,16 @@ def read_run(path):
     wanted = list(NEEDED) + [START_TOPIC, topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD,
                              topics.PUMP_COMMAND, ACTIVE_TOPIC, topics.WATER_TEMPERATURE,
                              topics.PUMP_FLOW_STAMP, topics.SWITCH_EVENTS]
-    data = {name: [] for name in wanted}
     with _open(path) as bag:
         present = {t.name for t in bag.topics()}
         missing = [t for t in NEEDED if t not in present]
         if missing:
             raise UserError(f'{path}: missing topic(s) {", ".join(missing)} '
                             '(not a graph run bag?)')
+        resolved = sorted(t for t in present if t.startswith((topics.HEAD_POSITIONS + '/',
+                                                              topics.HEAT_FLOW + '/')))
+        wanted += resolved
+        data = {name: [] for name in wanted}
         # per-topic lists: file order is each topic's receive order (and reads 3x faster)
         for m, msg in bag.decoded([t for t in wanted if t in present], log_time_order=False):
             data[m.topic].append((m.log_time_ns * 1e-9, msg))
@@ -128,10 +137,11 @@ def read_run(path):
     # The water temperature of step k goes out with the heat flow of step k, in order.
     water = np.array([topics.celsius_to_kelvin(msg.temperature)
                       for _, msg in data[topics.WATER_TEMPERATURE]][:n])
+    positions, regions = _resolved(info, data, resolved, stamps)
     return RunSeries(info=info, temperature_k=temperature, heat_flow_w=heat[:n], flow_kg_s=flow,
                      stamps_s=stamps, speed_rpm=speed, full_load=load, water_temperature_k=water,
                      log_s=np.array([x[1] for x in temps[:n]]), stamps_ns=stamps_ns,
-                     answer_stamps_ns=answers_ns,
+                     answer_stamps_ns=answers_ns, positions_k=positions, region_heat_flow_w=regions,
                      command=[(t, msg.data) for t, msg in data[topics.PUMP_COMMAND]],
                      active=[(t, msg.data) for t, msg in data[ACTIVE_TOPIC]],
                      switches=_json_events(data[topics.SWITCH_EVENTS], 'switch'),
@@ -170,6 +180,8 @@ def timing_metrics(series, dt_s=None):
             'sensor_to_actuator_p99_ms': float(np.percentile(latency_ms, 99))
             if latency_ms.size else float('nan'),
             'periods': periods, 'stale_steps': stale, 'skipped_periods': int(skipped)}
+
+
 def _json_events(messages, kind):
     """The JSON documents of (log time, std_msgs/String) messages whose "event" is `kind`."""
     out = []
@@ -214,6 +226,45 @@ def switch_marks(series, scored, dt):
     return marks
 
 
+def _resolved(info, data, names, stamps):
+    """({position: T_k K}, {region: W}) of the steps of `stamps`, in the plant's order.
+
+    A position's T_k is the message with the stamp of T_k (NaN if none was recorded); the region
+    heat flows of step k are the k-th messages, as the heat flow's.
+    """
+    n = stamps.size
+    plant = info.get('plant') or {}
+    position_prefix, region_prefix = topics.HEAD_POSITIONS + '/', topics.HEAT_FLOW + '/'
+    order = {name: i for i, name in enumerate(
+        [position_prefix + p for p in plant.get('positions', [])]
+        + [region_prefix + r for r in plant.get('regions', [])])}
+    positions, regions = {}, {}
+    for topic in sorted(names, key=lambda t: (order.get(t, len(order)), t)):
+        if topic.startswith(position_prefix):
+            by_stamp = {msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9:
+                        topics.celsius_to_kelvin(msg.temperature) for _, msg in data[topic]}
+            positions[topic[len(position_prefix):]] = np.array(
+                [by_stamp.get(stamp, np.nan) for stamp in stamps])
+        else:
+            regions[topic[len(region_prefix):]] = np.array([msg.data for _, msg in
+                                                            data[topic][:n]])
+    return positions, regions
+
+
+def resolved_metrics(series, scored):
+    """(positions {name: lap statistics K}, heat_flow_by_region_kw) of a lap; empty if lumped."""
+    from thermal_mgmt.model.detailed.loop import position_metrics
+    for name, values in list(series.positions_k.items()) + list(series.region_heat_flow_w.items()):
+        if values.size < scored.stop or np.isnan(values[scored]).any():
+            raise UserError(f'{name}: samples of the scored lap are missing from the bag '
+                            '(recording cut short?)')
+    names = list(series.positions_k)
+    positions = position_metrics(names, [series.positions_k[k][scored] for k in names])
+    regions = {name: float(values[scored].mean()) / 1e3
+               for name, values in series.region_heat_flow_w.items()}
+    return positions, regions
+
+
 def _hydraulics(info, config):
     if config is not None:
         return config.hydraulics
@@ -245,7 +296,7 @@ def _period_s(series, config):
 def run_metrics(path, config=None, steps_per_lap=None, lap=None):
     """(metrics in the `simulate` schema, RunSeries) of one lap of a run bag (default the last).
 
-    The RunSeries gets `scored_lap` (1-based) and `laps_recorded`.
+    The RunSeries gets `scored_lap` (1-based), `laps_recorded` and `scored` (the steps' slice).
     """
     series = read_run(path)
     scored, series.scored_lap, series.laps_recorded = scored_lap(series, steps_per_lap, lap)
@@ -256,6 +307,7 @@ def run_metrics(path, config=None, steps_per_lap=None, lap=None):
     duration = float(series.info.get('lap_duration_s') or spl * _period_s(series, config))
     metrics = lap_metrics(series.temperature_k[scored], flow, series.heat_flow_w[scored],
                           duration, _hydraulics(series.info, config))
+    series.scored = scored
     return metrics, series
 
 
@@ -273,6 +325,8 @@ def lap_series(path, config=None, lap=None):
         out['full_load'] = series.full_load[scored]
     if len(series.command) >= scored.stop:
         out['command_kg_s'] = np.array([value for _, value in series.command[scored]])
+    if series.positions_k and all(v.size >= scored.stop for v in series.positions_k.values()):
+        out['positions_k'] = {name: v[scored] for name, v in series.positions_k.items()}
     return LapSeries((steps - scored.start) * dt, out, series.info, lap,
                      switch_marks(series, scored, dt), controllers_in_order(series))
 

@@ -93,6 +93,8 @@ def _common_run_args(p):
     p.add_argument('--only', metavar='NODE[,NODE]',
                    help='start only these nodes; another launcher with the same options '
                         'starts the rest (the one with engine_plant gives the start)')
+    p.add_argument('--plant', default='lumped', metavar='KIND',
+                   help='engine plant: lumped (default), detailed, or package.module:factory')
     p.add_argument('--plot', metavar='PNG', help='plot the last lap from the recorded bag')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
     p.add_argument('--quiet', action='store_true',
@@ -173,7 +175,7 @@ def _options(args, **extra):
                       progress=_progress(args), quiet=args.quiet,
                       max_bag_size=args.max_bag_size, max_bag_duration_s=args.max_bag_duration,
                       foxglove_port=args.foxglove, foxglove_host=args.foxglove_host,
-                      without=_names(args.without), only=_names(args.only), **extra)
+                      without=_names(args.without), only=_names(args.only), plant=args.plant, **extra)
 
 
 def _report(args, result):

@@ -3,6 +3,7 @@
 Both take the model options of `cli.common.add_model_options`; `montecarlo` reads --kp/--ki/--kd
 as sampling ranges A:B instead of gain overrides.
 """
+import json
 import os
 import sys
 import time
@@ -88,6 +89,22 @@ def _sweep(args):
 
 # ----------------------------------------------------------------------------- montecarlo
 MC_FILES = ('samples.csv', 'best.csv', 'pareto.csv')
+MC_RUN_FILE = 'montecarlo.json'  # the run's facts (strategy, targets, dt, laps, config, lap)
+
+
+def _run_on_scheduler(args, simulator, gains, pid_params, progress):
+    """The metrics table of `run_gain_sets`, one Dask task per chunk (same rows, same order)."""
+    import numpy as np
+
+    from thermal_mgmt import batch, studies
+    starts = range(0, len(gains), args.chunk)
+    tasks = [batch.Task(studies.run_gain_sets,
+                        (simulator, args.strategy, gains[i:i + args.chunk], args.target,
+                         args.target_coasting, pid_params), {'chunk': args.chunk})
+             for i in starts]
+    parts = batch.run_batch(tasks, scheduler=args.scheduler, progress=progress,
+                            weights=[len(gains[i:i + args.chunk]) for i in starts])
+    return np.concatenate(parts)
 
 
 def _montecarlo(args):
@@ -109,9 +126,12 @@ def _montecarlo(args):
     gains = studies.sample_gains(args.samples, args.seed, ranges, args.sampler)
     started = time.perf_counter()
     with progress(len(gains), 'montecarlo') as bar:
-        table = studies.run_gain_sets(simulator, args.strategy, gains, args.target,
-                                      args.target_coasting, pid_params, chunk=args.chunk,
-                                      progress=bar.update)
+        if args.scheduler:
+            table = _run_on_scheduler(args, simulator, gains, pid_params, bar.update)
+        else:
+            table = studies.run_gain_sets(simulator, args.strategy, gains, args.target,
+                                          args.target_coasting, pid_params, chunk=args.chunk,
+                                          progress=bar.update)
     elapsed = time.perf_counter() - started
     by_std, by_score, score = studies.best_sets(table, args.target, args.best)
     front = studies.pareto_front(studies.column(table, 'std_temperature_k'),
@@ -134,7 +154,8 @@ def _montecarlo(args):
                   for rank, row in enumerate(rows(order), start=1)]
         put('best.csv', csv_text(('ranking', 'rank') + columns, ranked))
         put('pareto.csv', csv_text(columns, rows(front)))
-        names = list(MC_FILES)
+        put(MC_RUN_FILE, json.dumps(run_facts, indent=2) + '\n')
+        names = list(MC_FILES) + [MC_RUN_FILE]
         names += plots.plot_montecarlo(gains, table, studies.MC_KEYS, ranges, args.target,
                                        directory)
         plots.plot_pareto(table, studies.MC_KEYS, front, args.target,
@@ -142,6 +163,14 @@ def _montecarlo(args):
         names.append(plots.PARETO_PNG)
         return names
 
+    # What `twostage --from DIR` needs to re-run these sets on the same case.
+    run_facts = {'strategy': args.strategy, 'target_k': args.target,
+                 'target_coasting_k': (args.target if args.target_coasting is None
+                                       else args.target_coasting),
+                 'dt_s': simulator.dt_s, 'laps': simulator.laps,
+                 'config': simulator.config.source, 'lap': simulator.lap.source,
+                 'anti_windup': pid_params.anti_windup, 'samples': int(len(gains)),
+                 'seed': args.seed, 'sampler': args.sampler}
     names = atomic_directory(args.out, write)
 
     def describe(i):
@@ -154,6 +183,7 @@ def _montecarlo(args):
         'target_coasting_k': args.target if args.target_coasting is None else args.target_coasting,
         'ranges': {g: list(ranges[g]) for g in studies.GAINS},
         'dt_s': simulator.dt_s, 'laps': simulator.laps, 'elapsed_s': elapsed,
+        'scheduler': args.scheduler,
         'score': 'n(std_temperature_k) + n(|mean_temperature_k - target|) + '
                  'n(mean_hydraulic_power_w), n = min-max normalisation over the samples; '
                  'lower is better',
@@ -279,6 +309,10 @@ def register(subparsers):
                     help='sets per ranking in best.csv')
     mc.add_argument('--chunk', type=int, default=2048, metavar='N',
                     help='sets per compiled call (bounds memory; default 2048)')
+    mc.add_argument('--scheduler', metavar='ADDRESS',
+                    help='run the chunks on the Dask cluster of this scheduler (e.g. '
+                         'tcp://host:8786; its workers need thermal_mgmt installed); default: '
+                         'in this process')
     common.add_model_options(mc, strategy=False, gains=False)
     detailed.add_plant_options(mc)
     mc.set_defaults(func=_montecarlo)

@@ -111,6 +111,7 @@ class RunOptions:
     foxglove_host: str = '127.0.0.1'
     without: list = None         # nodes that hardware replaces (graph/split.py)
     only: list = None            # start only these; another launcher starts the rest
+    plant: str = 'lumped'        # engine_plant's plant: lumped, detailed, package.module:factory
 
 
 @dataclass
@@ -275,6 +276,7 @@ class GraphPlan:
                                                             self.steps)
         self.candidates = self._candidates()
         self.ratio = float(cands.calibrated_ratio(self.config, self.lap, self.laps))
+        self.plant = self._plant_facts()
         self.bag_dir = str(opts.bag_dir or _default_bag_dir()) if opts.record else None
         self.nodes = self._nodes()
         self.split = GraphSplit([spec.name for spec in self.nodes], opts.without, opts.only,
@@ -295,6 +297,15 @@ class GraphPlan:
         return self.graph_cfg.get(node, {}).get('ros__parameters', {})
 
     # -- what runs ----------------------------------------------------------------------------
+    def _plant_facts(self):
+        """Kind, positions and regions of the plant (built once here: bad input fails early)."""
+        from thermal_mgmt.model.plant import make_plant
+        plant = make_plant(self.config, self.opts.plant)
+        resolved = plant.kind != 'lumped'   # the node publishes positions and regions then
+        return {'kind': self.opts.plant, 'command_position': plant.command_position,
+                'positions': list(plant.position_names) if resolved else [],
+                'regions': list(plant.region_names) if resolved else []}
+
     def _candidates(self):
         opts = self.opts
         if opts.candidates:
@@ -337,9 +348,12 @@ class GraphPlan:
                           rate=float(self.opts.rate or 1.0), publish_clock=self.sim_time,
                           answer_timeout_s=0.1 if self.sim_time and not self.opts.lockstep
                           else 0.0,
-                          clock_every_steps=LOCKSTEP_CLOCK_EVERY if self.opts.lockstep else 1),
+                          clock_every_steps=LOCKSTEP_CLOCK_EVERY if self.opts.lockstep else 1,
+                          plant=self.plant['kind']),
                      pubs=(topics.HEAD_TEMPERATURE, topics.WATER_TEMPERATURE, topics.HEAT_FLOW)
-                     + ((topics.CLOCK,) if self.sim_time else ()),
+                     + ((topics.CLOCK,) if self.sim_time else ())
+                     + tuple(map(topics.head_position_topic, self.plant['positions']))
+                     + tuple(map(topics.region_heat_flow_topic, self.plant['regions'])),
                      subs=(topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD, topics.PUMP_FLOW)),
             NodeSpec('controller_manager', 'controller_manager', 'ControllerManager', manager,
                      pubs=(topics.PUMP_COMMAND,), subs=tuple(cand_topics)),
@@ -447,7 +461,7 @@ class GraphPlan:
                 'ratio_kg_s_rpm': self.ratio,
                 'lap': str(self.lap.source), 'config': self.config_path,
                 'candidates': list(self.candidates), 'bag': self.bag_dir,
-                'nodes': [spec.name for spec in self.nodes],
+                'nodes': [spec.name for spec in self.nodes], 'plant': self.plant,
                 'realtime': {'policy': self.rt_policy, 'requested': o.realtime,
                              'rt_priority': o.rt_priority, 'cpu_affinity': o.cpu_affinity},
                 'hydraulics': {'reference_pressure_drop_pa': hyd.reference_pressure_drop_pa,

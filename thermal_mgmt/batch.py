@@ -1,0 +1,172 @@
+"""Batches of independent runs on Dask: a local cluster of worker processes, or the user's own.
+
+`run_batch(tasks)` runs a list of `Task(function, args)` (both must pickle: module-level functions
+and plain data) and returns their results in input order. By default it starts a
+`dask.distributed.LocalCluster` of worker processes on this machine (one single-threaded worker
+per core: the runs are CPU-bound Python/numba, so threads would share one GIL) and closes it when
+the batch ends, fails or is interrupted, so no worker outlives the call. With `scheduler` it
+connects to a scheduler the user already runs (`tcp://host:8786`) and leaves that cluster alone.
+
+A task that raises makes the whole batch raise that exception (a `UserError` keeps its one-line
+message); the other tasks are cancelled.
+"""
+import contextlib
+import logging
+import os
+import signal
+import sys
+import threading
+from dataclasses import dataclass, field
+
+from thermal_mgmt.errors import UserError
+
+# A worker that starts a compiled parallel kernel would otherwise spawn one numba thread per core
+# in every worker: with one worker per core that oversubscribes the machine.
+_WORKER_ENV = {'NUMBA_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1',
+               'OPENBLAS_NUM_THREADS': '1'}
+CONNECT_TIMEOUT_S = 10.0
+
+
+@dataclass(frozen=True)
+class Task:
+    """One independent run: `function(*args, **kwargs)`; everything must pickle."""
+
+    function: object
+    args: tuple = ()
+    kwargs: dict = field(default_factory=dict)
+
+
+def default_workers():
+    """One worker per available core."""
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(os.cpu_count() or 1, 1)
+
+
+def _call(task):
+    return task.function(*task.args, **task.kwargs)
+
+
+def progress_bar(total, label, unit='run'):
+    """A tqdm bar on stderr (shown on a terminal, or when THERMAL_MGMT_PROGRESS=1)."""
+    from tqdm import tqdm
+    return tqdm(total=total, desc=label, unit=unit, file=sys.stderr, leave=False,
+                disable=not sys.stderr.isatty() and os.environ.get('THERMAL_MGMT_PROGRESS') != '1',
+                dynamic_ncols=True)
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    """Ignore SIGINT while worker processes are spawned.
+
+    They inherit it (Python keeps an inherited SIG_IGN), so Ctrl-C at a terminal reaches only
+    this process, which closes the cluster, instead of every worker printing its own traceback.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _local_cluster(workers):
+    from distributed import LocalCluster
+    if workers < 1:
+        raise UserError(f'--workers {workers}: must be >= 1')
+    # No dashboard; the scheduler's own HTTP endpoint on a free loopback port (the default
+    # 8787 collides with a second cluster and warns).
+    with _sigint_ignored():
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            dashboard_address='127.0.0.1:0', host='127.0.0.1',
+                            silence_logs=logging.CRITICAL, env=dict(_WORKER_ENV))
+
+
+def _connect(scheduler):
+    from distributed import Client
+    try:
+        return Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise UserError(f'--scheduler {scheduler}: cannot connect ({reason}); expected the '
+                        f'address of a running dask scheduler, e.g. tcp://127.0.0.1:8786'
+                        ) from None
+
+
+class Cluster:
+    """A context for batches: a LocalCluster started on entry and closed on exit, or `scheduler`.
+
+    `workers`: size of the local cluster (default: one per core); ignored with `scheduler`, the
+    address of a running scheduler, whose cluster is left running.
+    """
+
+    def __init__(self, workers=None, scheduler=None):
+        self.workers = default_workers() if workers is None else int(workers)
+        self.scheduler = scheduler
+        self._client = self._cluster = None
+
+    def __enter__(self):
+        if self.scheduler:
+            self._client = _connect(self.scheduler)
+            return self
+        from distributed import Client
+        self._cluster = _local_cluster(self.workers)
+        try:
+            self._client = Client(self._cluster)
+        except BaseException:
+            self._cluster.close()
+            raise
+        return self
+
+    def __exit__(self, *exc_info):
+        try:
+            self._client.close()
+        finally:
+            if self._cluster is not None:
+                self._cluster.close()
+        return False
+
+    @property
+    def client(self):
+        """The dask.distributed Client (e.g. `client.run(f)` on every worker)."""
+        return self._client
+
+    def run(self, tasks, progress=None, weights=None):
+        """Results of `tasks` (a sequence of Task) in input order.
+
+        `progress(n)` is called as each task finishes with its weight (`weights[i]`, default 1).
+        """
+        tasks = list(tasks)
+        weights = [1] * len(tasks) if weights is None else list(weights)
+        return _gather(self._client, tasks, progress, weights)
+
+
+def run_batch(tasks, workers=None, scheduler=None, progress=None, weights=None):
+    """Results of `tasks` in input order, on a Cluster(workers, scheduler) for this batch only."""
+    tasks = list(tasks)
+    if not tasks:
+        return []
+    with Cluster(workers, scheduler) as cluster:
+        return cluster.run(tasks, progress, weights)
+
+
+def _gather(client, tasks, progress, weights):
+    from distributed import as_completed
+    # pure=False: two equal tasks are two runs (a run may depend on more than its arguments).
+    futures = [client.submit(_call, task, pure=False) for task in tasks]
+    index = {future.key: i for i, future in enumerate(futures)}
+    results = [None] * len(tasks)
+    try:
+        for future in as_completed(futures):
+            i = index[future.key]
+            results[i] = future.result()  # re-raises the task's exception
+            future.release()
+            if progress is not None:
+                progress(weights[i])
+    except BaseException:
+        client.cancel(futures)
+        raise
+    return results
