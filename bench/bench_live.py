@@ -26,7 +26,6 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / 'test'))
 
 from conftest import write_test_lap  # noqa: E402
-
 from thermal_mgmt import topics  # noqa: E402
 from thermal_mgmt.bag import open_bag  # noqa: E402
 

@@ -96,7 +96,8 @@ def test_analyze_bag_without_run_topics(tmp_path):
         writer.write_message('/x', Float64(data=1.0), 1)
     before = (bag / 'other_0.mcap').read_bytes()
     result = cli('analyze', bag)
-    assert result.returncode == 2 and 'missing topic(s) /engine/cylinder_head_temperature' in result.stderr
+    assert result.returncode == 2
+    assert 'missing topic(s) /engine/cylinder_head_temperature' in result.stderr
     assert 'Traceback' not in result.stderr and (bag / 'other_0.mcap').read_bytes() == before
 
 
@@ -111,6 +112,7 @@ def test_truncated_bag_says_recover(tmp_path):
 
 
 def test_replay_unknown_controller_is_one_line(tmp_path):
-    result = cli('replay', SAMPLE, '--controller', 'bang_bang', '--lockstep', '--bag', tmp_path / 'x')
+    result = cli('replay', SAMPLE, '--controller', 'bang_bang', '--lockstep',
+                 '--bag', tmp_path / 'x')
     assert result.returncode == 2 and 'unknown controller "bang_bang"' in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1 and not (tmp_path / 'x').exists()

@@ -23,8 +23,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
-from test_bag_support import BIN, Graph, spawn, stop
 
+from test_bag_support import BIN, Graph, spawn, stop
 from thermal_mgmt.bag import BagWriter, open_bag
 from thermal_mgmt.bag.qos import profile_to_dict
 

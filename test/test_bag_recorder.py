@@ -11,8 +11,8 @@ from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import Float64
-from test_bag_support import BIN, Graph, spawn, stop
 
+from test_bag_support import BIN, Graph, spawn, stop
 from thermal_mgmt.bag import TruncatedBagError, open_bag, recover_bag
 from thermal_mgmt.cli import main as cli_main
 

@@ -13,8 +13,8 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import Float64
-from test_bag_support import BIN
 
+from test_bag_support import BIN
 from thermal_mgmt.bag import BagWriter, open_bag
 from thermal_mgmt.bag.qos import profile_to_dict
 from thermal_mgmt.cli import main as cli_main
@@ -111,9 +111,11 @@ def test_schema_text_of_nested_type(bag_dir):
     expected = (_msg('diagnostic_msgs', 'DiagnosticArray')
                 + '\n' + sep + 'MSG: diagnostic_msgs/DiagnosticStatus\n'
                 + _msg('diagnostic_msgs', 'DiagnosticStatus')
-                + '\n' + sep + 'MSG: diagnostic_msgs/KeyValue\n' + _msg('diagnostic_msgs', 'KeyValue')
+                + '\n' + sep + 'MSG: diagnostic_msgs/KeyValue\n'
+                + _msg('diagnostic_msgs', 'KeyValue')
                 + '\n' + sep + 'MSG: std_msgs/Header\n' + _msg('std_msgs', 'Header')
-                + '\n' + sep + 'MSG: builtin_interfaces/Time\n' + _msg('builtin_interfaces', 'Time'))
+                + '\n' + sep + 'MSG: builtin_interfaces/Time\n'
+                + _msg('builtin_interfaces', 'Time'))
     with open(bag_dir / 'run1_0.mcap', 'rb') as f:
         schemas = make_reader(f).get_summary().schemas.values()
     text = next(s.data.decode() for s in schemas if s.name.endswith('DiagnosticArray'))

@@ -12,8 +12,8 @@ import yaml
 from rosbags.rosbag2 import Reader
 from std_msgs.msg import Float64
 from test_bag_analyze import SAMPLE, cli
-from test_bag_support import Graph, spawn, stop
 
+from test_bag_support import Graph, spawn, stop
 from thermal_mgmt.analysis import lap_from_bag, run_metrics
 from thermal_mgmt.bag import BagWriter, open_bag, recover_bag
 from thermal_mgmt.bag.errors import TruncatedBagError

@@ -10,8 +10,8 @@ import textwrap
 import time
 
 import pytest
-from conftest import alive, descendants
 
+from conftest import alive, descendants
 from thermal_mgmt import batch
 from thermal_mgmt.cli import main
 from thermal_mgmt.errors import UserError

@@ -3,8 +3,8 @@ import json
 import re
 
 import pytest
-from conftest import REPO
 
+from conftest import REPO
 from thermal_mgmt.bag import open_bag
 from thermal_mgmt.model.params import load_config
 

@@ -9,8 +9,8 @@ import subprocess
 
 import numpy as np
 import pytest
-from conftest import cli_command, write_test_lap
 
+from conftest import cli_command, write_test_lap
 from thermal_mgmt import paths, topics
 from thermal_mgmt.bag import open_bag
 from thermal_mgmt.model.lap import load_lap

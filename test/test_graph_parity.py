@@ -10,8 +10,8 @@ import subprocess
 
 import numpy as np
 import pytest
-from conftest import cli_command, write_test_lap
 
+from conftest import cli_command, write_test_lap
 from thermal_mgmt import paths
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config

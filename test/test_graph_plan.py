@@ -4,8 +4,8 @@ import sys
 
 import pytest
 import yaml
-from conftest import write_test_lap
 
+from conftest import write_test_lap
 from thermal_mgmt import topics
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.graph import plan as planmod

@@ -10,9 +10,9 @@ import statistics
 import subprocess
 
 import pytest
-from conftest import cli_command, write_test_lap
 from rosbags.highlevel import AnyReader
 
+from conftest import cli_command, write_test_lap
 from thermal_mgmt import realtime, topics
 
 pytestmark = pytest.mark.skipif(realtime.fifo_permission(60) != '',

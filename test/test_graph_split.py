@@ -10,8 +10,8 @@ import signal
 import sys
 
 import pytest
-from conftest import cli_command, write_test_lap
 
+from conftest import cli_command, write_test_lap
 from thermal_mgmt import topics
 from thermal_mgmt.bag import open_bag
 from thermal_mgmt.errors import UserError

@@ -13,8 +13,8 @@ import time
 import numpy as np
 import pytest
 import yaml
-from conftest import cli_command, wait_for_line, write_test_lap
 
+from conftest import cli_command, wait_for_line, write_test_lap
 from thermal_mgmt import analysis, paths
 
 PERIOD_S = 0.01

@@ -13,9 +13,9 @@ import subprocess
 import time
 
 import websockets
-from conftest import REPO, cli_command, write_test_lap
 from rclpy.serialization import deserialize_message
 
+from conftest import REPO, cli_command, write_test_lap
 from thermal_mgmt import topics
 from thermal_mgmt.bag import msgdefs, open_bag
 

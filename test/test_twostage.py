@@ -15,8 +15,8 @@ import subprocess
 import numpy as np
 import pytest
 import stand_in_plant
-from conftest import cli_command, write_test_lap
 
+from conftest import cli_command, write_test_lap
 from thermal_mgmt import analysis, paths, topics
 from thermal_mgmt.cli import main
 from thermal_mgmt.model.detailed.loop import PlantLoop

@@ -4,8 +4,13 @@ Modules: `writer` (BagWriter), `reader` (open_bag, Bag, BagMessage), `recover` (
 `player` (Player), `metadata` (BagMetadata YAML), `qos` (profile dicts),
 `msgdefs` (schema text, type hashes), `errors` (BagError and subclasses, all UserErrors).
 """
-from thermal_mgmt.bag.errors import (BagError, BagNotFoundError, NotMcapError,
-                                     TruncatedBagError, UnknownTypeError)
+from thermal_mgmt.bag.errors import (
+                                     BagError,
+                                     BagNotFoundError,
+                                     NotMcapError,
+                                     TruncatedBagError,
+                                     UnknownTypeError,
+)
 from thermal_mgmt.bag.reader import Bag, BagMessage, open_bag
 from thermal_mgmt.bag.recover import RecoverResult, recover_bag
 from thermal_mgmt.bag.writer import BagWriter

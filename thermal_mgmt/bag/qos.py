@@ -5,8 +5,13 @@ deadline, lifespan, liveliness, liveliness_lease_duration, avoid_ros_namespace_c
 """
 import yaml
 from rclpy.duration import Duration
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
-                       ReliabilityPolicy)
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
 
 from thermal_mgmt.bag.metadata import dump_yaml
 

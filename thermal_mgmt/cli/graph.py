@@ -68,7 +68,8 @@ def _common_run_args(p):
                         'load when permitted; 0 = off; the recorder stays at 0 in real time)')
     p.add_argument('--realtime', choices=('auto', 'on', 'off'), default='auto',
                    help='SCHED_FIFO and locked memory for the control ring (default auto: where '
-                        'permitted, else one warning; on: exit 2 if not permitted; lock-step: off)')
+                        'permitted, else one warning; on: exit 2 if not permitted; sim time: '
+                        'off)')
     p.add_argument('--rt-priority', type=int, default=50, metavar='N',
                    help='base FIFO priority 1..99 of the ring\'s priority ladder (default 50; '
                         'see docs/realtime.md)')
@@ -175,7 +176,8 @@ def _options(args, **extra):
                       progress=_progress(args), quiet=args.quiet,
                       max_bag_size=args.max_bag_size, max_bag_duration_s=args.max_bag_duration,
                       foxglove_port=args.foxglove, foxglove_host=args.foxglove_host,
-                      without=_names(args.without), only=_names(args.only), plant=args.plant, **extra)
+                      without=_names(args.without), only=_names(args.only), plant=args.plant,
+                      **extra)
 
 
 def _report(args, result):

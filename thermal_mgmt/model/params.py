@@ -14,8 +14,11 @@ from thermal_mgmt.model import validation as check
 
 # Part of this module's API: the modes, the temperature check of targets, and the PID check
 # under the name model.pid imports.
-from thermal_mgmt.model.validation import ANTI_WINDUP_MODES  # noqa: F401
-from thermal_mgmt.model.validation import TEMPERATURE_RANGE_K, check_temperature_k  # noqa: F401
+from thermal_mgmt.model.validation import (  # noqa: F401
+    ANTI_WINDUP_MODES,  # noqa: F401
+    TEMPERATURE_RANGE_K,
+    check_temperature_k,
+)
 from thermal_mgmt.model.validation import validate_pid as _validate_pid  # noqa: F401
 
 WILDCARD = '/**'

@@ -65,12 +65,13 @@ def pump_advance(flow_kg_s, command_kg_s, decay, min_flow_kg_s, max_flow_kg_s):
 
 
 def pump_step(flow_kg_s, command_kg_s, dt_s, time_constant_s, min_flow_kg_s, max_flow_kg_s):
-    """First-order pump G_p = 1/(tau_p s + 1), exact for a command held over dt, clipped to limits."""
+    """First-order pump G_p = 1/(tau_p s + 1), exact for a command held over dt, clipped."""
     return pump_advance(flow_kg_s, command_kg_s, pump_decay(dt_s, time_constant_s),
                         min_flow_kg_s, max_flow_kg_s)
 
 
-def hydraulic_power_w(flow_kg_s, reference_pressure_drop_pa, reference_flow_kg_s, water_density_kg_m3):
+def hydraulic_power_w(flow_kg_s, reference_pressure_drop_pa, reference_flow_kg_s,
+                      water_density_kg_m3):
     """Hydraulic power of the circuit: dp = dp_ref (m_dot/m_ref)^2, P = dp * m_dot / rho (W)."""
     pressure_drop_pa = reference_pressure_drop_pa * (flow_kg_s / reference_flow_kg_s) ** 2
     return pressure_drop_pa * flow_kg_s / water_density_kg_m3
