@@ -44,6 +44,7 @@ import time
 
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import parameter_value_to_python
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
@@ -159,11 +160,7 @@ class ControllerManager(common.GraphNode):
     # -- services -----------------------------------------------------------------------------
     def _on_switch(self, request, response):
         t_request = time.monotonic()
-        args = {}
-        for p in request.parameters:
-            v = p.value
-            args[p.name] = {1: v.bool_value, 2: v.integer_value, 3: v.double_value,
-                            4: v.string_value}.get(v.type)
+        args = {p.name: parameter_value_to_python(p.value) for p in request.parameters}
         name, topic = args.get('activate') or '', args.get('topic') or ''
         if topic and name and name not in self.rules.candidates:
             self._add(name, topic)
