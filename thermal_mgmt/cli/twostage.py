@@ -169,7 +169,8 @@ def cmd_twostage(args):
 
 def _write(out, study, document, series):
     from thermal_mgmt import twostage
-    from thermal_mgmt.cli.studies import _write_directory, csv_text
+    from thermal_mgmt.atomic import atomic_directory
+    from thermal_mgmt.cli.output import csv_text
     from thermal_mgmt.plots import twostage as plots
     validation = study.plants[-1]
     featured_target = twostage.featured_target(document, validation)
@@ -224,7 +225,7 @@ def _write(out, study, document, series):
                                      'lap', marks=cut['marks'])
             names.append(plots.FIELD_PNG)
         return names
-    return _write_directory(out, write)
+    return atomic_directory(out, write)
 
 
 def _print_summary(study, document, elapsed):
