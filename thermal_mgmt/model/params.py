@@ -189,18 +189,22 @@ def parse_config(params, source='<dict>'):
                        control=control, laps=laps, max_laps=max_laps, source=source)
 
 
-def load_config(path):
-    """Read and validate a params-file; ConfigError names the file and key on any problem."""
+def read_params_file(path):
+    """The YAML tree of a params-file; ConfigError names the file (and line) on any problem."""
     try:
         with open(path, encoding='utf-8') as stream:
-            params = yaml.safe_load(stream)
+            return yaml.safe_load(stream)
     except OSError as exc:
         raise ConfigError(f'{path}: cannot read config ({exc.strerror})') from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
         at = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
         raise ConfigError(f'{path}: not valid YAML{at}') from None
-    return parse_config(params, source=str(path))
+
+
+def load_config(path):
+    """Read and validate a params-file; ConfigError names the file and key on any problem."""
+    return parse_config(read_params_file(path), source=str(path))
 
 
 def flatten(tree, prefix=''):

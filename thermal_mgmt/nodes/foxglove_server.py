@@ -21,26 +21,22 @@ depth 1 (a reliable reader could hold a writer's history; this one keeps only th
 sample when it falls behind; latched topics are read RELIABLE / TRANSIENT_LOCAL, depth 1, for
 their last value). Time follows the graph's clock (see sim_time).
 """
-import signal
 import socket
 import sys
 import time
 
 import foxglove
-import rclpy
 from foxglove import Capability, Channel, Schema
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from thermal_mgmt import topics
 from thermal_mgmt.bag import msgdefs
 from thermal_mgmt.bag.errors import UnknownTypeError
+from thermal_mgmt.nodes import runtime
 
 DEFAULT_PORT = 8765
 LOCAL_HOSTS = ('127.0.0.1', 'localhost', '::1')
@@ -169,24 +165,7 @@ class FoxgloveServerNode(Node):
 
 def main(args=None):
     """Serve until SIGINT/SIGTERM."""
-    stop = []
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.append(True))
-    node = None
-    try:
-        node = FoxgloveServerNode()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except ExternalShutdownException:
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    runtime.run_until_signal(FoxgloveServerNode, args)
 
 
 if __name__ == '__main__':

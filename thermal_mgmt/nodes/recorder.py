@@ -48,20 +48,15 @@ close the bag completely.
 import datetime
 import json
 import re
-import signal
 from operator import itemgetter
 
-import rclpy
 from mcap.writer import CompressionType
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import QoSSubscriptionEventType, UnsupportedEventTypeError
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
@@ -70,6 +65,7 @@ from thermal_mgmt.bag.errors import UnknownTypeError
 from thermal_mgmt.bag.metadata import MESSAGES_LOST_KEY
 from thermal_mgmt.bag.msgdefs import message_class
 from thermal_mgmt.bag.writer import BagWriter
+from thermal_mgmt.nodes import runtime
 
 ROSOUT = '/rosout'
 COMPRESSION = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD,
@@ -273,24 +269,7 @@ class RecorderNode(Node):
 
 def main(args=None):
     """Run a RecorderNode until SIGINT/SIGTERM, then close its bag while the context is valid."""
-    stop = []
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.append(True))
-    node = None
-    try:
-        node = RecorderNode()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except ExternalShutdownException:
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    runtime.run_until_signal(RecorderNode, args)
 
 
 if __name__ == '__main__':

@@ -56,6 +56,36 @@ def spin(node):
         executor.spin_once(timeout_sec=1.0)
 
 
+def run_until_signal(factory, args=None):
+    """`main()` of a node that cleans up in its context: SIGINT/SIGTERM end the loop, then close.
+
+    rclpy's own handlers would shut the context down first; here the signal only ends the loop,
+    so `close()` (the recorder's bag, the viewer's server) still runs with a valid context.
+    """
+    import signal
+
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+    stop = []
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.append(True))
+    node = None
+    try:
+        node = factory()
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except ExternalShutdownException:
+        pass
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
 def run_node(factory, args=None):
     """`main()` of a node: init, real-time setup, spin until SIGINT/SIGTERM/shutdown, clean up."""
     rclpy.init(args=args)

@@ -7,10 +7,8 @@ what is allowed (the CLI turns it into one line and exit 2).
 import math
 from dataclasses import dataclass
 
-import yaml
-
 from thermal_mgmt.errors import ConfigError
-from thermal_mgmt.model.params import WILDCARD
+from thermal_mgmt.model.params import WILDCARD, read_params_file
 
 ENGINES = ('rom', 'full')
 MATERIALS = ('head', 'valve', 'seat', 'liner')
@@ -262,13 +260,4 @@ def parse_detailed(params, source='<dict>'):
 
 def load_detailed(path):
     """Read and validate a detailed params-file."""
-    try:
-        with open(path, encoding='utf-8') as stream:
-            params = yaml.safe_load(stream)
-    except OSError as exc:
-        raise ConfigError(f'{path}: cannot read config ({exc.strerror})') from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, 'problem_mark', None)
-        at = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
-        raise ConfigError(f'{path}: not valid YAML{at}') from None
-    return parse_detailed(params, source=str(path))
+    return parse_detailed(read_params_file(path), source=str(path))
