@@ -98,7 +98,7 @@ def read_run(path):
                                                               topics.HEAT_FLOW + '/')))
         wanted += resolved
         data = {name: [] for name in wanted}
-        # per-topic lists: file order is each topic's receive order (and reads 3x faster)
+        # per-topic lists: file order is each topic's receive order (no merge of chunks by time)
         for m, msg in bag.decoded([t for t in wanted if t in present], log_time_order=False):
             data[m.topic].append((m.log_time_ns * 1e-9, msg))
     info = {}
