@@ -361,14 +361,7 @@ def set_threads(policy, priority):
 
     A thread that exits meanwhile is skipped.
     """
-    done = 0
-    for tid in thread_ids():
-        try:
-            os.sched_setscheduler(tid, policy, os.sched_param(priority))
-            done += 1
-        except ProcessLookupError:
-            pass
-    return done
+    return set_process(os.getpid(), policy, priority)
 
 
 def restore():

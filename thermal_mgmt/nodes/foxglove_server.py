@@ -37,6 +37,7 @@ from thermal_mgmt import topics
 from thermal_mgmt.bag import msgdefs
 from thermal_mgmt.bag.errors import UnknownTypeError
 from thermal_mgmt.nodes import runtime
+from thermal_mgmt.nodes.qos import LATCHED_QOS
 
 DEFAULT_PORT = 8765
 LOCAL_HOSTS = ('127.0.0.1', 'localhost', '::1')
@@ -44,9 +45,6 @@ _SKIPPED = ('/rosout',)
 _LIVE_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
-_LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                          reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _WALL_TIME_PERIOD_S = 0.1
 
 
@@ -151,7 +149,7 @@ class FoxgloveServerNode(Node):
                           for p in publishers)
             self._live_subscriptions[name] = self.create_subscription(
                 msg_class, name, self._forwarder(channel),
-                _LATCHED_QOS if latched else _LIVE_QOS, raw=True)
+                LATCHED_QOS if latched else _LIVE_QOS, raw=True)
 
     def _forwarder(self, channel):
         def forward(data):
