@@ -131,7 +131,9 @@ def test_status_lists_candidates(switched_run):
 
 def test_runtime_gain_validation(switched_run):
     rejected, accepted = switched_run['params']
-    assert not rejected.successful and 'must be finite and <= 0' in rejected.reason
+    # the gain's range (validation.BOUNDS, declared by the node) refuses it in rclpy
+    assert not rejected.successful and 'out of range' in rejected.reason
+    assert 'Max: 0.0' in rejected.reason, rejected.reason
     assert accepted.successful
 
 

@@ -227,7 +227,8 @@ def _descriptor_text(descriptor, func):
         elif kw.arg in ('floating_point_range', 'integer_range'):
             for rng in ast.walk(kw.value):
                 if isinstance(rng, ast.Call):
-                    bounds = {k.arg: ast.unparse(k.value) for k in rng.keywords}
+                    bounds = {k.arg: ast.unparse(k.value).removeprefix('math.')
+                              .removeprefix('common.') for k in rng.keywords}
                     if 'from_value' in bounds or 'to_value' in bounds:
                         parts.append(f'range {bounds.get("from_value", "?")}..'
                                      f'{bounds.get("to_value", "?")}')
@@ -236,6 +237,18 @@ def _descriptor_text(descriptor, func):
         elif kw.arg == 'dynamic_typing' and isinstance(kw.value, ast.Constant) and kw.value.value:
             parts.append('any type')
     return '; '.join(parts)
+
+
+def _type_text(resolver, module, expr):
+    """The ROS type rclpy infers from a default: bool, integer, double, string, or an array."""
+    if isinstance(expr, (ast.List, ast.Call)) and getattr(expr.func if isinstance(expr, ast.Call)
+                                                          else None, 'id', '') == 'list':
+        return 'string array'
+    value = resolver.value(module, expr)
+    if isinstance(expr, ast.Call) and getattr(expr.func, 'id', '') == 'str':
+        value = ''
+    names = ((bool, 'bool'), (int, 'integer'), (float, 'double'), (str, 'string'))
+    return next((name for kind, name in names if isinstance(value, kind)), '-')
 
 
 def _default_text(resolver, module, expr):
@@ -248,7 +261,8 @@ def _default_text(resolver, module, expr):
 def parameter_table(modules):
     """Every literally named parameter the package's classes declare, by class."""
     resolver = Resolver(modules)
-    lines = ['| node | module | parameter | default | descriptor |', '|---|---|---|---|---|']
+    lines = ['| node | module | parameter | type | default | description; range |',
+             '|---|---|---|---|---|---|']
     for module in modules.values():
         for cls, node_name in _classes(module):
             for func in (f for f in cls.body if isinstance(f, ast.FunctionDef)):
@@ -264,6 +278,7 @@ def parameter_table(modules):
                     owner = node_name or f'every {cls.name}'
                     lines.append(f'| {_cell(owner)} | {_short(module.name)} | '
                                  f'`{call.args[0].value}` | '
+                                 f'{_type_text(resolver, module, call.args[1])} | '
                                  f'`{_cell(default)}` | '
                                  f'{_cell(_descriptor_text(descriptor, func)) or "-"} |')
     return '\n'.join(lines) + '\n'

@@ -318,7 +318,7 @@ def _stop(run, context_ok):
     """
     import rclpy
 
-    from thermal_mgmt.graph.container import close_nodes
+    from thermal_mgmt.nodes.runtime import close_nodes
     if run.processes.children:
         first = ('engine_plant', 'controller_manager', 'pump_actuator', 'lap_player')
         names = list(run.processes.children)

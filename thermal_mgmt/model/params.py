@@ -147,25 +147,23 @@ def parse_config(params, source='<dict>'):
     tree = node['ros__parameters']
     where = f'{source}: {WILDCARD}.ros__parameters'
 
-    engine = check.dataclass_from(
-        EngineParams, check.section(tree, 'engine', where), f'{where}.engine',
-        positive={f.name for f in fields(EngineParams)} - {'area_ratio_chi'},
-        nonnegative={'area_ratio_chi'})
+    engine = check.dataclass_from(EngineParams, check.section(tree, 'engine', where),
+                                  f'{where}.engine', 'engine')
     check.validate_engine(engine, where)
 
     comb = check.section(tree, 'combustion', where)
     cwhere = f'{where}.combustion'
     check.no_unknown_keys(comb, {f.name for f in fields(CombustionMaps)}, cwhere)
-    maps = CombustionMaps(**{f.name: check.numbers(comb, f.name, cwhere, positive=True)
+    maps = CombustionMaps(**{f.name: check.numbers(comb, f.name, cwhere,
+                                                   check.bounds(f'combustion.{f.name}'))
                              for f in fields(CombustionMaps)})
     check.validate_maps(maps, cwhere)
 
     pump = check.dataclass_from(PumpParams, check.section(tree, 'pump', where), f'{where}.pump',
-                                positive={'time_constant_s', 'min_flow_kg_s', 'max_flow_kg_s'})
+                                'pump')
     check.validate_pump(pump, where)
     hydraulics = check.dataclass_from(HydraulicParams, check.section(tree, 'hydraulics', where),
-                                      f'{where}.hydraulics',
-                                      positive={f.name for f in fields(HydraulicParams)})
+                                      f'{where}.hydraulics', 'hydraulics')
 
     ctl = check.section(tree, 'control', where)
     pid = check.dataclass_from(PidParams, check.section(ctl, 'pid', f'{where}.control'),
@@ -174,7 +172,7 @@ def parse_config(params, source='<dict>'):
     control_fields = [f.name for f in fields(ControlParams) if f.name != 'pid']
     check.no_unknown_keys(ctl, set(control_fields) | {'pid'}, f'{where}.control')
     control = ControlParams(pid=pid, **{name: check.number(ctl, name, f'{where}.control',
-                                                           positive=True)
+                                                           check.bounds(f'control.{name}'))
                                         for name in control_fields})
     check.validate_control(control, source)
 

@@ -12,6 +12,56 @@ ANTI_WINDUP_MODES = ('none', 'conditional', 'back_calculation')
 # a temperature given on the command line (targets), K: open interval
 TEMPERATURE_RANGE_K = (250.0, 1000.0)
 
+# Closed bounds (low, high) of the model's numbers. The checks here use them, and the graph's
+# nodes declare them as ROS parameter ranges (thermal_mgmt.nodes.parameters). "> 0" has the
+# smallest positive float as its low end, so a closed range says it exactly; integer ends mark
+# a count (a ROS integer: at most 2**63 - 1).
+POSITIVE = (math.ulp(0.0), math.inf)
+NONNEGATIVE = (0.0, math.inf)
+NONPOSITIVE = (-math.inf, 0.0)
+COOLANT_PRESSURE_RANGE_PA = (1e3, 2e7)     # absolute
+LAPS_RANGE = (1, 2**63 - 1)        # to a ROS integer's top
+
+# The bounds of each dotted model parameter; `section.*`: every other number of the section.
+# Cross-field rules (min below max flow, max_laps >= laps, ...) are checked below only.
+BOUNDS = {
+    'engine.*': POSITIVE,
+    'engine.area_ratio_chi': NONNEGATIVE,
+    'engine.coolant_pressure_pa': COOLANT_PRESSURE_RANGE_PA,
+    'combustion.*': POSITIVE,
+    'pump.*': POSITIVE,
+    'hydraulics.*': POSITIVE,
+    'control.*': POSITIVE,
+    'control.pid.kp_kg_k_s': NONPOSITIVE,
+    'control.pid.ki_kg_k_s2': NONPOSITIVE,
+    'control.pid.kd_kg_k': NONPOSITIVE,
+    'control.pid.derivative_filter_s': NONNEGATIVE,
+    'control.pid.tracking_time_s': POSITIVE,
+    'simulation.*': LAPS_RANGE,
+}
+
+
+def bounds(name):
+    """The closed (low, high) bounds of a dotted model parameter, or None (not a number)."""
+    if name in BOUNDS:
+        return BOUNDS[name]
+    section, _, key = name.rpartition('.')
+    if key == 'anti_windup':
+        return None
+    return BOUNDS.get(f'{section}.*')
+
+
+def describe_bounds(low_high):
+    """The bounds in words: '> 0', '>= 0', '<= 0' or 'within LOW..HIGH'."""
+    words = {POSITIVE: '> 0', NONNEGATIVE: '>= 0', NONPOSITIVE: '<= 0',
+             LAPS_RANGE: 'an integer >= 1'}
+    low, high = low_high
+    return words.get((low, high), f'within {low:g}..{high:g}')
+
+
+def _in_bounds(value, low_high):
+    return low_high is None or low_high[0] <= value <= low_high[1]
+
 
 def _finite_number(value):
     return (not isinstance(value, bool) and isinstance(value, (int, float))
@@ -34,35 +84,37 @@ def no_unknown_keys(mapping, allowed, where):
                           f'(allowed: {", ".join(sorted(allowed))})')
 
 
-def number(mapping, key, where, positive=False, nonnegative=False):
-    """`mapping[key]` as a float: present, finite, and > 0 or >= 0 if asked."""
+def number(mapping, key, where, low_high=None):
+    """`mapping[key]` as a float: present, finite and within the closed bounds, if given."""
     if key not in mapping:
         raise ConfigError(f'{where}: missing key "{key}" (a number)')
     value = mapping[key]
     if not _finite_number(value):
         raise ConfigError(f'{where}.{key}: {value!r} is not a finite number')
-    if positive and value <= 0:
-        raise ConfigError(f'{where}.{key}: {value!r} must be > 0')
-    if nonnegative and value < 0:
-        raise ConfigError(f'{where}.{key}: {value!r} must be >= 0')
+    if not _in_bounds(value, low_high):
+        raise ConfigError(f'{where}.{key}: {value!r} must be {describe_bounds(low_high)}')
     return float(value)
 
 
-def numbers(mapping, key, where, positive=False):
-    """`mapping[key]` as a tuple of at least 2 finite floats (> 0 if asked)."""
+def numbers(mapping, key, where, low_high=None):
+    """`mapping[key]` as a tuple of at least 2 finite floats, each within the bounds, if given."""
     value = mapping.get(key)
     if not isinstance(value, list) or len(value) < 2:
         raise ConfigError(f'{where}.{key}: must be a list of at least 2 numbers')
     for i, item in enumerate(value):
         if not _finite_number(item):
             raise ConfigError(f'{where}.{key}[{i}]: {item!r} is not a finite number')
-        if positive and item <= 0:
-            raise ConfigError(f'{where}.{key}[{i}]: {item!r} must be > 0')
+        if not _in_bounds(item, low_high):
+            raise ConfigError(f'{where}.{key}[{i}]: {item!r} must be '
+                              f'{describe_bounds(low_high)}')
     return tuple(float(item) for item in value)
 
 
-def dataclass_from(cls, mapping, where, positive=(), nonnegative=(), strings=()):
-    """An instance of the dataclass `cls` from a mapping with exactly its field names."""
+def dataclass_from(cls, mapping, where, section=None, strings=()):
+    """An instance of the dataclass `cls` from a mapping with exactly its field names.
+
+    With `section` (the dotted name of the mapping), every number is held to its `bounds`.
+    """
     no_unknown_keys(mapping, {f.name for f in fields(cls)}, where)
     values = {}
     for f in fields(cls):
@@ -71,19 +123,16 @@ def dataclass_from(cls, mapping, where, positive=(), nonnegative=(), strings=())
                 raise ConfigError(f'{where}: missing key "{f.name}" (a string)')
             values[f.name] = mapping[f.name]
         else:
-            values[f.name] = number(mapping, f.name, where, positive=f.name in positive,
-                                    nonnegative=f.name in nonnegative)
+            low_high = bounds(f'{section}.{f.name}') if section else None
+            values[f.name] = number(mapping, f.name, where, low_high)
     return cls(**values)
 
 
 def validate_engine(engine, where):
-    """The head must start above the inlet water; the coolant pressure is a plausible one."""
+    """The head must start above the inlet water."""
     if engine.initial_temperature_k <= engine.inlet_water_temperature_k:
         raise ConfigError(f'{where}.engine.initial_temperature_k must exceed '
                           'inlet_water_temperature_k')
-    if not 1e3 <= engine.coolant_pressure_pa <= 2e7:
-        raise ConfigError(f'{where}.engine.coolant_pressure_pa: {engine.coolant_pressure_pa!r} '
-                          'must be within 1e3..2e7 Pa (absolute)')
 
 
 def check_temperature_k(value, what=''):
@@ -123,25 +172,27 @@ def validate_pid(pid, where):
                           f'(allowed: {", ".join(ANTI_WINDUP_MODES)})')
     for name in ('kp_kg_k_s', 'ki_kg_k_s2', 'kd_kg_k'):
         value = getattr(pid, name)
-        if not math.isfinite(value) or value > 0:
+        if not math.isfinite(value) or not _in_bounds(value, bounds(f'control.pid.{name}')):
             raise ConfigError(f'{where}: control.pid.{name} = {value!r} must be finite and <= 0 '
                               '(error = target - temperature; hotter must mean more flow)')
-    if not (pid.derivative_filter_s >= 0 and math.isfinite(pid.derivative_filter_s)):
-        raise ConfigError(f'{where}: control.pid.derivative_filter_s must be >= 0')
-    if not (pid.tracking_time_s > 0 and math.isfinite(pid.tracking_time_s)):
-        raise ConfigError(f'{where}: control.pid.tracking_time_s must be > 0')
+    for name in ('derivative_filter_s', 'tracking_time_s'):
+        value, low_high = getattr(pid, name), bounds(f'control.pid.{name}')
+        if not (math.isfinite(value) and _in_bounds(value, low_high)):
+            raise ConfigError(f'{where}: control.pid.{name} must be {describe_bounds(low_high)}')
 
 
 def validate_control(control, where):
     """Targets, the reference maximum and the period finite and > 0."""
     for name in ('target_k', 'target_coasting_k', 'reference_max_temperature_k', 'period_s'):
         value = getattr(control, name)
-        if not (math.isfinite(value) and value > 0):
-            raise ConfigError(f'{where}: control.{name} = {value!r} must be finite and > 0')
+        if not (math.isfinite(value) and _in_bounds(value, bounds(f'control.{name}'))):
+            raise ConfigError(f'{where}: control.{name} = {value!r} must be finite and '
+                              f'{describe_bounds(bounds(f"control.{name}"))}')
 
 
 def laps(value, where):
     """The number of laps: an integer >= 1."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+    if isinstance(value, bool) or not isinstance(value, int) \
+            or not _in_bounds(value, bounds('simulation.laps')):
         raise ConfigError(f'{where}.simulation.laps: {value!r} must be an integer >= 1')
     return value

@@ -42,7 +42,7 @@ import math
 import sys
 import time
 
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import parameter_value_to_python
 from std_msgs.msg import Float64, String
@@ -62,13 +62,30 @@ class ControllerManager(common.GraphNode):
 
     def __init__(self, node_name='controller_manager', **kwargs):
         super().__init__(node_name, **kwargs)
-        self.declare_parameter('candidates', list(CANDIDATES))
-        self.declare_parameter('active', 'mechanical')
-        self.declare_parameter('fallback', 'mechanical')
-        self.declare_parameter('watchdog_periods', 3.0)
-        self.declare_parameter('lockstep_timeout_s', 0.5)
-        self.declare_parameter('discovery_period_s', 1.0)
-        self.declare_parameter('switch_schedule', '')
+        self.declare_parameter('candidates', list(CANDIDATES), ParameterDescriptor(
+            description='the candidate controllers',
+            read_only=True))
+        self.declare_parameter('active', 'mechanical', ParameterDescriptor(
+            description='the active controller at start',
+            read_only=True))
+        self.declare_parameter('fallback', 'mechanical', ParameterDescriptor(
+            description='watchdog target when the active one goes silent',
+            read_only=True))
+        self.declare_parameter('watchdog_periods', 3.0, ParameterDescriptor(
+            description='control periods of silence before the fallback',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
+            read_only=True))
+        self.declare_parameter('lockstep_timeout_s', 0.5, ParameterDescriptor(
+            description='lock-step: wall s of silence before the fallback',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
+            read_only=True))
+        self.declare_parameter('discovery_period_s', 1.0, ParameterDescriptor(
+            description='wall s between scans for external candidates',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
+            read_only=True))
+        self.declare_parameter('switch_schedule', '', ParameterDescriptor(
+            description="lock-step switches 'STEP:NAME,...'",
+            read_only=True))
         periods = float(self.get_parameter('watchdog_periods').value)
         try:
             schedule = parse_schedule(self.get_parameter('switch_schedule').value)

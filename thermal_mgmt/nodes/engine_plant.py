@@ -27,10 +27,12 @@ also publishes every position's T_k with T_k (`/engine/head/<position>`, sensor_
 degC, frame_id = the position, same stamp) and, with step k's water temperature, its gas-side
 heat flow per region (`/engine/heat_flow/<region>`, std_msgs/Float64, W).
 """
+import math
 import sys
 import time
 
 import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64
@@ -49,12 +51,28 @@ class EnginePlant(common.GraphNode):
 
     def __init__(self, node_name='engine_plant', **kwargs):
         super().__init__(node_name, **kwargs)
-        self.declare_parameter('rate', 1.0)
-        self.declare_parameter('steps', 0)
-        self.declare_parameter('publish_clock', False)
-        self.declare_parameter('answer_timeout_s', 0.0)
-        self.declare_parameter('clock_every_steps', 1)
-        self.declare_parameter('plant', 'lumped')
+        self.declare_parameter('rate', 1.0, ParameterDescriptor(
+            description='simulated s per wall s (lock-step: ignored)',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
+            read_only=True))
+        self.declare_parameter('steps', 0, ParameterDescriptor(
+            description='control periods to run (0: forever)',
+            integer_range=[IntegerRange(from_value=0, to_value=common.INT64_MAX)],
+            read_only=True))
+        self.declare_parameter('publish_clock', False, ParameterDescriptor(
+            description='publish /clock (rate > 1 and lock-step)',
+            read_only=True))
+        self.declare_parameter('answer_timeout_s', 0.0, ParameterDescriptor(
+            description='wall s to wait for the answer of a step (0: real time)',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
+            read_only=True))
+        self.declare_parameter('clock_every_steps', 1, ParameterDescriptor(
+            description='steps per /clock message',
+            integer_range=[IntegerRange(from_value=1, to_value=common.INT64_MAX)],
+            read_only=True))
+        self.declare_parameter('plant', 'lumped', ParameterDescriptor(
+            description='plant model: lumped or detailed',
+            read_only=True))
         self.rate = float(self.get_parameter('rate').value)
         if not self.rate > 0:
             raise ValueError('rate must be > 0')

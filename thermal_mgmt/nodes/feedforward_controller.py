@@ -10,6 +10,7 @@ control.target_k at full load, control.target_coasting_k coasting) on
 import sys
 import time
 
+from rcl_interfaces.msg import ParameterDescriptor
 from std_msgs.msg import Bool, Float64
 
 from thermal_mgmt import topics
@@ -25,8 +26,12 @@ class FeedforwardController(common.GraphNode):
 
     def __init__(self, node_name='feedforward_controller', **kwargs):
         super().__init__(node_name, **kwargs)
-        self.declare_parameter('candidate', 'feedforward')
-        self.declare_parameter('publish_candidate', True)
+        self.declare_parameter('candidate', 'feedforward', ParameterDescriptor(
+            description='candidate name of the flow command topic',
+            read_only=True))
+        self.declare_parameter('publish_candidate', True, ParameterDescriptor(
+            description='publish the feedforward as a candidate command',
+            read_only=True))
         self.name = self.get_parameter('candidate').value
         self.publish_candidate = bool(self.get_parameter('publish_candidate').value)
         self.combustion = CombustionModel(self.config.combustion)

@@ -21,12 +21,14 @@ depth 1 (a reliable reader could hold a writer's history; this one keeps only th
 sample when it falls behind; latched topics are read RELIABLE / TRANSIENT_LOCAL, depth 1, for
 their last value). Time follows the graph's clock (see sim_time).
 """
+import math
 import socket
 import sys
 import time
 
 import foxglove
 from foxglove import Capability, Channel, Schema
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -37,6 +39,7 @@ from thermal_mgmt import topics
 from thermal_mgmt.bag import msgdefs
 from thermal_mgmt.bag.errors import UnknownTypeError
 from thermal_mgmt.nodes import runtime
+from thermal_mgmt.nodes.parameters import INT64_MAX, TypedParameters
 from thermal_mgmt.nodes.qos import LATCHED_QOS
 
 DEFAULT_PORT = 8765
@@ -76,16 +79,29 @@ def exposure_warning(host, port):
             f'the network, without authentication')
 
 
-class FoxgloveServerNode(Node):
+class FoxgloveServerNode(TypedParameters, Node):
     """Discovers the graph's topics and forwards their CDR messages to a Foxglove server."""
 
     def __init__(self, node_name='foxglove_server', **node_kwargs):
         super().__init__(node_name, **node_kwargs)
-        self.declare_parameter('port', DEFAULT_PORT)
-        self.declare_parameter('host', LOCAL_HOSTS[0])
-        self.declare_parameter('discovery_period_s', 0.5)
-        self.declare_parameter('backlog', 64)
-        self.declare_parameter('sim_time', False)
+        self.declare_parameter('port', DEFAULT_PORT, ParameterDescriptor(
+            description='TCP port of the Foxglove WebSocket server',
+            integer_range=[IntegerRange(from_value=0, to_value=65535)],
+            read_only=True))
+        self.declare_parameter('host', LOCAL_HOSTS[0], ParameterDescriptor(
+            description='address to listen on',
+            read_only=True))
+        self.declare_parameter('discovery_period_s', 0.5, ParameterDescriptor(
+            description='wall s between topic scans',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
+            read_only=True))
+        self.declare_parameter('backlog', 64, ParameterDescriptor(
+            description='messages queued per client',
+            integer_range=[IntegerRange(from_value=1, to_value=INT64_MAX)],
+            read_only=True))
+        self.declare_parameter('sim_time', False, ParameterDescriptor(
+            description='stamp with the graph clock (/clock)',
+            read_only=True))
         self.host = self.get_parameter('host').value
         self.sim_time = self.get_parameter('sim_time').value
         self.server = foxglove.start_server(
@@ -163,8 +179,8 @@ class FoxgloveServerNode(Node):
 
 def main(args=None):
     """Serve until SIGINT/SIGTERM."""
-    runtime.run_until_signal(FoxgloveServerNode, args)
+    return runtime.run_node(FoxgloveServerNode, args)
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -4,15 +4,17 @@ Time: `lockstep` (bool) nodes consume the k-th message of each input as step k (
 queues, no message lost); otherwise they use the latest value of each input. With `use_sim_time`
 the node clock follows /clock (published by the plant in `--rate R > 1` and lock-step modes).
 
-Real-time parameters (read by the process runtime, `runtime.run_node`, right after the node is
+Real-time parameters (read by the process runtime, `runtime.run`, right after the node is
 built): `realtime` (auto|on|off, default auto), `rt_priority` (int 0..99, default 50: this node's
 SCHED_FIFO priority), `cpu_affinity` (CPU list, default '': unchanged). /diagnostics reports what
 the process really got (`sched_policy`, `sched_priority`, `memory_locked`, `cpu_affinity`,
 `threads_fifo` of `threads`) and, on the ring's nodes, the step counts of `periods.PeriodCounter`.
 """
 import json
+import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import Temperature
@@ -78,12 +80,26 @@ class GraphNode(ModelParameters, Node):
         super().__init__(node_name, **kwargs)
         self._model_names = []
         self.config = None
-        self.declare_parameter('lockstep', False)
-        self.declare_parameter('wait_for_start', False)
-        self.declare_parameter('diagnostics_period_s', 1.0)
-        self.declare_parameter('realtime', 'auto')
-        self.declare_parameter('rt_priority', realtime.DEFAULT_PRIORITY)
-        self.declare_parameter('cpu_affinity', '')
+        self.declare_parameter('lockstep', False, ParameterDescriptor(
+            description='consume the k-th message of each input as step k',
+            read_only=True))
+        self.declare_parameter('wait_for_start', False, ParameterDescriptor(
+            description='wait for /graph/start before the first step',
+            read_only=True))
+        self.declare_parameter('diagnostics_period_s', 1.0, ParameterDescriptor(
+            description='wall s between /diagnostics (0: none)',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
+            read_only=True))
+        self.declare_parameter('realtime', 'auto', ParameterDescriptor(
+            description='real-time setup: auto, on or off',
+            read_only=True))
+        self.declare_parameter('rt_priority', realtime.DEFAULT_PRIORITY, ParameterDescriptor(
+            description='SCHED_FIFO priority of this node',
+            integer_range=[IntegerRange(from_value=0, to_value=realtime.MAX_PRIORITY)],
+            read_only=True))
+        self.declare_parameter('cpu_affinity', '', ParameterDescriptor(
+            description="CPU list, e.g. '1' or '0-1' ('': unchanged)",
+            read_only=True))
         self.lockstep = bool(self.get_parameter('lockstep').value)
         self.data_qos = LOCKSTEP_DATA_QOS if self.lockstep else DATA_QOS
         if model:

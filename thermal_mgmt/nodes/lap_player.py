@@ -16,6 +16,7 @@ import sys
 import time
 
 import numpy as np
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64
@@ -34,9 +35,16 @@ class LapPlayer(common.GraphNode):
 
     def __init__(self, node_name='lap_player', **kwargs):
         super().__init__(node_name, **kwargs)
-        self.declare_parameter('lap_file', str(paths.default_lap_path()))
-        self.declare_parameter('replay_bag', '')
-        self.declare_parameter('steps', 0)
+        self.declare_parameter('lap_file', str(paths.default_lap_path()), ParameterDescriptor(
+            description='lap CSV (time s, speed rpm, load state)',
+            read_only=True))
+        self.declare_parameter('replay_bag', '', ParameterDescriptor(
+            description="take the lap from this bag ('': lap_file)",
+            read_only=True))
+        self.declare_parameter('steps', 0, ParameterDescriptor(
+            description='control periods to play (0: forever)',
+            integer_range=[IntegerRange(from_value=0, to_value=common.INT64_MAX)],
+            read_only=True))
         bag = self.get_parameter('replay_bag').value
         if bag:
             from thermal_mgmt import analysis
@@ -50,7 +58,10 @@ class LapPlayer(common.GraphNode):
         self._table = (self.lap.sample(np.arange(self.steps) * self.dt) if self.steps else None)
         self._speed_pub = self.create_publisher(Float64, topics.ENGINE_SPEED, self.data_qos)
         self._load_pub = self.create_publisher(Bool, topics.ENGINE_FULL_LOAD, self.data_qos)
-        self.declare_parameter('lookahead_steps', LOOKAHEAD_STEPS)
+        self.declare_parameter('lookahead_steps', LOOKAHEAD_STEPS, ParameterDescriptor(
+            description='lock-step: operating points sent ahead of the plant',
+            integer_range=[IntegerRange(from_value=1, to_value=common.INT64_MAX)],
+            read_only=True))
         self._ahead = int(self.get_parameter('lookahead_steps').value) if self.lockstep else 1
         if self._ahead < 2 and self.lockstep:
             raise UserError(f'lap_player: lookahead_steps must be >= 2, got {self._ahead}')

@@ -6,9 +6,11 @@ calibrates it at start with `candidates.calibrated_ratio` (lap maximum =
 control.reference_max_temperature_k) on the lap of `lap_file` (the launcher computes it once and
 passes it instead).
 """
+import math
 import sys
 import time
 
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from std_msgs.msg import Float64
 
 from thermal_mgmt import paths, topics
@@ -22,9 +24,15 @@ class MechanicalPump(common.GraphNode):
 
     def __init__(self, node_name='mechanical_pump', **kwargs):
         super().__init__(node_name, **kwargs)
-        self.declare_parameter('candidate', 'mechanical')
-        self.declare_parameter('ratio_kg_s_rpm', 0.0)
-        self.declare_parameter('lap_file', str(paths.default_lap_path()))
+        self.declare_parameter('candidate', 'mechanical', ParameterDescriptor(
+            description='candidate name of the flow command topic',
+            read_only=True))
+        self.declare_parameter('ratio_kg_s_rpm', 0.0, ParameterDescriptor(
+            description='kg/s per rpm (0: calibrate on lap_file at start)',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)]))
+        self.declare_parameter('lap_file', str(paths.default_lap_path()), ParameterDescriptor(
+            description='lap CSV for the calibration',
+            read_only=True))
         self.ratio = float(self.get_parameter('ratio_kg_s_rpm').value)
         if not self.ratio > 0:
             from thermal_mgmt.model.lap import load_lap
@@ -41,10 +49,10 @@ class MechanicalPump(common.GraphNode):
         self.count_periods(self.dt)
 
     def check_node_parameters(self, changes):
-        """ratio_kg_s_rpm must be a float > 0."""
+        """A new ratio_kg_s_rpm must be > 0 (0 calibrates, at the declaration only)."""
         for p in changes:
-            if p.name == 'ratio_kg_s_rpm' and not (isinstance(p.value, float) and p.value > 0):
-                return 'ratio_kg_s_rpm must be a float > 0'
+            if p.name == 'ratio_kg_s_rpm' and self.executor is not None and not p.value > 0:
+                return 'ratio_kg_s_rpm must be > 0 while running'
         return ''
 
     def apply_node_parameters(self, changes):

@@ -26,6 +26,7 @@ import math
 import sys
 import time
 
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64, String
 
@@ -45,12 +46,25 @@ class PidController(common.GraphNode):
 
     def __init__(self, node_name='pid_controller', **kwargs):
         super().__init__(node_name, **kwargs)
-        self.declare_parameter('candidate', 'pid')
-        self.declare_parameter('use_feedforward', False)
-        self.declare_parameter('input_timeout_periods', 3.0)
-        self.declare_parameter('active_topic', ACTIVE_TOPIC)
-        self.declare_parameter('active', '')
-        self.declare_parameter('switch_schedule', '')
+        self.declare_parameter('candidate', 'pid', ParameterDescriptor(
+            description='candidate name of the flow command topic',
+            read_only=True))
+        self.declare_parameter('use_feedforward', False, ParameterDescriptor(
+            description='add the feedforward flow (FF + PID)',
+            read_only=True))
+        self.declare_parameter('input_timeout_periods', 3.0, ParameterDescriptor(
+            description='control periods before a temperature is stale',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
+            read_only=True))
+        self.declare_parameter('active_topic', ACTIVE_TOPIC, ParameterDescriptor(
+            description='topic naming the active controller',
+            read_only=True))
+        self.declare_parameter('active', '', ParameterDescriptor(
+            description='the active controller at start (lock-step)',
+            read_only=True))
+        self.declare_parameter('switch_schedule', '', ParameterDescriptor(
+            description="lock-step switches 'STEP:NAME,...'",
+            read_only=True))
         self.name = self.get_parameter('candidate').value
         self.use_ff = bool(self.get_parameter('use_feedforward').value)
         self.input_timeout_s = float(self.get_parameter('input_timeout_periods').value) * self.dt

@@ -19,6 +19,7 @@ import math
 import sys
 import time
 
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from std_msgs.msg import Float64, Header
 
 from thermal_mgmt import topics
@@ -33,9 +34,18 @@ class PumpActuator(common.GraphNode):
 
     def __init__(self, node_name='pump_actuator', **kwargs):
         super().__init__(node_name, **kwargs)
-        self.declare_parameter("command_timeout_periods", 6.0)
-        self.declare_parameter('lockstep_timeout_s', 0.5)
-        self.declare_parameter('steps', 0)
+        self.declare_parameter("command_timeout_periods", 6.0, ParameterDescriptor(
+            description='control periods of silence before fail-safe',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
+            read_only=True))
+        self.declare_parameter('lockstep_timeout_s', 0.5, ParameterDescriptor(
+            description='lock-step: wall s of silence before fail-safe',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
+            read_only=True))
+        self.declare_parameter('steps', 0, ParameterDescriptor(
+            description='control periods of the run (0: forever)',
+            integer_range=[IntegerRange(from_value=0, to_value=common.INT64_MAX)],
+            read_only=True))
         self.steps = int(self.get_parameter('steps').value)
         self.done = False
         pump = self.config.pump

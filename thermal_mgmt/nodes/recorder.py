@@ -47,10 +47,13 @@ close the bag completely.
 """
 import datetime
 import json
+import math
 import re
+import sys
 from operator import itemgetter
 
 from mcap.writer import CompressionType
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import QoSSubscriptionEventType, UnsupportedEventTypeError
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -66,6 +69,7 @@ from thermal_mgmt.bag.metadata import MESSAGES_LOST_KEY
 from thermal_mgmt.bag.msgdefs import message_class
 from thermal_mgmt.bag.writer import BagWriter
 from thermal_mgmt.nodes import runtime
+from thermal_mgmt.nodes.parameters import INT64_MAX, TypedParameters
 
 ROSOUT = '/rosout'
 COMPRESSION = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD,
@@ -85,20 +89,42 @@ def default_bag_dir():
     return f'bags/{datetime.datetime.now():%Y-%m-%d_%H-%M-%S}'
 
 
-class RecorderNode(Node):
+class RecorderNode(TypedParameters, Node):
     """Discovers topics periodically and writes every message to a BagWriter."""
 
     def __init__(self, node_name='recorder', **node_kwargs):
         super().__init__(node_name, **node_kwargs)
-        self.declare_parameter('bag_dir', '')
-        self.declare_parameter('include_regex', '.*')
-        self.declare_parameter('exclude_regex', '')
-        self.declare_parameter('record_rosout', False)
-        self.declare_parameter('discovery_period_s', 0.5)
-        self.declare_parameter('drain_period_s', 0.02)
-        self.declare_parameter('compression', 'none')
-        self.declare_parameter('max_bag_size', 0)
-        self.declare_parameter('max_bag_duration_s', 0.0)
+        self.declare_parameter('bag_dir', '', ParameterDescriptor(
+            description="bag directory ('': a new one under bags/)",
+            read_only=True))
+        self.declare_parameter('include_regex', '.*', ParameterDescriptor(
+            description='record topics matching this',
+            read_only=True))
+        self.declare_parameter('exclude_regex', '', ParameterDescriptor(
+            description="skip topics matching this ('': none)",
+            read_only=True))
+        self.declare_parameter('record_rosout', False, ParameterDescriptor(
+            description='record /rosout too',
+            read_only=True))
+        self.declare_parameter('discovery_period_s', 0.5, ParameterDescriptor(
+            description='wall s between topic scans',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
+            read_only=True))
+        self.declare_parameter('drain_period_s', 0.02, ParameterDescriptor(
+            description='wall s between writes of the queued messages',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
+            read_only=True))
+        self.declare_parameter('compression', 'none', ParameterDescriptor(
+            description='MCAP chunk compression: none, zstd or lz4',
+            read_only=True))
+        self.declare_parameter('max_bag_size', 0, ParameterDescriptor(
+            description='bytes per bag file before a split (0: no split)',
+            integer_range=[IntegerRange(from_value=0, to_value=INT64_MAX)],
+            read_only=True))
+        self.declare_parameter('max_bag_duration_s', 0.0, ParameterDescriptor(
+            description='s per bag file before a split (0: no split)',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
+            read_only=True))
         self.bag_dir = self.get_parameter('bag_dir').value or default_bag_dir()
         self._include = re.compile(self.get_parameter('include_regex').value)
         exclude = self.get_parameter('exclude_regex').value
@@ -269,8 +295,8 @@ class RecorderNode(Node):
 
 def main(args=None):
     """Run a RecorderNode until SIGINT/SIGTERM, then close its bag while the context is valid."""
-    runtime.run_until_signal(RecorderNode, args)
+    return runtime.run_node(RecorderNode, args)
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -1,54 +1,104 @@
-"""The process runtime of a node: real-time setup, the main loop, hang guard, clean shutdown.
+"""The life cycle of a node process: init, signals, real-time setup, main loop, clean shutdown.
 
     def main(args=None):
         return runtime.run_node(EnginePlant, args)
 
-`run_node` builds the node, then sets the process up for real time as its parameters ask
-(`realtime`, `rt_priority`, `cpu_affinity`; see thermal_mgmt.realtime): every thread that
-exists by then (the middleware's too) gets SCHED_FIFO and later threads inherit it; memory is
-locked. Then it freezes the start-up objects out of the cyclic GC and spins until SIGINT/SIGTERM
-or shutdown. A main loop or clean-up stuck for HANG_EXIT_S ends the process.
+`run` (one or several nodes: `run_node`, the container) builds the nodes, then sets the process
+up for real time as their parameters ask (`realtime`, `rt_priority`, `cpu_affinity`; see
+thermal_mgmt.realtime): every thread that exists by then (the middleware's too) gets SCHED_FIFO
+and later threads inherit it; memory is locked. Then it freezes the start-up objects out of the
+cyclic GC and spins until SIGINT/SIGTERM or shutdown. A signal only ends the loop (rclpy's own
+handlers would shut the context down first), so `close()` (a recorder's bag, a viewer's server)
+runs while the context is valid. A main loop or clean-up stuck for HANG_EXIT_S ends the process.
+Bad parameters (a UserError while the nodes are built): one line on stderr, exit 2.
 """
 import faulthandler
 import gc
 import math
+import os
+import signal
 import sys
+import threading
 import time
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
 
 from thermal_mgmt import realtime
 from thermal_mgmt.errors import UserError
 
 # a node process whose main loop (or clean-up) is stuck this long exits (s)
 HANG_EXIT_S = 10.0
+# the class closed last: its bag must hold everything the others said while closing
+RECORDER_CLASS = 'RecorderNode'
 
 
-def setup_realtime(node):
-    """Apply the node's real-time parameters to this process; warns once if not permitted."""
-    node.realtime_setup = realtime.apply(node.realtime_request())
-    if node.realtime_setup.warning:
-        node.get_logger().warning(node.realtime_setup.warning)
-    return node.realtime_setup
+class StopSignal:
+    """SIGINT/SIGTERM end the main loop at once and leave the context valid.
+
+    The executor's wait does not return to Python for a signal, and the EventsExecutor takes no
+    guard conditions, so the signal's byte on a wake-up pipe lets a thread reset a cancelled
+    1 ms timer of the first node: the wait ends at once, however long its timeout.
+    """
+
+    def __init__(self):
+        self.stopped = False
+        self._timer = None
+        self._read_fd, write_fd = os.pipe()
+        os.set_blocking(write_fd, False)
+        signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, self._on_signal)
+        threading.Thread(target=self._wake, name='stop-signal', daemon=True).start()
+
+    def _on_signal(self, *_):
+        self.stopped = True
+
+    def _wake(self):
+        while os.read(self._read_fd, 1):
+            self.stopped = True
+            if self._timer is not None:
+                self._timer.reset()
+
+    def watch(self, node):
+        """Wake `node`'s executor on a signal (a timer on the steady clock, idle until then)."""
+        self._timer = node.create_timer(1e-3, lambda: self._timer.cancel(),
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._timer.cancel()
 
 
-def spin(node):
-    """Run `node`'s callbacks until shutdown; a main loop stuck for HANG_EXIT_S ends the process.
+def setup_realtime(nodes):
+    """One real-time setup for the process: the most demanding request of its nodes."""
+    requests = [n.realtime_request() for n in nodes if hasattr(n, 'realtime_request')]
+    if not requests:
+        return None
+    setup = realtime.apply(max(requests, key=lambda r: (r.policy != 'off', r.priority)))
+    for node in nodes:
+        node.realtime_setup = setup
+    if setup.warning:
+        nodes[0].get_logger().warning(setup.warning)
+    return setup
 
-    An EventsExecutor driven by spin_once (its spin() busy-loops here).
 
-    A shutdown (SIGINT/SIGTERM) wakes spin_once at once, so the timeout is long (each empty
-    wake-up costs CPU: 0.4 % of a core per node at 20 Hz). The hang guard is faulthandler's
-    watchdog thread, which needs no GIL: a node blocked inside the middleware (e.g. on a lock of
-    a SIGKILLed peer) still exits, with every thread's traceback in its log, instead of
-    outliving the launcher.
+def spin(*nodes, stop=None):
+    """Run the nodes' callbacks until `stop` (a StopSignal) or shutdown; a hang ends the process.
+
+    An EventsExecutor driven by spin_once (its spin() busy-loops here). A signal or shutdown
+    wakes spin_once at once, so the timeout is long (each empty wake-up costs CPU). The hang
+    guard is faulthandler's watchdog thread, which needs no GIL: a node blocked inside the
+    middleware (e.g. on a lock of a SIGKILLed peer) still exits, with every thread's traceback
+    in its log, instead of outliving the launcher.
     """
     from rclpy.experimental import EventsExecutor
     executor = EventsExecutor()
-    executor.add_node(node)
+    for node in nodes:
+        executor.add_node(node)
+    if stop is not None:
+        stop.watch(nodes[0])
     armed_s = -math.inf
-    while rclpy.ok():
+    while rclpy.ok() and not (stop is not None and stop.stopped):
         now = time.monotonic()
         if now - armed_s > 1.0:          # re-arm once a second, not per event
             faulthandler.dump_traceback_later(HANG_EXIT_S, exit=True)
@@ -56,49 +106,34 @@ def spin(node):
         executor.spin_once(timeout_sec=1.0)
 
 
-def run_until_signal(factory, args=None):
-    """`main()` of a node that cleans up in its context: SIGINT/SIGTERM end the loop, then close.
-
-    rclpy's own handlers would shut the context down first; here the signal only ends the loop,
-    so `close()` (the recorder's bag, the viewer's server) still runs with a valid context.
-    """
-    import signal
-
-    from rclpy.experimental import EventsExecutor
-    from rclpy.signals import SignalHandlerOptions
-    stop = []
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.append(True))
-    node = None
-    try:
-        node = factory()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except ExternalShutdownException:
-        pass
-    finally:
-        if node is not None:
+def close_nodes(nodes):
+    """close() then destroy every node: the recorder last (its bag must close completely)."""
+    ordered = sorted(nodes, key=lambda n: type(n).__name__ == RECORDER_CLASS)
+    for node in ordered:
+        try:
             node.close()
+        except Exception:  # noqa: BLE001 - teardown goes on
+            pass
+    for node in ordered:
+        try:
             node.destroy_node()
-        rclpy.try_shutdown()
+        except Exception:  # noqa: BLE001
+            pass
 
 
-def run_node(factory, args=None):
-    """`main()` of a node: init, real-time setup, spin until SIGINT/SIGTERM/shutdown, clean up."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
+def run(make_nodes, args=None):
+    """The process's life: `make_nodes()` (a list), spin until a signal, close; the exit code."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopSignal()
+    nodes, code = [], 0
     try:
-        node = factory()
-        setup_realtime(node)
-        # Everything built so far lives as long as the node: keep it out of the cyclic GC, whose
+        nodes = list(make_nodes())
+        setup_realtime(nodes)
+        # Everything built so far lives as long as the nodes: keep it out of the cyclic GC, whose
         # full collections would otherwise scan it all (a pause of milliseconds, a late step).
         gc.collect()
         gc.freeze()
-        spin(node)
+        spin(*nodes, stop=stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except UserError as exc:
@@ -107,12 +142,13 @@ def run_node(factory, args=None):
     finally:
         faulthandler.dump_traceback_later(HANG_EXIT_S, exit=True)   # clean-up may hang too
         try:
-            if node is not None:
-                try:
-                    node.close()
-                finally:
-                    node.destroy_node()
+            close_nodes(nodes)
             rclpy.try_shutdown()
         finally:
             faulthandler.cancel_dump_traceback_later()
     return code
+
+
+def run_node(factory, args=None):
+    """`main()` of a one-node process (`factory()` builds the node): see `run`."""
+    return run(lambda: [factory()], args)
