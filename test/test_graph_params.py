@@ -29,7 +29,7 @@ def _node(params_file, *args):
     ('/**', 'control: {pid: {kp_kg_k_s: 1.0}}',
      'parameter control.pid.kp_kg_k_s = 1.0: must be a number <= 0'),
     ('/**', 'engine: {coolant_pressure_pa: 1.0}',
-     'parameter engine.coolant_pressure_pa = 1.0: must be a number in [1000, 2e+07]'),
+     'parameter engine.coolant_pressure_pa = 1.0: must be a number within 1000..2e+07'),
 ])
 def test_bad_params_file_is_one_line_exit_2(tmp_path, section, text, needle):
     path = tmp_path / 'bad.yaml'

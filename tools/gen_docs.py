@@ -8,11 +8,13 @@ rewritten from:
 - `node-parameters`: every `declare_parameter('name', default[, ParameterDescriptor(...)])` call
   in the package, by node class;
 - `graph-config`: the node sections of config/graph.yaml, with their comments;
-- `model-parameters`: the `/**` section of config/thermal_mgmt.yaml, with their comments;
+- `model-parameters`: the `/**` section of config/thermal_mgmt.yaml, with their comments and
+  their bounds (`thermal_mgmt.model.validation.bounds`, imported: it is pure Python);
 - `layering`: the imports between the package's parts, as a Mermaid graph;
 - `help-COMMAND` (`help-run`, `help-bag-info`): what `thermal-mgmt COMMAND --help` prints.
 
-The code is read (ast), not imported, except the CLI's parser for `help-*` (no ROS is started).
+The code is read (ast), not imported, except the CLI's parser for `help-*` and the model's
+bounds (no ROS is started).
 Usage:
 `python tools/gen_docs.py` rewrites the blocks; `--check` only reports stale ones (exit 1).
 """
@@ -335,11 +337,18 @@ def graph_config_table(_modules):
 
 
 def model_parameter_table(_modules):
-    """The model parameters (`/**` of config/thermal_mgmt.yaml)."""
-    lines = ['| parameter | value | source, why (the file\'s comment) |', '|---|---|---|']
+    """The model parameters (`/**` of config/thermal_mgmt.yaml) with their bounds (validation)."""
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from thermal_mgmt.model import validation  # pure Python: the bounds as the nodes declare them
+    lines = ['| parameter | value | bounds | source, why (the file\'s comment) |',
+             '|---|---|---|---|']
     for key, value, comment in _yaml_rows(ROOT / 'config' / 'thermal_mgmt.yaml', {'/**'}):
         name = key.removeprefix('/**.ros__parameters.')
-        lines.append(f'| `{name}` | `{_cell(value)}` | {_cell(comment) or "-"} |')
+        low_high = validation.bounds(name)
+        shown = validation.describe_bounds(low_high) if low_high else '-'
+        lines.append(f'| `{name}` | `{_cell(value)}` | {_cell(shown)} | '
+                     f'{_cell(comment) or "-"} |')
     return '\n'.join(lines) + '\n'
 
 

@@ -15,12 +15,13 @@ TEMPERATURE_RANGE_K = (250.0, 1000.0)
 # Closed bounds (low, high) of the model's numbers. The checks here use them, and the graph's
 # nodes declare them as ROS parameter ranges (thermal_mgmt.nodes.parameters). "> 0" has the
 # smallest positive float as its low end, so a closed range says it exactly; integer ends mark
-# a count (a ROS integer: at most 2**63 - 1).
+# a count.
 POSITIVE = (math.ulp(0.0), math.inf)
 NONNEGATIVE = (0.0, math.inf)
 NONPOSITIVE = (-math.inf, 0.0)
 COOLANT_PRESSURE_RANGE_PA = (1e3, 2e7)     # absolute
-LAPS_RANGE = (1, 2**63 - 1)        # to a ROS integer's top
+INT64_MAX = 2**63 - 1              # the largest count (a 64-bit integer, as ROS parameters)
+LAPS_RANGE = (1, INT64_MAX)
 
 # The bounds of each dotted model parameter; `section.*`: every other number of the section.
 # Cross-field rules (min below max flow, max_laps >= laps, ...) are checked below only.
@@ -52,10 +53,11 @@ def bounds(name):
 
 
 def describe_bounds(low_high):
-    """The bounds in words: '> 0', '>= 0', '<= 0' or 'within LOW..HIGH'."""
-    words = {POSITIVE: '> 0', NONNEGATIVE: '>= 0', NONPOSITIVE: '<= 0',
-             LAPS_RANGE: 'an integer >= 1'}
+    """The bounds in words: '> 0', '>= 0', '<= 0', '>= LOW' (a count) or 'within LOW..HIGH'."""
+    words = {POSITIVE: '> 0', NONNEGATIVE: '>= 0', NONPOSITIVE: '<= 0'}
     low, high = low_high
+    if high in (math.inf, INT64_MAX) and (low, high) not in words:
+        return f'>= {low:g}'
     return words.get((low, high), f'within {low:g}..{high:g}')
 
 

@@ -32,7 +32,7 @@ from thermal_mgmt.model import params
 from thermal_mgmt.model import validation as check
 
 CONFIG_ENV = 'THERMAL_MGMT_CONFIG'
-INT64_MAX = 2**63 - 1   # the top of a ROS integer parameter's range
+INT64_MAX = check.INT64_MAX   # the top of the nodes' integer ranges
 _FIXED_PREFIXES = ('engine.', 'combustion.', 'pump.', 'hydraulics.', 'simulation.',
                    'control.period_s')
 # units of the SI name suffixes, longest first; no suffix: dimensionless
@@ -93,20 +93,20 @@ def model_parameter(name, value):
 
 def _allowed(descriptor):
     """What a descriptor allows, in words: its type and range."""
-    words = _TYPE_WORDS.get(descriptor.type, ParameterType.__name__)
+    words = _TYPE_WORDS.get(descriptor.type, 'a value')
     for rng in list(descriptor.floating_point_range) + list(descriptor.integer_range):
-        low_high = (rng.from_value, rng.to_value)
-        if isinstance(rng, FloatingPointRange) and low_high == check.POSITIVE:
-            words += ' > 0'
-        elif isinstance(rng, FloatingPointRange) and low_high == check.NONNEGATIVE:
-            words += ' >= 0'
-        elif isinstance(rng, FloatingPointRange) and low_high == check.NONPOSITIVE:
-            words += ' <= 0'
-        elif isinstance(rng, IntegerRange) and rng.to_value == INT64_MAX:
-            words += f' >= {rng.from_value}'
-        else:
-            words += f' in [{rng.from_value:g}, {rng.to_value:g}]'
+        words += f' {check.describe_bounds((rng.from_value, rng.to_value))}'
     return words
+
+
+def _widened(parameter, declared_type):
+    """`parameter` as a double (array) if it is an integer (array) for a double (array)."""
+    wider = _WIDER.get((declared_type, parameter.type_))
+    if wider == Parameter.Type.DOUBLE:
+        return Parameter(parameter.name, wider, float(parameter.value))
+    if wider == Parameter.Type.DOUBLE_ARRAY:
+        return Parameter(parameter.name, wider, [float(v) for v in parameter.value])
+    return parameter
 
 
 class TypedParameters:
@@ -128,12 +128,7 @@ class TypedParameters:
         overrides = getattr(self, '_parameter_overrides', {})
         shown = value
         if name in overrides and not ignore_override:
-            given = overrides[name]
-            wider = _WIDER.get((descriptor.type, given.type_))
-            if wider is not None:
-                widened = [float(v) for v in given.value] \
-                    if wider == Parameter.Type.DOUBLE_ARRAY else float(given.value)
-                overrides[name] = Parameter(name, wider, widened)
+            overrides[name] = _widened(overrides[name], descriptor.type)
             shown = overrides[name].value
         try:
             return super().declare_parameter(name, value, descriptor, ignore_override)
@@ -149,16 +144,8 @@ class TypedParameters:
 
     def _widen_integers(self, parameters):
         """A run-time integer for a double parameter as that double (pre-set callback)."""
-        out = []
-        for p in parameters:
-            wider = _WIDER.get((self.describe_parameter(p.name).type, p.type_)) \
-                if self.has_parameter(p.name) else None
-            if wider == Parameter.Type.DOUBLE:
-                p = Parameter(p.name, wider, float(p.value))
-            elif wider == Parameter.Type.DOUBLE_ARRAY:
-                p = Parameter(p.name, wider, [float(v) for v in p.value])
-            out.append(p)
-        return out
+        return [_widened(p, self.describe_parameter(p.name).type)
+                if self.has_parameter(p.name) else p for p in parameters]
 
 
 class ModelParameters(TypedParameters):
