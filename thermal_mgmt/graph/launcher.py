@@ -261,8 +261,10 @@ def run_graph(opts):
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         try:
+            # Stopping and the analysis of the bag at normal priority: a wait4() for the nodes
+            # spun in the kernel at real-time priority here, starving its CPU (no preemption).
+            realtime.leave_off_ring()
             _stop(run, context_ok)
-            realtime.leave_off_ring()     # the launcher's analysis of the bag: normal priority
         finally:
             for sig, handler in previous.items():
                 signal.signal(sig, handler)

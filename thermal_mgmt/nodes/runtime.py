@@ -125,10 +125,10 @@ def run(make_nodes, args=None):
     """The process's life: `make_nodes()` (a list), spin until a signal, close; the exit code."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopSignal()
-    nodes, code = [], 0
+    nodes, code, setup = [], 0, None
     try:
         nodes = list(make_nodes())
-        setup_realtime(nodes)
+        setup = setup_realtime(nodes)
         # Everything built so far lives as long as the nodes: keep it out of the cyclic GC, whose
         # full collections would otherwise scan it all (a pause of milliseconds, a late step).
         gc.collect()
@@ -141,6 +141,10 @@ def run(make_nodes, args=None):
         code = 2
     finally:
         faulthandler.dump_traceback_later(HANG_EXIT_S, exit=True)   # clean-up may hang too
+        if setup is not None and setup.fifo:
+            # The end is not time-critical, and on this non-preemptible kernel a system call that
+            # spins at real-time priority can keep a CPU from the very task it waits for.
+            realtime.set_threads(os.SCHED_OTHER, 0)
         try:
             close_nodes(nodes)
             rclpy.try_shutdown()
