@@ -16,9 +16,20 @@ layout (`run_graph`, recorder on): the graph's real-time factor over the ring's,
 the lap from the call to its last step (start-up included). The graph does more per step than
 the bare ring (about 10 messages and 20 deliveries, the bag, the model), so the ring bounds it
 from above.
+
+`--breakdown`: where a lock-step step's time goes beyond the bare ring, per layout, as ratios
+of one call. Rings built up towards the graph: the bare 4-node ring; the same with a sink node
+that subscribes every ring topic where the graph's recorder runs (one more delivery per
+message); with each node's model call (plant step, PID step, pump step); the 3-node ring
+without the manager's hop. Then the graph's lock-step run (`--max-steps` steps of ff_pid)
+without the recorder, with it, and `pid` without the feed-forward node and the recorder.
+
+`--profile`: cProfile of the graph's lock-step run in one process (`single`), the time per step
+grouped by what it is (executor and DDS delivery, publish, recorder, model, node code).
 """
 import argparse
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -40,8 +51,43 @@ def _qos():
     return QoSProfile(depth=_QOS_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
 
 
-def _ring_node(i, n):
-    """Node i of an n-ring: forwards every message, +1."""
+def _model_work(role):
+    """The model call of ring node `role` (RING's names) per step, as the graph's node makes it."""
+    from thermal_mgmt import paths
+    from thermal_mgmt.model import params as mparams
+    from thermal_mgmt.model import physics
+    from thermal_mgmt.model.plant import make_plant
+    from thermal_mgmt.model.switching import PidCandidate
+    config = mparams.load_config(paths.default_config_path())
+    dt, pump, flow = config.control.period_s, config.pump, config.initial_flow_kg_s
+    speed = config.combustion.speed_rpm[0]
+    if role == 'engine_plant':
+        plant = make_plant(config, 'lumped')
+        return lambda x: plant.step(flow, speed, True, dt).temperature_k
+    if role == 'CONTROLLER':
+        pid = PidCandidate(config.control.pid, pump.min_flow_kg_s, pump.max_flow_kg_s, True, flow)
+        return lambda x: pid.step(True, flow, config.control.target_k, 360.0, dt, flow)
+    if role == 'pump_actuator':
+        limits = (pump.time_constant_s, pump.min_flow_kg_s, pump.max_flow_kg_s)
+        return lambda x: physics.pump_step(flow, flow, dt, *limits)
+    return None
+
+
+def _cpu_s(pids):
+    """User + system CPU of these processes (every thread), s; gone ones count 0."""
+    import psutil
+    total = 0.0
+    for pid in pids:
+        try:
+            t = psutil.Process(pid).cpu_times()
+        except psutil.NoSuchProcess:
+            continue
+        total += t.user + t.system
+    return total
+
+
+def _ring_node(i, n, work=False):
+    """Node i of an n-ring: forwards every message, +1 (after its model call with `work`)."""
     import rclpy
     from std_msgs.msg import Float64
     node = rclpy.create_node(f'floor_ring_{i}', start_parameter_services=False,
@@ -49,13 +95,35 @@ def _ring_node(i, n):
     pub = node.create_publisher(Float64, f'/floor_ring_{(i + 1) % n}', _qos())
     out = Float64()
     counter = {'k': 0}
+    call = _model_work(_roles(n)[i]) if work else None
 
     def forward(msg):
         counter['k'] += 1
+        if call is not None:
+            call(msg.data)
         out.data = msg.data + 1.0
         pub.publish(out)
     node.create_subscription(Float64, f'/floor_ring_{i}', forward, _qos())
     return node, pub, counter
+
+
+def _roles(n):
+    """The graph's node each index of an n-ring stands for (4: RING; 3: without the manager)."""
+    if n == len(RING):
+        return RING
+    if n == len(RING) - 1:
+        return tuple(r for r in RING if r != 'controller_manager')
+    return ('',) * n
+
+
+def _sink_node(n):
+    """A node that takes every ring topic (the recorder's one extra delivery per message)."""
+    import rclpy
+    from std_msgs.msg import Float64
+    node = rclpy.create_node('floor_sink', start_parameter_services=False, enable_rosout=False)
+    for i in range(n):
+        node.create_subscription(Float64, f'/floor_ring_{i}', lambda m: None, _qos())
+    return node
 
 
 def _spin_until(executor, predicate, timeout_s):
@@ -66,15 +134,16 @@ def _spin_until(executor, predicate, timeout_s):
         executor.spin_once(timeout_sec=0.1)
 
 
-def _child(members, n):
-    """Ring members (node indices) in one process, until SIGTERM."""
+def _child(members, n, flags):
+    """Ring members (node indices, 'sink') in one process, until SIGTERM."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
     rclpy.init()
     executor = EventsExecutor()
     for i in members:
-        executor.add_node(_ring_node(i, n)[0])
+        executor.add_node(_sink_node(n) if i == 'sink' else
+                          _ring_node(int(i), n, 'work' in flags)[0])
     try:
         while rclpy.ok():
             executor.spin_once(timeout_sec=1.0)
@@ -84,25 +153,31 @@ def _child(members, n):
         rclpy.try_shutdown()
 
 
-def ring(groups, steps):
+def ring(groups, steps, work=False, cpu_per_step=None):
     """Steps/s of a ring whose nodes 0..n-1 run in processes `groups` (lists of indices).
 
     The group holding node 0 runs in this process; process hops per step = ring neighbours in
-    different groups.
+    different groups. A group may also hold 'sink' (`_sink_node`); `work`: each node makes its
+    model call (`_model_work`). `cpu_per_step` ([x]): set to the CPU s per step of every
+    process of the ring.
     """
+    cpu_per_step = [0.0] if cpu_per_step is None else cpu_per_step
     import rclpy
     from rclpy.experimental import EventsExecutor
     from std_msgs.msg import Float64
-    n = sum(len(g) for g in groups)
+    n = sum(i != 'sink' for g in groups for i in g)
+    flags = 'work' if work else '-'
     home = next(g for g in groups if 0 in g)
     children = [subprocess.Popen([sys.executable, __file__, '--child', ','.join(map(str, g)),
-                                  str(n)]) for g in groups if g is not home]
+                                  str(n), flags]) for g in groups if g is not home]
     rclpy.init()
     try:
         executor = EventsExecutor()
-        nodes = {i: _ring_node(i, n) for i in home}
+        nodes = {i: _ring_node(i, n, work) for i in home if i != 'sink'}
         for node, _, _ in nodes.values():
             executor.add_node(node)
+        if 'sink' in home:
+            executor.add_node(_sink_node(n))
         node, _, counter = nodes[0]
         pub = nodes[n - 1][1] if n - 1 in nodes else node.create_publisher(
             Float64, '/floor_ring_0', _qos())
@@ -118,10 +193,13 @@ def ring(groups, steps):
                 break
             except RuntimeError:
                 continue
-        start = counter['k']
+        pids = [os.getpid()] + [c.pid for c in children]
+        start, cpu0 = counter['k'], _cpu_s(pids)
         t0 = time.perf_counter()
-        _spin_until(executor, lambda: counter['k'] >= start + steps, 300)
-        return steps / (time.perf_counter() - t0)
+        _spin_until(executor, lambda: counter['k'] >= start + steps, 60)
+        wall = time.perf_counter() - t0
+        cpu_per_step[0] = (_cpu_s(pids) - cpu0) / (counter['k'] - start)
+        return steps / wall
     finally:
         rclpy.try_shutdown()
         for child in children:
@@ -143,25 +221,30 @@ def process_hops(groups):
 
 def ring_groups(plan):
     """The graph plan's critical path as ring-index groups: which ring nodes share a process."""
-    from thermal_mgmt.graph.candidates import CANDIDATE_NODES
-    controller = CANDIDATE_NODES[plan.opts.controller][0]
-    names = [controller if n == 'CONTROLLER' else n for n in RING]
     group_of = {s.name: gi for gi, g in enumerate([plan.in_launcher] + plan.groups) for s in g}
     groups = {}
-    for i, name in enumerate(names):
+    for i, name in enumerate(ring_names(plan)):
         groups.setdefault(group_of[name], []).append(i)
     return list(groups.values())
 
 
-def graph_lap(layout, controller, laps):
+def graph_lap(layout, controller, laps, record=True, max_steps=None):
     """The graph's lock-step run in `layout`: run factor and the lap from the call to its end."""
     from thermal_mgmt.graph.launcher import RunOptions, run_graph
     bag = Path(tempfile.mkdtemp(prefix='bench_floor_')) / 'lockstep'
-    went = []
+    went, cpu = [], []
+
+    def started(run):
+        went.append(time.monotonic())
+        cpu.append(_cpu_s([os.getpid()] + list(run.processes.pids().values())))
+
+    def finished(run):
+        cpu.append(_cpu_s([os.getpid()] + list(run.processes.pids().values())))
     t0 = time.monotonic()
     result = run_graph(RunOptions(controller=controller, lockstep=True, laps=laps,
-                                  processes=layout, bag_dir=str(bag),
-                                  on_started=lambda run: went.append(time.monotonic())))
+                                  processes=layout, bag_dir=str(bag), record=record,
+                                  max_steps=max_steps, quiet=True, on_started=started,
+                                  on_finished=finished))
     shutil.rmtree(bag.parent, ignore_errors=True)
     sim = result.info['simulated_s']
     # from the call to the lap's last step: planning, start-up and run (the stop and the
@@ -171,6 +254,9 @@ def graph_lap(layout, controller, laps):
             'rtf_run': sim / result.run_s if result.run_s else None,
             'to_lap_end_s': to_lap_end, 'startup_s': went[0] - t0 if went else None,
             'run_s': result.run_s,
+            # CPU of every process per step (the drain after the last step included)
+            'cpu_us_per_step': (cpu[1] - cpu[0]) / result.info['steps'] * 1e6
+            if len(cpu) == 2 else None,
             'simulated_s': sim,
             'processes': len(result.info['process_groups']) + bool(result.info['in_launcher'])}
 
@@ -191,6 +277,137 @@ def compare_graph(layouts, controller, laps, steps):
     return rows
 
 
+def _with_sink(plan, groups):
+    """`groups` with the sink where the plan's recorder runs (a process of its own, or with the
+    ring nodes it shares a process with)."""
+    recorder = [gi for gi, g in enumerate([plan.in_launcher] + plan.groups)
+                if any(s.name == 'recorder' for s in g)][0]
+    names = ring_names(plan)
+    group_of = {s.name: gi for gi, g in enumerate([plan.in_launcher] + plan.groups) for s in g}
+    out = [list(g) for g in groups]
+    for g in out:
+        if group_of[names[g[0]]] == recorder:
+            g.append('sink')
+            return out
+    return out + [['sink']]
+
+
+def ring_names(plan):
+    """The node names of the 4-ring, in ring order."""
+    from thermal_mgmt.graph.candidates import CANDIDATE_NODES
+    controller = CANDIDATE_NODES[plan.opts.controller][0]
+    return [controller if n == 'CONTROLLER' else n for n in RING]
+
+
+def _without_manager(groups):
+    """The 4-ring's groups as the 3-ring's (plant, controller, pump), same processes."""
+    renumber = {0: 0, 1: 1, 3: 2}
+    out = [[renumber[i] for i in g if i in renumber] for g in groups]
+    return [g for g in out if g]
+
+
+def _ring_measure(groups, steps, work=False):
+    """(real-time factor, CPU us per step) of a ring, or None if it did not come up."""
+    cpu = [None]
+    try:
+        rtf = ring(groups, steps, work, cpu) * DT_S
+    except RuntimeError as exc:     # a token lost at start-up: this round has no figure
+        print(f'ring {groups}: {exc}', file=sys.stderr)
+        return None
+    return rtf, cpu[0] * 1e6
+
+
+def _graph_measure(layout, controller, record, graph_steps):
+    """(real-time factor, CPU us per step) of a lock-step graph run, or None if it failed."""
+    g = graph_lap(layout, controller, 1, record, graph_steps)
+    if not g['ok'] and g['crashed']:
+        return None
+    return g['rtf_run'], g['cpu_us_per_step']
+
+
+def breakdown(layouts, controller, steps, graph_steps, repeats):
+    """Per layout: ring variants and graph variants, real-time factor (the best of `repeats`
+    interleaved rounds: the machine is shared, the best round is the least disturbed one) and
+    CPU us per step of all the variant's processes (the least)."""
+    from thermal_mgmt.graph.plan import GraphPlan, RunOptions
+    rows = []
+    for layout in layouts:
+        plan = GraphPlan(RunOptions(controller=controller, lockstep=True, laps=1,
+                                    processes=layout))
+        groups = ring_groups(plan)
+        three = _without_manager(groups)
+        row = {'layout': layout, 'process_hops': process_hops(groups),
+               'ring3_hops': process_hops(three), 'rtf': {}, 'cpu_us': {}}
+        variants = {
+            'ring': lambda: _ring_measure(groups, steps),
+            'ring+sink': lambda: _ring_measure(_with_sink(plan, groups), steps),
+            'ring+model': lambda: _ring_measure(groups, steps, work=True),
+            'ring3': lambda: _ring_measure(three, steps),
+            'graph_norec': lambda: _graph_measure(layout, controller, False, graph_steps),
+            'graph': lambda: _graph_measure(layout, controller, True, graph_steps),
+            'graph_pid_norec': lambda: _graph_measure(layout, 'pid', False, graph_steps)}
+        for _ in range(repeats):
+            for label, measure in variants.items():
+                got = measure()
+                if got is None:
+                    continue
+                rtf, cpu = got
+                row['rtf'][label] = max(row['rtf'].get(label, 0.0), rtf)
+                row['cpu_us'][label] = min(row['cpu_us'].get(label, math.inf), cpu)
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    return rows
+
+
+# cProfile's own time grouped by (first match wins): file or built-in name -> what it is
+_PROFILE_GROUPS = (
+    ('recorder and bag (take, MCAP write)', ('nodes/recorder.py', 'thermal_mgmt/bag/', '/mcap',
+                                            'take_message', 'zstd', 'write')),
+    ('publish (serialise, DDS write)', ('publish',)),
+    ('executor (wait, take, deserialise, dispatch)', ('spin_once', 'rclpy/', 'executor')),
+    ('model (plant, PID, pump, lap)', ('thermal_mgmt/model/', 'numpy', 'interp')),
+    ('node code (callbacks, step inputs, manager rules)', ('thermal_mgmt/nodes/',
+                                                          'thermal_mgmt/graph/manager_rules')),
+)
+
+
+def profile_single(controller, graph_steps):
+    """Per-step time of the lock-step graph in one process, by group (cProfile)."""
+    import cProfile
+    import pstats
+    profiler = cProfile.Profile()
+    state = {}
+
+    def started(_run):
+        state['t0'] = time.perf_counter()
+        profiler.enable()
+
+    def finished(_run):
+        profiler.disable()
+        state['t1'] = time.perf_counter()
+    from thermal_mgmt.graph.launcher import RunOptions, run_graph
+    bag = Path(tempfile.mkdtemp(prefix='bench_floor_')) / 'lockstep'
+    run_graph(RunOptions(controller=controller, lockstep=True, laps=1, processes='single',
+                         bag_dir=str(bag), max_steps=graph_steps, quiet=True,
+                         on_started=started, on_finished=finished))
+    shutil.rmtree(bag.parent, ignore_errors=True)
+    stats = pstats.Stats(profiler).stats
+    groups = dict.fromkeys([g for g, _ in _PROFILE_GROUPS] + ['other'], 0.0)
+    calls = {}
+    for (path, _, name), (_, ncalls, tottime, _, _) in stats.items():
+        where = f'{path}:{name}'
+        group = next((g for g, keys in _PROFILE_GROUPS if any(k in where for k in keys)),
+                     'other')
+        groups[group] += tottime
+        if 'thermal_mgmt/nodes/' in path:
+            calls[f'{Path(path).stem}.{name}'] = ncalls / graph_steps
+    total = sum(groups.values())
+    return {'steps': graph_steps, 'profiled_s': state['t1'] - state['t0'],
+            'us_per_step': {g: t / graph_steps * 1e6 for g, t in groups.items()},
+            'share': {g: t / total for g, t in groups.items()},
+            'node_calls_per_step': dict(sorted(calls.items(), key=lambda kv: -kv[1])[:16])}
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     p.add_argument('--steps', type=int, default=5000)
@@ -200,13 +417,35 @@ def main():
                    help='comma-separated `run --processes` layouts (with --graph)')
     p.add_argument('--controller', default='ff_pid', help='active controller (with --graph)')
     p.add_argument('--laps', type=int, default=1, help='laps of the graph run (with --graph)')
+    p.add_argument('--breakdown', action='store_true',
+                   help='per layout, ring and graph variants: where a step\'s time goes')
+    p.add_argument('--max-steps', type=int, default=4000,
+                   help='steps of each graph run (with --breakdown)')
+    p.add_argument('--profile', action='store_true',
+                   help='cProfile of the graph in one process: where a step\'s time goes')
+    p.add_argument('--repeats', type=int, default=3,
+                   help='interleaved rounds, the best of each kept (with --breakdown)')
     p.add_argument('--json', action='store_true')
-    p.add_argument('--child', nargs=2, help=argparse.SUPPRESS)
+    p.add_argument('--child', nargs=3, help=argparse.SUPPRESS)
     args = p.parse_args()
     os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if args.child:
-        _child([int(i) for i in args.child[0].split(',')], int(args.child[1]))
+        _child(args.child[0].split(','), int(args.child[1]), args.child[2])
+        return 0
+    if args.profile:
+        print(json.dumps(profile_single(args.controller, args.max_steps), indent=2))
+        return 0
+    if args.breakdown:
+        rows = breakdown(args.layouts.split(','), args.controller, args.steps, args.max_steps,
+                         args.repeats)
+        for r in rows:
+            rtf, cpu = r['rtf'], r['cpu_us']
+            print(f'{r["layout"]} ({r["process_hops"]} process hops; 3-ring '
+                  f'{r["ring3_hops"]}): real-time factor, its ratio to the ring, CPU us/step')
+            for label in rtf:
+                print(f'  {label:16s} {rtf[label]:6.1f}x  {rtf[label] / rtf["ring"]:5.2f}  '
+                      f'{cpu[label]:7.0f} us', flush=True)
         return 0
     if args.graph:
         rows = compare_graph(args.layouts.split(','), args.controller, args.laps, args.steps)

@@ -16,6 +16,7 @@ Lock-step (`active` set, as `run` does): the candidate active at step k is known
 run's controller `active` and then `switch_schedule` ('STEP:NAME,...', the manager's), and the
 command applied at step k-1 is the (k-1)-th on `/pump/flow_command` (m_0 before the first), a
 step input like the temperature: the handover is the offline one (`simulate --switch`) exactly.
+A candidate active at every step of the schedule never uses it and does not subscribe to it.
 
 Stale input: without a temperature for `input_timeout_periods` periods it reports STALE and, being
 driven by the temperature, stops publishing, so the manager's watchdog treats it as failed.
@@ -62,15 +63,21 @@ class PidController(common.GraphNode):
         names = (TEMP, LOAD, NOMINAL) if self.use_ff else (TEMP, LOAD)
         initial = self.get_parameter('active').value
         self.schedule = None        # lock-step: (initial active, ((step, name), ...))
+        self.needs_applied = True   # u_{k-1} is an input (lock-step: a step input)
         if self.lockstep and initial:
             try:
                 self.schedule = (initial, parse_schedule(
                     self.get_parameter('switch_schedule').value))
             except ValueError as exc:
                 raise UserError(f'{self.get_name()}: {exc}') from None
-            names += (APPLIED,)
+            # Active at every step, it never tracks nor takes over, so u_{k-1} is not used:
+            # one delivery per step fewer (a process hop off the critical path per step).
+            self.needs_applied = not (initial == self.name and all(
+                name == self.name for _, name in self.schedule[1]))
+            if self.needs_applied:
+                names += (APPLIED,)
         self.inputs = common.StepInputs(self.lockstep, names)
-        if self.schedule is not None:
+        if self.schedule is not None and self.needs_applied:
             self.inputs.put(APPLIED, self.config.initial_flow_kg_s)   # u_{-1} = m_0
         self.step = 0
         self.active = None          # name of the manager's active candidate
@@ -94,7 +101,9 @@ class PidController(common.GraphNode):
         if self.use_ff:
             self.create_subscription(Float64, topics.NOMINAL_FLOW,
                                      lambda m: self._on_input(NOMINAL, m.data), self.data_qos)
-        self.create_subscription(Float64, topics.PUMP_COMMAND, self._on_applied, self.data_qos)
+        if self.needs_applied:
+            self.create_subscription(Float64, topics.PUMP_COMMAND, self._on_applied,
+                                     self.data_qos)
         self.create_subscription(String, self.get_parameter('active_topic').value,
                                  self._on_active, common.LATCHED_QOS)
         self.create_timer(5 * self.dt, self._check_fresh)
@@ -128,7 +137,7 @@ class PidController(common.GraphNode):
         target = physics.target_for_load(load, c.target_k, c.target_coasting_k)
         ff = nominal if self.use_ff else 0.0
         self.feedforward, self.target_k = ff, target
-        if self.schedule is not None:       # lock-step: this step's active and u_{k-1}
+        if self.schedule is not None:       # lock-step: this step's active (and u_{k-1})
             active = active_at(self.step, *self.schedule) == self.name
         else:
             active = self.active is None or self.active == self.name
