@@ -80,7 +80,7 @@ def _steal(path, cpus):
 
 
 def _segments(perf_data, ours):
-    """[(start, end, cls)] of who ran on the recorded CPUs; cls 'graph', 'other_rt', 'normal'."""
+    """[(start, end, cls, pid)] of who ran on the recorded CPUs; cls graph, other_rt, normal."""
     text = subprocess.run(['perf', 'script', '-i', perf_data, '-F', 'cpu,pid,time,trace'],
                           capture_output=True, text=True).stdout
     last = {}
@@ -97,15 +97,19 @@ def _segments(perf_data, ours):
         if start is None or pid == 0:
             continue
         cls = 'graph' if pid in ours else ('other_rt' if prio < 100 else 'normal')
-        segs.append((start, t, cls))
+        segs.append((start, t, cls, pid))
     return segs
 
 
-def attribute(windows, offset_s, steal, segs):
-    """{cause: [windows, missed periods]}; times of `windows` + offset_s = CLOCK_MONOTONIC."""
+def attribute(windows, offset_s, steal, segs, names=None):
+    """{cause: [windows, missed periods]}, {node: graph windows it held longest}.
+
+    Times of `windows` + offset_s = CLOCK_MONOTONIC; `names` maps the graph's pids to nodes.
+    """
     t_steal, steal_ms = steal
     starts = np.array([s[0] for s in segs]) if segs else np.zeros(0)
     out = {c: [0, 0] for c in CAUSES}
+    holders = {}
     for a, b, missed in windows:
         a, b = a + offset_s, b + offset_s
         i, j = np.searchsorted(t_steal, [a - 0.004, b + 0.004])
@@ -114,9 +118,13 @@ def attribute(windows, offset_s, steal, segs):
             cause = 'steal'
         elif segs:
             held = {'graph': 0.0, 'other_rt': 0.0, 'normal': 0.0}
-            for s0, s1, cls in segs[max(np.searchsorted(starts, a - 1.0), 0):
-                                    np.searchsorted(starts, b)]:
-                held[cls] += max(0.0, min(s1, b) - max(s0, a))
+            by_pid = {}
+            for s0, s1, cls, pid in segs[max(np.searchsorted(starts, a - 1.0), 0):
+                                         np.searchsorted(starts, b)]:
+                share = max(0.0, min(s1, b) - max(s0, a))
+                held[cls] += share
+                if cls == 'graph':
+                    by_pid[pid] = by_pid.get(pid, 0.0) + share
             cause = ('other_realtime' if held['other_rt'] >= 0.001 else
                      'normal_task' if held['normal'] >= 0.002 else
                      'graph' if held['graph'] > 0 else 'unexplained')
@@ -124,7 +132,10 @@ def attribute(windows, offset_s, steal, segs):
             cause = 'unexplained'
         out[cause][0] += 1
         out[cause][1] += missed
-    return out
+        if cause == 'graph':
+            name = (names or {}).get(max(by_pid, key=by_pid.get), 'launcher')
+            holders[name] = holders.get(name, 0) + 1
+    return out, holders
 
 
 def main():
@@ -151,12 +162,12 @@ def main():
     busy = [subprocess.Popen([sys.executable, '-c', 'import time\nend = time.monotonic() + '
                               f'{args.duration + 60}\nwhile time.monotonic() < end: pass'],
                              start_new_session=True) for _ in range(args.load)]
-    ours = set()
+    ours, names = set(), {}
 
     def started(run):
-        for pid in run.processes.pids().values():
+        for name, pid in run.processes.pids().items():
+            names[pid] = name
             ours.add(pid)
-            ours.update(int(t) for t in os.listdir(f'/proc/{pid}/task'))
         ours.add(os.getpid())
 
     offset_s = time.monotonic() - time.time()
@@ -182,12 +193,13 @@ def main():
     windows = _windows(series)
     steal = _steal(work / 'steal.txt', cpus)
     segs = _segments(str(work / 'perf.data'), ours) if use_perf else []
-    out = attribute(windows, offset_s, steal, segs)
+    out, holders = attribute(windows, offset_s, steal, segs, names)
     periods = len(series.stamps_ns)
     report = {'duration_s': args.duration, 'load': args.load, 'ring_cpus': cpus,
               'perf': use_perf, 'periods': periods,
               'missed_periods': analysis.timing_metrics(series)['missed_periods'],
-              'causes': {c: {'windows': w, 'missed_periods': m} for c, (w, m) in out.items()}}
+              'causes': {c: {'windows': w, 'missed_periods': m} for c, (w, m) in out.items()},
+              'graph_stalls_by_node': holders}
     shutil.rmtree(work, ignore_errors=True)
     if args.json:
         print(json.dumps(report, indent=2))
@@ -197,6 +209,9 @@ def main():
     print(f'  {"cause":16s} {"stalls":>7s} {"missed periods":>15s}')
     for c in CAUSES:
         print(f'  {c:16s} {out[c][0]:7d} {out[c][1]:15d}')
+    if holders:
+        print('  graph stalls by the node that held the CPU longest: '
+              + ', '.join(f'{n} {k}' for n, k in sorted(holders.items(), key=lambda x: -x[1])))
 
 
 if __name__ == '__main__':
