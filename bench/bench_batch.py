@@ -6,11 +6,18 @@ Dask's per-task overhead. Both clusters are started and warmed up first; then ro
 between them (the machine is shared: alternation spreads a change of load over both), and the
 median ratio of batch times is reported.
 
+Beside the wall times it prints the CPU time each task used in its worker (process time: what
+the run itself costs, including cache and memory stalls) and the machine's load and steal
+over the rounds. Equal CPU per task with one and two workers means the batch adds nothing per
+task and the workers do not slow each other down; a wall ratio below 2 is then the CPU the
+machine gave the second worker, not the code's.
+
     .venv/bin/python bench/bench_batch.py [--tasks 4] [--laps 2] [--rounds 3] [--plant lumped]
 
 Target (issue 8): two workers >= 1.6x the throughput of one.
 """
 import argparse
+import os
 import statistics
 import time
 
@@ -20,12 +27,25 @@ from thermal_mgmt.model.params import load_config
 
 
 def one_run(plant_kind, laps, target_k):
-    """A batch task: `laps` laps of pid on a fresh plant; the lap mean (K)."""
+    """A batch task: `laps` laps of pid on a fresh plant; (lap mean K, set-up s, run CPU s)."""
     from thermal_mgmt.model.detailed.loop import PlantLoop
     from thermal_mgmt.model.plant import make_plant
+    started = time.process_time()
     config = load_config(paths.default_config_path())
     loop = PlantLoop(config, load_lap(paths.default_lap_path()), make_plant(config, plant_kind))
-    return loop.run('pid', target_k=target_k, laps=laps).metrics['mean_temperature_k']
+    ready = time.process_time()
+    mean = loop.run('pid', target_k=target_k, laps=laps).metrics['mean_temperature_k']
+    return mean, ready - started, time.process_time() - ready
+
+
+def _cpu_jiffies():
+    """(busy, steal) jiffies of the whole machine (/proc/stat), None where it is not Linux."""
+    try:
+        with open('/proc/stat', encoding='ascii') as stream:
+            fields = [int(v) for v in stream.readline().split()[1:]]
+    except OSError:
+        return None
+    return sum(fields[:3]) + sum(fields[5:7]), fields[7]
 
 
 def _default_plant():
@@ -54,22 +74,39 @@ def main():
         clusters = {1: one, 2: two}
         for cluster in clusters.values():
             cluster.client.run(one_run, plant, 1, 400.0)   # imports and set-up in every worker
-        times, results = {1: [], 2: []}, {}
+        times, results, cpu = {1: [], 2: []}, {}, {1: [], 2: []}
+        load_before, jiffies_before = os.getloadavg()[0], _cpu_jiffies()
         for round_index in range(args.rounds):
             # Alternate the order so that a change of the machine's load hits both alike.
             for workers in ((1, 2) if round_index % 2 == 0 else (2, 1)):
                 started = time.perf_counter()
-                results[workers] = clusters[workers].run(tasks)
+                out = clusters[workers].run(tasks)
                 times[workers].append(time.perf_counter() - started)
+                results[workers] = [r[0] for r in out]
+                cpu[workers] += [r[1:] for r in out]
+        load_after, jiffies_after = os.getloadavg()[0], _cpu_jiffies()
     assert results[1] == results[2], 'the two batches disagree'
     for workers in (1, 2):
         best = statistics.median(times[workers])
+        setup = statistics.median(c[0] for c in cpu[workers])
+        run = statistics.median(c[1] for c in cpu[workers])
         print(f'{workers} worker(s): {len(tasks)} tasks ({plant}, {laps} lap(s) each), median '
               f'{best:.2f} s = {len(tasks) / best:.3f} tasks/s (rounds: '
-              f'{", ".join(f"{t:.2f}" for t in times[workers])} s)')
+              f'{", ".join(f"{t:.2f}" for t in times[workers])} s); CPU per task: set-up '
+              f'{setup:.2f} s, run {run:.2f} s')
     ratios = [a / b for a, b in zip(times[1], times[2])]
     print(f'throughput ratio 2 workers / 1 worker: median {statistics.median(ratios):.2f} '
           f'(rounds: {", ".join(f"{r:.2f}" for r in ratios)}; target >= 1.6)')
+    cpu_ratio = (statistics.median(c[1] for c in cpu[2])
+                 / statistics.median(c[1] for c in cpu[1]))
+    print(f'CPU per run, 2 workers / 1 worker: {cpu_ratio:.2f} (1.00: no slow-down per task)')
+    text = f'machine: load average {load_before:.1f} before, {load_after:.1f} after'
+    if jiffies_before and jiffies_after:
+        busy = jiffies_after[0] - jiffies_before[0]
+        steal = jiffies_after[1] - jiffies_before[1]
+        total = busy + steal
+        text += f'; steal {100 * steal / max(total, 1):.1f} % of the busy time over the rounds'
+    print(text)
 
 
 if __name__ == '__main__':

@@ -118,7 +118,7 @@ def main():
             for n in rom.position_names
         )
         print(
-            f'dt 10 -> 5 ms (PID 430 K, periodic start + 1 lap): lap means change '
+            f'dt 10 -> 5 ms (PID 430 K, start + 1 warm-up lap): lap means change '
             f'<= {d_mean:.4f} K, '
             f'std <= {d_std:.4f} K'
         )

@@ -1,9 +1,10 @@
 """The paper's detailed-model findings (issue 8, section 4), computed from the default config.
 
-`findings.paper_figures` runs them once (ROM plant, periodic starts, one warm-up lap; the lumped
-model on the same lap). Every test asserts the issue's bound. Findings the model does not
-reproduce are strict xfails naming the measured value (docs/detailed_model.md reports them beside
-the paper's figure): if a recalibration makes one come out, its xfail fails and must go.
+`findings.paper_figures` runs them once (ROM plant, `DetailedPlant.start`, one warm-up lap;
+the lumped model on the same lap). Every test asserts the issue's bound. Findings the model
+does not reproduce are strict xfails naming the measured value (docs/detailed_model.md reports
+them beside the paper's figure): if a recalibration makes one come out, its xfail fails and must
+go.
 """
 import pytest
 

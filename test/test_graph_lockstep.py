@@ -2,7 +2,8 @@
 
 Lock-step reproduces the kernel's step order, so the graph's commands and temperatures equal
 `simulate`'s (1e-6) whatever the nodes' grouping into processes; a `--switch` schedule hands
-over as `simulate --switch` does (model.switching), command for command.
+over as `simulate --switch` does (model.switching), command for command. The detailed plant
+starts alike in both (`Plant.start`), so its lock-step run is `simulate --plant detailed`'s too.
 """
 import json
 import subprocess
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import cli_command, write_test_lap
-from thermal_mgmt import paths, topics
+from thermal_mgmt import analysis, paths, topics
 from thermal_mgmt.bag import open_bag
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
@@ -108,3 +109,30 @@ def test_switch_schedule_hands_over_at_its_step(switched):
     events = [json.loads(m.data) for m in recorded(bag, '/controller_manager/switch_events')]
     switches = [(e['step'], e['active']) for e in events if e['event'] == 'switch']
     assert switches == [(300, 'pid'), (746, 'ff_pid'), (1320, 'mechanical')]
+
+
+def test_lockstep_detailed_plant_matches_simulate(lap_file, tmp_path):
+    """`run --plant detailed` and `simulate --plant detailed` start alike (`Plant.start`): the
+    scored lap's command position and every position within 1e-6 K, step for step."""
+    bag = tmp_path / 'detailed'
+    common = ('--target', 440, '--anti-windup', 'none', '--laps', 2, '--lap', lap_file)
+    result = run_json('--controller', 'pid', '--plant', 'detailed', '--bag', bag, *common,
+                      timeout=300)
+    assert result['ok'] and result['run']['steps'] == 4000
+    proc = subprocess.run(cli_command('simulate', '--plant', 'detailed', '--strategy', 'pid',
+                                      '--csv', tmp_path / 'lap.csv', '--json', *common),
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    offline = np.genfromtxt(tmp_path / 'lap.csv', delimiter=',', names=True)
+    series = analysis.read_run(bag)
+    steps = np.rint(series.stamps_s / result['run']['dt_s']).astype(int)
+    scored = steps >= offline.size         # the second lap, the one simulate scores
+    assert scored.sum() == offline.size == 2000
+    k = steps[scored] - offline.size
+    np.testing.assert_allclose(series.temperature_k[scored], offline['temperature_k'][k],
+                               rtol=0, atol=1e-6)
+    names = result['run']['plant']['positions']
+    assert len(names) == 16
+    for name in names:
+        np.testing.assert_allclose(series.positions_k[name][scored],
+                                   offline[f'{name}_temperature_k'][k], rtol=0, atol=1e-6)

@@ -8,8 +8,8 @@ PID with the config's gains, anticyclical = feed-forward + PID with the coasting
 a fixed offset) and the best gain sets of a lumped Monte Carlo (its strategy, its ranking by the
 combined score). Every case runs at every target on both plants through `PlantLoop` (the same
 closed loop and laws on either plant), each run one independent batch task, each plant's runs
-started as `simulate --plant` starts them (the detailed plant: `DetailedStudy`'s periodic
-start and warm-up laps; others: the config's initial state). The mechanical
+started as `simulate --plant` starts them (`Plant.start`; the detailed plant with
+`DetailedStudy`'s warm-up laps). The mechanical
 reference of each plant is calibrated so that its lap maximum at the command position equals the
 reference maximum (config, 407 K), and every run's heat saving (total and per region) is taken
 against the reference of its own plant.
@@ -90,17 +90,17 @@ def read_montecarlo(directory, top):
 
 
 # ----------------------------------------------------------------------------- batch tasks
-class _FromInitial:
-    """Runs on a plant as `simulate` runs the lumped plant: from the config's initial state."""
+class _FromStart:
+    """Runs on a plant as `simulate` runs the lumped plant: from `plant.start`, `laps` laps."""
 
     def __init__(self, config, lap, plant, dt_s, laps):
         from thermal_mgmt.model.detailed.loop import PlantLoop
-        self.config, self.plant, self.laps = config, plant, laps
+        self.config, self.lap, self.plant, self.laps = config, lap, plant, laps
         self.loop = PlantLoop(config, lap, plant, dt_s=dt_s)
 
     def run(self, strategy, **kwargs):
-        """One run of `laps` laps from the initial state; the PlantRun of the last."""
-        self.plant.reset()
+        """One run of `laps` laps from the plant's start; the PlantRun of the last."""
+        self.plant.start(self.lap)
         return self.loop.run(strategy, laps=self.laps, **kwargs)
 
     def mechanical_ratio(self, max_temperature_k):
@@ -122,15 +122,15 @@ class _FromInitial:
 def _runner(config, lap, plant_kind, dt_s, laps):
     """Runs of one plant as `simulate --plant` makes them.
 
-    The detailed plant: `DetailedStudy` (periodic start, laps - 1 warm-up laps, its mechanical
-    calibration); any other plant: from the config's initial state, `laps` laps.
+    The detailed plant: `DetailedStudy` (laps - 1 warm-up laps, its mechanical calibration);
+    any other plant: `laps` laps. Both from `plant.start`.
     """
     from thermal_mgmt.model.plant import make_plant
     plant = make_plant(config, plant_kind)
     if hasattr(plant, 'steady_start'):
         from thermal_mgmt.model.detailed.study import DetailedStudy
         return DetailedStudy(config, lap, plant, dt_s=dt_s, warmup_laps=laps - 1)
-    return _FromInitial(config, lap, plant, dt_s, laps)
+    return _FromStart(config, lap, plant, dt_s, laps)
 
 
 def _summary(runner, run, keep_series):
@@ -198,46 +198,14 @@ def run_case(config, lap, plant_kind, dt_s, laps, case, target_k, keep_series=Fa
     runner.loop.plant = plant
     out = _summary(runner, run, keep_series)
     if snapshot is not None:
-        plant.set_state(snapshot.state)
-        out['section'] = dict(section(plant, field_cylinder), time_s=field_time_s)
+        out['section'] = dict(plant.section(field_cylinder, snapshot.state), time_s=field_time_s)
     return out
 
 
 # ----------------------------------------------------------------------------- the field
 def has_field(plant):
-    """Whether the plant has a cell temperature field on a grid (the detailed plant)."""
-    return getattr(plant, 'kind', None) == 'detailed'
-
-
-def temperature_field(plant):
-    """(Grid, (nx, ny, nz) temperatures K, NaN outside the solid) of a detailed plant now."""
-    from thermal_mgmt.model.detailed import geometry
-    grid = geometry.build_grid(plant.params)
-    state = plant.get_state()[0]
-    cells = plant.model.field(state) if hasattr(plant.model, 'field') else state
-    field = np.full(grid.shape, np.nan)
-    field[grid.labels >= geometry.FIRST_SOLID] = cells
-    return grid, field
-
-
-def section(plant, cylinder=1):
-    """The y-z section through cylinder `cylinder`'s axis (1-based): edges, field, positions."""
-    grid, field = temperature_field(plant)
-    columns = np.flatnonzero(grid.cylinder[:, 0, 0] == cylinder - 1)
-    if columns.size == 0:
-        raise UserError(f'--field-cylinder {cylinder}: the head has cylinders '
-                        f'1..{int(grid.cylinder.max()) + 1}')
-    ix = int(columns[columns.size // 2])        # the axis is a cell centre (odd cells per pitch)
-    x = grid.centres(0)[ix]
-    half = grid.widths(0)[ix]
-    marks = []
-    for p in grid.positions:
-        point = np.array(p.surface_point_m, dtype=float)
-        point[p.normal_axis] += p.normal_sign * p.depth_m
-        if abs(point[0] - x) <= half:
-            marks.append((float(point[1]), float(point[2]), p.name))
-    return {'cylinder': cylinder, 'x_m': float(x), 'y_edges_m': grid.edges[1],
-            'z_edges_m': grid.edges[2], 'field_k': field[ix].T, 'marks': marks}
+    """Whether the plant draws a section of its temperature field (`plant.section`)."""
+    return callable(getattr(plant, 'section', None))
 
 
 # ----------------------------------------------------------------------------- the study

@@ -3,7 +3,9 @@
 With the detailed plant the metrics (DESIGN.md names) describe the command position, and the JSON
 adds `positions`, `heat_flow_by_region_kw` and, against the mechanical reference,
 `heat_saving_by_region_kw`. The mechanical reference is calibrated on the detailed plant itself
-(its lap maximum at the command position = --reference-max).
+(its lap maximum at the command position = --reference-max). `simulate --csv` writes the lumped
+columns plus every position's T_k, `--plot` adds a panel of every position, `--match-max` finds the
+target (mechanical: the ratio) whose lap maximum at the command position is the given K.
 """
 
 import json
@@ -90,24 +92,38 @@ def simulate(args):
     from thermal_mgmt.cli.output import format_metrics, print_json
     from thermal_mgmt.model.detailed.study import detailed_payload
 
-    if args.match_max is not None or args.csv or args.plot:
-        raise UserError('--match-max, --csv and --plot: not yet with --plant detailed')
+    if args.switch:
+        raise UserError('--switch: lumped plant only (the handover runs on the compiled kernel)')
     config, lap = load_inputs(args)
     study = make_study(args, config, lap)
-    ratio, reference = _reference(study, args)
+    reference_ratio, reference = _reference(study, args)
+    ratio = reference_ratio
     target = config.control.target_k if args.target is None else args.target
-    coasting = target if args.target_coasting is None else args.target_coasting
+    offset = (target if args.target_coasting is None else args.target_coasting) - target
     if args.strategy == 'mechanical':
-        run = reference
+        if args.match_max is not None:
+            ratio = study.mechanical_ratio(args.match_max, guess=ratio)
+            run = study.run('mechanical', ratio=ratio)
+        else:
+            run = reference
     else:
-        run = study.run(args.strategy, target_k=target, target_coasting_k=coasting)
+        if args.match_max is not None:
+            target = study.target_for_max(args.strategy, args.match_max, offset_coasting_k=offset)
+        run = study.run(args.strategy, target_k=target, target_coasting_k=target + offset)
+    coasting = target + offset
+    if args.csv:
+        _write_csv(args.csv, study, run)
+    if args.plot:
+        _plot(args.plot, study, run, reference, args.strategy, target)
     payload = {
         'strategy': args.strategy,
         'plant': 'detailed',
         'target_k': target,
         'target_coasting_k': coasting,
+        **({'ratio_kg_s_rpm': ratio} if args.strategy == 'mechanical' else {}),
         'laps': study.laps,
         'dt_s': study.dt_s,
+        'anti_windup': config.control.pid.anti_windup,
         'lap': lap.source,
         'detailed_config': study.plant.params.source,
         'engine': study.plant.params.solver['engine'],
@@ -115,7 +131,7 @@ def simulate(args):
         **detailed_payload(study, run, reference),
         'reference': {
             'strategy': 'mechanical',
-            'ratio_kg_s_rpm': ratio,
+            'ratio_kg_s_rpm': reference_ratio,
             'metrics': reference.metrics,
         },
     }
@@ -140,10 +156,46 @@ def simulate(args):
     for name, kw in payload['heat_flow_by_region_kw'].items():
         print(f'{name:<16}{kw:9.3f}{payload["heat_saving_by_region_kw"][name]:10.3f}')
     print(
-        f'reference: mechanical pump {ratio * 1000:.4f} kg/s per 1000 rpm, max '
+        f'reference: mechanical pump {reference_ratio * 1000:.4f} kg/s per 1000 rpm, max '
         f'{reference.metrics["max_temperature_k"]:.1f} K at {study.plant.command_position}'
     )
     return 0
+
+
+def csv_columns(position_names):
+    """The lumped `simulate --csv` columns, then `<position>_temperature_k` for every position."""
+    from thermal_mgmt.cli.offline import CSV_COLUMNS
+
+    return CSV_COLUMNS + tuple(f'{name}_temperature_k' for name in position_names)
+
+
+def _write_csv(path, study, run):
+    """The scored lap: the command position's series and T_k at every position, per step."""
+    from thermal_mgmt.atomic import atomic_output
+
+    series = dict(run.series, time_s=run.time_s)
+    names = study.plant.position_names
+    columns = csv_columns(names)
+    data = [series[c] for c in columns[: -len(names)]] + list(run.position_series_k)
+    with atomic_output(path) as tmp:
+        np.savetxt(tmp, np.column_stack(data), delimiter=',', header=','.join(columns),
+                   comments='', fmt='%.10g')
+
+
+def _plot(path, study, run, reference, strategy, target):
+    """The lap figure of `simulate --plot` with a panel of every position."""
+    from thermal_mgmt.atomic import atomic_output
+    from thermal_mgmt.plots.lap import plot_lap_series
+
+    series = dict(run.series, positions_k=dict(zip(study.plant.position_names,
+                                                   run.position_series_k)))
+    title = strategy if strategy == 'mechanical' else f'{strategy}, target {target:.1f} K'
+    with atomic_output(path) as tmp:
+        plot_lap_series(tmp, run.time_s, series, reference=reference.series,
+                        title=f'detailed plant, {title} (command position '
+                              f'{study.plant.command_position})',
+                        reference_label='mechanical, max '
+                                        f'{reference.metrics["max_temperature_k"]:.0f} K')
 
 
 def sweep(args, targets):
@@ -227,7 +279,7 @@ def sweep(args, targets):
 
 
 class SetRunner:
-    """The `run_sets` of a Simulator, on the detailed plant (one periodic-start run per set)."""
+    """The `run_sets` of a Simulator, on the detailed plant (one run per set)."""
 
     def __init__(self, args, simulator):
         from thermal_mgmt.model import kernel

@@ -123,7 +123,10 @@ def build_study(args):
     if args.field_cylinder < 1:
         raise UserError(f'--field-cylinder {args.field_cylinder}: must be >= 1')
     if twostage.has_field(plant):
-        twostage.section(plant, args.field_cylinder)
+        try:
+            plant.section(args.field_cylinder)
+        except ValueError as exc:
+            raise UserError(f'--field-cylinder {args.field_cylinder}: {exc}') from None
     cases = tuple(mc_cases + twostage.paper_cases(args.coasting_offset))
     for target in (targets[0], targets[-1]):
         if not 250.0 < target + args.coasting_offset < 1000.0:

@@ -336,11 +336,11 @@ class GraphPlan:
             if self.opts.lockstep else {}
         if self.schedule:
             manager['switch_schedule'] = schedule['switch_schedule']
+        lap = ({'replay_bag': str(self.opts.replay_bag)} if self.opts.replay_bag
+               else {'lap_file': str(self.lap.source)})
         nodes = [
             NodeSpec('lap_player', 'lap_player', 'LapPlayer',
-                     dict(mode, steps=self.steps, wait_for_start=True,
-                          **({'replay_bag': str(self.opts.replay_bag)} if self.opts.replay_bag
-                             else {'lap_file': str(self.lap.source)})),
+                     dict(mode, steps=self.steps, wait_for_start=True, **lap),
                      pubs=(topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD),
                      subs=(topics.CLOCK if self.opts.lockstep else topics.HEAD_TEMPERATURE,)),
             NodeSpec('engine_plant', 'engine_plant', 'EnginePlant',
@@ -349,7 +349,7 @@ class GraphPlan:
                           answer_timeout_s=0.1 if self.sim_time and not self.opts.lockstep
                           else 0.0,
                           clock_every_steps=LOCKSTEP_CLOCK_EVERY if self.opts.lockstep else 1,
-                          plant=self.plant['kind']),
+                          plant=self.plant['kind'], **lap),
                      pubs=(topics.HEAD_TEMPERATURE, topics.WATER_TEMPERATURE, topics.HEAT_FLOW)
                      + ((topics.CLOCK,) if self.sim_time else ())
                      + tuple(map(topics.head_position_topic, self.plant['positions']))

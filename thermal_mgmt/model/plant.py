@@ -12,6 +12,9 @@ Implementations: `lumped` (the paper's lumped capacity, `physics.plant_step`) an
 3D finite-volume head, `model.detailed`). A third plant (e.g. a user's FMU through fmpy) is any
 class with this interface; `make_plant(config, 'package.module:factory')` imports it, so neither
 nodes nor controllers change (docs/detailed_model.md, "Your own plant").
+
+Every run, offline (`detailed.loop.PlantLoop` callers) or in the graph (engine_plant), starts
+the solid with `Plant.start(lap)`: its one home per plant.
 """
 import importlib
 from dataclasses import dataclass
@@ -57,6 +60,14 @@ class Plant:
         """Start again from a uniform solid at `initial_temperature_k` (default: config)."""
         raise NotImplementedError
 
+    def start(self, lap):
+        """The solid at the start of a run on `lap` (offline and in the graph alike).
+
+        The pump then starts at m_0 and a PID at its bias whatever the plant; this default is the
+        uniform `reset()` (the lumped plant's start).
+        """
+        self.reset()
+
     @property
     def temperature_k(self):
         """T_k at the command position."""
@@ -67,7 +78,7 @@ class Plant:
         raise NotImplementedError
 
     def get_state(self):
-        """A copy of the solid's state (opaque; for `set_state`, e.g. a periodic start)."""
+        """A copy of the solid's state (opaque; for `set_state`, e.g. a snapshot)."""
         raise NotImplementedError
 
     def set_state(self, state):

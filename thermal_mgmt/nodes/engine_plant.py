@@ -22,6 +22,8 @@ answer (`stale_flow_steps`) and its missed and late periods against the timer's 
 missed period).
 
 Plant (`plant`: lumped (default), detailed or package.module:factory; `model.plant.make_plant`):
+it starts with `Plant.start(lap)` on the lap of `lap_file` / `replay_bag` (the lap player's
+parameters: the detailed plant's start is the steady state of that lap's mean boundary), and
 each step is one `Plant.step`, the call of the offline loop. A plant other than the lumped one
 also publishes every position's T_k with T_k (`/engine/head/<position>`, sensor_msgs/Temperature
 degC, frame_id = the position, same stamp) and, with step k's water temperature, its gas-side
@@ -35,9 +37,10 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64
 
-from thermal_mgmt import topics
+from thermal_mgmt import paths, topics
 from thermal_mgmt.model.plant import make_plant
 from thermal_mgmt.nodes import common
+from thermal_mgmt.nodes.lap_player import declared_lap
 
 SPEED, LOAD, FLOW = 'speed', 'load', 'flow'
 
@@ -55,6 +58,8 @@ class EnginePlant(common.GraphNode):
         self.declare_parameter('answer_timeout_s', 0.0)
         self.declare_parameter('clock_every_steps', 1)
         self.declare_parameter('plant', 'lumped')
+        self.declare_parameter('lap_file', str(paths.default_lap_path()))
+        self.declare_parameter('replay_bag', '')
         self.rate = float(self.get_parameter('rate').value)
         if not self.rate > 0:
             raise ValueError('rate must be > 0')
@@ -69,7 +74,7 @@ class EnginePlant(common.GraphNode):
         # before the graph runs, so that no step of the ring pays for it.
         self.plant.step(self.config.initial_flow_kg_s, self.config.combustion.speed_rpm[0],
                         True, self.dt)
-        self.plant.reset(self.config.engine.initial_temperature_k)
+        self.plant.start(declared_lap(self))   # the start of every run (offline too)
         self.temperature_k = self.plant.temperature_k
         self._positions = self.plant.position_temperatures_k()
         self.k = 0

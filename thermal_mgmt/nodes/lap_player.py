@@ -27,6 +27,21 @@ from thermal_mgmt.model import lap as lapmod
 from thermal_mgmt.nodes import common
 
 
+def declared_lap(node):
+    """The lap a node's declared `lap_file` / `replay_bag` parameters name (steps checked).
+
+    The lap player plays it; the engine plant starts its plant on it (`Plant.start`).
+    """
+    bag = node.get_parameter('replay_bag').value
+    if bag:
+        from thermal_mgmt import analysis
+        lap, _ = analysis.lap_from_bag(bag, node.dt)
+    else:
+        lap = lapmod.load_lap(node.get_parameter('lap_file').value)
+    lapmod.steps_per_lap(lap, node.dt)
+    return lap
+
+
 class LapPlayer(common.GraphNode):
     """Publishes op_k; driven by the plant's temperature samples (lock-step: its /clock)."""
 
@@ -36,14 +51,8 @@ class LapPlayer(common.GraphNode):
         super().__init__(node_name, **kwargs)
         self.declare_parameter('lap_file', str(paths.default_lap_path()))
         self.declare_parameter('replay_bag', '')
+        self.lap = declared_lap(self)
         self.declare_parameter('steps', 0)
-        bag = self.get_parameter('replay_bag').value
-        if bag:
-            from thermal_mgmt import analysis
-            self.lap, _ = analysis.lap_from_bag(bag, self.dt)
-        else:
-            self.lap = lapmod.load_lap(self.get_parameter('lap_file').value)
-        lapmod.steps_per_lap(self.lap, self.dt)
         self.steps = int(self.get_parameter('steps').value)
         self.k = 0  # next step to publish
         # the samples of a finite run, computed once exactly as Simulator does

@@ -51,8 +51,8 @@ def _task(args):
 def paper_figures(config, lap, plant, workers=3):
     """A dict of the section-4 figures (detailed and lumped).
 
-    The detailed runs are independent (periodic starts), so they run in `workers` processes; the
-    mechanical reference's calibration is the longest chain.
+    The detailed runs are independent (each from `plant.start`), so they run in `workers`
+    processes; the mechanical reference's calibration is the longest chain.
     """
     study = DetailedStudy(config, lap, plant)
     reference_max = config.control.reference_max_temperature_k

@@ -8,6 +8,11 @@ cylinder after cylinder: segment c's temperature is its inlet plus half its own 
 heat each segment took in the previous step (lagged by one step: the water's own capacity is not
 modelled, so this is the only coupling, and dt 10 -> 5 ms shows it is negligible).
 
+The start of a run (`start`, the one rule for `simulate --plant detailed`, its studies and the
+graph's engine_plant alike): the steady state of the lap-mean boundary at the pump's start flow
+m_0 (`ModelConfig.initial_flow_kg_s`), with the water heating settled; the pump at m_0 and a PID
+at its bias, as every run of every plant.
+
 The reported water temperature is the mixed outlet, T_wi + Q / (m c_pw); the heat flows are the
 Crank-Nicolson fluxes of the step (at the mid-state (T_k + T_{k+1}) / 2), so gas in = water out +
 stored exactly.
@@ -18,10 +23,13 @@ import os
 import numpy as np
 
 from thermal_mgmt.model.combustion import CombustionModel
+from thermal_mgmt.model.detailed import geometry
 from thermal_mgmt.model.detailed.assemble import EXHAUST_GAS, GAS, REGIONS, WATER, assemble
 from thermal_mgmt.model.detailed.params import load_detailed
 from thermal_mgmt.model.plant import Plant, StepResult
 from thermal_mgmt.paths import config_dir
+
+START_SAMPLE_S = 0.1  # step of the lap-mean boundary of the start (`DetailedPlant.start`)
 
 
 def default_detailed_path():
@@ -134,7 +142,8 @@ class DetailedPlant(Plant):
         if engine is not None:
             params = params.with_engine(engine)
         self.config, self.params = config, params
-        self.system = assemble(params)
+        self.grid = geometry.build_grid(params)
+        self.system = assemble(params, self.grid)
         self.position_names = self.system.position_names
         command = command_position or params.positions['command']
         if command not in self.position_names:
@@ -195,8 +204,7 @@ class DetailedPlant(Plant):
         """Start from the steady state of the lap-mean boundary at a constant flow.
 
         The conductances and gamma x source temperatures are averaged over the given steps (a
-        lap); the water heating is iterated to its steady value. A periodic start: one warm-up
-        lap from here leaves the slow modes settled.
+        lap); the water heating is iterated to its steady value. `start` uses it at the flow m_0.
         """
         segment_heat = np.zeros(self.boundary.n_segments)
         for _ in range(4):
@@ -216,6 +224,51 @@ class DetailedPlant(Plant):
             )[1]
         self._state, self._segment_heat = state, segment_heat
         self._positions = self.model.outputs(state)[0]
+
+    def start(self, lap):
+        """The start of a run on `lap`: the steady state of its mean boundary at the flow m_0."""
+        speed_rpm, full_load = lap.steps(START_SAMPLE_S)
+        self.steady_start(self.config.initial_flow_kg_s, speed_rpm, full_load)
+
+    def temperature_field(self, state=None):
+        """(nx, ny, nz) cell temperatures K on `grid` (NaN outside the solid), now or of `state`.
+
+        `state` is a value of `get_state`.
+        """
+        cells = self.model.field(self._state if state is None else state[0])
+        field = np.full(self.grid.shape, np.nan)
+        field[self.grid.labels >= geometry.FIRST_SOLID] = cells
+        return field
+
+    def section(self, cylinder=1, state=None):
+        """The y-z section through cylinder `cylinder`'s axis (1-based), now or of `state`.
+
+        A dict: `cylinder`, `x_m`, the cell edges `y_edges_m` and `z_edges_m`, `field_k`
+        (len(z) - 1, len(y) - 1; NaN outside the solid) and `marks` [(y, z, name)]: the
+        positions whose point lies in the section's cell layer. ValueError for a cylinder the
+        head does not have.
+        """
+        grid = self.grid
+        columns = np.flatnonzero(grid.cylinder[:, 0, 0] == cylinder - 1)
+        if columns.size == 0:
+            raise ValueError(f'the head has cylinders 1..{int(grid.cylinder.max()) + 1}')
+        ix = int(columns[columns.size // 2])  # the axis is a cell centre (odd cells per pitch)
+        x = grid.centres(0)[ix]
+        half = grid.widths(0)[ix]
+        marks = []
+        for p in grid.positions:
+            point = np.array(p.surface_point_m, dtype=float)
+            point[p.normal_axis] += p.normal_sign * p.depth_m
+            if abs(point[0] - x) <= half:
+                marks.append((float(point[1]), float(point[2]), p.name))
+        return {
+            'cylinder': cylinder,
+            'x_m': float(x),
+            'y_edges_m': grid.edges[1],
+            'z_edges_m': grid.edges[2],
+            'field_k': self.temperature_field(state)[ix].T,
+            'marks': marks,
+        }
 
     def stored_j(self):
         """Heat stored in the solid, sum C_i T_i (J)."""

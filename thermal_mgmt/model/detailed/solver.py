@@ -139,6 +139,10 @@ class FullModel:
         """Sum of C_i T_i (J, relative to 0 K)."""
         return float(self.system.capacity_j_k @ state)
 
+    def field(self, state):
+        """The cell temperature field of a state (a copy: the state is the field)."""
+        return state.copy()
+
 
 def _diag(values):
     from scipy import sparse

@@ -1,22 +1,22 @@
-"""Lap studies on the detailed plant: periodic starts, the mechanical reference, sweeps.
+"""Lap studies on the detailed plant: runs from the plant's start, the mechanical reference.
 
-Every run starts from a periodic start (`DetailedPlant.steady_start`: the steady state of the
-lap-mean boundary at the flow the strategy needs on average), runs `warmup_laps` laps and scores
-the next one, so runs are independent of each other and of their order.
+Every run starts from `DetailedPlant.start` (the steady state of the lap-mean boundary at the
+pump's start flow m_0; the pump at m_0, a PID at its bias: the graph's start too), runs
+`warmup_laps` laps and scores the next one, so runs are independent of each other and of their
+order.
 """
 
-import numpy as np
 from scipy.optimize import brentq
 
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.detailed.loop import PlantLoop
 from thermal_mgmt.model.metrics import heat_saving
 
-MEAN_SAMPLE_S = 0.1  # step of the lap-mean boundary used for the periodic start
+MATCH_TOLERANCE_K = 1e-3  # --match-max on the detailed plant: the target to this, K
 
 
 class DetailedStudy:
-    """A detailed plant on a lap: runs from periodic starts and the mechanical reference."""
+    """A detailed plant on a lap: runs from `plant.start` and the mechanical reference."""
 
     def __init__(self, config, lap, plant, dt_s=None, warmup_laps=1):
         if warmup_laps < 0:
@@ -25,45 +25,17 @@ class DetailedStudy:
         self.loop = PlantLoop(config, lap, plant, dt_s)
         self.dt_s = self.loop.dt_s
         self.warmup_laps = warmup_laps
-        self._mean_speed, self._mean_load = lap.steps(MEAN_SAMPLE_S)
 
     @property
     def laps(self):
         """Laps per run (warm-up + scored)."""
         return self.warmup_laps + 1
 
-    def _start(self, flow_kg_s):
-        self.plant.steady_start(flow_kg_s, self._mean_speed, self._mean_load)
-
-    def _flow_for(self, target_k):
-        """The constant flow whose periodic start holds the command position at the target."""
-        pump = self.config.pump
-
-        def excess(flow):
-            self._start(flow)
-            return self.plant.temperature_k - target_k
-
-        low, high = pump.min_flow_kg_s, pump.max_flow_kg_s
-        if excess(low) <= 0:
-            return low
-        if excess(high) >= 0:
-            return high
-        return brentq(excess, low, high, xtol=1e-3)
-
     def run(self, strategy, target_k=None, target_coasting_k=None, ratio=None, pid_params=None):
-        """One run from its periodic start; the PlantRun of the scored lap."""
-        control = self.config.control
-        target_k = control.target_k if target_k is None else float(target_k)
-        if strategy == 'mechanical':
-            if ratio is None:
-                raise UserError('the mechanical strategy needs its ratio (kg/s per rpm)')
-            pump = self.config.pump
-            flow = float(
-                np.clip(ratio * self._mean_speed, pump.min_flow_kg_s, pump.max_flow_kg_s).mean()
-            )
-            self._start(flow)
-        else:
-            flow = self._flow_for(target_k)
+        """One run from the plant's start (`plant.start`); the PlantRun of the scored lap."""
+        if strategy == 'mechanical' and ratio is None:
+            raise UserError('the mechanical strategy needs its ratio (kg/s per rpm)')
+        self.plant.start(self.lap)
         return self.loop.run(
             strategy,
             target_k=target_k,
@@ -71,8 +43,26 @@ class DetailedStudy:
             ratio=ratio,
             pid_params=pid_params,
             laps=self.laps,
-            flow_kg_s=flow,
         )
+
+    def target_for_max(self, strategy, max_temperature_k, offset_coasting_k=0.0):
+        """The target whose scored lap's maximum at the command position is the given K.
+
+        The coasting target keeps `offset_coasting_k`; the bracket is the lumped
+        `Simulator.target_for_max`'s, the target found to MATCH_TOLERANCE_K.
+        """
+        def excess(target):
+            run = self.run(strategy, target_k=target, target_coasting_k=target + offset_coasting_k)
+            return run.metrics['max_temperature_k'] - max_temperature_k
+
+        low = max(max_temperature_k - 60.0, self.config.engine.inlet_water_temperature_k + 5.0)
+        high = max_temperature_k + 20.0
+        if excess(low) > 0 or excess(high) < 0:
+            raise UserError(
+                f'--match-max {max_temperature_k} K: {strategy} cannot reach that maximum at '
+                f'{self.plant.command_position} with a target in {low:.0f}..{high:.0f} K'
+            )
+        return brentq(excess, low, high, xtol=MATCH_TOLERANCE_K)
 
     def mechanical_ratio(self, max_temperature_k, guess=None):
         """The speed-to-flow ratio whose lap maximum at the command position is the given K.
