@@ -10,7 +10,11 @@ Measured, all in this one run (the machine is shared and noisy, so compare ratio
    call): the median of repeats, whole call (feed-forward series, kernel, metrics) and kernel only.
 3. Monte Carlo: N sets (default 10,000, paper-like box) over one lap at dt = 10 ms through
    `studies.run_gain_sets` (what `thermal-mgmt montecarlo` runs: chunks of 2048 sets, numba
-   parallel across the sets, metrics accumulated, no series kept).
+   parallel across the sets, metrics accumulated, no series kept); then `kernel.run_sets` beside
+   the previous kernel (kept here, `previous_run_sets`) on the same sets, twice each alternately,
+   best wall and process CPU and the largest difference of their metrics; then the whole
+   `thermal-mgmt montecarlo --samples N --laps 1` in a fresh process (start-up, sampling,
+   compute, CSV, six figures) and its compute (`elapsed_s`).
 4. Baseline, the obvious alternative: per set, `scipy.integrate.solve_ivp` (RK45, default
    tolerances) of the same closed loop: the lumped-head ODE with the exact water-heating closed
    form and the pump's first-order lag as a 2-state ODE, integrated over each 10 ms control step
@@ -20,6 +24,8 @@ Measured, all in this one run (the machine is shared and noisy, so compare ratio
    sets' metrics are compared with the compiled kernel's.
 5. Peak memory: ru_maxrss of this process before and after the Monte Carlo (Linux: KiB), and the
    tracemalloc peak of Python/numpy allocations during it.
+6. CLI start-up: wall time of `thermal-mgmt --help` and `thermal-mgmt simulate --help` in fresh
+   processes (median of 3), and which heavy packages building the parser imports (none should).
 """
 import argparse
 import os
@@ -30,13 +36,15 @@ import sys
 import tempfile
 import time
 import tracemalloc
+import types
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
-from thermal_mgmt.model import kernel  # noqa: E402
+from thermal_mgmt.model import kernel, physics, pid  # noqa: E402
+from thermal_mgmt.model.kernel import FF_PID, MECHANICAL, PID  # noqa: E402
 
 TARGET_K = 407.0
 DT_S = 0.01
@@ -55,6 +63,15 @@ print(time.perf_counter() - t1)
 """
 
 
+_HEAVY = ('numba', 'scipy', 'matplotlib', 'rclpy', 'foxglove', 'mcap')
+_PARSER_MODULES = f"""
+import sys
+from thermal_mgmt.cli import build_parser
+build_parser()
+print(' '.join(name for name in {_HEAVY!r} if name in sys.modules))
+"""
+
+
 def cold_jit():
     """(compile from scratch s, cache load s) in fresh processes with a private numba cache."""
     with tempfile.TemporaryDirectory() as cache:
@@ -67,67 +84,56 @@ def cold_jit():
         return times
 
 
-def blocked_run_sets(strategy, state0, speed, alpha_c, act, target, feedforward, dt, ratio,
-                     gains_sets, eng, pmp, hyd, record_from):
-    """The previous Monte Carlo kernel (blocks of 8 sets, per-set `kernel._step`), compiled on
-    first use; the eight metric columns of `kernel.run_sets` that it had."""
-    global _blocked
-    if _blocked is None:
-        _blocked = njit(parallel=True)(_blocked_py)
-    return _blocked(strategy, state0, speed, alpha_c, act, target, feedforward, dt, ratio,
-                    gains_sets, eng, pmp, hyd, record_from)
+# The previous Monte Carlo kernel: `kernel.run_sets` with the previous step of a chunk
+# (`_advance_previous`: the strategy tested inside the set loop) and numba's default (Python)
+# error model, in the kernel and in the physics and PID it calls; not cached.
+_PREVIOUS_LAWS = dict(kernel._compile(physics, error_model='python'),
+                      **kernel._compile(pid, error_model='python'))
+_pid_step = _PREVIOUS_LAWS['pid_step']
+_plant_step = _PREVIOUS_LAWS['plant_step']
+_pump_advance = _PREVIOUS_LAWS['pump_advance']
+_mechanical_flow = _PREVIOUS_LAWS['mechanical_flow']
 
 
-_blocked = None
+@njit
+def _advance_previous(strategy, mode, k, speed, alpha_c, act, target, feedforward, dt, ratio,
+                      eng, pmp, decay, kp, ki, kd, filter_s, tracking_s, temperature, flow,
+                      previous, filtered, integral, current, heat):
+    # `current` is the chunk's T_k copy of the previous run_sets (it passes a scratch array now)
+    ff = feedforward[k] if strategy == FF_PID else 0.0
+    fixed = _mechanical_flow(speed[k], ratio) if strategy == MECHANICAL else feedforward[k]
+    pid_law = strategy == PID or strategy == FF_PID
+    for b in range(temperature.size):
+        now = temperature[b]
+        command = fixed
+        if pid_law:
+            command, integral[b], filtered[b], _, _, _ = _pid_step(
+                integral[b], previous[b], filtered[b], True, target[k], now, ff, dt, kp[b],
+                ki[b], kd[b], filter_s[b], mode, tracking_s[b], pmp[1], pmp[2])
+        flow[b] = _pump_advance(flow[b], command, decay, pmp[1], pmp[2])
+        temperature[b], _, heat[b] = _plant_step(
+            now, flow[b], alpha_c[k], act[k], dt,
+            eng[0], eng[1], eng[2], eng[3], eng[4], eng[5], eng[6], eng[7])
+        previous[b] = now
+        current[b] = now
 
 
-def _blocked_py(strategy, state0, speed, alpha_c, act, target, feedforward, dt, ratio,
-                gains_sets, eng, pmp, hyd, record_from):
-    block_size = 8
-    n_sets = gains_sets.shape[0]
-    out = np.empty((n_sets, 8))
-    n = speed.size - record_from
-    decay = kernel._pump_decay(dt, pmp[0])
-    shift = state0[0]
-    for block in prange((n_sets + block_size - 1) // block_size):
-        first = block * block_size
-        size = min(block_size, n_sets - first)
-        temperature = np.full(size, state0[0])
-        flow = np.full(size, state0[1])
-        previous = np.full(size, state0[0])
-        filtered = np.zeros(size)
-        integral = np.full(size, kernel._initial_integral(strategy, state0[1]))
-        acc = np.zeros((size, 8))
-        acc[:, 2] = np.inf
-        acc[:, 3] = -np.inf
-        for k in range(speed.size):
-            for b in range(size):
-                current = temperature[b]
-                temperature[b], flow[b], integral[b], filtered[b], _, _, heat = kernel._step(
-                    strategy, speed[k], alpha_c[k], act[k], target[k], feedforward[k], current,
-                    flow[b], integral[b], previous[b], filtered[b], dt, ratio,
-                    gains_sets[first + b], eng, pmp, decay)
-                previous[b] = current
-                if k >= record_from:
-                    dev = current - shift
-                    power = kernel._hydraulic_power_w(flow[b], hyd[0], hyd[1], hyd[2])
-                    acc[b, 0] += dev
-                    acc[b, 1] += dev * dev
-                    acc[b, 2] = min(acc[b, 2], current)
-                    acc[b, 3] = max(acc[b, 3], current)
-                    acc[b, 4] += flow[b]
-                    acc[b, 5] += heat
-                    acc[b, 6] += power
-                    acc[b, 7] = max(acc[b, 7], power)
-        for b in range(size):
-            mean_dev = acc[b, 0] / n
-            row = out[first + b]
-            row[0] = shift + mean_dev
-            row[1] = np.sqrt(max(acc[b, 1] / n - mean_dev * mean_dev, 0.0))
-            row[2], row[3] = acc[b, 2], acc[b, 3]
-            row[4], row[5], row[6] = acc[b, 4] / n, acc[b, 5] / n, acc[b, 6] / n
-            row[7] = acc[b, 7]
-    return out
+def previous_run_sets(*args):
+    """`kernel.run_sets` (same arguments and columns) with the previous kernel (see above)."""
+    global _previous
+    if _previous is None:
+        scope = dict(vars(kernel), _advance_sets=_advance_previous,
+                     _pump_decay=_PREVIOUS_LAWS['pump_decay'],
+                     _hydraulic_power_w=_PREVIOUS_LAWS['hydraulic_power_w'],
+                     _start_bias=_PREVIOUS_LAWS['start_bias'])
+        scope['_initial_integral'] = njit(types.FunctionType(
+            kernel._initial_integral.py_func.__code__, scope))
+        _previous = njit(parallel=True)(types.FunctionType(kernel.run_sets.py_func.__code__,
+                                                           scope, 'previous_run_sets'))
+    return _previous(*args)
+
+
+_previous = None
 
 
 def maxrss_mib():
@@ -265,25 +271,26 @@ def main():
            / (args.sets * steps) * 1e9, 'ns')
     sets = studies.gain_sets(box, config.control.pid)
     inputs = (kernel.PID, state0, sim.speed_rpm, sim.alpha_c, sim.act, targets, ff, DT_S, 0.0)
-    blocked_run_sets(*inputs, sets[:8], sim._eng, sim._pmp, sim._hyd, 0)   # compile
+    previous_run_sets(*inputs, sets[:8], sim._eng, sim._pmp, sim._hyd, 0, steps)   # compile
     timed = {}
-    for name in ('current', 'previous (blocked)', 'current', 'previous (blocked)'):
+    for name in ('current', 'previous', 'current', 'previous'):
+        run = kernel.run_sets if name == 'current' else previous_run_sets
         wall, cpu = time.perf_counter(), time.process_time()
-        if name == 'current':
-            metrics = kernel.run_sets(*inputs, sets, sim._eng, sim._pmp, sim._hyd, 0, steps)
-        else:
-            metrics = blocked_run_sets(*inputs, sets, sim._eng, sim._pmp, sim._hyd, 0)
+        metrics = run(*inputs, sets, sim._eng, sim._pmp, sim._hyd, 0, steps)
         timed.setdefault(name, []).append((time.perf_counter() - wall,
                                            time.process_time() - cpu, metrics))
     for name, runs in timed.items():
         report(f'kernel {name}, {args.sets} sets: best wall', min(r[0] for r in runs), 's')
         report(f'kernel {name}: best process CPU', min(r[1] for r in runs), 's')
-    ratio = min(r[1] for r in timed['current']) / min(r[1] for r in timed['previous (blocked)'])
+    ratio = min(r[1] for r in timed['current']) / min(r[1] for r in timed['previous'])
     report('CPU time current / previous', ratio, 'x')
-    difference = np.abs(timed['current'][0][2][:, :8] - timed['previous (blocked)'][0][2])
-    report('  max |difference| of the metrics, current vs previous', difference.max(), '',
+    current, previous = timed['current'][0][2], timed['previous'][0][2]
+    same_nan = np.array_equal(np.isnan(current), np.isnan(previous))
+    difference = np.nanmax(np.abs(current - previous)) if same_nan else np.inf
+    report('  max |difference| of the metrics, current vs previous', difference, '',
            '(target <= 1e-9)')
     with tempfile.TemporaryDirectory() as out:
+        children = resource.getrusage(resource.RUSAGE_CHILDREN)
         wall = time.perf_counter()
         proc = subprocess.run([sys.executable, '-m', 'thermal_mgmt.cli', 'montecarlo',
                                '--samples', str(args.sets), '--laps', '1', '--target',
@@ -292,9 +299,29 @@ def main():
                               env=dict(os.environ, PYTHONPATH=ROOT))
         report(f'whole command montecarlo --samples {args.sets} --laps 1 (fresh process)',
                time.perf_counter() - wall, 's', '(target <= 3.5 s)')
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        report('  its process CPU (user + system, all threads)',
+               after.ru_utime - children.ru_utime + after.ru_stime - children.ru_stime, 's')
         import json
         report('  its compute (elapsed_s)', json.loads(proc.stdout)['elapsed_s'], 's',
                '(target <= 2.0 s)')
+
+    # 6. CLI start-up
+    for argv in (['--help'], ['simulate', '--help']):
+        walls = []
+        for _ in range(3):
+            wall = time.perf_counter()
+            subprocess.run([sys.executable, '-m', 'thermal_mgmt.cli', *argv], check=True,
+                           capture_output=True, env=dict(os.environ, PYTHONPATH=ROOT))
+            walls.append(time.perf_counter() - wall)
+        report(f'start-up: thermal-mgmt {" ".join(argv)} (fresh process, median of 3)',
+               statistics.median(walls), 's')
+    loaded = subprocess.run([sys.executable, '-c', _PARSER_MODULES], check=True, text=True,
+                            capture_output=True, env=dict(os.environ, PYTHONPATH=ROOT))
+    heavy = loaded.stdout.split()
+    print(f'  heavy packages the parser imports: {", ".join(heavy) or "none"}', file=sys.stderr)
+    rows.append((f'  heavy packages the parser imports: {len(heavy)}', len(heavy), '',
+                 '(' + (', '.join(heavy) or 'none of ' + ', '.join(_HEAVY)) + ')'))
 
     # 5. memory
     report('peak RSS before the Monte Carlo', rss_before, 'MiB')

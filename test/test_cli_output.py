@@ -1,4 +1,6 @@
 """What a user reads: run positions, switch marks and labels of plotted runs, option values."""
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -81,3 +83,17 @@ def test_negative_ranges_need_no_equals_sign():
                               '--kp', '-3:-0.5', '--ki', '-.2:-0.01', '--kd=-2:0'])
     assert (args.kp, args.ki, args.kd) == ('-3:-0.5', '-.2:-0.01', '-2:0')
     assert parser.parse_args(['simulate', '--strategy', 'pid', '--kp', '-1.4']).kp == -1.4
+
+
+def test_building_the_parser_imports_no_heavy_package():
+    """cli/__init__.py: `--help` and usage errors load no numba, scipy, matplotlib, ROS or bag
+    reader (checked in a fresh interpreter, every subcommand's parser built)."""
+    heavy = ('numba', 'scipy', 'matplotlib', 'rclpy', 'foxglove', 'mcap', 'thermal_mgmt.bag')
+    code = ('import sys\n'
+            'from thermal_mgmt.cli import build_parser\n'
+            'build_parser()\n'
+            f'print(" ".join(n for n in {heavy!r} if n in sys.modules))')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == []

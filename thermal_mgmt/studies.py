@@ -24,9 +24,7 @@ import re
 import numpy as np
 
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.model import kernel
 from thermal_mgmt.model.metrics import METRIC_KEYS, heat_saving
-from thermal_mgmt.model.simulate import PERIODIC_TOLERANCE_K, gains_vector
 
 GAINS = ('kp', 'ki', 'kd')
 GAIN_COLUMNS = ('kp_kg_k_s', 'ki_kg_k_s2', 'kd_kg_k')
@@ -38,14 +36,6 @@ SAMPLERS = ('sobol', 'lhs')
 MAX_TARGETS = 2000
 MAX_SAMPLES = 10_000_000
 
-# run_sets columns in METRIC_KEYS order (duration is the lap's, heat is W there, kW here).
-_RUN_SETS_COLUMNS = {
-    'mean_temperature_k': kernel.M_MEAN_T, 'std_temperature_k': kernel.M_STD_T,
-    'min_temperature_k': kernel.M_MIN_T, 'max_temperature_k': kernel.M_MAX_T,
-    'mean_flow_kg_s': kernel.M_MEAN_FLOW, 'mean_heat_flow_kw': kernel.M_MEAN_HEAT,
-    'mean_hydraulic_power_w': kernel.M_MEAN_HYD, 'max_hydraulic_power_w': kernel.M_MAX_HYD,
-    'std_hydraulic_power_w': kernel.M_STD_HYD, 'lap_change_k': kernel.M_LAP_CHANGE,
-}
 # Monte Carlo table columns: the metrics schema and the lap-to-lap change of the temperature
 # metrics (`simulate`'s lap_change_k; NaN with one lap). A set is periodic when it is at most
 # PERIODIC_TOLERANCE_K.
@@ -93,9 +83,25 @@ def parse_gain_range(text, gain):
     return low, high
 
 
+def _run_sets_columns():
+    """run_sets columns in METRIC_KEYS order (duration is the lap's, heat is W there, kW here).
+
+    The compiled model (numba, scipy) is imported where it is used, not with this module: the
+    CLI builds its parser from the constants above (cli/__init__.py, start-up).
+    """
+    from thermal_mgmt.model import kernel
+    return {
+        'mean_temperature_k': kernel.M_MEAN_T, 'std_temperature_k': kernel.M_STD_T,
+        'min_temperature_k': kernel.M_MIN_T, 'max_temperature_k': kernel.M_MAX_T,
+        'mean_flow_kg_s': kernel.M_MEAN_FLOW, 'mean_heat_flow_kw': kernel.M_MEAN_HEAT,
+        'mean_hydraulic_power_w': kernel.M_MEAN_HYD, 'max_hydraulic_power_w': kernel.M_MAX_HYD,
+        'std_hydraulic_power_w': kernel.M_STD_HYD, 'lap_change_k': kernel.M_LAP_CHANGE,
+    }
+
+
 def metrics_from_row(row, duration_s):
     """A run_sets metrics row as the METRIC_KEYS dict (heat flow converted W -> kW)."""
-    out = {key: float(row[col]) for key, col in _RUN_SETS_COLUMNS.items()}
+    out = {key: float(row[col]) for key, col in _run_sets_columns().items()}
     out['mean_heat_flow_kw'] /= 1e3
     out['duration_s'] = float(duration_s)
     del out['lap_change_k']
@@ -105,12 +111,13 @@ def metrics_from_row(row, duration_s):
 def metrics_table(rows, duration_s):
     """run_sets output (n, N_METRICS) -> (n, len(MC_KEYS)) in MC_KEYS order, heat in kW."""
     rows = np.asarray(rows, dtype=float)
+    columns = _run_sets_columns()
     out = np.empty((rows.shape[0], len(MC_KEYS)))
     for j, key in enumerate(MC_KEYS):
         if key == 'duration_s':
             out[:, j] = duration_s
         else:
-            out[:, j] = rows[:, _RUN_SETS_COLUMNS[key]]
+            out[:, j] = rows[:, columns[key]]
             if key == 'mean_heat_flow_kw':
                 out[:, j] /= 1e3
     return out
@@ -200,6 +207,7 @@ def sample_gains(samples, seed, ranges, sampler='sobol'):
 
 def gain_sets(kpkikd, pid_params):
     """run_sets rows from (n, 3) kP, kI, kD and the remaining PID parameters of pid_params."""
+    from thermal_mgmt.model.simulate import gains_vector
     base = gains_vector(pid_params)
     sets = np.tile(base, (len(kpkikd), 1))
     sets[:, :3] = kpkikd
@@ -259,6 +267,7 @@ def best_sets(table, target_k, count=10):
     With a lap-to-lap change in the table (two laps or more), only periodic sets are ranked
     (all sets when none is): a set still drifting is not scored on a transient lap.
     """
+    from thermal_mgmt.model.simulate import PERIODIC_TOLERANCE_K
     score = combined_score(table, target_k)
     std = column(table, 'std_temperature_k')
     change = column(table, 'lap_change_k')

@@ -22,6 +22,9 @@ SWITCH_EVENTS = '/controller_manager/switch_events'  # std_msgs/String JSON: req
 GRAPH_START = '/graph/start'                  # std_msgs/String JSON run info, latched (launcher)
 GRAPH_READY = '/graph/ready'                  # std_msgs/String JSON matched endpoints, per node
 HEAD_POSITIONS = '/engine/head'               # namespace of head_position_topic(position)
+# The live view's WebSocket port (foxglove_server's `port` default), here so that the CLI's
+# parser does not import the server node (rclpy, foxglove).
+FOXGLOVE_PORT = 8765
 _NAME_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
 
 

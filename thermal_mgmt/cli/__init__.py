@@ -4,9 +4,12 @@ Each module in SUBCOMMAND_MODULES exposes `register(subparsers)`, which adds its
 sets `func(args) -> int` on each, and may list in NEGATIVE_VALUE_OPTIONS the options whose
 values can start with '-'. A UserError anywhere becomes one line on stderr and exit 2.
 
-Imports: the modules import at the top what building the parser needs anyway; a subcommand
-imports inside its function only what costs start-up time for the others or is optional there
-(rclpy and the graph launcher, matplotlib, tqdm, the bag player).
+Imports (the one statement of this rule): building the parser imports no numba, scipy,
+matplotlib, rclpy, foxglove or bag reader, so `--help` and every usage error answer at once. The
+modules import at the top what building the parser needs anyway (the modules it reads choices
+and defaults from, e.g. `studies`, `topics`, `graph.candidates`, keep those imports out of their
+own top level); a subcommand imports inside its function what costs start-up time for the
+others or is optional there (the compiled model, the graph launcher, plots, tqdm, bags).
 """
 import argparse
 import importlib

@@ -9,8 +9,6 @@ import json
 import os
 import sys
 
-from thermal_mgmt.bag import open_bag, recover_bag
-from thermal_mgmt.bag.errors import BagError
 from thermal_mgmt.cli.output import format_metrics, print_json
 
 LIVE_VIEW_WAIT_S = 15.0   # `play --foxglove`: wait this long for the server's subscriptions
@@ -126,6 +124,7 @@ def bag_summary(bag):
 
 def cmd_bag_info(args):
     """Print the summary of a bag."""
+    from thermal_mgmt.bag import open_bag
     with open_bag(args.bag) as bag:
         info = bag_summary(bag)
     if args.json:
@@ -153,6 +152,7 @@ def cmd_bag_info(args):
 
 def cmd_bag_recover(args):
     """Repair a killed recorder's bag in place (original kept as .orig)."""
+    from thermal_mgmt.bag import recover_bag
     result = recover_bag(args.bag)
     if result.backup is None:
         print(f'{result.path}: already complete, {result.message_count} messages; '
@@ -169,6 +169,8 @@ def cmd_play(args):
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
 
+    from thermal_mgmt.bag import open_bag
+    from thermal_mgmt.bag.errors import BagError
     from thermal_mgmt.bag.player import PLAYER_NODE, Keyboard, Player
     from thermal_mgmt.cli.graph import check_foxglove
     from thermal_mgmt.progress import ProgressLine

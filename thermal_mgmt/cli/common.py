@@ -2,9 +2,9 @@
 import argparse
 
 from thermal_mgmt.errors import UserError
+from thermal_mgmt.graph.candidates import CONTROLLERS
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import ANTI_WINDUP_MODES, check_temperature_k, load_config
-from thermal_mgmt.model.simulate import STRATEGIES, Simulator
 from thermal_mgmt.paths import default_config_path, default_lap_path
 
 _GAIN_OVERRIDES = (('kp', 'kp_kg_k_s'), ('ki', 'ki_kg_k_s2'), ('kd', 'kd_kg_k'))
@@ -17,7 +17,7 @@ def add_model_options(parser, strategy=True, gains=True):
     meaning of its own (`montecarlo`: sampling ranges).
     """
     if strategy:
-        parser.add_argument('--strategy', required=True, choices=STRATEGIES,
+        parser.add_argument('--strategy', required=True, choices=CONTROLLERS,
                             help='flow strategy')
     parser.add_argument('--config', default=None, metavar='FILE',
                         help='model params-file (default: the shipped config/thermal_mgmt.yaml)')
@@ -50,6 +50,7 @@ def load_inputs(args, gains=True):
 
 def make_simulator(args, gains=True):
     """A Simulator for the model options (`gains`: apply --kp/--ki/--kd as overrides)."""
+    from thermal_mgmt.model.simulate import Simulator
     config, lap = load_inputs(args, gains)
     return Simulator(config, lap, dt_s=args.dt, laps=args.laps)
 

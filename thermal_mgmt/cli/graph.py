@@ -14,10 +14,9 @@ DISCOVERY_CHOICES = tuple(DISCOVERY_RANGES)
 
 def add_foxglove_options(p):
     """--foxglove [PORT], --foxglove-host (run, replay, play)."""
-    from thermal_mgmt.nodes.foxglove_server import DEFAULT_PORT
-    p.add_argument('--foxglove', nargs='?', type=int, const=DEFAULT_PORT, default=None,
+    p.add_argument('--foxglove', nargs='?', type=int, const=topics.FOXGLOVE_PORT, default=None,
                    metavar='PORT', help='serve every topic live to Foxglove on ws://HOST:PORT '
-                   f'(default port {DEFAULT_PORT} when given)')
+                   f'(default port {topics.FOXGLOVE_PORT} when given)')
     p.add_argument('--foxglove-host', default='127.0.0.1', metavar='HOST',
                    help='address the Foxglove server listens on (default 127.0.0.1: this '
                         'machine only; 0.0.0.0 opens it to the network, without authentication)')

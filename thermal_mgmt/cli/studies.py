@@ -14,7 +14,6 @@ from thermal_mgmt.cli import common, detailed
 from thermal_mgmt.cli.output import csv_text, print_json, progress
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.metrics import METRIC_KEYS
-from thermal_mgmt.model.simulate import PERIODIC_TOLERANCE_K
 
 SWEEP_COLUMNS = (('target_k', 'target_coasting_k') + METRIC_KEYS
                  + ('min_boiling_margin_k', 'heat_saving_kw', 'heat_saving_share'))
@@ -108,6 +107,7 @@ def _run_on_scheduler(args, simulator, gains, pid_params, progress):
 
 
 def _montecarlo(args):
+    from thermal_mgmt.model.simulate import PERIODIC_TOLERANCE_K
     from thermal_mgmt.plots import studies as plots  # matplotlib: only for this subcommand
     ranges = dict(studies.DEFAULT_RANGES)
     for gain in studies.GAINS:

@@ -51,12 +51,21 @@ MECHANICAL, FEEDFORWARD, PID, FF_PID = 0, 1, 2, 3
 STRATEGIES = {'mechanical': MECHANICAL, 'feedforward': FEEDFORWARD, 'pid': PID, 'ff_pid': FF_PID}
 
 
-def _compile(module):
-    """Jitted clones of a module's functions, their globals resolving to each other's clones."""
+# numpy's error model: a float division by zero gives inf/nan instead of a test and a raise at
+# every division (the parameters are validated once, so none occurs); those tests and their
+# branches kept the compiler from overlapping the sets' chains in the Monte Carlo loops.
+JIT_OPTIONS = {'cache': True, 'error_model': 'numpy'}
+
+
+def _compile(module, **options):
+    """Jitted clones of a module's functions, their globals resolving to each other's clones.
+
+    `options` are numba's (default JIT_OPTIONS).
+    """
     env = dict(vars(module))
     for name, obj in vars(module).items():
         if isinstance(obj, types.FunctionType) and obj.__module__ == module.__name__:
-            env[name] = njit(cache=True)(
+            env[name] = njit(**(options or JIT_OPTIONS))(
                 types.FunctionType(obj.__code__, env, name, obj.__defaults__))
     return env
 
@@ -77,7 +86,7 @@ _start_bias = _pid['start_bias']
 N_METRICS = 10
 
 
-@njit(cache=True)
+@njit(**JIT_OPTIONS)
 def _step(strategy, speed, alpha_c, act, target, feedforward, temperature, flow, integral,
           previous, filtered, dt, ratio, gains, eng, pmp, decay):
     """One closed-loop step from (T_k, m_k) and the PID state.
@@ -100,7 +109,7 @@ def _step(strategy, speed, alpha_c, act, target, feedforward, temperature, flow,
     return temperature, flow, integral, filtered, command, water, heat
 
 
-@njit(cache=True)
+@njit(**JIT_OPTIONS)
 def _feedforward_series(alpha_c, act, target, eng, pmp):
     out = np.empty(alpha_c.size)
     for k in range(alpha_c.size):
@@ -114,7 +123,7 @@ def feedforward_series(alpha_c, act, target, eng, pmp):
     return _feedforward_series(alpha_c, act, target, eng, pmp)
 
 
-@njit(cache=True)
+@njit(**JIT_OPTIONS)
 def _initial_integral(strategy, flow):
     """The PID's integral at the start of a run (`pid.start_bias`; 0 for the other laws)."""
     if strategy == PID or strategy == FF_PID:
@@ -122,7 +131,7 @@ def _initial_integral(strategy, flow):
     return 0.0
 
 
-@njit(cache=True)
+@njit(**JIT_OPTIONS)
 def run_series(strategy, state0, speed, alpha_c, act, target, feedforward, dt, ratio, gains, eng,
                pmp, record_from):
     """Run all steps from state0 = (T_0, m_0).
@@ -149,35 +158,38 @@ def run_series(strategy, state0, speed, alpha_c, act, target, feedforward, dt, r
 
 # Sets per parallel task. Within a task the step loop is outer and the sets inner: every set
 # of a step uses the same lap inputs and no set waits on another, so the CPU overlaps the sets'
-# dependent chains (T -> PID -> pump -> pow/exp -> T), and the accumulation is a separate loop
-# of plain arithmetic that the compiler vectorises.
+# dependent chains (T -> PID -> pump -> pow/exp -> T). A step is three loops over the sets with
+# no branch on the strategy inside: the PID laws (plain arithmetic), the pump and
+# plant (a pow and an exp per set: scalar calls), and the accumulation of the metrics. A strategy
+# test inside the set loop keeps the compiler from overlapping the sets.
 CHUNK = 256
 
 
-@njit(cache=True)
+@njit(**JIT_OPTIONS)
 def _advance_sets(strategy, mode, k, speed, alpha_c, act, target, feedforward, dt, ratio, eng,
                   pmp, decay, kp, ki, kd, filter_s, tracking_s, temperature, flow, previous,
-                  filtered, integral, current, heat):
-    """Step k for every set of a chunk: T_k kept in `current`, heat flow in `heat`."""
-    ff = feedforward[k] if strategy == FF_PID else 0.0
-    fixed = _mechanical_flow(speed[k], ratio) if strategy == MECHANICAL else feedforward[k]
-    pid_law = strategy == PID or strategy == FF_PID
+                  filtered, integral, command, heat):
+    """Step k for every set of a chunk: afterwards `previous` holds T_k, `heat` its heat flow."""
+    if strategy == PID or strategy == FF_PID:
+        ff = feedforward[k] if strategy == FF_PID else 0.0
+        for b in range(temperature.size):
+            command[b], integral[b], filtered[b], _, _, _ = _pid_step(
+                integral[b], previous[b], filtered[b], True, target[k], temperature[b], ff, dt,
+                kp[b], ki[b], kd[b], filter_s[b], mode, tracking_s[b], pmp[1], pmp[2])
+    elif strategy == MECHANICAL:
+        command[:] = _mechanical_flow(speed[k], ratio)
+    else:
+        command[:] = feedforward[k]
     for b in range(temperature.size):
         now = temperature[b]
-        command = fixed
-        if pid_law:
-            command, integral[b], filtered[b], _, _, _ = _pid_step(
-                integral[b], previous[b], filtered[b], True, target[k], now, ff, dt, kp[b],
-                ki[b], kd[b], filter_s[b], mode, tracking_s[b], pmp[1], pmp[2])
-        flow[b] = _pump_advance(flow[b], command, decay, pmp[1], pmp[2])
+        flow[b] = _pump_advance(flow[b], command[b], decay, pmp[1], pmp[2])
         temperature[b], _, heat[b] = _plant_step(
             now, flow[b], alpha_c[k], act[k], dt,
             eng[0], eng[1], eng[2], eng[3], eng[4], eng[5], eng[6], eng[7])
         previous[b] = now
-        current[b] = now
 
 
-@njit(cache=True, parallel=True)
+@njit(parallel=True, **JIT_OPTIONS)
 def run_sets(strategy, state0, speed, alpha_c, act, target, feedforward, dt, ratio, gains_sets,
              eng, pmp, hyd, record_from, steps_per_lap):
     """Metrics (N_METRICS columns; heat in W) of every gain set (rows of gains_sets), in parallel.
@@ -205,7 +217,7 @@ def run_sets(strategy, state0, speed, alpha_c, act, target, feedforward, dt, rat
         previous = np.full(size, state0[0])
         filtered = np.zeros(size)
         integral = np.full(size, _initial_integral(strategy, state0[1]))
-        current = np.empty(size)
+        command = np.empty(size)
         heat = np.empty(size)
         sum_t, sum_t2 = np.zeros(size), np.zeros(size)
         min_t, max_t = np.full(size, np.inf), np.full(size, -np.inf)
@@ -216,15 +228,15 @@ def run_sets(strategy, state0, speed, alpha_c, act, target, feedforward, dt, rat
         for k in range(speed.size):
             _advance_sets(strategy, mode, k, speed, alpha_c, act, target, feedforward, dt,
                           ratio, eng, pmp, decay, kp, ki, kd, filter_s, tracking_s,
-                          temperature, flow, previous, filtered, integral, current, heat)
+                          temperature, flow, previous, filtered, integral, command, heat)
             if k >= record_from:
                 for b in range(size):
-                    dev = current[b] - shift
+                    dev = previous[b] - shift
                     power = _hydraulic_power_w(flow[b], hyd[0], hyd[1], hyd[2])
                     sum_t[b] += dev
                     sum_t2[b] += dev * dev
-                    min_t[b] = min(min_t[b], current[b])
-                    max_t[b] = max(max_t[b], current[b])
+                    min_t[b] = min(min_t[b], previous[b])
+                    max_t[b] = max(max_t[b], previous[b])
                     sum_flow[b] += flow[b]
                     sum_heat[b] += heat[b]
                     sum_hyd[b] += power
@@ -232,11 +244,11 @@ def run_sets(strategy, state0, speed, alpha_c, act, target, feedforward, dt, rat
                     max_hyd[b] = max(max_hyd[b], power)
             elif k >= previous_from:
                 for b in range(size):
-                    dev = current[b] - shift
+                    dev = previous[b] - shift
                     prev_t[b] += dev
                     prev_t2[b] += dev * dev
-                    prev_min[b] = min(prev_min[b], current[b])
-                    prev_max[b] = max(prev_max[b], current[b])
+                    prev_min[b] = min(prev_min[b], previous[b])
+                    prev_max[b] = max(prev_max[b], previous[b])
         for b in range(size):
             row = out[first + b]
             mean_dev = sum_t[b] / n

@@ -39,7 +39,6 @@ from thermal_mgmt.bag.errors import UnknownTypeError
 from thermal_mgmt.nodes import runtime
 from thermal_mgmt.nodes.qos import LATCHED_QOS
 
-DEFAULT_PORT = 8765
 LOCAL_HOSTS = ('127.0.0.1', 'localhost', '::1')
 _SKIPPED = ('/rosout',)
 _LIVE_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
@@ -81,7 +80,7 @@ class FoxgloveServerNode(Node):
 
     def __init__(self, node_name='foxglove_server', **node_kwargs):
         super().__init__(node_name, **node_kwargs)
-        self.declare_parameter('port', DEFAULT_PORT)
+        self.declare_parameter('port', topics.FOXGLOVE_PORT)
         self.declare_parameter('host', LOCAL_HOSTS[0])
         self.declare_parameter('discovery_period_s', 0.5)
         self.declare_parameter('backlog', 64)

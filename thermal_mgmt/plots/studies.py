@@ -25,6 +25,9 @@ MC_MAPS = (
      'hydraulic power std (W)'),
 )
 PARETO_PNG = 'pareto.png'
+# Fixed margins for the Monte Carlo's six figures of one layout: tight_layout measures every
+# text extent first and took most of their drawing time.
+_MC_MARGINS = {'left': 0.13, 'right': 0.97, 'bottom': 0.11, 'top': 0.92}
 _LABELS = {'kp': r'$k_P$ (kg/(K s))', 'ki': r'$k_I$ (kg/(K s$^2$))', 'kd': r'$k_D$ (kg/K)'}
 
 
@@ -89,6 +92,7 @@ def plot_gain_map(gains, values, x, y, label, ranges, target_k, path, title_metr
         gains[:, index[x]], gains[:, index[y]], values, statistic='mean', bins=bins,
         range=[ranges[x], ranges[y]])
     figure, ax = plt.subplots(figsize=(6, 4.8))
+    figure.subplots_adjust(**_MC_MARGINS)
     # Colour limits at the 5th/95th percentile of the bins: the few sets near kP = 0 (barely any
     # feedback) would otherwise take the whole colour scale; they show as the 'over' colour.
     finite = stat[np.isfinite(stat)]
@@ -102,7 +106,6 @@ def plot_gain_map(gains, values, x, y, label, ranges, target_k, path, title_metr
     ax.set_ylabel(_LABELS[y])
     ax.set_title(f'Monte Carlo, target {target_k:g} K: {title_metric} in the '
                  f'{x[1].upper()}-{y[1].upper()} plane ({len(values)} sets)', fontsize=9)
-    figure.tight_layout()
     save_figure(figure, path)
 
 
@@ -124,6 +127,7 @@ def plot_pareto(table, metric_keys, front, target_k, path):
     std = table[:, metric_keys.index('std_temperature_k')]
     power = table[:, metric_keys.index('mean_hydraulic_power_w')]
     figure, ax = plt.subplots(figsize=(6, 4.5))
+    figure.subplots_adjust(**_MC_MARGINS)
     ax.scatter(std, power, s=4, alpha=0.3, color='grey', label='sets')
     ax.plot(std[front], power[front], 'o-', color='tab:red', ms=3,
             label=f'Pareto front ({len(front)})')
@@ -132,7 +136,6 @@ def plot_pareto(table, metric_keys, front, target_k, path):
     ax.set_title(f'Monte Carlo, target {target_k:g} K: spread vs pumping cost', fontsize=10)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    figure.tight_layout()
     save_figure(figure, path)
 
 
