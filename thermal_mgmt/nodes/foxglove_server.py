@@ -42,7 +42,6 @@ from thermal_mgmt.nodes import runtime
 from thermal_mgmt.nodes.parameters import INT64_MAX, TypedParameters
 from thermal_mgmt.nodes.qos import LATCHED_QOS
 
-DEFAULT_PORT = 8765
 LOCAL_HOSTS = ('127.0.0.1', 'localhost', '::1')
 _SKIPPED = ('/rosout',)
 _LIVE_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
@@ -84,7 +83,7 @@ class FoxgloveServerNode(TypedParameters, Node):
 
     def __init__(self, node_name='foxglove_server', **node_kwargs):
         super().__init__(node_name, **node_kwargs)
-        self.declare_parameter('port', DEFAULT_PORT, ParameterDescriptor(
+        self.declare_parameter('port', topics.FOXGLOVE_PORT, ParameterDescriptor(
             description='TCP port of the Foxglove WebSocket server',
             integer_range=[IntegerRange(from_value=0, to_value=65535)],
             read_only=True))
