@@ -42,7 +42,7 @@ setup(
     description='Cooling-water mass-flow control: lumped model, strategies, ROS 2 HIL node graph',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': ['thermal-mgmt = thermal_mgmt.cli:main'] + [
+        'console_scripts': ['thermal-mgmt = thermal_mgmt.cli:console'] + [
             f'{node} = thermal_mgmt.nodes.{node}:main' for node in NODES
         ],
     },

@@ -97,3 +97,20 @@ def test_building_the_parser_imports_no_heavy_package():
                           timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == []
+
+
+def test_native_lines_on_stdout_go_to_stderr():
+    """A native library writing to descriptor 1 (Fast DDS's std::cout) cannot break --json."""
+    script = ('import os, sys\n'
+              'from thermal_mgmt import cli\n'
+              'def main():\n'
+              '    os.write(1, b"native line\\n")\n'
+              '    print(\'{"ok": 1}\')\n'
+              '    return 0\n'
+              'cli.main = main\n'
+              'sys.exit(cli.console())\n')
+    done = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0
+    assert done.stdout == '{"ok": 1}\n'
+    assert 'native line' in done.stderr

@@ -25,7 +25,7 @@ def test_package_xml_is_format_3_ament_python():
 
 def test_every_node_is_a_console_script_with_main():
     scripts = {ep.name: ep.value for ep in entry_points(group='console_scripts')}
-    assert scripts['thermal-mgmt'] == 'thermal_mgmt.cli:main'
+    assert scripts['thermal-mgmt'] == 'thermal_mgmt.cli:console'
     for node in NODES:
         assert scripts[node] == f'thermal_mgmt.nodes.{node}:main'
         assert callable(importlib.import_module(f'thermal_mgmt.nodes.{node}').main)

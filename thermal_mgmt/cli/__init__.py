@@ -13,6 +13,7 @@ others or is optional there (the compiled model, the graph launcher, plots, tqdm
 """
 import argparse
 import importlib
+import os
 import sys
 
 from thermal_mgmt.errors import UserError
@@ -80,5 +81,20 @@ def main(argv=None):
         return 130
 
 
+def console():
+    """The `thermal-mgmt` command: `main`, with the process's stdout kept for what it prints.
+
+    Native libraries write lines of their own to file descriptor 1 (Fast DDS logs transport
+    warnings on std::cout), which would break --json and CSV output: descriptor 1 goes to
+    stderr for them, and sys.stdout writes to the real stdout.
+    """
+    sys.stdout.flush()
+    real = os.dup(1)
+    os.dup2(2, 1)
+    sys.stdout = open(real, 'w', buffering=1 if os.isatty(real) else -1,
+                      encoding=sys.stdout.encoding, errors=sys.stdout.errors)
+    return main()
+
+
 if __name__ == '__main__':
-    sys.exit(main())
+    sys.exit(console())

@@ -1,6 +1,6 @@
 """`python -m thermal_mgmt.cli` is `thermal-mgmt`."""
 import sys
 
-from thermal_mgmt.cli import main
+from thermal_mgmt.cli import console
 
-sys.exit(main())
+sys.exit(console())
