@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/bench_detailed.py                 # step and lap times
     .venv/bin/python bench/bench_detailed.py --compare       # + ROM vs full model over a lap
-    .venv/bin/python bench/bench_detailed.py --dt            # + dt 10 -> 5 ms (ROM)
+    .venv/bin/python bench/bench_detailed.py --dt            # + dt 10 -> 5 ms, PID loop (ROM)
     .venv/bin/python bench/bench_detailed.py --mesh          # + mesh refined by 2 (ROM; minutes)
     .venv/bin/python bench/bench_detailed.py --paper         # the section-4 figures only
 
@@ -51,6 +51,18 @@ def open_loop(config, lap, plant, dt_s=0.01):
     """One lap of the fixed mechanical ratio from 420 K (positions x samples)."""
     plant.reset(420.0)
     return PlantLoop(config, lap, plant, dt_s).run('mechanical', ratio=RATIO_KG_S_RPM, laps=1)
+
+
+def _largest_change(names, a, b):
+    """'lap means change <= x K, std <= y K' over every position of two PlantRuns."""
+    change = {
+        key: max(abs(a.positions[n][key] - b.positions[n][key]) for n in names)
+        for key in ('mean_temperature_k', 'std_temperature_k')
+    }
+    return (
+        f'lap means change <= {change["mean_temperature_k"]:.4f} K, '
+        f'std <= {change["std_temperature_k"]:.4f} K'
+    )
 
 
 def main():
@@ -103,24 +115,21 @@ def main():
     if args.dt:
         study = {dt: DetailedStudy(config, lap, rom, dt_s=dt) for dt in (0.01, 0.005)}
         runs = {dt: s.run('pid', target_k=430.0) for dt, s in study.items()}
-        d_mean = max(
-            abs(
-                runs[0.01].positions[n]['mean_temperature_k']
-                - runs[0.005].positions[n]['mean_temperature_k']
-            )
-            for n in rom.position_names
+        print(
+            f'dt 10 -> 5 ms, controller and plant (PID 430 K, periodic start + 1 lap): '
+            f'{_largest_change(rom.position_names, runs[0.01], runs[0.005])}'
         )
-        d_std = max(
-            abs(
-                runs[0.01].positions[n]['std_temperature_k']
-                - runs[0.005].positions[n]['std_temperature_k']
-            )
-            for n in rom.position_names
+        reference = study[0.01]
+        flow = reference.start_for(430.0)
+        start = rom.get_state()
+        nudged = (start[0] + rom.model.reset(1e-3),) + tuple(start[1:])
+        base, moved = (
+            reference.loop.run('pid', target_k=430.0, laps=2, flow_kg_s=flow, state=state)
+            for state in (start, nudged)
         )
         print(
-            f'dt 10 -> 5 ms (PID 430 K, periodic start + 1 lap): lap means change '
-            f'<= {d_mean:.4f} K, '
-            f'std <= {d_std:.4f} K'
+            f'the same loop at 10 ms from its start + 1 mK (conditioning of the lap statistics): '
+            f'{_largest_change(rom.position_names, base, moved)}'
         )
     if args.mesh:
         fine = DetailedPlant(config, mesh_refine=2)

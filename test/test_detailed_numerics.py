@@ -1,7 +1,8 @@
 """Detailed plant numerics (issue 8, section 2): analytic slab, symmetry, energy, dt, the ROM.
 
 Figures these tests check are in docs/detailed_model.md; the mesh-refinement study runs in
-bench/bench_detailed.py (a refined mesh has 8x the cells: minutes, not a unit test).
+bench/bench_detailed.py (a refined mesh has 8x the cells and its ROM build takes minutes: not a
+unit test).
 """
 
 import numpy as np
@@ -9,6 +10,7 @@ import pytest
 from scipy.optimize import brentq
 
 from thermal_mgmt.errors import ConfigError
+from thermal_mgmt.model import physics
 from thermal_mgmt.model.detailed import geometry as geo
 from thermal_mgmt.model.detailed.assemble import GAS, assemble
 from thermal_mgmt.model.detailed.loop import PlantLoop
@@ -168,7 +170,7 @@ def rom_plant(config):
 
 
 def test_lap_energy_closes(rom_plant, config, lap):
-    """Over a lap: gas in = water out + stored, to 0.1 % (backward Euler's fluxes, ROM)."""
+    """Over a lap: gas in = water out + stored, to 0.1 % (Crank-Nicolson mid-state fluxes, ROM)."""
     loop = PlantLoop(config, lap, rom_plant)
     rom_plant.reset(400.0)
     before = rom_plant.stored_j()
@@ -183,8 +185,7 @@ def test_lap_energy_closes(rom_plant, config, lap):
 def test_dt_halving_changes_lap_statistics_little(rom_plant, config, lap):
     """dt 10 -> 5 ms: every position's lap mean within 0.05 K, std within 0.02 K (same start).
 
-    The plant's own discretisation, so the pump is the open-loop mechanical one; with the PID in
-    the loop (430 K) the figures are in docs/detailed_model.md.
+    The open-loop mechanical pump; the PID's flows: the next test.
     """
     runs = {}
     for dt in (0.01, 0.005):
@@ -194,6 +195,53 @@ def test_dt_halving_changes_lap_statistics_little(rom_plant, config, lap):
         a, b = runs[0.01].positions[name], runs[0.005].positions[name]
         assert abs(a['mean_temperature_k'] - b['mean_temperature_k']) < 0.05, name
         assert abs(a['std_temperature_k'] - b['std_temperature_k']) < 0.02, name
+
+
+def _replay(plant, config, lap, start, flow_kg_s, commands, substeps):
+    """Positions (x control steps) of the plant driven by a command series through the pump.
+
+    The command of control step k is held over it; the pump (exact PT1) and the plant advance in
+    `substeps` steps of the control period, the lap's operating point sampled at each.
+    """
+    pump = config.pump
+    dt_s = config.control.period_s / substeps
+    speed, full = lap.steps(dt_s)
+    decay = physics.pump_decay(dt_s, pump.time_constant_s)
+    plant.set_state(start)
+    flow = flow_kg_s
+    out = np.empty((len(plant.position_names), commands.size))
+    for k, command in enumerate(commands):
+        out[:, k] = plant.position_temperatures_k()
+        for j in range(k * substeps, (k + 1) * substeps):
+            flow = physics.pump_advance(
+                flow, command, decay, pump.min_flow_kg_s, pump.max_flow_kg_s
+            )
+            plant.step(flow, speed[j], bool(full[j]), dt_s)
+    return out
+
+
+def test_dt_halving_on_the_pid_flows_changes_lap_statistics_little(rom_plant, config, lap):
+    """PID at the paper's gains (430 K) in the loop: plant dt 10 -> 5 ms moves every position's
+    lap mean < 0.05 K and std < 0.02 K.
+
+    The loop's own lap std is ill-conditioned (no anti-windup, the pump at a limit most of the lap:
+    a 1 mK offset of the start moves Indy 1's std by 0.06 K, docs/detailed_model.md), so it cannot
+    measure a time step: the PID's commands of a lap are recorded at the controller's 10 ms period
+    and replayed with the plant at 10 and 5 ms, from the same periodic start.
+    """
+    study = DetailedStudy(config, lap, rom_plant, warmup_laps=0)
+    flow = study.start_for(430.0)
+    start = rom_plant.get_state()
+    run = study.loop.run('pid', target_k=430.0, flow_kg_s=flow, state=start)
+    commands = run.series['command_kg_s']
+    assert 0.05 < np.mean(commands > config.pump.min_flow_kg_s) < 0.95, 'the PID acts'
+    coarse = _replay(rom_plant, config, lap, start, flow, commands, 1)
+    assert np.abs(coarse - run.position_series_k).max() < 1e-9, 'the replay is the loop'
+    fine = _replay(rom_plant, config, lap, start, flow, commands, 2)
+    d_mean = np.abs(fine.mean(axis=1) - coarse.mean(axis=1))
+    d_std = np.abs(fine.std(axis=1) - coarse.std(axis=1))
+    assert d_mean.max() < 0.05, rom_plant.position_names[int(d_mean.argmax())]
+    assert d_std.max() < 0.02, rom_plant.position_names[int(d_std.argmax())]
 
 
 def test_reduced_model_follows_the_full_model_over_a_lap(rom_plant, config, lap):

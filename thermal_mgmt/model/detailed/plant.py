@@ -1,16 +1,19 @@
 """The detailed plant as a `model.plant.Plant`: boundary conditions per step, full model or ROM.
 
-Per step (flow m_{k+1}, speed n_k, load state held): gas faces get h = factor_region <alpha_c>(n,
-load) with T_mod (chamber) or the exhaust gas temperature (ports); water faces get h =
-alpha_ref,jacket (m / m_ref)^m with their segment's water temperature. The water warms along each
-jacket (head, block; the flow split by `water.block_flow_fraction`) from the inlet temperature,
-cylinder after cylinder: segment c's temperature is its inlet plus half its own rise, from the
-heat each segment took in the previous step (lagged by one step: the water's own capacity is not
-modelled, so this is the only coupling, and dt 10 -> 5 ms shows it is negligible).
+Per step (the pump's m_{k+1}, speed n_k, load state held): gas faces get h = factor_region
+<alpha_c>(n, load) with T_mod (chamber) or the exhaust gas temperature (ports); water faces get
+h = alpha_ref,jacket (m / m_ref)^m with their segment's water temperature, at the step's mean
+flow m = (m_k + m_{k+1}) / 2 (the pump's flow moves from m_k to m_{k+1} during the step: holding
+the end value would be a first-order lead; the trapezoidal mean keeps Crank-Nicolson second order
+in the flow). The water warms along each jacket (head, block; the flow split by
+`water.block_flow_fraction`) from the inlet temperature, cylinder after cylinder: segment c's
+temperature is its inlet plus half its own rise, from the heat each segment took in the previous
+step (lagged by one step: the water's own capacity is not modelled, so this is the only coupling,
+and dt 10 -> 5 ms shows it is negligible).
 
-The reported water temperature is the mixed outlet, T_wi + Q / (m c_pw); the heat flows are the
-Crank-Nicolson fluxes of the step (at the mid-state (T_k + T_{k+1}) / 2), so gas in = water out +
-stored exactly.
+The reported water temperature is the mixed outlet, T_wi + Q / (m c_pw) at the step's mean flow;
+the heat flows are the Crank-Nicolson fluxes of the step (at the mid-state (T_k + T_{k+1}) / 2),
+so gas in = water out + stored exactly.
 """
 
 import os
@@ -170,6 +173,7 @@ class DetailedPlant(Plant):
         )
         self._state = self.model.reset(t0)
         self._segment_heat = np.zeros(self.boundary.n_segments)
+        self._flow = None  # m_k: unknown before the first step (which then holds m_1)
         self._positions = self.model.outputs(self._state)[0]
 
     @property
@@ -182,12 +186,13 @@ class DetailedPlant(Plant):
         return self._positions.copy()
 
     def get_state(self):
-        """(model state, segment heats): copies."""
-        return self._state.copy(), self._segment_heat.copy()
+        """(model state, segment heats, last flow m_k or None): copies."""
+        return self._state.copy(), self._segment_heat.copy(), self._flow
 
     def set_state(self, state):
         """Continue from `get_state`'s value."""
         self._state, self._segment_heat = state[0].copy(), state[1].copy()
+        self._flow = state[2]
         self.model.reset(0.0)
         self._positions = self.model.outputs(self._state)[0]
 
@@ -214,7 +219,7 @@ class DetailedPlant(Plant):
             segment_heat = self.boundary.summary(
                 weighted * self.boundary.total_area - gamma * a_dot_t
             )[1]
-        self._state, self._segment_heat = state, segment_heat
+        self._state, self._segment_heat, self._flow = state, segment_heat, float(flow_kg_s)
         self._positions = self.model.outputs(state)[0]
 
     def stored_j(self):
@@ -222,10 +227,10 @@ class DetailedPlant(Plant):
         return self.model.stored_j(self._state)
 
     def step(self, flow_kg_s, speed_rpm, full_load, dt_s):
-        """One Crank-Nicolson step of the head with flow and operating point held."""
-        gamma, source = self.boundary.conditions(
-            flow_kg_s, speed_rpm, full_load, self._segment_heat
-        )
+        """One Crank-Nicolson step to the pump's m_{k+1}, op_k held (module docstring)."""
+        flow = flow_kg_s if self._flow is None else 0.5 * (self._flow + flow_kg_s)
+        self._flow = float(flow_kg_s)
+        gamma, source = self.boundary.conditions(flow, speed_rpm, full_load, self._segment_heat)
         a_dot_old = self.model.outputs(self._state)[1]
         self._state = self.model.solve(self._state, gamma, source, dt_s)
         self._positions, a_dot_new = self.model.outputs(self._state)
@@ -234,7 +239,7 @@ class DetailedPlant(Plant):
         self._segment_heat = segments
         heat_w = float(segments.sum())
         water_k = self.config.engine.inlet_water_temperature_k + heat_w / (
-            flow_kg_s * self.config.engine.water_heat_capacity_j_kg_k
+            flow * self.config.engine.water_heat_capacity_j_kg_k
         )
         return StepResult(
             float(self._positions[self._command]), water_k, heat_w, self._positions.copy(), regions

@@ -35,8 +35,11 @@ class DetailedStudy:
     def _start(self, flow_kg_s):
         self.plant.steady_start(flow_kg_s, self._mean_speed, self._mean_load)
 
-    def _flow_for(self, target_k):
-        """The constant flow whose periodic start holds the command position at the target."""
+    def start_for(self, target_k):
+        """The constant flow whose periodic start holds the command position at the target.
+
+        The plant is left at that periodic start (the last root-finding evaluation).
+        """
         pump = self.config.pump
 
         def excess(flow):
@@ -63,7 +66,7 @@ class DetailedStudy:
             )
             self._start(flow)
         else:
-            flow = self._flow_for(target_k)
+            flow = self.start_for(target_k)
         return self.loop.run(
             strategy,
             target_k=target_k,
