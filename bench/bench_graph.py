@@ -90,6 +90,43 @@ def _cpu_ticks(pids, per=None, faults=None):
     return total
 
 
+def _thread_kind(pid, tid, comm):
+    if tid == pid:
+        return 'main'
+    return 'dds' if comm.startswith('dds.') else 'other'
+
+
+def _threads(pids):
+    """{pid: {main|dds|other: [cpu ticks, voluntary context switches]}}: where a node's CPU goes.
+
+    The main thread runs the executor and every callback; Fast DDS's threads receive samples
+    (dds.shm.*, dds.udp.*) and run its timed events (dds.ev.*). A voluntary context switch is a
+    thread going to sleep: per second, the wake-ups of that thread.
+    """
+    out = {}
+    for pid in pids:
+        kinds = out.setdefault(pid, {})
+        for task in Path(f'/proc/{pid}/task').glob('*'):
+            try:
+                fields = (task / 'stat').read_text().rsplit(')', 1)[1].split()
+                comm = (task / 'comm').read_text().strip()
+                status = (task / 'status').read_text()
+            except OSError:
+                continue
+            switches = int(status.split('voluntary_ctxt_switches:')[1].split()[0])
+            entry = kinds.setdefault(_thread_kind(pid, int(task.name), comm), [0, 0])
+            entry[0] += int(fields[11]) + int(fields[12])
+            entry[1] += switches
+    return out
+
+
+def _thread_figures(before, after, hz, span):
+    """{kind: (% of one core, wake-ups/s)} per process from two _threads snapshots."""
+    return {kind: (round(100.0 * (t1 - before.get(kind, (0, 0))[0]) / hz / span, 1),
+                   round((w1 - before.get(kind, (0, 0))[1]) / span))
+            for kind, (t1, w1) in after.items()}
+
+
 def realtime_run(duration_s, controller, mode, load, cpus):
     """One real-time run; its timing from the bag, CPU and the nodes' overrun counts."""
     state = {}
@@ -99,11 +136,13 @@ def realtime_run(duration_s, controller, mode, load, cpus):
         state['pids'] = list(state['names'])
         state['per0'], state['per1'], state['flt0'], state['flt1'] = {}, {}, {}, {}
         state['cpu0'] = _cpu_ticks(state['pids'], state['per0'], state['flt0'])
+        state['thr0'] = _threads(state['pids'])
         state['steal0'] = _steal_ticks()
         state['t0'] = time.monotonic()
 
     def finished(run):
         state['cpu1'] = _cpu_ticks(state['pids'], state['per1'], state['flt1'])
+        state['thr1'] = _threads(state['pids'])
         state['steal1'] = _steal_ticks()
         state['t1'] = time.monotonic()
 
@@ -137,6 +176,9 @@ def realtime_run(duration_s, controller, mode, load, cpus):
         cpu_pct_per_node={state['names'][pid]: round(100.0 * (state['per1'].get(pid, 0) - t0)
                                                      / hz / span, 1)
                           for pid, t0 in state['per0'].items()},
+        threads_per_node={state['names'][pid]: _thread_figures(state['thr0'].get(pid, {}), kinds,
+                                                               hz, span)
+                          for pid, kinds in state['thr1'].items()},
         steal_ms_per_cpu={c: (state['steal1'][c] - v) * 1000 // hz
                           for c, v in state['steal0'].items()},
         page_faults_per_node={state['names'][pid]: [b - a for a, b in zip(f0, state['flt1'][pid])]
@@ -191,8 +233,13 @@ def _table(runs):
             f'{c} {v} ms' for c, v in sorted(r['steal_ms_per_cpu'].items())))
         print(f'  realtime {r["mode"]}: page faults during the run (minor/major): ' + ', '.join(
             f'{k} {v[0]}/{v[1]}' for k, v in sorted(r['page_faults_per_node'].items())))
-        print(f'  realtime {r["mode"]}: CPU per node: ' + ', '.join(
-            f'{k} {v}' for k, v in sorted(r['cpu_pct_per_node'].items(), key=lambda kv: -kv[1])))
+        print(f'  realtime {r["mode"]}: CPU per node, % of one core (main thread % / wake-ups '
+              f'per s, DDS threads % / wake-ups per s):')
+        for name, pct in sorted(r['cpu_pct_per_node'].items(), key=lambda kv: -kv[1]):
+            kinds = r['threads_per_node'].get(name, {})
+            main, dds = kinds.get('main', (0, 0)), kinds.get('dds', (0, 0))
+            print(f'    {name:26s} {pct:5.1f}  (main {main[0]:.1f} / {main[1]}, '
+                  f'DDS {dds[0]:.1f} / {dds[1]})')
 
 
 def main():

@@ -261,8 +261,11 @@ def run_graph(opts):
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         try:
+            # Normal priority before the stop: reaping a child runs the kernel's clean-up of its
+            # /proc entries in the reaper's context, and a launcher doing so at FIFO was seen
+            # spinning there for minutes, holding its CPU; the bag's analysis needs none either.
+            realtime.leave_off_ring()
             _stop(run, context_ok)
-            realtime.leave_off_ring()     # the launcher's analysis of the bag: normal priority
         finally:
             for sig, handler in previous.items():
                 signal.signal(sig, handler)

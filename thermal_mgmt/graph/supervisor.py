@@ -8,8 +8,13 @@ A node stuck where SIGTERM cannot end it (inside the middleware, say) must not o
 launcher either: with the first child the launcher starts a reaper, a small process (no rclpy)
 in its own session that holds the read end of a pipe only the launcher writes to. The launcher's
 death, however it dies, closes the pipe: the reaper sees EOF, gives the group GRACE_S to end
-cleanly, then SIGKILLs what is left, and exits. That bound needs neither the GIL nor rclpy's
-signal handling of any node.
+cleanly (woken by each member's exit through a pidfd, no polling), then SIGKILLs what is left,
+raises the dying processes to its real-time priority so that their exit (unmapping their
+memory) is not queued behind other load, and exits. The pipe closes only at the end of the
+launcher's own exit, so the reaper also looks at the launcher ten times a second: a pending
+SIGKILL raises the launcher's threads the same way. It runs at SCHED_FIFO REAPER_PRIORITY where
+permitted: neither the nodes' shutdown at their ladder's priorities nor other load delays it.
+That bound needs neither the GIL nor rclpy's signal handling of any node.
 """
 import os
 import signal
@@ -18,7 +23,7 @@ import sys
 import time
 from pathlib import Path
 
-from thermal_mgmt.realtime import set_parent_death_signal
+from thermal_mgmt.realtime import MAX_PRIORITY, set_parent_death_signal
 
 
 def _preexec(group, parent_pid, nice):
@@ -35,19 +40,23 @@ def _preexec(group, parent_pid, nice):
     return run
 
 
-GRACE_S = 2.0   # after the launcher's death: clean SIGTERM shutdown, then SIGKILL
+GRACE_S = 1.0   # after the launcher's death: clean SIGTERM shutdown, then SIGKILL
+# the reaper all but sleeps until the launcher dies, then must run ahead of all it kills
+REAPER_PRIORITY = MAX_PRIORITY
 
-_REAPER = """
-import os, signal, sys, time
-fd, group, grace = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
-try:   # lowest real-time priority where permitted: other load must not delay the kill
-    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+REAPER_CODE = """
+import os, select, signal, sys, time
+fd, group, priority = map(int, sys.argv[1:4])
+grace = float(sys.argv[4])
+try:   # above every node where permitted: their shutdown and other load must not delay the kill
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
 except OSError:
     pass
 
 
-def alive():
-    # a member of the group that is not a zombie (zombies wait for init to reap them)
+def members():
+    # pids of the group's live members (zombies wait for init to reap them)
+    out = []
     for pid in os.listdir('/proc'):
         try:
             with open(f'/proc/{pid}/stat', 'rb') as f:
@@ -55,21 +64,76 @@ def alive():
         except (OSError, IndexError, ValueError):
             continue
         if int(fields[2]) == group and fields[0] != b'Z':
-            return True
+            out.append(int(pid))
+    return out
+
+
+def exited(pids, timeout):
+    # True once every one of pids has exited (woken by each exit: pidfds), False at the timeout
+    poll, left = select.poll(), 0
+    for pid in pids:
+        try:
+            poll.register(os.pidfd_open(pid), select.POLLIN)
+            left += 1
+        except OSError:   # gone already
+            pass
+    end = time.monotonic() + timeout
+    while left:
+        ready = poll.poll(max(end - time.monotonic(), 0) * 1e3)
+        if not ready:
+            return False
+        for pidfd, _ in ready:
+            poll.unregister(pidfd)
+            left -= 1
+    return True
+
+
+def raise_to(pid, prio):
+    # every thread of pid to SCHED_FIFO prio: a dying process's exit runs ahead of other load
+    try:
+        for tid in os.listdir(f'/proc/{pid}/task'):
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(prio))
+    except OSError:
+        pass
+
+
+def sigkill_pending(pid):
+    # a SIGKILL not yet acted on: the process dies, but its exit (unmapping its memory) may wait
+    # for a CPU, and only its end closes the pipe
+    try:
+        with open(f'/proc/{pid}/status', 'rb') as f:
+            for line in f:
+                if line.startswith((b'SigPnd:', b'ShdPnd:')) \
+                        and int(line.split()[1], 16) >> (signal.SIGKILL - 1) & 1:
+                    return True
+    except OSError:
+        pass
     return False
 
 
-while os.read(fd, 64):
-    pass
+launcher, raised = os.getppid(), False
+pipe = select.poll()
+pipe.register(fd, select.POLLIN)
+while True:
+    if pipe.poll(100):
+        if not os.read(fd, 64):   # EOF: the launcher is gone (nothing else is ever written)
+            break
+    elif not raised and sigkill_pending(launcher):
+        raise_to(launcher, priority - 1)
+        raised = True
 end = time.monotonic() + grace
-while time.monotonic() < end:
-    if not alive():
+while True:
+    pids = members()   # again after each wait: a member may have started another process
+    if not pids:
         sys.exit(0)
-    time.sleep(0.02)
+    if not exited(pids, end - time.monotonic()):
+        break
 try:
     os.killpg(group, signal.SIGKILL)
 except ProcessLookupError:
-    pass
+    sys.exit(0)
+for pid in members():   # killed, each still has to run its exit
+    raise_to(pid, priority - 1)
 """
 
 
@@ -81,9 +145,9 @@ def start_reaper(group, grace_s=GRACE_S):
     """
     read_fd, write_fd = os.pipe()
     try:
-        proc = subprocess.Popen([sys.executable, '-S', '-c', _REAPER, str(read_fd), str(group),
-                                 str(grace_s)], pass_fds=(read_fd,), start_new_session=True,
-                                stdin=subprocess.DEVNULL)
+        proc = subprocess.Popen([sys.executable, '-S', '-c', REAPER_CODE, str(read_fd), str(group),
+                                 str(REAPER_PRIORITY), str(grace_s)], pass_fds=(read_fd,),
+                                start_new_session=True, stdin=subprocess.DEVNULL)
     finally:
         os.close(read_fd)
     return proc, write_fd
