@@ -11,9 +11,7 @@ or shutdown. A main loop or clean-up stuck for HANG_EXIT_S ends the process.
 """
 import faulthandler
 import gc
-import math
 import sys
-import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -36,24 +34,25 @@ def setup_realtime(node):
 def spin(node):
     """Run `node`'s callbacks until shutdown; a main loop stuck for HANG_EXIT_S ends the process.
 
-    An EventsExecutor driven by spin_once (its spin() busy-loops here).
+    An EventsExecutor (its spin() busy-loops here), driven by spin_until_future_complete of a
+    future that never completes: one call runs every callback of a second, where spin_once
+    returns after each (the executor's and the loop's Python per call: about 50 us of a
+    callback's 100-150 us here).
 
-    A shutdown (SIGINT/SIGTERM) wakes spin_once at once, so the timeout is long (each empty
+    A shutdown (SIGINT/SIGTERM) wakes the executor at once, so the timeout is long (each empty
     wake-up costs CPU: 0.4 % of a core per node at 20 Hz). The hang guard is faulthandler's
     watchdog thread, which needs no GIL: a node blocked inside the middleware (e.g. on a lock of
     a SIGKILLed peer) still exits, with every thread's traceback in its log, instead of
     outliving the launcher.
     """
     from rclpy.experimental import EventsExecutor
+    from rclpy.task import Future
     executor = EventsExecutor()
     executor.add_node(node)
-    armed_s = -math.inf
+    never = Future()
     while rclpy.ok():
-        now = time.monotonic()
-        if now - armed_s > 1.0:          # re-arm once a second, not per event
-            faulthandler.dump_traceback_later(HANG_EXIT_S, exit=True)
-            armed_s = now
-        executor.spin_once(timeout_sec=1.0)
+        faulthandler.dump_traceback_later(HANG_EXIT_S, exit=True)   # re-armed once a second
+        executor.spin_until_future_complete(never, timeout_sec=1.0)
 
 
 def run_until_signal(factory, args=None):
