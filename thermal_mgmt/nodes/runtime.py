@@ -36,8 +36,8 @@ def spin(node):
 
     An EventsExecutor (its spin() busy-loops here), driven by spin_until_future_complete of a
     future that never completes: one call runs every callback of a second, where spin_once
-    returns after each (the executor's and the loop's Python per call: about 50 us of a
-    callback's 100-150 us here).
+    returns after each, so that its set-up and this loop's Python ran once per callback (see
+    docs/performance.md).
 
     A shutdown (SIGINT/SIGTERM) wakes the executor at once, so the timeout is long (each empty
     wake-up costs CPU: 0.4 % of a core per node at 20 Hz). The hang guard is faulthandler's
