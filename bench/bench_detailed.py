@@ -116,7 +116,7 @@ def main():
         study = {dt: DetailedStudy(config, lap, rom, dt_s=dt) for dt in (0.01, 0.005)}
         runs = {dt: s.run('pid', target_k=430.0) for dt, s in study.items()}
         print(
-            f'dt 10 -> 5 ms, controller and plant (PID 430 K, the run's start + 1 lap): '
+            f'dt 10 -> 5 ms, controller and plant (PID 430 K, Plant.start + 1 lap): '
             f'{_largest_change(rom.position_names, runs[0.01], runs[0.005])}'
         )
         reference = study[0.01]

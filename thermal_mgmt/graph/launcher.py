@@ -261,8 +261,9 @@ def run_graph(opts):
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         try:
-            # Stopping and the analysis of the bag at normal priority: a wait4() for the nodes
-            # spun in the kernel at real-time priority here, starving its CPU (no preemption).
+            # Normal priority before the stop: reaping a child runs the kernel's clean-up of its
+            # /proc entries in the reaper's context, and a launcher doing so at FIFO was seen
+            # spinning there for minutes, holding its CPU; the bag's analysis needs none either.
             realtime.leave_off_ring()
             _stop(run, context_ok)
         finally:

@@ -14,12 +14,10 @@ Bad parameters (a UserError while the nodes are built): one line on stderr, exit
 """
 import faulthandler
 import gc
-import math
 import os
 import signal
 import sys
 import threading
-import time
 
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -40,12 +38,14 @@ class StopSignal:
 
     The executor's wait does not return to Python for a signal, and the EventsExecutor takes no
     guard conditions, so the signal's byte on a wake-up pipe lets a thread reset a cancelled
-    1 ms timer of the first node: the wait ends at once, however long its timeout.
+    1 ms timer of the first node, whose callback completes the future the loop spins on: the
+    wait ends at once, however long its timeout.
     """
 
     def __init__(self):
         self.stopped = False
         self._timer = None
+        self._future = None
         self._read_fd, write_fd = os.pipe()
         os.set_blocking(write_fd, False)
         signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
@@ -62,11 +62,20 @@ class StopSignal:
             if self._timer is not None:
                 self._timer.reset()
 
-    def watch(self, node):
-        """Wake `node`'s executor on a signal (a timer on the steady clock, idle until then)."""
-        self._timer = node.create_timer(1e-3, lambda: self._timer.cancel(),
-                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+    def _fire(self):
         self._timer.cancel()
+        if self.stopped and not self._future.done():
+            self._future.set_result(True)
+
+    def watch(self, node):
+        """The future a signal completes, in `node`'s executor (a steady-clock timer, idle)."""
+        from rclpy.task import Future
+        self._future = Future()
+        self._timer = node.create_timer(1e-3, self._fire,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if not self.stopped:   # a signal before this point: the timer fires at once
+            self._timer.cancel()
+        return self._future
 
 
 def setup_realtime(nodes):
@@ -85,25 +94,23 @@ def setup_realtime(nodes):
 def spin(*nodes, stop=None):
     """Run the nodes' callbacks until `stop` (a StopSignal) or shutdown; a hang ends the process.
 
-    An EventsExecutor driven by spin_once (its spin() busy-loops here). A signal or shutdown
-    wakes spin_once at once, so the timeout is long (each empty wake-up costs CPU). The hang
-    guard is faulthandler's watchdog thread, which needs no GIL: a node blocked inside the
-    middleware (e.g. on a lock of a SIGKILLed peer) still exits, with every thread's traceback
-    in its log, instead of outliving the launcher.
+    An EventsExecutor (its spin() busy-loops here), driven by spin_until_future_complete of the
+    stop's future: one call runs every callback of a second, where spin_once returns after each,
+    so that its set-up and this loop's Python ran once per callback (see docs/performance.md).
+    A signal completes the future at once, so the timeout is long (each empty wake-up costs
+    CPU). The hang guard is faulthandler's watchdog thread, which needs no GIL: a node blocked
+    inside the middleware (e.g. on a lock of a SIGKILLed peer) still exits, with every thread's
+    traceback in its log, instead of outliving the launcher.
     """
     from rclpy.experimental import EventsExecutor
+    from rclpy.task import Future
     executor = EventsExecutor()
     for node in nodes:
         executor.add_node(node)
-    if stop is not None:
-        stop.watch(nodes[0])
-    armed_s = -math.inf
-    while rclpy.ok() and not (stop is not None and stop.stopped):
-        now = time.monotonic()
-        if now - armed_s > 1.0:          # re-arm once a second, not per event
-            faulthandler.dump_traceback_later(HANG_EXIT_S, exit=True)
-            armed_s = now
-        executor.spin_once(timeout_sec=1.0)
+    done = stop.watch(nodes[0]) if stop is not None else Future()
+    while rclpy.ok() and not done.done():
+        faulthandler.dump_traceback_later(HANG_EXIT_S, exit=True)   # re-armed once a second
+        executor.spin_until_future_complete(done, timeout_sec=1.0)
 
 
 def close_nodes(nodes):
