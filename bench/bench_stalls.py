@@ -16,7 +16,9 @@ first cause that holds:
 - `other_realtime`: a real-time thread of another process ran >= 1 ms on the ring's CPUs;
 - `normal_task`: a SCHED_OTHER thread ran >= 2 ms there (real-time throttling: the kernel keeps
   5 % of each second for normal tasks, or a normal task inside a non-preemptible kernel path);
-- `graph`: the graph's own threads held the CPU (a node busy past its period);
+- `graph`: the graph's own threads held the CPU for most of the window (a node busy past its
+  period);
+- `idle`: the ring's CPUs were idle for most of it (a wake-up that came late);
 - `unexplained`: none of these (no perf: every window that is not steal).
 Prints the count of windows and of missed periods per cause.
 """
@@ -39,7 +41,7 @@ from thermal_mgmt import analysis, realtime  # noqa: E402
 from thermal_mgmt.graph.launcher import RunOptions, run_graph  # noqa: E402
 
 PERIOD_S = 0.01
-CAUSES = ('steal', 'other_realtime', 'normal_task', 'graph', 'unexplained')
+CAUSES = ('steal', 'other_realtime', 'normal_task', 'graph', 'idle', 'unexplained')
 # the sampler: FIFO 90 where permitted, /proc/stat's per-CPU steal (USER_HZ ticks) every 2 ms
 _SAMPLER = '''import os, sys, time
 out, end = open(sys.argv[1], 'w'), float(sys.argv[2])
@@ -80,7 +82,7 @@ def _steal(path, cpus):
 
 
 def _segments(perf_data, ours):
-    """[(start, end, cls, pid)] of who ran on the recorded CPUs; cls graph, other_rt, normal."""
+    """[(start, end, cls, pid)] of who ran on the recorded CPUs: graph, other_rt, normal, idle."""
     text = subprocess.run(['perf', 'script', '-i', perf_data, '-F', 'cpu,pid,time,trace'],
                           capture_output=True, text=True).stdout
     last = {}
@@ -94,9 +96,10 @@ def _segments(perf_data, ours):
         prio = int(trace.split('prev_prio=')[1].split()[0])
         start = last.get(cpu)
         last[cpu] = t
-        if start is None or pid == 0:
+        if start is None:
             continue
-        cls = 'graph' if pid in ours else ('other_rt' if prio < 100 else 'normal')
+        cls = ('idle' if pid == 0 else 'graph' if pid in ours else
+               'other_rt' if prio < 100 else 'normal')
         segs.append((start, t, cls, pid))
     return segs
 
@@ -117,7 +120,7 @@ def attribute(windows, offset_s, steal, segs, names=None):
         if steal_ms[j] > steal_ms[i]:
             cause = 'steal'
         elif segs:
-            held = {'graph': 0.0, 'other_rt': 0.0, 'normal': 0.0}
+            held = {'graph': 0.0, 'other_rt': 0.0, 'normal': 0.0, 'idle': 0.0}
             by_pid = {}
             for s0, s1, cls, pid in segs[max(np.searchsorted(starts, a - 1.0), 0):
                                          np.searchsorted(starts, b)]:
@@ -127,7 +130,8 @@ def attribute(windows, offset_s, steal, segs, names=None):
                     by_pid[pid] = by_pid.get(pid, 0.0) + share
             cause = ('other_realtime' if held['other_rt'] >= 0.001 else
                      'normal_task' if held['normal'] >= 0.002 else
-                     'graph' if held['graph'] > 0 else 'unexplained')
+                     'graph' if held['graph'] >= held['idle'] and held['graph'] > 0 else
+                     'idle' if held['idle'] > 0 else 'unexplained')
         else:
             cause = 'unexplained'
         out[cause][0] += 1

@@ -12,7 +12,9 @@ from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.detailed.loop import PlantLoop
 from thermal_mgmt.model.metrics import heat_saving
 
-MATCH_TOLERANCE_K = 1e-3  # --match-max on the detailed plant: the target to this, K
+# --match-max on the detailed plant: the target to this, K (with the PID in the loop the lap's
+# maximum moves by up to ~10 K per K of target)
+MATCH_TOLERANCE_K = 1e-5
 
 
 class DetailedStudy:
