@@ -137,6 +137,7 @@ def _spin_until(executor, predicate, timeout_s):
 def _child(members, n, flags):
     """Ring members (node indices, 'sink') in one process, until SIGTERM."""
     import rclpy
+    from rclpy._rclpy_pybind11 import RCLError
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
     rclpy.init()
@@ -148,6 +149,8 @@ def _child(members, n, flags):
         while rclpy.ok():
             executor.spin_once(timeout_sec=1.0)
     except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RCLError:   # a message still in flight when SIGTERM shut the context down
         pass
     finally:
         rclpy.try_shutdown()
