@@ -40,6 +40,7 @@ from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64
 
 from thermal_mgmt import paths, topics
+from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.plant import make_plant
 from thermal_mgmt.nodes import common
 from thermal_mgmt.nodes.lap_player import declared_lap
@@ -83,8 +84,8 @@ class EnginePlant(common.GraphNode):
             description="take the lap from this bag ('': lap_file)",
             read_only=True))
         self.rate = float(self.get_parameter('rate').value)
-        if not self.rate > 0:
-            raise ValueError('rate must be > 0')
+        if not self.rate > 0:   # the range admits 0, which the clock cannot run at
+            raise UserError(f'{self.get_name()}: parameter rate = {self.rate}: must be > 0')
         self.steps = int(self.get_parameter('steps').value)
         self.publish_clock = bool(self.get_parameter('publish_clock').value)
         self.answer_timeout_s = float(self.get_parameter('answer_timeout_s').value)
