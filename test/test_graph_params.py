@@ -23,7 +23,8 @@ def _node(params_file, *args):
 
 
 @pytest.mark.parametrize('section, text, needle', [
-    ('engine_plant', 'rate: -1.0', 'parameter rate = -1.0: must be a number >= 0'),
+    ('engine_plant', 'rate: -1.0', 'parameter rate = -1.0: must be a number > 0'),
+    ('engine_plant', 'rate: 0.0', 'parameter rate = 0.0: must be a number > 0'),
     ('engine_plant', 'steps: 2.0', 'parameter steps = 2.0: must be an integer >= 0'),
     ('engine_plant', 'plant: 3', 'parameter plant = 3: must be a string'),
     ('/**', 'control: {pid: {kp_kg_k_s: 1.0}}',

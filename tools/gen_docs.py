@@ -231,7 +231,9 @@ def _descriptor_text(descriptor, func):
                 if isinstance(rng, ast.Call):
                     bounds = {k.arg: ast.unparse(k.value).removeprefix('math.')
                               .removeprefix('common.') for k in rng.keywords}
-                    if 'from_value' in bounds or 'to_value' in bounds:
+                    if bounds.get('from_value') == 'ulp(0.0)' and bounds.get('to_value') == 'inf':
+                        parts.append('range > 0')
+                    elif 'from_value' in bounds or 'to_value' in bounds:
                         parts.append(f'range {bounds.get("from_value", "?")}..'
                                      f'{bounds.get("to_value", "?")}')
         elif kw.arg == 'read_only' and isinstance(kw.value, ast.Constant) and kw.value.value:

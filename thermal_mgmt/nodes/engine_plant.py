@@ -40,7 +40,6 @@ from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64
 
 from thermal_mgmt import paths, topics
-from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.plant import make_plant
 from thermal_mgmt.nodes import common
 from thermal_mgmt.nodes.lap_player import declared_lap
@@ -57,7 +56,8 @@ class EnginePlant(common.GraphNode):
         super().__init__(node_name, **kwargs)
         self.declare_parameter('rate', 1.0, ParameterDescriptor(
             description='simulated s per wall s (lock-step: ignored)',
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
+            # > 0: the smallest positive float is the closed range's low end
+            floating_point_range=[FloatingPointRange(from_value=math.ulp(0.0), to_value=math.inf)],
             read_only=True))
         self.declare_parameter('steps', 0, ParameterDescriptor(
             description='control periods to run (0: forever)',
@@ -84,8 +84,6 @@ class EnginePlant(common.GraphNode):
             description="take the lap from this bag ('': lap_file)",
             read_only=True))
         self.rate = float(self.get_parameter('rate').value)
-        if not self.rate > 0:   # the range admits 0, which the clock cannot run at
-            raise UserError(f'{self.get_name()}: parameter rate = {self.rate}: must be > 0')
         self.steps = int(self.get_parameter('steps').value)
         self.publish_clock = bool(self.get_parameter('publish_clock').value)
         self.answer_timeout_s = float(self.get_parameter('answer_timeout_s').value)
