@@ -100,3 +100,31 @@ def test_run_time_changes_refused_by_range_widened_from_integers(tmp_path):
             rclpy.shutdown()
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(20) == 0, proc.stderr.read()
+
+
+def test_mechanical_pump_alone_calibrates_on_the_declared_lap():
+    """No ratio given: the node calibrates on its lap, whose maximum is then the reference."""
+    import re
+
+    from thermal_mgmt.model.lap import load_lap
+    from thermal_mgmt.model.params import load_config
+    from thermal_mgmt.model.simulate import Simulator
+    from thermal_mgmt.paths import default_config_path, default_lap_path
+    proc = subprocess.Popen([sys.executable, '-m', 'thermal_mgmt.nodes.mechanical_pump'],
+                            stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        found = None
+        for line in proc.stderr:
+            found = re.search(r'calibrated ratio (\S+) kg/s/rpm', line)
+            if found:
+                break
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.communicate(timeout=20)
+    assert found, 'the node logged no calibrated ratio'
+    config = load_config(default_config_path())
+    run = Simulator(config, load_lap(default_lap_path())).run(
+        'mechanical', ratio=float(found.group(1)))
+    # the log's 6 significant digits move the maximum by well under 0.05 K
+    assert run.metrics['max_temperature_k'] == pytest.approx(
+        config.control.reference_max_temperature_k, abs=0.05)

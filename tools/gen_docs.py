@@ -262,6 +262,23 @@ def _default_text(resolver, module, expr):
     return ast.unparse(expr)
 
 
+def _declaring_functions(modules, module, cls):
+    """A class's methods and the module-level functions they call, e.g. `helper(self)`.
+
+    Such a helper may declare parameters for the node (lap_player.declare_lap_parameters).
+    """
+    methods = [f for f in cls.body if isinstance(f, ast.FunctionDef)]
+    helpers = []
+    for call in (c for f in methods for c in ast.walk(f)):
+        if not (isinstance(call, ast.Call) and isinstance(call.func, ast.Name)):
+            continue
+        source, name = module.names.get(call.func.id, (module.name, call.func.id))
+        other = modules.get(source)
+        helpers += [f for f in (other.tree.body if other else ())
+                    if isinstance(f, ast.FunctionDef) and f.name == name and f not in helpers]
+    return methods + helpers
+
+
 def parameter_table(modules):
     """Every literally named parameter the package's classes declare, by class."""
     resolver = Resolver(modules)
@@ -269,7 +286,7 @@ def parameter_table(modules):
              '|---|---|---|---|---|---|']
     for module in modules.values():
         for cls, node_name in _classes(module):
-            for func in (f for f in cls.body if isinstance(f, ast.FunctionDef)):
+            for func in _declaring_functions(modules, module, cls):
                 for call in ast.walk(func):
                     if not (isinstance(call, ast.Call) and isinstance(call.func, ast.Attribute)
                             and call.func.attr == 'declare_parameter' and call.args

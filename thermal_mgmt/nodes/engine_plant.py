@@ -39,10 +39,10 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64
 
-from thermal_mgmt import paths, topics
+from thermal_mgmt import topics
 from thermal_mgmt.model.plant import make_plant
 from thermal_mgmt.nodes import common
-from thermal_mgmt.nodes.lap_player import declared_lap
+from thermal_mgmt.nodes.lap_player import declare_lap_parameters, declared_lap
 
 SPEED, LOAD, FLOW = 'speed', 'load', 'flow'
 
@@ -77,12 +77,7 @@ class EnginePlant(common.GraphNode):
         self.declare_parameter('plant', 'lumped', ParameterDescriptor(
             description='plant model: lumped or detailed',
             read_only=True))
-        self.declare_parameter('lap_file', str(paths.default_lap_path()), ParameterDescriptor(
-            description='lap CSV the plant starts on (the lap player plays the same)',
-            read_only=True))
-        self.declare_parameter('replay_bag', '', ParameterDescriptor(
-            description="take the lap from this bag ('': lap_file)",
-            read_only=True))
+        declare_lap_parameters(self)   # the lap the plant starts on (the player's)
         self.rate = float(self.get_parameter('rate').value)
         self.steps = int(self.get_parameter('steps').value)
         self.publish_clock = bool(self.get_parameter('publish_clock').value)

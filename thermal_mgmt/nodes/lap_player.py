@@ -28,6 +28,16 @@ from thermal_mgmt.model import lap as lapmod
 from thermal_mgmt.nodes import common
 
 
+def declare_lap_parameters(node):
+    """Declare `lap_file` and `replay_bag`: the one lap of a run, for every node that needs it."""
+    node.declare_parameter('lap_file', str(paths.default_lap_path()), ParameterDescriptor(
+        description='lap CSV (time s, speed rpm, load state)',
+        read_only=True))
+    node.declare_parameter('replay_bag', '', ParameterDescriptor(
+        description="take the lap from this bag ('': lap_file)",
+        read_only=True))
+
+
 def declared_lap(node):
     """The lap a node's declared `lap_file` / `replay_bag` parameters name (steps checked).
 
@@ -50,12 +60,7 @@ class LapPlayer(common.GraphNode):
 
     def __init__(self, node_name='lap_player', **kwargs):
         super().__init__(node_name, **kwargs)
-        self.declare_parameter('lap_file', str(paths.default_lap_path()), ParameterDescriptor(
-            description='lap CSV (time s, speed rpm, load state)',
-            read_only=True))
-        self.declare_parameter('replay_bag', '', ParameterDescriptor(
-            description="take the lap from this bag ('': lap_file)",
-            read_only=True))
+        declare_lap_parameters(self)
         self.lap = declared_lap(self)
         self.declare_parameter('steps', 0, ParameterDescriptor(
             description='control periods to play (0: forever)',

@@ -13,10 +13,11 @@ import time
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from std_msgs.msg import Float64
 
-from thermal_mgmt import paths, topics
+from thermal_mgmt import topics
 from thermal_mgmt.graph.candidates import calibrated_ratio
 from thermal_mgmt.model import physics
 from thermal_mgmt.nodes import common
+from thermal_mgmt.nodes.lap_player import declare_lap_parameters, declared_lap
 
 
 class MechanicalPump(common.GraphNode):
@@ -28,16 +29,12 @@ class MechanicalPump(common.GraphNode):
             description='candidate name of the flow command topic',
             read_only=True))
         self.declare_parameter('ratio_kg_s_rpm', 0.0, ParameterDescriptor(
-            description='kg/s per rpm (0: calibrate on lap_file at start)',
+            description='kg/s per rpm (0: calibrate on the lap at start)',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)]))
-        self.declare_parameter('lap_file', str(paths.default_lap_path()), ParameterDescriptor(
-            description='lap CSV for the calibration',
-            read_only=True))
+        declare_lap_parameters(self)   # the lap of the calibration
         self.ratio = float(self.get_parameter('ratio_kg_s_rpm').value)
         if not self.ratio > 0:
-            from thermal_mgmt.model.lap import load_lap
-            self.ratio = calibrated_ratio(self.config,
-                                          load_lap(self.get_parameter('lap_file').value))
+            self.ratio = calibrated_ratio(self.config, declared_lap(self))
             self.get_logger().info(f'calibrated ratio {self.ratio:.6g} kg/s/rpm')
         self.name = self.get_parameter('candidate').value
         self._pub = self.create_publisher(Float64, topics.candidate_command_topic(self.name),
