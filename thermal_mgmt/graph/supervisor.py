@@ -10,10 +10,13 @@ in its own session that holds the read end of a pipe only the launcher writes to
 death, however it dies, closes the pipe: the reaper sees EOF, gives the group GRACE_S to end
 cleanly (woken by each member's exit through a pidfd, no polling), then SIGKILLs what is left,
 raises the dying processes to its real-time priority so that their exit (unmapping their
-memory) is not queued behind other load, and exits. The pipe closes only at the end of the
-launcher's own exit, so the reaper also looks at the launcher ten times a second: a pending
-SIGKILL raises the launcher's threads the same way. It runs at SCHED_FIFO REAPER_PRIORITY where
-permitted: neither the nodes' shutdown at their ladder's priorities nor other load delays it.
+memory) is not queued behind other load, and exits once they are gone. One still there after
+DEMOTE_S goes back to SCHED_OTHER at nice -20: an exit that waits in the kernel for a
+lower-priority task on its CPU must not hold that CPU at real-time priority. The pipe closes
+only at the end of the launcher's own exit, so the reaper also looks at the launcher ten times
+a second: a pending SIGKILL raises the launcher's threads the same way (demoted after
+DEMOTE_S too). It runs at SCHED_FIFO REAPER_PRIORITY where permitted: neither the nodes'
+shutdown at their ladder's priorities nor other load delays it.
 That bound needs neither the GIL nor rclpy's signal handling of any node.
 """
 import os
@@ -41,13 +44,14 @@ def _preexec(group, parent_pid, nice):
 
 
 GRACE_S = 1.0   # after the launcher's death: clean SIGTERM shutdown, then SIGKILL
+DEMOTE_S = 1.0  # a raised dying process still there after this goes back to SCHED_OTHER
 # the reaper all but sleeps until the launcher dies, then must run ahead of all it kills
 REAPER_PRIORITY = MAX_PRIORITY
 
 REAPER_CODE = """
 import os, select, signal, sys, time
 fd, group, priority = map(int, sys.argv[1:4])
-grace = float(sys.argv[4])
+grace, demote_s = map(float, sys.argv[4:6])
 try:   # above every node where permitted: their shutdown and other load must not delay the kill
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
 except OSError:
@@ -97,6 +101,17 @@ def raise_to(pid, prio):
         pass
 
 
+def demote(pid):
+    # back to SCHED_OTHER at nice -20: an exit that spins in the kernel waiting for work of a
+    # lower-priority task on its CPU (d_invalidate did, for 19 minutes) lets that task run
+    try:
+        for tid in os.listdir(f'/proc/{pid}/task'):
+            os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+            os.setpriority(os.PRIO_PROCESS, int(tid), -20)
+    except OSError:
+        pass
+
+
 def sigkill_pending(pid):
     # a SIGKILL not yet acted on: the process dies, but its exit (unmapping its memory) may wait
     # for a CPU, and only its end closes the pipe
@@ -111,16 +126,19 @@ def sigkill_pending(pid):
     return False
 
 
-launcher, raised = os.getppid(), False
+launcher, raised = os.getppid(), None
 pipe = select.poll()
 pipe.register(fd, select.POLLIN)
 while True:
     if pipe.poll(100):
         if not os.read(fd, 64):   # EOF: the launcher is gone (nothing else is ever written)
             break
-    elif not raised and sigkill_pending(launcher):
+    elif raised is None and sigkill_pending(launcher):
         raise_to(launcher, priority - 1)
-        raised = True
+        raised = time.monotonic()
+    elif raised and time.monotonic() - raised > demote_s:
+        demote(launcher)
+        raised = 0.0   # done: neither raised nor demoted again
 end = time.monotonic() + grace
 while True:
     pids = members()   # again after each wait: a member may have started another process
@@ -132,8 +150,12 @@ try:
     os.killpg(group, signal.SIGKILL)
 except ProcessLookupError:
     sys.exit(0)
-for pid in members():   # killed, each still has to run its exit
+killed = members()
+for pid in killed:   # each still has to run its exit
     raise_to(pid, priority - 1)
+if not exited(killed, demote_s):
+    for pid in members():
+        demote(pid)
 """
 
 
@@ -146,7 +168,8 @@ def start_reaper(group, grace_s=GRACE_S):
     read_fd, write_fd = os.pipe()
     try:
         proc = subprocess.Popen([sys.executable, '-S', '-c', REAPER_CODE, str(read_fd), str(group),
-                                 str(REAPER_PRIORITY), str(grace_s)], pass_fds=(read_fd,),
+                                 str(REAPER_PRIORITY), str(grace_s), str(DEMOTE_S)],
+                                pass_fds=(read_fd,),
                                 start_new_session=True, stdin=subprocess.DEVNULL)
     finally:
         os.close(read_fd)
