@@ -137,3 +137,35 @@ def test_pure_modules_load_no_ros():
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=30, cwd=os.path.dirname(os.path.dirname(__file__)))
     assert out.returncode == 0 and out.stdout.strip() == '[]', out.stdout + out.stderr
+
+
+_PLACED_NODE = """
+import os, signal, sys, threading
+import rclpy.node
+from thermal_mgmt.nodes import runtime
+
+class Probe(rclpy.node.Node):
+    def close(self):   # the policy of every thread while the process closes
+        tids = os.listdir('/proc/self/task')
+        with open(sys.argv[1], 'w') as out:
+            out.write(' '.join(str(os.sched_getscheduler(int(t))) for t in tids))
+
+def make():
+    node = Probe('placed_probe')
+    # placed at FIFO from outside, as the launcher places the recorder
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(5))
+    threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGTERM)).start()
+    return [node]
+
+sys.exit(runtime.run(make))
+"""
+
+
+def test_a_process_placed_at_fifo_closes_at_normal_priority(tmp_path):
+    """Not only nodes that set up real time themselves: the close runs at SCHED_OTHER."""
+    out = tmp_path / 'policies'
+    proc = subprocess.run([sys.executable, '-c', _PLACED_NODE, str(out)], timeout=60,
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    policies = {int(p) for p in out.read_text().split()}
+    assert policies == {os.SCHED_OTHER}, policies

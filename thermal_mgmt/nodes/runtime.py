@@ -132,10 +132,10 @@ def run(make_nodes, args=None):
     """The process's life: `make_nodes()` (a list), spin until a signal, close; the exit code."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopSignal()
-    nodes, code, setup = [], 0, None
+    nodes, code = [], 0
     try:
         nodes = list(make_nodes())
-        setup = setup_realtime(nodes)
+        setup_realtime(nodes)
         # Everything built so far lives as long as the nodes: keep it out of the cyclic GC, whose
         # full collections would otherwise scan it all (a pause of milliseconds, a late step).
         gc.collect()
@@ -148,9 +148,10 @@ def run(make_nodes, args=None):
         code = 2
     finally:
         faulthandler.dump_traceback_later(HANG_EXIT_S, exit=True)   # clean-up may hang too
-        if setup is not None and setup.fifo:
-            # The end is not time-critical, and on this non-preemptible kernel a system call that
-            # spins at real-time priority can keep a CPU from the very task it waits for.
+        if os.sched_getscheduler(0) != os.SCHED_OTHER:
+            # Set by the node itself or placed by the launcher (the recorder): the end is not
+            # time-critical, and on this non-preemptible kernel a system call that spins at
+            # real-time priority can keep a CPU from the very task it waits for.
             realtime.set_threads(os.SCHED_OTHER, 0)
         try:
             close_nodes(nodes)
