@@ -28,6 +28,8 @@ Measured, all in this one run (the machine is shared and noisy, so compare ratio
    processes (median of 3), and which heavy packages building the parser imports (none should).
 """
 import argparse
+import json
+import math
 import os
 import resource
 import statistics
@@ -39,12 +41,11 @@ import tracemalloc
 import types
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
-from thermal_mgmt.model import kernel, physics, pid  # noqa: E402
-from thermal_mgmt.model.kernel import FF_PID, MECHANICAL, PID  # noqa: E402
+from thermal_mgmt.model import kernel  # noqa: E402
 
 TARGET_K = 407.0
 DT_S = 0.01
@@ -84,56 +85,78 @@ def cold_jit():
         return times
 
 
-# The previous Monte Carlo kernel: `kernel.run_sets` with the previous step of a chunk
-# (`_advance_previous`: the strategy tested inside the set loop) and numba's default (Python)
-# error model, in the kernel and in the physics and PID it calls; not cached.
-_PREVIOUS_LAWS = dict(kernel._compile(physics, error_model='python'),
-                      **kernel._compile(pid, error_model='python'))
-_pid_step = _PREVIOUS_LAWS['pid_step']
-_plant_step = _PREVIOUS_LAWS['plant_step']
-_pump_advance = _PREVIOUS_LAWS['pump_advance']
-_mechanical_flow = _PREVIOUS_LAWS['mechanical_flow']
-
-
-@njit
-def _advance_previous(strategy, mode, k, speed, alpha_c, act, target, feedforward, dt, ratio,
-                      eng, pmp, decay, kp, ki, kd, filter_s, tracking_s, temperature, flow,
-                      previous, filtered, integral, current, heat):
-    # `current` is the chunk's T_k copy of the previous run_sets (it passes a scratch array now)
-    ff = feedforward[k] if strategy == FF_PID else 0.0
-    fixed = _mechanical_flow(speed[k], ratio) if strategy == MECHANICAL else feedforward[k]
-    pid_law = strategy == PID or strategy == FF_PID
-    for b in range(temperature.size):
-        now = temperature[b]
-        command = fixed
-        if pid_law:
-            command, integral[b], filtered[b], _, _, _ = _pid_step(
-                integral[b], previous[b], filtered[b], True, target[k], now, ff, dt, kp[b],
-                ki[b], kd[b], filter_s[b], mode, tracking_s[b], pmp[1], pmp[2])
-        flow[b] = _pump_advance(flow[b], command, decay, pmp[1], pmp[2])
-        temperature[b], _, heat[b] = _plant_step(
-            now, flow[b], alpha_c[k], act[k], dt,
-            eng[0], eng[1], eng[2], eng[3], eng[4], eng[5], eng[6], eng[7])
-        previous[b] = now
-        current[b] = now
-
-
+# The previous Monte Carlo kernel: `kernel.run_sets` with libm's scalar pow and exp in the plant
+# step (`kernel._plant_step`, what the single runs use) instead of `vector_math`'s; not cached.
 def previous_run_sets(*args):
     """`kernel.run_sets` (same arguments and columns) with the previous kernel (see above)."""
     global _previous
     if _previous is None:
-        scope = dict(vars(kernel), _advance_sets=_advance_previous,
-                     _pump_decay=_PREVIOUS_LAWS['pump_decay'],
-                     _hydraulic_power_w=_PREVIOUS_LAWS['hydraulic_power_w'],
-                     _start_bias=_PREVIOUS_LAWS['start_bias'])
-        scope['_initial_integral'] = njit(types.FunctionType(
-            kernel._initial_integral.py_func.__code__, scope))
-        _previous = njit(parallel=True)(types.FunctionType(kernel.run_sets.py_func.__code__,
-                                                           scope, 'previous_run_sets'))
+        scope = dict(vars(kernel), _plant_step_sets=kernel._plant_step)
+        scope['_advance_sets'] = njit(error_model='numpy')(types.FunctionType(
+            kernel._advance_sets.py_func.__code__, scope, '_advance_previous'))
+        _previous = njit(parallel=True, error_model='numpy')(types.FunctionType(
+            kernel.run_sets.py_func.__code__, scope, 'previous_run_sets'))
     return _previous(*args)
 
 
 _previous = None
+
+
+@njit(parallel=True, error_model='numpy')
+def reference_loop(kp, ki, kd, alpha_c, act, target, dt, eng, pmp, state0, decay):
+    """Issue 9's yardstick: a plain loop with the model's power law and exponential per set and
+    step, sets innermost (256 per task) so that it vectorises; PID on the measurement, pump lag,
+    exact exponential plant step. Returns the lap mean temperature of every set."""
+    capacity, chi, reference_htc, reference_flow, exponent = eng[0], eng[1], eng[2], eng[3], eng[4]
+    inlet, low, high = eng[7], pmp[1], pmp[2]
+    n_sets = kp.size
+    out = np.empty(n_sets)
+    for chunk in prange((n_sets + 255) // 256):
+        first = chunk * 256
+        size = min(256, n_sets - first)
+        temperature = np.full(size, state0[0])
+        previous = np.full(size, state0[0])
+        flow = np.full(size, state0[1])
+        integral = np.full(size, state0[1])
+        total = np.zeros(size)
+        for k in range(alpha_c.size):
+            gas = chi * alpha_c[k]
+            for b in range(size):
+                error = target[k] - temperature[b]
+                integral[b] += ki[first + b] * error * dt
+                command = (kp[first + b] * error + integral[b]
+                           + kd[first + b] * (previous[b] - temperature[b]) / dt)
+                command = min(max(command, low), high)
+                flow[b] = command + (flow[b] - command) * decay
+                water = reference_htc * (flow[b] / reference_flow) ** exponent
+                conductance = gas + water
+                steady = (gas * act[k] + water * inlet) / conductance
+                previous[b] = temperature[b]
+                total[b] += temperature[b]
+                temperature[b] = steady + (temperature[b] - steady) * math.exp(
+                    -conductance * (dt / capacity))
+        for b in range(size):
+            out[first + b] = total[b] / alpha_c.size
+    return out
+
+
+def whole_command(root, sets, laps):
+    """`thermal-mgmt montecarlo` of the tree at `root` in a fresh process: (wall, CPU, elapsed_s).
+
+    CPU is user + system of the process and its children (the figure processes).
+    """
+    with tempfile.TemporaryDirectory() as out:
+        children = resource.getrusage(resource.RUSAGE_CHILDREN)
+        wall = time.perf_counter()
+        proc = subprocess.run([sys.executable, '-m', 'thermal_mgmt.cli', 'montecarlo',
+                               '--samples', str(sets), '--laps', str(laps), '--target',
+                               str(TARGET_K), '--out', os.path.join(out, 'mc'), '--json'],
+                              capture_output=True, text=True, check=True, cwd=root,
+                              env=dict(os.environ, PYTHONPATH=root))
+        wall = time.perf_counter() - wall
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = after.ru_utime - children.ru_utime + after.ru_stime - children.ru_stime
+    return wall, cpu, json.loads(proc.stdout)['elapsed_s']
 
 
 def maxrss_mib():
@@ -196,6 +219,13 @@ def main():
     parser.add_argument('--sets', type=int, default=10_000)
     parser.add_argument('--baseline-sets', type=int, default=3)
     parser.add_argument('--repeats', type=int, default=30)
+    parser.add_argument('--kernel-repeats', type=int, default=2,
+                        help='timed runs of each Monte Carlo kernel (best counts)')
+    parser.add_argument('--command-repeats', type=int, default=2,
+                        help='timed runs of each whole montecarlo command (best counts)')
+    parser.add_argument('--before', metavar='REV',
+                        help='also time the whole command of git revision REV (exported to a '
+                             'temporary directory), alternating with this tree')
     parser.add_argument('--cold-jit', action='store_true',
                         help='also time compile and cache load in fresh processes')
     args = parser.parse_args()
@@ -271,40 +301,70 @@ def main():
            / (args.sets * steps) * 1e9, 'ns')
     sets = studies.gain_sets(box, config.control.pid)
     inputs = (kernel.PID, state0, sim.speed_rpm, sim.alpha_c, sim.act, targets, ff, DT_S, 0.0)
+    kp, ki, kd = (np.ascontiguousarray(box[:, j]) for j in range(3))
+    plain = (kp, ki, kd, sim.alpha_c, sim.act, targets, DT_S, sim._eng, sim._pmp, state0,
+             math.exp(-DT_S / config.pump.time_constant_s))
+    runs = {'current': lambda: kernel.run_sets(*inputs, sets, sim._eng, sim._pmp, sim._hyd, 0,
+                                               steps),
+            'previous': lambda: previous_run_sets(*inputs, sets, sim._eng, sim._pmp, sim._hyd,
+                                                  0, steps),
+            'plain loop': lambda: reference_loop(*plain)}
     previous_run_sets(*inputs, sets[:8], sim._eng, sim._pmp, sim._hyd, 0, steps)   # compile
+    reference_loop(*(a[:8] if a is kp or a is ki or a is kd else a for a in plain))
     timed = {}
-    for name in ('current', 'previous', 'current', 'previous'):
-        run = kernel.run_sets if name == 'current' else previous_run_sets
-        wall, cpu = time.perf_counter(), time.process_time()
-        metrics = run(*inputs, sets, sim._eng, sim._pmp, sim._hyd, 0, steps)
-        timed.setdefault(name, []).append((time.perf_counter() - wall,
-                                           time.process_time() - cpu, metrics))
-    for name, runs in timed.items():
-        report(f'kernel {name}, {args.sets} sets: best wall', min(r[0] for r in runs), 's')
-        report(f'kernel {name}: best process CPU', min(r[1] for r in runs), 's')
-    ratio = min(r[1] for r in timed['current']) / min(r[1] for r in timed['previous'])
-    report('CPU time current / previous', ratio, 'x')
+    for _ in range(args.kernel_repeats):
+        for name, run in runs.items():
+            wall, cpu = time.perf_counter(), time.process_time()
+            metrics = run()
+            timed.setdefault(name, []).append((time.perf_counter() - wall,
+                                               time.process_time() - cpu, metrics))
+    best = {name: (min(r[0] for r in runs), min(r[1] for r in runs))
+            for name, runs in timed.items()}
+    for name, (wall, cpu) in best.items():
+        report(f'kernel {name}, {args.sets} sets x 1 lap: best wall', wall, 's')
+        report(f'kernel {name}: best process CPU', cpu, 's')
+    plain_wall = best['plain loop'][0]
+    for name in ('current', 'previous'):
+        report(f'kernel {name} / plain loop, wall', best[name][0] / plain_wall, 'x',
+               f'(target <= {2.0 / 1.45:.2f}x: 2.0 s / 1.45 s)' if name == 'current' else '')
+    report('  target for this machine now: 2.0 s x plain loop / 1.45 s', plain_wall * 2.0 / 1.45,
+           's')
     current, previous = timed['current'][0][2], timed['previous'][0][2]
     same_nan = np.array_equal(np.isnan(current), np.isnan(previous))
     difference = np.nanmax(np.abs(current - previous)) if same_nan else np.inf
     report('  max |difference| of the metrics, current vs previous', difference, '',
            '(target <= 1e-9)')
-    with tempfile.TemporaryDirectory() as out:
-        children = resource.getrusage(resource.RUSAGE_CHILDREN)
-        wall = time.perf_counter()
-        proc = subprocess.run([sys.executable, '-m', 'thermal_mgmt.cli', 'montecarlo',
-                               '--samples', str(args.sets), '--laps', '1', '--target',
-                               str(TARGET_K), '--out', os.path.join(out, 'mc'), '--json'],
-                              capture_output=True, text=True, check=True,
-                              env=dict(os.environ, PYTHONPATH=ROOT))
-        report(f'whole command montecarlo --samples {args.sets} --laps 1 (fresh process)',
-               time.perf_counter() - wall, 's', '(target <= 3.5 s)')
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        report('  its process CPU (user + system, all threads)',
-               after.ru_utime - children.ru_utime + after.ru_stime - children.ru_stime, 's')
-        import json
-        report('  its compute (elapsed_s)', json.loads(proc.stdout)['elapsed_s'], 's',
-               '(target <= 2.0 s)')
+    temperatures = [kernel.M_MEAN_T, kernel.M_STD_T, kernel.M_MIN_T, kernel.M_MAX_T]
+    report('  max |difference| of the temperature metrics',
+           np.nanmax(np.abs(current[:, temperatures] - previous[:, temperatures])), 'K',
+           '(target <= 1e-9 K)')
+    report('  max |difference| of the lap mean, current vs plain loop',
+           np.max(np.abs(current[:, kernel.M_MEAN_T] - timed['plain loop'][0][2])), 'K',
+           '(the plain loop: no derivative filter, same laws otherwise)')
+
+    trees = [('now', ROOT)]
+    with tempfile.TemporaryDirectory() as before_root:
+        if args.before:
+            subprocess.run(f'git -C {ROOT} archive {args.before} | tar -x -C {before_root}',
+                           shell=True, check=True)
+            trees.insert(0, (f'before ({args.before})', before_root))
+        for label, root in trees:
+            whole_command(root, args.sets, 1)       # numba's cache of that tree
+        commands = {}
+        for _ in range(args.command_repeats):
+            for label, root in trees:
+                commands.setdefault(label, []).append(whole_command(root, args.sets, 1))
+    for label, results in commands.items():
+        wall, cpu, elapsed = (min(r[j] for r in results) for j in range(3))
+        report(f'whole command {label}: montecarlo --samples {args.sets} --laps 1 (best wall)',
+               wall, 's', '(target <= 3.5 s)' if label == 'now' else '')
+        report(f'  {label}: its process CPU (user + system, all processes)', cpu, 's')
+        report(f'  {label}: its compute (elapsed_s)', elapsed, 's',
+               '(target <= 2.0 s)' if label == 'now' else '')
+    report('  compute now / plain loop', min(r[2] for r in commands['now']) / plain_wall, 'x',
+           f'(target <= {2.0 / 1.45:.2f}x)')
+    report('  whole command now / plain loop', min(r[0] for r in commands['now']) / plain_wall,
+           'x', f'(target <= {3.5 / 1.45:.2f}x: 3.5 s / 1.45 s)')
 
     # 6. CLI start-up
     for argv in (['--help'], ['simulate', '--help']):

@@ -334,3 +334,53 @@ def test_periodic_steady_state(config):
     four = Simulator(config, lap, laps=4).run('ff_pid').metrics
     assert abs(three['mean_temperature_k'] - four['mean_temperature_k']) < 0.01
     assert abs(three['std_temperature_k'] - four['std_temperature_k']) < 0.01
+
+
+# ----------------------------------------------------------------------------- vector_math
+def _ulps(got, expected):
+    return np.max(np.abs(got - expected) / (np.abs(expected) * np.finfo(float).eps))
+
+
+@pytest.fixture(scope='module')
+def vector_loops():
+    """The Monte Carlo's exp, log, power and water HTC in numba loops over arrays."""
+    from numba import njit
+
+    from thermal_mgmt.model import kernel, vector_math
+
+    def loop(function):
+        @njit(error_model='numpy')
+        def run(x, y):
+            out = np.empty_like(x)
+            for i in range(x.size):
+                out[i] = function(x[i], y)
+            return out
+        return run
+    return {
+        'exp': loop(njit(lambda x, _: vector_math.exp(x))),
+        'log': loop(njit(lambda x, _: vector_math.log(x))),
+        'power': loop(vector_math.power),
+        'water_htc': loop(njit(lambda m, n: kernel._water_htc_vector(m, 16120.0, 1.2, n))),
+    }
+
+
+def test_vector_exp_and_log_equal_libm_to_2_ulp(vector_loops):
+    rng = np.random.default_rng(1)
+    x = np.concatenate([rng.uniform(-700, 700, 100_000), rng.uniform(-1, 1, 50_000),
+                        rng.uniform(-1e-3, 1e-3, 10_000), [0.0, -1e-300, 1e-300]])
+    assert _ulps(vector_loops['exp'](x, 0.0), np.array([math.exp(v) for v in x])) <= 2.0
+    x = np.concatenate([np.exp(rng.uniform(-700, 700, 100_000)), rng.uniform(0.5, 2.0, 50_000),
+                        1.0 + rng.uniform(-1e-6, 1e-6, 10_000)])
+    expected = np.array([math.log(v) for v in x])
+    scale = np.maximum(np.abs(expected), 1.0)     # absolute near x = 1, where ln x -> 0
+    assert np.max(np.abs(vector_loops['log'](x, 0.0) - expected) / scale) <= 2.0 * 2.0 ** -52
+    assert vector_loops['log'](np.array([1.0]), 0.0)[0] == 0.0
+
+
+@pytest.mark.parametrize('exponent', [0.5, 0.7, 0.8, 1.0])   # Reynolds exponents
+def test_vector_power_and_water_htc_equal_libm_to_4_ulp(vector_loops, exponent):
+    """The Monte Carlo's water HTC is physics.water_htc to rounding, over every flow."""
+    flow = np.random.default_rng(2).uniform(0.01, 20.0, 100_000)
+    assert _ulps(vector_loops['power'](flow, exponent), flow ** exponent) <= 4.0
+    expected = np.array([physics.water_htc(m, 16120.0, 1.2, exponent) for m in flow])
+    assert _ulps(vector_loops['water_htc'](flow, exponent), expected) <= 4.0

@@ -320,3 +320,36 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, argv):
     err = capsys.readouterr().err.strip()
     assert err.startswith('thermal-mgmt ') and 'error' in err and '\n' not in err, err
     assert os.listdir(tmp_path) == []  # nothing written, not even half
+
+
+@pytest.mark.parametrize('sampler', studies.SAMPLERS)
+def test_samplers_equal_scipy_qmc_bit_for_bit(sampler):
+    """samples.csv of a seed is what scipy.stats.qmc gave before `sampling` replaced it."""
+    import warnings
+
+    from scipy.stats import qmc
+    ranges = {'kp': (-3.0, -0.5), 'ki': (-0.3, -0.01), 'kd': (-2.0, 0.0)}
+    for seed in (0, 3, 7, 2 ** 31 + 5):
+        for samples in (1, 2, 3, 48, 1000, 10_000):
+            if sampler == 'sobol':
+                with warnings.catch_warnings():   # scipy: n not a power of 2
+                    warnings.simplefilter('ignore', UserWarning)
+                    unit = qmc.Sobol(d=3, scramble=True, rng=seed).random(samples)
+            else:
+                unit = qmc.LatinHypercube(d=3, rng=seed).random(samples)
+            expected = qmc.scale(unit, *zip(*(ranges[g] for g in studies.GAINS)))
+            np.testing.assert_array_equal(studies.sample_gains(samples, seed, ranges, sampler),
+                                          expected)
+
+
+def test_figure_workers_report_a_failed_figure_and_end(tmp_path):
+    from thermal_mgmt.plots.workers import FigureWorkers
+    with FigureWorkers() as workers:
+        children = list(workers._children)
+        workers.send([('plot_pareto', (np.ones((3, len(studies.MC_KEYS))), studies.MC_KEYS,
+                                       [0], TARGET_K, str(tmp_path / 'pareto.png'))),
+                      ('no_such_figure', ())])
+        with pytest.raises(RuntimeError, match='no_such_figure'):
+            workers.results()
+    assert all(child.poll() is not None for child in children)
+    assert (tmp_path / 'pareto.png').read_bytes()[:4] == b'\x89PNG'

@@ -9,9 +9,9 @@ max - min of the lap mean over the targets whose lap std stays within the limit 
 mechanical pump also reaches).
 
 Monte Carlo (paper section "Monte Carlo simulation"): (kP, kI, kD) sampled space-filling in a box
-(scipy.stats.qmc: scrambled Sobol seeded by --seed, or a seeded Latin hypercube), each set run
-through `Simulator.run_sets` (compiled, parallel, metrics only) in chunks, so memory is bounded by
-the chunk and not by the number of sets.
+(`sampling`: scrambled Sobol seeded by --seed, or a seeded Latin hypercube; scipy.stats.qmc's
+points), each set run through `Simulator.run_sets` (compiled, parallel, metrics only) in chunks,
+so memory is bounded by the chunk and not by the number of sets.
 
 Combined score of a set (lower is better), stated here and in the CLI help:
     score = n(std_temperature_k) + n(|mean_temperature_k - target|) + n(mean_hydraulic_power_w)
@@ -23,6 +23,7 @@ import re
 
 import numpy as np
 
+from thermal_mgmt import sampling
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.metrics import METRIC_KEYS, heat_saving
 
@@ -184,25 +185,17 @@ def _contiguous_within(rows, limit):
 
 def sample_gains(samples, seed, ranges, sampler='sobol'):
     """(samples, 3) kP, kI, kD: scrambled Sobol (seeded) or Latin hypercube (seeded) in the box."""
-    import warnings
-
-    from scipy.stats import qmc
     if not 1 <= samples <= MAX_SAMPLES:
         raise UserError(f'--samples {samples}: must be in 1..{MAX_SAMPLES}')
     if seed < 0:
         raise UserError(f'--seed {seed}: must be >= 0')
     if sampler == 'sobol':
-        engine = qmc.Sobol(d=3, scramble=True, rng=seed)
-        with warnings.catch_warnings():  # balance warning when samples is not a power of 2
-            warnings.simplefilter('ignore', UserWarning)
-            unit = engine.random(samples)
+        unit = sampling.sobol(samples, len(GAINS), seed)
     elif sampler == 'lhs':
-        unit = qmc.LatinHypercube(d=3, rng=seed).random(samples)
+        unit = sampling.latin_hypercube(samples, len(GAINS), seed)
     else:
         raise UserError(f'--sampler {sampler}: allowed: {", ".join(SAMPLERS)}')
-    low = [ranges[g][0] for g in GAINS]
-    high = [ranges[g][1] for g in GAINS]
-    return qmc.scale(unit, low, high)
+    return sampling.scale(unit, [ranges[g][0] for g in GAINS], [ranges[g][1] for g in GAINS])
 
 
 def gain_sets(kpkikd, pid_params):

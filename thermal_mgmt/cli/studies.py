@@ -14,6 +14,7 @@ from thermal_mgmt.cli import common, detailed
 from thermal_mgmt.cli.output import csv_text, print_json, progress
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.metrics import METRIC_KEYS
+from thermal_mgmt.plots.workers import FigureWorkers
 
 SWEEP_COLUMNS = (('target_k', 'target_coasting_k') + METRIC_KEYS
                  + ('min_boiling_margin_k', 'heat_saving_kw', 'heat_saving_share'))
@@ -107,8 +108,6 @@ def _run_on_scheduler(args, simulator, gains, pid_params, progress):
 
 
 def _montecarlo(args):
-    from thermal_mgmt.model.simulate import PERIODIC_TOLERANCE_K
-    from thermal_mgmt.plots import studies as plots  # matplotlib: only for this subcommand
     ranges = dict(studies.DEFAULT_RANGES)
     for gain in studies.GAINS:
         text = getattr(args, gain)
@@ -118,6 +117,13 @@ def _montecarlo(args):
     common.at_least('--seed', args.seed, 0)
     common.at_least('--best', args.best)
     common.at_least('--chunk', args.chunk)
+    # started before numba is imported: they load matplotlib while this process loads numba
+    with FigureWorkers() as workers:
+        return _run_montecarlo(args, ranges, workers)
+
+
+def _run_montecarlo(args, ranges, workers):
+    from thermal_mgmt.model.simulate import PERIODIC_TOLERANCE_K
     simulator = common.make_simulator(args, gains=False)
     pid_params = simulator.config.control.pid
     if detailed.wants_detailed(args):
@@ -148,6 +154,9 @@ def _montecarlo(args):
         def put(name, text):
             with open(os.path.join(directory, name), 'w', encoding='utf-8', newline='') as stream:
                 stream.write(text)
+        workers.send([('plot_montecarlo', (gains, table, studies.MC_KEYS, ranges, args.target,
+                                           front, directory, k, n))
+                      for k, n in workers.shares()])
         put('samples.csv', csv_text(columns, rows(range(len(gains)))))
         ranked = [[ranking, str(rank)] + row
                   for ranking, order in (('std', by_std), ('score', by_score))
@@ -155,13 +164,8 @@ def _montecarlo(args):
         put('best.csv', csv_text(('ranking', 'rank') + columns, ranked))
         put('pareto.csv', csv_text(columns, rows(front)))
         put(MC_RUN_FILE, json.dumps(run_facts, indent=2) + '\n')
-        names = list(MC_FILES) + [MC_RUN_FILE]
-        names += plots.plot_montecarlo(gains, table, studies.MC_KEYS, ranges, args.target,
-                                       directory)
-        plots.plot_pareto(table, studies.MC_KEYS, front, args.target,
-                          os.path.join(directory, plots.PARETO_PNG))
-        names.append(plots.PARETO_PNG)
-        return names
+        drawn = sorted(pair for share in workers.results() for pair in share)
+        return list(MC_FILES) + [MC_RUN_FILE] + [name for _, name in drawn]
 
     # What `twostage --from DIR` needs to re-run these sets on the same case.
     run_facts = {'strategy': args.strategy, 'target_k': args.target,

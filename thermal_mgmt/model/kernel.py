@@ -19,7 +19,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from thermal_mgmt.model import physics, pid
+from thermal_mgmt.model import physics, pid, vector_math
 
 # OpenMP worker threads spin after a parallel region and slow down the serial work that follows
 # (a single lap ran 10x slower); numba's own workqueue layer sleeps instead.
@@ -29,14 +29,14 @@ if 'NUMBA_THREADING_LAYER' not in os.environ:
 
 
 def _keyed_cache_dir():
-    """Point numba's cache at a directory keyed by the sources of physics, pid and this module.
+    """Point numba's cache at a directory keyed by the sources of the modules the kernel inlines.
 
     numba's on-disk cache checks only the stamp of the file that defines a function, but the
-    kernel inlines `physics` and `pid`, so an edit of a law would otherwise run a stale compiled
-    kernel. Returns the previous setting.
+    kernel inlines `physics`, `pid` and `vector_math`, so an edit of a law would otherwise run a
+    stale compiled kernel. Returns the previous setting.
     """
     digest = hashlib.sha256()
-    for path in (physics.__file__, pid.__file__, __file__):
+    for path in (physics.__file__, pid.__file__, vector_math.__file__, __file__):
         with open(path, 'rb') as stream:
             digest.update(stream.read())
     previous = numba.config.CACHE_DIR
@@ -57,20 +57,38 @@ STRATEGIES = {'mechanical': MECHANICAL, 'feedforward': FEEDFORWARD, 'pid': PID, 
 JIT_OPTIONS = {'cache': True, 'error_model': 'numpy'}
 
 
-def _compile(module, **options):
+def _compile(module, overrides=None, **options):
     """Jitted clones of a module's functions, their globals resolving to each other's clones.
 
-    `options` are numba's (default JIT_OPTIONS).
+    `overrides` replace globals of the clones (after cloning); `options` are numba's (default
+    JIT_OPTIONS).
     """
     env = dict(vars(module))
     for name, obj in vars(module).items():
         if isinstance(obj, types.FunctionType) and obj.__module__ == module.__name__:
             env[name] = njit(**(options or JIT_OPTIONS))(
                 types.FunctionType(obj.__code__, env, name, obj.__defaults__))
+    env.update(overrides or {})
     return env
 
 
+# inlined by numba (as its IR) where it is called: LLVM would not inline the plant step with
+# exp and log in it, and a call inside the set loop keeps the loop from vectorising.
+INLINE_OPTIONS = dict(JIT_OPTIONS, inline='always')
+
+
+@njit(**INLINE_OPTIONS)
+def _water_htc_vector(flow_kg_s, reference_htc_w_m2_k, reference_flow_kg_s, reynolds_exponent):
+    """`physics.water_htc` with its power from `vector_math` (test_model.py: equal to 4 ulp)."""
+    return reference_htc_w_m2_k * vector_math.power(flow_kg_s / reference_flow_kg_s,
+                                                    reynolds_exponent)
+
+
 _physics, _pid = _compile(physics), _compile(pid)
+# The Monte Carlo's plant: the same laws with exp and the power from `vector_math`, which
+# vectorise across the sets (libm's scalar pow and exp took most of its time).
+_plant_step_sets = _compile(physics, {'math': vector_math, 'water_htc': _water_htc_vector},
+                            **INLINE_OPTIONS)['plant_step']
 _plant_step = _physics['plant_step']
 _pump_advance = _physics['pump_advance']
 _pump_decay = _physics['pump_decay']
@@ -159,9 +177,9 @@ def run_series(strategy, state0, speed, alpha_c, act, target, feedforward, dt, r
 # Sets per parallel task. Within a task the step loop is outer and the sets inner: every set
 # of a step uses the same lap inputs and no set waits on another, so the CPU overlaps the sets'
 # dependent chains (T -> PID -> pump -> pow/exp -> T). A step is three loops over the sets with
-# no branch on the strategy inside: the PID laws (plain arithmetic), the pump and
-# plant (a pow and an exp per set: scalar calls), and the accumulation of the metrics. A strategy
-# test inside the set loop keeps the compiler from overlapping the sets.
+# no branch on the strategy inside: the PID laws, the pump and plant (pow and exp from
+# `vector_math`), and the accumulation of the metrics; each vectorises (4 sets per instruction).
+# A strategy test inside the set loop keeps the compiler from overlapping the sets.
 CHUNK = 256
 
 
@@ -170,22 +188,26 @@ def _advance_sets(strategy, mode, k, speed, alpha_c, act, target, feedforward, d
                   pmp, decay, kp, ki, kd, filter_s, tracking_s, temperature, flow, previous,
                   filtered, integral, command, heat):
     """Step k for every set of a chunk: afterwards `previous` holds T_k, `heat` its heat flow."""
+    # The step's inputs as locals: read from arrays inside the set loops they would be loads the
+    # compiler must check against the stores, and past a few such checks it does not vectorise.
+    low, high, target_k, alpha_k, act_k = pmp[1], pmp[2], target[k], alpha_c[k], act[k]
+    e0, e1, e2, e3, e4, e5, e6, e7 = eng[0], eng[1], eng[2], eng[3], eng[4], eng[5], eng[6], eng[7]
     if strategy == PID or strategy == FF_PID:
         ff = feedforward[k] if strategy == FF_PID else 0.0
         for b in range(temperature.size):
             command[b], integral[b], filtered[b], _, _, _ = _pid_step(
-                integral[b], previous[b], filtered[b], True, target[k], temperature[b], ff, dt,
-                kp[b], ki[b], kd[b], filter_s[b], mode, tracking_s[b], pmp[1], pmp[2])
+                integral[b], previous[b], filtered[b], True, target_k, temperature[b], ff, dt,
+                kp[b], ki[b], kd[b], filter_s[b], mode, tracking_s[b], low, high)
     elif strategy == MECHANICAL:
         command[:] = _mechanical_flow(speed[k], ratio)
     else:
         command[:] = feedforward[k]
     for b in range(temperature.size):
         now = temperature[b]
-        flow[b] = _pump_advance(flow[b], command[b], decay, pmp[1], pmp[2])
-        temperature[b], _, heat[b] = _plant_step(
-            now, flow[b], alpha_c[k], act[k], dt,
-            eng[0], eng[1], eng[2], eng[3], eng[4], eng[5], eng[6], eng[7])
+        moved = _pump_advance(flow[b], command[b], decay, low, high)
+        temperature[b], _, heat[b] = _plant_step_sets(now, moved, alpha_k, act_k, dt,
+                                                      e0, e1, e2, e3, e4, e5, e6, e7)
+        flow[b] = moved
         previous[b] = now
 
 

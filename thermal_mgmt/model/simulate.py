@@ -19,7 +19,6 @@ and the same physics functions as the compiled kernel, so the handover is the gr
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import kernel, params, physics
@@ -264,6 +263,7 @@ class Simulator:
             raise UserError(f'--reference-max {max_temperature_k} K: the mechanical pump cannot '
                             f'reach it within the flow limits {pump.min_flow_kg_s}..'
                             f'{pump.max_flow_kg_s} kg/s')
+        from scipy.optimize import brentq  # here, not at import: scipy.optimize takes 0.5 s
         return brentq(excess, low, high, xtol=1e-12, rtol=1e-10)
 
     def target_for_max(self, strategy, max_temperature_k, offset_coasting_k=0.0, pid_params=None):
@@ -279,4 +279,5 @@ class Simulator:
         if excess(low) > 0 or excess(high) < 0:
             raise UserError(f'--match-max {max_temperature_k} K: {strategy} cannot reach that '
                             f'maximum with a target in {low:.0f}..{high:.0f} K')
+        from scipy.optimize import brentq
         return brentq(excess, low, high, xtol=1e-6)

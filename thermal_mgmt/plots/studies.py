@@ -11,7 +11,6 @@ import matplotlib
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from scipy.stats import binned_statistic_2d  # noqa: E402
 
 from thermal_mgmt.atomic import atomic_output  # noqa: E402
 
@@ -88,9 +87,11 @@ def plot_gain_map(gains, values, x, y, label, ranges, target_k, path, title_metr
     """Scattered samples binned to a grid (binned mean) in one gain plane."""
     index = {'kp': 0, 'ki': 1, 'kd': 2}
     bins = _bins(len(values))
-    stat, x_edges, y_edges, _ = binned_statistic_2d(
-        gains[:, index[x]], gains[:, index[y]], values, statistic='mean', bins=bins,
-        range=[ranges[x], ranges[y]])
+    box = [ranges[x], ranges[y]]
+    sums, x_edges, y_edges = np.histogram2d(gains[:, index[x]], gains[:, index[y]], bins=bins,
+                                            range=box, weights=values)
+    counts = np.histogram2d(gains[:, index[x]], gains[:, index[y]], bins=bins, range=box)[0]
+    stat = np.divide(sums, counts, out=np.full_like(sums, np.nan), where=counts > 0)
     figure, ax = plt.subplots(figsize=(6, 4.8))
     figure.subplots_adjust(**_MC_MARGINS)
     # Colour limits at the 5th/95th percentile of the bins: the few sets near kP = 0 (barely any
@@ -109,17 +110,26 @@ def plot_gain_map(gains, values, x, y, label, ranges, target_k, path, title_metr
     save_figure(figure, path)
 
 
-def plot_montecarlo(gains, table, metric_keys, ranges, target_k, directory):
-    """The paper's Monte Carlo heat maps and the hydraulic power std; returns the file names."""
-    names = []
-    for name, x, y, key, label in MC_MAPS:
-        values = table[:, metric_keys.index(key)]
+def plot_montecarlo(gains, table, metric_keys, ranges, target_k, front, directory, share=0,
+                    shares=1):
+    """The Monte Carlo's figures: the heat maps of MC_MAPS, then the Pareto front.
+
+    Draws the figures i with i % shares == share (for `workers.FigureWorkers`); returns their
+    (i, file name).
+    """
+    drawn = []
+    for i in range(share, len(MC_MAPS) + 1, shares):
+        if i == len(MC_MAPS):
+            plot_pareto(table, metric_keys, front, target_k, os.path.join(directory, PARETO_PNG))
+            drawn.append((i, PARETO_PNG))
+            continue
+        name, x, y, key, label = MC_MAPS[i]
         metric = {'std_temperature_k': 'temperature spread',
                   'std_hydraulic_power_w': 'hydraulic power spread'}.get(key, 'hydraulic power')
-        plot_gain_map(gains, values, x, y, label, ranges, target_k, os.path.join(directory, name),
-                      metric)
-        names.append(name)
-    return names
+        plot_gain_map(gains, table[:, metric_keys.index(key)], x, y, label, ranges, target_k,
+                      os.path.join(directory, name), metric)
+        drawn.append((i, name))
+    return drawn
 
 
 def plot_pareto(table, metric_keys, front, target_k, path):
