@@ -323,10 +323,14 @@ def main():
     for name, (wall, cpu) in best.items():
         report(f'kernel {name}, {args.sets} sets x 1 lap: best wall', wall, 's')
         report(f'kernel {name}: best process CPU', cpu, 's')
-    plain_wall = best['plain loop'][0]
+    plain_wall, plain_cpu = best['plain loop']
     for name in ('current', 'previous'):
         report(f'kernel {name} / plain loop, wall', best[name][0] / plain_wall, 'x',
                f'(target <= {2.0 / 1.45:.2f}x: 2.0 s / 1.45 s)' if name == 'current' else '')
+        report(f'kernel {name} / plain loop, process CPU (steadier on a shared machine)',
+               best[name][1] / plain_cpu, 'x')
+    report('kernel current / previous, process CPU', best['current'][1] / best['previous'][1],
+           'x')
     report('  target for this machine now: 2.0 s x plain loop / 1.45 s', plain_wall * 2.0 / 1.45,
            's')
     current, previous = timed['current'][0][2], timed['previous'][0][2]
