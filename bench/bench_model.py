@@ -1,6 +1,7 @@
 """Speed and memory of the lumped model. Prints a table; asserts nothing.
 
-    .venv/bin/python bench/bench_model.py [--sets 10000] [--baseline-sets 3] [--cold-jit]
+    .venv/bin/python bench/bench_model.py [--sets 10000] [--baseline-sets 3] [--before REV]
+        [--cold-jit]
 
 Measured, all in this one run (the machine is shared and noisy, so compare ratios):
 1. JIT: the first `Simulator.run` in this process (numba loading its on-disk cache, or compiling
@@ -10,11 +11,14 @@ Measured, all in this one run (the machine is shared and noisy, so compare ratio
    call): the median of repeats, whole call (feed-forward series, kernel, metrics) and kernel only.
 3. Monte Carlo: N sets (default 10,000, paper-like box) over one lap at dt = 10 ms through
    `studies.run_gain_sets` (what `thermal-mgmt montecarlo` runs: chunks of 2048 sets, numba
-   parallel across the sets, metrics accumulated, no series kept); then `kernel.run_sets` beside
-   the previous kernel (kept here, `previous_run_sets`) on the same sets, twice each alternately,
-   best wall and process CPU and the largest difference of their metrics; then the whole
-   `thermal-mgmt montecarlo --samples N --laps 1` in a fresh process (start-up, sampling,
-   compute, CSV, six figures) and its compute (`elapsed_s`).
+   parallel across the sets, metrics accumulated, no series kept); then, alternately in this
+   process, `kernel.run_sets`, the previous kernel (`previous_run_sets`: the same loops with
+   libm's pow and exp) and issue 9's yardstick (`reference_loop`: a plain numba loop of the
+   power law and exponential per set and step, sets innermost), best wall and process CPU, the
+   ratios to the plain loop and the largest differences of the metrics; then the whole
+   `thermal-mgmt montecarlo --samples N --laps 1` in fresh processes (start-up, sampling,
+   compute, CSV, six figures), best of two, with its CPU and `elapsed_s`; with --before REV
+   also that revision's (exported by `git archive`), alternating with this tree.
 4. Baseline, the obvious alternative: per set, `scipy.integrate.solve_ivp` (RK45, default
    tolerances) of the same closed loop: the lumped-head ODE with the exact water-heating closed
    form and the pump's first-order lag as a 2-state ODE, integrated over each 10 ms control step
