@@ -290,9 +290,10 @@ def register(subparsers):
                     'or a seeded Latin hypercube), simulate every set (compiled, parallel, '
                     'chunked), and write DIR/samples.csv (every set), DIR/best.csv (the best '
                     'sets by std and by the combined score), DIR/pareto.csv (Pareto front of '
-                    'std_temperature_k vs mean_hydraulic_power_w), four heat maps (kP-kI and '
-                    'kP-kD, coloured by temperature std and by mean hydraulic power, samples '
-                    'binned to a grid, binned mean) and pareto.png. Combined score = '
+                    'std_temperature_k vs mean_hydraulic_power_w), five heat maps (kP-kI and '
+                    'kP-kD, coloured by temperature std and by mean hydraulic power; kP-kI by '
+                    'the hydraulic power std; samples binned to a grid, binned mean) and '
+                    'pareto.png. Combined score = '
                     'n(std) + n(|mean - target|) + n(mean hydraulic power), n = min-max '
                     'normalisation over the samples, lower is better. Everything is written to '
                     'a temp directory first and moved into place.')
