@@ -13,6 +13,10 @@ task and the workers do not slow each other down; a wall ratio below 2 is then t
 machine gave the second worker, not the code's.
 
     .venv/bin/python bench/bench_batch.py [--tasks 4] [--laps 2] [--rounds 3] [--plant lumped]
+    .venv/bin/python bench/bench_batch.py --spin 30000000   # the platform's ceiling, same tasks
+
+It also prints the CPU (user + sys) of every process of the run over each cluster's batches: the
+main process (client and scheduler), the nannies and the workers.
 
 Target (issue 8): two workers >= 1.6x the throughput of one.
 """
@@ -36,6 +40,44 @@ def one_run(plant_kind, laps, target_k):
     ready = time.process_time()
     mean = loop.run('pid', target_k=target_k, laps=laps).metrics['mean_temperature_k']
     return mean, ready - started, time.process_time() - ready
+
+
+def spin_run(iterations):
+    """A batch task of pure-Python arithmetic (no memory traffic): (sum, 0, run CPU s).
+
+    With `--spin` it measures the platform's ceiling: the ratio two busy processes get here.
+    """
+    started = time.process_time()
+    total = 0
+    for i in range(iterations):
+        total += i * i % 7
+    return total, 0.0, time.process_time() - started
+
+
+def _tree_cpu():
+    """{pid: (name, user s, sys s)} of this process and its descendants (nannies, workers)."""
+    import psutil
+    me = psutil.Process()
+    out = {}
+    for proc in [me, *me.children(recursive=True)]:
+        try:
+            times = proc.cpu_times()
+            out[proc.pid] = (proc.name() if proc is not me else 'main (client, scheduler)',
+                             times.user, times.system)
+        except psutil.NoSuchProcess:
+            pass
+    return out
+
+
+def _roles(clusters):
+    """{pid: role} of every cluster's workers and their nannies."""
+    import psutil
+    roles = {}
+    for workers, cluster in clusters.items():
+        for pid in cluster.client.run(os.getpid).values():
+            roles[pid] = f'{workers}-worker cluster: worker'
+            roles[psutil.Process(pid).ppid()] = f'{workers}-worker cluster: nanny'
+    return roles
 
 
 def _cpu_jiffies():
@@ -66,26 +108,46 @@ def main():
     parser.add_argument('--rounds', type=int, default=3,
                         help='alternating rounds of both clusters (the median ratio is reported)')
     parser.add_argument('--plant', default=None, help='plant kind (default: detailed if built)')
+    parser.add_argument('--spin', type=int, default=None, metavar='ITERATIONS',
+                        help='tasks of pure-Python arithmetic instead of plant runs (the ceiling)')
     args = parser.parse_args()
-    plant = args.plant or _default_plant()
+    plant = 'spin' if args.spin else args.plant or _default_plant()
     laps = args.laps or (1 if plant == 'detailed' else 2)
-    tasks = [batch.Task(one_run, (plant, laps, 400.0 + i)) for i in range(args.tasks)]
+    if args.spin:
+        tasks = [batch.Task(spin_run, (args.spin + i,)) for i in range(args.tasks)]
+    else:
+        tasks = [batch.Task(one_run, (plant, laps, 400.0 + i)) for i in range(args.tasks)]
     with batch.Cluster(workers=1) as one, batch.Cluster(workers=2) as two:
         clusters = {1: one, 2: two}
         for cluster in clusters.values():
-            cluster.client.run(one_run, plant, 1, 400.0)   # imports and set-up in every worker
+            if not args.spin:
+                cluster.client.run(one_run, plant, 1, 400.0)   # imports and set-up in every worker
+        roles = _roles(clusters)
         times, results, cpu = {1: [], 2: []}, {}, {1: [], 2: []}
+        used = {1: {}, 2: {}}   # pid -> (name, user s, sys s) summed over a cluster's batches
         load_before, jiffies_before = os.getloadavg()[0], _cpu_jiffies()
         for round_index in range(args.rounds):
             # Alternate the order so that a change of the machine's load hits both alike.
             for workers in ((1, 2) if round_index % 2 == 0 else (2, 1)):
+                before = _tree_cpu()
                 started = time.perf_counter()
                 out = clusters[workers].run(tasks)
                 times[workers].append(time.perf_counter() - started)
+                for pid, (name, user, sys_s) in _tree_cpu().items():
+                    if pid in before:
+                        _, u0, s0 = before[pid]
+                        _, u1, s1 = used[workers].get(pid, (name, 0.0, 0.0))
+                        used[workers][pid] = (name, u1 + user - u0, s1 + sys_s - s0)
                 results[workers] = [r[0] for r in out]
                 cpu[workers] += [r[1:] for r in out]
         load_after, jiffies_after = os.getloadavg()[0], _cpu_jiffies()
     assert results[1] == results[2], 'the two batches disagree'
+    for workers in (1, 2):
+        wall = sum(times[workers])
+        print(f'{workers} worker(s), CPU over its batches ({wall:.1f} s wall), user + sys:')
+        for pid, (name, user, sys_s) in sorted(used[workers].items()):
+            print(f'  {roles.get(pid, name):<30} {user:7.2f} + {sys_s:5.2f} s = '
+                  f'{100 * (user + sys_s) / wall:5.1f} % of the wall time')
     for workers in (1, 2):
         best = statistics.median(times[workers])
         setup = statistics.median(c[0] for c in cpu[workers])

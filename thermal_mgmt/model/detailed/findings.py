@@ -7,6 +7,7 @@ config's reference maximum at the command position) and returns the figures by n
 """
 
 import multiprocessing
+import pickle
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -37,22 +38,33 @@ def _std(run):
     return run.metrics['std_temperature_k']
 
 
+_PLANTS = {}   # per worker process: the plant of the tasks' (config, detailed params)
+
+
 def _task(args):
-    """One detailed run in a worker process (the plant from its on-disk ROM cache)."""
+    """One detailed run in a worker process.
+
+    The plant is built once per worker (its ROM from the on-disk cache); every run starts from
+    `plant.start`, so the runs share no state.
+    """
     config, lap, detailed, (kind, value) = args
     from thermal_mgmt.model.detailed.plant import DetailedPlant
-    study = DetailedStudy(config, lap, DetailedPlant(config, detailed=detailed))
+    key = pickle.dumps((config, detailed))
+    if key not in _PLANTS:
+        _PLANTS[key] = DetailedPlant(config, detailed=detailed)
+    study = DetailedStudy(config, lap, _PLANTS[key])
     if kind == 'reference':
         ratio = study.mechanical_ratio(config.control.reference_max_temperature_k, guess=value)
         return study.run('mechanical', ratio=ratio)
     return study.run(kind, target_k=value)
 
 
-def paper_figures(config, lap, plant, workers=3):
+def paper_figures(config, lap, plant, workers=None):
     """A dict of the section-4 figures (detailed and lumped).
 
     The detailed runs are independent (each from `plant.start`), so they run in `workers`
-    processes; the mechanical reference's calibration is the longest chain.
+    processes (default: the pool's, one per core); the mechanical reference's calibration is
+    the longest chain (about as long as the other eight runs together), so it goes first.
     """
     study = DetailedStudy(config, lap, plant)
     reference_max = config.control.reference_max_temperature_k

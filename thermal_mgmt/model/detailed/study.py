@@ -27,6 +27,7 @@ class DetailedStudy:
         self.loop = PlantLoop(config, lap, plant, dt_s)
         self.dt_s = self.loop.dt_s
         self.warmup_laps = warmup_laps
+        self._root_run = None   # (ratio, PlantRun) of the last `mechanical_ratio`
 
     @property
     def laps(self):
@@ -37,6 +38,9 @@ class DetailedStudy:
         """One run from the plant's start (`plant.start`); the PlantRun of the scored lap."""
         if strategy == 'mechanical' and ratio is None:
             raise UserError('the mechanical strategy needs its ratio (kg/s per rpm)')
+        found, self._root_run = self._root_run, None
+        if strategy == 'mechanical' and found is not None and found[0] == ratio:
+            return found[1]   # `mechanical_ratio` ran it (runs are deterministic)
         self.plant.start(self.lap)
         return self.loop.run(
             strategy,
@@ -69,20 +73,34 @@ class DetailedStudy:
     def mechanical_ratio(self, max_temperature_k, guess=None):
         """The speed-to-flow ratio whose lap maximum at the command position is the given K.
 
-        With a `guess` (e.g. the lumped model's ratio) the root is bracketed around it first,
-        which saves the evaluations (two laps each) of the full bracket.
+        With a `guess` (e.g. the lumped model's ratio) the root is bracketed outward from it
+        first (x1.6 per run), which saves the runs (two laps each) of the full bracket. Every
+        ratio runs once (brentq asks for the bracket's ends again), and the run at the root is
+        kept for the next `run('mechanical', ratio=root)`.
         """
         pump = self.config.pump
         top = float(self.loop.speed_rpm.max())
         low, high = pump.min_flow_kg_s / top, pump.max_flow_kg_s / top
+        runs = {}
 
         def excess(ratio):
-            run = self.run('mechanical', ratio=ratio)
-            return run.metrics['max_temperature_k'] - max_temperature_k
+            if ratio not in runs:
+                runs[ratio] = self.run('mechanical', ratio=ratio)
+            return runs[ratio].metrics['max_temperature_k'] - max_temperature_k
+
+        def solve(a, b):
+            root = brentq(excess, a, b, xtol=1e-12, rtol=1e-4)
+            self._root_run = (root, runs[root]) if root in runs else None
+            return root
+
         if guess is not None:
-            a, b = max(low, 0.8 * guess), min(high, 1.6 * guess)
-            if excess(a) > 0 > excess(b):
-                return brentq(excess, a, b, xtol=1e-12, rtol=1e-4)
+            a = min(max(low, guess), high)
+            hot = excess(a) > 0
+            while a != (high if hot else low):
+                b = min(high, 1.6 * a) if hot else max(low, a / 1.6)
+                if (excess(b) > 0) != hot:
+                    return solve(*sorted((a, b)))
+                a = b
         at_high = excess(high)
         if at_high > 0:
             raise UserError(
@@ -96,7 +114,7 @@ class DetailedStudy:
                 f'--reference-max {max_temperature_k} K: the mechanical pump stays '
                 f'below it even at the minimum ratio'
             )
-        return brentq(excess, low, high, xtol=1e-12, rtol=1e-4)
+        return solve(low, high)
 
     def region_heat_kw(self, run):
         """{region: lap-mean gas-side heat kW}."""
