@@ -16,7 +16,8 @@ machine gave the second worker, not the code's.
     .venv/bin/python bench/bench_batch.py --spin 30000000   # the platform's ceiling, same tasks
 
 It also prints the CPU (user + sys) of every process of the run over each cluster's batches: the
-main process (client and scheduler), the nannies and the workers.
+main process (client, scheduler and the workers' nannies) and every worker; the other
+cluster's workers idle meanwhile.
 
 Target (issue 8): two workers >= 1.6x the throughput of one.
 """
@@ -55,14 +56,14 @@ def spin_run(iterations):
 
 
 def _tree_cpu():
-    """{pid: (name, user s, sys s)} of this process and its descendants (nannies, workers)."""
+    """{pid: (name, user s, sys s)} of this process and its descendants (workers)."""
     import psutil
     me = psutil.Process()
     out = {}
     for proc in [me, *me.children(recursive=True)]:
         try:
             times = proc.cpu_times()
-            out[proc.pid] = (proc.name() if proc is not me else 'main (client, scheduler)',
+            out[proc.pid] = (proc.name() if proc is not me else 'main: client, scheduler, nannies',
                              times.user, times.system)
         except psutil.NoSuchProcess:
             pass
@@ -70,14 +71,10 @@ def _tree_cpu():
 
 
 def _roles(clusters):
-    """{pid: role} of every cluster's workers and their nannies."""
-    import psutil
-    roles = {}
-    for workers, cluster in clusters.items():
-        for pid in cluster.client.run(os.getpid).values():
-            roles[pid] = f'{workers}-worker cluster: worker'
-            roles[psutil.Process(pid).ppid()] = f'{workers}-worker cluster: nanny'
-    return roles
+    """{pid: role} of every cluster's workers (their nannies run in this process)."""
+    return {pid: f'{workers}-worker cluster: worker'
+            for workers, cluster in clusters.items()
+            for pid in cluster.client.run(os.getpid).values()}
 
 
 def _cpu_jiffies():
