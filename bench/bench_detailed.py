@@ -65,6 +65,52 @@ def _largest_change(names, a, b):
     )
 
 
+def replay(plant, lap, flows_kg_s, dt_s=0.01):
+    """Positions (x steps) of the plant from its start (`Plant.start`) on a flow series."""
+    speed, full = lap.steps(dt_s)
+    plant.start(lap)
+    out = np.empty((len(plant.position_names), flows_kg_s.size))
+    for k, flow in enumerate(flows_kg_s):
+        out[:, k] = plant.position_temperatures_k()
+        plant.step(flow, speed[k], bool(full[k]), dt_s)
+    return out
+
+
+def mesh_refinement(config, lap, plant):
+    """Every position's lap mean and std on the default and the 2x refined mesh, same flows.
+
+    The closed loop's lap std is ill-conditioned (docs/detailed_model.md, "dt with the PID"), so
+    both meshes get the same flows from their own start: the open-loop mechanical pump, and the
+    PID's flows of one lap (430 K) recorded on the default mesh.
+    """
+    start = time.perf_counter()
+    fine = DetailedPlant(config, mesh_refine=2)
+    print(
+        f'refined mesh: {fine.system.cells} cells, ROM rank {fine.model.rank} (default '
+        f'{plant.system.cells}, rank {plant.model.rank}), ready in '
+        f'{time.perf_counter() - start:.0f} s'
+    )
+    plant.start(lap)
+    pid = PlantLoop(config, lap, plant).run('pid', target_k=430.0, laps=1)
+    flows = {
+        'mechanical': RATIO_KG_S_RPM * lap.steps(0.01)[0],
+        'PID 430 K flows': pid.series['flow_kg_s'],
+    }
+    for name, flow in flows.items():
+        coarse, refined = (replay(p, lap, flow) for p in (plant, fine))
+        if name != 'mechanical':
+            assert np.abs(coarse - pid.position_series_k).max() < 1e-9, 'replay is the loop'
+        print(f'{name} (lap from Plant.start): position  mean default -> refined, std')
+        for n, a, b in zip(plant.position_names, coarse, refined):
+            print(
+                f'  {n:<16} mean {a.mean():.2f} -> {b.mean():.2f} K ({b.mean() - a.mean():+.2f}), '
+                f'std {a.std():.3f} -> {b.std():.3f} K ({b.std() - a.std():+.3f})'
+            )
+        d_mean = np.abs(refined.mean(axis=1) - coarse.mean(axis=1))
+        d_std = np.abs(refined.std(axis=1) - coarse.std(axis=1))
+        print(f'  largest change: mean {d_mean.max():.2f} K, std {d_std.max():.3f} K')
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--steps', type=int, default=2000, help='steps timed per model')
@@ -132,16 +178,7 @@ def main():
             f'{_largest_change(rom.position_names, base, moved)}'
         )
     if args.mesh:
-        fine = DetailedPlant(config, mesh_refine=2)
-        print(f'refined mesh: {fine.system.cells} cells, ROM rank {fine.model.rank}')
-        runs = [DetailedStudy(config, lap, p).run('pid', target_k=430.0) for p in (rom, fine)]
-        for n in rom.position_names:
-            a, b = runs[0].positions[n], runs[1].positions[n]
-            print(
-                f'  {n:<16} mean {a["mean_temperature_k"]:.2f} -> '
-                f'{b["mean_temperature_k"]:.2f} K, '
-                f'std {a["std_temperature_k"]:.3f} -> {b["std_temperature_k"]:.3f} K'
-            )
+        mesh_refinement(config, lap, rom)
 
 
 if __name__ == '__main__':
