@@ -1,8 +1,9 @@
 """The launcher's own node: is the graph up (discovery), go (/graph/start), progress, status.
 
 It checks that every planned node is there, that every topic has its publishers and
-subscribers, that the recorder subscribes every topic (`/recorder/ready`) and that every node
-has matched each of its peers (their `/graph/ready` reports), says go on `/graph/start`
+subscribers, that the recorder subscribes every topic and has matched the publishers of
+hardware, which reports no matches itself (`/recorder/ready`), and that every node has matched
+each of its peers (their `/graph/ready` reports), says go on `/graph/start`
 (std_msgs/String JSON run info, transient local, recorded with the run) and follows the plant's
 step and every node's status on /diagnostics.
 """
@@ -36,7 +37,7 @@ class Monitor(Node):
         self.plan = plan
         self.step = 0
         self.done = False
-        self.recorded = set()
+        self.recorded = {}      # the recorder's topics: {topic: matched publishers}
         self.status = {}
         self.reports = {}
         self.endpoints = plan.expected_endpoints()
@@ -85,8 +86,8 @@ class Monitor(Node):
 
     def _on_ready(self, msg):
         try:
-            self.recorded = set(json.loads(msg.data))
-        except ValueError:
+            self.recorded = dict(json.loads(msg.data))
+        except (ValueError, TypeError):
             pass
 
     def missing(self):
@@ -100,9 +101,15 @@ class Monitor(Node):
             if self.count_publishers(topic) < p or self.count_subscribers(topic) < s:
                 return f'endpoints of {topic}'
         if plan.bag_dir:
-            lacking = sorted(set(plan.recorded_topics()) - self.recorded)
+            lacking = sorted(set(plan.recorded_topics()) - set(self.recorded))
             if lacking:
                 return f'recorder subscriptions {", ".join(lacking)}'
+            # Hardware reports no matches of its own: the recorder's view of its publishers.
+            for spec in plan.nodes:
+                if spec.name in plan.split.hardware:
+                    for t in spec.pubs:
+                        if self.recorded.get(t, 0) < self.endpoints[t][0]:
+                            return f'recorder: publishers of {t}'
         for spec in plan.nodes:   # every node has matched every peer (its own view)
             if spec.name == RECORDER_NODE or spec.name in plan.split.hardware:
                 continue

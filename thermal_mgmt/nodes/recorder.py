@@ -37,13 +37,15 @@ is the sim time of the last /clock message received before the message (0 before
 rosbag2), exact whatever the drain delay, and publish_time = log_time - (receive - source), the
 measured latency carried over onto the sim clock.
 
-Readiness: every time the set of recorded topics grows, the node logs `recording N topics: ...`
-and publishes the sorted topic list as JSON (std_msgs/String, transient local) on `~/ready`;
-in-process users read `RecorderNode.recorded_topics`. Every `_COUNTS_PERIOD_S` the node publishes
-the messages written per topic as JSON on `~/counts` (std_msgs/String): a launcher stops the
-publishers only once the recorder has what they sent. The open chunk is flushed every 0.1 s of
-wall time (at most 0.37 s lost on SIGKILL: 0.35 s of chunk, one drain period); SIGINT/SIGTERM
-close the bag completely.
+Readiness: every time the set of recorded topics grows, the node logs `recording N topics: ...`;
+whenever the topics or their matched publishers change it publishes {topic: matched publishers}
+as JSON (std_msgs/String, transient local) on `~/ready` (a launcher starts a graph only once the
+recorder has matched every publisher, its own or hardware's: a message sent before the match is
+not in the bag); in-process users read `RecorderNode.recorded_topics`. Every `_COUNTS_PERIOD_S`
+the node publishes the messages written per topic as JSON on `~/counts` (std_msgs/String): a
+launcher stops the publishers only once the recorder has what they sent. The open chunk is
+flushed every 0.1 s of wall time (at most 0.37 s lost on SIGKILL: 0.35 s of chunk, one drain
+period); SIGINT/SIGTERM close the bag completely.
 """
 import datetime
 import json
@@ -142,6 +144,7 @@ class RecorderNode(TypedParameters, Node):
         self._lost = {}         # topic -> messages lost so far
         self._skipped = set()   # topics whose type is not installed (warned once)
         self._ready_pub = self.create_publisher(String, '~/ready', _READY_QOS)
+        self._matched = None    # {topic: matched publishers} last published on ~/ready
         self._counts_pub = self.create_publisher(String, '~/counts', 10)
         self._own_topics = {self._ready_pub.topic_name, self._counts_pub.topic_name}
         # Raw subscriptions on a node that no executor spins: drained with their message info.
@@ -171,6 +174,13 @@ class RecorderNode(TypedParameters, Node):
     def _publish_counts(self):
         counts = {t.name: t.message_count for t in self.writer.topics}
         self._counts_pub.publish(String(data=json.dumps(counts)))
+        self._publish_ready()
+
+    def _publish_ready(self):
+        matched = {name: sub.get_publisher_count() for name, sub in sorted(self._recorded.items())}
+        if matched != self._matched:
+            self._matched = matched
+            self._ready_pub.publish(String(data=json.dumps(matched)))
 
     def _on_flush_timer(self):
         self.writer.flush_if_due()
@@ -227,7 +237,7 @@ class RecorderNode(TypedParameters, Node):
         if added:
             topics = self.recorded_topics
             self.get_logger().info(f'recording {len(topics)} topics: {", ".join(topics)}')
-            self._ready_pub.publish(String(data=json.dumps(topics)))
+            self._publish_ready()
 
     def _subscribe(self, name, type_name, offered):
         try:
