@@ -51,6 +51,32 @@ def test_results_in_input_order_from_two_worker_processes():
     assert not _new_workers(before)
 
 
+def _faults_of_allocations(count, size):
+    """Minor page faults of `count` arrays of `size` bytes, each freed at once; the trim env."""
+    import resource
+
+    import numpy as np
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(count):
+        np.ones(size // 8)
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before, \
+        os.environ.get('MALLOC_TRIM_THRESHOLD_')
+
+
+def test_workers_reuse_freed_memory():
+    """A run's step arrays come from the heap again, not from pages faulted in anew each time.
+
+    Dask's default trim setting disables glibc's adaptive mmap threshold: every 1 MiB array
+    would then be a fresh mapping, 256 page faults each.
+    """
+    count, pages = 200, (1 << 20) // os.sysconf('SC_PAGE_SIZE')
+    results = batch.run_batch([batch.Task(_faults_of_allocations, (count, 1 << 20))] * 2,
+                              workers=2)
+    for faults, trim in results:
+        assert faults < 0.1 * count * pages, (faults, trim)
+        assert trim is None
+
+
 def test_a_failing_task_raises_its_error_and_leaves_no_worker():
     before = set(descendants(os.getpid()))
     with pytest.raises(UserError, match='run 3: bad input'):

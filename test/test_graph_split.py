@@ -94,4 +94,15 @@ def test_two_launchers_and_a_hardware_pump(tmp_path, spawned):
     assert counts[topics.candidate_command_topic('mechanical')] >= 0.9 * steps
     # the recorded pump flows are the rig's answers, in order, through the run (a rig that lags
     # on a loaded machine may still answer queued commands after the recorder closed)
-    assert flows == answered[:len(flows)] and len(flows) >= 0.95 * steps
+    assert flows == answered[:len(flows)] and len(flows) >= 0.95 * steps, (
+        f'{len(flows)} flows recorded, {len(answered)} answered by the rig, {steps} steps, '
+        f'{counts[topics.PUMP_COMMAND]} commands recorded; the flows start at the rig\'s answer '
+        f'{_offset(flows, answered)}')
+
+
+def _offset(recorded, answered):
+    """The index of `answered` from which `recorded` is its slice, or None."""
+    for k in range(len(answered) - len(recorded) + 1):
+        if answered[k:k + len(recorded)] == recorded:
+            return k
+    return None

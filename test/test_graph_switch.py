@@ -104,7 +104,12 @@ def test_switch_cli_reports_effect(switched_run):
     eff = reply['effective']
     assert eff['from'] == 'mechanical' and eff['to'] == 'ff_pid'
     assert eff['effective_at_s'] >= eff['requested_at_s']
-    assert eff['effective_at_s'] - eff['requested_at_s'] < 1.5 * PERIOD_S + 0.02
+    # What it reports is what the pump got: the forwarded commands, as recorded, change source
+    # at the reported step. (How soon a switch takes effect is judged on the median of five
+    # switches in test_switch_is_bumpless_and_gapless: one sample is one stall of this machine.)
+    commands = [value for _, value in analysis.read_run(switched_run['bag']).command]
+    step = eff['effective_step']
+    assert commands[step - 1] == eff['last_command'] and commands[step] == eff['first_command']
 
 
 def test_unknown_switch_is_rejected(switched_run):

@@ -24,6 +24,11 @@ from thermal_mgmt.errors import UserError
 # in every worker: with one worker per core that oversubscribes the machine.
 _WORKER_ENV = {'NUMBA_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1',
                'OPENBLAS_NUM_THREADS': '1'}
+# Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers so that they hand freed memory
+# back to the system at once; a run allocates and frees its step arrays thousands of times per
+# second, and with that setting every allocation faulted its pages in anew (measured: ~500,000
+# page faults per lap and a third more CPU per run). None unsets it: glibc's default then applies.
+_WORKER_CONFIG = {'distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_': None}
 CONNECT_TIMEOUT_S = 10.0
 
 
@@ -74,12 +79,13 @@ def _sigint_ignored():
 
 
 def _local_cluster(workers):
+    import dask
     from distributed import LocalCluster
     if workers < 1:
         raise UserError(f'--workers {workers}: must be >= 1')
     # No dashboard; the scheduler's own HTTP endpoint on a free loopback port (the default
     # 8787 collides with a second cluster and warns).
-    with _sigint_ignored():
+    with _sigint_ignored(), dask.config.set(_WORKER_CONFIG):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                             dashboard_address='127.0.0.1:0', host='127.0.0.1',
                             silence_logs=logging.CRITICAL, env=dict(_WORKER_ENV))

@@ -11,6 +11,7 @@ topic, says go, waits until the plant reports the last step, stops the nodes (th
 last, so the bag is complete) and computes the metrics from the bag. A node that exits early is
 reported; the run goes on if it can and the result is not ok.
 """
+import faulthandler
 import gc
 import os
 import shutil
@@ -321,17 +322,24 @@ def _stop(run, context_ok):
     """
     import rclpy
 
-    from thermal_mgmt.nodes.runtime import close_nodes
+    from thermal_mgmt.nodes.runtime import HANG_EXIT_S, close_nodes
     if run.processes.children:
         first = ('engine_plant', 'controller_manager', 'pump_actuator', 'lap_player')
         names = list(run.processes.children)
         run.processes.stop(first=tuple(n for n in names if set(n.split('+')) & set(first)),
                            last=tuple(n for n in names if RECORDER_NODE in n.split('+')))
-    close_nodes(run.in_process)
-    if run.monitor is not None:
-        try:
-            run.monitor.destroy_node()
-        except Exception:  # noqa: BLE001 - teardown goes on
-            pass
-    if context_ok:
-        rclpy.try_shutdown()
+    close_nodes(run.in_process)   # an in-process recorder closes its bag here: not cut short
+    # The middleware's teardown may hang (seen once after a peer was SIGKILLed): as in every
+    # node process, a watchdog that needs no GIL ends the launcher then, with the stacks on
+    # stderr, instead of leaving it running (the bag is closed by now).
+    faulthandler.dump_traceback_later(HANG_EXIT_S, exit=True)
+    try:
+        if run.monitor is not None:
+            try:
+                run.monitor.destroy_node()
+            except Exception:  # noqa: BLE001 - teardown goes on
+                pass
+        if context_ok:
+            rclpy.try_shutdown()
+    finally:
+        faulthandler.cancel_dump_traceback_later()
