@@ -77,6 +77,23 @@ def test_workers_reuse_freed_memory():
         assert trim is None
 
 
+def _profile_samples_of_busy_task():
+    """Samples the worker's statistical profiler took of 0.5 s of this task (after its cycle)."""
+    from distributed import get_worker
+    started = time.monotonic()
+    while time.monotonic() - started < 0.5:
+        pass
+    time.sleep(1.1)   # the profiler's 1 s cycle has filed the samples by then
+    worker = get_worker()
+    return worker.profile_recent.get('count', 0) + len(worker.profile_history)
+
+
+def test_workers_do_not_profile_the_runs():
+    """Dask's profiler (10 ms samples of the task's stack, for a dashboard we do not start)."""
+    assert batch.run_batch([batch.Task(_profile_samples_of_busy_task, ())] * 2,
+                           workers=2) == [0, 0]
+
+
 def test_a_failing_task_raises_its_error_and_leaves_no_worker():
     before = set(descendants(os.getpid()))
     with pytest.raises(UserError, match='run 3: bad input'):

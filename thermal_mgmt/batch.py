@@ -24,11 +24,15 @@ from thermal_mgmt.errors import UserError
 # in every worker: with one worker per core that oversubscribes the machine.
 _WORKER_ENV = {'NUMBA_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1',
                'OPENBLAS_NUM_THREADS': '1'}
-# Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers so that they hand freed memory
-# back to the system at once; a run allocates and frees its step arrays thousands of times per
-# second, and with that setting every allocation faulted its pages in anew (measured: ~500,000
-# page faults per lap and a third more CPU per run). None unsets it: glibc's default then applies.
-_WORKER_CONFIG = {'distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_': None}
+# The local cluster's workers, for CPU-bound runs:
+# - Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 so that workers hand freed memory back to the
+#   system at once; a run allocates and frees its step arrays thousands of times per second, and
+#   with that setting every allocation faulted its pages in anew (a third more CPU per run).
+#   None unsets it: glibc's default then applies.
+# - The statistical profiler (for the dashboard, which we do not start) takes the GIL 100 times
+#   a second to walk the running task's stack.
+_WORKER_CONFIG = {'distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_': None,
+                  'distributed.worker.profile.enabled': False}
 CONNECT_TIMEOUT_S = 10.0
 
 
