@@ -30,17 +30,18 @@ stop = []
 signal.signal(signal.SIGINT, lambda *_: stop.append(1))
 node = rclpy.create_node('rig_pump')
 pub = node.create_publisher(Float64, topics.PUMP_FLOW, DATA_QOS)
-answered = []
+answered, readers = [], []
 def obey(msg):
     flow = min(max(msg.data, 0.1), 6.0)
     answered.append(flow)
+    readers.append(pub.get_subscription_count())   # the readers this writer has matched
     pub.publish(Float64(data=flow))
 node.create_subscription(Float64, topics.PUMP_COMMAND, obey, DATA_QOS)
 executor = EventsExecutor()
 executor.add_node(node)
 while not stop:
     executor.spin_once(timeout_sec=0.1)
-print(json.dumps(answered))
+print(json.dumps({'answered': answered, 'readers': readers}))
 '''
 
 PLANNED = ['lap_player', 'engine_plant', 'pump_actuator', 'controller_manager',
@@ -80,7 +81,12 @@ def test_two_launchers_and_a_hardware_pump(tmp_path, spawned):
     assert b'waiting for the launcher of the engine plant' in other_err
     rig.send_signal(signal.SIGINT)
     rig_out, _ = rig.communicate(timeout=30)
-    answered = json.loads(rig_out)
+    rig_log = json.loads(rig_out)
+    answered = rig_log['answered']
+    # A writer sends only to the readers it has matched itself; the start gate sees the
+    # recorder's side of that match, not the rig's (hardware reports nothing): answers the rig
+    # sent before it had matched every reader cannot be in the bag.
+    matched_all = rig_log['readers'].index(max(rig_log['readers']))
     result = json.loads(out)
     steps = result['run']['steps']
     assert result['ok'] and result['metrics']
@@ -92,12 +98,14 @@ def test_two_launchers_and_a_hardware_pump(tmp_path, spawned):
     assert counts[topics.HEAD_TEMPERATURE] == steps
     # the mechanical candidate of launcher B ran through the whole run
     assert counts[topics.candidate_command_topic('mechanical')] >= 0.9 * steps
-    # the recorded pump flows are the rig's answers, in order, through the run (a rig that lags
-    # on a loaded machine may still answer queued commands after the recorder closed)
-    assert flows == answered[:len(flows)] and len(flows) >= 0.95 * steps, (
+    # the recorded pump flows are the rig's answers, in order and without a gap, from the
+    # latest when the rig had matched every reader on (a rig that lags on a loaded machine may
+    # still answer queued commands after the recorder closed)
+    start = _offset(flows, answered)
+    assert start is not None and start <= matched_all and len(flows) >= 0.95 * steps, (
         f'{len(flows)} flows recorded, {len(answered)} answered by the rig, {steps} steps, '
-        f'{counts[topics.PUMP_COMMAND]} commands recorded; the flows start at the rig\'s answer '
-        f'{_offset(flows, answered)}')
+        f'{counts[topics.PUMP_COMMAND]} commands recorded; the flows are the rig\'s answers '
+        f'from {start} on (None: not a run of them); it had matched every reader at {matched_all}')
 
 
 def _offset(recorded, answered):
