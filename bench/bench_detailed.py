@@ -4,6 +4,7 @@
     .venv/bin/python bench/bench_detailed.py --compare       # + ROM vs full model over a lap
     .venv/bin/python bench/bench_detailed.py --dt            # + dt 10 -> 5 ms, PID loop (ROM)
     .venv/bin/python bench/bench_detailed.py --mesh          # + mesh refined by 2 (ROM; minutes)
+    .venv/bin/python bench/bench_detailed.py --mesh-steady   # refined by 2, steady states only
     .venv/bin/python bench/bench_detailed.py --paper         # the section-4 figures only
 
 The machine is shared: compare figures as ratios within one run.
@@ -16,7 +17,7 @@ import numpy as np
 
 from thermal_mgmt.model.detailed.findings import paper_figures
 from thermal_mgmt.model.detailed.loop import PlantLoop
-from thermal_mgmt.model.detailed.plant import DetailedPlant
+from thermal_mgmt.model.detailed.plant import START_SAMPLE_S, DetailedPlant
 from thermal_mgmt.model.detailed.study import DetailedStudy
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
@@ -111,15 +112,44 @@ def mesh_refinement(config, lap, plant):
         print(f'  largest change: mean {d_mean.max():.2f} K, std {d_std.max():.3f} K')
 
 
+def mesh_steady(config, lap):
+    """Every position's steady state (lap-mean boundary, full model, direct solve) on the default
+    and the 2x refined mesh at three flows: the mesh error without a ROM build (about a minute).
+    """
+    speed, full = lap.steps(START_SAMPLE_S)
+    flows = (0.25, 1.3, 4.5)
+    steady = []
+    for factor in (1, 2):
+        plant = DetailedPlant(config, engine='full', mesh_refine=factor)
+        rows = []
+        for flow in flows:
+            plant.steady_start(flow, speed, full)
+            rows.append(plant.position_temperatures_k())
+        steady.append(np.array(rows))
+        print(f'refine {factor}: {plant.system.cells} cells')
+    print('steady state: position  default K (change on refining) at ' +
+          ', '.join(f'{f} kg/s' for f in flows))
+    for i, n in enumerate(plant.position_names):
+        print(f'  {n:<16} ' + '  '.join(
+            f'{steady[0][k, i]:.2f} ({steady[1][k, i] - steady[0][k, i]:+.2f})'
+            for k in range(len(flows))))
+    print(f'  largest change: {np.abs(steady[1] - steady[0]).max():.2f} K')
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--steps', type=int, default=2000, help='steps timed per model')
     parser.add_argument('--compare', action='store_true', help='ROM vs full model over a lap')
     parser.add_argument('--dt', action='store_true', help='dt 10 ms vs 5 ms on the ROM')
     parser.add_argument('--mesh', action='store_true', help='mesh refined by 2 (ROM)')
+    parser.add_argument('--mesh-steady', action='store_true',
+                        help='mesh refined by 2: steady states only (full model)')
     parser.add_argument('--paper', action='store_true', help="the paper's section-4 figures only")
     args = parser.parse_args()
     config, lap = load_config(default_config_path()), load_lap(default_lap_path())
+    if args.mesh_steady:
+        mesh_steady(config, lap)
+        return
     if args.paper:
         start = time.perf_counter()
         figures = paper_figures(config, lap, DetailedPlant(config))

@@ -14,7 +14,7 @@
         deck_thickness_m: 0.004             # chosen: gas face to the water-jacket floor
         jacket_height_m: 0.026              # chosen: head water-jacket height above the deck
         roof_thickness_m: 0.006             # chosen: head top plate above the jacket
-        wall_thickness_m: 0.005             # chosen: outer walls, port walls (one cell at least)
+        wall_thickness_m: 0.005             # chosen: outer walls, port walls (in-plane; one cell at least)
         intake_valve_diameter_m: 0.028      # chosen: 4 valves on a flat deck (0.33 x bore)
         exhaust_valve_diameter_m: 0.025     # chosen: 0.29 x bore
         valve_offset_x_m: 0.018             # chosen: valve centres at x_c +/- this (5 mm exhaust bridge)
@@ -28,7 +28,7 @@
         liner_thickness_m: 0.005            # chosen: wet liner wall
         liner_jacket_width_m: 0.006         # chosen: block water around the liner
       mesh:
-        max_cell_m: 0.006                   # chosen: in-plane cell (x, y) and the coarsest z cell (10,666 solid cells)
+        max_cell_m: 0.006                   # chosen: in-plane cell (x, y) and the coarsest z cell (12,670 solid cells)
         surface_cell_m: 0.002               # chosen: cells at the gas faces (their centre 1 mm deep)
         refine: 1                           # mesh refinement factor per direction (--mesh-refine)
       materials:                            # chosen: handbook values near 400-500 K

@@ -112,7 +112,8 @@ def test_temperature_field_maps_the_cells_onto_the_grid(plant, lap_file):
     solid = plant.grid.labels >= geometry.FIRST_SOLID
     assert field.shape == plant.grid.shape
     assert np.isnan(field[~solid]).all()
-    np.testing.assert_allclose(field[solid], 431.0, rtol=0, atol=1e-9)
+    # the uniform field is in the ROM basis: exact up to the basis' orthonormality round-off
+    np.testing.assert_allclose(field[solid], 431.0, rtol=1e-11, atol=0)
     plant.start(load_lap(lap_file))
     field = plant.temperature_field()
     # the position weights (assembled separately from the grid) applied to the field

@@ -164,6 +164,51 @@ def test_default_mesh_has_at_least_10000_cells(params, config):
     assert assemble(params).cells >= 10000
 
 
+def _depth_point(position):
+    point = np.array(position.surface_point_m)
+    point[position.normal_axis] += position.normal_sign * position.depth_m
+    return point
+
+
+def test_positions_interpolate_at_their_physical_point(params):
+    """A field linear in x, y, z is read exactly at every position's point (1 mm deep)."""
+    grid = geo.build_grid(params)
+    system = assemble(params, grid)
+    solid = grid.labels >= geo.FIRST_SOLID
+    slope, offset = np.array([300.0, -700.0, 1100.0]), 400.0
+    centres = np.meshgrid(*[grid.centres(a) for a in range(3)], indexing='ij')
+    field = offset + sum(s * c for s, c in zip(slope, centres))
+    read = system.positions @ field[solid]
+    for position, value in zip(grid.positions, read):
+        assert value == pytest.approx(offset + slope @ _depth_point(position), abs=1e-9)
+
+
+def _position_materials(params):
+    """Per position, the set of materials of the cells it reads."""
+    system = assemble(params)
+    return [set(system.material[row.indices].tolist()) for row in system.positions]
+
+
+def test_first_cell_under_every_position_is_surface_cell_m(params):
+    """The 1 mm positions lie at a cell centre (default) or a cell face (2x refined)."""
+    for factor in (1, 2):
+        grid = geo.build_grid(params.refined(factor))
+        for position in grid.positions:
+            edges = grid.edges[position.normal_axis]
+            i = int(np.argmin(np.abs(edges - position.surface_point_m[position.normal_axis])))
+            step = abs(edges[i + position.normal_sign] - edges[i])
+            assert step * factor == pytest.approx(params.mesh['surface_cell_m']), position.name
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason='the 2 mm intake bridge: aluminium on the default mesh, seat refined (x lines at the '
+    'seat edges resolve it but cost the full step its 2 ms: docs/detailed_model.md, "Mesh")',
+)
+def test_positions_read_the_same_material_on_the_refined_mesh(params):
+    assert _position_materials(params) == _position_materials(params.refined(2))
+
+
 @pytest.fixture(scope='module')
 def rom_plant(config):
     return DetailedPlant(config)

@@ -31,14 +31,14 @@ def test_range_ends_are_the_flow_limits(f):
     assert f['flow_at_low_kg_s'] > 4.49 and f['flow_at_high_kg_s'] < 0.26
 
 
-@pytest.mark.xfail(strict=True, reason=NOT_MET + 'range 71 K, lumped 81 K')
+@pytest.mark.xfail(strict=True, reason=NOT_MET + 'range 72 K, lumped 81 K')
 def test_feasible_range(f):
     """Paper: 130 K, the lumped model 50 K less."""
     assert 110.0 <= f['feasible_range_k'] <= 150.0
     assert f['feasible_range_k'] >= f['lumped_feasible_range_k'] + 35.0
 
 
-@pytest.mark.xfail(strict=True, reason=NOT_MET + '3.7 kW, 9.1 %; lumped 4.5 kW')
+@pytest.mark.xfail(strict=True, reason=NOT_MET + '3.7 kW, 9.0 %; lumped 4.5 kW')
 def test_heat_saving_at_the_highest_target(f):
     """Paper: 8 kW, 15 % of the heat to the water; the lumped model less."""
     assert 5.5 <= f['saving_kw'] <= 10.5

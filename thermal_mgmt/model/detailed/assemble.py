@@ -157,42 +157,51 @@ def _boundary_faces(grid, index, k_cell, params):
     return [np.concatenate(column) for column in zip(*out)]
 
 
-def _position_weights(grid, index, position):
-    """Interpolation weights over solid cells for a position.
+def _bracket(centres, value):
+    """[(cell, weight)]: linear interpolation between the two cell centres around `value`."""
+    hi = int(np.searchsorted(centres, value))
+    if hi == 0 or hi == centres.size:
+        return [(min(hi, centres.size - 1), 1.0)]
+    lo = hi - 1
+    t = (value - centres[lo]) / (centres[hi] - centres[lo])
+    return [(lo, 1.0 - t), (hi, t)]
 
-    In-plane: the cell holding the point (two at a face, averaged); along the normal: linear
-    through the first two solid cell centres beneath the surface.
+
+def _position_weights(grid, index, position):
+    """Interpolation weights over solid cells for a position, at its physical point.
+
+    Along the normal: linear through the first two solid cell centres beneath the surface, in
+    every column whose first solid cell lies on the surface; in-plane: bilinear between the
+    centres of the columns around the point (columns off the surface are left out).
     """
     axis, sign = position.normal_axis, position.normal_sign
     point = np.array(position.surface_point_m, dtype=float)
     tangential = [a for a in range(3) if a != axis]
-    candidates = []
-    for a in tangential:
-        e = grid.edges[a]
-        tol = 1e-9 * (e[-1] - e[0])
-        cells = [i for i in range(e.size - 1) if e[i] - tol <= point[a] <= e[i + 1] + tol]
-        inner = [i for i in cells if e[i] + tol < point[a] < e[i + 1] - tol]
-        candidates.append(inner or cells)
     centres = grid.centres(axis)
     edges = grid.edges[axis]
-    weights = {}
-    columns = [(i, j) for i in candidates[0] for j in candidates[1]]
-    for i, j in columns:
-        line = [slice(None)] * 3
-        line[tangential[0]], line[tangential[1]] = i, j
-        idx = index[tuple(line)]
-        # first solid cells from the surface inward
-        start = np.searchsorted(edges, point[axis] - 1e-12 * sign) - (1 if sign < 0 else 0)
-        order = range(start, idx.size) if sign > 0 else range(start, -1, -1)
-        solid = [m for m in order if idx[m] >= 0][:2]
-        if len(solid) < 2 or abs(centres[solid[0]] - point[axis]) > 2 * np.diff(edges).max():
-            raise ValueError(f'position {position.name}: no solid beneath {tuple(point)}')
-        target = point[axis] + sign * position.depth_m
-        c0, c1 = centres[solid[0]], centres[solid[1]]
-        w1 = (target - c0) / (c1 - c0)
-        for m, w in ((solid[0], 1.0 - w1), (solid[1], w1)):
-            weights[idx[m]] = weights.get(idx[m], 0.0) + w / len(columns)
-    return weights
+    tol = 1e-9 * (edges[-1] - edges[0])
+    target = point[axis] + sign * position.depth_m
+    # first cell beneath the surface, from the surface inward
+    start = np.searchsorted(edges, point[axis] - 1e-12 * sign) - (1 if sign < 0 else 0)
+    weights, total = {}, 0.0
+    for i, wi in _bracket(grid.centres(tangential[0]), point[tangential[0]]):
+        for j, wj in _bracket(grid.centres(tangential[1]), point[tangential[1]]):
+            line = [slice(None)] * 3
+            line[tangential[0]], line[tangential[1]] = i, j
+            idx = index[tuple(line)]
+            order = range(start, idx.size) if sign > 0 else range(start, -1, -1)
+            solid = [m for m in order if idx[m] >= 0][:2]
+            face = edges[solid[0] + (1 if sign < 0 else 0)] if solid else np.inf
+            if len(solid) < 2 or abs(face - point[axis]) > tol or wi * wj == 0.0:
+                continue
+            c0, c1 = centres[solid[0]], centres[solid[1]]
+            w1 = (target - c0) / (c1 - c0)
+            for m, w in ((solid[0], 1.0 - w1), (solid[1], w1)):
+                weights[idx[m]] = weights.get(idx[m], 0.0) + w * wi * wj
+            total += wi * wj
+    if total == 0.0:
+        raise ValueError(f'position {position.name}: no solid beneath {tuple(point)}')
+    return {cell: w / total for cell, w in weights.items() if w != 0.0}
 
 
 def assemble(params, grid=None):

@@ -3,10 +3,11 @@
 Axes: x along the crankshaft (cylinder c's axis at x_c = (c + 1/2) pitch), y across (intake side
 y < 0, exhaust side y > 0), z up from the gas face of the deck (z = 0). Below the deck, the upper
 wet liners (the chamber inside, the block jacket outside); above it, the head: deck, water jacket
-with the ports passing through it (one wall of solid around every port), roof. Every cell gets a
-label: a solid material or a void type. Grid lines are graded: `surface_cell_m` at the gas face
-and at the port roof (so the cell centres there lie 1 mm deep), `max_cell_m` elsewhere; refining
-splits every cell into `refine` equal parts per direction.
+with the ports passing through it (a wall of solid around every port), roof. Every cell gets a
+label: a solid material or a void type. Grid lines are graded from `surface_cell_m` at the gas
+face, the liner bore and the port roof to `max_cell_m`, with a line `surface_cell_m` inside each
+of these surfaces (the first cell is that thick); refining splits every cell into `refine` equal
+parts per direction.
 """
 
 from dataclasses import dataclass
@@ -106,20 +107,24 @@ def build_grid(params):
     # x: uniform, an odd number of cells per pitch so every cylinder axis is a cell centre.
     per_pitch = 2 * int(round(pitch / (2 * h_max))) + 1
     x = np.linspace(0.0, n_cyl * pitch, n_cyl * per_pitch + 1)
+    # A plane `surface_cell_m` inside every measured surface: the first cell there is that thick.
     y_planes = [
         s * p
         for s in (-1, 1)
-        for p in (radius, liner_out, jacket_out, oy, half_w - g['wall_thickness_m'])
+        for p in (radius, radius + h_fine, liner_out, jacket_out, oy,
+                  half_w - g['wall_thickness_m'])
     ]
     y = _graded(-half_w, half_w, y_planes, [-radius, radius], h_max, h_fine)
     # The layer between the jacket floor and the port floor is two cells: water under a port wall.
     z_planes = [
         0.0,
+        h_fine,
         g['valve_thickness_m'],
         deck,
         0.5 * (deck + g['port_floor_m']),
         g['port_floor_m'],
         g['port_roof_m'],
+        g['port_roof_m'] + h_fine,
         top_jacket,
     ]
     z = _graded(-g['liner_length_m'], top, z_planes, [0.0, g['port_roof_m']], h_max, h_fine)
@@ -144,40 +149,36 @@ def build_grid(params):
     head = (Z >= 0) & (np.abs(Y) <= half_w)
     labels[head] = HEAD
     ports = np.zeros(X.shape, dtype=bool)
+    port_distance = np.full(X.shape, np.inf)  # in-plane, from the analytic port volumes (m)
     for side, port, diameter in (
         (1, EXHAUST_PORT, g['exhaust_valve_diameter_m']),
         (-1, INTAKE_PORT, g['intake_valve_diameter_m']),
     ):
         r_valve = diameter / 2
         mask = np.zeros(X.shape, dtype=bool)
+        shaft_z = (Z >= g['valve_thickness_m']) & (Z < g['port_roof_m'])
         for sx in (-1, 1):
             rv = np.hypot(dx - sx * ox, Y - side * oy)
             disc = head & (Z < g['valve_thickness_m'])
             labels[disc & (rv < r_valve + g['seat_width_m'])] = SEAT
             labels[disc & (rv < r_valve)] = VALVE
-            mask |= (
-                head
-                & (rv < g['port_throat_ratio'] * r_valve)
-                & (Z >= g['valve_thickness_m'])
-                & (Z < g['port_roof_m'])
-            )
-        mask |= (
-            head
-            & (np.abs(dx) < ox)
-            & (side * Y >= oy)
-            & (Z >= g['port_floor_m'])
-            & (Z < g['port_roof_m'])
-        )
+            r_shaft = g['port_throat_ratio'] * r_valve
+            mask |= head & shaft_z & (rv < r_shaft)
+            port_distance[shaft_z] = np.minimum(port_distance, rv - r_shaft)[shaft_z]
+        channel_z = (Z >= g['port_floor_m']) & (Z < g['port_roof_m'])
+        mask |= head & channel_z & (np.abs(dx) < ox) & (side * Y >= oy)
+        channel = np.hypot(np.maximum(np.abs(dx) - ox, 0.0), np.maximum(oy - side * Y, 0.0))
+        port_distance[channel_z] = np.minimum(port_distance, channel)[channel_z]
         labels[mask] = port
         ports |= mask
-    # Port walls: at least one coarse cell of solid between port gas and jacket water.
-    wall_cells = max(1, int(round(g['wall_thickness_m'] / h_max))) * factor
+    # Port walls: in-plane `wall_thickness_m` of solid around the analytic port volumes (the
+    # same on every mesh), and at least one coarse cell between port gas and jacket water.
     walls = (
-        ndimage.binary_dilation(
-            ports, structure=ndimage.generate_binary_structure(3, 1), iterations=wall_cells
+        (port_distance < g['wall_thickness_m'])
+        | ndimage.binary_dilation(
+            ports, structure=ndimage.generate_binary_structure(3, 1), iterations=factor
         )
-        & ~ports
-    )
+    ) & ~ports
     outer = (
         (np.abs(Y) > half_w - g['wall_thickness_m'])
         | (X < g['wall_thickness_m'])

@@ -14,20 +14,18 @@ from numba import njit
 
 
 @njit(cache=True, fastmath=True)
-def _cg(indptr, indices, offdiag, diag, rhs, x, tolerance, max_iterations):
-    """Solve in place; stop when max |r_i / A_ii| < tolerance (K). Returns the iterations."""
-    n = rhs.size
-    r = np.empty(n)
+def _cg(indptr, indices, offdiag, diag, r, x, tolerance, max_iterations):
+    """Solve in place from x and its residual r (overwritten); returns the iterations.
+
+    Stops when max |r_i / A_ii| < tolerance (K).
+    """
+    n = r.size
     z = np.empty(n)
     d = np.empty(n)
     q = np.empty(n)
     rz = 0.0
     worst = 0.0
     for i in range(n):
-        s = diag[i] * x[i]
-        for p in range(indptr[i], indptr[i + 1]):
-            s += offdiag[p] * x[indices[p]]
-        r[i] = rhs[i] - s
         z[i] = r[i] / diag[i]
         d[i] = z[i]
         rz += r[i] * z[i]
@@ -111,10 +109,12 @@ class FullModel:
             self._face_cell, self._face_group, self._face_area, gamma, source_k, state.size
         )
         half = 0.5 * (self._kdiag + diag_b)
-        applied = _matvec(self._indptr, self._indices, self._half_off, half, state)
-        rhs = cap * state - applied + rhs_b
         x = 2.0 * state - self._previous if self._previous is not None else state.copy()
-        self.iterations = _cg(self._indptr, self._indices, self._half_off, cap + half, rhs, x,
+        # The residual of x, (C/dt - A/2) T_k + b - (C/dt + A/2) x, with one product with A/2.
+        r = cap * (state - x) + rhs_b - _matvec(
+            self._indptr, self._indices, self._half_off, half, state + x
+        )
+        self.iterations = _cg(self._indptr, self._indices, self._half_off, cap + half, r, x,
                               self.tolerance_k, self.max_iterations)
         if self.iterations >= self.max_iterations:
             raise RuntimeError(f'CG did not converge in {self.max_iterations} iterations')
