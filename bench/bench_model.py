@@ -18,7 +18,9 @@ Measured, all in this one run (the machine is shared and noisy, so compare ratio
    ratios to the plain loop and the largest differences of the metrics; then the whole
    `thermal-mgmt montecarlo --samples N --laps 1` in fresh processes (start-up, sampling,
    compute, CSV, six figures), best of two, with its CPU and `elapsed_s`; with --before REV
-   also that revision's (exported by `git archive`), alternating with this tree.
+   also that revision's (exported by `git archive`), alternating with this tree; and, in the same
+   loop, the command's floor: a fresh process that only imports numpy and numba, loads the
+   cached kernel and computes the sets (no parser, files or figures).
 4. Baseline, the obvious alternative: per set, `scipy.integrate.solve_ivp` (RK45, default
    tolerances) of the same closed loop: the lumped-head ODE with the exact water-heating closed
    form and the pump's first-order lag as a 2-state ODE, integrated over each 10 ms control step
@@ -161,6 +163,34 @@ def whole_command(root, sets, laps):
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = after.ru_utime - children.ru_utime + after.ru_stime - children.ru_stime
     return wall, cpu, json.loads(proc.stdout)['elapsed_s']
+
+
+# The floor of the whole command: a fresh process that imports numpy and numba, loads the cached
+# kernel and computes the same sets (the command's start, sampling and compute; no parser, files
+# or figures), and ends as the command does (cli.console: gc.freeze before exit).
+_FLOOR = """
+import gc, sys
+from thermal_mgmt import paths, studies
+from thermal_mgmt.model.lap import load_lap
+from thermal_mgmt.model.params import load_config
+from thermal_mgmt.model.simulate import Simulator
+sim = Simulator(load_config(paths.default_config_path()), load_lap(paths.default_lap_path()),
+                dt_s=0.01, laps=int(sys.argv[2]))
+gains = studies.sample_gains(int(sys.argv[1]), 0, studies.DEFAULT_RANGES, 'sobol')
+studies.run_gain_sets(sim, 'pid', gains, float(sys.argv[3]))
+gc.freeze()
+"""
+
+
+def floor_command(root, sets, laps):
+    """The floor process above for the tree at `root`: (wall, CPU) from start to exit."""
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    wall = time.perf_counter()
+    subprocess.run([sys.executable, '-c', _FLOOR, str(sets), str(laps), str(TARGET_K)],
+                   check=True, cwd=root, env=dict(os.environ, PYTHONPATH=root))
+    wall = time.perf_counter() - wall
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, after.ru_utime - children.ru_utime + after.ru_stime - children.ru_stime
 
 
 def maxrss_mib():
@@ -358,10 +388,11 @@ def main():
             trees.insert(0, (f'before ({args.before})', before_root))
         for label, root in trees:
             whole_command(root, args.sets, 1)       # numba's cache of that tree
-        commands = {}
+        commands, floors = {}, []
         for _ in range(args.command_repeats):
             for label, root in trees:
                 commands.setdefault(label, []).append(whole_command(root, args.sets, 1))
+            floors.append(floor_command(ROOT, args.sets, 1))
     for label, results in commands.items():
         wall, cpu, elapsed = (min(r[j] for r in results) for j in range(3))
         report(f'whole command {label}: montecarlo --samples {args.sets} --laps 1 (best wall)',
@@ -369,6 +400,12 @@ def main():
         report(f'  {label}: its process CPU (user + system, all processes)', cpu, 's')
         report(f'  {label}: its compute (elapsed_s)', elapsed, 's',
                '(target <= 2.0 s)' if label == 'now' else '')
+    floor_wall = min(f[0] for f in floors)
+    report('  floor: fresh process, numpy + numba + cached kernel + compute (best wall)',
+           floor_wall, 's')
+    report('  floor: its process CPU', min(f[1] for f in floors), 's')
+    report('  whole command now / floor, wall', min(r[0] for r in commands['now']) / floor_wall,
+           'x', '(what the parser, files and figures add)')
     report('  compute now / plain loop', min(r[2] for r in commands['now']) / plain_wall, 'x',
            f'(target <= {2.0 / 1.45:.2f}x)')
     report('  whole command now / plain loop', min(r[0] for r in commands['now']) / plain_wall,

@@ -342,14 +342,18 @@ def test_samplers_equal_scipy_qmc_bit_for_bit(sampler):
                                           expected)
 
 
-def test_figure_workers_report_a_failed_figure_and_end(tmp_path):
+@pytest.mark.parametrize('failing_first', [False, True])   # in a forked drawer, or not
+def test_figure_workers_report_a_failed_figure_and_end(tmp_path, failing_first):
     from thermal_mgmt.plots.workers import FigureWorkers
+    calls = [('plot_pareto', (np.ones((3, len(studies.MC_KEYS))), studies.MC_KEYS, [0],
+                              TARGET_K, str(tmp_path / 'pareto.png'))),
+             ('no_such_figure', ())]
     with FigureWorkers() as workers:
-        children = list(workers._children)
-        workers.send([('plot_pareto', (np.ones((3, len(studies.MC_KEYS))), studies.MC_KEYS,
-                                       [0], TARGET_K, str(tmp_path / 'pareto.png'))),
-                      ('no_such_figure', ())])
+        child = workers._child
+        workers.send(calls[::-1] if failing_first else calls)
         with pytest.raises(RuntimeError, match='no_such_figure'):
             workers.results()
-    assert all(child.poll() is not None for child in children)
+    assert child.poll() is not None
+    with pytest.raises(ProcessLookupError):   # its drawers ended with it
+        os.killpg(child.pid, 0)
     assert (tmp_path / 'pareto.png').read_bytes()[:4] == b'\x89PNG'

@@ -12,6 +12,7 @@ own top level); a subcommand imports inside its function what costs start-up tim
 others or is optional there (the compiled model, the graph launcher, plots, tqdm, bags).
 """
 import argparse
+import gc
 import importlib
 import os
 import sys
@@ -93,7 +94,12 @@ def console():
     os.dup2(2, 1)
     sys.stdout = open(real, 'w', buffering=1 if os.isatty(real) else -1,
                       encoding=sys.stdout.encoding, errors=sys.stdout.errors)
-    return main()
+    code = main()
+    # The process ends now: the collector's passes over every object at shutdown (numba's
+    # registries and caches, tens of thousands) took 0.3 s after a Monte Carlo. Objects still
+    # get their refcount finalisation; only cycles are left for the OS to reclaim.
+    gc.freeze()
+    return code
 
 
 if __name__ == '__main__':

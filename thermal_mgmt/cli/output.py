@@ -33,7 +33,21 @@ def csv_text(columns, rows):
 
 def progress(total, label, unit='set'):
     """A tqdm bar on stderr: shown on a terminal, or with THERMAL_MGMT_PROGRESS=1."""
+    if not (sys.stderr.isatty() or os.environ.get('THERMAL_MGMT_PROGRESS') == '1'):
+        return _NoBar()
     from tqdm import tqdm
-    shown = sys.stderr.isatty() or os.environ.get('THERMAL_MGMT_PROGRESS') == '1'
     return tqdm(total=total, desc=label, unit=unit, file=sys.stderr, leave=False,
-                disable=not shown, dynamic_ncols=True)
+                dynamic_ncols=True)
+
+
+class _NoBar:
+    """The part of a tqdm bar the commands use, for no bar: tqdm's import is 40 ms of start."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *_):
+        return False
+
+    def update(self, n=1):
+        """Count nothing."""

@@ -145,10 +145,13 @@ def _run_montecarlo(args, ranges, workers):
     columns = ('index',) + studies.GAIN_COLUMNS + studies.MC_KEYS + ('periodic', 'score')
     periodic = studies.column(table, 'lap_change_k') <= PERIODIC_TOLERANCE_K
 
+    # Python floats once for all rows: indexing numpy per value took a quarter of the CSV time.
+    gain_rows, table_rows, score_list = gains.tolist(), table.tolist(), score.tolist()
+    periodic_text = ['true' if p else 'false' for p in periodic.tolist()]
+
     def rows(indices):
         for i in indices:
-            yield ([str(int(i))] + list(gains[i]) + list(table[i])
-                   + [str(bool(periodic[i])).lower(), score[i]])
+            yield [str(int(i))] + gain_rows[i] + table_rows[i] + [periodic_text[i], score_list[i]]
 
     def write(directory):
         def put(name, text):

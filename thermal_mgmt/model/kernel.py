@@ -13,6 +13,7 @@ temperature and heat flow at T_k with that flow.
 """
 import hashlib
 import os
+import sys
 import types
 
 import numba
@@ -26,6 +27,16 @@ from thermal_mgmt.model import physics, pid, vector_math
 if 'NUMBA_THREADING_LAYER' not in os.environ:
     numba.config.THREADING_LAYER = 'workqueue'
 
+# numba's registries, loaded at the first compile or cache load, import numba.np.arraymath, and
+# its import imports scipy.linalg (0.2-0.5 s of a Monte Carlo's start) only to see whether
+# np.correlate and np.convolve may call BLAS; nothing compiled here calls them. So it is
+# imported now with that probe failing: their inner product becomes numba's own loop.
+if 'numba.np.arraymath' not in sys.modules and 'scipy.linalg' not in sys.modules:
+    sys.modules['scipy.linalg.cython_blas'] = None   # importing it raises ImportError
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        del sys.modules['scipy.linalg.cython_blas']
 
 
 def _keyed_cache_dir():
