@@ -7,6 +7,8 @@ statements and their tolerances).
 """
 import csv
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -340,6 +342,26 @@ def test_samplers_equal_scipy_qmc_bit_for_bit(sampler):
             expected = qmc.scale(unit, *zip(*(ranges[g] for g in studies.GAINS)))
             np.testing.assert_array_equal(studies.sample_gains(samples, seed, ranges, sampler),
                                           expected)
+
+
+def test_monte_carlo_process_loads_no_scipy_linalg():
+    """numba's BLAS probe would import scipy.linalg at the first call (0.2-0.3 s of start-up).
+
+    (`import numba` itself imports the top of scipy, to check its version.)
+    """
+    code = ('import sys\n'
+            'from thermal_mgmt import paths, studies\n'
+            'from thermal_mgmt.model.lap import load_lap\n'
+            'from thermal_mgmt.model.params import load_config\n'
+            'from thermal_mgmt.model.simulate import Simulator\n'
+            'sim = Simulator(load_config(paths.default_config_path()),\n'
+            '                load_lap(paths.default_lap_path()), laps=1)\n'
+            'gains = studies.sample_gains(8, 0, studies.DEFAULT_RANGES)\n'
+            'assert studies.run_gain_sets(sim, "pid", gains, 407.0).shape[0] == 8\n'
+            'print(sorted(m for m in sys.modules if m.startswith("scipy.linalg")))\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == '[]', out.stdout
 
 
 @pytest.mark.parametrize('failing_first', [False, True])   # in a forked drawer, or not
