@@ -145,7 +145,7 @@ def _run_montecarlo(args, ranges, workers):
     columns = ('index',) + studies.GAIN_COLUMNS + studies.MC_KEYS + ('periodic', 'score')
     periodic = studies.column(table, 'lap_change_k') <= PERIODIC_TOLERANCE_K
 
-    # Python floats once for all rows: indexing numpy per value took a quarter of the CSV time.
+    # Python floats once for all rows: indexing numpy per value took a sixth of the CSV time.
     gain_rows, table_rows, score_list = gains.tolist(), table.tolist(), score.tolist()
     periodic_text = ['true' if p else 'false' for p in periodic.tolist()]
 

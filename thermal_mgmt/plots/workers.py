@@ -1,9 +1,10 @@
 """Figures drawn in a child process, so that matplotlib loads and draws beside other work.
 
 `FigureWorkers` starts one figure process at once: it imports matplotlib and the plot functions
-while the caller imports numba (a single core's work then). When the calls arrive it forks one
-drawer per call, so the figures are drawn in parallel while the caller writes its other files,
-and matplotlib is imported once, not once per drawer (that import is most of a drawer's start).
+while the caller imports numba (a single core's work then). When the calls arrive it forks a
+drawer for each call but the last, which it runs itself, so the figures are drawn in parallel
+while the caller writes its other files, and matplotlib is imported once, not once per drawer
+(that import is most of a drawer's start).
 `python -m thermal_mgmt.plots.workers` is the figure process: it reads a pickled list of
 (function name in `thermal_mgmt.plots.studies`, args) from stdin and writes ('ok', [return
 values]) or ('error', message) to stdout. A figure process whose stdin closes without a list
