@@ -7,6 +7,8 @@ statements and their tolerances).
 """
 import csv
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -342,14 +344,38 @@ def test_samplers_equal_scipy_qmc_bit_for_bit(sampler):
                                           expected)
 
 
-def test_figure_workers_report_a_failed_figure_and_end(tmp_path):
+def test_monte_carlo_process_loads_no_scipy_linalg():
+    """numba's BLAS probe would import scipy.linalg at the first call (0.2-0.3 s of start-up).
+
+    (`import numba` itself imports the top of scipy, to check its version.)
+    """
+    code = ('import sys\n'
+            'from thermal_mgmt import paths, studies\n'
+            'from thermal_mgmt.model.lap import load_lap\n'
+            'from thermal_mgmt.model.params import load_config\n'
+            'from thermal_mgmt.model.simulate import Simulator\n'
+            'sim = Simulator(load_config(paths.default_config_path()),\n'
+            '                load_lap(paths.default_lap_path()), laps=1)\n'
+            'gains = studies.sample_gains(8, 0, studies.DEFAULT_RANGES)\n'
+            'assert studies.run_gain_sets(sim, "pid", gains, 407.0).shape[0] == 8\n'
+            'print(sorted(m for m in sys.modules if m.startswith("scipy.linalg")))\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == '[]', out.stdout
+
+
+@pytest.mark.parametrize('failing_first', [False, True])   # in a forked drawer, or not
+def test_figure_workers_report_a_failed_figure_and_end(tmp_path, failing_first):
     from thermal_mgmt.plots.workers import FigureWorkers
+    calls = [('plot_pareto', (np.ones((3, len(studies.MC_KEYS))), studies.MC_KEYS, [0],
+                              TARGET_K, str(tmp_path / 'pareto.png'))),
+             ('no_such_figure', ())]
     with FigureWorkers() as workers:
-        children = list(workers._children)
-        workers.send([('plot_pareto', (np.ones((3, len(studies.MC_KEYS))), studies.MC_KEYS,
-                                       [0], TARGET_K, str(tmp_path / 'pareto.png'))),
-                      ('no_such_figure', ())])
+        child = workers._child
+        workers.send(calls[::-1] if failing_first else calls)
         with pytest.raises(RuntimeError, match='no_such_figure'):
             workers.results()
-    assert all(child.poll() is not None for child in children)
+    assert child.poll() is not None
+    with pytest.raises(ProcessLookupError):   # its drawers ended with it
+        os.killpg(child.pid, 0)
     assert (tmp_path / 'pareto.png').read_bytes()[:4] == b'\x89PNG'
