@@ -27,7 +27,7 @@ _WORKER_ENV = {'NUMBA_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1', 'MKL_NUM_THREAD
 # The local cluster's workers, for CPU-bound runs:
 # - Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 so that workers hand freed memory back to the
 #   system at once; a run allocates and frees its step arrays thousands of times per second, and
-#   with that setting every allocation faulted its pages in anew (a third more CPU per run).
+#   with that setting every allocation faulted its pages in anew (a quarter more CPU per run).
 #   None unsets it: glibc's default then applies.
 # - The statistical profiler (for the dashboard, which we do not start) takes the GIL 100 times
 #   a second to walk the running task's stack.
