@@ -168,6 +168,7 @@ def cmd_play(args):
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
     from thermal_mgmt.bag import open_bag
     from thermal_mgmt.bag.errors import BagError
@@ -206,14 +207,17 @@ def cmd_play(args):
                 # rclpy/numpy heap would stall the timed loop for milliseconds.
                 gc.freeze()
                 sent = player.play(executor, loop=args.loop)
-            except ExternalShutdownException:
+            except (ExternalShutdownException, KeyboardInterrupt):
                 player.progress.finish()
                 print(f'thermal-mgmt play: stopped after {player.published} messages',
                       file=sys.stderr)
                 return 130
             print(f'played {sent} messages from {bag.path}')
         finally:
-            rclpy.try_shutdown()
+            try:
+                rclpy.try_shutdown()
+            except _rclpy.RCLError:
+                pass   # rclpy's own SIGINT handler shut the context down at the same moment
     return 0
 
 

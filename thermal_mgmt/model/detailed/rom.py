@@ -88,6 +88,61 @@ def _reduced_step(state, gm, weight, base, mats, vecs, inv_dt):
     return x
 
 
+# The products and the steady solve below are loops of our own, not numpy's BLAS: a threaded
+# BLAS sums in an order that depends on its thread count, and the graph's plant runs with one
+# thread (launcher) while offline tools run with one per core, so the lock-step graph and
+# `simulate` would start from states a few ulp apart and a closed loop grows that.
+@njit(cache=True)
+def _matvec(m, x):
+    """The product m @ x, each row summed in order."""
+    out = np.empty(m.shape[0])
+    for i in range(m.shape[0]):
+        s = 0.0
+        for j in range(x.size):
+            s += m[i, j] * x[j]
+        out[i] = s
+    return out
+
+
+@njit(cache=True)
+def _steady(gm, base, mats, vecs, gamma_source):
+    """Solve (base + sum_g gm_g mats_g) x = vecs^T gamma_source (SPD) by Cholesky."""
+    r = base.shape[0]
+    a = np.empty((r, r))
+    for i in range(r):
+        for j in range(i + 1):
+            s = 0.5 * (base[i, j] + base[j, i])
+            for g in range(gm.size):
+                s += gm[g] * 0.5 * (mats[g, i, j] + mats[g, j, i])
+            a[i, j] = s
+    x = np.zeros(r)
+    for g in range(vecs.shape[0]):
+        for i in range(r):
+            x[i] += vecs[g, i] * gamma_source[g]
+    for j in range(r):
+        d = a[j, j]
+        for k in range(j):
+            d -= a[j, k] * a[j, k]
+        d = np.sqrt(d)
+        a[j, j] = d
+        for i in range(j + 1, r):
+            s = a[i, j]
+            for k in range(j):
+                s -= a[i, k] * a[j, k]
+            a[i, j] = s / d
+    for i in range(r):
+        s = x[i]
+        for k in range(i):
+            s -= a[i, k] * x[k]
+        x[i] = s / a[i, i]
+    for i in range(r - 1, -1, -1):
+        s = x[i]
+        for k in range(i + 1, r):
+            s -= a[k, i] * x[k]
+        x[i] = s / a[i, i]
+    return x
+
+
 class ReducedModel:
     """Steps of the projected system; its state is the r reduced coordinates."""
 
@@ -122,16 +177,16 @@ class ReducedModel:
         """Reduced steady state for (lap-mean) gamma and gamma x source per face group."""
         gm = np.empty(self._mats.shape[0])
         gm[self._matrix_group] = gamma
-        a = self._base + np.tensordot(gm, self._mats, axes=1)
-        return np.linalg.solve(0.5 * (a + a.T), self._vecs.T @ gamma_source)
+        return _steady(gm, self._base, self._mats, self._vecs,
+                       np.ascontiguousarray(gamma_source, dtype=float))
 
     def outputs(self, state):
         """(position temperatures, a_g . T per face group)."""
-        return self._positions @ state, self._vecs @ state
+        return _matvec(self._positions, state), _matvec(self._vecs, state)
 
     def stored_j(self, state):
         """Sum C_i T_i (J)."""
-        return float(self._energy @ state)
+        return float(_matvec(self._energy[None, :], state)[0])
 
     def field(self, state):
         """The full cell temperature field of a reduced state."""
