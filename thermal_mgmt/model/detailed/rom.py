@@ -30,6 +30,34 @@ CACHE_VERSION = 4
 
 
 @njit(cache=True, fastmath=True)
+def _cholesky_solve(a, x):
+    """Solve a y = x for SPD `a` (its lower half; overwritten by the factor); y in place of x."""
+    r = x.size
+    for j in range(r):
+        d = a[j, j]
+        for k in range(j):
+            d -= a[j, k] * a[j, k]
+        d = np.sqrt(d)
+        a[j, j] = d
+        for i in range(j + 1, r):
+            s = a[i, j]
+            for k in range(j):
+                s -= a[i, k] * a[j, k]
+            a[i, j] = s / d
+    for i in range(r):
+        s = x[i]
+        for k in range(i):
+            s -= a[i, k] * x[k]
+        x[i] = s / a[i, i]
+    for i in range(r - 1, -1, -1):
+        s = x[i]
+        for k in range(i + 1, r):
+            s -= a[k, i] * x[k]
+        x[i] = s / a[i, i]
+    return x
+
+
+@njit(cache=True, fastmath=True)
 def _reduced_step(state, gm, weight, base, mats, vecs, inv_dt):
     """Assemble the (SPD) reduced Crank-Nicolson system and solve it by Cholesky, in place.
 
@@ -64,28 +92,7 @@ def _reduced_step(state, gm, weight, base, mats, vecs, inv_dt):
         for j in range(i + 1):
             a[i, j] *= 0.5
         a[i, i] += inv_dt
-    for j in range(r):
-        d = a[j, j]
-        for k in range(j):
-            d -= a[j, k] * a[j, k]
-        d = np.sqrt(d)
-        a[j, j] = d
-        for i in range(j + 1, r):
-            s = a[i, j]
-            for k in range(j):
-                s -= a[i, k] * a[j, k]
-            a[i, j] = s / d
-    for i in range(r):
-        s = x[i]
-        for k in range(i):
-            s -= a[i, k] * x[k]
-        x[i] = s / a[i, i]
-    for i in range(r - 1, -1, -1):
-        s = x[i]
-        for k in range(i + 1, r):
-            s -= a[k, i] * x[k]
-        x[i] = s / a[i, i]
-    return x
+    return _cholesky_solve(a, x)
 
 
 # The products and the steady solve below are loops of our own, not numpy's BLAS: a threaded
@@ -119,28 +126,7 @@ def _steady(gm, base, mats, vecs, gamma_source):
     for g in range(vecs.shape[0]):
         for i in range(r):
             x[i] += vecs[g, i] * gamma_source[g]
-    for j in range(r):
-        d = a[j, j]
-        for k in range(j):
-            d -= a[j, k] * a[j, k]
-        d = np.sqrt(d)
-        a[j, j] = d
-        for i in range(j + 1, r):
-            s = a[i, j]
-            for k in range(j):
-                s -= a[i, k] * a[j, k]
-            a[i, j] = s / d
-    for i in range(r):
-        s = x[i]
-        for k in range(i):
-            s -= a[i, k] * x[k]
-        x[i] = s / a[i, i]
-    for i in range(r - 1, -1, -1):
-        s = x[i]
-        for k in range(i + 1, r):
-            s -= a[k, i] * x[k]
-        x[i] = s / a[i, i]
-    return x
+    return _cholesky_solve(a, x)
 
 
 class ReducedModel:
