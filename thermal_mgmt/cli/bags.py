@@ -207,7 +207,7 @@ def cmd_play(args):
                 # rclpy/numpy heap would stall the timed loop for milliseconds.
                 gc.freeze()
                 sent = player.play(executor, loop=args.loop)
-            except (ExternalShutdownException, KeyboardInterrupt):
+            except ExternalShutdownException:
                 player.progress.finish()
                 print(f'thermal-mgmt play: stopped after {player.published} messages',
                       file=sys.stderr)
