@@ -4,6 +4,7 @@
     .venv/bin/python bench/bench_detailed.py --compare       # + ROM vs full model over a lap
     .venv/bin/python bench/bench_detailed.py --dt            # + dt 10 -> 5 ms, PID loop (ROM)
     .venv/bin/python bench/bench_detailed.py --mesh          # + mesh refined by 2 (ROM; minutes)
+    .venv/bin/python bench/bench_detailed.py --mesh-full     # refined by 2, full model (CG) laps
     .venv/bin/python bench/bench_detailed.py --mesh-steady   # refined by 2, steady states only
     .venv/bin/python bench/bench_detailed.py --paper         # the section-4 figures only
 
@@ -82,14 +83,16 @@ def mesh_refinement(config, lap, plant):
 
     The closed loop's lap std is ill-conditioned (docs/detailed_model.md, "dt with the PID"), so
     both meshes get the same flows from their own start: the open-loop mechanical pump, and the
-    PID's flows of one lap (430 K) recorded on the default mesh.
+    PID's flows of one lap (430 K) recorded on the default mesh. Both meshes run `plant`'s engine.
     """
     start = time.perf_counter()
-    fine = DetailedPlant(config, mesh_refine=2)
+    engine = plant.params.solver['engine']
+    fine = DetailedPlant(config, engine=engine, mesh_refine=2)
+    rank = (f', ROM rank {fine.model.rank} (default {plant.model.rank})'
+            if engine == 'rom' else '')
     print(
-        f'refined mesh: {fine.system.cells} cells, ROM rank {fine.model.rank} (default '
-        f'{plant.system.cells}, rank {plant.model.rank}), ready in '
-        f'{time.perf_counter() - start:.0f} s'
+        f'refined mesh ({engine}): {fine.system.cells} cells (default {plant.system.cells})'
+        f'{rank}, ready in {time.perf_counter() - start:.0f} s'
     )
     plant.start(lap)
     pid = PlantLoop(config, lap, plant).run('pid', target_k=430.0, laps=1)
@@ -98,7 +101,9 @@ def mesh_refinement(config, lap, plant):
         'PID 430 K flows': pid.series['flow_kg_s'],
     }
     for name, flow in flows.items():
+        start = time.perf_counter()
         coarse, refined = (replay(p, lap, flow) for p in (plant, fine))
+        print(f'{name}: both meshes in {time.perf_counter() - start:.0f} s')
         if name != 'mechanical':
             assert np.abs(coarse - pid.position_series_k).max() < 1e-9, 'replay is the loop'
         print(f'{name} (lap from Plant.start): position  mean default -> refined, std')
@@ -142,6 +147,8 @@ def main():
     parser.add_argument('--compare', action='store_true', help='ROM vs full model over a lap')
     parser.add_argument('--dt', action='store_true', help='dt 10 ms vs 5 ms on the ROM')
     parser.add_argument('--mesh', action='store_true', help='mesh refined by 2 (ROM)')
+    parser.add_argument('--mesh-full', action='store_true',
+                        help='mesh refined by 2: laps of the full model (CG) on both meshes')
     parser.add_argument('--mesh-steady', action='store_true',
                         help='mesh refined by 2: steady states only (full model)')
     parser.add_argument('--paper', action='store_true', help="the paper's section-4 figures only")
@@ -149,6 +156,9 @@ def main():
     config, lap = load_config(default_config_path()), load_lap(default_lap_path())
     if args.mesh_steady:
         mesh_steady(config, lap)
+        return
+    if args.mesh_full:
+        mesh_refinement(config, lap, DetailedPlant(config, engine='full'))
         return
     if args.paper:
         start = time.perf_counter()

@@ -60,4 +60,4 @@
       solver:
         engine: rom                         # rom (reduced model, default) or full (CG every step)
         cg_tolerance_k: 1.0e-6              # full model: CG stops when max |residual / diagonal| < this
-        rom_tolerance: 2.0e-4               # chosen: basis singular values kept above this x the largest (lap error <= 0.5 K)
+        rom_tolerance: 1.0e-4               # chosen: basis singular values kept above this x the largest (lap error <= 0.5 K: rank 167, 0.39 K; 2e-4 gave rank 145, 0.57 K with the cut-cell disc layer)

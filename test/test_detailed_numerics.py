@@ -110,6 +110,42 @@ def test_slab_matches_the_analytic_steady_and_transient_solution(params):
         assert np.abs(state - _transient(z, check)).max() < 0.1, check
 
 
+def test_material_edge_inside_a_cell_gives_the_series_solution(params):
+    """Steady conduction through head aluminium and seat steel whose edge lies inside a cell of
+    the valve-disc layer, convective both sides: the cut-cell conductances give the analytic
+    piecewise-linear profile at every cell centre (to 1e-6 K: the face groups key d/k to 1e-12;
+    a label per cell is 3.7 K off)."""
+    cells, width, s = 6, 0.001, geo.DISC_SAMPLES
+    edges = (np.arange(cells + 3) * width, np.array([0.0, 0.01]), np.array([0.0, 0.01]))
+    labels = np.full((cells + 2, 1, 1), geo.HEAD, dtype=np.int8)
+    samples = np.full((cells + 2, 1, s, s), geo.HEAD, dtype=np.int8)
+    edge_cell = 3  # steel from a quarter into this cell on
+    samples[edge_cell, :, s // 4:] = geo.SEAT
+    samples[edge_cell + 1:] = geo.SEAT
+    labels[edge_cell + 1:] = geo.SEAT
+    labels[0], labels[-1] = geo.CHAMBER, geo.HEAD_JACKET
+    grid = geo.Grid(edges, labels, np.zeros(labels.shape, dtype=int), (), liner_area_m2=1.0,
+                    disc_layers=np.array([0]), disc_samples=samples)
+    system = assemble(params, grid)
+    gas = system.group_kind == GAS
+    h = np.where(gas, H_GAS, H_WATER)
+    gamma = h / (1.0 + h * system.group_resistance)
+    steady = FullModel(system, tolerance_k=1e-10).steady(
+        gamma, gamma * np.where(gas, T_GAS, T_WATER)
+    )
+    k_head = params.materials['head'].conductivity_w_m_k
+    k_seat = params.materials['seat'].conductivity_w_m_k
+    x_edge = (edge_cell + 0.25) * width
+
+    def resistance(x):  # from the gas face at x = width to x, per area
+        return (np.minimum(x, x_edge) - width) / k_head + np.maximum(x - x_edge, 0.0) / k_seat
+
+    end = (cells + 1) * width
+    q = (T_GAS - T_WATER) / (1 / H_GAS + resistance(end) + 1 / H_WATER)
+    centres = width * (np.arange(1, cells + 1) + 0.5)
+    assert np.abs(steady - (T_GAS - q * (1 / H_GAS + resistance(centres)))).max() < 1e-6
+
+
 def test_symmetric_head_gives_a_mirrored_field(params, config):
     """One cylinder is symmetric about its axis in x: the steady field is too (to 1e-9 K)."""
     one = DetailedParams(
@@ -183,12 +219,6 @@ def test_positions_interpolate_at_their_physical_point(params):
         assert value == pytest.approx(offset + slope @ _depth_point(position), abs=1e-9)
 
 
-def _position_materials(params):
-    """Per position, the set of materials of the cells it reads."""
-    system = assemble(params)
-    return [set(system.material[row.indices].tolist()) for row in system.positions]
-
-
 def test_first_cell_under_every_position_is_surface_cell_m(params):
     """The 1 mm positions lie at a cell centre (default) or a cell face (2x refined)."""
     for factor in (1, 2):
@@ -198,15 +228,6 @@ def test_first_cell_under_every_position_is_surface_cell_m(params):
             i = int(np.argmin(np.abs(edges - position.surface_point_m[position.normal_axis])))
             step = abs(edges[i + position.normal_sign] - edges[i])
             assert step * factor == pytest.approx(params.mesh['surface_cell_m']), position.name
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason='the 2 mm intake bridge: aluminium on the default mesh, seat refined (x lines at the '
-    'seat edges resolve it but cost the full step its 2 ms: docs/detailed_model.md, "Mesh")',
-)
-def test_positions_read_the_same_material_on_the_refined_mesh(params):
-    assert _position_materials(params) == _position_materials(params.refined(2))
 
 
 @pytest.fixture(scope='module')

@@ -1,7 +1,8 @@
 """Finite-volume system of the labelled grid: capacities, conduction, boundary faces, positions.
 
 Unknowns are the solid cells' temperatures. Between two solid cells the conductance is
-A / (d1/k1 + d2/k2) (half-widths d, conductivities k: harmonic, exact for layered materials).
+A / (d1/k1 + d2/k2) (half-widths d, conductivities k: harmonic, exact for layered materials;
+in the valve-disc layer each half cell's d/k comes from its material sub-samples, cut cells).
 A face between a solid cell and a gas or water void carries G = A / (1/h + d/k): the film and the
 half cell in series, so the cell centre sees the surface through its own conduction path. All
 other faces (outside, intake ports) are adiabatic.
@@ -48,33 +49,76 @@ class System:
         return self.capacity_j_k.size
 
 
-def _face_conductances(grid, index, k_cell):
+def _cell_properties(grid, materials):
+    """Per cell: rho c, the label's k, the valve/seat area share, half-cell resistances per axis.
+
+    rho c in J/(m^3 K); the resistances (m^2 K / W) of the lower and upper half-cell per axis.
+    A cell is its label's material, except in the valve-disc layer (`Grid.disc_samples`): there
+    rho c is the sub-samples' mean, the resistance along z the half-width over their mean k
+    (the materials are layers across z: in parallel), and along x (y) of each half-cell the
+    sub-sample rows along x (y) in series, the rows side by side in parallel. Both are exact for
+    material edges on a grid line; across an edge inside a cell they converge with the samples.
+    """
+    labels = grid.labels
+    k_of = np.zeros(geo.FIRST_SOLID + len(geo.SOLIDS))
+    rho_c_of = np.zeros_like(k_of)
+    for i, name in enumerate(geo.SOLIDS):
+        m = materials[name]
+        k_of[geo.FIRST_SOLID + i] = m.conductivity_w_m_k
+        rho_c_of[geo.FIRST_SOLID + i] = m.density_kg_m3 * m.heat_capacity_j_kg_k
+    k_cell, rho_c = k_of[labels], rho_c_of[labels]
+    valve_like = ((labels == geo.VALVE) | (labels == geo.SEAT)).astype(float)
+    half = [np.expand_dims(0.5 * grid.widths(a), tuple(b for b in range(3) if b != a))
+            for a in range(3)]
+    # k per axis of the lower and the upper half-cell
+    k_half = [[k_cell.copy(), k_cell.copy()] for _ in range(3)]
+    if grid.disc_samples is not None and grid.disc_layers.size:
+        samples = grid.disc_samples  # (nx, ny, S, S): x sub-index, then y
+        k_s = k_of[samples]
+        s = samples.shape[2] // 2
+        layer = np.zeros(labels.shape, dtype=bool)
+        layer[:, :, grid.disc_layers] = True
+        layer &= labels >= geo.FIRST_SOLID
+
+        def put(target, column_values):  # (nx, ny) values into the layer's cells
+            target[layer] = np.broadcast_to(column_values[:, :, None], labels.shape)[layer]
+
+        put(rho_c, rho_c_of[samples].mean(axis=(2, 3)))
+        put(valve_like, ((samples == geo.VALVE) | (samples == geo.SEAT)).mean(axis=(2, 3)))
+        for side in (0, 1):
+            put(k_half[2][side], k_s.mean(axis=(2, 3)))
+        halves = {0: (k_s[:, :, :s, :], k_s[:, :, s:, :]), 1: (k_s[:, :, :, :s], k_s[:, :, :, s:])}
+        for axis, blocks in halves.items():
+            for side, block in enumerate(blocks):
+                rows = 1.0 / (1.0 / block).mean(axis=2 + axis)  # a row of samples in series
+                put(k_half[axis][side], rows.mean(axis=2))  # the rows in parallel
+    with np.errstate(divide='ignore'):
+        resistance = [[half[a] / k_half[a][side] for side in (0, 1)] for a in range(3)]
+    return rho_c, k_cell, valve_like, resistance
+
+
+def _face_conductances(grid, index, resistance):
     """Solid-solid conductances along every axis: (rows, cols, values)."""
     rows, cols, vals = [], [], []
     widths = [grid.widths(a) for a in range(3)]
     for axis in range(3):
         other = [a for a in range(3) if a != axis]
-        area = np.multiply.outer(widths[other[0]], widths[other[1]])
+        area = np.expand_dims(np.multiply.outer(widths[other[0]], widths[other[1]]), axis)
         lo = [slice(None)] * 3
         hi = [slice(None)] * 3
         lo[axis], hi[axis] = slice(0, -1), slice(1, None)
         i_lo, i_hi = index[tuple(lo)], index[tuple(hi)]
         both = (i_lo >= 0) & (i_hi >= 0)
-        half = 0.5 * widths[axis]
-        d_lo = np.expand_dims(half[:-1], tuple(a for a in range(3) if a != axis))
-        d_hi = np.expand_dims(half[1:], tuple(a for a in range(3) if a != axis))
-        area_b = np.expand_dims(area, axis)
-        k_lo, k_hi = k_cell[tuple(lo)], k_cell[tuple(hi)]
-        with np.errstate(divide='ignore', invalid='ignore'):
-            g = area_b / (d_lo / k_lo + d_hi / k_hi)
-        g = np.broadcast_to(g, both.shape)
+        # the upper half of the lower cell and the lower half of the upper cell, in series
+        r = resistance[axis][1][tuple(lo)] + resistance[axis][0][tuple(hi)]
+        g = np.broadcast_to(area, both.shape)[both] / r[both]
         rows.append(i_lo[both])
         cols.append(i_hi[both])
-        vals.append(g[both])
+        vals.append(g)
     return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
 
 
-def _boundary_faces(grid, index, k_cell, params):
+def _boundary_faces(grid, index, k_cell, valve_like, params):
     """Every solid-void face: (cell, area, d/k, kind, source, scale, region)."""
     gas, water = params.gas, params.water
     n_cyl = params.geometry['cylinders']
@@ -100,38 +144,41 @@ def _boundary_faces(grid, index, k_cell, params):
             k = k_cell[tuple(s_sl)]
             cyl = grid.cylinder[tuple(v_sl)]
             face = cell >= 0
-            valve_like = (solid == geo.VALVE) | (solid == geo.SEAT)
+            share = valve_like[tuple(s_sl)]
             chamber = face & (void == geo.CHAMBER)
             exhaust = face & (void == geo.EXHAUST_PORT)
+            # a face's valve/seat share goes to the valves_seats region, the rest to the label's
             for mask, source in ((chamber, CHAMBER_GAS), (exhaust, EXHAUST_GAS)):
-                region = np.where(valve_like, 1, np.where(solid == geo.LINER, 3, 0))
-                if source == EXHAUST_GAS:
-                    region = np.where(valve_like, 1, 2)
-                factor = np.select(
-                    [region == 0, region == 1, region == 2, region == 3],
-                    [
+                for part in (True, False):
+                    part_area = a * (share if part else 1.0 - share)
+                    sel = mask & (part_area > 0.0)
+                    region = np.full(sel.sum(), 1)
+                    if not part:
+                        region = np.where(solid[sel] == geo.LINER, 3, 0)
+                        if source == EXHAUST_GAS:
+                            region = np.full(sel.sum(), 2)
+                    factor = np.array([
                         gas['deck_htc_factor'],
                         gas['valve_htc_factor'],
                         gas['exhaust_htc_factor'],
                         gas['liner_htc_factor'] * gas['liner_exposure_fraction'],
-                    ],
-                )
-                if source == EXHAUST_GAS:  # valve backs and seats in the port: both factors
-                    factor = np.where(
-                        valve_like, gas['exhaust_htc_factor'] * gas['valve_htc_factor'], factor
+                    ])[region]
+                    if source == EXHAUST_GAS and part:  # valve backs and seats in the port
+                        factor = np.full(
+                            sel.sum(), gas['exhaust_htc_factor'] * gas['valve_htc_factor']
+                        )
+                    out.append(
+                        (
+                            cell[sel],
+                            part_area[sel],
+                            half[sel] / k[sel],
+                            np.full(sel.sum(), GAS),
+                            np.full(sel.sum(), source),
+                            factor,
+                            region,
+                            cyl[sel],
+                        )
                     )
-                out.append(
-                    (
-                        cell[mask],
-                        a[mask],
-                        half[mask] / k[mask],
-                        np.full(mask.sum(), GAS),
-                        np.full(mask.sum(), source),
-                        factor[mask],
-                        region[mask],
-                        cyl[mask],
-                    )
-                )
             for jacket, label in enumerate((geo.HEAD_JACKET, geo.BLOCK_JACKET)):
                 mask = face & (void == label)
                 scale = (
@@ -211,17 +258,12 @@ def assemble(params, grid=None):
     solid = labels >= geo.FIRST_SOLID
     index = np.full(labels.shape, -1, dtype=np.int64)
     index[solid] = np.arange(solid.sum())
-    props = {geo.FIRST_SOLID + i: params.materials[name] for i, name in enumerate(geo.SOLIDS)}
-    k_cell = np.zeros(labels.shape)
-    rho_c = np.zeros(labels.shape)
-    for label, m in props.items():
-        k_cell[labels == label] = m.conductivity_w_m_k
-        rho_c[labels == label] = m.density_kg_m3 * m.heat_capacity_j_kg_k
+    rho_c, k_cell, valve_like, resistance = _cell_properties(grid, params.materials)
     volume = np.einsum('i,j,k->ijk', *[grid.widths(a) for a in range(3)])
     capacity = (rho_c * volume)[solid]
     n = int(solid.sum())
 
-    r, c, g = _face_conductances(grid, index, k_cell)
+    r, c, g = _face_conductances(grid, index, resistance)
     off = sparse.coo_matrix(
         (np.concatenate([-g, -g]), (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(n, n)
     ).tocsr()
@@ -229,7 +271,7 @@ def assemble(params, grid=None):
     conduction.sum_duplicates()
 
     cell, area, resist, kind, source, scale, region, cyl = _boundary_faces(
-        grid, index, k_cell, params
+        grid, index, k_cell, valve_like, params
     )
     # Staircase correction: the liners' voxel faces get the analytic cylinder area.
     for cyl_index in range(params.geometry['cylinders']):

@@ -8,6 +8,12 @@ label: a solid material or a void type. Grid lines are graded from `surface_cell
 face, the liner bore and the port roof to `max_cell_m`, with a line `surface_cell_m` inside each
 of these surfaces (the first cell is that thick); refining splits every cell into `refine` equal
 parts per direction.
+
+The valve-disc layer (0 <= z < valve_thickness_m: head, valve discs, seat rings) is the one place
+where solid materials meet inside a cell: its cells carry `DISC_SAMPLES`^2 in-plane sub-samples
+of the material (`Grid.disc_samples`), from which the assembly takes volume-weighted heat
+capacities and series/parallel conductivities (a cut-cell material model: a material edge moves
+a cell's properties smoothly under refinement instead of flipping its label).
 """
 
 from dataclasses import dataclass
@@ -23,6 +29,7 @@ HEAD, VALVE, SEAT, LINER = (FIRST_SOLID + i for i in range(len(SOLIDS)))
 JACKETS = ('head', 'block')
 
 LINER_POSITION_BELOW_DECK_M = 0.005  # liner-top positions: this far below the deck plane
+DISC_SAMPLES = 16  # in-plane sub-samples per cell and direction in the valve-disc layer (even)
 
 
 @dataclass(frozen=True)
@@ -45,6 +52,10 @@ class Grid:
     cylinder: np.ndarray
     positions: tuple
     liner_area_m2: float  # analytic gas-side liner area per cylinder (staircase correction)
+    # Valve-disc layer: its z indices and (nx, ny, S, S) material labels at in-plane sub-samples
+    # (x sub-index first); None: every cell is its label's material.
+    disc_layers: np.ndarray = None
+    disc_samples: np.ndarray = None
 
     @property
     def shape(self):
@@ -89,6 +100,25 @@ def _refine(lines, factor):
         return lines
     parts = [np.linspace(a, b, factor + 1)[:-1] for a, b in zip(lines, lines[1:])]
     return np.concatenate(parts + [lines[-1:]])
+
+
+def _disc_material(g, pitch, x, y):
+    """Solid label (head, seat, valve) of the valve-disc layer at in-plane points x, y (m)."""
+    cylinder = np.clip(x // pitch, 0, g['cylinders'] - 1)
+    dx = x - (cylinder + 0.5) * pitch
+    out = np.full(np.broadcast(x, y).shape, HEAD, dtype=np.int8)
+    for side, diameter in ((1, g['exhaust_valve_diameter_m']), (-1, g['intake_valve_diameter_m'])):
+        for sx in (-1, 1):
+            rv = np.hypot(dx - sx * g['valve_offset_x_m'], y - side * g['valve_offset_y_m'])
+            out[rv < diameter / 2 + g['seat_width_m']] = SEAT
+            out[rv < diameter / 2] = VALVE
+    return out
+
+
+def _sub_centres(edges, samples):
+    """(cells, samples): centres of `samples` equal parts of every cell."""
+    t = (np.arange(samples) + 0.5) / samples
+    return edges[:-1, None] + np.diff(edges)[:, None] * t
 
 
 def build_grid(params):
@@ -148,6 +178,13 @@ def build_grid(params):
 
     head = (Z >= 0) & (np.abs(Y) <= half_w)
     labels[head] = HEAD
+    disc = head & (Z < g['valve_thickness_m'])
+    labels[disc] = _disc_material(g, pitch, X[disc], Y[disc])
+    disc_layers = np.flatnonzero((zc >= 0) & (zc < g['valve_thickness_m']))
+    sub_x, sub_y = (_sub_centres(edges[a], DISC_SAMPLES) for a in (0, 1))
+    disc_samples = _disc_material(
+        g, pitch, sub_x[:, None, :, None], sub_y[None, :, None, :]
+    )
     ports = np.zeros(X.shape, dtype=bool)
     port_distance = np.full(X.shape, np.inf)  # in-plane, from the analytic port volumes (m)
     for side, port, diameter in (
@@ -159,9 +196,6 @@ def build_grid(params):
         shaft_z = (Z >= g['valve_thickness_m']) & (Z < g['port_roof_m'])
         for sx in (-1, 1):
             rv = np.hypot(dx - sx * ox, Y - side * oy)
-            disc = head & (Z < g['valve_thickness_m'])
-            labels[disc & (rv < r_valve + g['seat_width_m'])] = SEAT
-            labels[disc & (rv < r_valve)] = VALVE
             r_shaft = g['port_throat_ratio'] * r_valve
             mask |= head & shaft_z & (rv < r_shaft)
             port_distance[shaft_z] = np.minimum(port_distance, rv - r_shaft)[shaft_z]
@@ -206,4 +240,6 @@ def build_grid(params):
         cylinder,
         tuple(positions),
         liner_area_m2=2 * np.pi * radius * g['liner_length_m'],
+        disc_layers=disc_layers,
+        disc_samples=disc_samples,
     )

@@ -26,7 +26,7 @@ from thermal_mgmt.model.detailed.assemble import GAS
 BASIS_FLOWS_KG_S = (0.25, 1.0, 4.5)
 BASIS_POINTS = ((8000.0, True), (6000.0, False))
 BASIS_SHIFTS_1_S = (0.0, 0.03, 0.3, 3.0, 30.0)
-CACHE_VERSION = 4
+CACHE_VERSION = 5
 
 
 @njit(cache=True, fastmath=True)
