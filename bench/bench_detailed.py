@@ -181,13 +181,26 @@ def main():
         wall_full, cpu_full, _ = lap_run(config, lap, full)
         print(f'one lap offline (full model, PID loop): {wall_full:.2f} s wall, '
               f'{cpu_full:.2f} s CPU')
-        a, b = open_loop(config, lap, rom), open_loop(config, lap, full)
-        err = np.abs(a.position_series_k - b.position_series_k).max(axis=1)
-        mean_err = np.abs(a.position_series_k.mean(axis=1) - b.position_series_k.mean(axis=1))
-        print(
-            f'ROM vs full over a lap (fixed ratio): max |dT| {err.max():.3f} K '
-            f'({rom.position_names[int(err.argmax())]}), lap means {mean_err.max():.3f} K'
-        )
+        rom.start(lap)
+        pid = PlantLoop(config, lap, rom).run('pid', target_k=430.0, laps=1)
+        pairs = {
+            'fixed ratio, from 420 K': (
+                open_loop(config, lap, rom).position_series_k,
+                open_loop(config, lap, full).position_series_k,
+            ),
+            'PID 430 K flows replayed, from Plant.start': tuple(
+                replay(p, lap, pid.series['flow_kg_s']) for p in (rom, full)
+            ),
+        }
+        for name, (a, b) in pairs.items():
+            err = np.abs(a - b).max(axis=1)
+            mean_err = np.abs(a.mean(axis=1) - b.mean(axis=1))
+            std_err = np.abs(a.std(axis=1) - b.std(axis=1))
+            print(
+                f'ROM vs full over a lap ({name}): max |dT| {err.max():.3f} K '
+                f'({rom.position_names[int(err.argmax())]}), lap means {mean_err.max():.3f} K, '
+                f'std {std_err.max():.3f} K'
+            )
     if args.dt:
         study = {dt: DetailedStudy(config, lap, rom, dt_s=dt) for dt in (0.01, 0.005)}
         runs = {dt: s.run('pid', target_k=430.0) for dt, s in study.items()}

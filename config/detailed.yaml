@@ -60,4 +60,4 @@
       solver:
         engine: rom                         # rom (reduced model, default) or full (CG every step)
         cg_tolerance_k: 1.0e-6              # full model: CG stops when max |residual / diagonal| < this
-        rom_tolerance: 2.0e-4               # chosen: basis singular values kept above this x the largest (lap error <= 0.5 K)
+        rom_tolerance: 5.0e-4               # chosen: basis singular values kept above this x the largest; rank 171, lap error 0.30 K (mechanical pump), 0.24 K (PID flows, 430 K) against the full model (bench/bench_detailed.py --compare)

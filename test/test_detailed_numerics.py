@@ -290,11 +290,27 @@ def test_dt_halving_on_the_pid_flows_changes_lap_statistics_little(rom_plant, co
 
 
 def test_reduced_model_follows_the_full_model_over_a_lap(rom_plant, config, lap):
-    """The same flows (a fixed mechanical ratio) on both: every position within 0.5 K all lap."""
+    """The same flows on both, every position within 0.5 K all lap: a fixed mechanical ratio
+    (from a uniform 420 K), and the PID's commands of a lap at 430 K (paper's gains: the pump
+    jumps between its limits) replayed from each model's own `Plant.start`.
+    """
     full = DetailedPlant(config, engine='full')
-    series = []
+    mechanical = []
     for plant in (rom_plant, full):
         plant.reset(420.0)
-        series.append(PlantLoop(config, lap, plant).run('mechanical', ratio=2.0 / 8000.0,
-                                                        laps=1).position_series_k)
-    assert np.abs(series[0] - series[1]).max() <= 0.5
+        mechanical.append(PlantLoop(config, lap, plant).run('mechanical', ratio=2.0 / 8000.0,
+                                                            laps=1).position_series_k)
+    error = np.abs(mechanical[0] - mechanical[1]).max(axis=1)
+    assert error.max() <= 0.5, rom_plant.position_names[int(error.argmax())]
+    rom_plant.start(lap)
+    flow = config.initial_flow_kg_s
+    run = PlantLoop(config, lap, rom_plant).run('pid', target_k=430.0, laps=1)
+    commands = run.series['command_kg_s']
+    assert np.mean(commands >= config.pump.max_flow_kg_s) > 0.02, 'the pump reaches its maximum'
+    pid = []
+    for plant in (rom_plant, full):
+        plant.start(lap)
+        pid.append(_replay(plant, config, lap, plant.get_state(), flow, commands, 1))
+    assert np.abs(pid[0] - run.position_series_k).max() < 1e-9, 'the replay is the loop'
+    error = np.abs(pid[0] - pid[1]).max(axis=1)
+    assert error.max() <= 0.5, rom_plant.position_names[int(error.argmax())]

@@ -2,14 +2,15 @@
 
 The full system is C dT/dt = -(K + sum_g gamma_g D_g) T + sum_g gamma_g T_g a_g, linear in T with
 the group conductances gamma_g(t) and source temperatures T_g(t) as inputs. The basis spans the
-responses (K + sum_g gamma_g D_g + sigma C)^-1 b_src at sampled flows and operating points for a
-range of shifts sigma (steady state to 10 ms transients), one b_src per source (chamber gas,
-exhaust gas, each water segment), plus the uniform field (so the global energy balance is kept
-exactly). Columns are C-orthonormalised by an SVD and kept above `solver.rom_tolerance` x the
-largest singular value. Projected, every matrix group (same h-scale and half-cell resistance)
-becomes one small dense matrix, so a step costs a dense r x r solve and is exact Galerkin for any
-flow, load and water temperature. The full model stays the reference: the error is measured
-(docs/detailed_model.md, test/test_detailed.py).
+responses (K + sum_g gamma_g D_g + sigma C)^-1 b at sampled flows and operating points for a
+range of shifts sigma (steady state to 10 ms transients), one b per source (chamber gas, exhaust
+gas, each water segment) and b = C x the steady fields of the other sampled flows (flow jumps),
+plus the uniform field (so the global energy balance is kept exactly). Columns are
+C-orthonormalised and kept above `solver.rom_tolerance` x the largest singular value. Projected,
+every matrix group (same h-scale and half-cell resistance) becomes one small dense matrix, so a
+step costs a dense r x r solve and is exact Galerkin for any flow, load and water temperature.
+The full model stays the reference: the error is measured (docs/detailed_model.md,
+test/test_detailed_numerics.py).
 """
 
 import hashlib
@@ -26,7 +27,7 @@ from thermal_mgmt.model.detailed.assemble import GAS
 BASIS_FLOWS_KG_S = (0.25, 1.0, 4.5)
 BASIS_POINTS = ((8000.0, True), (6000.0, False))
 BASIS_SHIFTS_1_S = (0.0, 0.03, 0.3, 3.0, 30.0)
-CACHE_VERSION = 4
+CACHE_VERSION = 5
 
 
 @njit(cache=True, fastmath=True)
@@ -179,17 +180,33 @@ class ReducedModel:
         return self.basis @ state
 
 
+def _factor(matrix):
+    """Sparse LU of an SPD matrix: symmetric ordering, diagonal pivots (less fill than COLAMD)."""
+    return splu(
+        matrix.tocsc(),
+        permc_spec='MMD_AT_PLUS_A',
+        diag_pivot_thresh=0.0,
+        options={'SymmetricMode': True},
+    )
+
+
 def _snapshots(system, boundary):
-    """Rational-Krylov responses to every source pattern, over flows, operating points, shifts."""
+    """Rational-Krylov responses over flows, operating points and shifts.
+
+    Two kinds of right-hand side per flow: every source pattern, and C x the steady fields of the
+    other sampled flows at the same operating point. The second are the Laplace transforms of a
+    field left by one flow relaxing under another: without them a flow jump between the pump's
+    limits (the PID) is not in the span.
+    """
     k = system.conduction.tocsc()
     cap = sparse.diags(system.capacity_j_k)
     area_t = system.group_area.T.tocsr()
     sources = [np.flatnonzero(boundary.source_ids == s) for s in np.unique(boundary.source_ids)]
-    columns = [np.ones(system.cells)]
     zero = np.zeros(boundary.n_segments)
+    cases = {}
     for flow in BASIS_FLOWS_KG_S:
-        for speed, full in BASIS_POINTS:
-            gamma, _ = boundary.conditions(flow, speed, full, zero)
+        for point in BASIS_POINTS:
+            gamma, _ = boundary.conditions(flow, point[0], point[1], zero)
             base = k + sparse.diags(area_t @ gamma)
             rhs = np.column_stack(
                 [
@@ -197,23 +214,33 @@ def _snapshots(system, boundary):
                     for idx in sources
                 ]
             )
-            for shift in BASIS_SHIFTS_1_S:
-                lu = splu((base + shift * cap).tocsc())
-                columns.extend(lu.solve(rhs).T)
-    return np.array(columns).T
+            lu = _factor(base)
+            cases[flow, point] = (base, rhs, lu, lu.solve(rhs))
+    columns = [np.ones((system.cells, 1))]
+    for (flow, point), (base, rhs, lu, _) in cases.items():
+        others = [cap @ cases[f, point][3] for f in BASIS_FLOWS_KG_S if f != flow]
+        rhs = np.column_stack([rhs, *others])
+        for shift in BASIS_SHIFTS_1_S:
+            solver = lu if shift == 0.0 else _factor(base + shift * cap)
+            columns.append(solver.solve(rhs))
+    return np.hstack(columns)
 
 
 def build(system, boundary, tolerance):
-    """A ReducedModel of `system` (minutes of nothing: a few seconds of sparse solves)."""
+    """A ReducedModel of `system` (a few seconds of sparse solves)."""
     snapshots = _snapshots(system, boundary)
     root_c = np.sqrt(system.capacity_j_k)
     weighted = snapshots * root_c[:, None]
     weighted /= np.linalg.norm(weighted, axis=0)
     first = weighted[:, :1]
     rest = weighted[:, 1:] - first @ (first.T @ weighted[:, 1:])
-    u, s, _ = np.linalg.svd(rest, full_matrices=False)
+    # Singular vectors from the snapshots' Gram matrix (several times faster than an SVD of the
+    # tall matrix); the kept values are >= tolerance x the largest, well above its round-off.
+    eigval, eigvec = np.linalg.eigh(rest.T @ rest)
+    s = np.sqrt(np.clip(eigval[::-1], 0.0, None))
     keep = s > tolerance * s[0]
-    basis_w = np.column_stack([first, u[:, keep]])
+    u = rest @ (eigvec[:, ::-1][:, keep] / s[keep])
+    basis_w = np.linalg.qr(np.column_stack([first, u]))[0]
     basis = basis_w / root_c[:, None]
     k_r = basis.T @ (system.conduction @ basis)
     area = system.group_area.tocsr()
