@@ -95,6 +95,21 @@ def test_default_lap_is_valid_race_lap():
     assert lap.speed_rpm[0] == lap.speed_rpm[-1] and lap.full_load[0] == lap.full_load[-1]
 
 
+def test_every_lap_is_the_first_bit_for_bit():
+    """Step k of a later lap is step k mod n of the first (the lap player's and the offline
+    loops' rule): `k * dt` wrapped by the duration rounds a few ulp off on later laps."""
+    lap, dt = load_lap(default_lap_path()), 0.01
+    speed, full = lap.steps(dt, laps=3)
+    n = speed.size // 3
+    first_speed, first_full = lap.sample(np.arange(n) * dt)
+    for k in range(3):
+        assert np.array_equal(speed[k * n:(k + 1) * n], first_speed)
+        assert np.array_equal(full[k * n:(k + 1) * n], first_full)
+    assert lap.step_samples(7 * n + 3, dt)[0] == first_speed[3]
+    later = np.arange(n, 3 * n) * dt
+    assert not np.array_equal(lap.sample(later)[0], np.tile(first_speed, 2))  # why the rule
+
+
 @pytest.mark.parametrize('args, message', [
     (['simulate', '--strategy', 'bang_bang'], "invalid choice: 'bang_bang'"),
     (['simulate', '--strategy', 'pid', '--target', 'warm'], '"warm" is not a temperature in K'),

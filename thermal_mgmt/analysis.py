@@ -336,7 +336,7 @@ def lap_from_bag(path, dt_s):
     """(Lap, run info) from a bag's recorded operating points (k-th message = step k).
 
     With the launcher's run info, the first lap's steps; otherwise every recorded step as one lap.
-    The lap closes on its first sample, so `lap.sample(k * dt)` returns the recorded values.
+    The lap closes on its first sample, so `lap.step_samples(k, dt)` returns the recorded values.
     """
     with _open(path) as bag:
         present = {t.name for t in bag.topics()}

@@ -39,10 +39,17 @@ class Lap:
         index = np.searchsorted(self.time_s, t, side='right') - 1
         return speed, self.full_load[np.clip(index, 0, len(self.time_s) - 1)]
 
+    def step_samples(self, steps, dt_s):
+        """(speed rpm, full_load bool) of control steps `steps` (array or scalar) at step dt.
+
+        Periodic by step index: step k of any lap is step k mod n of the first, bit for bit
+        (k * dt mod the duration rounds differently from lap to lap, and drifts on long runs).
+        """
+        return self.sample(np.mod(steps, steps_per_lap(self, dt_s)) * dt_s)
+
     def steps(self, dt_s, laps=1):
         """Per-step (speed, full_load) of `laps` laps at step dt (steps = round(duration / dt))."""
-        n = steps_per_lap(self, dt_s)
-        return self.sample(np.arange(n * laps) * dt_s)
+        return self.step_samples(np.arange(steps_per_lap(self, dt_s) * laps), dt_s)
 
 
 def steps_per_lap(lap, dt_s):

@@ -6,7 +6,7 @@ time: op_0 at start, op_{k+1} when the plant's T_k arrives (nodes there use the 
 Lock-step (nodes queue every input, the k-th message is step k): op_0 .. op_{N-1} at start
 (N = `lookahead_steps`), then, following the plant's /clock (k * dt, which the plant sends every
 `clock_every_steps`, fewer than N/2), up to op_{k+N} in bursts, so the nodes downstream wake
-once per burst instead of once per step. The sample of step k is `lap.sample(k * dt)`.
+once per burst instead of once per step. The sample of step k is `lap.step_samples(k, dt)`.
 
 Parameters: lap_file (str, default config/default_lap.csv), replay_bag (str, default '': take
 the lap from a bag's /engine/speed and /engine/full_load instead), steps (int, 0 = forever),
@@ -69,7 +69,8 @@ class LapPlayer(common.GraphNode):
         self.steps = int(self.get_parameter('steps').value)
         self.k = 0  # next step to publish
         # the samples of a finite run, computed once exactly as Simulator does
-        self._table = (self.lap.sample(np.arange(self.steps) * self.dt) if self.steps else None)
+        self._table = (self.lap.step_samples(np.arange(self.steps), self.dt) if self.steps
+                       else None)
         self._speed_pub = self.create_publisher(Float64, topics.ENGINE_SPEED, self.data_qos)
         self._load_pub = self.create_publisher(Bool, topics.ENGINE_FULL_LOAD, self.data_qos)
         self.declare_parameter('lookahead_steps', LOOKAHEAD_STEPS, ParameterDescriptor(
@@ -102,7 +103,7 @@ class LapPlayer(common.GraphNode):
         if self._table is not None:
             speed, full = self._table[0][self.k], self._table[1][self.k]
         else:
-            speed, full = self.lap.sample(self.k * self.dt)
+            speed, full = self.lap.step_samples(self.k, self.dt)
         self._speed.data = float(speed)
         self._load.data = bool(full)
         self._load_pub.publish(self._load)
