@@ -4,7 +4,8 @@
 and plain data) and returns their results in input order. By default it starts a
 `dask.distributed.LocalCluster` of worker processes on this machine (one single-threaded worker
 per core: the runs are CPU-bound Python/numba, so threads would share one GIL) and closes it when
-the batch ends, fails or is interrupted, so no worker outlives the call. With `scheduler` it
+the batch ends, fails or is interrupted (then its workers are killed at once: their running
+tasks are of no use), so no worker outlives the call. With `scheduler` it
 connects to a scheduler the user already runs (`tcp://host:8786`) and leaves that cluster alone.
 
 A task that raises makes the whole batch raise that exception (a `UserError` keeps its one-line
@@ -95,6 +96,20 @@ def _local_cluster(workers):
                             silence_logs=logging.CRITICAL, env=dict(_WORKER_ENV))
 
 
+def _kill_workers(cluster):
+    """End a failed or interrupted batch's worker processes at once.
+
+    Their running tasks are of no use any more; a graceful close would wait for them (Dask's
+    nanny gives a running task 4 s, then kills). `close_gracefully` tells each nanny not to
+    restart its worker when the process goes away.
+    """
+    for nanny in list(cluster.workers.values()):
+        nanny.close_gracefully(reason='thermal-mgmt-batch-aborted')
+        if nanny.pid:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(nanny.pid, signal.SIGKILL)
+
+
 def _connect(scheduler):
     from distributed import Client
     try:
@@ -131,7 +146,9 @@ class Cluster:
             raise
         return self
 
-    def __exit__(self, *exc_info):
+    def __exit__(self, exc_type, exc, traceback):
+        if exc_type is not None and self._cluster is not None:
+            _kill_workers(self._cluster)
         try:
             self._client.close()
         finally:
