@@ -192,13 +192,14 @@ def main():
         print(f'one lap offline (full model, PID loop): {wall_full:.2f} s wall, '
               f'{cpu_full:.2f} s CPU')
         rom.start(lap)
-        pid = PlantLoop(config, lap, rom).run('pid', target_k=430.0, laps=1)
+        # 420 K: the PID's flows jump between the pump's limits (at 430 K it holds the minimum)
+        pid = PlantLoop(config, lap, rom).run('pid', target_k=420.0, laps=1)
         pairs = {
             'fixed ratio, from 420 K': (
                 open_loop(config, lap, rom).position_series_k,
                 open_loop(config, lap, full).position_series_k,
             ),
-            'PID 430 K flows replayed, from Plant.start': tuple(
+            'PID 420 K flows replayed, from Plant.start': tuple(
                 replay(p, lap, pid.series['flow_kg_s']) for p in (rom, full)
             ),
         }

@@ -60,4 +60,4 @@
       solver:
         engine: rom                         # rom (reduced model, default) or full (CG every step)
         cg_tolerance_k: 1.0e-6              # full model: CG stops when max |residual / diagonal| < this
-        rom_tolerance: 3.0e-4               # chosen: basis singular values kept above this x the largest; rank 195, lap error 0.26 K (mechanical pump), 0.24 K (PID flows, 430 K) against the full model (5e-4: rank 171, 0.53 K with the cut-cell disc layer)
+        rom_tolerance: 3.0e-4               # chosen: basis singular values kept above this x the largest; rank 194, lap error 0.32 K (mechanical pump), 0.25 K (PID flows, 420 K) against the full model (4e-4: rank 178, 0.45 K; 5e-4: rank 170, 0.55 K)

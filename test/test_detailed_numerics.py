@@ -12,7 +12,7 @@ from scipy.optimize import brentq
 from thermal_mgmt.errors import ConfigError
 from thermal_mgmt.model import physics
 from thermal_mgmt.model.detailed import geometry as geo
-from thermal_mgmt.model.detailed.assemble import GAS, assemble
+from thermal_mgmt.model.detailed.assemble import GAS, WATER, assemble
 from thermal_mgmt.model.detailed.loop import PlantLoop
 from thermal_mgmt.model.detailed.params import DetailedParams, load_detailed, parse_detailed
 from thermal_mgmt.model.detailed.plant import DetailedPlant, default_detailed_path
@@ -230,6 +230,44 @@ def test_first_cell_under_every_position_is_surface_cell_m(params):
             assert step * factor == pytest.approx(params.mesh['surface_cell_m']), position.name
 
 
+
+def _bridge_floor_water_m2(g, half_x_m, y_lo_m, y_hi_m):
+    """Analytic water area of the jacket floor over cylinder 1's exhaust bridge: the rectangle
+    |x - x_c| < half_x_m, y_lo_m < y < y_hi_m outside the two exhaust shafts' walls (discs of
+    the shaft radius + wall thickness at x_c +/- valve_offset_x_m, y = valve_offset_y_m)."""
+    radius = g['port_throat_ratio'] * g['exhaust_valve_diameter_m'] / 2 + g['wall_thickness_m']
+    y = np.linspace(y_lo_m, y_hi_m, 200001)
+    d = np.abs(y - g['valve_offset_y_m'])
+    wall_x = g['valve_offset_x_m'] - np.sqrt(np.maximum(radius**2 - d**2, 0.0))
+    width = 2 * np.where(d < radius, np.clip(wall_x, 0.0, half_x_m), half_x_m)
+    return float(np.sum(0.5 * (width[1:] + width[:-1]) * np.diff(y)))
+
+
+def test_jacket_floor_is_wet_where_the_walls_are(params):
+    """The jacket floor's water area over Indy 1's bridge is the analytic one (to 1 %) on the
+    default and the 2x refined mesh; by the cells' centres it was 13 % and 6.5 % short."""
+    g = params.geometry
+    x_c, oy = 0.5 * g['cylinder_pitch_m'], g['valve_offset_y_m']
+    for factor in (1, 2):
+        grid = geo.build_grid(params.refined(factor))
+        system = assemble(params.refined(factor), grid)
+        x, y = grid.edges[0], grid.edges[1]
+        # whole cells around the bridge: three default-mesh cells in x, +/- 8 mm in y
+        half_x = np.min(np.abs(x - x_c)[np.abs(x - x_c) > 8e-3])
+        y_lo, y_hi = y[np.searchsorted(y, oy - 8e-3)], y[np.searchsorted(y, oy + 8e-3)]
+        floor = grid.wet_layers[0] - 1
+        columns = np.zeros(grid.shape, dtype=bool)
+        columns[np.abs(grid.centres(0) - x_c) < half_x, :, floor] = True
+        columns[:, (grid.centres(1) < y_lo) | (grid.centres(1) > y_hi), :] = False
+        solid = grid.labels >= geo.FIRST_SOLID
+        water = system.group_area[system.group_kind == WATER].sum(axis=0).A1
+        analytic = _bridge_floor_water_m2(g, half_x, y_lo, y_hi)
+        assert water[columns[solid]].sum() == pytest.approx(analytic, rel=0.01), factor
+        by_centre = np.outer(grid.widths(0), grid.widths(1))[
+            columns[:, :, floor] & (grid.labels[:, :, floor + 1] == geo.HEAD_JACKET)
+        ].sum()
+        assert abs(by_centre / analytic - 1.0) > 0.05, factor
+
 @pytest.fixture(scope='module')
 def rom_plant(config):
     return DetailedPlant(config)
@@ -312,8 +350,9 @@ def test_dt_halving_on_the_pid_flows_changes_lap_statistics_little(rom_plant, co
 
 def test_reduced_model_follows_the_full_model_over_a_lap(rom_plant, config, lap):
     """The same flows on both, every position within 0.5 K all lap: a fixed mechanical ratio
-    (from a uniform 420 K), and the PID's commands of a lap at 430 K (paper's gains: the pump
-    jumps between its limits) replayed from each model's own `Plant.start`.
+    (from a uniform 420 K), and the PID's commands of a lap at 420 K (paper's gains: the pump
+    jumps between its limits; it reaches its maximum 4 % of the lap, at 430 K 0.6 %) replayed
+    from each model's own `Plant.start`.
     """
     full = DetailedPlant(config, engine='full')
     mechanical = []
@@ -325,7 +364,7 @@ def test_reduced_model_follows_the_full_model_over_a_lap(rom_plant, config, lap)
     assert error.max() <= 0.5, rom_plant.position_names[int(error.argmax())]
     rom_plant.start(lap)
     flow = config.initial_flow_kg_s
-    run = PlantLoop(config, lap, rom_plant).run('pid', target_k=430.0, laps=1)
+    run = PlantLoop(config, lap, rom_plant).run('pid', target_k=420.0, laps=1)
     commands = run.series['command_kg_s']
     assert np.mean(commands >= config.pump.max_flow_kg_s) > 0.02, 'the pump reaches its maximum'
     pid = []

@@ -97,9 +97,27 @@ def _cell_properties(grid, materials):
     return rho_c, k_cell, valve_like, resistance
 
 
+def _wet_share(grid):
+    """(nx, ny, nz - 1): wetted share of every z-face on the jacket's floor and ceiling planes.
+
+    NaN elsewhere (a face is wet by its labels). On these two planes a face's water area is its
+    area times the band cell's wetted share (`Grid.wet_fraction`) whatever the band cell's label,
+    so the water edge at the floor and the ceiling sits where the walls are, not where a cell
+    centre falls; a solid band cell keeps the rest of the face for conduction.
+    """
+    nx, ny, nz = grid.shape
+    share = np.full((nx, ny, nz - 1), np.nan)
+    if grid.wet_fraction is not None:
+        floor, ceiling = grid.wet_layers
+        share[:, :, floor - 1] = grid.wet_fraction[:, :, 0]
+        share[:, :, ceiling] = grid.wet_fraction[:, :, 1]
+    return share
+
+
 def _face_conductances(grid, index, resistance):
     """Solid-solid conductances along every axis: (rows, cols, values)."""
     rows, cols, vals = [], [], []
+    dry = 1.0 - np.nan_to_num(_wet_share(grid))
     widths = [grid.widths(a) for a in range(3)]
     for axis in range(3):
         other = [a for a in range(3) if a != axis]
@@ -112,6 +130,8 @@ def _face_conductances(grid, index, resistance):
         # the upper half of the lower cell and the lower half of the upper cell, in series
         r = resistance[axis][1][tuple(lo)] + resistance[axis][0][tuple(hi)]
         g = np.broadcast_to(area, both.shape)[both] / r[both]
+        if axis == 2:
+            g = g * dry[both]
         rows.append(i_lo[both])
         cols.append(i_hi[both])
         vals.append(g)
@@ -179,8 +199,17 @@ def _boundary_faces(grid, index, k_cell, valve_like, params):
                             cyl[sel],
                         )
                     )
+            wet = np.ones(cell.shape)
+            if axis == 2 and grid.wet_fraction is not None:
+                # on the jacket's floor (band cell above) and ceiling (band cell below): the
+                # face's wetted share, also where the band cell is solid (a wall's edge in it)
+                plane = grid.wet_layers[0] - 1 if solid_lo else grid.wet_layers[1]
+                wet[:, :, plane] = grid.wet_fraction[:, :, 0 if solid_lo else 1]
+                wall = np.zeros(cell.shape, dtype=bool)
+                wall[:, :, plane] = (void[:, :, plane] >= geo.FIRST_SOLID) & (wet[:, :, plane] > 0)
+                void = np.where(wall, geo.HEAD_JACKET, void)
             for jacket, label in enumerate((geo.HEAD_JACKET, geo.BLOCK_JACKET)):
-                mask = face & (void == label)
+                mask = face & (void == label) & (wet > 0.0)
                 scale = (
                     water['head_reference_htc_w_m2_k']
                     if label == geo.HEAD_JACKET
@@ -192,7 +221,7 @@ def _boundary_faces(grid, index, k_cell, valve_like, params):
                 out.append(
                     (
                         cell[mask],
-                        a[mask],
+                        a[mask] * wet[mask],
                         half[mask] / k[mask],
                         np.full(mask.sum(), WATER),
                         jacket * n_cyl + cyl[mask],

@@ -56,6 +56,10 @@ class Grid:
     # (x sub-index first); None: every cell is its label's material.
     disc_layers: np.ndarray = None
     disc_samples: np.ndarray = None
+    # The jacket's floor and ceiling layers (z indices) and the wetted share of each of their
+    # cells, (nx, ny, 2), whatever its label; None: a cell is wet by its label.
+    wet_layers: np.ndarray = None
+    wet_fraction: np.ndarray = None
 
     @property
     def shape(self):
@@ -121,6 +125,57 @@ def _sub_centres(edges, samples):
     return edges[:-1, None] + np.diff(edges)[:, None] * t
 
 
+def _jacket_band(g, z):
+    """Heights (m) inside the head water jacket's z range."""
+    return (z >= g['deck_thickness_m']) & (z < g['deck_thickness_m'] + g['jacket_height_m'])
+
+
+def _outer_walls(g, pitch, x, y):
+    """Points (m) inside the head's outer walls (in-plane)."""
+    w = g['wall_thickness_m']
+    return (
+        (np.abs(y) > g['head_width_m'] / 2 - w) | (x < w) | (x > g['cylinders'] * pitch - w)
+    )
+
+
+def _ports(g, pitch, x, y, z):
+    """At points (m): exhaust gas, intake gas, in-plane distance to the analytic port volumes.
+
+    Each valve's shaft (radius `port_throat_ratio` x valve radius) rises from the valve disc to
+    the port roof; each side's channel joins its two shafts between the port floor and roof and
+    runs out to its face of the head.
+    """
+    cylinder = np.clip(x // pitch, 0, g['cylinders'] - 1)
+    dx = x - (cylinder + 0.5) * pitch
+    ox, oy = g['valve_offset_x_m'], g['valve_offset_y_m']
+    shape = np.broadcast(x, y, z).shape
+    distance = np.full(shape, np.inf)
+    shaft_z = (z >= g['valve_thickness_m']) & (z < g['port_roof_m'])
+    channel_z = (z >= g['port_floor_m']) & (z < g['port_roof_m'])
+    gas = []
+    for side, diameter in ((1, g['exhaust_valve_diameter_m']), (-1, g['intake_valve_diameter_m'])):
+        r_shaft = g['port_throat_ratio'] * diameter / 2
+        mask = np.zeros(shape, dtype=bool)
+        for sx in (-1, 1):
+            rv = np.hypot(dx - sx * ox, y - side * oy)
+            mask |= shaft_z & (rv < r_shaft)
+            distance = np.where(shaft_z, np.minimum(distance, rv - r_shaft), distance)
+        mask |= channel_z & (np.abs(dx) < ox) & (side * y >= oy)
+        channel = np.hypot(np.maximum(np.abs(dx) - ox, 0.0), np.maximum(oy - side * y, 0.0))
+        distance = np.where(channel_z, np.minimum(distance, channel), distance)
+        gas.append(mask)
+    return gas[0], gas[1], distance
+
+
+def _jacket_water(g, pitch, x, y, z):
+    """Points (m) of the head jacket's water by the analytic walls (no cell rule)."""
+    exhaust, intake, distance = _ports(g, pitch, x, y, z)
+    return (
+        _jacket_band(g, z) & (np.abs(y) <= g['head_width_m'] / 2) & ~exhaust & ~intake
+        & (distance >= g['wall_thickness_m']) & ~_outer_walls(g, pitch, x, y)
+    )
+
+
 def build_grid(params):
     """The labelled grid of a DetailedParams."""
     g, mesh = params.geometry, params.mesh
@@ -132,7 +187,7 @@ def build_grid(params):
     half_w = g['head_width_m'] / 2
     deck, top_jacket = g['deck_thickness_m'], g['deck_thickness_m'] + g['jacket_height_m']
     top = top_jacket + g['roof_thickness_m']
-    ox, oy = g['valve_offset_x_m'], g['valve_offset_y_m']
+    oy = g['valve_offset_y_m']
 
     # x: uniform, an odd number of cells per pitch so every cylinder axis is a cell centre.
     per_pitch = 2 * int(round(pitch / (2 * h_max))) + 1
@@ -185,26 +240,10 @@ def build_grid(params):
     disc_samples = _disc_material(
         g, pitch, sub_x[:, None, :, None], sub_y[None, :, None, :]
     )
-    ports = np.zeros(X.shape, dtype=bool)
-    port_distance = np.full(X.shape, np.inf)  # in-plane, from the analytic port volumes (m)
-    for side, port, diameter in (
-        (1, EXHAUST_PORT, g['exhaust_valve_diameter_m']),
-        (-1, INTAKE_PORT, g['intake_valve_diameter_m']),
-    ):
-        r_valve = diameter / 2
-        mask = np.zeros(X.shape, dtype=bool)
-        shaft_z = (Z >= g['valve_thickness_m']) & (Z < g['port_roof_m'])
-        for sx in (-1, 1):
-            rv = np.hypot(dx - sx * ox, Y - side * oy)
-            r_shaft = g['port_throat_ratio'] * r_valve
-            mask |= head & shaft_z & (rv < r_shaft)
-            port_distance[shaft_z] = np.minimum(port_distance, rv - r_shaft)[shaft_z]
-        channel_z = (Z >= g['port_floor_m']) & (Z < g['port_roof_m'])
-        mask |= head & channel_z & (np.abs(dx) < ox) & (side * Y >= oy)
-        channel = np.hypot(np.maximum(np.abs(dx) - ox, 0.0), np.maximum(oy - side * Y, 0.0))
-        port_distance[channel_z] = np.minimum(port_distance, channel)[channel_z]
-        labels[mask] = port
-        ports |= mask
+    exhaust, intake, port_distance = _ports(g, pitch, X, Y, Z)
+    labels[head & exhaust] = EXHAUST_PORT
+    labels[head & intake] = INTAKE_PORT
+    ports = head & (exhaust | intake)
     # Port walls: in-plane `wall_thickness_m` of solid around the analytic port volumes (the
     # same on every mesh), and at least one coarse cell between port gas and jacket water.
     walls = (
@@ -213,13 +252,16 @@ def build_grid(params):
             ports, structure=ndimage.generate_binary_structure(3, 1), iterations=factor
         )
     ) & ~ports
-    outer = (
-        (np.abs(Y) > half_w - g['wall_thickness_m'])
-        | (X < g['wall_thickness_m'])
-        | (X > n_cyl * pitch - g['wall_thickness_m'])
-    )
-    jacket = head & (Z >= deck) & (Z < top_jacket) & ~ports & ~walls & ~outer
+    jacket = head & _jacket_band(g, Z) & ~ports & ~walls & ~_outer_walls(g, pitch, X, Y)
     labels[jacket] = HEAD_JACKET
+    # Wetted share of the jacket's floor and ceiling cells (sub-samples, analytic walls).
+    band = np.flatnonzero(_jacket_band(g, zc))
+    wet_layers = band[[0, -1]]
+    wet_fraction = np.stack([
+        _jacket_water(g, pitch, sub_x[:, None, :, None], sub_y[None, :, None, :], zc[k])
+        .mean(axis=(2, 3))
+        for k in wet_layers
+    ], axis=-1)
 
     depth = params.positions['depth_m']
     positions = []
@@ -242,4 +284,6 @@ def build_grid(params):
         liner_area_m2=2 * np.pi * radius * g['liner_length_m'],
         disc_layers=disc_layers,
         disc_samples=disc_samples,
+        wet_layers=wet_layers,
+        wet_fraction=wet_fraction,
     )

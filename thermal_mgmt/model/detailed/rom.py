@@ -27,7 +27,7 @@ from thermal_mgmt.model.detailed.assemble import GAS
 BASIS_FLOWS_KG_S = (0.25, 1.0, 4.5)
 BASIS_POINTS = ((8000.0, True), (6000.0, False))
 BASIS_SHIFTS_1_S = (0.0, 0.03, 0.3, 3.0, 30.0)
-CACHE_VERSION = 6
+CACHE_VERSION = 7
 
 
 @njit(cache=True, fastmath=True)
@@ -266,11 +266,40 @@ def _cache_path(key):
     return root / 'thermal_mgmt' / f'rom-{key}.npz'
 
 
+def _system_digest(system):
+    """A hash of the assembled system's arrays.
+
+    The cache then follows the geometry and assembly code, not only the parameters: with
+    CACHE_VERSION alone, two code versions could share a key.
+    """
+    digest = hashlib.sha256()
+    for array in (
+        system.capacity_j_k,
+        system.conduction.indptr,
+        system.conduction.indices,
+        system.conduction.data,
+        system.group_kind,
+        system.group_source,
+        system.group_scale,
+        system.group_resistance,
+        system.group_region,
+        system.group_area.indptr,
+        system.group_area.indices,
+        system.group_area.data,
+        system.positions.indptr,
+        system.positions.indices,
+        system.positions.data,
+    ):
+        digest.update(np.ascontiguousarray(array).tobytes())
+    return digest.hexdigest()
+
+
 def reduced_model(system, boundary, params, config, cache=True):
     """The ReducedModel of a plant, from the on-disk cache when the inputs match."""
     text = repr(
         (
             CACHE_VERSION,
+            _system_digest(system),
             params.geometry,
             params.mesh,
             params.materials,
