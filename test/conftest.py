@@ -3,7 +3,8 @@
 The domain id is set before anything imports rclpy (pytest_configure), by `test_domain_id`:
 THERMAL_MGMT_TEST_DOMAIN or the session's pid, within 0..101 (the safe range on Linux), so
 concurrent sessions on one machine do not see each other. Graph tests get helpers to run the
-CLI and to make sure no process survives.
+CLI and to make sure no process survives. Spawned processes get SIGINT's default disposition,
+as at a terminal, even when the session runs as a background job.
 """
 import os
 import signal
@@ -38,6 +39,11 @@ def pytest_configure(config):
     """Isolate the session's DDS traffic (before rclpy is imported by any test module)."""
     os.environ['ROS_DOMAIN_ID'] = str(test_domain_id())
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    # Tests send SIGINT as a terminal's Ctrl-C; a shell starts a background job (`cmd &`) with
+    # SIGINT ignored, and every process a test spawns would inherit that and never see it. A
+    # handled signal is reset to its default in a child, an ignored one stays ignored.
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope='session')
