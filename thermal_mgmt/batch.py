@@ -15,7 +15,6 @@ import contextlib
 import logging
 import os
 import signal
-import sys
 import threading
 from dataclasses import dataclass, field
 
@@ -56,14 +55,6 @@ def default_workers():
 
 def _call(task):
     return task.function(*task.args, **task.kwargs)
-
-
-def progress_bar(total, label, unit='run'):
-    """A tqdm bar on stderr (shown on a terminal, or when THERMAL_MGMT_PROGRESS=1)."""
-    from tqdm import tqdm
-    return tqdm(total=total, desc=label, unit=unit, file=sys.stderr, leave=False,
-                disable=not sys.stderr.isatty() and os.environ.get('THERMAL_MGMT_PROGRESS') != '1',
-                dynamic_ncols=True)
 
 
 @contextlib.contextmanager

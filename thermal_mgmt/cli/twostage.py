@@ -148,11 +148,12 @@ def build_study(args):
 def cmd_twostage(args):
     """Run `twostage`."""
     from thermal_mgmt import batch, twostage
+    from thermal_mgmt.cli.output import progress
     study, facts = build_study(args)
     tasks, keys = twostage.tasks(study)
     started = time.perf_counter()
     with batch.Cluster(args.workers, args.scheduler) as cluster, \
-            batch.progress_bar(len(tasks), 'twostage') as bar:
+            progress(len(tasks), 'twostage', unit='run') as bar:
         results = cluster.run(tasks, progress=bar.update)
     elapsed = time.perf_counter() - started
     document, series = twostage.collect(study, keys, results)
