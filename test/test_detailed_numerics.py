@@ -253,3 +253,38 @@ def test_reduced_model_follows_the_full_model_over_a_lap(rom_plant, config, lap)
         series.append(PlantLoop(config, lap, plant).run('mechanical', ratio=2.0 / 8000.0,
                                                         laps=1).position_series_k)
     assert np.abs(series[0] - series[1]).max() <= 0.5
+
+
+def test_reduced_step_is_the_dense_crank_nicolson_solve(rom_plant):
+    """The compiled step (packed triangles, blocked Cholesky) against numpy's dense solve of
+    (I/dt + A/2) x_new = (I/dt - A/2) x + b with A from the full projected matrices."""
+    model, boundary = rom_plant.model, rom_plant.boundary
+    rng = np.random.default_rng(8)
+    state = model.reset(420.0) + model.basis.T @ (rng.standard_normal(model.basis.shape[0])
+                                                  * rom_plant.system.capacity_j_k)
+    gamma, source = boundary.conditions(1.3, 6500.0, True, np.full(boundary.n_segments, 2e3))
+    dt = 0.01
+    new, positions, a_dot_mid = model.advance(state, gamma, source, dt)
+    gm = np.empty(model._mats.shape[0])
+    gm[model._matrix_group] = gamma
+    a = np.tril(model._base + np.tensordot(gm, model._mats, axes=1))
+    a = a + np.tril(a, -1).T
+    eye = np.eye(model.rank) / dt
+    expected = np.linalg.solve(eye + 0.5 * a, (eye - 0.5 * a) @ state
+                               + model._vecs.T @ (gamma * source))
+    assert np.abs(model.basis @ (new - expected)).max() < 1e-9   # K, every cell
+    assert np.abs(positions - model._positions @ expected).max() < 1e-9
+    np.testing.assert_allclose(a_dot_mid, model._vecs @ (0.5 * (state + expected)),
+                               rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize('size', [1, 2, 5, 9, 146, 147])
+def test_compiled_cholesky_solves_spd_systems(size):
+    """Every row blocking path (odd sizes, fewer than four columns left) against numpy."""
+    from thermal_mgmt.model.detailed.rom import _spd_solve
+    rng = np.random.default_rng(size)
+    m = rng.standard_normal((size, size))
+    a = m @ m.T + size * np.eye(size)
+    b = rng.standard_normal(size)
+    np.testing.assert_allclose(_spd_solve(np.tril(a), b), np.linalg.solve(a, b), rtol=1e-10,
+                               atol=1e-12)

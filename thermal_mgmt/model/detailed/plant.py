@@ -24,6 +24,7 @@ so gas in = water out + stored exactly.
 import os
 
 import numpy as np
+from numba import njit
 
 from thermal_mgmt.model.combustion import CombustionModel
 from thermal_mgmt.model.detailed import geometry
@@ -40,6 +41,51 @@ def default_detailed_path():
     return config_dir() / 'detailed.yaml'
 
 
+@njit(cache=True)
+def _water_temperatures(flow_kg_s, segment_heat_w, fraction, cp, order, first, direction, inlet_k):
+    """Segment water temperatures (`Boundary.water_temperatures`)."""
+    n = segment_heat_w.size
+    rise = segment_heat_w / (fraction * flow_kg_s * cp)
+    inlet = np.empty(n)
+    for s in order:
+        upstream = s - direction
+        inlet[s] = inlet_k if first[s] else inlet[upstream] + rise[upstream]
+    return inlet + 0.5 * rise
+
+
+@njit(cache=True)
+def _conditions(
+    flow_kg_s, alpha_c, t_mod, t_exhaust, segment_heat_w, scale, resistance, source_id,
+    water_scale, fraction, cp, order, first, direction, inlet_k,
+):
+    """(gamma, source temperature) per group (`Boundary.conditions`)."""
+    t_water = _water_temperatures(
+        flow_kg_s, segment_heat_w, fraction, cp, order, first, direction, inlet_k
+    )
+    gamma = np.empty(scale.size)
+    source = np.empty(scale.size)
+    for g in range(scale.size):
+        s = source_id[g]
+        h = scale[g] * (alpha_c if s < 2 else water_scale)
+        gamma[g] = h / (1.0 + h * resistance[g])
+        source[g] = t_mod if s == 0 else (t_exhaust if s == 1 else t_water[s - 2])
+    return gamma, source
+
+
+@njit(cache=True)
+def _summary(group_heat_w, region, source_id, n_regions, n_segments):
+    """(per-region gas heat W, per-segment heat to water W) (`Boundary.summary`)."""
+    regions = np.zeros(n_regions)
+    segments = np.zeros(n_segments)
+    for g in range(group_heat_w.size):
+        s = source_id[g]
+        if s < 2:
+            regions[region[g]] += group_heat_w[g]
+        else:
+            segments[s - 2] -= group_heat_w[g]
+    return regions, segments
+
+
 class Boundary:
     """Group conductances per area and source temperatures of one step."""
 
@@ -47,13 +93,10 @@ class Boundary:
         self.config, self.params, self.system = config, params, system
         self._combustion = CombustionModel(config.combustion)
         engine = config.engine
-        self._gas = system.group_kind == GAS
-        self._water = system.group_kind == WATER
-        self._exhaust = self._gas & (system.group_source == EXHAUST_GAS)
-        self._chamber = self._gas & ~self._exhaust
-        self._segment = np.where(self._water, system.group_source, 0)
+        water = system.group_kind == WATER
+        exhaust = (system.group_kind == GAS) & (system.group_source == EXHAUST_GAS)
         # One id per source temperature: 0 chamber gas, 1 exhaust gas, 2 + water segment.
-        self.source_ids = np.where(self._water, 2 + self._segment, np.where(self._exhaust, 1, 0))
+        self.source_ids = np.where(water, 2 + system.group_source, np.where(exhaust, 1, 0))
         self._scale = system.group_scale
         self._resistance = system.group_resistance
         self.total_area = np.asarray(system.group_area.sum(axis=1)).ravel()
@@ -80,29 +123,21 @@ class Boundary:
 
     def water_temperatures(self, flow_kg_s, segment_heat_w):
         """Segment water temperatures from the segments' heat (W) and the flow."""
-        flow_j = self._jacket_fraction * flow_kg_s * self._cp
-        rise = segment_heat_w / flow_j
-        inlet = np.empty(self.n_segments)
-        for s in self._order:
-            upstream = s - self._direction
-            inlet[s] = (
-                self._inlet if self._first_of_jacket[s] else inlet[upstream] + rise[upstream]
-            )
-        return inlet + 0.5 * rise
+        return _water_temperatures(
+            float(flow_kg_s), np.asarray(segment_heat_w, dtype=float), self._jacket_fraction,
+            self._cp, self._order, self._first_of_jacket, self._direction, self._inlet,
+        )
 
     def conditions(self, flow_kg_s, speed_rpm, full_load, segment_heat_w):
         """(gamma per group W/(m^2 K), source temperature per group K)."""
-        alpha_c, act = self._combustion.point(speed_rpm, full_load)
-        water_scale = (flow_kg_s / self._m_ref) ** self._exp
-        h = self._scale * np.where(self._gas, alpha_c, water_scale)
-        gamma = h / (1.0 + h * self._resistance)
-        t_water = self.water_temperatures(flow_kg_s, segment_heat_w)
-        source = np.where(
-            self._chamber,
-            act,
-            np.where(self._exhaust, self._t_exhaust[int(full_load)], t_water[self._segment]),
+        alpha_c, t_mod = self._combustion.point(speed_rpm, full_load)
+        flow = float(flow_kg_s)
+        return _conditions(
+            flow, alpha_c, t_mod, self._t_exhaust[bool(full_load)],
+            np.asarray(segment_heat_w, dtype=float), self._scale, self._resistance,
+            self.source_ids, (flow / self._m_ref) ** self._exp, self._jacket_fraction, self._cp,
+            self._order, self._first_of_jacket, self._direction, self._inlet,
         )
-        return gamma, source
 
     def heat(self, gamma, source, a_dot_t):
         """Heat into the solid per group (W): gamma (A_g T_g - a_g . T)."""
@@ -110,11 +145,10 @@ class Boundary:
 
     def summary(self, group_heat_w):
         """(per-region gas heat W, per-segment heat to water W)."""
-        regions = np.bincount(self._region[self._gas], group_heat_w[self._gas], len(REGIONS))
-        segments = -np.bincount(
-            self._segment[self._water], group_heat_w[self._water], self.n_segments
+        return _summary(
+            np.asarray(group_heat_w, dtype=float), self._region, self.source_ids, len(REGIONS),
+            self.n_segments,
         )
-        return regions, segments
 
 
 class DetailedPlant(Plant):
@@ -284,10 +318,10 @@ class DetailedPlant(Plant):
         flow = flow_kg_s if self._flow is None else 0.5 * (self._flow + flow_kg_s)
         self._flow = float(flow_kg_s)
         gamma, source = self.boundary.conditions(flow, speed_rpm, full_load, self._segment_heat)
-        a_dot_old = self.model.outputs(self._state)[1]
-        self._state = self.model.solve(self._state, gamma, source, dt_s)
-        self._positions, a_dot_new = self.model.outputs(self._state)
-        a_dot_t = 0.5 * (a_dot_old + a_dot_new)    # the trapezoidal rule's mid-state fluxes
+        # a_dot_t at the mid-state (T_k + T_{k+1}) / 2: the trapezoidal rule's fluxes
+        self._state, self._positions, a_dot_t = self.model.advance(
+            self._state, gamma, source, dt_s
+        )
         regions, segments = self.boundary.summary(self.boundary.heat(gamma, source, a_dot_t))
         self._segment_heat = segments
         heat_w = float(segments.sum())

@@ -30,61 +30,142 @@ CACHE_VERSION = 1
 
 
 @njit(cache=True, fastmath=True)
-def _reduced_step(state, gm, weight, base, mats, vecs, inv_dt):
-    """Assemble the (SPD) reduced Crank-Nicolson system and solve it by Cholesky, in place.
+def _finish_four(a, row, j, s0, s1, s2, s3):
+    """L[row, j:j+4] from the partial sums s of a[row, j + q] - L[row, :j] . L[j + q, :j]."""
+    l0 = s0 / a[j, j]
+    l1 = (s1 - l0 * a[j + 1, j]) / a[j + 1, j + 1]
+    l2 = (s2 - l0 * a[j + 2, j] - l1 * a[j + 2, j + 1]) / a[j + 2, j + 2]
+    l3 = (s3 - l0 * a[j + 3, j] - l1 * a[j + 3, j + 1] - l2 * a[j + 3, j + 2]) / a[j + 3, j + 3]
+    a[row, j], a[row, j + 1], a[row, j + 2], a[row, j + 3] = l0, l1, l2, l3
 
-    Plain loops on one thread: a multithreaded BLAS on a loaded machine costs more than it saves
-    at this size.
+
+@njit(cache=True, fastmath=True)
+def _cholesky(a):
+    """Lower Cholesky factor of the SPD `a` (lower half read) in place, two rows at a time.
+
+    Row-oriented: every inner loop runs along contiguous rows, and two rows of L against four
+    earlier rows share their loads (6 loads for 8 multiply-adds).
+    """
+    r = a.shape[0]
+    for i in range(0, r, 2):
+        i1 = min(i + 1, r - 1)
+        j = 0
+        while j + 4 <= i:
+            s0, s1, s2, s3 = a[i, j], a[i, j + 1], a[i, j + 2], a[i, j + 3]
+            t0, t1, t2, t3 = a[i1, j], a[i1, j + 1], a[i1, j + 2], a[i1, j + 3]
+            for k in range(j):
+                u, v = a[i, k], a[i1, k]
+                b0, b1, b2, b3 = a[j, k], a[j + 1, k], a[j + 2, k], a[j + 3, k]
+                s0 -= u * b0
+                s1 -= u * b1
+                s2 -= u * b2
+                s3 -= u * b3
+                t0 -= v * b0
+                t1 -= v * b1
+                t2 -= v * b2
+                t3 -= v * b3
+            _finish_four(a, i, j, s0, s1, s2, s3)
+            _finish_four(a, i1, j, t0, t1, t2, t3)
+            j += 4
+        for row in range(i, i1 + 1):
+            for col in range(j, row + 1):
+                s = a[row, col]
+                for k in range(col):
+                    s -= a[row, k] * a[col, k]
+                a[row, col] = np.sqrt(s) if col == row else s / a[col, col]
+
+
+@njit(cache=True, fastmath=True)
+def _cholesky_solve(factor, x):
+    """Overwrite x with (L L^T)^-1 x, L the lower `factor`; both sweeps along rows of L."""
+    r = x.size
+    for i in range(r):
+        s = x[i]
+        for k in range(i):
+            s -= factor[i, k] * x[k]
+        x[i] = s / factor[i, i]
+    for i in range(r - 1, -1, -1):
+        x[i] /= factor[i, i]
+        xi = x[i]
+        for k in range(i):
+            x[k] -= factor[i, k] * xi
+
+
+@njit(cache=True, fastmath=True)
+def _apply(matrix, x):
+    """The product matrix @ x in plain loops (no BLAS call from compiled code)."""
+    out = np.empty(matrix.shape[0])
+    for i in range(out.size):
+        s = 0.0
+        for j in range(x.size):
+            s += matrix[i, j] * x[j]
+        out[i] = s
+    return out
+
+
+@njit(cache=True, fastmath=True)
+def _assemble_half(base, gm, mats):
+    """(base + sum_g gm_g mats_g) / 2 of packed triangles, four groups per pass (one store)."""
+    half = 0.5 * base
+    g = 0
+    while g < gm.size:
+        if g + 4 <= gm.size:
+            c0, c1, c2, c3 = 0.5 * gm[g], 0.5 * gm[g + 1], 0.5 * gm[g + 2], 0.5 * gm[g + 3]
+            m0, m1, m2, m3 = mats[g], mats[g + 1], mats[g + 2], mats[g + 3]
+            for p in range(half.size):
+                half[p] += c0 * m0[p] + c1 * m1[p] + c2 * m2[p] + c3 * m3[p]
+            g += 4
+        else:
+            c, m = 0.5 * gm[g], mats[g]
+            for p in range(half.size):
+                half[p] += c * m[p]
+            g += 1
+    return half
+
+
+@njit(cache=True, fastmath=True)
+def _reduced_step(state, gm, weight, base, mats, vecs, positions, inv_dt):
+    """One Crank-Nicolson step: (new state, position temperatures, mid-state a_g . T).
+
+    `base` and `mats` hold packed lower triangles (row by row): the assembly streams them once,
+    contiguously. (I/dt + A/2) x_new = (I/dt - A/2) x + b with A symmetric, solved by Cholesky.
+    Plain loops on one thread: a multithreaded BLAS on a loaded machine costs more than it
+    saves at this size.
     """
     r = state.size
+    half = _assemble_half(base, gm, mats)
+    # Unpack A/2 into the lower half of a square and apply it to the state on the way.
     a = np.empty((r, r))
-    for i in range(r):
-        for j in range(i + 1):
-            a[i, j] = base[i, j]
-    for g in range(gm.size):
-        c = gm[g]
-        m = mats[g]
-        for i in range(r):
-            for j in range(i + 1):
-                a[i, j] += c * m[i, j]
-    # Crank-Nicolson: (I/dt + A/2) x_new = (I/dt - A/2) x + b, A symmetric (lower half held).
-    x = state * inv_dt
+    applied = np.zeros(r)
+    p = 0
     for i in range(r):
         s = 0.0
-        for j in range(i + 1):
-            s += a[i, j] * state[j]
-        for j in range(i + 1, r):
-            s += a[j, i] * state[j]
-        x[i] -= 0.5 * s
+        xi = state[i]
+        for j in range(i):
+            v = half[p + j]
+            a[i, j] = v
+            s += v * state[j]
+            applied[j] += v * xi
+        a[i, i] = half[p + i] + inv_dt
+        applied[i] += s + half[p + i] * xi
+        p += i + 1
+    x = state * inv_dt - applied
     for g in range(weight.size):
         w = weight[g]
         for i in range(r):
             x[i] += w * vecs[g, i]
-    for i in range(r):
-        for j in range(i + 1):
-            a[i, j] *= 0.5
-        a[i, i] += inv_dt
-    for j in range(r):
-        d = a[j, j]
-        for k in range(j):
-            d -= a[j, k] * a[j, k]
-        d = np.sqrt(d)
-        a[j, j] = d
-        for i in range(j + 1, r):
-            s = a[i, j]
-            for k in range(j):
-                s -= a[i, k] * a[j, k]
-            a[i, j] = s / d
-    for i in range(r):
-        s = x[i]
-        for k in range(i):
-            s -= a[i, k] * x[k]
-        x[i] = s / a[i, i]
-    for i in range(r - 1, -1, -1):
-        s = x[i]
-        for k in range(i + 1, r):
-            s -= a[k, i] * x[k]
-        x[i] = s / a[i, i]
+    _cholesky(a)
+    _cholesky_solve(a, x)
+    return x, _apply(positions, x), _apply(vecs, 0.5 * (state + x))
+
+
+@njit(cache=True, fastmath=True)
+def _spd_solve(a, b):
+    """The x of a x = b, `a` SPD (lower half read, not changed): Cholesky on one thread."""
+    factor = a.copy()
+    _cholesky(factor)
+    x = b.copy()
+    _cholesky_solve(factor, x)
     return x
 
 
@@ -95,6 +176,10 @@ class ReducedModel:
         self.basis = basis  # (cells x r), C-orthonormal columns
         self._base = conduction_r  # Phi^T K Phi
         self._mats = mats  # (matrix groups x r x r)
+        # The step's copies: lower triangles packed row by row, half the bytes it streams.
+        self._lower = np.tril_indices(self.rank)
+        self._base_packed = np.ascontiguousarray(conduction_r[self._lower])
+        self._mats_packed = np.ascontiguousarray(mats[(slice(None), *self._lower)])
         self._matrix_group = matrix_group  # face group -> matrix group
         self._vecs = vecs  # (face groups x r): Phi^T a_g
         self._positions = positions_r  # (positions x r)
@@ -110,20 +195,32 @@ class ReducedModel:
         """Reduced coordinates of a uniform field (exact: the uniform field is in the basis)."""
         return self._energy * float(temperature_k)
 
-    def solve(self, state, gamma, source_k, dt_s):
-        """One Crank-Nicolson step in reduced coordinates."""
+    def advance(self, state, gamma, source_k, dt_s):
+        """One Crank-Nicolson step.
+
+        Returns (new state, its position temperatures, a_g . T per face group at the step's
+        mid-state (T_k + T_{k+1}) / 2).
+        """
         gm = np.empty(self._mats.shape[0])
         gm[self._matrix_group] = gamma  # every face group of a matrix group has the same gamma
         return _reduced_step(
-            state, gm, gamma * source_k, self._base, self._mats, self._vecs, 1.0 / dt_s
+            state,
+            gm,
+            gamma * source_k,
+            self._base_packed,
+            self._mats_packed,
+            self._vecs,
+            self._positions,
+            1.0 / dt_s,
         )
 
     def steady(self, gamma, gamma_source):
         """Reduced steady state for (lap-mean) gamma and gamma x source per face group."""
         gm = np.empty(self._mats.shape[0])
         gm[self._matrix_group] = gamma
-        a = self._base + np.tensordot(gm, self._mats, axes=1)
-        return np.linalg.solve(0.5 * (a + a.T), self._vecs.T @ gamma_source)
+        half = np.zeros((self.rank, self.rank))   # A/2, the step's assembly
+        half[self._lower] = _assemble_half(self._base_packed, gm, self._mats_packed)
+        return _spd_solve(half, 0.5 * (self._vecs.T @ gamma_source))
 
     def outputs(self, state):
         """(position temperatures, a_g . T per face group)."""

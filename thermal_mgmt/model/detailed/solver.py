@@ -121,6 +121,16 @@ class FullModel:
         self._previous = state
         return x
 
+    def advance(self, state, gamma, source_k, dt_s):
+        """One step (`solve`) with its outputs.
+
+        Returns (new state, its position temperatures, a_g . T per group at the step's
+        mid-state (T_k + T_{k+1}) / 2).
+        """
+        x = self.solve(state, gamma, source_k, dt_s)
+        positions, a_dot_new = self.outputs(x)
+        return x, positions, 0.5 * (self.system.group_area @ state + a_dot_new)
+
     def steady(self, gamma, gamma_source):
         """Steady state for (lap-mean) gamma and gamma x source per face group (direct solve)."""
         from scipy import sparse
