@@ -4,6 +4,7 @@
     .venv/bin/python bench/bench_detailed.py --compare       # + ROM vs full model over a lap
     .venv/bin/python bench/bench_detailed.py --dt            # + dt 10 -> 5 ms, PID loop (ROM)
     .venv/bin/python bench/bench_detailed.py --mesh          # + mesh refined by 2 (ROM; minutes)
+    .venv/bin/python bench/bench_detailed.py --mesh-steady   # refined by 2, steady states only
     .venv/bin/python bench/bench_detailed.py --paper         # the section-4 figures only
 
 The machine is shared: compare figures as ratios within one run.
@@ -16,7 +17,7 @@ import numpy as np
 
 from thermal_mgmt.model.detailed.findings import paper_figures
 from thermal_mgmt.model.detailed.loop import PlantLoop
-from thermal_mgmt.model.detailed.plant import DetailedPlant
+from thermal_mgmt.model.detailed.plant import START_SAMPLE_S, DetailedPlant
 from thermal_mgmt.model.detailed.study import DetailedStudy
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
@@ -65,15 +66,90 @@ def _largest_change(names, a, b):
     )
 
 
+def replay(plant, lap, flows_kg_s, dt_s=0.01):
+    """Positions (x steps) of the plant from its start (`Plant.start`) on a flow series."""
+    speed, full = lap.steps(dt_s)
+    plant.start(lap)
+    out = np.empty((len(plant.position_names), flows_kg_s.size))
+    for k, flow in enumerate(flows_kg_s):
+        out[:, k] = plant.position_temperatures_k()
+        plant.step(flow, speed[k], bool(full[k]), dt_s)
+    return out
+
+
+def mesh_refinement(config, lap, plant):
+    """Every position's lap mean and std on the default and the 2x refined mesh, same flows.
+
+    The closed loop's lap std is ill-conditioned (docs/detailed_model.md, "dt with the PID"), so
+    both meshes get the same flows from their own start: the open-loop mechanical pump, and the
+    PID's flows of one lap (430 K) recorded on the default mesh.
+    """
+    start = time.perf_counter()
+    fine = DetailedPlant(config, mesh_refine=2)
+    print(
+        f'refined mesh: {fine.system.cells} cells, ROM rank {fine.model.rank} (default '
+        f'{plant.system.cells}, rank {plant.model.rank}), ready in '
+        f'{time.perf_counter() - start:.0f} s'
+    )
+    plant.start(lap)
+    pid = PlantLoop(config, lap, plant).run('pid', target_k=430.0, laps=1)
+    flows = {
+        'mechanical': RATIO_KG_S_RPM * lap.steps(0.01)[0],
+        'PID 430 K flows': pid.series['flow_kg_s'],
+    }
+    for name, flow in flows.items():
+        coarse, refined = (replay(p, lap, flow) for p in (plant, fine))
+        if name != 'mechanical':
+            assert np.abs(coarse - pid.position_series_k).max() < 1e-9, 'replay is the loop'
+        print(f'{name} (lap from Plant.start): position  mean default -> refined, std')
+        for n, a, b in zip(plant.position_names, coarse, refined):
+            print(
+                f'  {n:<16} mean {a.mean():.2f} -> {b.mean():.2f} K ({b.mean() - a.mean():+.2f}), '
+                f'std {a.std():.3f} -> {b.std():.3f} K ({b.std() - a.std():+.3f})'
+            )
+        d_mean = np.abs(refined.mean(axis=1) - coarse.mean(axis=1))
+        d_std = np.abs(refined.std(axis=1) - coarse.std(axis=1))
+        print(f'  largest change: mean {d_mean.max():.2f} K, std {d_std.max():.3f} K')
+
+
+def mesh_steady(config, lap):
+    """Every position's steady state (lap-mean boundary, full model, direct solve) on the default
+    and the 2x refined mesh at three flows: the mesh error without a ROM build (about a minute).
+    """
+    speed, full = lap.steps(START_SAMPLE_S)
+    flows = (0.25, 1.3, 4.5)
+    steady = []
+    for factor in (1, 2):
+        plant = DetailedPlant(config, engine='full', mesh_refine=factor)
+        rows = []
+        for flow in flows:
+            plant.steady_start(flow, speed, full)
+            rows.append(plant.position_temperatures_k())
+        steady.append(np.array(rows))
+        print(f'refine {factor}: {plant.system.cells} cells')
+    print('steady state: position  default K (change on refining) at ' +
+          ', '.join(f'{f} kg/s' for f in flows))
+    for i, n in enumerate(plant.position_names):
+        print(f'  {n:<16} ' + '  '.join(
+            f'{steady[0][k, i]:.2f} ({steady[1][k, i] - steady[0][k, i]:+.2f})'
+            for k in range(len(flows))))
+    print(f'  largest change: {np.abs(steady[1] - steady[0]).max():.2f} K')
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--steps', type=int, default=2000, help='steps timed per model')
     parser.add_argument('--compare', action='store_true', help='ROM vs full model over a lap')
     parser.add_argument('--dt', action='store_true', help='dt 10 ms vs 5 ms on the ROM')
     parser.add_argument('--mesh', action='store_true', help='mesh refined by 2 (ROM)')
+    parser.add_argument('--mesh-steady', action='store_true',
+                        help='mesh refined by 2: steady states only (full model)')
     parser.add_argument('--paper', action='store_true', help="the paper's section-4 figures only")
     args = parser.parse_args()
     config, lap = load_config(default_config_path()), load_lap(default_lap_path())
+    if args.mesh_steady:
+        mesh_steady(config, lap)
+        return
     if args.paper:
         start = time.perf_counter()
         figures = paper_figures(config, lap, DetailedPlant(config))
@@ -105,13 +181,26 @@ def main():
         wall_full, cpu_full, _ = lap_run(config, lap, full)
         print(f'one lap offline (full model, PID loop): {wall_full:.2f} s wall, '
               f'{cpu_full:.2f} s CPU')
-        a, b = open_loop(config, lap, rom), open_loop(config, lap, full)
-        err = np.abs(a.position_series_k - b.position_series_k).max(axis=1)
-        mean_err = np.abs(a.position_series_k.mean(axis=1) - b.position_series_k.mean(axis=1))
-        print(
-            f'ROM vs full over a lap (fixed ratio): max |dT| {err.max():.3f} K '
-            f'({rom.position_names[int(err.argmax())]}), lap means {mean_err.max():.3f} K'
-        )
+        rom.start(lap)
+        pid = PlantLoop(config, lap, rom).run('pid', target_k=430.0, laps=1)
+        pairs = {
+            'fixed ratio, from 420 K': (
+                open_loop(config, lap, rom).position_series_k,
+                open_loop(config, lap, full).position_series_k,
+            ),
+            'PID 430 K flows replayed, from Plant.start': tuple(
+                replay(p, lap, pid.series['flow_kg_s']) for p in (rom, full)
+            ),
+        }
+        for name, (a, b) in pairs.items():
+            err = np.abs(a - b).max(axis=1)
+            mean_err = np.abs(a.mean(axis=1) - b.mean(axis=1))
+            std_err = np.abs(a.std(axis=1) - b.std(axis=1))
+            print(
+                f'ROM vs full over a lap ({name}): max |dT| {err.max():.3f} K '
+                f'({rom.position_names[int(err.argmax())]}), lap means {mean_err.max():.3f} K, '
+                f'std {std_err.max():.3f} K'
+            )
     if args.dt:
         study = {dt: DetailedStudy(config, lap, rom, dt_s=dt) for dt in (0.01, 0.005)}
         runs = {dt: s.run('pid', target_k=430.0) for dt, s in study.items()}
@@ -132,16 +221,7 @@ def main():
             f'{_largest_change(rom.position_names, base, moved)}'
         )
     if args.mesh:
-        fine = DetailedPlant(config, mesh_refine=2)
-        print(f'refined mesh: {fine.system.cells} cells, ROM rank {fine.model.rank}')
-        runs = [DetailedStudy(config, lap, p).run('pid', target_k=430.0) for p in (rom, fine)]
-        for n in rom.position_names:
-            a, b = runs[0].positions[n], runs[1].positions[n]
-            print(
-                f'  {n:<16} mean {a["mean_temperature_k"]:.2f} -> '
-                f'{b["mean_temperature_k"]:.2f} K, '
-                f'std {a["std_temperature_k"]:.3f} -> {b["std_temperature_k"]:.3f} K'
-            )
+        mesh_refinement(config, lap, rom)
 
 
 if __name__ == '__main__':

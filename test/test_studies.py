@@ -7,6 +7,8 @@ statements and their tolerances).
 """
 import csv
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -320,3 +322,60 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, argv):
     err = capsys.readouterr().err.strip()
     assert err.startswith('thermal-mgmt ') and 'error' in err and '\n' not in err, err
     assert os.listdir(tmp_path) == []  # nothing written, not even half
+
+
+@pytest.mark.parametrize('sampler', studies.SAMPLERS)
+def test_samplers_equal_scipy_qmc_bit_for_bit(sampler):
+    """samples.csv of a seed is what scipy.stats.qmc gave before `sampling` replaced it."""
+    import warnings
+
+    from scipy.stats import qmc
+    ranges = {'kp': (-3.0, -0.5), 'ki': (-0.3, -0.01), 'kd': (-2.0, 0.0)}
+    for seed in (0, 3, 7, 2 ** 31 + 5):
+        for samples in (1, 2, 3, 48, 1000, 10_000):
+            if sampler == 'sobol':
+                with warnings.catch_warnings():   # scipy: n not a power of 2
+                    warnings.simplefilter('ignore', UserWarning)
+                    unit = qmc.Sobol(d=3, scramble=True, rng=seed).random(samples)
+            else:
+                unit = qmc.LatinHypercube(d=3, rng=seed).random(samples)
+            expected = qmc.scale(unit, *zip(*(ranges[g] for g in studies.GAINS)))
+            np.testing.assert_array_equal(studies.sample_gains(samples, seed, ranges, sampler),
+                                          expected)
+
+
+def test_monte_carlo_process_loads_no_scipy_linalg():
+    """numba's BLAS probe would import scipy.linalg at the first call (0.2-0.3 s of start-up).
+
+    (`import numba` itself imports the top of scipy, to check its version.)
+    """
+    code = ('import sys\n'
+            'from thermal_mgmt import paths, studies\n'
+            'from thermal_mgmt.model.lap import load_lap\n'
+            'from thermal_mgmt.model.params import load_config\n'
+            'from thermal_mgmt.model.simulate import Simulator\n'
+            'sim = Simulator(load_config(paths.default_config_path()),\n'
+            '                load_lap(paths.default_lap_path()), laps=1)\n'
+            'gains = studies.sample_gains(8, 0, studies.DEFAULT_RANGES)\n'
+            'assert studies.run_gain_sets(sim, "pid", gains, 407.0).shape[0] == 8\n'
+            'print(sorted(m for m in sys.modules if m.startswith("scipy.linalg")))\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == '[]', out.stdout
+
+
+@pytest.mark.parametrize('failing_first', [False, True])   # in a forked drawer, or not
+def test_figure_workers_report_a_failed_figure_and_end(tmp_path, failing_first):
+    from thermal_mgmt.plots.workers import FigureWorkers
+    calls = [('plot_pareto', (np.ones((3, len(studies.MC_KEYS))), studies.MC_KEYS, [0],
+                              TARGET_K, str(tmp_path / 'pareto.png'))),
+             ('no_such_figure', ())]
+    with FigureWorkers() as workers:
+        child = workers._child
+        workers.send(calls[::-1] if failing_first else calls)
+        with pytest.raises(RuntimeError, match='no_such_figure'):
+            workers.results()
+    assert child.poll() is not None
+    with pytest.raises(ProcessLookupError):   # its drawers ended with it
+        os.killpg(child.pid, 0)
+    assert (tmp_path / 'pareto.png').read_bytes()[:4] == b'\x89PNG'

@@ -4,7 +4,8 @@
 and plain data) and returns their results in input order. By default it starts a
 `dask.distributed.LocalCluster` of worker processes on this machine (one single-threaded worker
 per core: the runs are CPU-bound Python/numba, so threads would share one GIL) and closes it when
-the batch ends, fails or is interrupted, so no worker outlives the call. With `scheduler` it
+the batch ends, fails or is interrupted (then its workers are killed at once: their running
+tasks are of no use), so no worker outlives the call. With `scheduler` it
 connects to a scheduler the user already runs (`tcp://host:8786`) and leaves that cluster alone.
 
 A task that raises makes the whole batch raise that exception (a `UserError` keeps its one-line
@@ -14,7 +15,6 @@ import contextlib
 import logging
 import os
 import signal
-import sys
 import threading
 from dataclasses import dataclass, field
 
@@ -24,6 +24,15 @@ from thermal_mgmt.errors import UserError
 # in every worker: with one worker per core that oversubscribes the machine.
 _WORKER_ENV = {'NUMBA_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1',
                'OPENBLAS_NUM_THREADS': '1'}
+# The local cluster's workers, for CPU-bound runs:
+# - Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 so that workers hand freed memory back to the
+#   system at once; a run allocates and frees its step arrays thousands of times per second, and
+#   with that setting every allocation faulted its pages in anew (a quarter more CPU per run).
+#   None unsets it: glibc's default then applies.
+# - The statistical profiler (for the dashboard, which we do not start) takes the GIL 100 times
+#   a second to walk the running task's stack.
+_WORKER_CONFIG = {'distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_': None,
+                  'distributed.worker.profile.enabled': False}
 CONNECT_TIMEOUT_S = 10.0
 
 
@@ -48,14 +57,6 @@ def _call(task):
     return task.function(*task.args, **task.kwargs)
 
 
-def progress_bar(total, label, unit='run'):
-    """A tqdm bar on stderr (shown on a terminal, or when THERMAL_MGMT_PROGRESS=1)."""
-    from tqdm import tqdm
-    return tqdm(total=total, desc=label, unit=unit, file=sys.stderr, leave=False,
-                disable=not sys.stderr.isatty() and os.environ.get('THERMAL_MGMT_PROGRESS') != '1',
-                dynamic_ncols=True)
-
-
 @contextlib.contextmanager
 def _sigint_ignored():
     """Ignore SIGINT while worker processes are spawned.
@@ -74,15 +75,30 @@ def _sigint_ignored():
 
 
 def _local_cluster(workers):
+    import dask
     from distributed import LocalCluster
     if workers < 1:
         raise UserError(f'--workers {workers}: must be >= 1')
     # No dashboard; the scheduler's own HTTP endpoint on a free loopback port (the default
     # 8787 collides with a second cluster and warns).
-    with _sigint_ignored():
+    with _sigint_ignored(), dask.config.set(_WORKER_CONFIG):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                             dashboard_address='127.0.0.1:0', host='127.0.0.1',
                             silence_logs=logging.CRITICAL, env=dict(_WORKER_ENV))
+
+
+def _kill_workers(cluster):
+    """End a failed or interrupted batch's worker processes at once.
+
+    Their running tasks are of no use any more; a graceful close would wait for them (Dask's
+    nanny gives a running task 4 s, then kills). `close_gracefully` tells each nanny not to
+    restart its worker when the process goes away.
+    """
+    for nanny in list(cluster.workers.values()):
+        nanny.close_gracefully(reason='thermal-mgmt-batch-aborted')
+        if nanny.pid:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(nanny.pid, signal.SIGKILL)
 
 
 def _connect(scheduler):
@@ -121,7 +137,9 @@ class Cluster:
             raise
         return self
 
-    def __exit__(self, *exc_info):
+    def __exit__(self, exc_type, exc, traceback):
+        if exc_type is not None and self._cluster is not None:
+            _kill_workers(self._cluster)
         try:
             self._client.close()
         finally:

@@ -168,6 +168,7 @@ def cmd_play(args):
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
     from thermal_mgmt.bag import open_bag
     from thermal_mgmt.bag.errors import BagError
@@ -213,7 +214,10 @@ def cmd_play(args):
                 return 130
             print(f'played {sent} messages from {bag.path}')
         finally:
-            rclpy.try_shutdown()
+            try:
+                rclpy.try_shutdown()
+            except _rclpy.RCLError:
+                pass   # rclpy's own SIGINT handler shut the context down at the same moment
     return 0
 
 

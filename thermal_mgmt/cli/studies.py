@@ -14,6 +14,7 @@ from thermal_mgmt.cli import common, detailed
 from thermal_mgmt.cli.output import csv_text, print_json, progress
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.metrics import METRIC_KEYS
+from thermal_mgmt.plots.workers import FigureWorkers
 
 SWEEP_COLUMNS = (('target_k', 'target_coasting_k') + METRIC_KEYS
                  + ('min_boiling_margin_k', 'heat_saving_kw', 'heat_saving_share'))
@@ -107,8 +108,6 @@ def _run_on_scheduler(args, simulator, gains, pid_params, progress):
 
 
 def _montecarlo(args):
-    from thermal_mgmt.model.simulate import PERIODIC_TOLERANCE_K
-    from thermal_mgmt.plots import studies as plots  # matplotlib: only for this subcommand
     ranges = dict(studies.DEFAULT_RANGES)
     for gain in studies.GAINS:
         text = getattr(args, gain)
@@ -118,6 +117,13 @@ def _montecarlo(args):
     common.at_least('--seed', args.seed, 0)
     common.at_least('--best', args.best)
     common.at_least('--chunk', args.chunk)
+    # started before numba is imported: they load matplotlib while this process loads numba
+    with FigureWorkers() as workers:
+        return _run_montecarlo(args, ranges, workers)
+
+
+def _run_montecarlo(args, ranges, workers):
+    from thermal_mgmt.model.simulate import PERIODIC_TOLERANCE_K
     simulator = common.make_simulator(args, gains=False)
     pid_params = simulator.config.control.pid
     if detailed.wants_detailed(args):
@@ -139,15 +145,21 @@ def _montecarlo(args):
     columns = ('index',) + studies.GAIN_COLUMNS + studies.MC_KEYS + ('periodic', 'score')
     periodic = studies.column(table, 'lap_change_k') <= PERIODIC_TOLERANCE_K
 
+    # Python floats once for all rows: indexing numpy per value took a sixth of the CSV time.
+    gain_rows, table_rows, score_list = gains.tolist(), table.tolist(), score.tolist()
+    periodic_text = ['true' if p else 'false' for p in periodic.tolist()]
+
     def rows(indices):
         for i in indices:
-            yield ([str(int(i))] + list(gains[i]) + list(table[i])
-                   + [str(bool(periodic[i])).lower(), score[i]])
+            yield [str(int(i))] + gain_rows[i] + table_rows[i] + [periodic_text[i], score_list[i]]
 
     def write(directory):
         def put(name, text):
             with open(os.path.join(directory, name), 'w', encoding='utf-8', newline='') as stream:
                 stream.write(text)
+        workers.send([('plot_montecarlo', (gains, table, studies.MC_KEYS, ranges, args.target,
+                                           front, directory, k, n))
+                      for k, n in workers.shares()])
         put('samples.csv', csv_text(columns, rows(range(len(gains)))))
         ranked = [[ranking, str(rank)] + row
                   for ranking, order in (('std', by_std), ('score', by_score))
@@ -155,13 +167,8 @@ def _montecarlo(args):
         put('best.csv', csv_text(('ranking', 'rank') + columns, ranked))
         put('pareto.csv', csv_text(columns, rows(front)))
         put(MC_RUN_FILE, json.dumps(run_facts, indent=2) + '\n')
-        names = list(MC_FILES) + [MC_RUN_FILE]
-        names += plots.plot_montecarlo(gains, table, studies.MC_KEYS, ranges, args.target,
-                                       directory)
-        plots.plot_pareto(table, studies.MC_KEYS, front, args.target,
-                          os.path.join(directory, plots.PARETO_PNG))
-        names.append(plots.PARETO_PNG)
-        return names
+        drawn = sorted(pair for share in workers.results() for pair in share)
+        return list(MC_FILES) + [MC_RUN_FILE] + [name for _, name in drawn]
 
     # What `twostage --from DIR` needs to re-run these sets on the same case.
     run_facts = {'strategy': args.strategy, 'target_k': args.target,
@@ -286,9 +293,10 @@ def register(subparsers):
                     'or a seeded Latin hypercube), simulate every set (compiled, parallel, '
                     'chunked), and write DIR/samples.csv (every set), DIR/best.csv (the best '
                     'sets by std and by the combined score), DIR/pareto.csv (Pareto front of '
-                    'std_temperature_k vs mean_hydraulic_power_w), four heat maps (kP-kI and '
-                    'kP-kD, coloured by temperature std and by mean hydraulic power, samples '
-                    'binned to a grid, binned mean) and pareto.png. Combined score = '
+                    'std_temperature_k vs mean_hydraulic_power_w), five heat maps (kP-kI and '
+                    'kP-kD, coloured by temperature std and by mean hydraulic power; kP-kI by '
+                    'the hydraulic power std; samples binned to a grid, binned mean) and '
+                    'pareto.png. Combined score = '
                     'n(std) + n(|mean - target|) + n(mean hydraulic power), n = min-max '
                     'normalisation over the samples, lower is better. Everything is written to '
                     'a temp directory first and moved into place.')
