@@ -339,6 +339,29 @@ def test_reduced_step_is_the_dense_crank_nicolson_solve(rom_plant):
                                rtol=1e-12, atol=0)
 
 
+def test_reduced_step_does_not_depend_on_where_its_arrays_lie(rom_plant):
+    """Bit for bit the same step when A/2 T_k's work array lies just past the packed A/2: that
+    is where a vectorised loop's run-time overlap check (its range widened by the negative-index
+    wrap) fails and its scalar fallback runs, so a sum there would be added in another order."""
+    model, boundary = rom_plant.model, rom_plant.boundary
+    state = model.reset(420.0) + model.basis.T @ (np.linspace(-1.0, 1.0, model.basis.shape[0])
+                                                  * rom_plant.system.capacity_j_k)
+    gamma, source = boundary.conditions(0.8, 8450.0, True, np.full(boundary.n_segments, 2e3))
+    apart = model.advance(state, gamma, source, 0.01)
+    work = model._work
+    try:
+        size, r = model._base_packed.size, model.rank
+        row = r // 2                      # its wrapped read of A/2 starts size + row's offset
+        start = size + row * (row + 1) // 2
+        block = np.empty(2 * size + r)
+        model._work = (block[:size], work[1], block[start:start + r])
+        adjacent = model.advance(state, gamma, source, 0.01)
+    finally:
+        model._work = work
+    for x, y in zip(apart, adjacent):
+        np.testing.assert_array_equal(x, y)
+
+
 @pytest.mark.parametrize('size', [1, 2, 5, 9, 146, 147])
 def test_compiled_cholesky_solves_spd_systems(size):
     """Every row blocking path (odd sizes, fewer than four columns left) against numpy."""

@@ -95,7 +95,11 @@ def _cholesky_solve(factor, x):
 # The products and solves here are compiled loops of our own, not numpy's BLAS: a threaded BLAS
 # sums in an order that depends on its thread count, and the graph's plant runs with one thread
 # (launcher) while offline tools run with one per core, so the lock-step graph and `simulate`
-# would start from states a few ulp apart and a closed loop grows that.
+# would start from states a few ulp apart and a closed loop grows that. And every sum has a loop
+# that stores nothing: LLVM guards a vectorised sum in a loop that stores by a run-time overlap
+# check (its range widened past an array's end by numba's negative-index wrap), whose scalar
+# fallback adds in another order, so a step's last bits would depend on where the allocator put
+# its arrays (test_reduced_step_does_not_depend_on_where_its_arrays_lie).
 @njit(cache=True, fastmath=True)
 def _apply(matrix, x):
     """The product matrix @ x in plain loops on one thread."""
@@ -109,9 +113,10 @@ def _apply(matrix, x):
 
 
 @njit(cache=True, fastmath=True)
-def _assemble_half(base, gm, mats):
-    """(base + sum_g gm_g mats_g) / 2 of packed triangles, four groups per pass (one store)."""
-    half = 0.5 * base
+def _assemble_half(base, gm, mats, half):
+    """Fill and return `half`: (base + sum_g gm_g mats_g) / 2, packed, four groups per pass."""
+    for p in range(half.size):
+        half[p] = 0.5 * base[p]
     g = 0
     while g < gm.size:
         if g + 4 <= gm.size:
@@ -129,27 +134,28 @@ def _assemble_half(base, gm, mats):
 
 
 @njit(cache=True, fastmath=True)
-def _reduced_step(state, gm, weight, base, mats, vecs, positions, inv_dt):
+def _reduced_step(state, gm, weight, base, mats, vecs, positions, inv_dt, half, a, applied):
     """One Crank-Nicolson step: (new state, position temperatures, mid-state a_g . T).
 
     `base` and `mats` hold packed lower triangles (row by row): the assembly streams them once,
     contiguously. (I/dt + A/2) x_new = (I/dt - A/2) x + b with A symmetric, solved by Cholesky.
     Plain loops on one thread: a multithreaded BLAS on a loaded machine costs more than it
-    saves at this size.
+    saves at this size. `half`, `a`, `applied`: work arrays (packed A/2, r x r, r).
     """
     r = state.size
-    half = _assemble_half(base, gm, mats)
-    # Unpack A/2 into the lower half of a square and apply it to the state on the way.
-    a = np.empty((r, r))
-    applied = np.zeros(r)
+    _assemble_half(base, gm, mats, half)
+    # Unpack A/2 into the lower half of `a` and apply it to the state on the way (the row's sum
+    # in a loop of its own, see `_apply`).
+    applied[:] = 0.0
     p = 0
     for i in range(r):
         s = 0.0
+        for j in range(i):
+            s += half[p + j] * state[j]
         xi = state[i]
         for j in range(i):
             v = half[p + j]
             a[i, j] = v
-            s += v * state[j]
             applied[j] += v * xi
         a[i, i] = half[p + i] + inv_dt
         applied[i] += s + half[p + i] * xi
@@ -185,6 +191,9 @@ class ReducedModel:
         self._lower = np.tril_indices(self.rank)
         self._base_packed = np.ascontiguousarray(conduction_r[self._lower])
         self._mats_packed = np.ascontiguousarray(mats[(slice(None), *self._lower)])
+        # the step's work arrays: packed A/2, the matrix it factors, A/2 T_k
+        self._work = (np.empty(self._base_packed.size), np.empty((self.rank, self.rank)),
+                      np.empty(self.rank))
         self._matrix_group = matrix_group  # face group -> matrix group
         self._vecs = vecs  # (face groups x r): Phi^T a_g
         self._positions = positions_r  # (positions x r)
@@ -217,6 +226,7 @@ class ReducedModel:
             self._vecs,
             self._positions,
             1.0 / dt_s,
+            *self._work,
         )
 
     def steady(self, gamma, gamma_source):
@@ -224,7 +234,8 @@ class ReducedModel:
         gm = np.empty(self._mats.shape[0])
         gm[self._matrix_group] = gamma
         half = np.zeros((self.rank, self.rank))   # A/2, the step's assembly
-        half[self._lower] = _assemble_half(self._base_packed, gm, self._mats_packed)
+        half[self._lower] = _assemble_half(self._base_packed, gm, self._mats_packed,
+                                           np.empty(self._base_packed.size))
         gamma_source = np.asarray(gamma_source, dtype=float)
         return _spd_solve(half, 0.5 * _apply(np.ascontiguousarray(self._vecs.T), gamma_source))
 
