@@ -27,107 +27,157 @@ from thermal_mgmt.model.detailed.assemble import GAS
 BASIS_FLOWS_KG_S = (0.25, 1.0, 4.5)
 BASIS_POINTS = ((8000.0, True), (6000.0, False))
 BASIS_SHIFTS_1_S = (0.0, 0.03, 0.3, 3.0, 30.0)
-CACHE_VERSION = 7
+CACHE_VERSION = 8
 
 
 @njit(cache=True, fastmath=True)
-def _cholesky_solve(a, x):
-    """Solve a y = x for SPD `a` (its lower half; overwritten by the factor); y in place of x."""
-    r = x.size
-    for j in range(r):
-        d = a[j, j]
-        for k in range(j):
-            d -= a[j, k] * a[j, k]
-        d = np.sqrt(d)
-        a[j, j] = d
-        for i in range(j + 1, r):
-            s = a[i, j]
+def _finish_four(a, row, j, s0, s1, s2, s3):
+    """L[row, j:j+4] from the partial sums s of a[row, j + q] - L[row, :j] . L[j + q, :j]."""
+    l0 = s0 / a[j, j]
+    l1 = (s1 - l0 * a[j + 1, j]) / a[j + 1, j + 1]
+    l2 = (s2 - l0 * a[j + 2, j] - l1 * a[j + 2, j + 1]) / a[j + 2, j + 2]
+    l3 = (s3 - l0 * a[j + 3, j] - l1 * a[j + 3, j + 1] - l2 * a[j + 3, j + 2]) / a[j + 3, j + 3]
+    a[row, j], a[row, j + 1], a[row, j + 2], a[row, j + 3] = l0, l1, l2, l3
+
+
+@njit(cache=True, fastmath=True)
+def _cholesky(a):
+    """Lower Cholesky factor of the SPD `a` (lower half read) in place, two rows at a time.
+
+    Row-oriented: every inner loop runs along contiguous rows, and two rows of L against four
+    earlier rows share their loads (6 loads for 8 multiply-adds).
+    """
+    r = a.shape[0]
+    for i in range(0, r, 2):
+        i1 = min(i + 1, r - 1)
+        j = 0
+        while j + 4 <= i:
+            s0, s1, s2, s3 = a[i, j], a[i, j + 1], a[i, j + 2], a[i, j + 3]
+            t0, t1, t2, t3 = a[i1, j], a[i1, j + 1], a[i1, j + 2], a[i1, j + 3]
             for k in range(j):
-                s -= a[i, k] * a[j, k]
-            a[i, j] = s / d
+                u, v = a[i, k], a[i1, k]
+                b0, b1, b2, b3 = a[j, k], a[j + 1, k], a[j + 2, k], a[j + 3, k]
+                s0 -= u * b0
+                s1 -= u * b1
+                s2 -= u * b2
+                s3 -= u * b3
+                t0 -= v * b0
+                t1 -= v * b1
+                t2 -= v * b2
+                t3 -= v * b3
+            _finish_four(a, i, j, s0, s1, s2, s3)
+            _finish_four(a, i1, j, t0, t1, t2, t3)
+            j += 4
+        for row in range(i, i1 + 1):
+            for col in range(j, row + 1):
+                s = a[row, col]
+                for k in range(col):
+                    s -= a[row, k] * a[col, k]
+                a[row, col] = np.sqrt(s) if col == row else s / a[col, col]
+
+
+@njit(cache=True, fastmath=True)
+def _cholesky_solve(factor, x):
+    """Overwrite x with (L L^T)^-1 x, L the lower `factor`; both sweeps along rows of L."""
+    r = x.size
     for i in range(r):
         s = x[i]
         for k in range(i):
-            s -= a[i, k] * x[k]
-        x[i] = s / a[i, i]
+            s -= factor[i, k] * x[k]
+        x[i] = s / factor[i, i]
     for i in range(r - 1, -1, -1):
-        s = x[i]
-        for k in range(i + 1, r):
-            s -= a[k, i] * x[k]
-        x[i] = s / a[i, i]
-    return x
+        x[i] /= factor[i, i]
+        xi = x[i]
+        for k in range(i):
+            x[k] -= factor[i, k] * xi
 
 
+# The products and solves here are compiled loops of our own, not numpy's BLAS: a threaded BLAS
+# sums in an order that depends on its thread count, and the graph's plant runs with one thread
+# (launcher) while offline tools run with one per core, so the lock-step graph and `simulate`
+# would start from states a few ulp apart and a closed loop grows that. And every sum has a loop
+# that stores nothing: LLVM guards a vectorised sum in a loop that stores by a run-time overlap
+# check (its range widened past an array's end by numba's negative-index wrap), whose scalar
+# fallback adds in another order, so a step's last bits would depend on where the allocator put
+# its arrays (test_reduced_step_does_not_depend_on_where_its_arrays_lie).
 @njit(cache=True, fastmath=True)
-def _reduced_step(state, gm, weight, base, mats, vecs, inv_dt):
-    """Assemble the (SPD) reduced Crank-Nicolson system and solve it by Cholesky, in place.
-
-    Plain loops on one thread: a multithreaded BLAS on a loaded machine costs more than it saves
-    at this size.
-    """
-    r = state.size
-    a = np.empty((r, r))
-    for i in range(r):
-        for j in range(i + 1):
-            a[i, j] = base[i, j]
-    for g in range(gm.size):
-        c = gm[g]
-        m = mats[g]
-        for i in range(r):
-            for j in range(i + 1):
-                a[i, j] += c * m[i, j]
-    # Crank-Nicolson: (I/dt + A/2) x_new = (I/dt - A/2) x + b, A symmetric (lower half held).
-    x = state * inv_dt
-    for i in range(r):
-        s = 0.0
-        for j in range(i + 1):
-            s += a[i, j] * state[j]
-        for j in range(i + 1, r):
-            s += a[j, i] * state[j]
-        x[i] -= 0.5 * s
-    for g in range(weight.size):
-        w = weight[g]
-        for i in range(r):
-            x[i] += w * vecs[g, i]
-    for i in range(r):
-        for j in range(i + 1):
-            a[i, j] *= 0.5
-        a[i, i] += inv_dt
-    return _cholesky_solve(a, x)
-
-
-# The products and the steady solve below are loops of our own, not numpy's BLAS: a threaded
-# BLAS sums in an order that depends on its thread count, and the graph's plant runs with one
-# thread (launcher) while offline tools run with one per core, so the lock-step graph and
-# `simulate` would start from states a few ulp apart and a closed loop grows that.
-@njit(cache=True)
-def _matvec(m, x):
-    """The product m @ x, each row summed in order."""
-    out = np.empty(m.shape[0])
-    for i in range(m.shape[0]):
+def _apply(matrix, x):
+    """The product matrix @ x in plain loops on one thread."""
+    out = np.empty(matrix.shape[0])
+    for i in range(out.size):
         s = 0.0
         for j in range(x.size):
-            s += m[i, j] * x[j]
+            s += matrix[i, j] * x[j]
         out[i] = s
     return out
 
 
-@njit(cache=True)
-def _steady(gm, base, mats, vecs, gamma_source):
-    """Solve (base + sum_g gm_g mats_g) x = vecs^T gamma_source (SPD) by Cholesky."""
-    r = base.shape[0]
-    a = np.empty((r, r))
+@njit(cache=True, fastmath=True)
+def _assemble_half(base, gm, mats, half):
+    """Fill and return `half`: (base + sum_g gm_g mats_g) / 2, packed, four groups per pass."""
+    for p in range(half.size):
+        half[p] = 0.5 * base[p]
+    g = 0
+    while g < gm.size:
+        if g + 4 <= gm.size:
+            c0, c1, c2, c3 = 0.5 * gm[g], 0.5 * gm[g + 1], 0.5 * gm[g + 2], 0.5 * gm[g + 3]
+            m0, m1, m2, m3 = mats[g], mats[g + 1], mats[g + 2], mats[g + 3]
+            for p in range(half.size):
+                half[p] += c0 * m0[p] + c1 * m1[p] + c2 * m2[p] + c3 * m3[p]
+            g += 4
+        else:
+            c, m = 0.5 * gm[g], mats[g]
+            for p in range(half.size):
+                half[p] += c * m[p]
+            g += 1
+    return half
+
+
+@njit(cache=True, fastmath=True)
+def _reduced_step(state, gm, weight, base, mats, vecs, positions, inv_dt, half, a, applied):
+    """One Crank-Nicolson step: (new state, position temperatures, mid-state a_g . T).
+
+    `base` and `mats` hold packed lower triangles (row by row): the assembly streams them once,
+    contiguously. (I/dt + A/2) x_new = (I/dt - A/2) x + b with A symmetric, solved by Cholesky.
+    Plain loops on one thread: a multithreaded BLAS on a loaded machine costs more than it
+    saves at this size. `half`, `a`, `applied`: work arrays (packed A/2, r x r, r).
+    """
+    r = state.size
+    _assemble_half(base, gm, mats, half)
+    # Unpack A/2 into the lower half of `a` and apply it to the state on the way (the row's sum
+    # in a loop of its own, see `_apply`).
+    applied[:] = 0.0
+    p = 0
     for i in range(r):
-        for j in range(i + 1):
-            s = 0.5 * (base[i, j] + base[j, i])
-            for g in range(gm.size):
-                s += gm[g] * 0.5 * (mats[g, i, j] + mats[g, j, i])
-            a[i, j] = s
-    x = np.zeros(r)
-    for g in range(vecs.shape[0]):
+        s = 0.0
+        for j in range(i):
+            s += half[p + j] * state[j]
+        xi = state[i]
+        for j in range(i):
+            v = half[p + j]
+            a[i, j] = v
+            applied[j] += v * xi
+        a[i, i] = half[p + i] + inv_dt
+        applied[i] += s + half[p + i] * xi
+        p += i + 1
+    x = state * inv_dt - applied
+    for g in range(weight.size):
+        w = weight[g]
         for i in range(r):
-            x[i] += vecs[g, i] * gamma_source[g]
-    return _cholesky_solve(a, x)
+            x[i] += w * vecs[g, i]
+    _cholesky(a)
+    _cholesky_solve(a, x)
+    return x, _apply(positions, x), _apply(vecs, 0.5 * (state + x))
+
+
+@njit(cache=True, fastmath=True)
+def _spd_solve(a, b):
+    """The x of a x = b, `a` SPD (lower half read, not changed): Cholesky on one thread."""
+    factor = a.copy()
+    _cholesky(factor)
+    x = b.copy()
+    _cholesky_solve(factor, x)
+    return x
 
 
 class ReducedModel:
@@ -137,6 +187,13 @@ class ReducedModel:
         self.basis = basis  # (cells x r), C-orthonormal columns
         self._base = conduction_r  # Phi^T K Phi
         self._mats = mats  # (matrix groups x r x r)
+        # The step's copies: lower triangles packed row by row, half the bytes it streams.
+        self._lower = np.tril_indices(self.rank)
+        self._base_packed = np.ascontiguousarray(conduction_r[self._lower])
+        self._mats_packed = np.ascontiguousarray(mats[(slice(None), *self._lower)])
+        # the step's work arrays: packed A/2, the matrix it factors, A/2 T_k
+        self._work = (np.empty(self._base_packed.size), np.empty((self.rank, self.rank)),
+                      np.empty(self.rank))
         self._matrix_group = matrix_group  # face group -> matrix group
         self._vecs = vecs  # (face groups x r): Phi^T a_g
         self._positions = positions_r  # (positions x r)
@@ -152,28 +209,43 @@ class ReducedModel:
         """Reduced coordinates of a uniform field (exact: the uniform field is in the basis)."""
         return self._energy * float(temperature_k)
 
-    def solve(self, state, gamma, source_k, dt_s):
-        """One Crank-Nicolson step in reduced coordinates."""
+    def advance(self, state, gamma, source_k, dt_s):
+        """One Crank-Nicolson step.
+
+        Returns (new state, its position temperatures, a_g . T per face group at the step's
+        mid-state (T_k + T_{k+1}) / 2).
+        """
         gm = np.empty(self._mats.shape[0])
         gm[self._matrix_group] = gamma  # every face group of a matrix group has the same gamma
         return _reduced_step(
-            state, gm, gamma * source_k, self._base, self._mats, self._vecs, 1.0 / dt_s
+            state,
+            gm,
+            gamma * source_k,
+            self._base_packed,
+            self._mats_packed,
+            self._vecs,
+            self._positions,
+            1.0 / dt_s,
+            *self._work,
         )
 
     def steady(self, gamma, gamma_source):
         """Reduced steady state for (lap-mean) gamma and gamma x source per face group."""
         gm = np.empty(self._mats.shape[0])
         gm[self._matrix_group] = gamma
-        return _steady(gm, self._base, self._mats, self._vecs,
-                       np.ascontiguousarray(gamma_source, dtype=float))
+        half = np.zeros((self.rank, self.rank))   # A/2, the step's assembly
+        half[self._lower] = _assemble_half(self._base_packed, gm, self._mats_packed,
+                                           np.empty(self._base_packed.size))
+        gamma_source = np.asarray(gamma_source, dtype=float)
+        return _spd_solve(half, 0.5 * _apply(np.ascontiguousarray(self._vecs.T), gamma_source))
 
     def outputs(self, state):
         """(position temperatures, a_g . T per face group)."""
-        return _matvec(self._positions, state), _matvec(self._vecs, state)
+        return _apply(self._positions, state), _apply(self._vecs, state)
 
     def stored_j(self, state):
         """Sum C_i T_i (J)."""
-        return float(_matvec(self._energy[None, :], state)[0])
+        return float(_apply(self._energy[None, :], state)[0])
 
     def field(self, state):
         """The full cell temperature field of a reduced state."""
