@@ -97,27 +97,27 @@ def _cell_properties(grid, materials):
     return rho_c, k_cell, valve_like, resistance
 
 
-def _wet_share(grid):
-    """(nx, ny, nz - 1): wetted share of every z-face on the jacket's floor and ceiling planes.
+def _wet_planes(grid):
+    """[(z-face index, band cell above it?, wetted share (nx, ny))]: the jacket's floor, ceiling.
 
-    NaN elsewhere (a face is wet by its labels). On these two planes a face's water area is its
-    area times the band cell's wetted share (`Grid.wet_fraction`) whatever the band cell's label,
-    so the water edge at the floor and the ceiling sits where the walls are, not where a cell
-    centre falls; a solid band cell keeps the rest of the face for conduction.
+    On these two planes a face's water area is its area times the band cell's wetted share
+    (`Grid.wet_fraction`) whatever the band cell's label, so the water edge at the floor and the
+    ceiling sits where the walls are, not where a cell centre falls; a solid band cell keeps the
+    rest of the face for conduction. Elsewhere a face is wet by its labels.
     """
-    nx, ny, nz = grid.shape
-    share = np.full((nx, ny, nz - 1), np.nan)
-    if grid.wet_fraction is not None:
-        floor, ceiling = grid.wet_layers
-        share[:, :, floor - 1] = grid.wet_fraction[:, :, 0]
-        share[:, :, ceiling] = grid.wet_fraction[:, :, 1]
-    return share
+    if grid.wet_fraction is None:
+        return []
+    floor, ceiling = grid.wet_layers
+    return [(floor - 1, True, grid.wet_fraction[:, :, 0]),
+            (ceiling, False, grid.wet_fraction[:, :, 1])]
 
 
 def _face_conductances(grid, index, resistance):
     """Solid-solid conductances along every axis: (rows, cols, values)."""
     rows, cols, vals = [], [], []
-    dry = 1.0 - np.nan_to_num(_wet_share(grid))
+    dry = np.ones((grid.shape[0], grid.shape[1], grid.shape[2] - 1))
+    for plane, _, share in _wet_planes(grid):
+        dry[:, :, plane] = 1.0 - share
     widths = [grid.widths(a) for a in range(3)]
     for axis in range(3):
         other = [a for a in range(3) if a != axis]
@@ -200,13 +200,13 @@ def _boundary_faces(grid, index, k_cell, valve_like, params):
                         )
                     )
             wet = np.ones(cell.shape)
-            if axis == 2 and grid.wet_fraction is not None:
-                # on the jacket's floor (band cell above) and ceiling (band cell below): the
-                # face's wetted share, also where the band cell is solid (a wall's edge in it)
-                plane = grid.wet_layers[0] - 1 if solid_lo else grid.wet_layers[1]
-                wet[:, :, plane] = grid.wet_fraction[:, :, 0 if solid_lo else 1]
+            for plane, band_above, share in _wet_planes(grid) if axis == 2 else ():
+                if band_above != solid_lo:
+                    continue  # the band cell is on the solid side of this pass
+                # the face's wetted share, also where the band cell is solid (a wall's edge)
+                wet[:, :, plane] = share
                 wall = np.zeros(cell.shape, dtype=bool)
-                wall[:, :, plane] = (void[:, :, plane] >= geo.FIRST_SOLID) & (wet[:, :, plane] > 0)
+                wall[:, :, plane] = (void[:, :, plane] >= geo.FIRST_SOLID) & (share > 0.0)
                 void = np.where(wall, geo.HEAD_JACKET, void)
             for jacket, label in enumerate((geo.HEAD_JACKET, geo.BLOCK_JACKET)):
                 mask = face & (void == label) & (wet > 0.0)
