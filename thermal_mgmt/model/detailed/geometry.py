@@ -13,7 +13,10 @@ The valve-disc layer (0 <= z < valve_thickness_m: head, valve discs, seat rings)
 where solid materials meet inside a cell: its cells carry `DISC_SAMPLES`^2 in-plane sub-samples
 of the material (`Grid.disc_samples`), from which the assembly takes volume-weighted heat
 capacities and series/parallel conductivities (a cut-cell material model: a material edge moves
-a cell's properties smoothly under refinement instead of flipping its label).
+a cell's properties smoothly under refinement instead of flipping its label). Likewise the water
+jacket's floor and ceiling layers carry the wetted share of every cell from as many sub-samples
+of the analytic walls (`Grid.wet_fraction`), so the assembly wets the deck and the roof where
+the water is, not where a cell centre falls.
 """
 
 from dataclasses import dataclass
