@@ -39,7 +39,7 @@
       gas:
         # Combustion side from the lumped maps <alpha_c>(n, load), T_mod(n, load) (config/thermal_mgmt.yaml),
         # referred to the gas-side face here (the lumped chi and its HTC scale belong to the lumped model).
-        deck_htc_factor: 0.45               # calibrated: deck faces get factor x <alpha_c>(n, load); above ~0.55 the 407 K mechanical reference is out of reach
+        deck_htc_factor: 0.45               # calibrated: deck faces get factor x <alpha_c>(n, load); above ~0.67 the 407 K mechanical reference is out of reach (~0.55 before the wetted jacket floor)
         valve_htc_factor: 0.3               # chosen: valve and seat faces, same base (a valve is open a third of the cycle)
         liner_htc_factor: 1.0               # chosen: liner faces, same base, while exposed
         liner_exposure_fraction: 0.4        # chosen: share of the cycle the upper liner sees the gas
@@ -51,7 +51,7 @@
         # m_ref,jacket = fraction x engine.reference_flow_kg_s; m = engine.reynolds_exponent.
         head_reference_htc_w_m2_k: 12000.0  # chosen: head jacket at the reference flow (paper: ~1e4)
         block_reference_htc_w_m2_k: 8000.0  # chosen: block jacket around the liners
-        deck_floor_htc_factor: 4.0          # calibrated: jacket floor over the deck (jets from the gasket transfer holes); below ~3 the 407 K reference is out of reach
+        deck_floor_htc_factor: 4.0          # calibrated: jacket floor over the deck (jets from the gasket transfer holes); below ~2.1 the 407 K reference is out of reach (~3 before the wetted jacket floor)
         block_flow_fraction: 0.2            # chosen: share of the flow through the block jacket
         inlet_end: last                     # chosen: water enters at cylinder N, leaves at cylinder 1 (Indy 1 sees the warmest water)
       positions:
