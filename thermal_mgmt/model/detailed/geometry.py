@@ -109,10 +109,15 @@ def _refine(lines, factor):
     return np.concatenate(parts + [lines[-1:]])
 
 
+def _from_axis(g, pitch, x):
+    """(cylinder index, x - that cylinder's axis (m)) at points x (m) along the crankshaft."""
+    cylinder = np.clip((x // pitch).astype(int), 0, g['cylinders'] - 1)
+    return cylinder, x - (cylinder + 0.5) * pitch
+
+
 def _disc_material(g, pitch, x, y):
     """Solid label (head, seat, valve) of the valve-disc layer at in-plane points x, y (m)."""
-    cylinder = np.clip(x // pitch, 0, g['cylinders'] - 1)
-    dx = x - (cylinder + 0.5) * pitch
+    dx = _from_axis(g, pitch, x)[1]
     out = np.full(np.broadcast(x, y).shape, HEAD, dtype=np.int8)
     for side, diameter in ((1, g['exhaust_valve_diameter_m']), (-1, g['intake_valve_diameter_m'])):
         for sx in (-1, 1):
@@ -148,8 +153,7 @@ def _ports(g, pitch, x, y, z):
     the port roof; each side's channel joins its two shafts between the port floor and roof and
     runs out to its face of the head.
     """
-    cylinder = np.clip(x // pitch, 0, g['cylinders'] - 1)
-    dx = x - (cylinder + 0.5) * pitch
+    dx = _from_axis(g, pitch, x)[1]
     ox, oy = g['valve_offset_x_m'], g['valve_offset_y_m']
     shape = np.broadcast(x, y, z).shape
     distance = np.full(shape, np.inf)
@@ -220,8 +224,7 @@ def build_grid(params):
 
     xc, yc, zc = (0.5 * (e[1:] + e[:-1]) for e in edges)
     X, Y, Z = np.meshgrid(xc, yc, zc, indexing='ij')
-    cylinder = np.clip((X // pitch).astype(int), 0, n_cyl - 1)
-    dx = X - (cylinder + 0.5) * pitch
+    cylinder, dx = _from_axis(g, pitch, X)
     r = np.hypot(dx, Y)
     labels = np.full(X.shape, OUTSIDE, dtype=np.int8)
     below = Z < 0
