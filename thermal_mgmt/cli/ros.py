@@ -1,0 +1,426 @@
+"""`thermal-mgmt topic | param | record`: the ros2 command habits without a full ROS install.
+
+    thermal-mgmt topic list [-t]                 ros2 topic list [-t]
+    thermal-mgmt topic echo TOPIC [--once] [--csv]
+    thermal-mgmt topic hz TOPIC [--window N]
+    thermal-mgmt param list|get|set|dump NODE ...
+    thermal-mgmt record [TOPIC ...] [-a] [-e RE] [-x RE] [-o DIR] [-b BYTES] [-d S]
+
+Built on rclpy's graph introspection (topic names, types, publishers' QoS) and
+`rclpy.parameter_client.AsyncParameterClient` (the nodes' own parameter services); values typed
+on the command line are read as `ros2 param set` reads them (`rclpy.parameter.
+get_parameter_value`, YAML). `record` is the graph's recorder node alone, in this process.
+"""
+import json
+import os
+import re
+import sys
+import time
+
+from thermal_mgmt.errors import UserError
+from thermal_mgmt.graph.plan import DISCOVERY_RANGES
+
+# a new participant's discovery of a graph of ten processes takes a second or more
+DISCOVERY_S = 10.0
+# `topic list`: the list is complete once it has not changed for this long
+STABLE_S = 1.0
+
+
+def _graph_options(p):
+    p.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: inherited)')
+    p.add_argument('--discovery', choices=tuple(DISCOVERY_RANGES), default='localhost',
+                   help='ROS_AUTOMATIC_DISCOVERY_RANGE (default localhost)')
+
+
+def register(sub):
+    """Add topic, param, record."""
+    topic = sub.add_parser('topic', help='list, echo or time the topics of a running graph')
+    verbs = topic.add_subparsers(dest='verb', metavar='VERB', required=True)
+    p = verbs.add_parser('list', help='the topics with a publisher or subscriber')
+    p.add_argument('-t', '--show-types', action='store_true', help='with their types')
+    p.add_argument('--spin-time', type=float, default=5.0, metavar='S',
+                   help=f'longest wait for discovery (default 5; done once the list has not '
+                        f'changed for {STABLE_S:g} s)')
+    p.add_argument('--json', action='store_true')
+    _graph_options(p)
+    p.set_defaults(func=cmd_topic_list)
+    p = verbs.add_parser('echo', help="print a topic's messages as YAML (or CSV)")
+    p.add_argument('topic')
+    p.add_argument('--once', action='store_true', help='print one message and exit')
+    p.add_argument('--csv', action='store_true',
+                   help='one line of comma-separated values per message')
+    p.add_argument('--header', action='store_true', help='with --csv: a first line of fields')
+    p.add_argument('--timeout', type=float, default=None, metavar='S',
+                   help='exit 1 if nothing came within S seconds (default: wait)')
+    _graph_options(p)
+    p.set_defaults(func=cmd_topic_echo)
+    p = verbs.add_parser('hz', help='the receive rate of a topic')
+    p.add_argument('topic')
+    p.add_argument('-w', '--window', type=int, default=10000, metavar='N',
+                   help='intervals the statistics cover (default 10000)')
+    p.add_argument('--duration', type=float, default=None, metavar='S',
+                   help='stop after S seconds (default: until Ctrl-C)')
+    p.add_argument('--json', action='store_true', help='at the end, the statistics as JSON')
+    _graph_options(p)
+    p.set_defaults(func=cmd_topic_hz)
+
+    param = sub.add_parser('param', help="list, get, set or dump a running node's parameters")
+    verbs = param.add_subparsers(dest='verb', metavar='VERB', required=True)
+    for verb, text in (('list', 'parameter names'), ('get', 'one value'),
+                       ('set', 'set one value (the node checks type and range)'),
+                       ('dump', 'every value as a params-file')):
+        p = verbs.add_parser(verb, help=text)
+        p.add_argument('node', help='node name, e.g. /pid_controller')
+        if verb in ('get', 'set'):
+            p.add_argument('name', help='parameter name, e.g. control.pid.kp_kg_k_s')
+        if verb == 'set':
+            p.add_argument('value', help='the value, read as YAML (as ros2 param set)')
+        if verb == 'dump':
+            p.add_argument('-o', '--output', metavar='FILE',
+                           help='write to FILE (default: stdout)')
+        if verb in ('list', 'get'):
+            p.add_argument('--json', action='store_true')
+        _graph_options(p)
+        p.set_defaults(func=cmd_param)
+
+    p = sub.add_parser('record', help='record topics of a running graph into a bag, like '
+                                      '`ros2 bag record`')
+    p.add_argument('topics', nargs='*', metavar='TOPIC', help='topics to record')
+    p.add_argument('--topics', dest='more_topics', nargs='+', default=[], metavar='TOPIC',
+                   help='topics to record (as the positional ones)')
+    p.add_argument('-a', '--all', action='store_true', help='every topic (but /rosout)')
+    p.add_argument('-e', '--regex', metavar='RE', help='topics whose full name matches RE')
+    p.add_argument('-x', '--exclude-regex', metavar='RE', help='not the topics matching RE')
+    p.add_argument('--exclude-topics', nargs='+', default=[], metavar='TOPIC',
+                   help='not these topics')
+    p.add_argument('-o', '--output', metavar='DIR',
+                   help='bag directory (default bags/<date>_<time>); must not hold a bag')
+    p.add_argument('-b', '--max-bag-size', type=int, default=0, metavar='BYTES',
+                   help='split into files of at most BYTES (default 0: no split)')
+    p.add_argument('-d', '--max-bag-duration', type=float, default=0.0, metavar='S',
+                   help='split into files of at most S seconds (default 0: no split)')
+    p.add_argument('--compression', choices=('none', 'zstd', 'lz4'), default='none',
+                   help='MCAP chunk compression (default none)')
+    p.add_argument('--use-sim-time', action='store_true',
+                   help='log times from /clock (a graph in sim time or lock-step)')
+    _graph_options(p)
+    p.set_defaults(func=cmd_record)
+
+
+# -- a client node ------------------------------------------------------------------------------
+class _Session:
+    """rclpy with the domain and discovery range of the options, one node, closed on exit."""
+
+    def __init__(self, args, name='thermal_mgmt_cli'):
+        import os
+
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+        if args.domain_id is not None:
+            if not 0 <= args.domain_id <= 232:
+                raise UserError(f'--domain-id {args.domain_id}: must be in 0..232')
+            os.environ['ROS_DOMAIN_ID'] = str(args.domain_id)
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY_RANGES[args.discovery]
+        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+        self.rclpy = rclpy
+        self.node = rclpy.create_node(name, start_parameter_services=False,
+                                      enable_rosout=False)
+
+    def spin(self, seconds):
+        self.rclpy.spin_once(self.node, timeout_sec=seconds)
+
+    def wait(self, future, timeout_s, what):
+        self.rclpy.spin_until_future_complete(self.node, future, timeout_sec=timeout_s)
+        if not future.done():
+            raise UserError(f'{what} did not answer within {timeout_s:g} s')
+        return future.result()
+
+    def publishers(self, topic, timeout_s):
+        """(type name, publishers' info) of `topic` once it has a publisher; UserError if not."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            infos = self.node.get_publishers_info_by_topic(topic)
+            if infos:
+                return infos[0].topic_type, infos
+            if time.monotonic() > deadline:
+                raise UserError(f'{topic}: no publisher within {timeout_s:g} s (see '
+                                '`thermal-mgmt topic list`)')
+            self.spin(0.1)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+
+def _own(name):
+    return name.startswith('/thermal_mgmt_cli')
+
+
+def cmd_topic_list(args):
+    """`topic list`: names (and types), sorted."""
+    with _Session(args) as s:
+        seen, stable_since = None, time.monotonic()
+        deadline = time.monotonic() + max(args.spin_time, 0.0)
+        while time.monotonic() < deadline:
+            now = sorted((n, tuple(t)) for n, t in s.node.get_topic_names_and_types()
+                         if not _own(n))
+            if now != seen:
+                seen, stable_since = now, time.monotonic()
+            elif now and time.monotonic() - stable_since >= STABLE_S:
+                break
+            s.spin(0.1)
+    seen = seen or []
+    if args.json:
+        print(json.dumps([{'name': n, 'types': list(t)} for n, t in seen], indent=2))
+    for name, types in seen if not args.json else ():
+        print(f'{name} [{", ".join(types)}]' if args.show_types else name)
+    return 0
+
+
+def _echo_qos(infos):
+    """Reliable / transient local where every publisher offers it (as ros2 topic echo adapts)."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
+    latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+    return QoSProfile(depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable
+                      else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                      else DurabilityPolicy.VOLATILE)
+
+
+def _message_class(type_name):
+    from thermal_mgmt.bag.msgdefs import message_class
+    return message_class(type_name)
+
+
+def cmd_topic_echo(args):
+    """`topic echo`: YAML documents separated by `---`, or CSV lines."""
+    with _Session(args) as s:
+        type_name, infos = s.publishers(args.topic, args.timeout or DISCOVERY_S)
+        got = []
+        s.node.create_subscription(_message_class(type_name), args.topic, got.append,
+                                   _echo_qos(infos))
+        try:
+            return _echo_loop(s, args, got)
+        except BrokenPipeError:   # `| head`: the reader has what it wanted
+            sys.stdout = open(os.devnull, 'w')
+            return 0
+
+
+def _echo_loop(s, args, got):
+    from thermal_mgmt.cli import ros_format
+    deadline = None if args.timeout is None else time.monotonic() + args.timeout
+    printed = 0
+    while True:
+        s.spin(0.1)
+        while got:
+            msg = got.pop(0)
+            if args.csv:
+                if args.header and not printed:
+                    print(ros_format.csv_header(msg))
+                print(ros_format.message_to_csv(msg), flush=True)
+            else:
+                print(ros_format.message_to_yaml(msg) + ros_format.SEPARATOR, flush=True)
+            printed += 1
+            if args.once:
+                return 0
+        if deadline is not None and time.monotonic() > deadline:
+            if not printed:
+                print(f'thermal-mgmt topic echo: no message on {args.topic} within '
+                      f'{args.timeout:g} s', file=sys.stderr)
+            return 0 if printed else 1
+
+
+class RateWindow:
+    """Receive times -> rate, min, max, std dev of the intervals over the last `window` ones."""
+
+    def __init__(self, window):
+        if window < 1:
+            raise UserError(f'--window {window}: must be >= 1')
+        self.window = window
+        self.times = []
+
+    def add(self, t_s):
+        """One receive time (s)."""
+        self.times.append(t_s)
+        del self.times[:-self.window - 1]
+
+    def stats(self):
+        """{rate_hz, min_s, max_s, std_s, window} of the intervals (None before two)."""
+        if len(self.times) < 2:
+            return None
+        import numpy as np
+        gaps = np.diff(self.times)
+        mean = float(gaps.mean())
+        return {'rate_hz': 1.0 / mean if mean > 0 else float('inf'), 'min_s': float(gaps.min()),
+                'max_s': float(gaps.max()), 'std_s': float(gaps.std()), 'window': len(gaps)}
+
+
+def cmd_topic_hz(args):
+    """`topic hz`: average rate once a second, as ros2 topic hz prints it."""
+    with _Session(args) as s:
+        type_name, infos = s.publishers(args.topic, DISCOVERY_S)
+        window = RateWindow(args.window)
+        # raw: only the arrival time matters, no deserialisation
+        s.node.create_subscription(_message_class(type_name), args.topic,
+                                   lambda _: window.add(time.monotonic()), _echo_qos(infos),
+                                   raw=True)
+        end = None if args.duration is None else time.monotonic() + args.duration
+        next_print = time.monotonic() + 1.0
+        try:
+            while end is None or time.monotonic() < end:
+                s.spin(0.05)
+                if time.monotonic() >= next_print and not args.json:
+                    next_print += 1.0
+                    st = window.stats()
+                    if st is None:
+                        print('no new messages', flush=True)
+                    else:
+                        print(f'average rate: {st["rate_hz"]:.3f}\n\tmin: {st["min_s"]:.3f}s '
+                              f'max: {st["max_s"]:.3f}s std dev: {st["std_s"]:.5f}s '
+                              f'window: {st["window"]}', flush=True)
+        except KeyboardInterrupt:
+            pass
+        if args.json:
+            print(json.dumps({'topic': args.topic, **(window.stats() or {})}, indent=2))
+    return 0
+
+
+# -- param ---------------------------------------------------------------------------------------
+def _node_name(name):
+    return name if name.startswith('/') else f'/{name}'
+
+
+def _widened(value, descriptors):
+    """An integer typed for a double parameter as that double (`param set NODE rate 2`).
+
+    ros2 param set sends the integer and the node refuses the type; the model's files and the
+    graph's nodes take an integer for a double, so the command line does too.
+    """
+    from rcl_interfaces.msg import ParameterType
+    wanted = descriptors[0].type if descriptors else ParameterType.PARAMETER_NOT_SET
+    if value.type == ParameterType.PARAMETER_INTEGER and \
+            wanted == ParameterType.PARAMETER_DOUBLE:
+        value.type, value.double_value = ParameterType.PARAMETER_DOUBLE, float(value.integer_value)
+    elif value.type == ParameterType.PARAMETER_INTEGER_ARRAY and \
+            wanted == ParameterType.PARAMETER_DOUBLE_ARRAY:
+        value.type = ParameterType.PARAMETER_DOUBLE_ARRAY
+        value.double_array_value = [float(v) for v in value.integer_array_value]
+    return value
+
+
+def cmd_param(args):
+    """`param list|get|set|dump NODE`: through the node's own parameter services."""
+    from rclpy.parameter import get_parameter_value, parameter_value_to_python
+    from rclpy.parameter_client import AsyncParameterClient
+    node_name = _node_name(args.node)
+    with _Session(args) as s:
+        client = AsyncParameterClient(s.node, node_name)
+        deadline = time.monotonic() + DISCOVERY_S
+        while not client.services_are_ready():
+            if time.monotonic() > deadline:
+                raise UserError(f'{node_name}: no node answers within {DISCOVERY_S:g} s (see '
+                                '`thermal-mgmt status`, same --domain-id?)')
+            s.spin(0.1)
+        what = f'{node_name}/{args.verb}_parameters'
+        if args.verb == 'set':
+            from rcl_interfaces.msg import Parameter as ParameterMsg
+            value = _widened(get_parameter_value(args.value), s.wait(
+                client.describe_parameters([args.name]), 5.0, what).descriptors)
+            reply = s.wait(client.set_parameters([ParameterMsg(name=args.name, value=value)]),
+                           5.0, what)
+            result = reply.results[0]
+            if not result.successful:
+                raise UserError(f'{node_name} {args.name} := {args.value}: refused '
+                                f'({result.reason or "no reason given"})')
+            print('Set parameter successful')
+            return 0
+        names = sorted(s.wait(client.list_parameters(), 5.0, what).result.names)
+        if args.verb == 'list':
+            print(json.dumps(names, indent=2) if args.json else '\n'.join(names))
+            return 0
+        wanted = [args.name] if args.verb == 'get' else names
+        if args.verb == 'get' and args.name not in names:
+            raise UserError(f'{node_name} has no parameter {args.name!r} (see `thermal-mgmt '
+                            f'param list {node_name}`)')
+        reply = s.wait(client.get_parameters(wanted), 5.0, what)
+        values = {n: parameter_value_to_python(v) for n, v in zip(wanted, reply.values)}
+    if args.verb == 'get':
+        value = values[args.name]
+        print(json.dumps(value) if args.json else value)
+        return 0
+    from thermal_mgmt.atomic import atomic_output
+    from thermal_mgmt.cli import ros_format
+    # the params-file form rclpy and `ros2 param load` read: {node: {ros__parameters: {...}}}
+    text = ros_format.to_yaml({node_name: {'ros__parameters':
+                                           ros_format.nested_parameters(values)}})
+    if not args.output:
+        print(text, end='')
+        return 0
+    with atomic_output(args.output, suffix='.yaml') as temp:
+        with open(temp, 'w') as f:
+            f.write(text)
+    print(f'param dump: {args.output}')
+    return 0
+
+
+# -- record --------------------------------------------------------------------------------------
+def record_selection(args):
+    """(include regex, exclude regex) of the topic options, as the recorder's parameters."""
+    named = list(args.topics) + list(args.more_topics)
+    for option, value in (('--regex', args.regex), ('--exclude-regex', args.exclude_regex)):
+        if value:
+            try:
+                re.compile(value)
+            except re.error as exc:
+                raise UserError(f'{option} {value!r}: not a regular expression ({exc})') from None
+    if not (args.all or named or args.regex):
+        raise UserError('say what to record: TOPIC..., --all or --regex RE (as ros2 bag record)')
+    if args.all:
+        include = '.*'
+    else:
+        include = '|'.join([re.escape(t) for t in named] + ([args.regex] if args.regex else []))
+    excludes = [re.escape(t) for t in args.exclude_topics]
+    if args.exclude_regex:
+        excludes.append(args.exclude_regex)
+    return include, '|'.join(excludes)
+
+
+def cmd_record(args):
+    """`record`: the recorder node in this process until Ctrl-C; its bag is then complete."""
+    import os
+    from pathlib import Path
+    include, exclude = record_selection(args)
+    if args.max_bag_size < 0 or args.max_bag_duration < 0:
+        raise UserError('--max-bag-size / --max-bag-duration: must be >= 0 (0 = no splitting)')
+    from thermal_mgmt.nodes import recorder
+    bag_dir = args.output or recorder.default_bag_dir()
+    if Path(bag_dir, 'metadata.yaml').exists() or any(Path(bag_dir).glob('*.mcap')):
+        raise UserError(f'--output {bag_dir}: already holds a bag; choose a new directory')
+    if args.domain_id is not None:
+        os.environ['ROS_DOMAIN_ID'] = str(args.domain_id)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY_RANGES[args.discovery]
+    from rclpy.parameter import Parameter
+
+    from thermal_mgmt.nodes import runtime
+    # parameters as values, not `-p NAME:=TEXT`: a regex is no YAML (`[ab]` would be a list)
+    overrides = [Parameter('bag_dir', value=str(bag_dir)),
+                 Parameter('include_regex', value=include),
+                 Parameter('exclude_regex', value=exclude),
+                 Parameter('compression', value=args.compression),
+                 Parameter('max_bag_size', value=int(args.max_bag_size)),
+                 Parameter('max_bag_duration_s', value=float(args.max_bag_duration)),
+                 Parameter('use_sim_time', value=bool(args.use_sim_time))]
+    code = runtime.run_node(lambda: recorder.RecorderNode(parameter_overrides=overrides),
+                            ['thermal-mgmt'])
+    if code:
+        return code
+    from thermal_mgmt.bag import open_bag
+    with open_bag(bag_dir) as bag:
+        print(f'recorded {bag.message_count} messages on {len(bag.topics())} topics into '
+              f'{bag_dir} ({len(bag.files)} file(s))')
+    return 0
