@@ -10,11 +10,15 @@ Messages go out as raw CDR bytes on publishers created with the recorded offered
 Controls, on the player's node (as rosbag2's player has them):
   services (std_srvs/Trigger) `~/pause`, `~/resume`, `~/toggle_paused`, `~/play_next` (publish
   the next message at once; only while paused), `~/is_paused` (success = paused);
+  `~/set_rate` and `~/seek` (rcl_interfaces/SetParameters: `rate` > 0; `time_ns`, the bag
+  time to go to, ns since the epoch, or `time_s` in s; outside the playback range it is
+  clamped to it); their reply's `reason` is the state as JSON {"bag_time_ns", "rate",
+  "paused"}; rosbag2's own types (rosbag2_interfaces) have no PyPI wheel;
   the parameter `rate` (> 0), changeable while playing (`ros2 param set`, SetParameters);
-  with a `Keyboard` (a terminal on stdin): space toggles pause, up/down arrow multiply the rate
-  by 1.1 / divide it by 1.1, right arrow plays the next message.
+  with a `keyboard.Keyboard` (a terminal on stdin): space toggles pause, up/down arrow
+  multiply the rate by 1.1 / divide it by 1.1, right arrow plays the next message.
 A rate change or a resume re-anchors the schedule at the current bag time, so the bag time runs
-on without a jump.
+on without a jump. A seek re-reads the bag from the new time (paused, it stays paused there).
 
 Waiting: the executor is spun up to `_EXECUTOR_MARGIN_S` before a deadline (its wake-ups are
 coarse; it serves the control services meanwhile), then the thread sleeps up to `_SLEEP_MARGIN_S`
@@ -23,12 +27,15 @@ a millisecond. Under a real-time policy (SCHED_FIFO/RR) there is no busy-wait: a
 real-time thread starves every normal task on its core, and real-time sleeps wake on time.
 """
 import itertools
+import json
 import os
+import re
 import time
 
 from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.srv import SetParameters
 from rclpy.executors import ExternalShutdownException
-from rclpy.parameter import Parameter
+from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
@@ -60,8 +67,9 @@ class Player:
     earlier end wins. `progress` is a ProgressLine or None; `keyboard` a Keyboard or None.
     """
 
-    def __init__(self, node, bag, *, rate=1.0, topics=None, start_offset_s=0.0, clock_hz=0.0,
-                 duration_s=None, until_ns=None, progress=None, keyboard=None):
+    def __init__(self, node, bag, *, rate=1.0, topics=None, exclude=None, start_offset_s=0.0,
+                 clock_hz=0.0, duration_s=None, until_ns=None, progress=None, keyboard=None,
+                 start_paused=False):
         if rate <= 0:
             raise BagError(f'rate must be > 0, got {rate}')
         if clock_hz < 0:
@@ -82,6 +90,12 @@ class Player:
         wanted = list(known) if topics is None else list(topics)
         if missing := [t for t in wanted if t not in known]:
             raise BagError(f'topics not in {bag.path}: {", ".join(missing)}')
+        if exclude:
+            try:
+                skip = re.compile(exclude)
+            except re.error as exc:
+                raise BagError(f'exclude {exclude!r}: not a regular expression ({exc})') from None
+            wanted = [t for t in wanted if not skip.fullmatch(t)]
         self.publishers = {}
         for name in wanted:
             info = known[name]
@@ -100,11 +114,12 @@ class Player:
         self._realtime = realtime_policy()
         # schedule: bag time = anchor_bag + (perf_counter - anchor_wall) * rate
         self.rate = float(rate)
-        self.paused = False
+        self.paused = bool(start_paused)
         self._anchor_wall = time.perf_counter()
         self._anchor_bag = self.start_ns
         self._paused_at_ns = self.start_ns
         self._next_requested = False
+        self._seek_to = None      # a bag time asked for by ~/seek, until the loop goes there
         self._next_clock = 0.0
         node.declare_parameter('rate', self.rate)
         node.add_on_set_parameters_callback(self._on_parameters)
@@ -113,6 +128,8 @@ class Player:
                               ('play_next', self._srv_play_next),
                               ('is_paused', self._srv_is_paused)):
             node.create_service(Trigger, f'~/{name}', handler)
+        node.create_service(SetParameters, '~/set_rate', self._srv_set_rate)
+        node.create_service(SetParameters, '~/seek', self._srv_seek)
 
     # -- controls -------------------------------------------------------------------------
     def bag_time_ns(self, now=None):
@@ -137,6 +154,20 @@ class Player:
         if self.paused:
             self.paused = False
             self._reanchor(self._paused_at_ns)
+
+    def seek(self, bag_ns):
+        """Go to bag time `bag_ns` (clamped to the playback range); returns where it went."""
+        bag_ns = min(max(int(bag_ns), self.start_ns), self.end_ns)
+        self._seek_to = bag_ns
+        if self.paused:
+            self._paused_at_ns = bag_ns
+        else:
+            self._reanchor(bag_ns)
+        return bag_ns
+
+    def state(self):
+        """{bag_time_ns, rate, paused}: what the control services reply."""
+        return {'bag_time_ns': self.bag_time_ns(), 'rate': self.rate, 'paused': self.paused}
 
     def set_rate(self, rate):
         """Change the speed factor from now on (> 0)."""
@@ -184,6 +215,36 @@ class Player:
 
     def _srv_is_paused(self, _request, response):
         return self._reply(response, self.paused, 'paused' if self.paused else 'playing')
+
+    @staticmethod
+    def _arguments(request):
+        return {p.name: parameter_value_to_python(p.value) for p in request.parameters}
+
+    def _set_result(self, response, ok, error=''):
+        response.results = [SetParametersResult(
+            successful=ok, reason=json.dumps(self.state()) if ok else error)]
+        return response
+
+    def _srv_set_rate(self, request, response):
+        rate = self._arguments(request).get('rate')
+        if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not rate > 0:
+            return self._set_result(response, False, f'rate must be a number > 0, got {rate!r}')
+        # through the parameter, so `rate` always reads the speed in force
+        result = self.node.set_parameters([Parameter('rate', value=float(rate))])[0]
+        return self._set_result(response, result.successful, result.reason)
+
+    def _srv_seek(self, request, response):
+        args = self._arguments(request)
+        if isinstance(args.get('time_ns'), int) and not isinstance(args['time_ns'], bool):
+            target = args['time_ns']
+        elif isinstance(args.get('time_s'), (int, float)) and not isinstance(args['time_s'],
+                                                                             bool):
+            target = int(args['time_s'] * _NS)
+        else:
+            return self._set_result(response, False, 'seek needs time_ns (integer ns since '
+                                    'the epoch) or time_s (s), as bag info prints Start/End')
+        self.seek(target)
+        return self._set_result(response, True)
 
     def _apply_keys(self):
         for key in self.keyboard.poll():
@@ -236,6 +297,8 @@ class Player:
             if self.clock_publisher is not None and now >= self._next_clock:
                 self._publish_clock(now)
             self._show_progress(now)
+            if self._seek_to is not None:
+                return
             if self._next_requested:
                 self._next_requested = False
                 self._paused_at_ns = log_time_ns
@@ -268,30 +331,43 @@ class Player:
         self.clock_publisher.publish(msg)
         self._next_clock = max(self._next_clock + 1.0 / self.clock_hz, now)
 
+    def _messages_from(self, bag_ns):
+        return (m for m in self.bag.messages(list(self.publishers)) if m.log_time_ns >= bag_ns)
+
     def play_once(self, executor=None):
         """Publish every selected message once, timed from now; returns how many were sent."""
         if not self.publishers:
             return 0
-        messages = (m for m in self.bag.messages(list(self.publishers))
-                    if m.log_time_ns >= self.start_ns)
-        first = next(messages, None)  # reads the first chunk before the clock starts
-        if first is None or first.log_time_ns > self.end_ns:
-            return 0
-        if self.paused:
-            self._paused_at_ns = self.start_ns
-        self._reanchor(self.start_ns)
-        self._next_clock = time.perf_counter()
-        sent = 0
-        for m in itertools.chain([first], messages):
-            if m.log_time_ns > self.end_ns:
+        position, sent, started = self.start_ns, 0, False
+        if self._seek_to is not None:       # a seek before the start (e.g. --start-paused)
+            position, self._seek_to = self._seek_to, None
+        while True:
+            messages = self._messages_from(position)
+            first = next(messages, None)  # reads the first chunk before the clock starts
+            if first is None or first.log_time_ns > self.end_ns:
                 break
-            self._wait_for(m.log_time_ns, executor)
-            if not self.node.context.ok():  # SIGINT/SIGTERM shut rclpy down meanwhile
-                raise ExternalShutdownException()
-            self.publishers[m.topic].publish(m.data)
-            sent += 1
-            self.published += 1
-        if self.progress is not None:
+            if not started:
+                started = True
+                if self.paused:
+                    self._paused_at_ns = position
+                self._reanchor(position)
+                self._next_clock = time.perf_counter()
+            position = None
+            for m in itertools.chain([first], messages):
+                if m.log_time_ns > self.end_ns:
+                    break
+                self._wait_for(m.log_time_ns, executor)
+                if not self.node.context.ok():  # SIGINT/SIGTERM shut rclpy down meanwhile
+                    raise ExternalShutdownException()
+                if self._seek_to is not None:   # read on from the new bag time
+                    position, self._seek_to = self._seek_to, None
+                    break
+                self.publishers[m.topic].publish(m.data)
+                sent += 1
+                self.published += 1
+            if position is None:
+                break
+        if self.progress is not None and started:
             self._show_progress_final()
         return sent
 
@@ -310,62 +386,3 @@ class Player:
         while True:
             if not self.play_once(executor) or not loop:
                 return self.published
-
-
-class Keyboard:
-    """Playback keys from a terminal on stdin (context manager; inert if stdin is no TTY).
-
-    The terminal is put in cbreak mode (keys without Enter, no echo) and restored on exit.
-    `poll()` returns the actions typed since the last call: 'toggle', 'faster', 'slower',
-    'next'.
-    """
-
-    _KEYS = {b' ': 'toggle', b'\x1b[A': 'faster', b'\x1b[B': 'slower', b'\x1b[C': 'next'}
-
-    def __init__(self, stream=None):
-        import sys
-        self.stream = stream or sys.stdin
-        self.active = False
-        self._saved = None
-
-    def __enter__(self):
-        import termios
-        import tty
-        try:
-            if self.stream.isatty():
-                fd = self.stream.fileno()
-                self._saved = termios.tcgetattr(fd)
-                tty.setcbreak(fd)
-                self.active = True
-        except (OSError, ValueError, termios.error):
-            self.active = False
-        return self if self.active else None
-
-    def __exit__(self, *exc):
-        if self._saved is not None:
-            import termios
-            termios.tcsetattr(self.stream.fileno(), termios.TCSADRAIN, self._saved)
-            self._saved = None
-        self.active = False
-
-    def poll(self):
-        """Actions of the keys pressed since the last call (never blocks)."""
-        import select
-        fd = self.stream.fileno()
-        data = b''
-        while select.select([fd], [], [], 0)[0]:
-            chunk = os.read(fd, 64)
-            if not chunk:
-                break
-            data += chunk
-        actions = []
-        while data:
-            for key, action in self._KEYS.items():
-                if data.startswith(key):
-                    actions.append(action)
-                    data = data[len(key):]
-                    break
-            else:
-                data = data[1:]
-        return actions
-

@@ -75,6 +75,12 @@ def _add_play(subparsers):
     p.add_argument('--clock', nargs='?', type=float, const=100.0, default=0.0, metavar='HZ',
                    help='publish /clock on bag time at HZ (default 100 when given)')
     p.add_argument('--topics', nargs='+', metavar='TOPIC', help='play only these topics')
+    p.add_argument('-x', '--exclude-regex', '--exclude', dest='exclude_regex', metavar='RE',
+                   help='do not play the topics whose full name matches RE')
+    p.add_argument('--exclude-topics', nargs='+', default=[], metavar='TOPIC',
+                   help='do not play these topics')
+    p.add_argument('--start-paused', action='store_true',
+                   help='start paused (resume with space, or the ~/resume service)')
     p.add_argument('--start-offset', type=float, default=0.0, metavar='S',
                    help='skip the first S seconds of the bag')
     p.add_argument('--playback-duration', type=float, default=None, metavar='S',
@@ -172,7 +178,8 @@ def cmd_play(args):
 
     from thermal_mgmt.bag import open_bag
     from thermal_mgmt.bag.errors import BagError
-    from thermal_mgmt.bag.player import PLAYER_NODE, Keyboard, Player
+    from thermal_mgmt.bag.keyboard import Keyboard
+    from thermal_mgmt.bag.player import PLAYER_NODE, Player
     from thermal_mgmt.cli.graph import check_foxglove
     from thermal_mgmt.progress import ProgressLine
 
@@ -195,9 +202,10 @@ def cmd_play(args):
             executor = EventsExecutor()
             executor.add_node(node)
             player = Player(node, bag, rate=args.rate, topics=args.topics,
-                            start_offset_s=args.start_offset, clock_hz=args.clock,
-                            duration_s=args.playback_duration, until_ns=until_ns,
-                            progress=ProgressLine(enabled=not args.quiet), keyboard=keyboard)
+                            exclude=_play_exclusion(args), start_offset_s=args.start_offset,
+                            clock_hz=args.clock, duration_s=args.playback_duration,
+                            until_ns=until_ns, progress=ProgressLine(enabled=not args.quiet),
+                            keyboard=keyboard, start_paused=args.start_paused)
             try:
                 # the live view subscribes to every topic: wait for it (it then shows it all)
                 wait_s = args.wait_subscribers or (LIVE_VIEW_WAIT_S if live else 0.0)
@@ -219,6 +227,15 @@ def cmd_play(args):
             except _rclpy.RCLError:
                 pass   # rclpy's own SIGINT handler shut the context down at the same moment
     return 0
+
+
+def _play_exclusion(args):
+    """One regex of --exclude-regex and --exclude-topics (None: nothing excluded)."""
+    import re
+    parts = [re.escape(t) for t in args.exclude_topics]
+    if args.exclude_regex:
+        parts.append(args.exclude_regex)
+    return '|'.join(parts) or None
 
 
 @contextlib.contextmanager
