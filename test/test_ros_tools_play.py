@@ -5,32 +5,23 @@ import json
 import subprocess
 
 import pytest
+import test_bag_play
 import yaml
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from rosbags.rosbag2 import Reader
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
-from test_bag_play import OTHER, TOPIC, _recorded, _write_bag
+from test_bag_play import OTHER, TOPIC, _recorded
 
 from conftest import REPO, cli_command
-from test_bag_support import Graph, spawn, stop
+from test_bag_support import spawn, stop
 
 PLAYER = '/bag_player'
+# the play tests' fixtures: the 3000-message bag (about 30 s, values = index), a client node
+long_bag_dir = test_bag_play.long_bag_dir
+graph = test_bag_play.graph
 SAMPLE = REPO / 'bags' / 'sample_lap'
-
-
-@pytest.fixture(scope='module')
-def bag_dir(tmp_path_factory):
-    """3000 messages 5..15 ms apart (about 30 s), values = their index."""
-    return _write_bag(tmp_path_factory.mktemp('seek') / 'src', 3000)
-
-
-@pytest.fixture
-def graph():
-    g = Graph('ros_tools_play_client')
-    yield g
-    g.close()
 
 
 def _call(graph, srv_type, name, request):
@@ -50,7 +41,8 @@ def _set(graph, name, **values):
 
 @pytest.mark.ros
 @pytest.mark.slow
-def test_start_paused_seek_and_set_rate(graph, bag_dir):
+def test_start_paused_seek_and_set_rate(graph, long_bag_dir):
+    bag_dir = long_bag_dir
     recorded = _recorded(bag_dir)
     received = []
     graph.node.create_subscription(Float64, TOPIC, lambda m: received.append(m.data), 3000)
@@ -96,7 +88,8 @@ def _played(args):
 
 @pytest.mark.ros
 @pytest.mark.slow
-def test_exclude_regex_and_topics(bag_dir):
+def test_exclude_regex_and_topics(long_bag_dir):
+    bag_dir = long_bag_dir
     with Reader(bag_dir) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
     assert _played([bag_dir, '--rate', '50', '--exclude-topics', OTHER]) == counts[TOPIC]
