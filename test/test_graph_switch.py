@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 from conftest import cli_command, wait_for_line, write_test_lap
-from thermal_mgmt import analysis, paths
+from thermal_mgmt import analysis, paths, topics
 
 PERIOD_S = 0.01
 
@@ -80,7 +80,8 @@ def _set_params(switches=()):
                 parameters=[Parameter(name='control.pid.kp_kg_k_s', value=value)]))
             rclpy.spin_until_future_complete(node, future, timeout_sec=10)
             results.append(future.result().results[0])
-        switch = node.create_client(SetParameters, '/controller_manager/switch_controller')
+        switch = node.create_client(SetParameters,
+                                    f'/controller_manager/{topics.SWITCH_SERVICE}')
         assert switch.wait_for_service(timeout_sec=10)
         for name in switches:
             value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=name)

@@ -19,6 +19,11 @@ CLOCK = '/clock'                              # rosgraph_msgs/Clock
 DIAGNOSTICS = '/diagnostics'                  # diagnostic_msgs/DiagnosticArray
 ACTIVE_CONTROLLER = '/controller_manager/active_controller'  # std_msgs/String, latched
 SWITCH_EVENTS = '/controller_manager/switch_events'  # std_msgs/String JSON: requests, switches
+# The controller manager's services, under its node (/controller_manager/NAME). Not
+# ros2_control's names (switch_controller, list_controllers): those have controller_manager_msgs
+# types, and `ros2 control` would fail on ours with a type error (docs/ros_tools.md).
+SWITCH_SERVICE = 'switch_candidate'           # rcl_interfaces/srv/SetParameters
+LIST_SERVICE = 'list_candidates'              # std_srvs/srv/Trigger, JSON in message
 GRAPH_START = '/graph/start'                  # std_msgs/String JSON run info, latched (launcher)
 GRAPH_READY = '/graph/ready'                  # std_msgs/String JSON matched endpoints, per node
 HEAD_POSITIONS = '/engine/head'               # namespace of head_position_topic(position)

@@ -309,7 +309,7 @@ class _Client:
 
     def listing(self):
         from std_srvs.srv import Trigger
-        reply = self.call(Trigger, f'{MANAGER}/list_controllers', Trigger.Request())
+        reply = self.call(Trigger, f'{MANAGER}/{topics.LIST_SERVICE}', Trigger.Request())
         return json.loads(reply.message)
 
     def close(self):
@@ -369,7 +369,7 @@ def cmd_switch(args):
             _param('timeout', float(args.timeout))]
             + ([_param('deactivate', args.deactivate)] if args.deactivate else [])
             + ([_param('topic', args.topic)] if args.topic else []))
-        reply = client.call(SetParameters, f'{MANAGER}/switch_controller', request,
+        reply = client.call(SetParameters, f'{MANAGER}/{topics.SWITCH_SERVICE}', request,
                             timeout_s=max(args.timeout, 3.0))
         result = json.loads(reply.results[0].reason)
         if result['result'] == 'rejected':

@@ -327,7 +327,7 @@ class SwitchRules:
 
     # -- reports ------------------------------------------------------------------------------
     def listing(self):
-        """The state of every candidate (the list_controllers reply)."""
+        """The state of every candidate (the list_candidates reply)."""
         now = self._now_s()
         cands = [{'name': c.name, 'topic': c.topic,
                   'state': 'active' if c.name == self.active else 'inactive',

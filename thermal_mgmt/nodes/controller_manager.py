@@ -7,7 +7,7 @@ forwarded to `/pump/flow_command`: on arrival in real/sim time; in lock-step the
 the active candidate for step k, exactly one per step.
 
 Services (standard types only, JSON in strings):
-- `~/switch_controller` (rcl_interfaces/srv/SetParameters): request parameters `activate`
+- `~/switch_candidate` (rcl_interfaces/srv/SetParameters): request parameters `activate`
   (string, the candidate to activate), optional `deactivate` (string), `strict` (bool, default
   false), `timeout` (double s, default 0), `topic` (string: register `activate` as an external
   candidate on this topic first). Strict: every named candidate must exist, `deactivate` must be
@@ -15,9 +15,9 @@ Services (standard types only, JSON in strings):
   `deactivate` is ignored; if `activate` is not fresh yet and timeout > 0 the switch is pending
   until it is (at most timeout). Response: one SetParametersResult, `successful` and `reason` =
   JSON {"result": "switched"|"pending"|"rejected", "active", "previous", "requested_at_s",
-  "message"}. The switch takes effect with the next forwarded command; `~/list_controllers`
+  "message"}. The switch takes effect with the next forwarded command; `~/list_candidates`
   reports it (`last_switch.effective_at_s`, `effective_step`).
-- `~/list_controllers` (std_srvs/srv/Trigger): `message` = JSON {"active", "fallback",
+- `~/list_candidates` (std_srvs/srv/Trigger): `message` = JSON {"active", "fallback",
   "time_s", "step", "switches", "watchdog_trips", "last_switch", "candidates": [{"name", "topic",
   "state": "active"|"inactive", "fresh", "age_s", "last_command", "messages"}]}.
 - `~/active_controller` (std_msgs/String, transient local): the active candidate's name.
@@ -110,8 +110,8 @@ class ControllerManager(common.GraphNode):
         # Every switch request with its result, and every switch (watchdog ones too), so a bag
         # explains itself: std_msgs/String JSON.
         self._events_pub = self.create_publisher(String, '~/switch_events', common.DIAG_QOS)
-        self.create_service(SetParameters, '~/switch_controller', self._on_switch)
-        self.create_service(Trigger, '~/list_controllers', self._on_list)
+        self.create_service(SetParameters, f'~/{topics.SWITCH_SERVICE}', self._on_switch)
+        self.create_service(Trigger, f'~/{topics.LIST_SERVICE}', self._on_list)
         self._msg = Float64()
         self.count_periods(self.dt)   # forwarded commands, real time
         if self.lockstep:
