@@ -66,23 +66,49 @@ def _dependencies(text, package):
     return sorted(deps)
 
 
-@functools.lru_cache(maxsize=None)
-def message_definition(type_name):
-    """The `ros2msg` schema text of a message type, as `ros2 bag record` writes it."""
+def _expanded(type_name, root_text, package):
+    """`root_text` followed by each dependency's definition once (depth first)."""
     seen = set()
 
-    def expand(name, depth):
+    def expand(text, package, depth):
         if depth <= 0:
             raise UnknownTypeError(f'message definition of {type_name} nests too deep')
-        text = _msg_text(name)
-        package, _ = split_type_name(name)
         for dep in _dependencies(text, package):
             if dep not in seen:
                 seen.add(dep)
-                text += '\n' + DELIMITER + f'MSG: {dep}\n' + expand(dep, depth - 1)
+                text += '\n' + DELIMITER + f'MSG: {dep}\n' + expand(
+                    _msg_text(dep), split_type_name(dep)[0], depth - 1)
         return text
 
-    return expand(type_name, _MAX_DEPTH)
+    return expand(root_text, package, _MAX_DEPTH)
+
+
+@functools.lru_cache(maxsize=None)
+def message_definition(type_name):
+    """The `ros2msg` schema text of a message type, as `ros2 bag record` writes it."""
+    return _expanded(type_name, _msg_text(type_name), split_type_name(type_name)[0])
+
+
+@functools.lru_cache(maxsize=None)
+def service_definitions(type_name):
+    """(request, response) `ros2msg` schema texts of a service type `pkg/srv/Name`.
+
+    The two halves of the installed `.srv` file around its `---` line, each with its
+    dependencies as message_definition writes them.
+    """
+    match = re.match(r'^([a-zA-Z0-9_]+)/srv/([a-zA-Z0-9_]+)$', type_name)
+    if not match:
+        raise UnknownTypeError(f'service type {type_name!r} is not of the form pkg/srv/Type')
+    package, name = match.groups()
+    for share in _share_dirs():
+        path = share / package / 'srv' / f'{name}.srv'
+        if path.is_file():
+            # a leading newline: an empty request (std_srvs/Trigger) starts with the `---` line
+            request, _, response = ('\n' + path.read_text()).partition('\n---\n')
+            request = request[1:]
+            return (_expanded(type_name, request, package),
+                    _expanded(type_name, response, package))
+    raise UnknownTypeError(f'no .srv definition of {type_name} under AMENT_PREFIX_PATH')
 
 
 @functools.lru_cache(maxsize=None)

@@ -332,7 +332,7 @@ class Player:
         self._next_clock = max(self._next_clock + 1.0 / self.clock_hz, now)
 
     def _messages_from(self, bag_ns):
-        return (m for m in self.bag.messages(list(self.publishers)) if m.log_time_ns >= bag_ns)
+        return self.bag.messages(list(self.publishers), start_ns=bag_ns)
 
     def play_once(self, executor=None):
         """Publish every selected message once, timed from now; returns how many were sent."""

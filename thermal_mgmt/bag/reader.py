@@ -167,17 +167,18 @@ class Bag:
         """Total size of the MCAP files."""
         return sum(f.stat().st_size for f in self.files)
 
-    def messages(self, topics=None, log_time_order=True):
+    def messages(self, topics=None, log_time_order=True, start_ns=None):
         """BagMessage of each message on `topics` (all if None), in log-time order per file.
 
         `log_time_order=False`: in file (write) order, which per topic is the recorder's
         receive order, and several times faster to read (no merge of the chunks by time).
+        `start_ns`: only messages logged at or after it (chunks before it are not read).
         """
         wanted = None if topics is None else list(topics)
         for reader, summary, file in zip(self._readers, self._summaries, self.files):
             try:
                 for schema, channel, message in reader.iter_messages(
-                        topics=wanted, log_time_order=log_time_order):
+                        topics=wanted, log_time_order=log_time_order, start_time=start_ns):
                     yield BagMessage(channel.topic, schema.name if schema else '',
                                      message.log_time, message.publish_time, message.data)
             except (McapError, EOFError, ValueError) as exc:

@@ -12,6 +12,7 @@ import sys
 from thermal_mgmt.cli.output import format_metrics, print_json
 
 LIVE_VIEW_WAIT_S = 15.0   # `play --foxglove`: wait this long for the server's subscriptions
+PLAYBACK_CLOCK_HZ = 100.0  # `play --foxglove`: /clock for the live view when --clock is not given
 
 
 def register(subparsers):
@@ -171,61 +172,79 @@ def cmd_bag_recover(args):
 
 def cmd_play(args):
     """Republish a bag (see thermal_mgmt.bag.player)."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.experimental import EventsExecutor
-    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-
     from thermal_mgmt.bag import open_bag
     from thermal_mgmt.bag.errors import BagError
     from thermal_mgmt.bag.keyboard import Keyboard
-    from thermal_mgmt.bag.player import PLAYER_NODE, Player
     from thermal_mgmt.cli.graph import check_foxglove
-    from thermal_mgmt.progress import ProgressLine
 
     if args.rate <= 0:
         raise BagError(f'--rate must be > 0, got {args.rate}')
     until_ns = None if args.playback_until is None else int(args.playback_until * 1e9)
     check_foxglove(args)
-    with open_bag(args.bag) as bag, Keyboard() as keyboard, _live_view(args) as live:
-        if args.nice:   # after the live view started: it stays at normal priority
-            try:
-                os.nice(args.nice)  # negative: timing ahead of other load (needs privileges)
-            except OSError:
-                pass
-        rclpy.init()
+    if args.foxglove is not None and not args.clock and not args.foxglove_read_only:
+        # Foxglove's playback controls show the bag time: the live view follows /clock
+        args.clock = PLAYBACK_CLOCK_HZ
+    with open_bag(args.bag) as bag, Keyboard() as keyboard:
+        args.playback_range = _playback_range(bag, args, until_ns)
+        with _live_view(args) as live:
+            return _play(args, bag, keyboard, live, until_ns)
+
+
+def _playback_range(bag, args, until_ns):
+    """(start, end) bag time ns that `play` will cover (Foxglove's playback range)."""
+    start = bag.start_ns + int(args.start_offset * 1e9)
+    ends = [bag.end_ns] + ([until_ns] if until_ns is not None else []) + (
+        [start + int(args.playback_duration * 1e9)] if args.playback_duration else [])
+    return start, max(min(ends), start + 1)
+
+
+def _play(args, bag, keyboard, live, until_ns):
+    """The playback of `cmd_play` in this process, the live view (if any) running."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+    from thermal_mgmt.bag.player import PLAYER_NODE, Player
+    from thermal_mgmt.progress import ProgressLine
+    if args.nice:   # after the live view started: it stays at normal priority
         try:
-            if live is not None:
-                print(f'thermal-mgmt play: Foxglove server on ws://{args.foxglove_host}:'
-                      f'{args.foxglove}', file=sys.stderr)
-            node = rclpy.create_node(PLAYER_NODE)
-            executor = EventsExecutor()
-            executor.add_node(node)
-            player = Player(node, bag, rate=args.rate, topics=args.topics,
-                            exclude=_play_exclusion(args), start_offset_s=args.start_offset,
-                            clock_hz=args.clock, duration_s=args.playback_duration,
-                            until_ns=until_ns, progress=ProgressLine(enabled=not args.quiet),
-                            keyboard=keyboard, start_paused=args.start_paused)
-            try:
-                # the live view subscribes to every topic: wait for it (it then shows it all)
-                wait_s = args.wait_subscribers or (LIVE_VIEW_WAIT_S if live else 0.0)
-                if wait_s:
-                    player.wait_for_subscribers(wait_s, executor)
-                # Everything alive now is permanent: a full garbage collection pass over the
-                # rclpy/numpy heap would stall the timed loop for milliseconds.
-                gc.freeze()
-                sent = player.play(executor, loop=args.loop)
-            except ExternalShutdownException:
-                player.progress.finish()
-                print(f'thermal-mgmt play: stopped after {player.published} messages',
-                      file=sys.stderr)
-                return 130
-            print(f'played {sent} messages from {bag.path}')
-        finally:
-            try:
-                rclpy.try_shutdown()
-            except _rclpy.RCLError:
-                pass   # rclpy's own SIGINT handler shut the context down at the same moment
+            os.nice(args.nice)  # negative: timing ahead of other load (needs privileges)
+        except OSError:
+            pass
+    rclpy.init()
+    try:
+        if live is not None:
+            print(f'thermal-mgmt play: Foxglove server on ws://{args.foxglove_host}:'
+                  f'{args.foxglove}', file=sys.stderr)
+        node = rclpy.create_node(PLAYER_NODE)
+        executor = EventsExecutor()
+        executor.add_node(node)
+        player = Player(node, bag, rate=args.rate, topics=args.topics,
+                        exclude=_play_exclusion(args), start_offset_s=args.start_offset,
+                        clock_hz=args.clock, duration_s=args.playback_duration,
+                        until_ns=until_ns, progress=ProgressLine(enabled=not args.quiet),
+                        keyboard=keyboard, start_paused=args.start_paused)
+        try:
+            # the live view subscribes to every topic: wait for it (it then shows it all)
+            wait_s = args.wait_subscribers or (LIVE_VIEW_WAIT_S if live else 0.0)
+            if wait_s:
+                player.wait_for_subscribers(wait_s, executor)
+            # Everything alive now is permanent: a full garbage collection pass over the
+            # rclpy/numpy heap would stall the timed loop for milliseconds.
+            gc.freeze()
+            sent = player.play(executor, loop=args.loop)
+        except ExternalShutdownException:
+            player.progress.finish()
+            print(f'thermal-mgmt play: stopped after {player.published} messages',
+                  file=sys.stderr)
+            return 130
+        print(f'played {sent} messages from {bag.path}')
+    finally:
+        try:
+            rclpy.try_shutdown()
+        except _rclpy.RCLError:
+            pass   # rclpy's own SIGINT handler shut the context down at the same moment
     return 0
 
 
@@ -252,7 +271,9 @@ def _live_view(args):
         processes = Supervisor(logs)
         try:
             processes.spawn('foxglove_server', server_command(
-                args.foxglove, args.foxglove_host, sim_time=bool(args.clock)), dict(os.environ))
+                args.foxglove, args.foxglove_host, sim_time=bool(args.clock),
+                read_only=args.foxglove_read_only, playback=args.playback_range),
+                dict(os.environ))
             yield processes
         finally:
             processes.stop()

@@ -20,6 +20,9 @@ def add_foxglove_options(p):
     p.add_argument('--foxglove-host', default='127.0.0.1', metavar='HOST',
                    help='address the Foxglove server listens on (default 127.0.0.1: this '
                         'machine only; 0.0.0.0 opens it to the network, without authentication)')
+    p.add_argument('--foxglove-read-only', action='store_true',
+                   help='the live view only looks: no services, parameter changes or playback '
+                        'control from Foxglove')
 
 
 def check_foxglove(args):
@@ -175,6 +178,7 @@ def _options(args, **extra):
                       progress=_progress(args), quiet=args.quiet,
                       max_bag_size=args.max_bag_size, max_bag_duration_s=args.max_bag_duration,
                       foxglove_port=args.foxglove, foxglove_host=args.foxglove_host,
+                      foxglove_read_only=args.foxglove_read_only,
                       without=_names(args.without), only=_names(args.only), plant=args.plant,
                       **extra)
 

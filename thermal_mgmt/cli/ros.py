@@ -295,24 +295,6 @@ def _node_name(name):
     return name if name.startswith('/') else f'/{name}'
 
 
-def _widened(value, descriptors):
-    """An integer typed for a double parameter as that double (`param set NODE rate 2`).
-
-    ros2 param set sends the integer and the node refuses the type; the model's files and the
-    graph's nodes take an integer for a double, so the command line does too.
-    """
-    from rcl_interfaces.msg import ParameterType
-    wanted = descriptors[0].type if descriptors else ParameterType.PARAMETER_NOT_SET
-    if value.type == ParameterType.PARAMETER_INTEGER and \
-            wanted == ParameterType.PARAMETER_DOUBLE:
-        value.type, value.double_value = ParameterType.PARAMETER_DOUBLE, float(value.integer_value)
-    elif value.type == ParameterType.PARAMETER_INTEGER_ARRAY and \
-            wanted == ParameterType.PARAMETER_DOUBLE_ARRAY:
-        value.type = ParameterType.PARAMETER_DOUBLE_ARRAY
-        value.double_array_value = [float(v) for v in value.integer_array_value]
-    return value
-
-
 def cmd_param(args):
     """`param list|get|set|dump NODE`: through the node's own parameter services."""
     from rclpy.parameter import get_parameter_value, parameter_value_to_python
@@ -329,8 +311,12 @@ def cmd_param(args):
         what = f'{node_name}/{args.verb}_parameters'
         if args.verb == 'set':
             from rcl_interfaces.msg import Parameter as ParameterMsg
-            value = _widened(get_parameter_value(args.value), s.wait(
-                client.describe_parameters([args.name]), 5.0, what).descriptors)
+            from rcl_interfaces.msg import ParameterType
+
+            from thermal_mgmt.nodes.remote_params import widened
+            described = s.wait(client.describe_parameters([args.name]), 5.0, what).descriptors
+            value = widened(get_parameter_value(args.value), described[0].type if described
+                            else ParameterType.PARAMETER_NOT_SET)
             reply = s.wait(client.set_parameters([ParameterMsg(name=args.name, value=value)]),
                            5.0, what)
             result = reply.results[0]

@@ -123,7 +123,8 @@ class GraphRun:
             from thermal_mgmt.nodes.foxglove_server import server_command
             o = self.plan.opts
             self.processes.spawn('foxglove_server', server_command(
-                o.foxglove_port, o.foxglove_host, self.plan.sim_time), env)
+                o.foxglove_port, o.foxglove_host, self.plan.sim_time,
+                read_only=o.foxglove_read_only), env)
 
     def create_in_process(self):
         """The layout's nodes of this process (every node with `--processes single`)."""

@@ -109,6 +109,7 @@ class RunOptions:
     max_bag_duration_s: float = 0.0  # ... of at most this much log time (0: no)
     foxglove_port: int = None    # serve the graph live to Foxglove on this port (None: no)
     foxglove_host: str = '127.0.0.1'
+    foxglove_read_only: bool = False   # the live view looks, does not act
     without: list = None         # nodes that hardware replaces (graph/split.py)
     only: list = None            # start only these; another launcher starts the rest
     plant: str = 'lumped'        # engine_plant's plant: lumped, detailed, package.module:factory

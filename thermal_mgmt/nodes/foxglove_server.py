@@ -13,7 +13,15 @@ ROS parameters:
   backlog (int, default 64): messages queued per client; when a client is slow the oldest are
       dropped (the graph never waits for a client);
   sim_time (bool, default False): the graph runs on /clock (server time and message times
-      follow it; 0 before the first /clock, as the recorder's log times); else wall time.
+      follow it; 0 before the first /clock, as the recorder's log times); else wall time;
+  read_only (bool, default False): look, do not act: no services, no playback control, no
+      parameter changes (parameters are still read);
+  playback_start_ns, playback_end_ns (int, default 0): the bag time range of a playing bag
+      (`play --foxglove`): Foxglove's playback controls drive the bag player.
+
+Besides the topics it offers (foxglove_controls) the control services of the controller
+manager and the bag player, every node's parameters (set through the node's own checks), and
+playback control of `play`.
 
 It stays off the control ring: a process of its own at normal priority (`run --foxglove`
 starts it like the recorder, never in the ring's processes), subscriptions BEST_EFFORT with
@@ -39,6 +47,7 @@ from thermal_mgmt import topics
 from thermal_mgmt.bag import msgdefs
 from thermal_mgmt.bag.errors import UnknownTypeError
 from thermal_mgmt.nodes import runtime
+from thermal_mgmt.nodes.foxglove_controls import Controls, forwarded
 from thermal_mgmt.nodes.parameters import INT64_MAX, TypedParameters
 from thermal_mgmt.nodes.qos import LATCHED_QOS
 
@@ -50,11 +59,17 @@ _LIVE_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
 _WALL_TIME_PERIOD_S = 0.1
 
 
-def server_command(port, host=LOCAL_HOSTS[0], sim_time=False):
-    """The command that starts the server in a process of its own (`run/play --foxglove`)."""
+def server_command(port, host=LOCAL_HOSTS[0], sim_time=False, read_only=False, playback=None):
+    """The command that starts the server in a process of its own (`run/play --foxglove`).
+
+    `playback`: (start ns, end ns) of the bag that `play` plays (None: a live graph).
+    """
+    start, end = playback or (0, 0)
     return [sys.executable, '-m', 'thermal_mgmt.nodes.foxglove_server', '--ros-args',
             '-r', '__node:=foxglove_server', '-p', f'port:={int(port)}', '-p', f'host:={host}',
-            '-p', f'sim_time:={"true" if sim_time else "false"}']
+            '-p', f'sim_time:={"true" if sim_time else "false"}',
+            '-p', f'read_only:={"true" if read_only else "false"}',
+            '-p', f'playback_start_ns:={int(start)}', '-p', f'playback_end_ns:={int(end)}']
 
 
 def check_port(host, port):
@@ -101,12 +116,31 @@ class FoxgloveServerNode(TypedParameters, Node):
         self.declare_parameter('sim_time', False, ParameterDescriptor(
             description='stamp with the graph clock (/clock)',
             read_only=True))
+        self.declare_parameter('read_only', False, ParameterDescriptor(
+            description='no services, playback control or parameter changes',
+            read_only=True))
+        for name in ('playback_start_ns', 'playback_end_ns'):
+            self.declare_parameter(name, 0, ParameterDescriptor(
+                description='bag time range of a playing bag, ns (0: a live graph)',
+                integer_range=[IntegerRange(from_value=0, to_value=INT64_MAX)],
+                read_only=True))
         self.host = self.get_parameter('host').value
         self.sim_time = self.get_parameter('sim_time').value
+        self.read_only = self.get_parameter('read_only').value
+        start, end = (self.get_parameter(n).value for n in ('playback_start_ns',
+                                                             'playback_end_ns'))
+        self.controls = Controls(self, read_only=self.read_only)
+        capabilities = [Capability.Time, Capability.Parameters]
+        if not self.read_only:
+            capabilities.append(Capability.Services)
+        playback = (start, end) if end > start and not self.read_only else None
         self.server = foxglove.start_server(
             name='thermal_mgmt', host=self.host, port=self.get_parameter('port').value,
-            capabilities=[Capability.Time], supported_encodings=['cdr'],
+            capabilities=capabilities, supported_encodings=['cdr'],
+            server_listener=self.controls, playback_time_range=playback,
             message_backlog_size=self.get_parameter('backlog').value)
+        self.controls.server = self.server
+        self.offered_services = set()     # ROS service names forwarded
         self.port = self.server.port
         self.channels = {}        # topic -> foxglove Channel
         self._live_subscriptions = {}
@@ -140,7 +174,12 @@ class FoxgloveServerNode(TypedParameters, Node):
             self.server.broadcast_time(time.time_ns())
 
     def discover(self):
-        """Advertise a channel and subscribe for every new topic with a publisher."""
+        """Advertise a channel and subscribe for every new topic with a publisher.
+
+        Also, unless read-only, offer every new control service (foxglove_controls.forwarded).
+        """
+        if not self.read_only:
+            self._discover_services()
         for name, types in self.get_topic_names_and_types():
             if name in self.channels or name in self._skipped or name in _SKIPPED:
                 continue
@@ -166,6 +205,16 @@ class FoxgloveServerNode(TypedParameters, Node):
                 msg_class, name, self._forwarder(channel),
                 LATCHED_QOS if latched else _LIVE_QOS, raw=True)
 
+    def _discover_services(self):
+        for name, types in self.get_service_names_and_types():
+            if name in self.offered_services or not forwarded(name, types[0]):
+                continue
+            self.offered_services.add(name)
+            try:
+                self.server.add_services([self.controls.service(name, types[0])])
+            except (UnknownTypeError, RuntimeError) as exc:
+                self.get_logger().warning(f'not offering {name}: {exc}')
+
     def _forwarder(self, channel):
         def forward(data):
             channel.log(data, log_time=self.now_ns())
@@ -174,6 +223,7 @@ class FoxgloveServerNode(TypedParameters, Node):
     def close(self):
         """Stop the server (clients are disconnected)."""
         self.server.stop()
+        self.controls.close()
 
 
 def main(args=None):
