@@ -8,8 +8,9 @@ import signal
 
 import pytest
 from foxglove_client import FoxgloveClient
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterValue
 from rcl_interfaces.srv import SetParameters
-from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import String
 from test_live_foxglove import free_port
@@ -21,6 +22,7 @@ from thermal_mgmt.bag import open_bag
 SWITCH = f'/controller_manager/{topics.SWITCH_SERVICE}'
 GAIN = '/pid_controller.control.pid.kp_kg_k_s'
 SAMPLE = REPO / 'bags' / 'sample_lap'
+LAYOUT = REPO / 'config' / 'foxglove_layout.json'
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
@@ -57,11 +59,19 @@ async def _parameter(client, name, timeout_s=60):
     raise AssertionError(f'{name}: no value within {timeout_s} s')
 
 
-def _switch_request(name):
-    return serialize_message(SetParameters.Request(parameters=[
-        Parameter('activate', value=name).to_parameter_msg(),
-        Parameter('strict', value=False).to_parameter_msg(),
-        Parameter('timeout', value=2.0).to_parameter_msg()]))
+def _layout_switch_panel():
+    """(service, CDR request, candidate) of the shipped layout's switch panel.
+
+    The panel holds the request as the app's Service Call panel does, JSON of the request
+    type; the app sends it as CDR of that type, as rclpy serialises it here.
+    """
+    panel = json.loads(LAYOUT.read_text())['configById']['CallService!switch']
+    request = json.loads(panel['requestPayload'])
+    msg = SetParameters.Request(parameters=[
+        ParameterMsg(name=p['name'], value=ParameterValue(**p['value']))
+        for p in request['parameters']])
+    activate = {p.name: p.value.string_value for p in msg.parameters}['activate']
+    return panel['serviceName'], serialize_message(msg), activate
 
 
 def test_switch_and_gains_from_foxglove_reach_the_graph(tmp_path, spawned):
@@ -90,17 +100,19 @@ def test_switch_and_gains_from_foxglove_reach_the_graph(tmp_path, spawned):
         dt = (await client.get_parameters([period], 'g2'))[period]['value']
         fixed = await client.set_parameters([{'name': period, 'value': 2 * dt}], 's3')
         assert fixed[period]['value'] == dt
-        encoding, payload = await client.call_service(SWITCH, _switch_request('pid'), 7)
+        service, request, activate = _layout_switch_panel()
+        assert service == SWITCH
+        encoding, payload = await client.call_service(SWITCH, request, 7)
         assert encoding == 'cdr'
         reply = deserialize_message(payload, SetParameters.Response).results[0]
         assert reply.successful, reply.reason
-        # live: the manager's latched active controller turns to pid
+        # live: the manager's latched active controller turns to the panel's candidate
         await client.until(lambda: any(
-            deserialize_message(data, String).data == 'pid'
-            for _, data in client.messages.get(topics.ACTIVE_CONTROLLER, [])), 60, 'pid active')
-        return before, json.loads(reply.reason)
+            deserialize_message(data, String).data == activate
+            for _, data in client.messages.get(topics.ACTIVE_CONTROLLER, [])), 60, activate)
+        return before, json.loads(reply.reason), activate
 
-    (before, reply), _ = _run(cli_command(
+    (before, reply, activate), _ = _run(cli_command(
         'run', '--controller', 'mechanical', '--lap', lap, '--laps', '1', '--rate', '3',
         '--single-process', '--quiet', '--bag', bag_dir, '--foxglove', port), port, spawned,
         session, interrupt=True)
@@ -108,7 +120,7 @@ def test_switch_and_gains_from_foxglove_reach_the_graph(tmp_path, spawned):
     with open_bag(bag_dir) as bag:
         active = [m.data for _, m in bag.decoded([topics.ACTIVE_CONTROLLER])]
         events = [m for _, m in bag.decoded(['/parameter_events'])]
-    assert active[0] == 'mechanical' and active[-1] == 'pid'     # the graph switched
+    assert active[0] == 'mechanical' and active[-1] == activate == 'ff_pid'   # it switched
     changes = [(e.node, p.name, p.value.double_value) for e in events
                for p in e.changed_parameters]
     # exactly the one accepted change of the gain, from its old value to -2.0
