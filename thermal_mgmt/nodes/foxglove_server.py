@@ -119,11 +119,14 @@ class FoxgloveServerNode(TypedParameters, Node):
         self.declare_parameter('read_only', False, ParameterDescriptor(
             description='no services, playback control or parameter changes',
             read_only=True))
-        for name in ('playback_start_ns', 'playback_end_ns'):
-            self.declare_parameter(name, 0, ParameterDescriptor(
-                description='bag time range of a playing bag, ns (0: a live graph)',
-                integer_range=[IntegerRange(from_value=0, to_value=INT64_MAX)],
-                read_only=True))
+        self.declare_parameter('playback_start_ns', 0, ParameterDescriptor(
+            description='start of the bag time range of a playing bag, ns',
+            integer_range=[IntegerRange(from_value=0, to_value=INT64_MAX)],
+            read_only=True))
+        self.declare_parameter('playback_end_ns', 0, ParameterDescriptor(
+            description='end of the bag time range of a playing bag, ns (0: a live graph)',
+            integer_range=[IntegerRange(from_value=0, to_value=INT64_MAX)],
+            read_only=True))
         self.host = self.get_parameter('host').value
         self.sim_time = self.get_parameter('sim_time').value
         self.read_only = self.get_parameter('read_only').value
