@@ -16,7 +16,7 @@ ROS parameters:
       follow it; 0 before the first /clock, as the recorder's log times); else wall time;
   read_only (bool, default False): look, do not act: no services, no playback control, no
       parameter changes (parameters are still read);
-  playback_start_ns, playback_end_ns (int, default 0): the bag time range of a playing bag
+  playback_range_ns (int array, default [0, 0]): [start, end] bag time of a playing bag
       (`play --foxglove`): Foxglove's playback controls drive the bag player.
 
 Besides the topics it offers (foxglove_controls) the control services of the controller
@@ -69,7 +69,7 @@ def server_command(port, host=LOCAL_HOSTS[0], sim_time=False, read_only=False, p
             '-r', '__node:=foxglove_server', '-p', f'port:={int(port)}', '-p', f'host:={host}',
             '-p', f'sim_time:={"true" if sim_time else "false"}',
             '-p', f'read_only:={"true" if read_only else "false"}',
-            '-p', f'playback_start_ns:={int(start)}', '-p', f'playback_end_ns:={int(end)}']
+            '-p', f'playback_range_ns:=[{int(start)}, {int(end)}]']
 
 
 def check_port(host, port):
@@ -119,19 +119,13 @@ class FoxgloveServerNode(TypedParameters, Node):
         self.declare_parameter('read_only', False, ParameterDescriptor(
             description='no services, playback control or parameter changes',
             read_only=True))
-        self.declare_parameter('playback_start_ns', 0, ParameterDescriptor(
-            description='start of the bag time range of a playing bag, ns',
-            integer_range=[IntegerRange(from_value=0, to_value=INT64_MAX)],
-            read_only=True))
-        self.declare_parameter('playback_end_ns', 0, ParameterDescriptor(
-            description='end of the bag time range of a playing bag, ns (0: a live graph)',
-            integer_range=[IntegerRange(from_value=0, to_value=INT64_MAX)],
+        self.declare_parameter('playback_range_ns', [0, 0], ParameterDescriptor(
+            description='[start, end] bag time of a playing bag, ns ([0, 0]: a live graph)',
             read_only=True))
         self.host = self.get_parameter('host').value
         self.sim_time = self.get_parameter('sim_time').value
         self.read_only = self.get_parameter('read_only').value
-        start, end = (self.get_parameter(n).value for n in ('playback_start_ns',
-                                                             'playback_end_ns'))
+        start, end = (list(self.get_parameter('playback_range_ns').value) + [0, 0])[:2]
         self.controls = Controls(self, read_only=self.read_only)
         capabilities = [Capability.Time, Capability.Parameters]
         if not self.read_only:
