@@ -87,6 +87,8 @@ def test_switch_and_gains_from_foxglove_reach_the_graph(tmp_path, spawned):
         assert advertised['type'] == 'rcl_interfaces/srv/SetParameters'
         assert advertised['request']['schemaName'] == 'rcl_interfaces/srv/SetParameters_Request'
         before = await _parameter(client, GAIN)
+        await client.ws.send(json.dumps({'op': 'subscribeParameterUpdates',
+                                         'parameterNames': [GAIN]}))
         # outside the model's bound kP <= 0: the node's own range check refuses it
         refused = await client.set_parameters(
             [{'name': GAIN, 'value': 5.0, 'type': 'float64'}], 's1')
@@ -96,6 +98,9 @@ def test_switch_and_gains_from_foxglove_reach_the_graph(tmp_path, spawned):
         # an integer for the double gain, as a JSON client sends 2.0
         accepted = await client.set_parameters([{'name': GAIN, 'value': -2}], 's2')
         assert accepted[GAIN]['value'] == -2.0
+        # the node's parameter event reaches the subscribed client as an update (no id)
+        await client.until(lambda: (client.parameter_values.get(None) or {}).get(
+            GAIN, {}).get('value') == -2.0, 15, 'parameter update')
         period = '/pid_controller.control.period_s'      # read-only at run time
         dt = (await client.get_parameters([period], 'g2'))[period]['value']
         fixed = await client.set_parameters([{'name': period, 'value': 2 * dt}], 's3')

@@ -133,10 +133,11 @@ class Controls(ServerListener):
 
     # -- parameters ------------------------------------------------------------------------
     def _nodes(self):
-        return sorted(f'{ns.rstrip("/")}/{n}' for n, ns in
-                      self._node.get_node_names_and_namespaces()
-                      if f'{ns.rstrip("/")}/{n}' not in (self._own,
-                                                         self._node.get_fully_qualified_name()))
+        """The nodes that serve their parameters (not this server's own)."""
+        suffix = '/list_parameters'
+        return sorted(name[:-len(suffix)] for name, _ in
+                      self._node.get_service_names_and_types()
+                      if name.endswith(suffix) and name[:-len(suffix)] != self._own)
 
     def _node_values(self, node, names=None):
         """{name: (python value, ROS type)} of a node's parameters (all, or `names`)."""
@@ -196,6 +197,12 @@ class Controls(ServerListener):
                 self._status(f'{p.name}: refused by {node} ({result.reason})',
                              StatusLevel.Warning)
         return self._values(names)
+
+    def parameter_event(self, event):
+        """Foxglove Parameters of an rcl_interfaces/ParameterEvent (new and changed values)."""
+        return [self._foxglove(event.node, p.name, parameter_value_to_python(p.value),
+                               p.value.type)
+                for p in list(event.new_parameters) + list(event.changed_parameters)]
 
     def _status(self, message, level):
         if self.server is not None:

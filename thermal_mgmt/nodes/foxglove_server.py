@@ -36,7 +36,12 @@ import time
 
 import foxglove
 from foxglove import Capability, Channel, Schema
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterEvent,
+)
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -144,6 +149,9 @@ class FoxgloveServerNode(TypedParameters, Node):
         self._skipped = set()
         self._clock_ns = None     # the graph's clock once /clock is heard
         self.create_subscription(ClockMsg, topics.CLOCK, self._on_clock, _LIVE_QOS, raw=True)
+        # every node's parameter changes, to the clients that subscribed to those parameters
+        self.create_subscription(ParameterEvent, '/parameter_events', self._on_parameter_event,
+                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(self.get_parameter('discovery_period_s').value, self.discover,
                           clock=wall)
@@ -156,6 +164,11 @@ class FoxgloveServerNode(TypedParameters, Node):
         if self.sim_time:
             return self._clock_ns or 0
         return time.time_ns()
+
+    def _on_parameter_event(self, event):
+        changed = self.controls.parameter_event(event)
+        if changed:
+            self.server.publish_parameter_values(changed)
 
     def _on_clock(self, data):
         if self.sim_time:
