@@ -15,7 +15,7 @@ from rclpy.parameter import parameter_dict_from_yaml_file, parameter_value_to_py
 from conftest import REPO, cli_command, wait_for_line
 from thermal_mgmt import topics
 from thermal_mgmt.bag import open_bag
-from thermal_mgmt.cli.ros import record_selection
+from thermal_mgmt.cli.record import record_selection
 
 SAMPLE = REPO / 'bags' / 'sample_lap'
 HEAD = topics.HEAD_TEMPERATURE

@@ -1,19 +1,17 @@
-"""`thermal-mgmt topic | param | record`: the ros2 command habits without a full ROS install.
+"""`thermal-mgmt topic | param`: the ros2 command habits without a full ROS install.
 
     thermal-mgmt topic list [-t]                 ros2 topic list [-t]
     thermal-mgmt topic echo TOPIC [--once] [--csv]
     thermal-mgmt topic hz TOPIC [--window N]
     thermal-mgmt param list|get|set|dump NODE ...
-    thermal-mgmt record [TOPIC ...] [-a] [-e RE] [-x RE] [-o DIR] [-b BYTES] [-d S]
 
 Built on rclpy's graph introspection (topic names, types, publishers' QoS) and
 `rclpy.parameter_client.AsyncParameterClient` (the nodes' own parameter services); values typed
 on the command line are read as `ros2 param set` reads them (`rclpy.parameter.
-get_parameter_value`, YAML). `record` is the graph's recorder node alone, in this process.
+get_parameter_value`, YAML). `record` (thermal_mgmt.cli.record) is the third of them.
 """
 import json
 import os
-import re
 import sys
 import time
 
@@ -26,14 +24,15 @@ DISCOVERY_S = 10.0
 STABLE_S = 1.0
 
 
-def _graph_options(p):
+def graph_options(p):
+    """--domain-id, --discovery (every command that joins a running graph)."""
     p.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: inherited)')
     p.add_argument('--discovery', choices=tuple(DISCOVERY_RANGES), default='localhost',
                    help='ROS_AUTOMATIC_DISCOVERY_RANGE (default localhost)')
 
 
 def register(sub):
-    """Add topic, param, record."""
+    """Add topic, param."""
     topic = sub.add_parser('topic', help='list, echo or time the topics of a running graph')
     verbs = topic.add_subparsers(dest='verb', metavar='VERB', required=True)
     p = verbs.add_parser('list', help='the topics with a publisher or subscriber')
@@ -42,7 +41,7 @@ def register(sub):
                    help=f'longest wait for discovery (default 5; done once the list has not '
                         f'changed for {STABLE_S:g} s)')
     p.add_argument('--json', action='store_true')
-    _graph_options(p)
+    graph_options(p)
     p.set_defaults(func=cmd_topic_list)
     p = verbs.add_parser('echo', help="print a topic's messages as YAML (or CSV)")
     p.add_argument('topic')
@@ -52,7 +51,7 @@ def register(sub):
     p.add_argument('--header', action='store_true', help='with --csv: a first line of fields')
     p.add_argument('--timeout', type=float, default=None, metavar='S',
                    help='exit 1 if nothing came within S seconds (default: wait)')
-    _graph_options(p)
+    graph_options(p)
     p.set_defaults(func=cmd_topic_echo)
     p = verbs.add_parser('hz', help='the receive rate of a topic')
     p.add_argument('topic')
@@ -61,7 +60,7 @@ def register(sub):
     p.add_argument('--duration', type=float, default=None, metavar='S',
                    help='stop after S seconds (default: until Ctrl-C)')
     p.add_argument('--json', action='store_true', help='at the end, the statistics as JSON')
-    _graph_options(p)
+    graph_options(p)
     p.set_defaults(func=cmd_topic_hz)
 
     param = sub.add_parser('param', help="list, get, set or dump a running node's parameters")
@@ -80,31 +79,8 @@ def register(sub):
                            help='write to FILE (default: stdout)')
         if verb in ('list', 'get'):
             p.add_argument('--json', action='store_true')
-        _graph_options(p)
+        graph_options(p)
         p.set_defaults(func=cmd_param)
-
-    p = sub.add_parser('record', help='record topics of a running graph into a bag, like '
-                                      '`ros2 bag record`')
-    p.add_argument('topics', nargs='*', metavar='TOPIC', help='topics to record')
-    p.add_argument('--topics', dest='more_topics', nargs='+', default=[], metavar='TOPIC',
-                   help='topics to record (as the positional ones)')
-    p.add_argument('-a', '--all', action='store_true', help='every topic (but /rosout)')
-    p.add_argument('-e', '--regex', metavar='RE', help='topics whose full name matches RE')
-    p.add_argument('-x', '--exclude-regex', metavar='RE', help='not the topics matching RE')
-    p.add_argument('--exclude-topics', nargs='+', default=[], metavar='TOPIC',
-                   help='not these topics')
-    p.add_argument('-o', '--output', metavar='DIR',
-                   help='bag directory (default bags/<date>_<time>); must not hold a bag')
-    p.add_argument('-b', '--max-bag-size', type=int, default=0, metavar='BYTES',
-                   help='split into files of at most BYTES (default 0: no split)')
-    p.add_argument('-d', '--max-bag-duration', type=float, default=0.0, metavar='S',
-                   help='split into files of at most S seconds (default 0: no split)')
-    p.add_argument('--compression', choices=('none', 'zstd', 'lz4'), default='none',
-                   help='MCAP chunk compression (default none)')
-    p.add_argument('--use-sim-time', action='store_true',
-                   help='log times from /clock (a graph in sim time or lock-step)')
-    _graph_options(p)
-    p.set_defaults(func=cmd_record)
 
 
 # -- a client node ------------------------------------------------------------------------------
@@ -351,62 +327,4 @@ def cmd_param(args):
         with open(temp, 'w') as f:
             f.write(text)
     print(f'param dump: {args.output}')
-    return 0
-
-
-# -- record --------------------------------------------------------------------------------------
-def record_selection(args):
-    """(include regex, exclude regex) of the topic options, as the recorder's parameters."""
-    named = list(args.topics) + list(args.more_topics)
-    for option, value in (('--regex', args.regex), ('--exclude-regex', args.exclude_regex)):
-        if value:
-            try:
-                re.compile(value)
-            except re.error as exc:
-                raise UserError(f'{option} {value!r}: not a regular expression ({exc})') from None
-    if not (args.all or named or args.regex):
-        raise UserError('say what to record: TOPIC..., --all or --regex RE (as ros2 bag record)')
-    if args.all:
-        include = '.*'
-    else:
-        include = '|'.join([re.escape(t) for t in named] + ([args.regex] if args.regex else []))
-    excludes = [re.escape(t) for t in args.exclude_topics]
-    if args.exclude_regex:
-        excludes.append(args.exclude_regex)
-    return include, '|'.join(excludes)
-
-
-def cmd_record(args):
-    """`record`: the recorder node in this process until Ctrl-C; its bag is then complete."""
-    import os
-    from pathlib import Path
-    include, exclude = record_selection(args)
-    if args.max_bag_size < 0 or args.max_bag_duration < 0:
-        raise UserError('--max-bag-size / --max-bag-duration: must be >= 0 (0 = no splitting)')
-    from thermal_mgmt.nodes import recorder
-    bag_dir = args.output or recorder.default_bag_dir()
-    if Path(bag_dir, 'metadata.yaml').exists() or any(Path(bag_dir).glob('*.mcap')):
-        raise UserError(f'--output {bag_dir}: already holds a bag; choose a new directory')
-    if args.domain_id is not None:
-        os.environ['ROS_DOMAIN_ID'] = str(args.domain_id)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY_RANGES[args.discovery]
-    from rclpy.parameter import Parameter
-
-    from thermal_mgmt.nodes import runtime
-    # parameters as values, not `-p NAME:=TEXT`: a regex is no YAML (`[ab]` would be a list)
-    overrides = [Parameter('bag_dir', value=str(bag_dir)),
-                 Parameter('include_regex', value=include),
-                 Parameter('exclude_regex', value=exclude),
-                 Parameter('compression', value=args.compression),
-                 Parameter('max_bag_size', value=int(args.max_bag_size)),
-                 Parameter('max_bag_duration_s', value=float(args.max_bag_duration)),
-                 Parameter('use_sim_time', value=bool(args.use_sim_time))]
-    code = runtime.run_node(lambda: recorder.RecorderNode(parameter_overrides=overrides),
-                            ['thermal-mgmt'])
-    if code:
-        return code
-    from thermal_mgmt.bag import open_bag
-    with open_bag(bag_dir) as bag:
-        print(f'recorded {bag.message_count} messages on {len(bag.topics())} topics into '
-              f'{bag_dir} ({len(bag.files)} file(s))')
     return 0
