@@ -16,6 +16,7 @@ from conftest import REPO, cli_command, wait_for_line
 from thermal_mgmt import topics
 from thermal_mgmt.bag import open_bag
 from thermal_mgmt.cli.record import record_selection
+from thermal_mgmt.cli.ros import DISCOVERY_S
 
 SAMPLE = REPO / 'bags' / 'sample_lap'
 HEAD = topics.HEAD_TEMPERATURE
@@ -29,8 +30,12 @@ def _cli(*args, timeout=60):
 
 @pytest.fixture
 def playing(spawned):
-    """The sample bag on a loop at its recorded rate (until the test ends)."""
-    proc = spawned.start(cli_command('play', SAMPLE, '--loop', '--quiet', '--nice', '0'))
+    """The sample bag on a loop at its recorded rate (until the test ends), once it publishes."""
+    proc = spawned.start(cli_command('play', SAMPLE, '--loop', '--quiet', '--nice', '0'),
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 90
+    while _cli('topic', 'echo', HEAD, '--once', '--timeout', '5').returncode != 0:
+        assert proc.poll() is None and time.monotonic() < deadline, 'the player does not play'
     return proc
 
 
@@ -80,8 +85,8 @@ def test_topic_echo_of_nothing_is_one_line():
     result = _cli('topic', 'echo', '/no/such/topic', '--timeout', '1')
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
-        'thermal-mgmt topic: error: /no/such/topic: no publisher within 1 s (see '
-        '`thermal-mgmt topic list`)']
+        f'thermal-mgmt topic: error: /no/such/topic: no publisher within {DISCOVERY_S:g} s '
+        '(see `thermal-mgmt topic list`)']
 
 
 @pytest.fixture

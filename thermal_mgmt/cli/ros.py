@@ -50,7 +50,8 @@ def register(sub):
                    help='one line of comma-separated values per message')
     p.add_argument('--header', action='store_true', help='with --csv: a first line of fields')
     p.add_argument('--timeout', type=float, default=None, metavar='S',
-                   help='exit 1 if nothing came within S seconds (default: wait)')
+                   help='exit 1 if nothing came within S seconds of finding the topic '
+                        '(default: wait)')
     graph_options(p)
     p.set_defaults(func=cmd_topic_echo)
     p = verbs.add_parser('hz', help='the receive rate of a topic')
@@ -176,7 +177,8 @@ def _message_class(type_name):
 def cmd_topic_echo(args):
     """`topic echo`: YAML documents separated by `---`, or CSV lines."""
     with _Session(args) as s:
-        type_name, infos = s.publishers(args.topic, args.timeout or DISCOVERY_S)
+        # discovery first (seconds on a loaded machine); --timeout counts from then
+        type_name, infos = s.publishers(args.topic, DISCOVERY_S)
         got = []
         s.node.create_subscription(_message_class(type_name), args.topic, got.append,
                                    _echo_qos(infos))
