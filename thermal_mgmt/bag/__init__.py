@@ -7,6 +7,7 @@ Modules: `writer` (BagWriter), `reader` (open_bag, Bag, BagMessage), `recover` (
 from thermal_mgmt.bag.errors import (
                                      BagError,
                                      BagNotFoundError,
+                                     DamagedBagError,
                                      NotMcapError,
                                      TruncatedBagError,
                                      UnknownTypeError,
@@ -15,5 +16,6 @@ from thermal_mgmt.bag.reader import Bag, BagMessage, open_bag
 from thermal_mgmt.bag.recover import RecoverResult, recover_bag
 from thermal_mgmt.bag.writer import BagWriter
 
-__all__ = ['Bag', 'BagError', 'BagMessage', 'BagNotFoundError', 'BagWriter', 'NotMcapError',
-           'RecoverResult', 'TruncatedBagError', 'UnknownTypeError', 'open_bag', 'recover_bag']
+__all__ = ['Bag', 'BagError', 'BagMessage', 'BagNotFoundError', 'BagWriter', 'DamagedBagError',
+           'NotMcapError', 'RecoverResult', 'TruncatedBagError', 'UnknownTypeError', 'open_bag',
+           'recover_bag']

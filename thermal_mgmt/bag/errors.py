@@ -18,5 +18,9 @@ class TruncatedBagError(BagError):
     """The MCAP file has no footer (writer killed); `thermal-mgmt bag recover` repairs it."""
 
 
+class DamagedBagError(BagError):
+    """A chunk, record or message of the file does not decode (CRC, compression, CDR)."""
+
+
 class UnknownTypeError(BagError):
     """A message type whose definition or Python class is not installed."""

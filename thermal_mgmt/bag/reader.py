@@ -7,21 +7,33 @@
 
 A file without footer (writer killed) raises TruncatedBagError: run `thermal-mgmt bag recover`.
 Topics of types not installed here are listed; only decoding them raises UnknownTypeError.
+Damage is found, not read as data: chunk CRCs are checked, and a chunk, record or message that
+does not decode raises DamagedBagError naming the file (and the topic and time of a message).
 """
 import collections
 import json
 from pathlib import Path
 
 import yaml
-from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from rclpy.serialization import deserialize_message
 
 from thermal_mgmt.bag import metadata as md
 from thermal_mgmt.bag import msgdefs, qos
-from thermal_mgmt.bag.errors import BagError, BagNotFoundError, NotMcapError, TruncatedBagError
+from thermal_mgmt.bag.errors import (
+    BagError,
+    BagNotFoundError,
+    DamagedBagError,
+    NotMcapError,
+    TruncatedBagError,
+)
 
 MAGIC = b'\x89MCAP0\r\n'
+# A damaged file makes the MCAP library fail in whichever layer meets the damage first: a CRC
+# or record check (McapError), the decompressor (zstd, lz4), a length read past the data
+# (struct, EOF, IndexError), an id no record declared (KeyError), a nonsense size (MemoryError,
+# OverflowError). Each of them means "this file is damaged here", never a bug of the caller.
+DAMAGE_ERRORS = Exception
 
 BagMessage = collections.namedtuple(
     'BagMessage', 'topic type log_time_ns publish_time_ns data')
@@ -78,7 +90,7 @@ class Bag:
             check_mcap_file(file)
         self._streams = [open(f, 'rb') for f in self.files]
         try:
-            self._readers = [SeekingReader(s) for s in self._streams]
+            self._readers = [SeekingReader(s, validate_crcs=True) for s in self._streams]
             self._summaries = [self._summary(r, f) for r, f in zip(self._readers, self.files)]
         except BaseException:
             self.close()
@@ -89,9 +101,9 @@ class Bag:
     def _summary(reader, file):
         try:
             summary = reader.get_summary()
-        except (McapError, EOFError, ValueError) as exc:
-            raise TruncatedBagError(f'{file} has an unreadable summary ({exc}); repair it with '
-                                    f'`thermal-mgmt bag recover {file}`') from None
+        except DAMAGE_ERRORS as exc:
+            raise TruncatedBagError(f'{file} has an unreadable summary ({_describe(exc)}); '
+                                    f'repair it with `thermal-mgmt bag recover {file}`') from None
         if summary is None:
             raise TruncatedBagError(f'{file} has no summary; repair it with '
                                     f'`thermal-mgmt bag recover {file}`')
@@ -174,19 +186,37 @@ class Bag:
         receive order, and several times faster to read (no merge of the chunks by time).
         """
         wanted = None if topics is None else list(topics)
-        for reader, summary, file in zip(self._readers, self._summaries, self.files):
-            try:
-                for schema, channel, message in reader.iter_messages(
-                        topics=wanted, log_time_order=log_time_order):
-                    yield BagMessage(channel.topic, schema.name if schema else '',
-                                     message.log_time, message.publish_time, message.data)
-            except (McapError, EOFError, ValueError) as exc:
-                raise BagError(f'{file}: unreadable message data ({exc})') from None
+        for reader, file in zip(self._readers, self.files):
+            records = reader.iter_messages(topics=wanted, log_time_order=log_time_order)
+            last_ns = None
+            while True:
+                # only the library's reading is guarded: what the caller does with a message
+                # raises in the caller, not here
+                try:
+                    schema, channel, message = next(records)
+                except StopIteration:
+                    break
+                except DAMAGE_ERRORS as exc:
+                    after = '' if last_ns is None else f' after log time {last_ns / 1e9:.3f} s'
+                    raise DamagedBagError(f'{file} is damaged{after} ({_describe(exc)}); '
+                                   f'`thermal-mgmt bag recover` keeps what precedes the '
+                                   f'damage') from None
+                last_ns = message.log_time
+                yield BagMessage(channel.topic, schema.name if schema else '',
+                                 message.log_time, message.publish_time, message.data)
 
     def decoded(self, topics=None, log_time_order=True):
         """(BagMessage, rclpy message) pairs; UnknownTypeError for a type not installed here."""
         for m in self.messages(topics, log_time_order):
-            yield m, deserialize_message(m.data, msgdefs.message_class(m.type))
+            cls = msgdefs.message_class(m.type)
+            try:
+                msg = deserialize_message(m.data, cls)
+            except DAMAGE_ERRORS:
+                raise DamagedBagError(f'{self.path}: the {m.topic} message at log time '
+                               f'{m.log_time_ns / 1e9:.3f} s is damaged (not a valid {m.type}); '
+                               f'`thermal-mgmt bag recover` keeps what precedes the damage'
+                               ) from None
+            yield m, msg
 
     def close(self):
         """Close the files."""
@@ -198,6 +228,12 @@ class Bag:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _describe(exc):
+    """`Type: message` of a library error, on one line."""
+    text = ' '.join(str(exc).split())
+    return f'{type(exc).__name__}: {text}' if text else type(exc).__name__
 
 
 def open_bag(path):

@@ -1,26 +1,26 @@
-"""Repair a bag whose writer was killed: `recover_bag(path) -> RecoverResult`.
+"""Repair a bag whose writer was killed or whose file was damaged: `recover_bag(path)`.
 
-The MCAP file is read sequentially (mcap StreamReader) up to the first incomplete record; every
+The MCAP file is read sequentially (mcap StreamReader, chunk CRCs checked) up to the first
+incomplete or damaged record; every
 schema, channel, metadata record and message of complete chunks is rewritten through BagWriter
 into a temporary directory inside the bag, which then replaces the bag's file and metadata.yaml
 by rename. The original file is kept as `<file>.orig`; nothing is deleted. A split bag is
 repaired file by file (the killed writer's last file is the one without footer). A bag that is
-already complete only gets its metadata.yaml regenerated from the MCAP files.
+already complete (every chunk decodes) only gets its metadata.yaml regenerated from the MCAP
+files.
 """
 import dataclasses
 import os
 import shutil
-import struct
 from pathlib import Path
 
-from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 from thermal_mgmt.bag import metadata as md
 from thermal_mgmt.bag import qos
-from thermal_mgmt.bag.errors import BagError, TruncatedBagError
-from thermal_mgmt.bag.reader import bag_files, open_bag
+from thermal_mgmt.bag.errors import BagError, DamagedBagError, TruncatedBagError
+from thermal_mgmt.bag.reader import DAMAGE_ERRORS, bag_files, open_bag
 from thermal_mgmt.bag.writer import BagWriter
 
 BACKUP_SUFFIX = '.orig'
@@ -52,8 +52,8 @@ def _salvage(file):
                     messages.append(record)
                 elif isinstance(record, Metadata) and record.name != 'rosbag2':
                     extra_metadata.append(record)
-    except (McapError, EOFError, ValueError, struct.error) as exc:
-        stopped_at = f'{type(exc).__name__}: {exc}'
+    except DAMAGE_ERRORS as exc:
+        stopped_at = ' '.join(f'{type(exc).__name__}: {exc}'.split())
     return schemas, channels, extra_metadata, messages, stopped_at
 
 
@@ -99,10 +99,13 @@ def _regenerate_metadata(bag_dir, files):
 
 
 def _complete(file):
+    """True if the file has its summary and every chunk decodes."""
     try:
-        with open_bag(file):
+        with open_bag(file) as bag:
+            for _ in bag.messages(log_time_order=False):
+                pass
             return True
-    except TruncatedBagError:
+    except (TruncatedBagError, DamagedBagError):
         return False
 
 
