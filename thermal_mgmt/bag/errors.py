@@ -22,5 +22,9 @@ class DamagedBagError(BagError):
     """A chunk, record or message of the file does not decode (CRC, compression, CDR)."""
 
 
+class BagWriteError(BagError):
+    """Writing the bag failed (a full disk): recording stopped, the bag closed as it was."""
+
+
 class UnknownTypeError(BagError):
     """A message type whose definition or Python class is not installed."""

@@ -21,7 +21,7 @@ from thermal_mgmt.bag import metadata as md
 from thermal_mgmt.bag import qos
 from thermal_mgmt.bag.errors import BagError, DamagedBagError, TruncatedBagError
 from thermal_mgmt.bag.reader import DAMAGE_ERRORS, bag_files, open_bag
-from thermal_mgmt.bag.writer import BagWriter
+from thermal_mgmt.bag.writer import RESERVE_FILE, BagWriter, write_metadata_from_files
 
 BACKUP_SUFFIX = '.orig'
 _TMP_DIR = '.recover.tmp'
@@ -84,18 +84,7 @@ def _rewrite(file, tmp_dir):
 def _regenerate_metadata(bag_dir, files):
     """metadata.yaml from the (complete) files; custom data of an old metadata.yaml is kept."""
     old = md.read_metadata_file(bag_dir) or {}
-    infos, topics = [], {}
-    for file in files:
-        with open_bag(file) as bag:
-            infos.append(md.FileInfo(file.name, bag.start_ns, bag.end_ns, bag.message_count))
-            for t in bag.topics():
-                if t.name in topics:
-                    topics[t.name].message_count += t.message_count
-                else:
-                    topics[t.name] = t
-    md.write_metadata_file(bag_dir, md.build_metadata(infos, list(topics.values()),
-                                                      old.get('custom_data')))
-    return sum(f.message_count for f in infos)
+    return write_metadata_from_files(bag_dir, files, old.get('custom_data'))
 
 
 def _complete(file):
@@ -122,6 +111,7 @@ def recover_bag(path):
         if not _complete(file):
             result = _recover_file(bag_dir, file)
     count = _regenerate_metadata(bag_dir, files)
+    (bag_dir / RESERVE_FILE).unlink(missing_ok=True)   # a killed writer's disk reserve
     return result or RecoverResult(files[-1], count, None)
 
 

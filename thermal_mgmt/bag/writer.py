@@ -15,8 +15,17 @@ the next write or `flush_if_due()`, which a recorder calls from a timer), so a S
 most that much wall time. Closing a file writes its `rosbag2` metadata record, summary and
 footer; `close()` also writes `metadata.yaml`; a killed writer leaves its open file without
 footer and no metadata.yaml (see `recover`).
+
+A write that fails (a full disk, an I/O error) ends the recording, not the bag: the writer keeps
+RESERVE_BYTES of disk in a reserve file beside the bag and frees it then, cuts the open file
+after its last complete chunk, appends the summary and footer there (`seal`) and writes
+metadata.yaml, so the bag opens in every reader with every message written before the failure;
+the write raises BagWriteError (one line: the file, the cause, what was kept), as does every
+later write.
 """
 import dataclasses
+import errno
+import os
 import time
 from pathlib import Path
 
@@ -26,7 +35,9 @@ from rclpy.serialization import serialize_message
 
 from thermal_mgmt.bag import metadata as md
 from thermal_mgmt.bag import msgdefs, qos
-from thermal_mgmt.bag.errors import BagError
+from thermal_mgmt.bag.errors import BagError, BagWriteError
+from thermal_mgmt.bag.reader import open_bag
+from thermal_mgmt.bag.seal import seal
 
 PROFILE = 'ros2'
 LIBRARY = f'thermal_mgmt.bag (rosbag2_storage_mcap layout); mcap-python {mcap.__version__}'
@@ -35,11 +46,30 @@ DEFAULT_CHUNK_SIZE = 1024 * 1024
 # bytes a message adds to a file besides its data: its record (opcode, length, channel, sequence,
 # two times: 31) and its entry in the chunk's message index (time, offset: 16)
 _MESSAGE_OVERHEAD = 47
+# disk kept free for closing a bag whose disk fills: the summary (schemas, channels, ~70 bytes
+# per chunk: 1 MiB chunks of a day's recording) and metadata.yaml (~1 kB per topic)
+RESERVE_BYTES = 512 * 1024
+RESERVE_FILE = '.reserve'
 
 
 def bag_file_name(bag_dir, index=0):
     """`<name>_<index>.mcap`, the storage file names rosbag2 derives from its directory."""
     return f'{Path(bag_dir).resolve().name}_{index}.mcap'
+
+
+def write_metadata_from_files(bag_dir, files, custom_data=None):
+    """metadata.yaml of `bag_dir` read from its complete MCAP `files`; the message count."""
+    infos, topics = [], {}
+    for path in files:
+        with open_bag(path) as bag:
+            infos.append(md.FileInfo(path.name, bag.start_ns, bag.end_ns, bag.message_count))
+            for t in bag.topics():
+                if t.name in topics:
+                    topics[t.name].message_count += t.message_count
+                else:
+                    topics[t.name] = t
+    md.write_metadata_file(bag_dir, md.build_metadata(infos, list(topics.values()), custom_data))
+    return sum(f.message_count for f in infos)
 
 
 class _FileStats:
@@ -96,7 +126,56 @@ class BagWriter:
         self._pending_since = None  # monotonic time of the oldest unflushed write
         self._unflushed_bytes = 0
         self._closed = False
-        self._open_file(first)
+        self.failure = None     # the BagWriteError's text once a write failed
+        self._reserve = self.bag_dir / RESERVE_FILE
+        self._guarded(self._make_reserve)
+        self._guarded(self._open_file, first)
+
+    def _make_reserve(self):
+        with open(self._reserve, 'wb') as f:
+            try:
+                os.posix_fallocate(f.fileno(), 0, RESERVE_BYTES)
+            except OSError as exc:
+                if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL):
+                    raise
+                f.write(bytes(RESERVE_BYTES))   # a file system without fallocate
+
+    def _guarded(self, action, *args):
+        """Run a step that writes to disk; an OSError ends the recording (see module doc)."""
+        if self.failure is not None:
+            raise BagWriteError(self.failure)
+        try:
+            return action(*args)
+        except OSError as exc:
+            self._fail(exc)
+
+    def _fail(self, exc):
+        """Seal the open file where the last complete chunk ends; raise BagWriteError."""
+        cause = exc.strerror or str(exc)
+        self._reserve.unlink(missing_ok=True)
+        self._closed = True
+        if not self._files:
+            self.failure = f'{self.bag_dir}: {cause}: nothing could be recorded'
+            raise BagWriteError(self.failure) from None
+        try:
+            self._stream.close()   # flushing what is buffered fails again: the seal cuts it
+        except (OSError, AttributeError):
+            pass
+        try:
+            sealed = seal(self.path)
+            self._write_metadata_from_files()
+        except OSError as again:
+            self.failure = (f'{self.path}: {cause}; the file could not be closed either '
+                            f'({again.strerror or again}): `thermal-mgmt bag recover` it '
+                            f'where there is room')
+        else:
+            self.failure = (f'{self.path}: {cause}: recording stopped; the bag is closed with '
+                            f'the {sealed.message_count} messages written before (log time up '
+                            f'to {sealed.end_ns / 1e9:.3f} s)')
+        raise BagWriteError(self.failure) from None
+
+    def _write_metadata_from_files(self):
+        write_metadata_from_files(self.bag_dir, self.files, self.custom_data)
 
     def _open_file(self, path):
         self.path = path
@@ -185,7 +264,7 @@ class BagWriter:
         self._channel_args[name] = (type_name, {
             'offered_qos_profiles': qos.dump_profiles(info.offered_qos_profiles),
             'topic_type_hash': type_hash})
-        self._register_channel(name)
+        self._guarded(self._register_channel, name)
         self._mark_pending()
         return self._channels[name]
 
@@ -194,7 +273,7 @@ class BagWriter:
         if name == 'rosbag2':
             raise BagError('the rosbag2 metadata record is written by close()')
         self._extra_metadata.append((name, dict(data)))
-        self._writer.add_metadata(name, dict(data))
+        self._guarded(self._writer.add_metadata, name, dict(data))
 
     def write(self, topic, data, log_time_ns, publish_time_ns=None):
         """Write one serialized message; publish time defaults to the log time."""
@@ -202,16 +281,20 @@ class BagWriter:
             raise BagError(f'topic {topic} was not added to {self.path}')
         data = bytes(data)
         if self._split_due(log_time_ns, len(data)):
-            self._split()
+            self._guarded(self._split)
         publish_time_ns = log_time_ns if publish_time_ns is None else publish_time_ns
-        self._writer.add_message(channel_id=self._channels[topic], log_time=log_time_ns,
-                                 data=data, publish_time=publish_time_ns)
+        self._guarded(self._add_message, self._channels[topic], log_time_ns, data,
+                      publish_time_ns)
         self._unflushed_bytes += len(data) + _MESSAGE_OVERHEAD
         self._topics[topic].message_count += 1
         self._files[-1].add(topic, log_time_ns)
         self._count += 1
         self._mark_pending()
         self.flush_if_due()
+
+    def _add_message(self, channel_id, log_time_ns, data, publish_time_ns):
+        self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=data,
+                                 publish_time=publish_time_ns)
 
     def write_message(self, topic, msg, log_time_ns, publish_time_ns=None):
         """Serialize a ROS message (CDR) and write it."""
@@ -229,7 +312,7 @@ class BagWriter:
 
     def flush(self):
         """Write out the open chunk and flush the file (survives a kill, not a power cut)."""
-        self._writer.flush()
+        self._guarded(self._writer.flush)
         self._pending_since = None
         self._unflushed_bytes = 0
 
@@ -239,12 +322,23 @@ class BagWriter:
                                  self.custom_data)
 
     def close(self):
-        """Finish the open MCAP file (metadata record, summary, footer), write metadata.yaml."""
+        """Finish the open MCAP file (metadata record, summary, footer), write metadata.yaml.
+
+        After a failed write the file is closed already: only metadata.yaml is written again
+        (with the custom data set since), if there is room.
+        """
+        if self.failure is not None:
+            try:
+                self._write_metadata_from_files()
+            except OSError:
+                pass   # the one written at the failure stays
+            return
         if self._closed:
             return
         self._closed = True
-        self._finish_file()
-        md.write_metadata_file(self.bag_dir, self.metadata())
+        self._guarded(self._finish_file)
+        self._guarded(md.write_metadata_file, self.bag_dir, self.metadata())
+        self._reserve.unlink(missing_ok=True)
 
     def __enter__(self):
         return self

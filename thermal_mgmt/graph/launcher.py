@@ -125,6 +125,14 @@ class GraphRun:
             self.processes.spawn('foxglove_server', server_command(
                 o.foxglove_port, o.foxglove_host, self.plan.sim_time), env)
 
+    def recording_failure(self):
+        """The in-process recorder's failed write (a full disk: the bag closed itself), or None."""
+        for node in self.in_process:
+            failure = getattr(node, 'recording_failure', None)
+            if failure:
+                return failure
+        return None
+
     def create_in_process(self):
         """The layout's nodes of this process (every node with `--processes single`)."""
         from thermal_mgmt.graph.container import create_nodes
@@ -184,6 +192,9 @@ def run_graph(opts):
         gc.freeze()
 
         def check_children():
+            failure = run.recording_failure()
+            if failure and not any(c.get('node') == RECORDER_NODE for c in crashed):
+                crashed.append({'node': RECORDER_NODE, 'error': failure})
             for name, code in run.processes.poll_exited():
                 crashed.append({'node': name, 'exit_code': code,
                                 't_s': round(time.monotonic() - t0, 3),
@@ -201,8 +212,9 @@ def run_graph(opts):
                 raise UserError(f'the graph did not come up within {opts.discovery_timeout_s} s '
                                 f'(waiting for {missing}); node logs: {workdir}/logs')
             if any(set(c['node'].split('+')) & set(ESSENTIAL_NODES) for c in crashed):
-                raise UserError(f'node {crashed[0]["node"]} failed at start-up: '
-                                f'{crashed[0]["log_tail"]}')
+                first = crashed[0]
+                raise UserError(f'node {first["node"]} failed at start-up: '
+                                f'{first.get("error") or first.get("log_tail")}')
         settle = time.monotonic() + 0.3
         while time.monotonic() < settle:
             executor.spin_once(timeout_sec=0.02)
@@ -238,6 +250,8 @@ def run_graph(opts):
             check_children()
             if line.due(now):
                 line.update(_progress_text(plan, monitor.step, now - t_start))
+            if run.recording_failure():
+                break   # no bag, no run: the graph stops at once (the recorder said why)
             if monitor.step != last_step:
                 last_step, last_progress = monitor.step, time.monotonic()
             elif time.monotonic() - last_progress > opts.stall_timeout_s:
@@ -249,8 +263,9 @@ def run_graph(opts):
         line.finish()
         drain = time.monotonic() + 0.5
         catch_up = time.monotonic() + RECORDER_CATCH_UP_S
-        while time.monotonic() < drain or (monitor.recorder_behind()
-                                           and time.monotonic() < catch_up):
+        while not run.recording_failure() and (
+                time.monotonic() < drain
+                or (monitor.recorder_behind() and time.monotonic() < catch_up)):
             executor.spin_once(timeout_sec=0.02)
             check_children()
         stats = monitor.statistics()
@@ -273,7 +288,8 @@ def run_graph(opts):
     wall = time.monotonic() - t0
     run_s = (t_end - t_start) if (t_start and t_end) else 0.0
     metrics, info = {}, dict(plan.info)
-    if plan.records and not interrupted and Path(plan.bag_dir).exists() \
+    recorded = not any(c.get('node') == RECORDER_NODE and 'error' in c for c in crashed)
+    if plan.records and not interrupted and recorded and Path(plan.bag_dir).exists() \
             and plan.steps >= plan.steps_per_lap:
         from thermal_mgmt import analysis
         try:

@@ -66,7 +66,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
 from thermal_mgmt.bag import qos
-from thermal_mgmt.bag.errors import UnknownTypeError
+from thermal_mgmt.bag.errors import BagWriteError, UnknownTypeError
 from thermal_mgmt.bag.metadata import MESSAGES_LOST_KEY
 from thermal_mgmt.bag.msgdefs import message_class
 from thermal_mgmt.bag.writer import BagWriter
@@ -139,6 +139,7 @@ class RecorderNode(TypedParameters, Node):
             self.bag_dir, compression=COMPRESSION[compression],
             max_bag_size=self.get_parameter('max_bag_size').value,
             max_bag_duration_s=float(self.get_parameter('max_bag_duration_s').value))
+        self.recording_failure = None   # BagWriteError text: the bag closed itself (disk full)
         self._recorded = {}
         self._lost_events = {}  # topic -> message-lost event handle (None: not supported)
         self._lost = {}         # topic -> messages lost so far
@@ -183,8 +184,17 @@ class RecorderNode(TypedParameters, Node):
             self._ready_pub.publish(String(data=json.dumps(matched)))
 
     def _on_flush_timer(self):
-        self.writer.flush_if_due()
+        if self.recording_failure is None:
+            try:
+                self.writer.flush_if_due()
+            except BagWriteError as exc:
+                self._stop_recording(exc)
         self.count_losses()
+
+    def _stop_recording(self, exc):
+        """A write failed: the writer closed the bag with what it had; one line, no more."""
+        self.recording_failure = str(exc)
+        self.get_logger().error(str(exc))
 
     def _watch_losses(self, name, sub):
         try:
@@ -225,6 +235,8 @@ class RecorderNode(TypedParameters, Node):
 
     def discover(self):
         """Subscribe to every new wanted topic that has a publisher."""
+        if self.recording_failure is not None:
+            return
         added = []
         for name, types in self.get_topic_names_and_types():
             if not self._wanted(name):
@@ -243,6 +255,9 @@ class RecorderNode(TypedParameters, Node):
         try:
             msg_class = message_class(type_name)
             self.writer.add_topic(name, type_name, [qos.profile_to_dict(p) for p in offered])
+        except BagWriteError as exc:
+            self._stop_recording(exc)
+            return False
         except UnknownTypeError as exc:
             self._skipped.add(name)
             self.get_logger().warning(f'not recording {name}: {exc}')
@@ -265,9 +280,16 @@ class RecorderNode(TypedParameters, Node):
                     break
                 data, info = item
                 taken.append((info['received_timestamp'], info['source_timestamp'], name, data))
-        if not taken:
-            return
+        if not taken or self.recording_failure is not None:
+            return   # after a failed write: taken (the queues must not grow) and dropped
         taken.sort(key=itemgetter(0))
+        try:
+            self._write(taken)
+        except BagWriteError as exc:
+            self._stop_recording(exc)
+
+    def _write(self, taken):
+        """Write the taken messages in receive order, with their log and publish times."""
         write = self.writer.write
         for received_ns, source_ns, name, data in taken:
             if not self._sim_time:
