@@ -154,6 +154,29 @@ def read_yaml(path, what, kind=dict):
     return data
 
 
+def check_graph_config(data, path):
+    """Each section of a node params-file is `NODE: {ros__parameters: {...}}` (else one line)."""
+    for node, section in data.items():
+        extra = sorted(map(str, section)) if isinstance(section, dict) else []
+        extra = [key for key in extra if key != 'ros__parameters']
+        if extra:
+            raise UserError(f'{path}: {node}: unexpected key "{extra[0]}" (a node\'s section '
+                            f'holds only "ros__parameters:", the ROS 2 params-file format)')
+        if not (isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict)):
+            raise UserError(f'{path}: {node}: must hold "ros__parameters:", a mapping of the '
+                            f'node\'s parameters (the ROS 2 params-file format)')
+    return data
+
+
+def _nested(mapping, keys, default):
+    """mapping[k1][k2]... or `default` where a level is missing or not a mapping."""
+    for key in keys:
+        if not isinstance(mapping, dict) or key not in mapping:
+            return default
+        mapping = mapping[key]
+    return mapping
+
+
 def _default_bag_dir():
     return str(Path('bags') / time.strftime('run_%Y-%m-%d_%H-%M-%S'))
 
@@ -249,13 +272,16 @@ class GraphPlan:
             opts.target_coasting_k if opts.target_coasting_k is not None else self.target_k,
             '--target-coasting')
         graph_path = opts.graph_config or default_graph_config()
-        self.graph_cfg = read_yaml(graph_path, 'graph config') if Path(graph_path).exists() \
-            else {}
+        self.graph_cfg = check_graph_config(read_yaml(graph_path, 'graph config'), graph_path) \
+            if Path(graph_path).exists() else {}
         self.sim_time = bool(opts.lockstep or (opts.rate or 1.0) > 1.0)
-        self.anti_windup = opts.anti_windup or self._section('pid_controller').get(
-            'control', {}).get('pid', {}).get('anti_windup', c.pid.anti_windup)
-        if self.anti_windup not in mparams.ANTI_WINDUP_MODES:
-            raise UserError(f'anti_windup "{self.anti_windup}" '
+        self.anti_windup = opts.anti_windup or _nested(
+            self._section('pid_controller'), ('control', 'pid', 'anti_windup'),
+            c.pid.anti_windup)
+        if not isinstance(self.anti_windup, str) \
+                or self.anti_windup not in mparams.ANTI_WINDUP_MODES:
+            raise UserError(f'{graph_path}: pid_controller control.pid.anti_windup '
+                            f'"{self.anti_windup}" '
                             f'(allowed: {", ".join(mparams.ANTI_WINDUP_MODES)})')
         ahead = self._section('lap_player').get('lookahead_steps', LOOKAHEAD_STEPS)
         if opts.lockstep and not (isinstance(ahead, int) and ahead > 2 * LOCKSTEP_CLOCK_EVERY):
