@@ -24,7 +24,7 @@ from pathlib import Path
 
 import yaml
 
-from thermal_mgmt import paths, realtime
+from thermal_mgmt import paths, realtime, topics
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.graph import supervisor
 from thermal_mgmt.graph.plan import (
@@ -34,6 +34,7 @@ from thermal_mgmt.graph.plan import (
     GraphPlan,
     RunOptions,  # noqa: F401 - with run_graph, the public API
 )
+from thermal_mgmt.graph.split import FLOW_LOST_PERIODS, GATE_NODE
 from thermal_mgmt.progress import ProgressLine
 
 # the discovery profile (config/fastdds.xml) unless the user has one
@@ -192,6 +193,24 @@ def run_graph(opts):
         gc.freeze()
 
         def check_children():
+            plant = monitor.status.get(GATE_NODE)
+            if plant and plant[2].get('pump_lost') == 'True' \
+                    and not any(c.get('node') == 'pump_actuator' for c in crashed):
+                crashed.append({'node': 'pump_actuator', 'lost_at_step': monitor.step,
+                                'error': f'no {topics.PUMP_FLOW} for {FLOW_LOST_PERIODS} '
+                                         f'periods (its host lost?): the plant steps with the '
+                                         f'pump\'s fail-safe flow'})
+                say(f'the pump is lost at step {monitor.step}: no {topics.PUMP_FLOW} for '
+                    f'{FLOW_LOST_PERIODS} periods; the plant steps with the pump\'s fail-safe '
+                    f'flow (Ctrl-C ends the run)')
+            pump = monitor.status.get('pump_actuator')
+            if pump and pump[2].get('fail_safe') == 'True' \
+                    and not any(c.get('node') == 'pump_actuator' for c in crashed):
+                crashed.append({'node': 'pump_actuator', 'fail_safe_at_step': monitor.step,
+                                'error': 'no flow command within its timeout: fail-safe, '
+                                         'full flow (the controllers\' host lost?)'})
+                say('the pump went fail-safe (no flow command within its timeout): full flow '
+                    '(Ctrl-C ends the run)')
             failure = run.recording_failure()
             if failure and not any(c.get('node') == RECORDER_NODE for c in crashed):
                 crashed.append({'node': RECORDER_NODE, 'error': failure})
@@ -274,6 +293,8 @@ def run_graph(opts):
     except KeyboardInterrupt:
         interrupted = True
         say('interrupted: stopping the graph')
+        if run.monitor is not None:
+            stats = run.monitor.statistics()   # what the nodes said last, faults included
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         try:
@@ -322,7 +343,6 @@ def _losses(bag_dir):
     /graph/ready is the start handshake (each node re-publishes its matched counts on a depth-1
     latched writer until the start): a report overwritten by a newer one is meant to be skipped.
     """
-    from thermal_mgmt import topics
     from thermal_mgmt.bag import open_bag
     with open_bag(bag_dir) as bag:
         lost = {t: n for t, n in bag.messages_lost.items() if t != topics.GRAPH_READY}

@@ -16,6 +16,10 @@ load (unless a node fails, which the watchdogs then handle). With `publish_clock
 /clock = k * dt before each step (every `clock_every_steps` steps: lock-step nodes do not need
 it). `steps` (0 = forever) ends the run; the plant then reports `done` on /diagnostics.
 
+At rate 1 a pump silent for `split.FLOW_LOST_PERIODS` periods (its host lost) is taken as lost
+(`split.FlowWatch`): the plant steps with the pump's fail-safe flow (its maximum), logs an error
+and publishes ERROR diagnostics at once (`pump_lost`, `pump_lost_events`), until answers return.
+
 At rate 1 its diagnostics carry the tick's period jitter, the steps closed without a fresh pump
 answer (`stale_flow_steps`) and its missed and late periods against the timer's own schedule
 (`periods.PeriodCounter`: the slot of each tick is the timer's, so a tick that rcl skipped is a
@@ -40,6 +44,7 @@ from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64
 
 from thermal_mgmt import topics
+from thermal_mgmt.graph.split import FlowWatch
 from thermal_mgmt.model.plant import make_plant
 from thermal_mgmt.nodes import common
 from thermal_mgmt.nodes.lap_player import declare_lap_parameters, declared_lap
@@ -122,6 +127,7 @@ class EnginePlant(common.GraphNode):
         # bench statistics
         self._tick_ns = []
         self.stale_steps = 0
+        self.flow_watch = FlowWatch(fail_safe_flow=self.config.pump.max_flow_kg_s)
         self._period_ns = int(round(self.dt / self.rate * 1e9))
         if self.answer_timeout_s <= 0:       # paced by the tick alone: every tick is a step
             self.count_periods(self.dt / self.rate)
@@ -179,14 +185,27 @@ class EnginePlant(common.GraphNode):
                 self.periods.observe(now + until_ns - self._period_ns, now)
         if not self._flow_new:
             self.stale_steps += 1
+        change = self.flow_watch.tick(self._flow_new) if self.answer_timeout_s <= 0 else None
         self._flow_new = False
         values = self.inputs.take()
         if values[FLOW] is None:
             values[FLOW] = self.config.initial_flow_kg_s
+        values[FLOW] = self.flow_watch.flow(values[FLOW])
+        if change:
+            self._report_pump(change)
         if values[SPEED] is None or values[LOAD] is None:
             self.stale_steps += 1
             return
         self._integrate(values)
+
+    def _report_pump(self, change):
+        if change == 'lost':
+            self.get_logger().error(
+                f'pump lost: no {topics.PUMP_FLOW} for {self.flow_watch.silent} periods; '
+                f'stepping with the fail-safe flow {self.flow_watch.fail_safe_flow:g} kg/s')
+        else:
+            self.get_logger().warning(f'pump back: {topics.PUMP_FLOW} answers again')
+        self.publish_diagnostics()
 
     @staticmethod
     def _frame(msg, frame_id):
@@ -253,9 +272,12 @@ class EnginePlant(common.GraphNode):
     def diagnostic_status(self):
         """Step, temperature, stale answers, tick jitter."""
         values = {'step': self.k, 'done': self.done, 'temperature_k': self.temperature_k,
-                  'stale_flow_steps': self.stale_steps}
+                  'stale_flow_steps': self.stale_steps, 'pump_lost': self.flow_watch.lost,
+                  'pump_lost_events': self.flow_watch.lost_count}
         values.update(self.jitter_stats())
         level = common.OK if not self.stale_steps else common.WARN
+        if self.flow_watch.lost:
+            level = common.ERROR
         return level, 'done' if self.done else ('running' if self.k else 'waiting'), values
 
 
