@@ -192,7 +192,9 @@ def run_graph(opts):
         gc.collect()   # as in every node process: the long-lived setup out of the cyclic GC
         gc.freeze()
 
-        def check_children():
+        # a lost side of a split graph; only while the run goes (before, the plant of another
+        # graph in the domain could be taken for ours)
+        def check_faults():
             plant = monitor.status.get(GATE_NODE)
             if plant and plant[2].get('pump_lost') == 'True' \
                     and not any(c.get('node') == 'pump_actuator' for c in crashed):
@@ -203,14 +205,20 @@ def run_graph(opts):
                 say(f'the pump is lost at step {monitor.step}: no {topics.PUMP_FLOW} for '
                     f'{FLOW_LOST_PERIODS} periods; the plant steps with the pump\'s fail-safe '
                     f'flow (Ctrl-C ends the run)')
+            # A pump's fail-safe in a whole graph is its own business (a start-up or a stall
+            # under load can trip it for a moment); on a launcher without the plant (a split
+            # graph) it means the other side went silent: the controllers' host lost.
             pump = monitor.status.get('pump_actuator')
-            if pump and pump[2].get('fail_safe') == 'True' \
+            if not plan.split.gives_start and monitor.step > 0 and pump \
+                    and pump[2].get('fail_safe') == 'True' \
                     and not any(c.get('node') == 'pump_actuator' for c in crashed):
                 crashed.append({'node': 'pump_actuator', 'fail_safe_at_step': monitor.step,
                                 'error': 'no flow command within its timeout: fail-safe, '
                                          'full flow (the controllers\' host lost?)'})
                 say('the pump went fail-safe (no flow command within its timeout): full flow '
                     '(Ctrl-C ends the run)')
+
+        def check_children():
             failure = run.recording_failure()
             if failure and not any(c.get('node') == RECORDER_NODE for c in crashed):
                 crashed.append({'node': RECORDER_NODE, 'error': failure})
@@ -267,6 +275,7 @@ def run_graph(opts):
                 continue
             next_poll = now + 0.05
             check_children()
+            check_faults()
             if line.due(now):
                 line.update(_progress_text(plan, monitor.step, now - t_start))
             if run.recording_failure():
