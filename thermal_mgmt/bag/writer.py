@@ -283,18 +283,19 @@ class BagWriter:
         if self._split_due(log_time_ns, len(data)):
             self._guarded(self._split)
         publish_time_ns = log_time_ns if publish_time_ns is None else publish_time_ns
-        self._guarded(self._add_message, self._channels[topic], log_time_ns, data,
-                      publish_time_ns)
+        if self.failure is not None:
+            raise BagWriteError(self.failure)
+        try:   # the hot path: no _guarded call per message
+            self._writer.add_message(channel_id=self._channels[topic], log_time=log_time_ns,
+                                     data=data, publish_time=publish_time_ns)
+        except OSError as exc:
+            self._fail(exc)
         self._unflushed_bytes += len(data) + _MESSAGE_OVERHEAD
         self._topics[topic].message_count += 1
         self._files[-1].add(topic, log_time_ns)
         self._count += 1
         self._mark_pending()
         self.flush_if_due()
-
-    def _add_message(self, channel_id, log_time_ns, data, publish_time_ns):
-        self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=data,
-                                 publish_time=publish_time_ns)
 
     def write_message(self, topic, msg, log_time_ns, publish_time_ns=None):
         """Serialize a ROS message (CDR) and write it."""

@@ -345,6 +345,10 @@ class GraphPlan:
                 raise UserError(f'unknown candidate "{name}" '
                                 f'(allowed: {", ".join(cands.CANDIDATES)})')
         fallback = self._section('controller_manager').get('fallback', 'mechanical')
+        if fallback not in cands.CANDIDATES:
+            raise UserError(f'{self.opts.graph_config or default_graph_config()}: '
+                            f'controller_manager fallback {fallback!r}: not a candidate '
+                            f'(allowed: {", ".join(cands.CANDIDATES)})')
         # the scheduled candidates run from the start: each tracks the applied command until
         # its switch, as in a live swap
         for needed in [self.initial_active, fallback] + [name for _, name in self.schedule]:
