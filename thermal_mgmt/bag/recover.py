@@ -1,27 +1,27 @@
-"""Repair a bag whose writer was killed: `recover_bag(path) -> RecoverResult`.
+"""Repair a bag whose writer was killed or whose file was damaged: `recover_bag(path)`.
 
-The MCAP file is read sequentially (mcap StreamReader) up to the first incomplete record; every
+The MCAP file is read sequentially (mcap StreamReader, chunk CRCs checked) up to the first
+incomplete or damaged record; every
 schema, channel, metadata record and message of complete chunks is rewritten through BagWriter
 into a temporary directory inside the bag, which then replaces the bag's file and metadata.yaml
 by rename. The original file is kept as `<file>.orig`; nothing is deleted. A split bag is
 repaired file by file (the killed writer's last file is the one without footer). A bag that is
-already complete only gets its metadata.yaml regenerated from the MCAP files.
+already complete (every chunk decodes) only gets its metadata.yaml regenerated from the MCAP
+files.
 """
 import dataclasses
 import os
 import shutil
-import struct
 from pathlib import Path
 
-from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 from thermal_mgmt.bag import metadata as md
 from thermal_mgmt.bag import qos
-from thermal_mgmt.bag.errors import BagError, TruncatedBagError
-from thermal_mgmt.bag.reader import bag_files, open_bag
-from thermal_mgmt.bag.writer import BagWriter
+from thermal_mgmt.bag.errors import BagError, DamagedBagError, TruncatedBagError
+from thermal_mgmt.bag.reader import DAMAGE_ERRORS, bag_files, open_bag
+from thermal_mgmt.bag.writer import RESERVE_FILE, BagWriter, write_metadata_from_files
 
 BACKUP_SUFFIX = '.orig'
 _TMP_DIR = '.recover.tmp'
@@ -52,8 +52,8 @@ def _salvage(file):
                     messages.append(record)
                 elif isinstance(record, Metadata) and record.name != 'rosbag2':
                     extra_metadata.append(record)
-    except (McapError, EOFError, ValueError, struct.error) as exc:
-        stopped_at = f'{type(exc).__name__}: {exc}'
+    except DAMAGE_ERRORS as exc:
+        stopped_at = ' '.join(f'{type(exc).__name__}: {exc}'.split())
     return schemas, channels, extra_metadata, messages, stopped_at
 
 
@@ -84,25 +84,17 @@ def _rewrite(file, tmp_dir):
 def _regenerate_metadata(bag_dir, files):
     """metadata.yaml from the (complete) files; custom data of an old metadata.yaml is kept."""
     old = md.read_metadata_file(bag_dir) or {}
-    infos, topics = [], {}
-    for file in files:
-        with open_bag(file) as bag:
-            infos.append(md.FileInfo(file.name, bag.start_ns, bag.end_ns, bag.message_count))
-            for t in bag.topics():
-                if t.name in topics:
-                    topics[t.name].message_count += t.message_count
-                else:
-                    topics[t.name] = t
-    md.write_metadata_file(bag_dir, md.build_metadata(infos, list(topics.values()),
-                                                      old.get('custom_data')))
-    return sum(f.message_count for f in infos)
+    return write_metadata_from_files(bag_dir, files, old.get('custom_data'))
 
 
 def _complete(file):
+    """True if the file has its summary and every chunk decodes."""
     try:
-        with open_bag(file):
+        with open_bag(file) as bag:
+            for _ in bag.messages(log_time_order=False):
+                pass
             return True
-    except TruncatedBagError:
+    except (TruncatedBagError, DamagedBagError):
         return False
 
 
@@ -119,6 +111,7 @@ def recover_bag(path):
         if not _complete(file):
             result = _recover_file(bag_dir, file)
     count = _regenerate_metadata(bag_dir, files)
+    (bag_dir / RESERVE_FILE).unlink(missing_ok=True)   # a killed writer's disk reserve
     return result or RecoverResult(files[-1], count, None)
 
 

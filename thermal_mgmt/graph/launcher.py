@@ -24,7 +24,7 @@ from pathlib import Path
 
 import yaml
 
-from thermal_mgmt import paths, realtime
+from thermal_mgmt import paths, realtime, topics
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.graph import supervisor
 from thermal_mgmt.graph.plan import (
@@ -34,6 +34,7 @@ from thermal_mgmt.graph.plan import (
     GraphPlan,
     RunOptions,  # noqa: F401 - with run_graph, the public API
 )
+from thermal_mgmt.graph.split import FLOW_LOST_PERIODS, GATE_NODE
 from thermal_mgmt.progress import ProgressLine
 
 # the discovery profile (config/fastdds.xml) unless the user has one
@@ -126,6 +127,14 @@ class GraphRun:
                 o.foxglove_port, o.foxglove_host, self.plan.sim_time,
                 read_only=o.foxglove_read_only), env)
 
+    def recording_failure(self):
+        """The in-process recorder's failed write (a full disk: the bag closed itself), or None."""
+        for node in self.in_process:
+            failure = getattr(node, 'recording_failure', None)
+            if failure:
+                return failure
+        return None
+
     def create_in_process(self):
         """The layout's nodes of this process (every node with `--processes single`)."""
         from thermal_mgmt.graph.container import create_nodes
@@ -184,7 +193,36 @@ def run_graph(opts):
         gc.collect()   # as in every node process: the long-lived setup out of the cyclic GC
         gc.freeze()
 
+        # a lost side of a split graph; only while the run goes (before, the plant of another
+        # graph in the domain could be taken for ours)
+        def check_faults():
+            plant = monitor.status.get(GATE_NODE)
+            if plant and plant[2].get('pump_lost') == 'True' \
+                    and not any(c.get('node') == 'pump_actuator' for c in crashed):
+                crashed.append({'node': 'pump_actuator', 'lost_at_step': monitor.step,
+                                'error': f'no {topics.PUMP_FLOW} for {FLOW_LOST_PERIODS} '
+                                         f'periods (its host lost?): the plant steps with the '
+                                         f'pump\'s fail-safe flow'})
+                say(f'the pump is lost at step {monitor.step}: no {topics.PUMP_FLOW} for '
+                    f'{FLOW_LOST_PERIODS} periods; the plant steps with the pump\'s fail-safe '
+                    f'flow (Ctrl-C ends the run)')
+            # A pump's fail-safe in a whole graph is its own business (a start-up or a stall
+            # under load can trip it for a moment); on a launcher without the plant (a split
+            # graph) it means the other side went silent: the controllers' host lost.
+            pump = monitor.status.get('pump_actuator')
+            if not plan.split.gives_start and monitor.step > 0 and pump \
+                    and pump[2].get('fail_safe') == 'True' \
+                    and not any(c.get('node') == 'pump_actuator' for c in crashed):
+                crashed.append({'node': 'pump_actuator', 'fail_safe_at_step': monitor.step,
+                                'error': 'no flow command within its timeout: fail-safe, '
+                                         'full flow (the controllers\' host lost?)'})
+                say('the pump went fail-safe (no flow command within its timeout): full flow '
+                    '(Ctrl-C ends the run)')
+
         def check_children():
+            failure = run.recording_failure()
+            if failure and not any(c.get('node') == RECORDER_NODE for c in crashed):
+                crashed.append({'node': RECORDER_NODE, 'error': failure})
             for name, code in run.processes.poll_exited():
                 crashed.append({'node': name, 'exit_code': code,
                                 't_s': round(time.monotonic() - t0, 3),
@@ -202,8 +240,9 @@ def run_graph(opts):
                 raise UserError(f'the graph did not come up within {opts.discovery_timeout_s} s '
                                 f'(waiting for {missing}); node logs: {workdir}/logs')
             if any(set(c['node'].split('+')) & set(ESSENTIAL_NODES) for c in crashed):
-                raise UserError(f'node {crashed[0]["node"]} failed at start-up: '
-                                f'{crashed[0]["log_tail"]}')
+                first = crashed[0]
+                raise UserError(f'node {first["node"]} failed at start-up: '
+                                f'{first.get("error") or first.get("log_tail")}')
         settle = time.monotonic() + 0.3
         while time.monotonic() < settle:
             executor.spin_once(timeout_sec=0.02)
@@ -237,8 +276,11 @@ def run_graph(opts):
                 continue
             next_poll = now + 0.05
             check_children()
+            check_faults()
             if line.due(now):
                 line.update(_progress_text(plan, monitor.step, now - t_start))
+            if run.recording_failure():
+                break   # no bag, no run: the graph stops at once (the recorder said why)
             if monitor.step != last_step:
                 last_step, last_progress = monitor.step, time.monotonic()
             elif time.monotonic() - last_progress > opts.stall_timeout_s:
@@ -250,8 +292,9 @@ def run_graph(opts):
         line.finish()
         drain = time.monotonic() + 0.5
         catch_up = time.monotonic() + RECORDER_CATCH_UP_S
-        while time.monotonic() < drain or (monitor.recorder_behind()
-                                           and time.monotonic() < catch_up):
+        while not run.recording_failure() and (
+                time.monotonic() < drain
+                or (monitor.recorder_behind() and time.monotonic() < catch_up)):
             executor.spin_once(timeout_sec=0.02)
             check_children()
         stats = monitor.statistics()
@@ -260,6 +303,8 @@ def run_graph(opts):
     except KeyboardInterrupt:
         interrupted = True
         say('interrupted: stopping the graph')
+        if run.monitor is not None:
+            stats = run.monitor.statistics()   # what the nodes said last, faults included
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         try:
@@ -274,7 +319,8 @@ def run_graph(opts):
     wall = time.monotonic() - t0
     run_s = (t_end - t_start) if (t_start and t_end) else 0.0
     metrics, info = {}, dict(plan.info)
-    if plan.records and not interrupted and Path(plan.bag_dir).exists() \
+    recorded = not any(c.get('node') == RECORDER_NODE and 'error' in c for c in crashed)
+    if plan.records and not interrupted and recorded and Path(plan.bag_dir).exists() \
             and plan.steps >= plan.steps_per_lap:
         from thermal_mgmt import analysis
         try:
@@ -307,7 +353,6 @@ def _losses(bag_dir):
     /graph/ready is the start handshake (each node re-publishes its matched counts on a depth-1
     latched writer until the start): a report overwritten by a newer one is meant to be skipped.
     """
-    from thermal_mgmt import topics
     from thermal_mgmt.bag import open_bag
     with open_bag(bag_dir) as bag:
         lost = {t: n for t, n in bag.messages_lost.items() if t != topics.GRAPH_READY}
