@@ -18,7 +18,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*')),
     ],
-    python_requires='>=3.10',
+    python_requires='>=3.11,<3.12',   # the ROS 2 Jazzy wheels on PyPI are 3.11 only
     install_requires=[
         'ros-jazzy-rclpy[fastrtps]>=7.1,<8',
         'ros-jazzy-common-interfaces>=5.3,<6',
@@ -30,12 +30,19 @@ setup(
         'pyyaml>=6,<7',
         'tqdm>=4.60,<5',
         'foxglove-sdk>=0.30,<0.31',
-        'dask>=2024.1',
-        'distributed>=2024.1',
+        'dask>=2024.1,<2027',
+        'distributed>=2024.1,<2027',
     ],
-    # mcap-ros2-support: an independent decoder the bag tests read our bags with
-    extras_require={'test': ['pytest>=8,<10', 'rosbags>=0.10,<1', 'mcap-ros2-support>=0.5,<1',
-                             'ruff>=0.6', 'websockets>=13,<18']},
+    # mcap-ros2-support: an independent decoder the bag tests read our bags with;
+    # pandas: the reader the CSV export is tested with (PlotJuggler's layout is pandas' too)
+    extras_require={
+        'test': ['pytest>=8,<10', 'rosbags>=0.10,<1', 'mcap-ros2-support>=0.5,<1',
+                 'ruff>=0.6', 'websockets>=13,<18', 'pandas>=2,<4'],
+        # FMI 2.0 co-simulation: export the lumped plant (pythonfmu), import FMUs (fmpy)
+        'fmi': ['fmpy>=0.3.20,<0.4', 'pythonfmu>=0.7,<0.8'],
+        # `bag export`: MDF4 (asammdf) and Parquet (pyarrow)
+        'export': ['asammdf>=8,<9', 'pyarrow>=15,<27'],
+    },
     zip_safe=True,
     maintainer='thermal_mgmt developers',
     maintainer_email='thermal-mgmt@example.com',

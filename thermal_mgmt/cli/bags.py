@@ -1,4 +1,4 @@
-"""Bag subcommands: `bag info`, `bag recover`, `play`, `analyze`, `plot`.
+"""Bag subcommands: `bag info`, `bag recover`, `bag export`, `play`, `analyze`, `plot`.
 
 One `_add_*` and one `cmd_*` per subcommand.
 """
@@ -15,11 +15,12 @@ LIVE_VIEW_WAIT_S = 15.0   # `play --foxglove`: wait this long for the server's s
 
 
 def register(subparsers):
-    """Add `bag {info,recover}`, `play`, `analyze` and `plot`."""
+    """Add `bag {info,recover,export}`, `play`, `analyze` and `plot`."""
     bag = subparsers.add_parser('bag', help='inspect and repair recorded bags')
     bag_sub = bag.add_subparsers(dest='bag_command', metavar='BAG_COMMAND', required=True)
     _add_info(bag_sub)
     _add_recover(bag_sub)
+    _add_export(bag_sub)
     _add_play(subparsers)
     _add_analyze(subparsers)
     _add_plot(subparsers)
@@ -65,6 +66,18 @@ def _add_recover(sub):
     p = sub.add_parser('recover', help='repair a bag whose recorder was killed')
     p.add_argument('bag', help='bag directory or .mcap file')
     p.set_defaults(func=cmd_bag_recover)
+
+
+def _add_export(sub):
+    p = sub.add_parser('export', help='numeric topics to MDF4, CSV or Parquet (docs/export.md)')
+    p.add_argument('bag', help='bag directory or .mcap file')
+    # the formats are checked by bag.export (their one home), which the parser does not import
+    p.add_argument('--format', default=None, metavar='FORMAT',
+                   help='mdf4, csv or parquet (default: from the suffix of -o)')
+    p.add_argument('-o', '--output', required=True, metavar='FILE', help='output file')
+    p.add_argument('--topics', nargs='+', metavar='TOPIC', help='export only these topics')
+    p.add_argument('--json', action='store_true', help='print the summary as JSON')
+    p.set_defaults(func=cmd_bag_export)
 
 
 def _add_play(subparsers):
@@ -160,6 +173,20 @@ def cmd_bag_recover(args):
     else:
         print(f'{result.path}: recovered {result.message_count} messages '
               f'(read stopped at: {result.stopped_at}); original kept as {result.backup}')
+    return 0
+
+
+def cmd_bag_export(args):
+    """Write a bag's numeric topics as channels with units (thermal_mgmt.bag.export)."""
+    from thermal_mgmt.bag.export import export_bag
+    from thermal_mgmt.progress import ProgressLine
+    summary = export_bag(args.bag, args.output, args.format, args.topics, ProgressLine())
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"{summary['output']}: {len(summary['channels'])} channels of "
+              f"{len(summary['topics'])} topics, {summary['messages']} messages "
+              f"({summary['format']}; not numeric: {', '.join(summary['skipped_topics']) or '-'})")
     return 0
 
 
