@@ -8,10 +8,11 @@ temperature, heat flow to the water and gas-side heat flow per region *of step k
 integration scheme defines them (the lumped plant: at T_k, as `physics.plant_step` returns them;
 the detailed plant, Crank-Nicolson: at the step's mid-state, so its lap energy closes exactly).
 
-Implementations: `lumped` (the paper's lumped capacity, `physics.plant_step`) and `detailed` (the
-3D finite-volume head, `model.detailed`). A third plant (e.g. a user's FMU through fmpy) is any
-class with this interface; `make_plant(config, 'package.module:factory')` imports it, so neither
-nodes nor controllers change (docs/detailed_model.md, "Your own plant").
+Implementations: `lumped` (the paper's lumped capacity, `physics.plant_step`), `detailed` (the
+3D finite-volume head, `model.detailed`) and `fmu:FILE.fmu` (an FMI 2.0 co-simulation FMU
+through fmpy, `thermal_mgmt.fmi.plant`, docs/fmi.md). A further plant is any class with this
+interface; `make_plant(config, 'package.module:factory')` imports it, so neither nodes nor
+controllers change (docs/detailed_model.md, "Your own plant").
 
 Every run, offline (`detailed.loop.PlantLoop` callers) or in the graph (engine_plant), starts
 the solid with `Plant.start(lap)`: its one home per plant.
@@ -25,7 +26,10 @@ from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import physics
 from thermal_mgmt.model.combustion import CombustionModel
 
-PLANT_KINDS = ('lumped', 'detailed')
+PLANT_KINDS = ('lumped', 'detailed', 'fmu:FILE.fmu')
+FMU_PREFIX = 'fmu:'
+# imported by name, as a user's factory is: the model imports nothing outside it
+FMU_FACTORY = 'thermal_mgmt.fmi.plant:make_fmu_plant'
 
 
 @dataclass(frozen=True)
@@ -151,7 +155,7 @@ def _import_factory(kind):
 
 
 def make_plant(config, kind='lumped', **options):
-    """A plant of `kind`: 'lumped', 'detailed' or 'package.module:factory'.
+    """A plant of `kind`: 'lumped', 'detailed', 'fmu:FILE.fmu[:MAP.yaml]' or 'module:factory'.
 
     A factory is called as factory(config, **options); the detailed plant's options are those of
     `detailed.plant.DetailedPlant`.
@@ -163,6 +167,8 @@ def make_plant(config, kind='lumped', **options):
     if kind == 'detailed':
         from thermal_mgmt.model.detailed.plant import DetailedPlant
         return DetailedPlant(config, **options)
+    if kind.startswith(FMU_PREFIX):
+        return _import_factory(FMU_FACTORY)(config, kind, **options)
     if ':' in kind:
         return _import_factory(kind)(config, **options)
     raise UserError(f'unknown plant "{kind}" (allowed: {", ".join(PLANT_KINDS)} or '
