@@ -28,7 +28,11 @@ SETTINGS_FILE = 'thermal_mgmt_fmu.json'
 
 
 class UnitReal(Real):
-    """A Real with an FMI unit attribute (pythonfmu's Real has none)."""
+    """A Real with an FMI unit attribute and an exact start value.
+
+    pythonfmu's Real has no unit, and writes the start with 16 significant digits, which can
+    lose the last bit of a double (a tool that sets the start it read would run another model).
+    """
 
     def __init__(self, name, unit=None, **kwargs):
         super().__init__(name, **kwargs)
@@ -37,8 +41,11 @@ class UnitReal(Real):
     def to_xml(self):
         """Pythonfmu's element with `unit` on the Real child."""
         element = super().to_xml()
+        real = element.find('Real')
         if self.unit:
-            element.find('Real').set('unit', self.unit)
+            real.set('unit', self.unit)
+        if self.start is not None:
+            real.set('start', repr(float(self.start)))
         return element
 
 
