@@ -15,15 +15,29 @@ import numpy as np
 from thermal_mgmt.errors import UserError
 
 PLANTS = ('lumped', 'detailed')
+FMU_PREFIX = 'fmu:'     # model.plant.FMU_PREFIX (not imported: the parser stays light)
+
+
+def plant_kind(value):
+    """The argparse type of --plant: lumped, detailed or fmu:FILE.fmu[:MAP.yaml]."""
+    import argparse
+
+    if value in PLANTS or (value.startswith(FMU_PREFIX) and len(value) > len(FMU_PREFIX)):
+        return value
+    raise argparse.ArgumentTypeError(
+        f'invalid choice: {value!r} (choose from lumped, detailed, fmu:FILE.fmu)'
+    )
 
 
 def add_plant_options(parser):
     """--plant, --detailed-config, --mesh-refine, --detailed-engine."""
     parser.add_argument(
         '--plant',
-        choices=PLANTS,
+        type=plant_kind,
         default='lumped',
-        help='engine plant (default lumped; detailed = the 3D head, docs/detailed_model.md)',
+        metavar='{lumped,detailed,fmu:FILE.fmu}',
+        help='engine plant (default lumped; detailed = the 3D head, docs/detailed_model.md; '
+        'fmu:FILE.fmu = an FMI 2.0 co-simulation FMU, docs/fmi.md)',
     )
     parser.add_argument(
         '--detailed-config',
@@ -57,23 +71,49 @@ def _check_lumped(args):
 
 
 def wants_detailed(args):
-    """Whether the command runs on the detailed plant (checks the detailed-only options)."""
-    if getattr(args, 'plant', 'lumped') == 'detailed':
+    """Whether the command runs on a stepped plant (detailed or an FMU), not the kernel.
+
+    Checks the detailed-only options.
+    """
+    plant = getattr(args, 'plant', 'lumped')
+    if plant == 'detailed':
         return True
     _check_lumped(args)
-    return False
+    return plant != 'lumped'
+
+
+def _is_detailed(study):
+    return study.plant.kind == 'detailed'
+
+
+def _plant_facts(study):
+    """The detailed plant's config, engine and mesh (payload keys); an FMU's file."""
+    plant = study.plant
+    if not _is_detailed(study):
+        return {'fmu': plant.path}
+    return {
+        'detailed_config': plant.params.source,
+        'engine': plant.params.solver['engine'],
+        'mesh_refine': plant.params.mesh['refine'],
+    }
 
 
 def make_study(args, config, lap):
     """A DetailedStudy for the options (laps: warm-up laps + 1, default 2)."""
-    from thermal_mgmt.model.detailed.params import load_detailed
-    from thermal_mgmt.model.detailed.plant import DetailedPlant, default_detailed_path
     from thermal_mgmt.model.detailed.study import DetailedStudy
 
-    params = load_detailed(args.detailed_config or default_detailed_path())
-    plant = DetailedPlant(
-        config, detailed=params, engine=args.detailed_engine, mesh_refine=args.mesh_refine
-    )
+    if args.plant == 'detailed':
+        from thermal_mgmt.model.detailed.params import load_detailed
+        from thermal_mgmt.model.detailed.plant import DetailedPlant, default_detailed_path
+
+        params = load_detailed(args.detailed_config or default_detailed_path())
+        plant = DetailedPlant(
+            config, detailed=params, engine=args.detailed_engine, mesh_refine=args.mesh_refine
+        )
+    else:
+        from thermal_mgmt.model.plant import make_plant
+
+        plant = make_plant(config, args.plant)
     laps = 2 if args.laps is None else args.laps
     if laps < 1:
         raise UserError(f'--laps {laps}: at least 1 lap')
@@ -117,7 +157,7 @@ def simulate(args):
         _plot(args.plot, study, run, reference, args.strategy, target)
     payload = {
         'strategy': args.strategy,
-        'plant': 'detailed',
+        'plant': args.plant,
         'target_k': target,
         'target_coasting_k': coasting,
         **({'ratio_kg_s_rpm': ratio} if args.strategy == 'mechanical' else {}),
@@ -125,9 +165,7 @@ def simulate(args):
         'dt_s': study.dt_s,
         'anti_windup': config.control.pid.anti_windup,
         'lap': lap.source,
-        'detailed_config': study.plant.params.source,
-        'engine': study.plant.params.solver['engine'],
-        'mesh_refine': study.plant.params.mesh['refine'],
+        **_plant_facts(study),
         **detailed_payload(study, run, reference),
         'reference': {
             'strategy': 'mechanical',
@@ -138,9 +176,10 @@ def simulate(args):
     if args.json:
         print_json(payload)
         return 0
+    on = (f'the detailed plant ({study.plant.system.cells} cells, {payload["engine"]})'
+          if _is_detailed(study) else f'the FMU {study.plant.path}')
     print(
-        f'{args.strategy} on the detailed plant ({study.plant.system.cells} cells, '
-        f'{payload["engine"]}), command position {study.plant.command_position}, '
+        f'{args.strategy} on {on}, command position {study.plant.command_position}, '
         f'metrics of lap {study.laps} of {study.laps}, dt {study.dt_s} s'
     )
     print(
@@ -192,7 +231,7 @@ def _plot(path, study, run, reference, strategy, target):
     title = strategy if strategy == 'mechanical' else f'{strategy}, target {target:.1f} K'
     with atomic_output(path) as tmp:
         plot_lap_series(tmp, run.time_s, series, reference=reference.series,
-                        title=f'detailed plant, {title} (command position '
+                        title=f'{study.plant.kind} plant, {title} (command position '
                               f'{study.plant.command_position})',
                         reference_label='mechanical, max '
                                         f'{reference.metrics["max_temperature_k"]:.0f} K')
@@ -234,7 +273,7 @@ def sweep(args, targets):
     within = [r for r in rows if r['std_temperature_k'] <= args.std_limit]
     result = {
         'strategy': args.strategy,
-        'plant': 'detailed',
+        'plant': args.plant,
         'command_position': study.plant.command_position,
         'rows': rows,
         'feasible_range': _range_of(rows),
@@ -251,14 +290,15 @@ def sweep(args, targets):
             'dt_s': study.dt_s,
             'laps': study.laps,
             'lap': lap.source,
-            'detailed_config': study.plant.params.source,
+            **{k: v for k, v in _plant_facts(study).items() if k in ('detailed_config', 'fmu')},
         },
     }
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
     print(
-        f'sweep {args.strategy} on the detailed plant: {len(targets)} targets, command position '
+        f'sweep {args.strategy} on the {args.plant} plant: {len(targets)} targets, command '
+        'position '
         f'{study.plant.command_position}'
     )
     print(

@@ -94,7 +94,8 @@ def _common_run_args(p):
                    help='start only these nodes; another launcher with the same options '
                         'starts the rest (the one with engine_plant gives the start)')
     p.add_argument('--plant', default='lumped', metavar='KIND',
-                   help='engine plant: lumped (default), detailed, or package.module:factory')
+                   help='engine plant: lumped (default), detailed, fmu:FILE.fmu (docs/fmi.md) or '
+                        'package.module:factory')
     p.add_argument('--plot', metavar='PNG', help='plot the last lap from the recorded bag')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
     p.add_argument('--quiet', action='store_true',

@@ -5,7 +5,8 @@ The FMU holds the slave script (`lumped_slave.py`), the pure modules it imports 
 `resources/thermal_mgmt/`), pythonfmu's own Python files (pythonfmu adds them) and the run's
 settings (`resources/thermal_mgmt_fmu.json`: the config's parameters, which become the FMU's
 parameters, the mode, the default experiment). Running it needs a Python 3 with numpy and
-PyYAML where the importing tool runs (pythonfmu's binary embeds that Python), not thermal_mgmt.
+PyYAML where the importing tool runs (pythonfmu's binary embeds that Python), not thermal_mgmt;
+`resources/requirements.txt` lists them for `pythonfmu deploy -f FILE.fmu`.
 """
 import json
 import os
@@ -24,6 +25,8 @@ SLAVE = Path(__file__).with_name('lumped_slave.py')
 SHIPPED_MODULES = ('errors.py', 'model/__init__.py', 'model/physics.py', 'model/combustion.py',
                    'model/params.py', 'model/validation.py', 'model/pid.py', 'fmi/naming.py')
 _PACKAGE_INIT = '"""The parts of thermal_mgmt an exported FMU runs (pure Python, numpy)."""\n'
+# what the shipped modules import outside the standard library (setup.py's bounds)
+RUNTIME_REQUIREMENTS = 'numpy>=1.26,<3\npyyaml>=6,<7\n'
 
 
 def fmu_parameters(config, controller=None, mechanical_ratio=None):
@@ -91,11 +94,14 @@ def build_fmu(config, lap, output, controller=None, input_mode='flow', laps=None
         package = _stage_package(root / 'project')
         settings_file = root / 'project' / 'thermal_mgmt_fmu.json'
         settings_file.write_text(json.dumps(settings, indent=1), encoding='utf-8')
+        requirements = root / 'project' / 'requirements.txt'
+        requirements.write_text(RUNTIME_REQUIREMENTS, encoding='utf-8')
         path_before = list(sys.path)
         try:
             with atomic_output(output, suffix='.fmu') as target:
                 os.unlink(target)       # pythonfmu writes a new file there
-                FmuBuilder.build_FMU(script, dest=target, project_files=[package, settings_file])
+                FmuBuilder.build_FMU(script, dest=target, project_files=[package, settings_file,
+                                                                     requirements])
         finally:
             sys.path[:] = path_before
             sys.modules.pop(script.stem, None)

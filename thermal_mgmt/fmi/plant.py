@@ -14,8 +14,15 @@ parameter named like one of them (`engine.initial_temperature_k`, `combustion.sp
 then the FMU is initialised at t = 0; an initial temperature other than the config's needs an
 `engine.initial_temperature_k` parameter. The state (`get_state`) is the FMU's own
 fmi2GetFMUstate where the FMU can (canGetAndSetFMUstate), else an error line.
+
+An FMU file is unpacked once per process and every plant of it loads that one copy of its
+binary: pythonfmu's binary, loaded twice from two unpacked copies, crashes the process at the
+second instantiation of either (the graph's launcher builds a plant for its plan, then the
+engine_plant node its own).
 """
+import atexit
 import math
+import os
 import shutil
 
 import numpy as np
@@ -27,6 +34,16 @@ from thermal_mgmt.model.plant import Plant, StepResult
 PREFIX = 'fmu:'
 INITIAL_TEMPERATURE = 'engine.initial_temperature_k'
 _PARAMETERS = ('parameter',)
+_UNPACKED = {}     # (absolute path, mtime) -> the directory the FMU was unpacked to
+
+
+def _unpacked(path):
+    import fmpy
+    key = (os.path.abspath(path), os.stat(path).st_mtime_ns)
+    if key not in _UNPACKED:
+        _UNPACKED[key] = fmpy.extract(path)
+        atexit.register(shutil.rmtree, _UNPACKED[key], ignore_errors=True)
+    return _UNPACKED[key]
 
 
 def parse_kind(kind):
@@ -99,8 +116,7 @@ class FmuPlant(Plant):
                             if v.causality in _PARAMETERS}
         self._init_parameter = self._parameters.get(self._fmu_name(INITIAL_TEMPERATURE))
         self._can_save = bool(md.coSimulation.canGetAndSetFMUstate)
-        self._unzipped = fmpy.extract(path)
-        self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._unzipped,
+        self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=_unpacked(path),
                               modelIdentifier=md.coSimulation.modelIdentifier,
                               instanceName='thermal_mgmt_plant')
         self._instantiated = False
@@ -208,12 +224,11 @@ class FmuPlant(Plant):
                           np.array([out.get(naming.GAS_HEAT_FLOW, math.nan)]))
 
     def close(self):
-        """End the instance and remove the unpacked FMU."""
+        """End the instance (the unpacked FMU stays for the process's other plants)."""
         if self._instantiated:
             self._fmu.terminate()
             self._fmu.freeInstance()
             self._instantiated = False
-        shutil.rmtree(self._unzipped, ignore_errors=True)
 
     def __del__(self):
         try:
