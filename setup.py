@@ -29,9 +29,6 @@ setup(
         'matplotlib>=3.8,<4',
         'pyyaml>=6,<7',
         'tqdm>=4.60,<5',
-        'foxglove-sdk>=0.30,<0.31',
-        'dask>=2024.1,<2027',
-        'distributed>=2024.1,<2027',
     ],
     # mcap-ros2-support: an independent decoder the bag tests read our bags with;
     # pandas: the reader the CSV export is tested with (PlotJuggler's layout is pandas' too)
@@ -42,6 +39,10 @@ setup(
         'fmi': ['fmpy>=0.3.20,<0.4', 'pythonfmu>=0.7,<0.8'],
         # `bag export`: MDF4 (asammdf) and Parquet (pyarrow)
         'export': ['asammdf>=8,<9', 'pyarrow>=15,<27'],
+        # `montecarlo` and `twostage` run their batches on a local (or given) Dask cluster
+        'cluster': ['dask>=2024.1,<2027', 'distributed>=2024.1,<2027'],
+        # the Foxglove live view (`--foxglove`, the foxglove_server node)
+        'live': ['foxglove-sdk>=0.30,<0.31'],
     },
     zip_safe=True,
     maintainer='thermal_mgmt developers',

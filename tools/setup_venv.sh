@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Create (or reuse) .venv with Python 3.11 and install thermal_mgmt with the extras that README's
-# commands and the tests use: test, fmi (FMU export/import), export (bag export to MDF4/Parquet).
+# commands and the tests use: test, fmi (FMU export/import), export (bag export to MDF4/Parquet),
+# cluster (Dask: montecarlo, twostage), live (Foxglove).
 # ROS 2 Jazzy comes from PyPI wheels (ros-jazzy-rclpy[fastrtps], ros-jazzy-common-interfaces).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,4 +15,4 @@ if [ ! -x .venv/bin/python ]; then
     .venv/bin/python -m pip install --quiet --upgrade pip
 fi
 # Installs only what is missing; fast on a reused venv.
-.venv/bin/python -m pip install --quiet --disable-pip-version-check -e '.[test,fmi,export]'
+.venv/bin/python -m pip install --quiet --disable-pip-version-check -e '.[test,fmi,export,cluster,live]'

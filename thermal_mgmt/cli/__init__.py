@@ -23,6 +23,11 @@ SUBCOMMAND_MODULES = ('thermal_mgmt.cli.offline', 'thermal_mgmt.cli.studies',
                       'thermal_mgmt.cli.graph', 'thermal_mgmt.cli.twostage',
                       'thermal_mgmt.cli.bags', 'thermal_mgmt.cli.fmu')
 
+# Libraries only some subcommands import (inside them), and the setup.py extra of each: without
+# it such a subcommand says which extra to install, in one line.
+OPTIONAL_EXTRAS = {'dask': 'cluster', 'distributed': 'cluster', 'foxglove': 'live',
+                   'fmpy': 'fmi', 'pythonfmu': 'fmi', 'asammdf': 'export', 'pyarrow': 'export'}
+
 
 class _OneLineParser(argparse.ArgumentParser):
     """Usage errors as one line (what is wrong and what is allowed) and exit 2."""
@@ -76,6 +81,14 @@ def main(argv=None):
         return int(args.func(args) or 0)
     except UserError as exc:
         print(f'thermal-mgmt {args.command}: error: {exc}', file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as exc:
+        extra = OPTIONAL_EXTRAS.get((exc.name or '').partition('.')[0])
+        if extra is None:
+            raise
+        print(f"thermal-mgmt {args.command}: error: this needs {exc.name}, which the {extra} "
+              f"extra installs: pip install '.[{extra}]' (tools/setup_venv.sh installs every "
+              'extra)', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f'thermal-mgmt {args.command}: interrupted', file=sys.stderr)
