@@ -123,6 +123,8 @@ def test_plant_fmu_in_fresh_fmpy_equals_simulate(inputs, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize('controller', ['ff_pid', 'mechanical'])
 def test_controller_fmu_closes_the_loop_as_simulate(inputs, tmp_path, controller):
+    """The FMU's default experiment (the config's laps of the default lap) is `simulate`'s run:
+    its last lap, the one `simulate` scores, to 1e-9 K."""
     config, lap = inputs
     fmu = tmp_path / f'{controller}.fmu'
     _export(fmu, '--controller', controller)
@@ -136,12 +138,18 @@ def test_controller_fmu_closes_the_loop_as_simulate(inputs, tmp_path, controller
         assert ratio == Simulator(config, lap).mechanical_ratio(
             config.control.reference_max_temperature_k)
     dt = config.control.period_s
-    series = Simulator(config, lap, laps=1).run(controller, ratio=ratio).series
-    result, _ = _fresh_run(fmu, _signals(series, dt, ('speed_rpm', 'full_load')), tmp_path, dt)
-    n = series['temperature_k'].size
-    np.testing.assert_allclose(result['head_temperature_k'][:n], series['temperature_k'],
+    run = Simulator(config, lap).run(controller, ratio=ratio)    # simulate's default run
+    laps = run.laps
+    assert float(md.defaultExperiment.stopTime) == laps * lap.duration_s
+    speed, full_load = lap.steps(dt, laps)
+    result, _ = _fresh_run(fmu, _signals({'speed_rpm': speed, 'full_load': full_load}, dt,
+                                         ('speed_rpm', 'full_load')), tmp_path, dt)
+    n = run.series['temperature_k'].size
+    last = slice((laps - 1) * n, laps * n)
+    np.testing.assert_allclose(result['head_temperature_k'][last], run.series['temperature_k'],
                                rtol=0, atol=TOLERANCE_K)
-    np.testing.assert_allclose(result['flow_kg_s'][1:n + 1], series['flow_kg_s'], rtol=0,
+    after = slice((laps - 1) * n + 1, laps * n + 1)
+    np.testing.assert_allclose(result['flow_kg_s'][after], run.series['flow_kg_s'], rtol=0,
                                atol=1e-9)
 
 
