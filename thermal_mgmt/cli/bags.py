@@ -186,7 +186,8 @@ def cmd_bag_export(args):
     else:
         print(f"{summary['output']}: {len(summary['channels'])} channels of "
               f"{len(summary['topics'])} topics, {summary['messages']} messages "
-              f"({summary['format']}; not numeric: {', '.join(summary['skipped_topics']) or '-'})")
+              f"({summary['format']}; left out, no numeric field or no message: "
+              f"{', '.join(summary['skipped_topics']) or '-'})")
     return 0
 
 
