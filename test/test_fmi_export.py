@@ -153,6 +153,27 @@ def test_controller_fmu_closes_the_loop_as_simulate(inputs, tmp_path, controller
                                atol=1e-9)
 
 
+@pytest.mark.slow
+def test_pump_command_fmu_equals_simulate(inputs, tmp_path):
+    """`--input command`: the pump inside; driven with simulate's commands it gives simulate's
+    flow and temperatures (in this process: the fresh-process run is the plant FMU's test)."""
+    config, lap = inputs
+    fmu = tmp_path / 'pump.fmu'
+    _export(fmu, '--input', 'command')
+    assert validate_fmu(str(fmu)) == []
+    dt = config.control.period_s
+    series = Simulator(config, lap, laps=1).run('ff_pid').series
+    n = series['temperature_k'].size
+    signals = _signals(dict(series, pump_command_kg_s=series['command_kg_s']), dt,
+                       ('speed_rpm', 'full_load', 'pump_command_kg_s'))
+    result = fmpy.simulate_fmu(str(fmu), input=signals, stop_time=n * dt, step_size=dt,
+                               output_interval=dt)
+    np.testing.assert_allclose(result['head_temperature_k'][:n], series['temperature_k'],
+                               rtol=0, atol=TOLERANCE_K)
+    np.testing.assert_allclose(result['flow_kg_s'][1:n + 1], series['flow_kg_s'], rtol=0,
+                               atol=1e-9)
+
+
 @pytest.mark.parametrize('args, needle', [
     (['--controller', 'pid', '--input', 'command'], '--input: not with --controller'),
     (['--laps', '0'], '--laps 0: must be >= 1'),
