@@ -11,6 +11,7 @@ PyYAML where the importing tool runs (pythonfmu's binary embeds that Python), no
 import json
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 from dataclasses import asdict
@@ -24,6 +25,13 @@ SLAVE = Path(__file__).with_name('lumped_slave.py')
 # the modules the slave imports, directly or through them (all pure: no ROS, no numba)
 SHIPPED_MODULES = ('errors.py', 'model/__init__.py', 'model/physics.py', 'model/combustion.py',
                    'model/params.py', 'model/validation.py', 'model/pid.py', 'fmi/naming.py')
+_BUILD = '''
+import sys
+from pythonfmu import FmuBuilder
+if not FmuBuilder.has_binary():
+    sys.exit('pythonfmu has no binary for this platform')
+FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2], project_files=sys.argv[3:])
+'''
 _PACKAGE_INIT = '"""The parts of thermal_mgmt an exported FMU runs (pure Python, numpy)."""\n'
 # what the shipped modules import outside the standard library (setup.py's bounds)
 RUNTIME_REQUIREMENTS = 'numpy>=1.26,<3\npyyaml>=6,<7\n'
@@ -64,10 +72,9 @@ def _stage_package(root):
 
 def build_fmu(config, lap, output, controller=None, input_mode='flow', laps=None):
     """Write the FMU to `output` (whole or not at all); returns its settings dict."""
-    try:
-        from pythonfmu import FmuBuilder
-    except ImportError:
-        raise UserError('fmu export needs pythonfmu: pip install ".[fmi]"') from None
+    import importlib.util
+    if importlib.util.find_spec('pythonfmu') is None:
+        raise UserError('fmu export needs pythonfmu: pip install ".[fmi]"')
     from thermal_mgmt.atomic import atomic_output
     from thermal_mgmt.model.simulate import STRATEGIES, Simulator
     if input_mode not in INPUT_MODES:
@@ -96,13 +103,22 @@ def build_fmu(config, lap, output, controller=None, input_mode='flow', laps=None
         settings_file.write_text(json.dumps(settings, indent=1), encoding='utf-8')
         requirements = root / 'project' / 'requirements.txt'
         requirements.write_text(RUNTIME_REQUIREMENTS, encoding='utf-8')
-        path_before = list(sys.path)
-        try:
-            with atomic_output(output, suffix='.fmu') as target:
-                os.unlink(target)       # pythonfmu writes a new file there
-                FmuBuilder.build_FMU(script, dest=target, project_files=[package, settings_file,
-                                                                     requirements])
-        finally:
-            sys.path[:] = path_before
-            sys.modules.pop(script.stem, None)
+        with atomic_output(output, suffix='.fmu') as target:
+            os.unlink(target)       # pythonfmu writes a new file there
+            _build(root, script, target, (package, settings_file, requirements), output)
     return settings
+
+
+def _build(root, script, target, project_files, output):
+    """Run the pythonfmu build in a process of its own.
+
+    In this process `pythonfmu` may be an FMU's copy without binaries (a pythonfmu FMU that ran
+    here imported its own from its resources first), and the build imports the slave and
+    changes sys.path: a fresh interpreter sees neither, and the FMU gets the installed binaries.
+    """
+    proc = subprocess.run([sys.executable, '-c', _BUILD, str(script), str(target),
+                           *map(str, project_files)], capture_output=True, text=True,
+                          cwd=root, timeout=600)
+    if proc.returncode != 0:
+        lines = proc.stderr.strip().splitlines() or ['no output']
+        raise UserError(f'-o {output}: pythonfmu could not build the FMU ({lines[-1]})')

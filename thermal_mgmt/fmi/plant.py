@@ -9,16 +9,17 @@ variable that declares a unit other than ours (degC for a `_k` name) is one too.
 One `step(flow, speed, full_load, dt)` sets the inputs and calls fmi2DoStep(t, dt): the FMU's
 outputs after the step are T_{k+1} (`head_temperature_k`) and the water temperature and heat
 flows of the step, as the exported FMU defines them (an FMU without the optional outputs gives
-NaN for them). `reset()` starts a new instance: the config's values are set on every FMU
+NaN for them). `reset()` resets the FMU (fmi2Reset): the config's values are set on every FMU
 parameter named like one of them (`engine.initial_temperature_k`, `combustion.speed_rpm[1]`),
 then the FMU is initialised at t = 0; an initial temperature other than the config's needs an
 `engine.initial_temperature_k` parameter. The state (`get_state`) is the FMU's own
 fmi2GetFMUstate where the FMU can (canGetAndSetFMUstate), else an error line.
 
 An FMU file is unpacked once per process and every plant of it loads that one copy of its
-binary: pythonfmu's binary, loaded twice from two unpacked copies, crashes the process at the
-second instantiation of either (the graph's launcher builds a plant for its plan, then the
-engine_plant node its own).
+binary, and a plant is instantiated once and reset for every run: pythonfmu's binary crashes the
+process when an instance is made again while a second copy of such a binary is loaded (two
+unpacked copies of one FMU, e.g. the graph launcher's plant for its plan and the engine_plant
+node's own, or two pythonfmu FMUs).
 """
 import atexit
 import math
@@ -170,12 +171,16 @@ class FmuPlant(Plant):
 
     # ------------------------------------------------------------------ the Plant interface
     def reset(self, initial_temperature_k=None):
-        """A new FMU instance with the config's parameters, initialised at t = 0."""
+        """The FMU reset (fmi2Reset), the config's parameters set, initialised at t = 0.
+
+        Reset, not a new instance: pythonfmu's binary crashes the process when an instance is
+        made again while another copy of such a binary is loaded (another pythonfmu FMU).
+        """
         if self._instantiated:
-            self._fmu.terminate()
-            self._fmu.freeInstance()
-        self._fmu.instantiate()
-        self._instantiated = True
+            self._fmu.reset()     # fmi2Reset: the state right after instantiation
+        else:
+            self._fmu.instantiate()
+            self._instantiated = True
         self._set_parameters(initial_temperature_k)
         self._fmu.setupExperiment(startTime=0.0)
         self._fmu.enterInitializationMode()
