@@ -329,8 +329,11 @@ def _print_resolved(payload):
         print(f'{name:<{width}}  {kw:11.3f}' + (f'  {saving[name]:9.3f}' if saving else ''))
 
 
-def plot_bag(bag, output, reference=None, config=None, lap=None):
-    """Write the lap figure of a run bag (and a reference run in grey) to `output`."""
+def plot_bag(bag, output, reference=None, config=None, lap=None, announce=True):
+    """Write the lap figure of a run bag (and a reference run in grey) to `output`.
+
+    announce: print `plot: OUTPUT` on stdout (the caller reports it itself when False).
+    """
     from thermal_mgmt.analysis import lap_series
     from thermal_mgmt.atomic import atomic_output
     from thermal_mgmt.plots.lap import plot_lap_series  # matplotlib: only when plotting
@@ -344,7 +347,8 @@ def plot_bag(bag, output, reference=None, config=None, lap=None):
                         label=bag_label(bag, run),
                         reference_label=bag_label(reference, ref) if ref else '',
                         events=run.events, reference_events=ref.events if ref else ())
-    print(f'plot: {output}')
+    if announce:
+        print(f'plot: {output}')
 
 
 def cmd_plot(args):

@@ -181,8 +181,15 @@ def _options(args, **extra):
 
 def _report(args, result):
     from thermal_mgmt.model.metrics import METRIC_KEYS
+    # the figure is written before anything is printed, so that with --json its path is a key of
+    # the one JSON document on stdout
+    plotted = None
+    if args.plot and result.metrics and not result.interrupted:
+        from thermal_mgmt.cli.bags import plot_bag
+        plot_bag(result.bag, args.plot, announce=False)
+        plotted = args.plot
     if args.json:
-        print(json.dumps(result.to_dict(), indent=2))
+        print(json.dumps(dict(result.to_dict(), plot=plotted), indent=2))
     else:
         info = result.info
         mode = 'lock-step' if info['lockstep'] else f'rate {info["rate"]:g}'
@@ -199,6 +206,8 @@ def _report(args, result):
                 print(f'  {key:24s} {result.metrics[key]:12.4f}')
         if result.bag:
             print(f'bag: {result.bag}')
+        if plotted:
+            print(f'plot: {plotted}')
         _print_nodes({k: v['values'] for k, v in result.stats.items()})
     # what went wrong goes to stderr with --json too (stdout holds only the JSON)
     for c in result.crashed:
@@ -207,9 +216,6 @@ def _report(args, result):
         print(f'node logs: {result.logs}', file=sys.stderr)
     if result.interrupted:
         return 130
-    if args.plot and result.metrics:
-        from thermal_mgmt.cli.bags import plot_bag
-        plot_bag(result.bag, args.plot)
     return 0 if result.ok else 1
 
 
