@@ -171,3 +171,49 @@ def write_test_lap(path, duration_s=20.0, constant=False):
         speed[-1], full[-1] = speed[0], full[0]
     write_lap(path, Lap(t, speed, full), comment='test lap')
     return path
+
+
+class TopicCounter:
+    """Counts the messages of topics in this process (a waits-not-sleeps helper for graph tests).
+
+    `wait(topic, count, timeout_s)` spins until `count` more messages than at the call arrived
+    on `topic` (best effort, so it matches reliable and best-effort publishers alike) and fails
+    the test at the deadline.
+    """
+
+    def __init__(self, name='test_topic_counter'):
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+        self.rclpy = rclpy
+        self.owned = not rclpy.ok()   # other modules' fixtures may keep the default context up
+        if self.owned:
+            rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(name)
+        self.counts = {}
+
+    def watch(self, topic, msg_type):
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        self.counts.setdefault(topic, 0)
+
+        def seen(_):
+            self.counts[topic] += 1
+        self.node.create_subscription(msg_type, topic, seen, QoSProfile(
+            depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
+
+    def spin_until(self, condition, timeout_s):
+        deadline = time.monotonic() + timeout_s
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+        return True
+
+    def wait(self, topic, count, timeout_s):
+        target = self.counts[topic] + count
+        assert self.spin_until(lambda: self.counts[topic] >= target, timeout_s), \
+            f'{topic}: {self.counts[topic] - target + count} of {count} messages in {timeout_s} s'
+
+    def close(self):
+        self.node.destroy_node()
+        if self.owned:
+            self.rclpy.shutdown()

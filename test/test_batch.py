@@ -29,6 +29,15 @@ def _new_workers(before):
     return [p for p in set(descendants(os.getpid())) - before if alive(p) and not tracker(p)]
 
 
+def _no_worker_left(before, timeout_s=10.0):
+    """Wait until no worker of this process is alive (a worker's exit is asynchronous to the
+    cluster's close); the ones left at the deadline."""
+    deadline = time.monotonic() + timeout_s
+    while (left := _new_workers(before)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return left
+
+
 def _square_and_pid(x):
     return x * x, os.getpid()
 
@@ -47,8 +56,7 @@ def test_results_in_input_order_from_two_worker_processes():
     pids = {r[1] for r in results}
     assert os.getpid() not in pids            # processes, not threads of this one
     assert len(pids) == 2
-    time.sleep(0.2)
-    assert not _new_workers(before)
+    assert not _no_worker_left(before)
 
 
 def _faults_of_allocations(count, size):
@@ -83,7 +91,8 @@ def _profile_samples_of_busy_task():
     started = time.monotonic()
     while time.monotonic() - started < 0.5:
         pass
-    time.sleep(1.1)   # the profiler's 1 s cycle has filed the samples by then
+    # not a wait: the task must outlast the profiler's 1 s cycle for samples to be filed
+    time.sleep(1.1)
     worker = get_worker()
     return worker.profile_recent.get('count', 0) + len(worker.profile_history)
 
@@ -98,8 +107,7 @@ def test_a_failing_task_raises_its_error_and_leaves_no_worker():
     before = set(descendants(os.getpid()))
     with pytest.raises(UserError, match='run 3: bad input'):
         batch.run_batch([batch.Task(_fail_on, (x, 3)) for x in range(8)], workers=2)
-    time.sleep(0.2)
-    assert not _new_workers(before)
+    assert not _no_worker_left(before)
 
 
 _SLOW_BATCH = textwrap.dedent('''

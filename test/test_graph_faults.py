@@ -11,11 +11,13 @@ import numpy as np
 import pytest
 
 from conftest import alive, cli_command, descendants, wait_for_line, write_test_lap
-from thermal_mgmt import analysis, paths
+from thermal_mgmt import analysis, paths, topics
 from thermal_mgmt.model import physics
 from thermal_mgmt.model.combustion import CombustionModel
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
+
+PID_COMMAND = topics.candidate_command_topic('pid')
 
 
 @pytest.fixture
@@ -98,12 +100,24 @@ def _child_pid(proc, node_name):
     raise AssertionError(f'no process for {node_name}')
 
 
-def test_killed_controller_falls_back_within_timeout(spawned, tmp_path):
+@pytest.fixture
+def pid_commands():
+    """Counts /controller/pid/flow_command in this process (subscribed before the graph starts)."""
+    from std_msgs.msg import Float64
+
+    from conftest import TopicCounter
+    counter = TopicCounter('test_graph_faults_counter')
+    counter.watch(PID_COMMAND, Float64)
+    yield counter
+    counter.close()
+
+
+def test_killed_controller_falls_back_within_timeout(spawned, tmp_path, pid_commands):
     lap = write_test_lap(tmp_path / 'lap.csv', duration_s=8.0)
     bag = tmp_path / 'kill'
     proc, _ = _launch(spawned, '--controller', 'pid', '--laps', 1, '--lap', lap, '--bag', bag,
                       '--candidates', 'pid')
-    time.sleep(3.0)
+    pid_commands.wait(PID_COMMAND, 200, timeout_s=5)     # the PID has driven the pump for 2 s
     victim = _child_pid(proc, 'pid_controller')
     import os
     os.kill(victim, signal.SIGKILL)
@@ -146,19 +160,20 @@ def test_killed_controller_falls_back_within_timeout(spawned, tmp_path):
     assert after.size > 100 and after.max() < limit_k + 0.05, (after.max(), limit_k)
 
 
-def test_killed_controller_falls_back_in_lockstep(spawned, tmp_path):
+def test_killed_controller_falls_back_in_lockstep(spawned, tmp_path, pid_commands):
     """Lock-step waits for the active controller; its death must not hang the ring."""
     lap = write_test_lap(tmp_path / 'lap.csv', duration_s=60.0)
     bag = tmp_path / 'kill_lockstep'
     proc, _ = _launch(spawned, '--controller', 'pid', '--lockstep', '--laps', 1, '--lap', lap,
                       '--bag', bag, '--processes', 'per-node')
-    time.sleep(1.0)
+    pid_commands.wait(PID_COMMAND, 100, timeout_s=30)    # mid-lap: the ring is stepping
     import os
     os.kill(_child_pid(proc, 'pid_controller'), signal.SIGKILL)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 1, err
     result = json.loads(out)
-    assert [c['node'] for c in result['crashed']] == ['pid_controller']
+    crashed = [c['node'] for c in result['crashed']]
+    assert crashed == ['pid_controller'], json.dumps(result['crashed'])
     series = analysis.read_run(bag)
     assert series.temperature_k.size == result['run']['steps']   # every step was answered
     assert [name for _, name in series.active][-1] == 'mechanical'
@@ -167,12 +182,20 @@ def test_killed_controller_falls_back_in_lockstep(spawned, tmp_path):
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGKILL])
 def test_stopping_run_leaves_no_process(spawned, tmp_path, sig):
+    from std_msgs.msg import Float64
+
+    from conftest import TopicCounter
     lap = write_test_lap(tmp_path / 'lap.csv', duration_s=30.0)
-    proc, _ = _launch(spawned, '--controller', 'mechanical', '--laps', 1, '--lap', lap,
-                      '--bag', tmp_path / 'bag', '--candidates', 'mechanical')
-    children = spawned.remember_tree(proc)
-    assert len(children) >= 6
-    time.sleep(1.0)
+    counter = TopicCounter('test_stop_counter')
+    counter.watch(topics.PUMP_COMMAND, Float64)
+    try:
+        proc, _ = _launch(spawned, '--controller', 'mechanical', '--laps', 1, '--lap', lap,
+                          '--bag', tmp_path / 'bag', '--candidates', 'mechanical')
+        children = spawned.remember_tree(proc)
+        assert len(children) >= 6
+        counter.wait(topics.PUMP_COMMAND, 50, timeout_s=15)   # stopped mid-run
+    finally:
+        counter.close()
     proc.send_signal(sig)
     proc.wait(30)
     deadline = time.monotonic() + 15

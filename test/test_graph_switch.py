@@ -1,99 +1,88 @@
-"""Live switch under load: bumpless (<= 0.05 kg/s), no gap (median <= 1.5 periods); services.
+"""Live switch under load, production settings: bumpless (<= 0.05 kg/s), no gap (every gap
+<= 1.5 periods, docs/graph.md); services.
 
-The run uses the default `--realtime auto` (SCHED_FIFO where permitted). The gap is judged on
-five switches of one run by the pump's own answer stamps: their median gap <= 1.5 periods (the
-documented bound; a lone stall of this shared machine during one switch moves a maximum, not
-the median).
+The run uses config/graph.yaml as shipped (watchdog 3 periods, pump timeout 6) and the default
+`--realtime auto` (SCHED_FIFO where permitted). The gap is judged on each of five switches of one
+run by the pump's own answer stamps.
 """
 import json
-import pathlib
 import subprocess
-import time
 
 import numpy as np
 import pytest
-import yaml
 
 from conftest import cli_command, wait_for_line, write_test_lap
-from thermal_mgmt import analysis, paths
+from thermal_mgmt import analysis, topics
 
 PERIOD_S = 0.01
+STEADY_STEPS = 600      # 6 s under the mechanical law before the first switch
+APART_STEPS = 50        # pump answers between two switches (their gap windows are 5 apart)
+GAP_BOUND_PERIODS = 1.5  # docs/graph.md: command gap <= 1.5 periods
 
 
 @pytest.fixture(scope='module')
 def switched_run(tmp_path_factory):
-    from conftest import Spawned
+    from std_msgs.msg import Header
+
+    from conftest import Spawned, TopicCounter
     tmp = tmp_path_factory.mktemp('switch')
-    lap = write_test_lap(tmp / 'steady.csv', duration_s=36.0, constant=True)
+    # 90 s: room for the CLI calls below, each a new DDS participant (up to 15 s under load)
+    lap = write_test_lap(tmp / 'steady.csv', duration_s=90.0, constant=True)
     bag = tmp / 'bag'
-    # These tests are about switching: a longer watchdog than the default 3 periods keeps this
-    # shared machine's stalls of one process (30-350 ms seen) from tripping it
-    # (test_graph_faults tests the default).
-    graph = yaml.safe_load((pathlib.Path(paths.config_dir()) / 'graph.yaml').read_text())
-    graph['controller_manager']['ros__parameters']['watchdog_periods'] = 100.0
-    graph['pump_actuator']['ros__parameters']['command_timeout_periods'] = 150.0
-    graph_file = tmp / 'graph.yaml'
-    graph_file.write_text(yaml.safe_dump(graph))
-    spawned = Spawned()
+    spawned, answers = Spawned(), TopicCounter('test_switch_answers')
+    answers.watch(topics.PUMP_FLOW_STAMP, Header)
     try:
         proc = spawned.start(cli_command('run', '--json', '--controller', 'mechanical',
                                          '--laps', 1, '--lap', lap, '--bag', bag,
-                                         '--graph-config', graph_file,
                                          '--candidates', 'mechanical,ff_pid,pid'))
         wait_for_line(proc.stderr, 'graph up', 60)
-        time.sleep(6.0)   # steady state under the mechanical law
+        # steady state under the mechanical law: 6 s of pump answers
+        answers.wait(topics.PUMP_FLOW_STAMP, STEADY_STEPS, timeout_s=30)
         replies = {}
         for name in ('ff_pid', 'nonsense'):
             r = subprocess.run(cli_command('switch', name, '--json', '--timeout', '2'),
                                capture_output=True, text=True, timeout=30)
             replies[name] = r
-        params = _set_params(switches=('pid', 'mechanical', 'pid', 'ff_pid'))  # 5 in all
+        # while ff_pid is active (and the graph surely up: the lap has time left)
         status = subprocess.run(cli_command('status', '--json'), capture_output=True, text=True,
                                 timeout=30)
-        out, err = proc.communicate(timeout=60)
+        params = _set_params(answers, switches=('pid', 'mechanical', 'pid', 'ff_pid'))  # 5
+        out, err = proc.communicate(timeout=120)
         yield {'proc': proc, 'out': out, 'err': err, 'bag': bag, 'replies': replies,
                'status': status, 'params': params}
     finally:
+        answers.close()
         spawned.cleanup()
 
 
-def _set_params(switches=()):
+def _set_params(answers, switches=()):
     """Run-time gains: a positive kp is rejected with a reason, a valid one accepted.
 
-    Then `switches` through the manager's service, 0.5 s apart (one client: no discovery each).
+    Then `switches` through the manager's service, each once `APART_STEPS` pump answers came
+    after the previous one (one client: no discovery each).
     """
-    import rclpy
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
-    from rclpy.signals import SignalHandlerOptions
-    owned = not rclpy.ok()  # other modules' fixtures may keep the default context up
-    if owned:
-        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node('test_switch_params')
-    try:
-        client = node.create_client(SetParameters, '/pid_controller/set_parameters')
-        assert client.wait_for_service(timeout_sec=10)
-        results = []
-        for kp in (0.5, -1.2):
-            value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=kp)
-            future = client.call_async(SetParameters.Request(
-                parameters=[Parameter(name='control.pid.kp_kg_k_s', value=value)]))
-            rclpy.spin_until_future_complete(node, future, timeout_sec=10)
-            results.append(future.result().results[0])
-        switch = node.create_client(SetParameters, '/controller_manager/switch_controller')
-        assert switch.wait_for_service(timeout_sec=10)
-        for name in switches:
-            value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=name)
-            future = switch.call_async(SetParameters.Request(
-                parameters=[Parameter(name='activate', value=value)]))
-            rclpy.spin_until_future_complete(node, future, timeout_sec=10)
-            assert json.loads(future.result().results[0].reason)['result'] == 'switched'
-            time.sleep(0.5)
-        return results
-    finally:
-        node.destroy_node()
-        if owned:
-            rclpy.shutdown()
+    rclpy, node = answers.rclpy, answers.node
+    client = node.create_client(SetParameters, '/pid_controller/set_parameters')
+    assert client.wait_for_service(timeout_sec=10)
+    results = []
+    for kp in (0.5, -1.2):
+        value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=kp)
+        future = client.call_async(SetParameters.Request(
+            parameters=[Parameter(name='control.pid.kp_kg_k_s', value=value)]))
+        rclpy.spin_until_future_complete(node, future, timeout_sec=10)
+        results.append(future.result().results[0])
+    switch = node.create_client(SetParameters, '/controller_manager/switch_controller')
+    assert switch.wait_for_service(timeout_sec=10)
+    for name in switches:
+        value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=name)
+        future = switch.call_async(SetParameters.Request(
+            parameters=[Parameter(name='activate', value=value)]))
+        rclpy.spin_until_future_complete(node, future, timeout_sec=10)
+        assert json.loads(future.result().results[0].reason)['result'] == 'switched'
+        answers.wait(topics.PUMP_FLOW_STAMP, APART_STEPS, timeout_s=10)
+    return results
 
 
 def test_switch_cli_reports_effect(switched_run):
@@ -105,8 +94,7 @@ def test_switch_cli_reports_effect(switched_run):
     assert eff['from'] == 'mechanical' and eff['to'] == 'ff_pid'
     assert eff['effective_at_s'] >= eff['requested_at_s']
     # What it reports is what the pump got: the forwarded commands, as recorded, change source
-    # at the reported step. (How soon a switch takes effect is judged on the median of five
-    # switches in test_switch_is_bumpless_and_gapless: one sample is one stall of this machine.)
+    # at the reported step (how soon: test_switch_is_bumpless_and_gapless, every switch).
     commands = [value for _, value in analysis.read_run(switched_run['bag']).command]
     step = eff['effective_step']
     assert commands[step - 1] == eff['last_command'] and commands[step] == eff['first_command']
@@ -182,4 +170,6 @@ def test_switch_is_bumpless_and_gapless(switched_run):
     for t in switches:
         j = int(np.searchsorted(answers, t))
         gaps.append(np.diff(answers[max(j - 2, 0):j + 3]).max())
-    assert np.median(gaps) <= 1.5 * PERIOD_S, gaps
+    assert max(gaps) <= GAP_BOUND_PERIODS * PERIOD_S, gaps
+    stats = json.loads(switched_run['out'])['stats']['controller_manager']['values']
+    assert stats['watchdog_trips'] == '0', stats
