@@ -1,10 +1,14 @@
 """`thermal-mgmt play`: timing at the subscriber, controls through its services, /clock, offsets.
 
-Timing bound (docs/live.md): pooled over a fixed number of runs, the median of |received
-interval - recorded interval / rate| is <= 0.2 ms with the player and the listener under
-SCHED_FIFO. The tail is the machine's: here even a bare SCHED_FIFO sleeper wakes up to 10 ms
-late about once a second (a VM shared with other jobs), so the p99 is measured and printed,
-not judged; real-time priority is also the path where the player must not busy-wait.
+Timing bounds (docs/bags.md), player and listener under SCHED_FIFO, |received interval -
+recorded interval / rate| pooled over a fixed number of runs (no retry): the median <= 0.2 ms
+and the p99 <= 1 ms. The p99 is judged on the intervals during which the machine itself did not
+stall: a bare SCHED_FIFO process sleeping 1 ms at a time runs alongside on each CPU (the stall
+probe), and an interval in which one woke more than 1 ms late is the machine's (this shared VM
+stalls such a sleeper by up to 10 ms about once a second), not the player's. At most a tenth
+of the intervals may be set aside so; a machine that stalls more fails the test rather than
+passing it empty.
+Real-time priority is also the path where the player must not busy-wait.
 """
 import json
 import os
@@ -34,6 +38,9 @@ T0 = 1_700_000_000 * 10**9
 RUNS = 2          # fixed number of timed runs per rate, pooled (no retry)
 RT_PRIORITY = 80  # above the graph's ring (50-60) that other tests may run meanwhile
 MEDIAN_BOUND_MS = 0.2
+P99_BOUND_MS = 1.0
+STALL_MS = 1.0            # a probe wake-up this late is a stall of the machine
+MAX_STALLED_SHARE = 0.1   # of the intervals, set aside as the machine's
 PLAYER = '/bag_player'
 
 # A listener process: receive times (perf_counter ns) and values of `count` messages, as JSON.
@@ -53,6 +60,32 @@ end = time.monotonic() + float(sys.argv[3])
 while len(got) < count and time.monotonic() < end:
     executor.spin_once(timeout_sec=0.1)
 print(json.dumps(got))
+'''
+
+# The stall probe, one per CPU: pinned to CPU argv[2], sleeps 1 ms at a time until SIGTERM; prints
+# [[start ns, end ns], ...] of every wake-up more than STALL_MS late (perf_counter ns, the
+# listener's clock). One per CPU: a stall of one virtual CPU (the host running something else on
+# it) holds up only what runs there.
+_PROBE = '''
+import json, os, signal, sys, time
+os.sched_setaffinity(0, {int(sys.argv[2])})
+class Stop(Exception):
+    pass
+def stop(*_):
+    raise Stop
+signal.signal(signal.SIGTERM, stop)
+late_ns, stalls = int(float(sys.argv[1]) * 1e6), []
+print('ready', flush=True)
+try:
+    while True:
+        due = time.perf_counter_ns() + 1_000_000
+        time.sleep(0.001)
+        woke = time.perf_counter_ns()
+        if woke - due > late_ns:
+            stalls.append((due, woke))
+except Stop:
+    pass
+print(json.dumps(stalls), flush=True)
 '''
 
 
@@ -97,45 +130,85 @@ def _recorded(bag_dir, topic=TOPIC):
 
 
 def _timed_run(bag_dir, rate, count):
-    """One playback with player and listener at SCHED_FIFO; (receive ns, values)."""
+    """One playback with player, listener and stall probe at SCHED_FIFO; (receive ns, values,
+    stall windows ns)."""
     chrt = [shutil.which('chrt'), '-f', str(RT_PRIORITY)]
+    probes = [subprocess.Popen(chrt + [sys.executable, '-c', _PROBE, str(STALL_MS), str(cpu)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               start_new_session=True) for cpu in sorted(os.sched_getaffinity(0))]
     listener = subprocess.Popen(chrt + [sys.executable, '-c', _LISTENER, TOPIC, str(count), '60'],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 start_new_session=True)
     try:
+        for probe in probes:
+            assert probe.stdout.readline().strip() == 'ready', probe.stderr.read()
         player = subprocess.run(chrt + [os.path.join(BIN, 'thermal-mgmt'), 'play', str(bag_dir),
                                         '--rate', str(rate), '--topics', TOPIC, '--quiet',
                                         '--wait-subscribers', '10'],
                                 capture_output=True, text=True, timeout=60)
         out, err = listener.communicate(timeout=30)
+        stalls = []
+        for probe in probes:
+            probe.terminate()
+            found, probe_err = probe.communicate(timeout=10)
+            assert probe.returncode == 0, probe_err
+            stalls += json.loads(found)
     finally:
-        if listener.poll() is None:
-            os.killpg(listener.pid, 9)
-            listener.wait()
+        for proc in (listener, *probes):
+            if proc.poll() is None:
+                os.killpg(proc.pid, 9)
+                proc.wait()
     assert player.returncode == 0, player.stdout + player.stderr
     assert listener.returncode == 0, err
     got = json.loads(out)
-    return [t for t, _ in got], [v for _, v in got]
+    return [t for t, _ in got], [v for _, v in got], stalls
 
 
+def machine_stalled(times_ns, stalls):
+    """Per received interval (times_ns[i], times_ns[i + 1]): True if a stall window overlaps it."""
+    times = np.asarray(times_ns, dtype=np.int64)
+    stalled = np.zeros(times.size - 1, dtype=bool)
+    for start, end in stalls:
+        # intervals [t_i, t_i+1] with t_i < end and t_i+1 > start
+        first = max(int(np.searchsorted(times, start, side='right')) - 1, 0)
+        last = int(np.searchsorted(times, end, side='left'))
+        stalled[first:last] = True
+    return stalled
+
+
+def test_machine_stalled_marks_overlapping_intervals():
+    times = [0, 10, 20, 30, 40]
+    assert machine_stalled(times, []).tolist() == [False] * 4
+    assert machine_stalled(times, [(12, 15)]).tolist() == [False, True, False, False]
+    assert machine_stalled(times, [(18, 32)]).tolist() == [False, True, True, True]
+    assert machine_stalled(times, [(-5, 1), (45, 50)]).tolist() == [True, False, False, False]
+
+
+@pytest.mark.slow
+@pytest.mark.ros
 @pytest.mark.skipif(os.geteuid() != 0 or not shutil.which('chrt'),
                     reason='the timing bound is stated under SCHED_FIFO (needs root and chrt)')
 @pytest.mark.parametrize('rate, bag', [(1.0, 'bag_dir'), (10.0, 'long_bag_dir')])
 def test_play_timing_under_sched_fifo(request, rate, bag):
-    """Median of |received interval - recorded interval / rate| <= 0.2 ms, pooled over RUNS."""
+    """Pooled over RUNS: median <= 0.2 ms; p99 <= 1 ms outside the machine's stalls."""
     bag_dir = request.getfixturevalue(bag)
     expected = np.diff(_recorded(bag_dir))
-    errors, per_run = [], []
+    errors, stalled, per_run = [], [], []
     for _ in range(RUNS):
-        times, values = _timed_run(bag_dir, rate, len(expected) + 1)
+        times, values, stalls = _timed_run(bag_dir, rate, len(expected) + 1)
         assert values == [float(k) for k in range(len(expected) + 1)]
         error_ms = np.abs(np.diff(times) - expected / rate) / 1e6
         errors.append(error_ms)
-        per_run.append(np.percentile(error_ms, [50, 99, 100]).round(3).tolist())
-    median = np.median(np.concatenate(errors))
-    print(f'rate {rate:g}: p50/p99/max interval error (ms) per run: {per_run}')
-    assert median <= MEDIAN_BOUND_MS, f'pooled median {median:.3f} ms; p50/p99/max (ms) per ' \
-                                      f'run: {per_run}'
+        stalled.append(machine_stalled(times, stalls))
+        per_run.append(np.percentile(error_ms, [50, 99, 100]).round(3).tolist()
+                       + [int(stalled[-1].sum())])
+    errors, stalled = np.concatenate(errors), np.concatenate(stalled)
+    facts = f'p50/p99/max (ms) and stalled intervals per run: {per_run}'
+    assert np.median(errors) <= MEDIAN_BOUND_MS, f'pooled median {np.median(errors):.3f}; {facts}'
+    assert stalled.mean() <= MAX_STALLED_SHARE, f'the machine stalled too often; {facts}'
+    p99 = np.percentile(errors[~stalled], 99)
+    print(f'rate {rate:g}: pooled p99 outside stalls {p99:.3f} ms; {facts}')   # with -s
+    assert p99 <= P99_BOUND_MS, f'pooled p99 outside stalls {p99:.3f} ms; {facts}'
 
 
 def _trigger(graph, name):
