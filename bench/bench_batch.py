@@ -19,12 +19,14 @@ It also prints the CPU (user + sys) of every process of the run over each cluste
 main process (client, scheduler and the workers' nannies) and every worker; the other
 cluster's workers idle meanwhile.
 
-Target (issue 8): two workers >= 1.6x the throughput of one.
+Target: two workers >= 1.6x the throughput of one.
 """
 import argparse
 import os
 import statistics
 import time
+
+import _common
 
 from thermal_mgmt import batch, paths
 from thermal_mgmt.model.lap import load_lap
@@ -107,7 +109,10 @@ def main():
     parser.add_argument('--plant', default=None, help='plant kind (default: detailed if built)')
     parser.add_argument('--spin', type=int, default=None, metavar='ITERATIONS',
                         help='tasks of pure-Python arithmetic instead of plant runs (the ceiling)')
+    _common.add_options(parser, figures=False)
     args = parser.parse_args()
+    if args.smoke:     # both clusters, one round of two lumped one-lap tasks
+        args.tasks, args.rounds, args.laps, args.plant = 2, 1, 1, args.plant or 'lumped'
     plant = 'spin' if args.spin else args.plant or _default_plant()
     laps = args.laps or (1 if plant == 'detailed' else 2)
     if args.spin:

@@ -12,8 +12,11 @@ The machine is shared: compare figures as ratios within one run.
 """
 
 import argparse
+import tempfile
 import time
+from pathlib import Path
 
+import _common
 import numpy as np
 
 from thermal_mgmt.model.detailed.findings import paper_figures
@@ -152,8 +155,13 @@ def main():
     parser.add_argument('--mesh-steady', action='store_true',
                         help='mesh refined by 2: steady states only (full model)')
     parser.add_argument('--paper', action='store_true', help="the paper's section-4 figures only")
+    _common.add_options(parser, figures=False)
     args = parser.parse_args()
     config, lap = load_config(default_config_path()), load_lap(default_lap_path())
+    if args.smoke:     # the default path on a 5 s lap, 40 steps timed (the first 20 untimed)
+        args.steps = 40
+        lap = load_lap(_common.write_lap(Path(tempfile.mkdtemp(prefix='bench_detailed_'))
+                                         / 'lap.csv', duration_s=5.0))
     if args.mesh_steady:
         mesh_steady(config, lap)
         return

@@ -38,7 +38,7 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import _common
 
 DT_S = 0.01
 _QOS_DEPTH = 100
@@ -430,7 +430,10 @@ def main():
                    help='interleaved rounds, the best of each kept (with --breakdown)')
     p.add_argument('--json', action='store_true')
     p.add_argument('--child', nargs=3, help=argparse.SUPPRESS)
+    _common.add_options(p, figures=False)
     args = p.parse_args()
+    if args.smoke:     # the bare rings, a few hundred steps each
+        args.steps = 200
     os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if args.child:

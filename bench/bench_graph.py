@@ -30,12 +30,11 @@ import tempfile
 import time
 from pathlib import Path
 
+import _common
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from thermal_mgmt import analysis, realtime  # noqa: E402
-from thermal_mgmt.graph.launcher import RunOptions, run_graph  # noqa: E402
+from thermal_mgmt import analysis, realtime
+from thermal_mgmt.graph.launcher import RunOptions, run_graph
 
 TARGETS = {'period_jitter_p99_ms': 0.2, 'period_jitter_max_ms': 5.0,
            'sensor_to_actuator_p99_ms': 2.0, 'missed_pct': 0.02, 'cpu_pct_of_one_core': 35.0}
@@ -257,7 +256,10 @@ def main():
     p.add_argument('--skip-realtime', action='store_true')
     p.add_argument('--skip-lockstep', action='store_true')
     p.add_argument('--json', action='store_true')
+    _common.add_options(p)
     args = p.parse_args()
+    if args.smoke:      # one short real-time run; lock-step's lap alone takes longer
+        args.duration, args.realtime, args.skip_lockstep = 3.0, 'on', True
     out = {'load_average_before': os.getloadavg()}
     try:
         if not args.skip_realtime:
@@ -271,6 +273,7 @@ def main():
         print('interrupted', file=sys.stderr)
         return 130
     out['load_average_after'] = os.getloadavg()
+    _common.save(args, 'bench_graph', out)
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
@@ -288,7 +291,7 @@ def main():
                   f'{r["to_lap_end_s"]:.2f} s with start-up ({r["rtf_incl_startup"]:.1f}x), '
                   f'{r["wall_s"]:.2f} s with stop and metrics')
     print(f'load average before {out["load_average_before"][0]:.2f}, after '
-          f'{out["load_average_after"][0]:.2f} (2 cores, shared machine)')
+          f'{out["load_average_after"][0]:.2f} ({os.cpu_count()} CPUs)')
     return 0
 
 

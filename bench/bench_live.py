@@ -1,6 +1,7 @@
 """The ring's timing with a Foxglove client connected and without (same machine, same run).
 
-    .venv/bin/python bench/bench_live.py [--duration 30] [--slow-client-ms 50]
+    .venv/bin/python bench/bench_live.py [--duration 30] [--slow-client-ms 50] [--smoke]
+        [--json] [--record AREA]
 
 Runs `thermal-mgmt run` in real time (rate 1, pid) twice on a lap of `--duration` seconds:
 without the live view, then with `--foxglove` and a WebSocket client that subscribes to every
@@ -20,14 +21,13 @@ import sys
 import tempfile
 from pathlib import Path
 
+import _common
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / 'test'))
+from thermal_mgmt import topics
+from thermal_mgmt.bag import open_bag
 
-from conftest import write_test_lap  # noqa: E402
-from thermal_mgmt import topics  # noqa: E402
-from thermal_mgmt.bag import open_bag  # noqa: E402
+REPO = _common.REPO
 
 
 def _free_port():
@@ -100,24 +100,31 @@ def main():
     parser.add_argument('--duration', type=float, default=30.0, help='lap length, s')
     parser.add_argument('--slow-client-ms', type=float, default=50.0,
                         help='the client reads one frame per this many ms')
+    _common.add_options(parser)
     args = parser.parse_args()
+    if args.smoke:
+        args.duration = 3.0
     with tempfile.TemporaryDirectory(prefix='bench_live_') as tmp:
         workdir = Path(tmp)
-        lap = write_test_lap(workdir / 'lap.csv', duration_s=args.duration)
+        lap = _common.write_lap(workdir / 'lap.csv', duration_s=args.duration)
         rows = {'without': _run(workdir, lap, 'without', False, 0.0),
                 'with client': _run(workdir, lap, 'with', True, args.slow_client_ms / 1e3)}
     keys = ['steps', 'jitter_p50_ms', 'jitter_p99_ms', 'jitter_max_ms', 'long_pct',
             'client_frames']
-    print(f'{"":16s}' + ''.join(f'{k:>15s}' for k in keys))
+    lines = [f'{"":16s}' + ''.join(f'{k:>15s}' for k in keys)]
     for name, row in rows.items():
         cells = ''.join(f'{row[k]:>15.3f}' if isinstance(row[k], float) else f'{row[k]!s:>15s}'
                         for k in keys)
-        print(f'{name:16s}{cells}')
+        lines.append(f'{name:16s}{cells}')
     base, live = rows['without'], rows['with client']
     long_ratio = live['long_pct'] / base['long_pct'] if base['long_pct'] else float('nan')
-    print(f'ratio with/without: p99 jitter {live["jitter_p99_ms"] / base["jitter_p99_ms"]:.2f}, '
-          f'long periods {long_ratio:.2f}')
-
+    p99_ratio = live['jitter_p99_ms'] / base['jitter_p99_ms'] if base['jitter_p99_ms'] else \
+        float('nan')
+    lines.append(f'ratio with/without: p99 jitter {p99_ratio:.2f}, long periods {long_ratio:.2f}')
+    figures = {f'{name} {k}': row[k] for name, row in rows.items() for k in keys}
+    figures.update({'ratio p99 jitter with/without': p99_ratio,
+                    'ratio long periods with/without': long_ratio})
+    _common.report(args, 'bench_live', figures, text='\n'.join(lines))
 
 if __name__ == '__main__':
     main()

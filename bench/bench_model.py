@@ -1,7 +1,7 @@
 """Speed and memory of the lumped model. Prints a table; asserts nothing.
 
     .venv/bin/python bench/bench_model.py [--sets 10000] [--baseline-sets 3] [--before REV]
-        [--cold-jit]
+        [--cold-jit] [--smoke] [--json] [--record AREA]
 
 Measured, all in this one run (the machine is shared and noisy, so compare ratios):
 1. JIT: the first `Simulator.run` in this process (numba loading its on-disk cache, or compiling
@@ -12,13 +12,13 @@ Measured, all in this one run (the machine is shared and noisy, so compare ratio
 3. Monte Carlo: N sets (default 10,000, paper-like box) over one lap at dt = 10 ms through
    `studies.run_gain_sets` (what `thermal-mgmt montecarlo` runs: chunks of 2048 sets, numba
    parallel across the sets, metrics accumulated, no series kept); then, alternately in this
-   process, `kernel.run_sets`, the previous kernel (`previous_run_sets`: the same loops with
-   libm's pow and exp) and issue 9's yardstick (`reference_loop`: a plain numba loop of the
+   process, `kernel.run_sets` and the yardstick (`reference_loop`: a plain numba loop of the
    power law and exponential per set and step, sets innermost), best wall and process CPU, the
-   ratios to the plain loop and the largest differences of the metrics; then the whole
+   ratio to the plain loop and the largest difference of the lap mean; then the whole
    `thermal-mgmt montecarlo --samples N --laps 1` in fresh processes (start-up, sampling,
    compute, CSV, six figures), best of two, with its CPU and `elapsed_s`; with --before REV
-   also that revision's (exported by `git archive`), alternating with this tree; and, in the same
+   also that revision's (exported by `git archive`: an earlier kernel is compared as the tree it
+   was, never rebuilt here), alternating with this tree; and, in the same
    loop, the command's floor: a fresh process that only imports numpy and numba, loads the
    cached kernel and computes the sets (no parser, files or figures).
 4. Baseline, the obvious alternative: per set, `scipy.integrate.solve_ivp` (RK45, default
@@ -44,14 +44,14 @@ import sys
 import tempfile
 import time
 import tracemalloc
-import types
 
+import _common
 import numpy as np
 from numba import njit, prange
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
-from thermal_mgmt.model import kernel  # noqa: E402
+from thermal_mgmt.model import kernel
+
+ROOT = str(_common.REPO)
 
 TARGET_K = 407.0
 DT_S = 0.01
@@ -91,26 +91,9 @@ def cold_jit():
         return times
 
 
-# The previous Monte Carlo kernel: `kernel.run_sets` with libm's scalar pow and exp in the plant
-# step (`kernel._plant_step`, what the single runs use) instead of `vector_math`'s; not cached.
-def previous_run_sets(*args):
-    """`kernel.run_sets` (same arguments and columns) with the previous kernel (see above)."""
-    global _previous
-    if _previous is None:
-        scope = dict(vars(kernel), _plant_step_sets=kernel._plant_step)
-        scope['_advance_sets'] = njit(error_model='numpy')(types.FunctionType(
-            kernel._advance_sets.py_func.__code__, scope, '_advance_previous'))
-        _previous = njit(parallel=True, error_model='numpy')(types.FunctionType(
-            kernel.run_sets.py_func.__code__, scope, 'previous_run_sets'))
-    return _previous(*args)
-
-
-_previous = None
-
-
 @njit(parallel=True, error_model='numpy')
 def reference_loop(kp, ki, kd, alpha_c, act, target, dt, eng, pmp, state0, decay):
-    """Issue 9's yardstick: a plain loop with the model's power law and exponential per set and
+    """The yardstick: a plain loop with the model's power law and exponential per set and
     step, sets innermost (256 per task) so that it vectorises; PID on the measurement, pump lag,
     exact exponential plant step. Returns the lap mean temperature of every set."""
     capacity, chi, reference_htc, reference_flow, exponent = eng[0], eng[1], eng[2], eng[3], eng[4]
@@ -262,7 +245,11 @@ def main():
                              'temporary directory), alternating with this tree')
     parser.add_argument('--cold-jit', action='store_true',
                         help='also time compile and cache load in fresh processes')
+    _common.add_options(parser)
     args = parser.parse_args()
+    if args.smoke:     # every path once, in seconds
+        args.sets, args.baseline_sets, args.repeats = 64, 1, 2
+        args.kernel_repeats = args.command_repeats = 1
 
     import numba
 
@@ -340,10 +327,7 @@ def main():
              math.exp(-DT_S / config.pump.time_constant_s))
     runs = {'current': lambda: kernel.run_sets(*inputs, sets, sim._eng, sim._pmp, sim._hyd, 0,
                                                steps),
-            'previous': lambda: previous_run_sets(*inputs, sets, sim._eng, sim._pmp, sim._hyd,
-                                                  0, steps),
             'plain loop': lambda: reference_loop(*plain)}
-    previous_run_sets(*inputs, sets[:8], sim._eng, sim._pmp, sim._hyd, 0, steps)   # compile
     reference_loop(*(a[:8] if a is kp or a is ki or a is kd else a for a in plain))
     timed = {}
     for _ in range(args.kernel_repeats):
@@ -358,24 +342,13 @@ def main():
         report(f'kernel {name}, {args.sets} sets x 1 lap: best wall', wall, 's')
         report(f'kernel {name}: best process CPU', cpu, 's')
     plain_wall, plain_cpu = best['plain loop']
-    for name in ('current', 'previous'):
-        report(f'kernel {name} / plain loop, wall', best[name][0] / plain_wall, 'x',
-               f'(target <= {2.0 / 1.45:.2f}x: 2.0 s / 1.45 s)' if name == 'current' else '')
-        report(f'kernel {name} / plain loop, process CPU (steadier on a shared machine)',
-               best[name][1] / plain_cpu, 'x')
-    report('kernel current / previous, process CPU', best['current'][1] / best['previous'][1],
-           'x')
+    report('kernel / plain loop, wall', best['current'][0] / plain_wall, 'x',
+           f'(target <= {2.0 / 1.45:.2f}x: 2.0 s / 1.45 s)')
+    report('kernel / plain loop, process CPU (steadier on a shared machine)',
+           best['current'][1] / plain_cpu, 'x')
     report('  target for this machine now: 2.0 s x plain loop / 1.45 s', plain_wall * 2.0 / 1.45,
            's')
-    current, previous = timed['current'][0][2], timed['previous'][0][2]
-    same_nan = np.array_equal(np.isnan(current), np.isnan(previous))
-    difference = np.nanmax(np.abs(current - previous)) if same_nan else np.inf
-    report('  max |difference| of the metrics, current vs previous', difference, '',
-           '(target <= 1e-9)')
-    temperatures = [kernel.M_MEAN_T, kernel.M_STD_T, kernel.M_MIN_T, kernel.M_MAX_T]
-    report('  max |difference| of the temperature metrics',
-           np.nanmax(np.abs(current[:, temperatures] - previous[:, temperatures])), 'K',
-           '(target <= 1e-9 K)')
+    current = timed['current'][0][2]
     report('  max |difference| of the lap mean, current vs plain loop',
            np.max(np.abs(current[:, kernel.M_MEAN_T] - timed['plain loop'][0][2])), 'K',
            '(the plain loop: no derivative filter, same laws otherwise)')
@@ -437,25 +410,30 @@ def main():
     chosen = box[np.linspace(0, len(box) - 1, args.baseline_sets).astype(int)]
     base_times, base_steps, diffs = [], 0, []
     for kp, ki, kd in chosen:
-        metrics, seconds, n = baseline_set(sim, kp, ki, kd, TARGET_K)
+        metrics, seconds, n = baseline_set(sim, kp, ki, kd, TARGET_K,
+                                           steps=200 if args.smoke else None)
         base_times.append(seconds)
         base_steps += n
+        if args.smoke:       # a part of a lap: nothing to compare
+            continue
         single = studies.run_gain_sets(sim, 'pid', np.array([[kp, ki, kd]]), TARGET_K)[0]
         diffs.append(abs(metrics['std_temperature_k'] - single[1]))
         diffs.append(abs(metrics['mean_temperature_k'] - single[0]))
-    per_set = sum(base_times) / len(base_times)
+    per_set = sum(base_times) / len(base_times) * (sim.speed_rpm.size / base_steps * len(chosen)
+                                                   if args.smoke else 1)
     report(f'baseline solve_ivp per control step, per set ({len(chosen)} sets timed)', per_set,
            's')
     report(f'  scaled to {args.sets} sets', per_set * args.sets, 's')
-    report('  max |difference| of lap mean/std vs kernel', max(diffs), 'K')
+    report('  max |difference| of lap mean/std vs kernel', max(diffs, default=0.0), 'K')
     ratio = per_set * args.sets / mc_s
     report('throughput ratio kernel MC / solve_ivp', ratio, 'x', '(target >= 200x)')
 
-    print()
-    print(f'{"measure":<68} {"value":>12}  unit   target')
-    print('-' * 100)
-    for name, value, unit, target in rows:
-        print(f'{name:<68} {value:>12.4g}  {unit:<6} {target}')
+    table = [f'{"measure":<68} {"value":>12}  unit   target', '-' * 100]
+    table += [f'{name:<68} {value:>12.4g}  {unit:<6} {target}'
+              for name, value, unit, target in rows]
+    figures = {' '.join(f'{name.strip()} [{unit}]'.split()) if unit else name.strip():
+               float(value) for name, value, unit, _ in rows}
+    _common.report(args, 'bench_model', figures, text='\n'.join(table))
 
 
 if __name__ == '__main__':

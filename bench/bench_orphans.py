@@ -1,6 +1,6 @@
 """Orphans: how long the nodes outlive a SIGKILLed launcher (target: every node gone within 3 s).
 
-    .venv/bin/python bench/bench_orphans.py [--trials 100] [--max-delay 6]
+    .venv/bin/python bench/bench_orphans.py [--trials 100] [--max-delay 6] [--smoke]
 
 Each trial starts `thermal-mgmt run` (real time, two candidates, the recorder on), SIGKILLs the
 launcher a random delay in [0, --max-delay] s after its first node process appeared (so trials
@@ -21,10 +21,9 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
+from _common import add_options, alive, cli_command, descendants, write_lap
 
-from conftest import alive, cli_command, descendants, write_test_lap  # noqa: E402
-from thermal_mgmt.graph import supervisor  # noqa: E402
+from thermal_mgmt.graph import supervisor
 
 TARGET_S = 3.0
 
@@ -86,7 +85,10 @@ def main():
     p.add_argument('--max-delay', type=float, default=8.0,
                    help='latest kill, s after the first node process appeared (default 8)')
     p.add_argument('--seed', type=int, default=1)
+    add_options(p, figures=False)
     args = p.parse_args()
+    if args.smoke:
+        args.trials, args.max_delay = 1, 1.0
     try:   # measure on time: above the machine's other load, below every node of the graph
         os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(10))
     except OSError:
@@ -94,7 +96,7 @@ def main():
     signal.signal(signal.SIGTERM, signal.default_int_handler)   # stop: the running trial's too
     rng = random.Random(args.seed)
     tmp = Path(tempfile.mkdtemp(prefix='bench_orphans_'))
-    lap = write_test_lap(tmp / 'lap.csv', duration_s=60.0)
+    lap = write_lap(tmp / 'lap.csv', duration_s=60.0)
     times, killed = [], 0
     try:
         for i in range(args.trials):
@@ -119,8 +121,8 @@ def main():
     print(f'{len(times)} trials: worst {times[-1]:.3f} s, p99 {p99:.3f} s, median '
           f'{times[len(times) // 2]:.3f} s (target <= {TARGET_S:g} s), '
           f'{sum(t > TARGET_S for t in times)} over; the reaper SIGKILLed the group in {killed}; '
-          f'load average {os.getloadavg()[0]:.1f} (2 cores, shared machine)')
-    return 0 if times[-1] <= TARGET_S else 1
+          f'load average {os.getloadavg()[0]:.1f} ({os.cpu_count()} CPUs)')
+    return 0 if args.smoke or times[-1] <= TARGET_S else 1   # smoke: figures mean nothing
 
 
 if __name__ == '__main__':

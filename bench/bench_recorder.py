@@ -17,6 +17,8 @@ import sys
 import tempfile
 import time
 
+import _common
+
 os.environ.setdefault('ROS_DOMAIN_ID', str(10 + os.getpid() % 90))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
@@ -105,7 +107,10 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--rates', type=int, nargs='+', default=[2000, 5000, 10000, 15000])
     parser.add_argument('--seconds', type=float, default=3.0)
+    _common.add_options(parser, figures=False)
     args = parser.parse_args()
+    if args.smoke:
+        args.rates, args.seconds = [500], 0.5
     workdir = tempfile.mkdtemp(prefix='bench_recorder_')
     try:
         size, count = lap_size(workdir)

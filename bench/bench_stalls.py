@@ -33,12 +33,11 @@ import tempfile
 import time
 from pathlib import Path
 
+import _common
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from thermal_mgmt import analysis, realtime  # noqa: E402
-from thermal_mgmt.graph.launcher import RunOptions, run_graph  # noqa: E402
+from thermal_mgmt import analysis, realtime
+from thermal_mgmt.graph.launcher import RunOptions, run_graph
 
 PERIOD_S = 0.01
 CAUSES = ('steal', 'other_realtime', 'normal_task', 'graph', 'idle', 'unexplained')
@@ -151,7 +150,10 @@ def main():
                     help='the ring\'s CPUs (default: the last CPU)')
     ap.add_argument('--no-perf', action='store_true', help='steal only, no perf')
     ap.add_argument('--json', action='store_true')
+    _common.add_options(ap)
     args = ap.parse_args()
+    if args.smoke:
+        args.duration = 3.0
     cpus = realtime.parse_cpus(args.cpu_affinity)
     work = Path(tempfile.mkdtemp(prefix='bench_stalls_'))
     end = time.monotonic() + args.duration + 120
@@ -205,6 +207,7 @@ def main():
               'causes': {c: {'windows': w, 'missed_periods': m} for c, (w, m) in out.items()},
               'graph_stalls_by_node': holders}
     shutil.rmtree(work, ignore_errors=True)
+    _common.save(args, 'bench_stalls', report)
     if args.json:
         print(json.dumps(report, indent=2))
         return

@@ -38,6 +38,7 @@ def test_sample_bag_is_small_and_standard():
     assert {'/engine/cylinder_head_temperature', '/pump/flow', '/engine/speed'} <= topics
 
 
+@pytest.mark.slow
 def test_analyze_equals_simulate(sample_info):
     """The sample was recorded in lock-step: its metrics are the offline kernel's."""
     result = cli('analyze', SAMPLE, '--json')
@@ -51,6 +52,8 @@ def test_analyze_equals_simulate(sample_info):
     assert out['lap'] == 1 and out['run']['controller'] == 'ff_pid'
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_replay_against_mechanical_and_compare(tmp_path):
     mech = tmp_path / 'mech'
     result = cli('replay', SAMPLE, '--controller', 'mechanical', '--lockstep', '--bag', mech,
@@ -82,6 +85,7 @@ def test_replay_against_mechanical_and_compare(tmp_path):
 @pytest.mark.parametrize('args, message', [
     (['--lap', '2'], '--lap 2: the bag holds 1 complete lap(s) (allowed: 1..1)'),
 ])
+@pytest.mark.slow
 def test_analyze_bad_lap(args, message):
     result = cli('analyze', SAMPLE, *args)
     assert result.returncode == 2 and message in result.stderr

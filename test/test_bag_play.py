@@ -184,8 +184,8 @@ def test_machine_stalled_marks_overlapping_intervals():
     assert machine_stalled(times, [(-5, 1), (45, 50)]).tolist() == [True, False, False, False]
 
 
-@pytest.mark.slow
 @pytest.mark.ros
+@pytest.mark.slow
 @pytest.mark.skipif(os.geteuid() != 0 or not shutil.which('chrt'),
                     reason='the timing bound is stated under SCHED_FIFO (needs root and chrt)')
 @pytest.mark.parametrize('rate, bag', [(1.0, 'bag_dir'), (10.0, 'long_bag_dir')])
@@ -230,6 +230,8 @@ def _set_rate(graph, value):
     return future.result().results[0]
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_controls_through_services(graph, long_bag_dir):
     """pause, play_next, the rate parameter, resume, toggle: every message once, in order."""
     received = []
@@ -272,6 +274,8 @@ def test_controls_through_services(graph, long_bag_dir):
     assert 'duration' in out and 'rate 4' in out     # the progress line (not --quiet)
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_play_clock_offset_and_duration(graph, bag_dir):
     clocks, data = [], []
     graph.node.create_subscription(Clock, '/clock', lambda m: clocks.append(
@@ -296,6 +300,8 @@ def test_play_clock_offset_and_duration(graph, bag_dir):
     assert clocks[-1] <= T0 + 2 * 10**9 + 10**8
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_playback_until(graph, bag_dir):
     data = []
     graph.node.create_subscription(Float64, TOPIC, lambda m: data.append(m.data), 300)
@@ -310,6 +316,8 @@ def test_playback_until(graph, bag_dir):
     assert data == [float(k) for k, t in enumerate(times) if t <= int(until_s * 1e9)]
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_keyboard_on_a_terminal(graph, long_bag_dir):
     """Space pauses and resumes, right arrow plays one message, up arrow speeds up by 1.1."""
     received = []

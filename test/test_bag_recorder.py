@@ -68,6 +68,8 @@ def _publish(graph, publishers, seconds, hz=100.0, on_tick=None):
     return sent
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_records_every_message_at_100hz(graph, tmp_path):
     pubs = {t: graph.node.create_publisher(cls, t, 10) for t, cls in TOPICS.items()}
     proc = _start_recorder(graph, tmp_path / 'rec', list(pubs))
@@ -94,6 +96,7 @@ def test_records_every_message_at_100hz(graph, tmp_path):
         assert sum(1 for _ in reader.messages()) == 3 * len(sent)
 
 
+@pytest.mark.ros
 def test_sigkill_then_recover_keeps_all_but_last_half_second(graph, tmp_path):
     topic = f'{PREFIX}/f'
     pub = {topic: graph.node.create_publisher(Float64, topic, 10)}
@@ -116,6 +119,8 @@ def test_sigkill_then_recover_keeps_all_but_last_half_second(graph, tmp_path):
     assert recover_bag(bag_dir).backup is None  # now complete: nothing more to repair
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_log_time_on_sim_time(graph, tmp_path):
     topic = f'{PREFIX}/f'
     clock_pub = graph.node.create_publisher(Clock, '/clock', 10)
@@ -143,6 +148,8 @@ def test_log_time_on_sim_time(graph, tmp_path):
     assert all(sim_start_ns <= t <= sim_start_ns + 2 * 10**9 for t in times), times[:3]
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_message_loss_is_counted(graph, tmp_path):
     """A stalled recorder behind a best-effort burst: the rmw reports the gap, `bag info` and
     the bag's custom data carry the count, and recorded + lost = sent."""

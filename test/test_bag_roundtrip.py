@@ -138,6 +138,7 @@ def _digest(path):
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('case', ['not_mcap', 'truncated', 'missing'])
 def test_bad_input_is_one_line_exit_2(bag_dir, tmp_path, case):
     if case == 'not_mcap':

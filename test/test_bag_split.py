@@ -20,6 +20,8 @@ from thermal_mgmt.bag.errors import TruncatedBagError
 from thermal_mgmt.bag.reader import MAGIC
 from thermal_mgmt.cli.bags import plot_bag
 
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 SPLIT_S = 30.0
 
 

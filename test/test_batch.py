@@ -48,6 +48,7 @@ def _fail_on(x, bad):
     return x
 
 
+@pytest.mark.slow
 def test_results_in_input_order_from_two_worker_processes():
     before = set(descendants(os.getpid()))
     # Uneven work so that tasks finish out of order.
@@ -71,6 +72,7 @@ def _faults_of_allocations(count, size):
         os.environ.get('MALLOC_TRIM_THRESHOLD_')
 
 
+@pytest.mark.slow
 def test_workers_reuse_freed_memory():
     """A run's step arrays come from the heap again, not from pages faulted in anew each time.
 
@@ -97,12 +99,14 @@ def _profile_samples_of_busy_task():
     return worker.profile_recent.get('count', 0) + len(worker.profile_history)
 
 
+@pytest.mark.slow
 def test_workers_do_not_profile_the_runs():
     """Dask's profiler (10 ms samples of the task's stack, for a dashboard we do not start)."""
     assert batch.run_batch([batch.Task(_profile_samples_of_busy_task, ())] * 2,
                            workers=2) == [0, 0]
 
 
+@pytest.mark.slow
 def test_a_failing_task_raises_its_error_and_leaves_no_worker():
     before = set(descendants(os.getpid()))
     with pytest.raises(UserError, match='run 3: bad input'):
@@ -127,6 +131,7 @@ _SLOW_BATCH = textwrap.dedent('''
 ''')
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('how', ['ctrl-c', 'sigkill'])
 def test_interrupted_batch_leaves_no_process(tmp_path, spawned, how):
     """Ctrl-C (SIGINT to the process group, as a terminal sends it) or SIGKILL of the caller."""
@@ -157,6 +162,7 @@ def _samples(out):
         return stream.read()
 
 
+@pytest.mark.slow
 def test_montecarlo_on_a_scheduler_writes_the_same_samples(tmp_path, capsys):
     from distributed import LocalCluster
     common = ['montecarlo', '--samples', '96', '--laps', '1', '--chunk', '16', '--target', '407',

@@ -70,6 +70,7 @@ def test_a_plotted_run_is_labelled_by_its_bag_and_controllers():
     assert bag_label('bags/run_A/', lap) == 'run_A: mechanical -> ff_pid'
 
 
+@pytest.mark.slow
 def test_plot_with_a_reference_writes_a_png(tmp_path, capsys):
     out = tmp_path / 'plot.png'
     plot_bag(SAMPLE, out, reference=SAMPLE)

@@ -153,6 +153,7 @@ def _instants(sim):
             'before a load change': int(changes[0]) - 2}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('incoming', ['pid', 'ff_pid'])
 def test_each_term_is_continuous_at_a_switch(config, incoming):
     """Each term's change over the first step after the switch is no larger than its largest
@@ -176,6 +177,7 @@ def test_each_term_is_continuous_at_a_switch(config, incoming):
         assert s['command_kg_s'][step] == pytest.approx(np.clip(expected, 0.25, 4.5), abs=1e-12)
 
 
+@pytest.mark.slow
 def test_switched_run_without_switches_is_the_compiled_run(config):
     """The Python handover loop and the numba kernel step the same laws in the same order."""
     sim = Simulator(config, LAPS['twisty'], laps=2)

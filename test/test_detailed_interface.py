@@ -24,6 +24,8 @@ from thermal_mgmt.model.detailed.plant import DetailedPlant
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
 
+pytestmark = pytest.mark.slow
+
 POSITION_NAMES = tuple(f'{kind}_{c}' for c in range(1, 5)
                        for kind in ('indy', 'intake_deck', 'exhaust_roof', 'liner_top'))
 

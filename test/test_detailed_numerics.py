@@ -94,6 +94,7 @@ def _transient(z, t):
     return out
 
 
+@pytest.mark.slow
 def test_slab_matches_the_analytic_steady_and_transient_solution(params):
     """1D slab, convective both sides: steady and transient (1, 5, 20 s) within 0.1 K."""
     head = params.materials['head']
@@ -273,6 +274,7 @@ def rom_plant(config):
     return DetailedPlant(config)
 
 
+@pytest.mark.slow
 def test_lap_energy_closes(rom_plant, config, lap):
     """Over a lap: gas in = water out + stored, to 0.1 % (Crank-Nicolson mid-state fluxes, ROM)."""
     loop = PlantLoop(config, lap, rom_plant)
@@ -286,6 +288,7 @@ def test_lap_energy_closes(rom_plant, config, lap):
     assert abs(stored) > 0.01 * gas_in, 'the balance has a stored share to close'
 
 
+@pytest.mark.slow
 def test_dt_halving_changes_lap_statistics_little(rom_plant, config, lap):
     """dt 10 -> 5 ms: every position's lap mean within 0.05 K, std within 0.02 K (same start).
 
@@ -324,6 +327,7 @@ def _replay(plant, config, lap, start, flow_kg_s, commands, substeps):
     return out
 
 
+@pytest.mark.slow
 def test_dt_halving_on_the_pid_flows_changes_lap_statistics_little(rom_plant, config, lap):
     """PID at the paper's gains (430 K) in the loop: plant dt 10 -> 5 ms moves every position's
     lap mean < 0.05 K and std < 0.02 K.
@@ -348,6 +352,7 @@ def test_dt_halving_on_the_pid_flows_changes_lap_statistics_little(rom_plant, co
     assert d_std.max() < 0.02, rom_plant.position_names[int(d_std.argmax())]
 
 
+@pytest.mark.slow
 def test_reduced_model_follows_the_full_model_over_a_lap(rom_plant, config, lap):
     """The same flows on both, every position within 0.5 K all lap: a fixed mechanical ratio
     (from a uniform 420 K), and the PID's commands of a lap at 420 K (paper's gains: the pump

@@ -14,6 +14,8 @@ from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.paths import default_config_path, default_lap_path
 
+pytestmark = pytest.mark.slow
+
 NOT_MET = 'not reproduced by the default calibration (docs/detailed_model.md): '
 
 

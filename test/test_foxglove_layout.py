@@ -8,6 +8,8 @@ from conftest import REPO
 from thermal_mgmt.bag import open_bag
 from thermal_mgmt.model.params import load_config
 
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 LAYOUT = REPO / 'config' / 'foxglove_layout.json'
 SAMPLE = REPO / 'bags' / 'sample_lap'
 SCRIPT_TOPICS = '/studio_script/'

@@ -18,6 +18,7 @@ from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
 
 PID_COMMAND = topics.candidate_command_topic('pid')
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 @pytest.fixture

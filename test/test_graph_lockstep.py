@@ -19,6 +19,8 @@ from thermal_mgmt.model.params import load_config
 from thermal_mgmt.model.simulate import Simulator
 from thermal_mgmt.model.switching import SwitchSchedule, parse_switch
 
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 SWITCHES = ('3.0:pid', '7.455:ff_pid', '13.2:mechanical')
 
 

@@ -32,6 +32,7 @@ def _node(params_file, *args):
     ('/**', 'engine: {coolant_pressure_pa: 1.0}',
      'parameter engine.coolant_pressure_pa = 1.0: must be a number within 1000..2e+07'),
 ])
+@pytest.mark.slow
 def test_bad_params_file_is_one_line_exit_2(tmp_path, section, text, needle):
     path = tmp_path / 'bad.yaml'
     path.write_text(f'{section}:\n  ros__parameters:\n    {text}\n')
@@ -102,6 +103,7 @@ def test_run_time_changes_refused_by_range_widened_from_integers(tmp_path):
         assert proc.wait(20) == 0, proc.stderr.read()
 
 
+@pytest.mark.slow
 def test_mechanical_pump_alone_calibrates_on_the_declared_lap():
     """No ratio given: the node calibrates on its lap, whose maximum is then the reference."""
     import re

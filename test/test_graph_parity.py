@@ -17,6 +17,8 @@ from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.model.simulate import Simulator
 
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 TEMPERATURES = ('mean_temperature_k', 'std_temperature_k', 'min_temperature_k',
                 'max_temperature_k')
 FLOWS = ('mean_flow_kg_s', 'mean_heat_flow_kw', 'mean_hydraulic_power_w')

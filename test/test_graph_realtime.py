@@ -15,8 +15,9 @@ from rosbags.highlevel import AnyReader
 from conftest import cli_command, write_test_lap
 from thermal_mgmt import realtime, topics
 
-pytestmark = pytest.mark.skipif(realtime.fifo_permission(60) != '',
-                                reason='SCHED_FIFO not permitted here')
+pytestmark = [pytest.mark.ros, pytest.mark.slow,
+              pytest.mark.skipif(realtime.fifo_permission(60) != '',
+                                 reason='SCHED_FIFO not permitted here')]
 
 RING = ('lap_player', 'engine_plant', 'pump_actuator', 'controller_manager', 'pid_controller',
         'mechanical_pump')

@@ -25,6 +25,8 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64
 from thermal_mgmt import topics
 from thermal_mgmt.nodes.common import DATA_QOS
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
 stop = []
 signal.signal(signal.SIGINT, lambda *_: stop.append(1))

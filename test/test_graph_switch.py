@@ -14,6 +14,8 @@ import pytest
 from conftest import cli_command, wait_for_line, write_test_lap
 from thermal_mgmt import analysis, topics
 
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 PERIOD_S = 0.01
 STEADY_STEPS = 600      # 6 s under the mechanical law before the first switch
 APART_STEPS = 50        # pump answers between two switches (their gap windows are 5 apart)

@@ -123,6 +123,7 @@ def test_every_lap_is_the_first_bit_for_bit():
      'cannot reach it within the flow limits'),
     (['tune', '--flow', '9'], '--flow 9.0: must be within the pump limits'),
 ])
+@pytest.mark.slow
 def test_cli_bad_input_is_one_line_exit_2(args, message):
     result = cli(*args)
     assert result.returncode == 2, result.stderr
@@ -138,6 +139,7 @@ def test_cli_bad_config_leaves_no_output(tmp_path):
     assert not csv.exists() and sorted(p.name for p in tmp_path.iterdir()) == ['bad.yaml']
 
 
+@pytest.mark.slow
 def test_simulate_outputs(tmp_path):
     csv, png = tmp_path / 'lap.csv', tmp_path / 'lap.png'
     result = cli('simulate', '--strategy', 'ff_pid', '--target', '407', '--csv', str(csv),

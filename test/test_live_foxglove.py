@@ -12,12 +12,15 @@ import struct
 import subprocess
 import time
 
+import pytest
 import websockets
 from rclpy.serialization import deserialize_message
 
 from conftest import REPO, cli_command, write_test_lap
 from thermal_mgmt import topics
 from thermal_mgmt.bag import msgdefs, open_bag
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 SUBPROTOCOLS = ['foxglove.sdk.v1', 'foxglove.websocket.v1']
 # A subscription sent in the same instant as the advertisement was seen refused by the SDK's

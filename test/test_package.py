@@ -6,6 +6,8 @@ import sys
 import xml.etree.ElementTree as ET
 from importlib.metadata import entry_points
 
+import pytest
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 NODES = ('lap_player', 'engine_plant', 'pump_actuator', 'feedforward_controller', 'pid_controller',
          'mechanical_pump', 'controller_manager', 'recorder')
@@ -37,6 +39,7 @@ def test_setup_cfg_installs_scripts_where_ros2_run_looks():
     assert 'install_scripts=$base/lib/thermal_mgmt' in text
 
 
+@pytest.mark.slow
 def test_model_package_has_no_ros_import():
     """One source of truth usable without ROS: importing every model module in a fresh
     interpreter loads no rclpy, rcl* or message package."""

@@ -18,6 +18,7 @@ def setup():
     return config, lap, Simulator(config, lap, laps=2)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('strategy', ['mechanical', 'pid', 'ff_pid'])
 def test_lumped_plant_loop_equals_kernel(setup, strategy):
     """Same ring order, same laws: the Python loop over LumpedPlant reproduces run_series."""

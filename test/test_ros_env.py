@@ -4,6 +4,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 # ROS_DOMAIN_ID: the session's, set by conftest.test_domain_id before this import
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
@@ -31,6 +33,8 @@ def test_rmw_is_fastdds():
     assert get_rmw_implementation_identifier() == 'rmw_fastrtps_cpp'
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_round_trip_across_processes():
     echo = subprocess.Popen([sys.executable, '-c', ECHO])
     context = rclpy.Context()  # our own: other modules may keep the default context up

@@ -101,6 +101,7 @@ def pid_sweep(simulator, config):
                          reference_max_k=407.0)
 
 
+@pytest.mark.slow
 def test_sweep_saturates_at_both_ends(pid_sweep, config):
     rows = pid_sweep['rows']
     assert rows[0]['mean_flow_kg_s'] == pytest.approx(config.pump.max_flow_kg_s, rel=1e-6)
@@ -176,6 +177,7 @@ def stepwise_lap(config, lap, strategy, kp, ki, kd, target_k):
             'duration_s': lap.duration_s}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('strategy', ['pid', 'ff_pid'])
 def test_monte_carlo_path_equals_a_stepwise_loop(config, strategy):
     """The compiled, blocked, parallel Monte Carlo gives each set the metrics of a plain loop."""
@@ -238,6 +240,7 @@ def read_csv(path):
         return list(csv.DictReader(stream))
 
 
+@pytest.mark.slow
 def test_montecarlo_cli_end_to_end(tmp_path, capsys):
     out = tmp_path / 'mc'
     code = main(['montecarlo', '--samples', '48', '--seed', '3', '--target', '407',
@@ -344,6 +347,7 @@ def test_samplers_equal_scipy_qmc_bit_for_bit(sampler):
                                           expected)
 
 
+@pytest.mark.slow
 def test_monte_carlo_process_loads_no_scipy_linalg():
     """numba's BLAS probe would import scipy.linalg at the first call (0.2-0.3 s of start-up).
 
@@ -364,6 +368,7 @@ def test_monte_carlo_process_loads_no_scipy_linalg():
     assert out.stdout.strip() == '[]', out.stdout
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('failing_first', [False, True])   # in a forked drawer, or not
 def test_figure_workers_report_a_failed_figure_and_end(tmp_path, failing_first):
     from thermal_mgmt.plots.workers import FigureWorkers

@@ -24,6 +24,8 @@ from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.model.simulate import Simulator
 
+pytestmark = pytest.mark.slow
+
 STAND_IN = 'stand_in_plant:make'
 
 
@@ -148,6 +150,7 @@ def graph_bag(lap_file, tmp_path_factory):
     return bag, json.loads(proc.stdout)
 
 
+@pytest.mark.ros
 def test_lockstep_graph_equals_the_offline_loop_at_every_position(graph_bag, lap_file):
     bag, result = graph_bag
     info = result['run']
@@ -175,6 +178,7 @@ def test_lockstep_graph_equals_the_offline_loop_at_every_position(graph_bag, lap
                                    rtol=1e-9, atol=1e-6)
 
 
+@pytest.mark.ros
 def test_analyze_and_plot_of_a_resolved_run(graph_bag, tmp_path, capsys):
     bag, result = graph_bag
     assert main(['analyze', str(bag), '--json']) == 0

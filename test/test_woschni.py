@@ -9,6 +9,8 @@ from thermal_mgmt.model import woschni
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.paths import default_config_path
 
+pytestmark = pytest.mark.slow
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 

@@ -1,6 +1,6 @@
 """`--plant detailed` for simulate, sweep and montecarlo: the same commands on the 3D head.
 
-With the detailed plant the metrics (DESIGN.md names) describe the command position, and the JSON
+With the detailed plant the metrics (docs/interfaces.md) describe the command position, the JSON
 adds `positions`, `heat_flow_by_region_kw` and, against the mechanical reference,
 `heat_saving_by_region_kw`. The mechanical reference is calibrated on the detailed plant itself
 (its lap maximum at the command position = --reference-max). `simulate --csv` writes the lumped

@@ -122,7 +122,7 @@ class DetailedStudy:
 
 
 def detailed_payload(study, run, reference=None):
-    """The metrics of a run in the DESIGN.md schema plus positions and heat by region."""
+    """The metrics of a run (docs/interfaces.md) plus positions and heat by region."""
     metrics = dict(run.metrics)
     out = {
         'metrics': metrics,
