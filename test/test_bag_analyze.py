@@ -92,6 +92,7 @@ def test_analyze_bad_lap(args, message):
     assert len(result.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_analyze_bag_without_run_topics(tmp_path):
     from std_msgs.msg import Float64
     bag = tmp_path / 'other'
@@ -105,6 +106,7 @@ def test_analyze_bag_without_run_topics(tmp_path):
     assert 'Traceback' not in result.stderr and (bag / 'other_0.mcap').read_bytes() == before
 
 
+@pytest.mark.slow
 def test_truncated_bag_says_recover(tmp_path):
     cut = tmp_path / 'cut'
     shutil.copytree(SAMPLE, cut)
@@ -115,6 +117,7 @@ def test_truncated_bag_says_recover(tmp_path):
     assert len(result.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_replay_unknown_controller_is_one_line(tmp_path):
     result = cli('replay', SAMPLE, '--controller', 'bang_bang', '--lockstep',
                  '--bag', tmp_path / 'x')

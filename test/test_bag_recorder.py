@@ -96,6 +96,7 @@ def test_records_every_message_at_100hz(graph, tmp_path):
         assert sum(1 for _ in reader.messages()) == 3 * len(sent)
 
 
+@pytest.mark.slow
 @pytest.mark.ros
 def test_sigkill_then_recover_keeps_all_but_last_half_second(graph, tmp_path):
     topic = f'{PREFIX}/f'

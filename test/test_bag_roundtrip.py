@@ -78,6 +78,7 @@ def test_layout_and_mcap_records(bag_dir):
     _check_values(by_topic)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('which', ['dir', 'file'])
 def test_rosbags_reads_everything(bag_dir, which):
     store = get_typestore(Stores.ROS2_JAZZY)

@@ -176,6 +176,7 @@ def test_montecarlo_on_a_scheduler_writes_the_same_samples(tmp_path, capsys):
     assert len(_samples(tmp_path / 'local').splitlines()) == 97
 
 
+@pytest.mark.slow
 def test_montecarlo_unreachable_scheduler_is_one_line(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(batch, 'CONNECT_TIMEOUT_S', 1.0)
     code = main(['montecarlo', '--samples', '8', '--laps', '1', '--target', '407', '--out',

@@ -212,6 +212,7 @@ def test_boiling_margin_and_warning(config, capsys):
 
 
 # ----------------------------------------------------------------------------- CLI
+@pytest.mark.slow
 def test_simulate_switch_cli(tmp_path, capsys):
     import json
 

@@ -220,6 +220,7 @@ def test_positions_interpolate_at_their_physical_point(params):
         assert value == pytest.approx(offset + slope @ _depth_point(position), abs=1e-9)
 
 
+@pytest.mark.slow
 def test_first_cell_under_every_position_is_surface_cell_m(params):
     """The 1 mm positions lie at a cell centre (default) or a cell face (2x refined)."""
     for factor in (1, 2):
@@ -244,6 +245,7 @@ def _bridge_floor_water_m2(g, half_x_m, y_lo_m, y_hi_m):
     return float(np.sum(0.5 * (width[1:] + width[:-1]) * np.diff(y)))
 
 
+@pytest.mark.slow
 def test_jacket_floor_is_wet_where_the_walls_are(params):
     """The jacket floor's water area over Indy 1's bridge is the analytic one (to 1 %) on the
     default and the 2x refined mesh; by the cells' centres it was 13 % and 6.5 % short."""

@@ -58,6 +58,7 @@ def test_model_ranges_come_from_validation():
     assert positive.floating_point_range[0].from_value == validation.POSITIVE[0] > 0.0
 
 
+@pytest.mark.slow
 def test_run_time_changes_refused_by_range_widened_from_integers(tmp_path):
     """`ros2 param set` style: out of range and read-only refused, an integer taken as double."""
     import rclpy

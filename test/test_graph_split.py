@@ -17,6 +17,8 @@ from thermal_mgmt.bag import open_bag
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.graph.split import GraphSplit
 
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 # The rig: an ideal pump (the flow follows the command at once, within the pump's limits).
 HARDWARE_PUMP = '''
 import json, signal, rclpy
@@ -25,8 +27,6 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64
 from thermal_mgmt import topics
 from thermal_mgmt.nodes.common import DATA_QOS
-
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
 rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
 stop = []
 signal.signal(signal.SIGINT, lambda *_: stop.append(1))

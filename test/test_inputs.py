@@ -131,6 +131,7 @@ def test_cli_bad_input_is_one_line_exit_2(args, message):
     assert 'Traceback' not in result.stderr and len(result.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_cli_bad_config_leaves_no_output(tmp_path):
     path = _config_with(tmp_path, lambda p: p['pump'].update(max_flow_kg_s=0.1))
     csv = tmp_path / 'out.csv'

@@ -364,6 +364,7 @@ def vector_loops():
     }
 
 
+@pytest.mark.slow
 def test_vector_exp_and_log_equal_libm_to_2_ulp(vector_loops):
     rng = np.random.default_rng(1)
     x = np.concatenate([rng.uniform(-700, 700, 100_000), rng.uniform(-1, 1, 50_000),

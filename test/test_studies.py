@@ -327,6 +327,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, argv):
     assert os.listdir(tmp_path) == []  # nothing written, not even half
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('sampler', studies.SAMPLERS)
 def test_samplers_equal_scipy_qmc_bit_for_bit(sampler):
     """samples.csv of a seed is what scipy.stats.qmc gave before `sampling` replaced it."""
