@@ -114,8 +114,8 @@ def attribute(windows, offset_s, steal, segs, names=None):
     holders = {}
     for a, b, missed in windows:
         a, b = a + offset_s, b + offset_s
-        i, j = np.searchsorted(t_steal, [a - 0.004, b + 0.004])
-        j = min(j, len(t_steal) - 1)
+        # a window after the sampler's last row (it can stop before the run's end) reads the last
+        i, j = np.minimum(np.searchsorted(t_steal, [a - 0.004, b + 0.004]), len(t_steal) - 1)
         if steal_ms[j] > steal_ms[i]:
             cause = 'steal'
         elif segs:

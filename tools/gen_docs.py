@@ -503,7 +503,8 @@ def measured_page(area, records):
                   f'{machine["cpus"]} CPUs ({_cell(machine["cpu"])}), {machine["system"]}; '
                   f'{record["date"]}; commit {record["commit"]}.', '',
                   '| figure | value |', '|---|---|']
-        lines += [f'| `{key}` | {_figure(value)} |' for key, value in record['figures'].items()]
+        lines += [f'| {_cell(key)} | {_figure(value)} |'
+                  for key, value in record['figures'].items()]
         lines.append('')
     return '\n'.join(lines)
 
