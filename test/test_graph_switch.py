@@ -75,7 +75,7 @@ def _set_params(answers, switches=()):
             parameters=[Parameter(name='control.pid.kp_kg_k_s', value=value)]))
         rclpy.spin_until_future_complete(node, future, timeout_sec=10)
         results.append(future.result().results[0])
-    switch = node.create_client(SetParameters, '/controller_manager/switch_controller')
+    switch = node.create_client(SetParameters, f'/controller_manager/{topics.SWITCH_SERVICE}')
     assert switch.wait_for_service(timeout_sec=10)
     for name in switches:
         value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=name)
