@@ -15,12 +15,13 @@ import pytest
 import stand_in_plant
 
 from conftest import cli_command, wait_for_line, write_test_lap
+from thermal_mgmt import topics
 from thermal_mgmt.cli import build_parser
 
 SAMPLE = Path(__file__).resolve().parents[1] / 'bags' / 'sample_lap'
 STAND_IN = 'stand_in_plant:make'
-# run, status, switch and replay need a graph: test_graph_commands_print_one_json_document
-GRAPH = {'run', 'status', 'switch', 'replay'}
+# these need a graph: test_graph_commands_print_one_json_document
+GRAPH = {'run', 'status', 'switch', 'replay', 'topic list', 'topic hz', 'param list', 'param get'}
 
 
 def json_commands(parser=None, prefix=()):
@@ -111,16 +112,22 @@ def test_detailed_plant_and_twostage_print_one_json_document(laps, tmp_path):
 @pytest.mark.ros
 @pytest.mark.slow
 def test_graph_commands_print_one_json_document(laps, tmp_path, spawned):
-    """run (real time) with status and switch while it runs, then replay of its bag."""
+    """run (real time) with the clients of a running graph, then replay of its bag."""
     bag, png = tmp_path / 'run', tmp_path / 'run.png'
+    # a lap long enough for every client below, each a new DDS participant
+    lap = write_test_lap(tmp_path / 'lap90.csv', duration_s=90.0)
     proc = spawned.start(cli_command('run', '--json', '--controller', 'mechanical', '--laps', 1,
-                                     '--lap', laps['short'], '--bag', bag, '--plot', png,
+                                     '--lap', lap, '--bag', bag, '--plot', png,
                                      '--candidates', 'mechanical,pid'), text=True)
     wait_for_line(proc.stderr, 'graph up', 60)
     status = json_stdout('status', timeout=60)
     assert status['active'] == 'mechanical', status
     switch = json_stdout('switch', 'pid', '--timeout', 5, timeout=60)
     assert switch['effective']['to'] == 'pid', switch
+    assert json_stdout('topic', 'list', '-t', timeout=60)
+    assert json_stdout('topic', 'hz', topics.HEAD_TEMPERATURE, '--duration', 2, timeout=60)
+    assert json_stdout('param', 'list', '/pid_controller', timeout=60)
+    assert json_stdout('param', 'get', '/pid_controller', 'control.pid.kp_kg_k_s', timeout=60) < 0
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err[-2000:]
     run = json.loads(out)
