@@ -58,8 +58,9 @@ def test_model_ranges_come_from_validation():
     assert positive.floating_point_range[0].from_value == validation.POSITIVE[0] > 0.0
 
 
+@pytest.mark.ros
 @pytest.mark.slow
-def test_run_time_changes_refused_by_range_widened_from_integers(tmp_path):
+def test_run_time_changes_refused_by_range_widened_from_integers(tmp_path, spawned):
     """`ros2 param set` style: out of range and read-only refused, an integer taken as double."""
     import rclpy
     from rcl_interfaces.srv import GetParameters, SetParameters
@@ -67,9 +68,10 @@ def test_run_time_changes_refused_by_range_widened_from_integers(tmp_path):
     from rclpy.signals import SignalHandlerOptions
     path = tmp_path / 'ints.yaml'
     path.write_text('/**:\n  ros__parameters:\n    control: {target_k: 410}\n')
-    proc = subprocess.Popen([sys.executable, '-m', 'thermal_mgmt.nodes.pid_controller',
-                             '--ros-args', '--params-file', str(path)],
-                            stderr=subprocess.PIPE, text=True)
+    # spawned: killed at teardown even when the node does not end on SIGTERM in time
+    proc = spawned.start([sys.executable, '-m', 'thermal_mgmt.nodes.pid_controller',
+                          '--ros-args', '--params-file', str(path)],
+                         stdout=subprocess.DEVNULL, text=True)
     owned = not rclpy.ok()
     if owned:
         rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
