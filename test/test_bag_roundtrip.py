@@ -78,6 +78,7 @@ def test_layout_and_mcap_records(bag_dir):
     _check_values(by_topic)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('which', ['dir', 'file'])
 def test_rosbags_reads_everything(bag_dir, which):
     store = get_typestore(Stores.ROS2_JAZZY)
@@ -138,6 +139,7 @@ def _digest(path):
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('case', ['not_mcap', 'truncated', 'missing'])
 def test_bad_input_is_one_line_exit_2(bag_dir, tmp_path, case):
     if case == 'not_mcap':

@@ -29,6 +29,15 @@ def _new_workers(before):
     return [p for p in set(descendants(os.getpid())) - before if alive(p) and not tracker(p)]
 
 
+def _no_worker_left(before, timeout_s=10.0):
+    """Wait until no worker of this process is alive (a worker's exit is asynchronous to the
+    cluster's close); the ones left at the deadline."""
+    deadline = time.monotonic() + timeout_s
+    while (left := _new_workers(before)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return left
+
+
 def _square_and_pid(x):
     return x * x, os.getpid()
 
@@ -39,6 +48,7 @@ def _fail_on(x, bad):
     return x
 
 
+@pytest.mark.slow
 def test_results_in_input_order_from_two_worker_processes():
     before = set(descendants(os.getpid()))
     # Uneven work so that tasks finish out of order.
@@ -47,8 +57,7 @@ def test_results_in_input_order_from_two_worker_processes():
     pids = {r[1] for r in results}
     assert os.getpid() not in pids            # processes, not threads of this one
     assert len(pids) == 2
-    time.sleep(0.2)
-    assert not _new_workers(before)
+    assert not _no_worker_left(before)
 
 
 def _faults_of_allocations(count, size):
@@ -63,6 +72,7 @@ def _faults_of_allocations(count, size):
         os.environ.get('MALLOC_TRIM_THRESHOLD_')
 
 
+@pytest.mark.slow
 def test_workers_reuse_freed_memory():
     """A run's step arrays come from the heap again, not from pages faulted in anew each time.
 
@@ -83,23 +93,25 @@ def _profile_samples_of_busy_task():
     started = time.monotonic()
     while time.monotonic() - started < 0.5:
         pass
-    time.sleep(1.1)   # the profiler's 1 s cycle has filed the samples by then
+    # not a wait: the task must outlast the profiler's 1 s cycle for samples to be filed
+    time.sleep(1.1)
     worker = get_worker()
     return worker.profile_recent.get('count', 0) + len(worker.profile_history)
 
 
+@pytest.mark.slow
 def test_workers_do_not_profile_the_runs():
     """Dask's profiler (10 ms samples of the task's stack, for a dashboard we do not start)."""
     assert batch.run_batch([batch.Task(_profile_samples_of_busy_task, ())] * 2,
                            workers=2) == [0, 0]
 
 
+@pytest.mark.slow
 def test_a_failing_task_raises_its_error_and_leaves_no_worker():
     before = set(descendants(os.getpid()))
     with pytest.raises(UserError, match='run 3: bad input'):
         batch.run_batch([batch.Task(_fail_on, (x, 3)) for x in range(8)], workers=2)
-    time.sleep(0.2)
-    assert not _new_workers(before)
+    assert not _no_worker_left(before)
 
 
 _SLOW_BATCH = textwrap.dedent('''
@@ -119,6 +131,7 @@ _SLOW_BATCH = textwrap.dedent('''
 ''')
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('how', ['ctrl-c', 'sigkill'])
 def test_interrupted_batch_leaves_no_process(tmp_path, spawned, how):
     """Ctrl-C (SIGINT to the process group, as a terminal sends it) or SIGKILL of the caller."""
@@ -149,6 +162,7 @@ def _samples(out):
         return stream.read()
 
 
+@pytest.mark.slow
 def test_montecarlo_on_a_scheduler_writes_the_same_samples(tmp_path, capsys):
     from distributed import LocalCluster
     common = ['montecarlo', '--samples', '96', '--laps', '1', '--chunk', '16', '--target', '407',
@@ -162,6 +176,7 @@ def test_montecarlo_on_a_scheduler_writes_the_same_samples(tmp_path, capsys):
     assert len(_samples(tmp_path / 'local').splitlines()) == 97
 
 
+@pytest.mark.slow
 def test_montecarlo_unreachable_scheduler_is_one_line(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(batch, 'CONNECT_TIMEOUT_S', 1.0)
     code = main(['montecarlo', '--samples', '8', '--laps', '1', '--target', '407', '--out',

@@ -32,6 +32,7 @@ def _node(params_file, *args):
     ('/**', 'engine: {coolant_pressure_pa: 1.0}',
      'parameter engine.coolant_pressure_pa = 1.0: must be a number within 1000..2e+07'),
 ])
+@pytest.mark.slow
 def test_bad_params_file_is_one_line_exit_2(tmp_path, section, text, needle):
     path = tmp_path / 'bad.yaml'
     path.write_text(f'{section}:\n  ros__parameters:\n    {text}\n')
@@ -57,7 +58,9 @@ def test_model_ranges_come_from_validation():
     assert positive.floating_point_range[0].from_value == validation.POSITIVE[0] > 0.0
 
 
-def test_run_time_changes_refused_by_range_widened_from_integers(tmp_path):
+@pytest.mark.ros
+@pytest.mark.slow
+def test_run_time_changes_refused_by_range_widened_from_integers(tmp_path, spawned):
     """`ros2 param set` style: out of range and read-only refused, an integer taken as double."""
     import rclpy
     from rcl_interfaces.srv import GetParameters, SetParameters
@@ -65,9 +68,10 @@ def test_run_time_changes_refused_by_range_widened_from_integers(tmp_path):
     from rclpy.signals import SignalHandlerOptions
     path = tmp_path / 'ints.yaml'
     path.write_text('/**:\n  ros__parameters:\n    control: {target_k: 410}\n')
-    proc = subprocess.Popen([sys.executable, '-m', 'thermal_mgmt.nodes.pid_controller',
-                             '--ros-args', '--params-file', str(path)],
-                            stderr=subprocess.PIPE, text=True)
+    # spawned: killed at teardown even when the node does not end on SIGTERM in time
+    proc = spawned.start([sys.executable, '-m', 'thermal_mgmt.nodes.pid_controller',
+                          '--ros-args', '--params-file', str(path)],
+                         stdout=subprocess.DEVNULL, text=True)
     owned = not rclpy.ok()
     if owned:
         rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
@@ -102,6 +106,7 @@ def test_run_time_changes_refused_by_range_widened_from_integers(tmp_path):
         assert proc.wait(20) == 0, proc.stderr.read()
 
 
+@pytest.mark.slow
 def test_mechanical_pump_alone_calibrates_on_the_declared_lap():
     """No ratio given: the node calibrates on its lap, whose maximum is then the reference."""
     import re
