@@ -35,7 +35,8 @@ setup(
     ],
     # mcap-ros2-support: an independent decoder the bag tests read our bags with
     extras_require={'test': ['pytest>=8,<10', 'rosbags>=0.10,<1', 'mcap-ros2-support>=0.5,<1',
-                             'ruff>=0.6', 'websockets>=13,<18']},
+                             'ruff>=0.6', 'websockets>=13,<18',
+                             'junitparser>=3.1,<6']},
     zip_safe=True,
     maintainer='thermal_mgmt developers',
     maintainer_email='thermal-mgmt@example.com',

@@ -16,6 +16,10 @@ periods between two ticks is n - 1 missed periods; a step whose pump answer (the
 stamped at or after s_k) is not in before s_{k+1} is missed too (the plant closed it with a stale
 flow); sensor-to-actuator latency of step k is that answer's stamp minus s_k.
 
+Where the sensor is not ideal (a sensor model or a HIL fault), T_k is the solid's
+(`/engine/true/cylinder_head_temperature`) and `sensor_k` the reading the controllers saw (the
+head topic, by stamp; NaN where no message went out).
+
 A resolved plant's positions (`/engine/head/<position>`, ordered by header stamp like T_k) and
 gas-side heat flow per region (`/engine/heat_flow/<region>`, one per step in order like the heat
 flow) are read too, in the plant's order when the run info names it.
@@ -38,6 +42,7 @@ from thermal_mgmt.model.params import HydraulicParams
 START_TOPIC = topics.GRAPH_START
 ACTIVE_TOPIC = topics.ACTIVE_CONTROLLER
 NEEDED = (topics.HEAD_TEMPERATURE, topics.HEAT_FLOW, topics.PUMP_FLOW)
+TRUE_TOPIC = topics.HEAD_TEMPERATURE_TRUE
 
 
 @dataclass
@@ -57,6 +62,7 @@ class RunSeries:
     answer_stamps_ns: np.ndarray = None               # /pump/flow_stamp stamps, ns (int)
     positions_k: dict = field(default_factory=dict)   # {position: T_k array} (resolved plants)
     region_heat_flow_w: dict = field(default_factory=dict)  # {region: W array, gas side}
+    sensor_k: np.ndarray = None                       # the reading of T_k (NaN: none), if not T_k
     command: list = field(default_factory=list)       # (log_time_s, value) forwarded commands
     active: list = field(default_factory=list)        # (log_time_s, name) active controller
     switches: list = field(default_factory=list)      # the manager's switch events (dicts)
@@ -97,6 +103,10 @@ def read_run(path):
         resolved = sorted(t for t in present if t.startswith((topics.HEAD_POSITIONS + '/',
                                                               topics.HEAT_FLOW + '/')))
         wanted += resolved
+        # a sensor that is not ideal: T_k is the solid's, the head topic the reading
+        head = TRUE_TOPIC if TRUE_TOPIC in present else topics.HEAD_TEMPERATURE
+        if head == TRUE_TOPIC:
+            wanted.append(TRUE_TOPIC)
         data = {name: [] for name in wanted}
         # per-topic lists: file order is each topic's receive order (no merge of chunks by time)
         for m, msg in bag.decoded([t for t in wanted if t in present], log_time_order=False):
@@ -109,13 +119,13 @@ def read_run(path):
             info = {}
     temps = sorted(((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, t,
                      topics.celsius_to_kelvin(msg.temperature))
-                    for t, msg in data[topics.HEAD_TEMPERATURE]), key=lambda x: (x[0], x[1]))
+                    for t, msg in data[head]), key=lambda x: (x[0], x[1]))
     heat = np.array([msg.data for _, msg in data[topics.HEAT_FLOW]])
     n = min(len(temps), len(heat))
     temperature = np.array([x[2] for x in temps[:n]])
     stamps = np.array([x[0] for x in temps[:n]])
     stamps_ns = np.array(sorted(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-                                for _, msg in data[topics.HEAD_TEMPERATURE]), dtype=np.int64)
+                                for _, msg in data[head]), dtype=np.int64)
     answers_ns = np.array(sorted(msg.stamp.sec * 10**9 + msg.stamp.nanosec
                                  for _, msg in data[topics.PUMP_FLOW_STAMP]), dtype=np.int64)
     flow_msgs = data[topics.PUMP_FLOW]
@@ -138,11 +148,17 @@ def read_run(path):
     water = np.array([topics.celsius_to_kelvin(msg.temperature)
                       for _, msg in data[topics.WATER_TEMPERATURE]][:n])
     positions, regions = _resolved(info, data, resolved, stamps)
+    sensor = None
+    if head == TRUE_TOPIC:
+        by_stamp = {msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9:
+                    topics.celsius_to_kelvin(msg.temperature)
+                    for _, msg in data[topics.HEAD_TEMPERATURE]}
+        sensor = np.array([by_stamp.get(stamp, np.nan) for stamp in stamps])
     return RunSeries(info=info, temperature_k=temperature, heat_flow_w=heat[:n], flow_kg_s=flow,
                      stamps_s=stamps, speed_rpm=speed, full_load=load, water_temperature_k=water,
                      log_s=np.array([x[1] for x in temps[:n]]), stamps_ns=stamps_ns,
                      answer_stamps_ns=answers_ns, positions_k=positions,
-                     region_heat_flow_w=regions,
+                     region_heat_flow_w=regions, sensor_k=sensor,
                      command=[(t, msg.data) for t, msg in data[topics.PUMP_COMMAND]],
                      active=[(t, msg.data) for t, msg in data[ACTIVE_TOPIC]],
                      switches=_json_events(data[topics.SWITCH_EVENTS], 'switch'),

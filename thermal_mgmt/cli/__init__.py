@@ -21,7 +21,7 @@ from thermal_mgmt.errors import UserError
 
 SUBCOMMAND_MODULES = ('thermal_mgmt.cli.offline', 'thermal_mgmt.cli.studies',
                       'thermal_mgmt.cli.graph', 'thermal_mgmt.cli.twostage',
-                      'thermal_mgmt.cli.bags')
+                      'thermal_mgmt.cli.bags', 'thermal_mgmt.cli.hil')
 
 
 class _OneLineParser(argparse.ArgumentParser):

@@ -64,8 +64,11 @@ class Monitor(Node):
         """True while this launcher's recorder has fewer plant steps than the plant sent."""
         if not self.plan.records:
             return False
-        return any(self.recorder_counts.get(t, 0) < self.step
-                   for t in (topics.HEAD_TEMPERATURE, topics.HEAT_FLOW))
+        # a sensor that is not ideal may send fewer readings than steps (a dropout): the
+        # solid's temperature beside it has one per step
+        head = topics.HEAD_TEMPERATURE_TRUE if topics.HEAD_TEMPERATURE_TRUE in \
+            self.recorder_counts else topics.HEAD_TEMPERATURE
+        return any(self.recorder_counts.get(t, 0) < self.step for t in (head, topics.HEAT_FLOW))
 
     def _on_report(self, msg):
         try:

@@ -28,6 +28,12 @@ each step is one `Plant.step`, the call of the offline loop. A plant other than 
 also publishes every position's T_k with T_k (`/engine/head/<position>`, sensor_msgs/Temperature
 degC, frame_id = the position, same stamp) and, with step k's water temperature, its gas-side
 heat flow per region (`/engine/heat_flow/<region>`, std_msgs/Float64, W).
+
+Sensor (`model.sensor.Thermocouple`, parameters `sensor.time_constant_s`, `sensor.noise_sigma_k`,
+`sensor.quantisation_k`, `sensor.seed`; all 0: ideal, the default) and HIL sensor faults
+(`hil_faults`, `hil.faults.SensorFaults`): the controllers see the reading, not the solid. Where
+the sensor is not ideal, `/engine/cylinder_head_temperature` carries the reading of T_k (no
+message in a dropout) and `/engine/true/cylinder_head_temperature` the solid's T_k, same stamp.
 """
 import math
 import sys
@@ -35,12 +41,15 @@ import time
 
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64
 
 from thermal_mgmt import topics
+from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.plant import make_plant
+from thermal_mgmt.model.sensor import SENSOR_PARAMETERS, Thermocouple
 from thermal_mgmt.nodes import common
 from thermal_mgmt.nodes.lap_player import declare_lap_parameters, declared_lap
 
@@ -78,6 +87,9 @@ class EnginePlant(common.GraphNode):
             description='plant model: lumped or detailed',
             read_only=True))
         declare_lap_parameters(self)   # the lap the plant starts on (the player's)
+        for name, (default, description) in SENSOR_PARAMETERS.items():
+            self.declare_parameter(f'sensor.{name}', default, ParameterDescriptor(
+                description=description, read_only=True))
         self.rate = float(self.get_parameter('rate').value)
         self.steps = int(self.get_parameter('steps').value)
         self.publish_clock = bool(self.get_parameter('publish_clock').value)
@@ -93,6 +105,12 @@ class EnginePlant(common.GraphNode):
         self.plant.start(declared_lap(self))   # the start of every run (offline too)
         self.temperature_k = self.plant.temperature_k
         self._positions = self.plant.position_temperatures_k()
+        try:
+            self.sensor = Thermocouple(**{name: self.get_parameter(f'sensor.{name}').value
+                                          for name in SENSOR_PARAMETERS})
+        except UserError as exc:
+            raise UserError(f'{self.get_name()}: {exc}') from None
+        self.sensor.reset(self.temperature_k)
         self.k = 0
         self.done = False
         self.inputs = common.StepInputs(self.lockstep, (SPEED, LOAD, FLOW))
@@ -101,6 +119,16 @@ class EnginePlant(common.GraphNode):
         self._q_pub = self.create_publisher(Float64, topics.HEAT_FLOW, self.data_qos)
         self._clock_pub = (self.create_publisher(ClockMsg, topics.CLOCK, self.data_qos)
                            if self.publish_clock else None)
+        # A sensor that is not ideal (its model or a HIL fault): the head temperature topic is
+        # its reading, the solid's goes beside it. Transient local: the recorder, which the
+        # launcher does not wait for on this topic, gets every sample whenever it matched.
+        self._true_pub = None
+        if not self.sensor.ideal or self.hil.sensor:
+            self._true_pub = self.create_publisher(Temperature, topics.HEAD_TEMPERATURE_TRUE,
+                                                   QoSProfile(
+                depth=self.data_qos.depth, reliability=self.data_qos.reliability,
+                history=self.data_qos.history, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+            self._true_msg = Temperature()
         # The lumped plant's one position and region are the head topics already.
         resolved = self.plant.kind != 'lumped'
         self._position_pubs = [
@@ -188,6 +216,20 @@ class EnginePlant(common.GraphNode):
             return
         self._integrate(values)
 
+    def _publish_reading(self, stamp):
+        """The sensor's reading of T_k (none in a dropout) and the solid's T_k beside it."""
+        msg = self._true_msg
+        msg.header.stamp.sec, msg.header.stamp.nanosec = stamp.sec, stamp.nanosec
+        msg.temperature = topics.kelvin_to_celsius(self.temperature_k)
+        self._true_pub.publish(msg)
+        reading = self.sensor.measure(self.temperature_k, self.dt)
+        if self.hil.sensor:
+            self.hil.report(self.hil.sensor, self.k)
+            reading = self.hil.sensor.read(self.k, reading)
+        if reading is not None:
+            self._t_msg.temperature = topics.kelvin_to_celsius(reading)
+            self._t_pub.publish(self._t_msg)
+
     @staticmethod
     def _frame(msg, frame_id):
         msg.header.frame_id = frame_id
@@ -206,8 +248,11 @@ class EnginePlant(common.GraphNode):
         if self._clock_pub is not None and self.k % self.clock_every == 0:
             self._clock_pub.publish(self._clock_msg)
         self._t_msg.header.stamp.sec, self._t_msg.header.stamp.nanosec = stamp.sec, stamp.nanosec
-        self._t_msg.temperature = topics.kelvin_to_celsius(self.temperature_k)
-        self._t_pub.publish(self._t_msg)
+        if self._true_pub is None:
+            self._t_msg.temperature = topics.kelvin_to_celsius(self.temperature_k)
+            self._t_pub.publish(self._t_msg)
+        else:
+            self._publish_reading(stamp)
         for (pub, msg), value in zip(self._position_pubs, self._positions):
             msg.header.stamp.sec, msg.header.stamp.nanosec = stamp.sec, stamp.nanosec
             msg.temperature = topics.kelvin_to_celsius(float(value))

@@ -63,7 +63,8 @@ class FeedforwardController(common.GraphNode):
             e.reynolds_exponent, e.inlet_water_temperature_k, p.min_flow_kg_s, p.max_flow_kg_s)
         self._msg.data = self.last
         self._nominal_pub.publish(self._msg)
-        if self.publish_candidate:
+        if self.publish_candidate and (not self.hil.controller or self.hil.inject_command(
+                self.count, self.last, self._cmd_pub, self._msg)):
             self._cmd_pub.publish(self._msg)
         self._target.publish(target)
         self.count += 1

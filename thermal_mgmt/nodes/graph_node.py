@@ -21,6 +21,7 @@ from sensor_msgs.msg import Temperature
 from std_msgs.msg import String
 
 from thermal_mgmt import realtime, topics
+from thermal_mgmt.nodes.fault_host import FaultHost
 from thermal_mgmt.nodes.parameters import ModelParameters
 from thermal_mgmt.nodes.qos import DATA_QOS, DIAG_QOS, LATCHED_QOS, LOCKSTEP_DATA_QOS
 from thermal_mgmt.periods import PeriodCounter
@@ -100,10 +101,16 @@ class GraphNode(ModelParameters, Node):
         self.declare_parameter('cpu_affinity', '', ParameterDescriptor(
             description="CPU list, e.g. '1' or '0-1' ('': unchanged)",
             read_only=True))
+        self.declare_parameter('hil_faults', '', ParameterDescriptor(
+            description='HIL faults this node injects (JSON; set by thermal-mgmt test)',
+            read_only=True))
         self.lockstep = bool(self.get_parameter('lockstep').value)
         self.data_qos = LOCKSTEP_DATA_QOS if self.lockstep else DATA_QOS
         if model:
             self.declare_model_parameters()
+        #: the node's fault injectors (`fault_host.FaultHost`; None: no model, no faults)
+        self.hil = FaultHost(self, self.get_parameter('hil_faults').value, self.dt) \
+            if model else None
         #: the process's real-time Setup (set by the runtime; None: not set up by it)
         self.realtime_setup = None
         #: step counts of a ring node (None: the node does not count its periods)
@@ -120,6 +127,12 @@ class GraphNode(ModelParameters, Node):
                                                    LATCHED_QOS)
         self._ready_pub = self.create_publisher(String, READY_TOPIC, LATCHED_QOS)
         self._ready_timer = self.create_timer(0.1, self._report_ready, clock=wall_clock())
+
+    def create_publisher(self, *args, **kwargs):
+        """Node.create_publisher; a topic with HIL faults gets its injector in between."""
+        publisher = super().create_publisher(*args, **kwargs)
+        hil = getattr(self, 'hil', None)
+        return publisher if hil is None else hil.wrap(publisher)
 
     def realtime_request(self):
         """The real-time setup this node's parameters ask for (validated)."""

@@ -62,6 +62,10 @@ class MechanicalPump(common.GraphNode):
         if self.periods is not None:
             self.periods.tick(time.monotonic_ns())
         self.last = physics.mechanical_flow(msg.data, self.ratio)
+        if self.hil.controller and not self.hil.inject_command(self.count, self.last,
+                                                               self._pub, self._msg):
+            self.count += 1
+            return
         self._msg.data = self.last
         self._pub.publish(self._msg)
         self.count += 1

@@ -20,6 +20,7 @@ A candidate active at every step of the schedule never uses it and does not subs
 
 Stale input: without a temperature for `input_timeout_periods` periods it reports STALE and, being
 driven by the temperature, stops publishing, so the manager's watchdog treats it as failed.
+HIL controller faults (`hil_faults`): killed, silent, NaN or out-of-range commands from their step.
 Gains and targets (control.pid.*, control.target_k, control.target_coasting_k) can be set at run
 time; they are validated by the model (a rejected value keeps the old one, the reason says why).
 """
@@ -162,6 +163,9 @@ class PidController(common.GraphNode):
             self.tracking = self.candidate.tracking
         except ValueError as exc:
             self.get_logger().warning(f'input rejected: {exc}')
+            return
+        if self.hil.controller and not self.hil.inject_command(self.step - 1, self.output,
+                                                               self._pub, self._msg):
             return
         self._msg.data = self.output
         self._pub.publish(self._msg)

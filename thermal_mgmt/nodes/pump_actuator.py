@@ -14,6 +14,9 @@ Watchdog: when no command arrives for `command_timeout_periods` periods (node cl
 steps itself every period (10 ms of wall time in lock-step) with the maximum flow as command
 (engine protection) until commands come back. With `steps` (int, 0 = forever: the run's
 length, set by `run`) the watchdog ends after the last step's command.
+
+HIL pump faults (`hil_faults`, `hil.faults.PumpFaults`: reduced maximum flow, stuck, dead time,
+failure) replace `pump_step` of the steps they act on.
 """
 import math
 import sys
@@ -56,6 +59,7 @@ class PumpActuator(common.GraphNode):
         self.fail_safe = False
         self.fail_safe_entries = 0
         self.fail_safe_steps = 0
+        self._steps = 0
         self._last_ns = None
         self._last_wall = None
         self._pub = self.create_publisher(Float64, topics.PUMP_FLOW, self.data_qos)
@@ -104,7 +108,13 @@ class PumpActuator(common.GraphNode):
             self._stamp_pub.publish(self._stamp)
 
     def _step(self, command):
-        self.flow = physics.pump_step(self.flow, command, self.dt, *self._limits)
+        if self.hil.pump:    # HIL pump faults: the k-th step applied is step k
+            self.hil.report(self.hil.pump, self._steps)
+            self.flow = self.hil.pump.step(self._steps, self.flow, command, self.dt,
+                                           *self._limits)
+        else:
+            self.flow = physics.pump_step(self.flow, command, self.dt, *self._limits)
+        self._steps += 1
         self._publish()
 
     def _on_command(self, msg):
