@@ -63,6 +63,14 @@ class _Injector:
         self.dt_s = dt_s
         self.windows = [_Window(f, dt_s) for f in faults]
 
+    def _histories(self, kind):
+        """Per fault: a deque of its last d + 1 inputs if it is a delay of `kind`, else None.
+
+        A delay needs the inputs from before its start, so they are kept from step 0.
+        """
+        return [deque(maxlen=delay_steps(w.fault['delay_s'], self.dt_s) + 1)
+                if w.fault['kind'] == kind else None for w in self.windows]
+
     def __bool__(self):
         return bool(self.windows)
 
@@ -85,9 +93,7 @@ class SensorFaults(_Injector):
         super().__init__(faults, dt_s)
         self._held = [None] * len(self.windows)
         self._rng = [np.random.default_rng(w.fault.get('seed', 0)) for w in self.windows]
-        # each stage's inputs of the last d steps (a delay stage needs them before it starts)
-        self._history = [deque(maxlen=delay_steps(w.fault['delay_s'], dt_s) + 1)
-                         if w.fault['kind'] == 'sensor_delay' else None for w in self.windows]
+        self._history = self._histories('sensor_delay')
 
     def read(self, k, value):
         """The reading of step k from the sensor's value (None: no message this step)."""
@@ -125,9 +131,7 @@ class PumpFaults(_Injector):
     def __init__(self, faults, dt_s):
         super().__init__(faults, dt_s)
         self._held = [None] * len(self.windows)
-        self._commands = [deque(maxlen=delay_steps(w.fault['delay_s'], dt_s) + 1)
-                          if w.fault['kind'] == 'pump_dead_time' else None
-                          for w in self.windows]
+        self._commands = self._histories('pump_dead_time')
 
     def step(self, k, flow, command, dt_s, time_constant_s, min_flow, max_flow):
         """m_{k+1} from m_k and the command u_k (physics.pump_step with the faults)."""
@@ -181,8 +185,7 @@ class TopicFaults(_Injector):
     def __init__(self, faults, dt_s, copy):
         super().__init__(faults, dt_s)
         self._copy = copy
-        self._history = [deque(maxlen=delay_steps(w.fault['delay_s'], dt_s) + 1)
-                         if w.fault['kind'] == 'topic_delay' else None for w in self.windows]
+        self._history = self._histories('topic_delay')
 
     def publish(self, n, msg):
         """The message to send as the topic's n-th (None: lost)."""

@@ -11,8 +11,6 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-
 from thermal_mgmt.errors import UserError
 
 TIME_MODES = ('lockstep', 'realtime')
@@ -189,14 +187,18 @@ def _fields(data, spec, where, common=(), none_is_default=False):
     return out
 
 
-def _parse_fault(i, data, where, seed):
-    where = f'{where}: faults[{i}]'
+def _kind(data, where, table):
+    """(kind, where naming it) of a fault or expectation mapping."""
     if not isinstance(data, dict):
         raise UserError(f'{where}: must be a mapping with a "kind"')
     kind = data.get('kind')
-    if kind not in FAULT_KINDS:
-        raise UserError(f'{where}: kind {kind!r} (allowed: {", ".join(FAULT_KINDS)})')
-    where = f'{where} ({kind})'
+    if kind not in table:
+        raise UserError(f'{where}: kind {kind!r} (allowed: {", ".join(table)})')
+    return kind, f'{where} ({kind})'
+
+
+def _parse_fault(i, data, where, seed):
+    kind, where = _kind(data, f'{where}: faults[{i}]', FAULT_KINDS)
     host, spec = FAULT_KINDS[kind]
     params = _fields(data, spec, where, FAULT_COMMON)
     start = _check(data.get('start_s', 0.0), 'number', f'{where}: start_s')
@@ -227,13 +229,7 @@ def _parse_fault(i, data, where, seed):
 
 
 def _parse_expectation(i, data, where, faults):
-    where = f'{where}: expectations[{i}]'
-    if not isinstance(data, dict):
-        raise UserError(f'{where}: must be a mapping with a "kind"')
-    kind = data.get('kind')
-    if kind not in EXPECTATION_KINDS:
-        raise UserError(f'{where}: kind {kind!r} (allowed: {", ".join(EXPECTATION_KINDS)})')
-    where = f'{where} ({kind})'
+    kind, where = _kind(data, f'{where}: expectations[{i}]', EXPECTATION_KINDS)
     limit_key, unit, sense, spec = EXPECTATION_KINDS[kind]
     params = _fields(data, spec, where, {'kind', 'name', limit_key})
     if limit_key in data:
@@ -318,16 +314,8 @@ def parse_scenario(data, path='<scenario>'):
 
 def load_scenario(path):
     """Read and validate one scenario file."""
-    try:
-        with open(path, encoding='utf-8') as f:
-            data = yaml.safe_load(f)
-    except OSError as exc:
-        raise UserError(f'{path}: cannot read the scenario ({exc.strerror})') from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, 'problem_mark', None)
-        line = f' at line {mark.line + 1}' if mark else ''
-        raise UserError(f'{path}: not valid YAML{line}') from None
-    return parse_scenario(data, path)
+    from thermal_mgmt.model.params import read_params_file
+    return parse_scenario(read_params_file(path), path)
 
 
 def check_against_run(scenario, duration_s, dt_s):
