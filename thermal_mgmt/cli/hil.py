@@ -23,6 +23,8 @@ STOP_GRACE_S = 15.0
 # a run's default wall limit: start-up plus this many wall s per simulated s
 TIMEOUT_BASE_S, TIMEOUT_PER_SIM_S = 60.0, 3.0
 MAX_DOMAIN_ID = 232
+# Linux: domains above 101 put DDS ports into the ephemeral range
+LINUX_DOMAIN_IDS = 101
 
 
 def register(sub):
@@ -40,13 +42,20 @@ def register(sub):
                    help='directory of the bags, one per scenario (default bags/test_<time>)')
     p.add_argument('--domain-id', type=int, metavar='BASE',
                    help='ROS_DOMAIN_ID of job slot 0; slot i uses BASE + i (default: '
-                        'ROS_DOMAIN_ID, else 0)')
+                        'ROS_DOMAIN_ID, else one in 1..101 from the process id)')
     p.add_argument('--json', action='store_true', help='print the results as JSON')
     p.set_defaults(func=cmd_test)
 
 
 def _say(text):
     print(f'thermal-mgmt test: {text}', file=sys.stderr, flush=True)
+
+
+def _default_domain(jobs):
+    """ROS_DOMAIN_ID if set, else one from this process's id in 1..101 (not the common 0)."""
+    if os.environ.get('ROS_DOMAIN_ID', '').isdigit():
+        return int(os.environ['ROS_DOMAIN_ID'])
+    return 1 + os.getpid() % (LINUX_DOMAIN_IDS - jobs)
 
 
 def _check_output(path, option):
@@ -266,9 +275,8 @@ def cmd_test(args):
     durations = {s.name: _check_run(s) for s in scenarios}
     _check_output(args.junit, '--junit')
     _check_output(args.report, '--report')
-    base = args.domain_id if args.domain_id is not None else \
-        int(os.environ.get('ROS_DOMAIN_ID') or 0)
     jobs = min(args.jobs, len(scenarios))
+    base = args.domain_id if args.domain_id is not None else _default_domain(jobs)
     if not 0 <= base <= MAX_DOMAIN_ID - jobs + 1:
         raise UserError(f'--domain-id {base}: with {jobs} job(s) must be in '
                         f'0..{MAX_DOMAIN_ID - jobs + 1}')

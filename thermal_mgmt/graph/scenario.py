@@ -76,13 +76,17 @@ def _layout(scenario, path):
 def run_options(scenario, bag_dir, domain_id, workdir, progress=None):
     """The launcher's RunOptions of a scenario (its graph config and layout go into workdir)."""
     workdir = Path(workdir)
+    layout = _layout(scenario, workdir / 'layout.yaml')
+    # Lock-step in one process needs no discovery: with it off, no other graph on this machine
+    # (another session on the same domain) can reach the run, nor the run it.
+    alone = scenario.lockstep and layout is None
     return RunOptions(
         controller=scenario.controller, target_k=scenario.target_k,
         target_coasting_k=scenario.target_coasting_k, lap_file=scenario.lap,
         replay_bag=scenario.lap_bag, laps=scenario.laps, lockstep=scenario.lockstep,
         rate=None if scenario.lockstep else 1.0, switches=scenario.switches or None,
         bag_dir=str(bag_dir), graph_config=_graph_config(scenario, workdir / 'graph.yaml'),
-        processes=_layout(scenario, workdir / 'layout.yaml'), domain_id=domain_id,
+        processes=layout, domain_id=domain_id, discovery='off' if alone else 'localhost',
         plant=scenario.plant, progress=progress, quiet=True)
 
 
