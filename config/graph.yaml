@@ -15,7 +15,8 @@ controller_manager:
 pump_actuator:
   ros__parameters:
     command_timeout_periods: 6.0  # silence before fail-safe (ramp to max flow); > the manager watchdog
-    lockstep_timeout_s: 0.5
+    lockstep_timeout_s: 1.0       # > the manager's 0.5 s: its fallback answers first (the pump's
+                                  # fail-safe steps on wall time would add steps to the lock-step run)
 # The running PID nodes default to conditional integration (offline `simulate` keeps the
 # paper's `none`): on a rig a long saturation (infeasible target, pump fail-safe, start-up)
 # would otherwise wind the integral up without bound and take minutes to unwind. Conditional

@@ -197,3 +197,18 @@ def test_schema_defaults():
     assert s.expectations[0].name == 'max_temperature <= 415 K'
     assert s.sensor == {'time_constant_s': 0.0, 'noise_sigma_k': 0.0, 'quantisation_k': 0.0,
                         'seed': 0}
+
+
+def test_docs_page_names_every_key_kind_and_field_of_the_schema():
+    from pathlib import Path
+
+    from thermal_mgmt.hil.schema import EXPECTATION_KINDS, FAULT_KINDS, TOP_LEVEL
+    from thermal_mgmt.model.sensor import SENSOR_PARAMETERS
+    text = (Path(__file__).resolve().parents[1] / 'docs' / 'hil.md').read_text()
+    names = set(TOP_LEVEL) | set(FAULT_KINDS) | set(EXPECTATION_KINDS)
+    names |= {f for _, fields in FAULT_KINDS.values() for f in fields}
+    names |= {limit for limit, *_ in EXPECTATION_KINDS.values()}
+    names |= {f for *_, fields in EXPECTATION_KINDS.values() for f in fields}
+    names |= {f'sensor.{p}' for p in SENSOR_PARAMETERS}
+    missing = sorted(n for n in names if f'`{n}`' not in text)
+    assert not missing, missing

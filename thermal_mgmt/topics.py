@@ -21,8 +21,8 @@ ACTIVE_CONTROLLER = '/controller_manager/active_controller'  # std_msgs/String, 
 SWITCH_EVENTS = '/controller_manager/switch_events'  # std_msgs/String JSON: requests, switches
 GRAPH_START = '/graph/start'                  # std_msgs/String JSON run info, latched (launcher)
 GRAPH_READY = '/graph/ready'                  # std_msgs/String JSON matched endpoints, per node
-HEAD_TEMPERATURE_TRUE = '/engine/true/cylinder_head_temperature'  # sensor_msgs/Temperature,
-#   degC: the solid's T_k where the sensor is not ideal (the head temperature is the reading)
+# where the sensor is not ideal the head temperature is its reading, and beside it:
+HEAD_TEMPERATURE_TRUE = '/engine/true/cylinder_head_temperature'  # sensor_msgs/Temperature, solid
 HIL_FAULT_EVENTS = '/hil/fault_events'        # std_msgs/String JSON: fault windows' start/end
 HEAD_POSITIONS = '/engine/head'               # namespace of head_position_topic(position)
 # The live view's WebSocket port (foxglove_server's `port` default), here so that the CLI's

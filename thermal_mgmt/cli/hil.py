@@ -65,9 +65,11 @@ def _check_output(path, option):
     directory = Path(path).resolve().parent
     if not directory.is_dir():
         raise UserError(f'{option} {path}: directory {directory} does not exist')
-    if not os.access(directory, os.W_OK) or (Path(path).exists()
-                                             and not os.access(path, os.W_OK)):
-        raise UserError(f'{option} {path}: not writable')
+    try:    # a file created beside it says more than access() (read-only mounts, /proc, root)
+        with tempfile.TemporaryFile(dir=directory):
+            pass
+    except OSError as exc:
+        raise UserError(f'{option} {path}: not writable ({exc.strerror})') from None
 
 
 def _check_run(scenario):

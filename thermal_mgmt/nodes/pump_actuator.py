@@ -13,7 +13,9 @@ Watchdog: when no command arrives for `command_timeout_periods` periods (node cl
 `lockstep_timeout_s` in lock-step; checked every half timeout) the pump enters fail-safe: it
 steps itself every period (10 ms of wall time in lock-step) with the maximum flow as command
 (engine protection) until commands come back. With `steps` (int, 0 = forever: the run's
-length, set by `run`) the watchdog ends after the last step's command.
+length, set by `run`) the watchdog ends after the last step's command. In lock-step a check
+that comes more than a timeout after the previous one (this process was stalled) defers its
+verdict: silence counts anew from it.
 
 HIL pump faults (`hil_faults`, `hil.faults.PumpFaults`: reduced maximum flow, stuck, dead time,
 failure) replace `pump_step` of the steps they act on.
@@ -62,6 +64,7 @@ class PumpActuator(common.GraphNode):
         self._steps = 0
         self._last_ns = None
         self._last_wall = None
+        self._last_check = None
         self._pub = self.create_publisher(Float64, topics.PUMP_FLOW, self.data_qos)
         self.create_subscription(Float64, topics.PUMP_COMMAND, self._on_command, self.data_qos)
         self._msg = Float64()
@@ -151,7 +154,17 @@ class PumpActuator(common.GraphNode):
     def _watchdog(self):
         if not self.started or self._last_ns is None or self.done:
             return
-        silent = self._now_s() - self._last_ns
+        now = self._now_s()
+        if self.lockstep:
+            # A check more than a timeout after the previous one: this process was stalled (a
+            # busy machine), not the commands; silence counts anew from here (as the manager's
+            # watchdog does), else the fail-safe's wall-time steps would enter the lock-step run.
+            stalled = self._last_check is not None and now - self._last_check > self.timeout_s
+            self._last_check = now
+            if stalled:
+                self._last_ns = max(self._last_ns, now)
+                return
+        silent = now - self._last_ns
         if silent > self.timeout_s and not self.fail_safe:
             self.fail_safe = True
             self.fail_safe_entries += 1
