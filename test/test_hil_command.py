@@ -223,6 +223,8 @@ def _spec(pid):
     ('controller: pid\nfaults: [{kind: sensor_delay, delay_s: 0.015}]\n'
      'expectations: [{kind: no_message_lost}]\n', 'not a whole number'),
     ('controller: [1\n', 'not valid YAML'),
+    ('controller: pid\nfaults: [{kind: topic_lost, topic: /nope}]\n'
+     'expectations: [{kind: no_message_lost}]\n', 'topic /nope is not a topic of the graph'),
 ])
 def test_bad_scenarios_are_one_line_exit_2_before_anything_runs(content, needle, tmp_path):
     path = tmp_path / 'bad.yaml'

@@ -72,37 +72,6 @@ def _check_output(path, option):
         raise UserError(f'{option} {path}: not writable ({exc.strerror})') from None
 
 
-def _check_run(scenario):
-    """Checks against the graph: controller, switches, lap length, windows, references."""
-    from thermal_mgmt import paths
-    from thermal_mgmt.graph.candidates import CANDIDATES
-    from thermal_mgmt.hil.schema import check_against_run
-    from thermal_mgmt.model import lap as lapmod
-    from thermal_mgmt.model.params import load_config
-    where = scenario.path
-    if scenario.controller not in CANDIDATES:
-        raise UserError(f'{where}: controller "{scenario.controller}" (allowed: '
-                        f'{", ".join(CANDIDATES)})')
-    for item in scenario.switches:
-        if item.partition(':')[2] not in CANDIDATES:
-            raise UserError(f'{where}: switch to "{item.partition(":")[2]}" (allowed: '
-                            f'{", ".join(CANDIDATES)})')
-    config = load_config(paths.default_config_path())
-    dt = config.control.period_s
-    if scenario.lap_bag:
-        from thermal_mgmt import analysis
-        lap, _ = analysis.lap_from_bag(scenario.lap_bag, dt)
-    else:
-        lap = lapmod.load_lap(scenario.lap or paths.default_lap_path())
-    duration = lapmod.steps_per_lap(lap, dt) * scenario.laps * dt
-    check_against_run(scenario, duration, dt)
-    for e in scenario.expectations:
-        ref = e.params.get('reference_bag')
-        if ref and not (Path(ref).exists() or (Path(where).parent / ref).exists()):
-            raise UserError(f'{where}: expectations[{e.index}]: reference_bag {ref}: no such bag')
-    return duration
-
-
 class _Job:
     """One scenario's worker process."""
 
@@ -263,6 +232,7 @@ def _write(path, option, text, out_dir):
 
 def cmd_test(args):
     """`thermal-mgmt test`."""
+    from thermal_mgmt.graph.scenario import check_run
     from thermal_mgmt.hil.schema import load_scenario
     from thermal_mgmt.hil.verdicts import summary
     if args.jobs < 1:
@@ -274,7 +244,7 @@ def cmd_test(args):
             raise UserError(f'{s.path}: name "{s.name}" is also the name of {seen[s.name]} '
                             '(each scenario records to a bag of its name)')
         seen[s.name] = s.path
-    durations = {s.name: _check_run(s) for s in scenarios}
+    durations = {s.name: check_run(s) for s in scenarios}
     _check_output(args.junit, '--junit')
     _check_output(args.report, '--report')
     jobs = min(args.jobs, len(scenarios))

@@ -111,6 +111,54 @@ def run_problem(scenario, result):
     return f'node {c.get("node")} failed: {c.get("error") or c.get("exit_code")}'
 
 
+def check_run(scenario):
+    """Checks against the graph: controller, switches, topics, lap, windows, references.
+
+    Returns the run's simulated duration, s.
+    """
+    from thermal_mgmt import paths
+    from thermal_mgmt.hil.schema import check_against_run
+    from thermal_mgmt.model import lap as lapmod
+    from thermal_mgmt.model.params import load_config
+    where = scenario.path
+    if scenario.controller not in cands.CANDIDATES:
+        raise UserError(f'{where}: controller "{scenario.controller}" (allowed: '
+                        f'{", ".join(cands.CANDIDATES)})')
+    for item in scenario.switches:
+        if item.partition(':')[2] not in cands.CANDIDATES:
+            raise UserError(f'{where}: switch to "{item.partition(":")[2]}" (allowed: '
+                            f'{", ".join(cands.CANDIDATES)})')
+    graph_topics = _graph_topics()
+    for f in scenario.faults_of('topic'):
+        name = f.params['topic']
+        if name not in graph_topics and not name.startswith(
+                (topics.HEAD_POSITIONS + '/', topics.HEAT_FLOW + '/')):
+            raise UserError(f'{where}: faults[{f.index}] ({f.kind}): topic {name} is not a topic '
+                            f'of the graph (e.g. {topics.PUMP_FLOW}, {topics.WATER_TEMPERATURE})')
+    config = load_config(paths.default_config_path())
+    dt = config.control.period_s
+    if scenario.lap_bag:
+        from thermal_mgmt import analysis
+        lap, _ = analysis.lap_from_bag(scenario.lap_bag, dt)
+    else:
+        lap = lapmod.load_lap(scenario.lap or paths.default_lap_path())
+    duration = lapmod.steps_per_lap(lap, dt) * scenario.laps * dt
+    check_against_run(scenario, duration, dt)
+    for e in scenario.expectations:
+        ref = e.params.get('reference_bag')
+        if ref and not (Path(ref).exists() or (Path(where).parent / ref).exists()):
+            raise UserError(f'{where}: expectations[{e.index}]: reference_bag {ref}: no such bag')
+    return duration
+
+
+def _graph_topics():
+    """The topic names the graph's nodes publish (topics.py and the candidates' topics)."""
+    names = {v for v in vars(topics).values() if isinstance(v, str) and v.startswith('/')}
+    for c in cands.CANDIDATES:
+        names |= {topics.candidate_command_topic(c), f'/controller/{c}/target_temperature'}
+    return names
+
+
 def _fault_steps(bag_dir, scenario, dt_s):
     """{fault index: first step} as the bag's fault events say (else as planned)."""
     from thermal_mgmt.bag import open_bag
