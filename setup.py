@@ -17,6 +17,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*')),
+        ('share/' + PACKAGE + '/launch', glob('launch/*')),
         ('share/' + PACKAGE + '/config/scenarios', glob('config/scenarios/*')),
     ],
     python_requires='>=3.10',
@@ -36,7 +37,7 @@ setup(
     ],
     # mcap-ros2-support: an independent decoder the bag tests read our bags with
     extras_require={'test': ['pytest>=8,<10', 'rosbags>=0.10,<1', 'mcap-ros2-support>=0.5,<1',
-                             'ruff>=0.6', 'websockets>=13,<18',
+                             'ruff>=0.6', 'websockets>=13,<18', 'hypothesis>=6.100,<7',
                              'junitparser>=3.1,<6']},
     zip_safe=True,
     maintainer='thermal_mgmt developers',

@@ -109,6 +109,7 @@ class RunOptions:
     max_bag_duration_s: float = 0.0  # ... of at most this much log time (0: no)
     foxglove_port: int = None    # serve the graph live to Foxglove on this port (None: no)
     foxglove_host: str = '127.0.0.1'
+    foxglove_read_only: bool = False   # the live view looks, does not act
     without: list = None         # nodes that hardware replaces (graph/split.py)
     only: list = None            # start only these; another launcher starts the rest
     plant: str = 'lumped'        # engine_plant's plant: lumped, detailed, package.module:factory
@@ -152,6 +153,29 @@ def read_yaml(path, what, kind=dict):
     if not isinstance(data, kind):
         raise UserError(f'{path}: {what} must be a {"mapping" if kind is dict else "list"}')
     return data
+
+
+def check_graph_config(data, path):
+    """Each section of a node params-file is `NODE: {ros__parameters: {...}}` (else one line)."""
+    for node, section in data.items():
+        extra = sorted(map(str, section)) if isinstance(section, dict) else []
+        extra = [key for key in extra if key != 'ros__parameters']
+        if extra:
+            raise UserError(f'{path}: {node}: unexpected key "{extra[0]}" (a node\'s section '
+                            f'holds only "ros__parameters:", the ROS 2 params-file format)')
+        if not (isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict)):
+            raise UserError(f'{path}: {node}: must hold "ros__parameters:", a mapping of the '
+                            f'node\'s parameters (the ROS 2 params-file format)')
+    return data
+
+
+def _nested(mapping, keys, default):
+    """mapping[k1][k2]... or `default` where a level is missing or not a mapping."""
+    for key in keys:
+        if not isinstance(mapping, dict) or key not in mapping:
+            return default
+        mapping = mapping[key]
+    return mapping
 
 
 def _default_bag_dir():
@@ -249,13 +273,16 @@ class GraphPlan:
             opts.target_coasting_k if opts.target_coasting_k is not None else self.target_k,
             '--target-coasting')
         graph_path = opts.graph_config or default_graph_config()
-        self.graph_cfg = read_yaml(graph_path, 'graph config') if Path(graph_path).exists() \
-            else {}
+        self.graph_cfg = check_graph_config(read_yaml(graph_path, 'graph config'), graph_path) \
+            if Path(graph_path).exists() else {}
         self.sim_time = bool(opts.lockstep or (opts.rate or 1.0) > 1.0)
-        self.anti_windup = opts.anti_windup or self._section('pid_controller').get(
-            'control', {}).get('pid', {}).get('anti_windup', c.pid.anti_windup)
-        if self.anti_windup not in mparams.ANTI_WINDUP_MODES:
-            raise UserError(f'anti_windup "{self.anti_windup}" '
+        self.anti_windup = opts.anti_windup or _nested(
+            self._section('pid_controller'), ('control', 'pid', 'anti_windup'),
+            c.pid.anti_windup)
+        if not isinstance(self.anti_windup, str) \
+                or self.anti_windup not in mparams.ANTI_WINDUP_MODES:
+            raise UserError(f'{graph_path}: pid_controller control.pid.anti_windup '
+                            f'"{self.anti_windup}" '
                             f'(allowed: {", ".join(mparams.ANTI_WINDUP_MODES)})')
         ahead = self._section('lap_player').get('lookahead_steps', LOOKAHEAD_STEPS)
         if opts.lockstep and not (isinstance(ahead, int) and ahead > 2 * LOCKSTEP_CLOCK_EVERY):
@@ -319,6 +346,10 @@ class GraphPlan:
                 raise UserError(f'unknown candidate "{name}" '
                                 f'(allowed: {", ".join(cands.CANDIDATES)})')
         fallback = self._section('controller_manager').get('fallback', 'mechanical')
+        if fallback not in cands.CANDIDATES:
+            raise UserError(f'{self.opts.graph_config or default_graph_config()}: '
+                            f'controller_manager fallback {fallback!r}: not a candidate '
+                            f'(allowed: {", ".join(cands.CANDIDATES)})')
         # the scheduled candidates run from the start: each tracks the applied command until
         # its switch, as in a live swap
         for needed in [self.initial_active, fallback] + [name for _, name in self.schedule]:
