@@ -18,6 +18,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*')),
         ('share/' + PACKAGE + '/launch', glob('launch/*')),
+        ('share/' + PACKAGE + '/config/scenarios', glob('config/scenarios/*')),
     ],
     python_requires='>=3.11,<3.12',   # the ROS 2 Jazzy wheels on PyPI are 3.11 only
     install_requires=[
@@ -35,7 +36,8 @@ setup(
     # pandas: the reader the CSV export is tested with (PlotJuggler's layout is pandas' too)
     extras_require={
         'test': ['pytest>=8,<10', 'rosbags>=0.10,<1', 'mcap-ros2-support>=0.5,<1',
-                 'ruff>=0.6', 'websockets>=13,<18', 'pandas>=2,<4', 'hypothesis>=6.100,<7'],
+                 'ruff>=0.6', 'websockets>=13,<18', 'pandas>=2,<4', 'hypothesis>=6.100,<7',
+                 'junitparser>=3.1,<6'],
         # FMI 2.0 co-simulation: export the lumped plant (pythonfmu), import FMUs (fmpy)
         'fmi': ['fmpy>=0.3.20,<0.4', 'pythonfmu>=0.7,<0.8'],
         # `bag export`: MDF4 (asammdf) and Parquet (pyarrow)

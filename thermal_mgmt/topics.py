@@ -26,6 +26,9 @@ SWITCH_SERVICE = 'switch_candidate'           # rcl_interfaces/srv/SetParameters
 LIST_SERVICE = 'list_candidates'              # std_srvs/srv/Trigger, JSON in message
 GRAPH_START = '/graph/start'                  # std_msgs/String JSON run info, latched (launcher)
 GRAPH_READY = '/graph/ready'                  # std_msgs/String JSON matched endpoints, per node
+# where the sensor is not ideal the head temperature is its reading, and beside it:
+HEAD_TEMPERATURE_TRUE = '/engine/true/cylinder_head_temperature'  # sensor_msgs/Temperature, solid
+HIL_FAULT_EVENTS = '/hil/fault_events'        # std_msgs/String JSON: fault windows' start/end
 HEAD_POSITIONS = '/engine/head'               # namespace of head_position_topic(position)
 # The live view's WebSocket port (foxglove_server's `port` default), here so that the CLI's
 # parser does not import the server node (rclpy, foxglove).
