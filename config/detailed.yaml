@@ -47,13 +47,28 @@
         exhaust_full_load_temperature_k: 1150.0  # chosen: port gas, turbocharged SI at full load
         exhaust_coasting_temperature_k: 470.0    # chosen: fuel cut, motored air (about the coasting ACT)
       water:
-        # alpha_w = alpha_ref,jacket (m_jacket / m_ref,jacket)^m with m_jacket = fraction x m and
-        # m_ref,jacket = fraction x engine.reference_flow_kg_s; m = engine.reynolds_exponent.
-        head_reference_htc_w_m2_k: 12000.0  # chosen: head jacket at the reference flow (paper: ~1e4)
-        block_reference_htc_w_m2_k: 8000.0  # chosen: block jacket around the liners
-        deck_floor_htc_factor: 4.0          # calibrated: jacket floor over the deck (jets from the gasket transfer holes); below ~2.1 the 407 K reference is out of reach (~3 before the wetted jacket floor)
-        block_flow_fraction: 0.2            # chosen: share of the flow through the block jacket
+        # Per passage (each cylinder's head-jacket and block-jacket segment, its exhaust-bridge
+        # passage): h = htc_correction x Nu(Re, Pr) k / D, Nu by Gnielinski (turbulent) blended
+        # into Hausen's developing laminar flow below Re 4000 (thermal_mgmt/model/detailed/
+        # water.py); A and D of the jackets from the grid's own sections; water (IAPWS-IF97) at
+        # the film temperature. The branches (head, bridge passages, block) share the flow at
+        # equal pressure drop (f L / D + K) rho v^2 / 2. Bounds of the calibrated values:
+        # docs/detailed_model.md, "Calibration".
+        temperature_model: outlet           # paper: eq. 4, T_w = T_wi + Q / (m c_p) on every wetted face (its 3D model uses it); segments = water warming along each jacket
+        htc_correction: 1.0                 # calibrated: x the correlation on every water face; bound 0.7..1.3 (correlation scatter)
+        deck_jet_htc_factor: 2.0            # calibrated: jets from the gasket's transfer holes on the jacket floor over the deck only; bound: h <= 70 kW/(m2 K) at 4.5 kg/s
+        bridge_diameter_m: 0.004            # calibrated: drilled exhaust-bridge passage per cylinder; bound 3..6 mm (race heads)
+        bridge_length_m: 0.06               # chosen: exhaust-side gallery to the spark-plug boss (half the head width)
+        bridge_loss_coefficient: 1.5        # chosen: entry 0.5 + exit 1.0 of the drilling
+        head_loss_coefficient: 2.0          # calibrated: the head jacket's bends and gasket transfer holes; bound 1..10
+        block_loss_coefficient: 4.0         # calibrated: the block jacket and its transfer holes (sets the block's share); bound 1..20
         inlet_end: last                     # chosen: water enters at cylinder N, leaves at cylinder 1 (Indy 1 sees the warmest water)
+      mass:
+        # Heat capacity the grid does not carry (cam carrier, cam cover and bolted parts above
+        # the roof; the block below the modelled upper liner), spread over the roof cells and
+        # the liners' lowest layer of each cylinder.
+        head_attached_kg_per_cylinder: 2.0  # calibrated: head total with it ~ 13-18 kJ/K for a real 2 l race head; bound 0..4 kg
+        block_attached_kg_per_cylinder: 1.0 # chosen: cast-iron liner and block section below the modelled 40 mm; bound 0..4 kg
       positions:
         command: indy_1                     # paper: command variable "Indy 1" (cylinder 1 exhaust-valve bridge)
         depth_m: 0.001                      # paper: 1 mm below the surface

@@ -14,7 +14,7 @@ from thermal_mgmt.model import physics
 from thermal_mgmt.model.detailed import geometry as geo
 from thermal_mgmt.model.detailed.assemble import GAS, WATER, assemble
 from thermal_mgmt.model.detailed.loop import PlantLoop
-from thermal_mgmt.model.detailed.params import DetailedParams, load_detailed, parse_detailed
+from thermal_mgmt.model.detailed.params import load_detailed, parse_detailed
 from thermal_mgmt.model.detailed.plant import DetailedPlant, default_detailed_path
 from thermal_mgmt.model.detailed.solver import FullModel
 from thermal_mgmt.model.detailed.study import DetailedStudy
@@ -148,16 +148,8 @@ def test_material_edge_inside_a_cell_gives_the_series_solution(params):
 
 def test_symmetric_head_gives_a_mirrored_field(params, config):
     """One cylinder is symmetric about its axis in x: the steady field is too (to 1e-9 K)."""
-    one = DetailedParams(
-        dict(params.geometry, cylinders=1),
-        params.mesh,
-        params.materials,
-        params.gas,
-        params.water,
-        dict(params.solver, engine='full'),
-        dict(params.positions, command='indy_1'),
-        params.source,
-    )
+    one = params.with_values({('geometry', 'cylinders'): 1, ('solver', 'engine'): 'full',
+                              ('positions', 'command'): 'indy_1'})
     plant = DetailedPlant(config, detailed=one)
     speed, full = np.array([7000.0, 5000.0]), np.array([True, False])
     plant.steady_start(1.5, speed, full)
@@ -180,6 +172,7 @@ def test_bad_geometry_names_the_key(params):
                     'materials': {n: vars(m) for n, m in params.materials.items()},
                     'gas': params.gas,
                     'water': params.water,
+                    'mass': params.mass,
                     'solver': params.solver,
                     'positions': params.positions,
                 }

@@ -1,4 +1,4 @@
-"""The paper's detailed-model findings (issue 8, section 4), computed from the default config.
+"""The paper's detailed-model findings (section 4 and conclusions), from the shipped config.
 
 `findings.paper_figures` runs them once (ROM plant, `DetailedPlant.start`, one warm-up lap;
 the lumped model on the same lap). Every test asserts the issue's bound. Findings the model
@@ -53,17 +53,15 @@ def test_where_the_heat_is_saved(f):
     assert 0.065 <= f['saving_share_deck'] <= 0.185
 
 
-def test_most_of_the_saving_is_in_ports_and_liners(f):
-    """The paper's qualitative finding: ports and liners most, the deck a small share."""
-    assert f['saving_share_ports_liners'] > 0.5
-    assert f['saving_share_deck'] < 0.25
+def test_best_std_below_the_mechanical_pump(f):
+    """Paper: the std can be reduced up to 6 K against the mechanical pump (>= 3 K here)."""
+    assert min(f['std_by_target_k'].values()) <= f['reference_std_k'] - 3.0
 
 
-def test_std_against_the_mechanical_pump(f):
-    """Paper: best std 6 K below the mechanical pump's; at the highest target above it."""
-    stds = f['std_by_target_k']
-    assert min(stds.values()) <= f['reference_std_k'] - 3.0
-    assert stds[findings.HIGH_TARGET_K] > f['reference_std_k']
+def test_top_std_above_the_mechanical_pump(f):
+    """Paper: at the highest mean temperature the std was 6 K higher (6 +/- 3 K)."""
+    above = f['std_by_target_k'][findings.HIGH_TARGET_K] - f['reference_std_k']
+    assert 3.0 <= above <= 9.0
 
 
 def test_near_chamber_positions_follow_the_command_position(f):
@@ -80,3 +78,19 @@ def test_detailed_std_rises_less_steeply(f):
 def test_feedforward_gap_is_larger_than_lumped(f):
     """Paper: the FF vs FF+PID difference is larger on the detailed model."""
     assert f['ff_gap_k'] > f['lumped_ff_gap_k']
+
+
+def test_saving_under_coasting_below_4_kw(f):
+    """Paper: the saving at the highest target drops below 4 kW under coasting."""
+    assert f['coasting_saving_kw'] < 4.0
+
+
+def test_saturation_is_reported(f):
+    """Every detailed run reports the wetted share above saturation and the largest superheat."""
+    for report in (f['boiling_at_high'], f['boiling_reference']):
+        assert 0.0 <= report['wetted_share_above_saturation_mean'] <= (
+            report['wetted_share_above_saturation_max']) <= 1.0
+        assert report['saturation_temperature_k'] == pytest.approx(412.0, abs=0.1)
+    # the hottest run boils more than the reference (at 3.5 bar, 412 K)
+    assert (f['boiling_at_high']['max_wall_superheat_k']
+            > f['boiling_reference']['max_wall_superheat_k'])

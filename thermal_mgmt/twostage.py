@@ -138,6 +138,8 @@ def _summary(runner, run, keep_series):
            'mean_target_k': float(np.mean(run.series['target_k'])),
            'command_position': runner.plant.command_position,
            'region_heat_kw': runner.loop.region_heat_kw(run)}
+    if getattr(run, 'boiling', None) is not None:
+        out['boiling'] = run.boiling
     if keep_series:
         out['series'] = {'time_s': run.time_s, 'positions_k': run.position_series_k,
                          'position_names': list(runner.plant.position_names),
@@ -273,6 +275,8 @@ def collect(study, keys, results):
                'heat_saving_by_region_kw': {
                    region: ref['region_heat_kw'][region] - kw
                    for region, kw in result['region_heat_kw'].items()}}
+        if 'boiling' in result:
+            row['boiling'] = result['boiling']
         if row['strategy'] in ('mechanical', 'feedforward'):
             row['kp_kg_k_s'] = row['ki_kg_k_s2'] = row['kd_kg_k'] = None
         rows.append(row)

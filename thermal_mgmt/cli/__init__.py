@@ -20,8 +20,8 @@ import sys
 from thermal_mgmt.errors import UserError
 
 SUBCOMMAND_MODULES = ('thermal_mgmt.cli.offline', 'thermal_mgmt.cli.studies',
-                      'thermal_mgmt.cli.graph', 'thermal_mgmt.cli.twostage',
-                      'thermal_mgmt.cli.bags')
+                      'thermal_mgmt.cli.calibrate', 'thermal_mgmt.cli.graph',
+                      'thermal_mgmt.cli.twostage', 'thermal_mgmt.cli.bags')
 
 
 class _OneLineParser(argparse.ArgumentParser):

@@ -255,6 +255,10 @@ class EnginePlant(common.GraphNode):
         values = {'step': self.k, 'done': self.done, 'temperature_k': self.temperature_k,
                   'stale_flow_steps': self.stale_steps}
         values.update(self.jitter_stats())
+        monitor = getattr(self.plant, 'boiling', None)
+        if monitor is not None:   # the detailed plant's saturation margin since its start
+            values.update({f'boiling_{k}': v for k, v in monitor.report().items()
+                           if v is not None})
         level = common.OK if not self.stale_steps else common.WARN
         return level, 'done' if self.done else ('running' if self.k else 'waiting'), values
 

@@ -9,8 +9,8 @@ other faces (outside, intake ports) are adiabatic.
 
 Boundary faces are grouped by (kind, source, h-scale, d/k): within a group the conductance per
 area is one number at every step, so the reduced model needs one matrix per group, exactly.
-Gas groups scale with <alpha_c>(n, load) x their region factor; water groups with
-alpha_ref,jacket (m / m_ref)^m.
+Gas groups scale with <alpha_c>(n, load) x their region factor; water groups with their
+passage's h from Nu(Re, Pr) (`water`), x the jets' enhancement on the jacket floor over the deck.
 """
 
 from dataclasses import dataclass
@@ -19,6 +19,8 @@ import numpy as np
 from scipy import sparse
 
 from thermal_mgmt.model.detailed import geometry as geo
+from thermal_mgmt.model.detailed.passages import build_passages, in_bridge
+from thermal_mgmt.model.detailed.water import BLOCK, BRIDGE, HEAD
 
 REGIONS = ('deck', 'valves_seats', 'exhaust_ports', 'liners')
 GAS, WATER = 0, 1
@@ -36,12 +38,15 @@ class System:
     group_scale: np.ndarray  # gas: region factor; water: alpha_ref W/(m^2 K)
     group_resistance: np.ndarray  # d/k of the half cell, m^2 K / W
     group_region: np.ndarray  # gas: index in REGIONS; water: -1
+    group_passage: np.ndarray  # water: its branch (water.HEAD, BRIDGE, BLOCK); gas: -1
     group_area: sparse.csr_matrix  # (groups x cells): face area of each group at each cell
     positions: sparse.csr_matrix  # (positions x cells): interpolation weights
     position_names: tuple
     segment_names: tuple  # water segments: jacket_cylinder, jacket-major order
     cell_volume_m3: np.ndarray
     material: np.ndarray  # solid label per cell
+    passages: object = None  # passages.Passages
+    attached_j_k: float = 0.0  # heat capacity attached to roof and liner cells (`_attach`)
 
     @property
     def cells(self):
@@ -197,6 +202,7 @@ def _boundary_faces(grid, index, k_cell, valve_like, params):
                             factor,
                             region,
                             cyl[sel],
+                            np.full(sel.sum(), -1),
                         )
                     )
             wet = np.ones(cell.shape)
@@ -208,16 +214,21 @@ def _boundary_faces(grid, index, k_cell, valve_like, params):
                 wall = np.zeros(cell.shape, dtype=bool)
                 wall[:, :, plane] = (void[:, :, plane] >= geo.FIRST_SOLID) & (share > 0.0)
                 void = np.where(wall, geo.HEAD_JACKET, void)
+            centre = _face_centres(grid, axis, solid_lo, cell.shape)
+            bridge = in_bridge(params.geometry, *centre)
+            # the jacket floor over the deck: the plane between the deck's top cell and the band
+            floor = np.zeros(cell.shape, dtype=bool)
+            if axis == 2 and solid_lo and grid.wet_layers is not None:
+                floor[:, :, grid.wet_layers[0] - 1] = True
             for jacket, label in enumerate((geo.HEAD_JACKET, geo.BLOCK_JACKET)):
                 mask = face & (void == label) & (wet > 0.0)
-                scale = (
-                    water['head_reference_htc_w_m2_k']
-                    if label == geo.HEAD_JACKET
-                    else water['block_reference_htc_w_m2_k']
-                )
-                scale = np.full(mask.sum(), scale)
-                if label == geo.HEAD_JACKET and axis == 2 and solid_lo:
-                    scale *= water['deck_floor_htc_factor']  # the jacket floor over the deck
+                head = label == geo.HEAD_JACKET
+                in_passage = bridge[mask] if head else np.zeros(mask.sum(), dtype=bool)
+                passage = np.where(in_passage, BRIDGE, HEAD if head else BLOCK)
+                # jets from the gasket's transfer holes reach the floor over the deck, not the
+                # port channels' roofs nor the bridge passages
+                jets = floor[mask] & ~in_passage if head else np.zeros(mask.sum(), dtype=bool)
+                scale = np.where(jets, water['deck_jet_htc_factor'], 1.0)
                 out.append(
                     (
                         cell[mask],
@@ -228,9 +239,51 @@ def _boundary_faces(grid, index, k_cell, valve_like, params):
                         scale,
                         np.full(mask.sum(), -1),
                         cyl[mask],
+                        passage,
                     )
                 )
     return [np.concatenate(column) for column in zip(*out)]
+
+
+def _face_centres(grid, axis, solid_lo, shape):
+    """(x, y, z) m of the faces of one `_boundary_faces` pass (arrays of `shape`)."""
+    out = []
+    for a in range(3):
+        c = grid.edges[a][1:-1] if a == axis else grid.centres(a)
+        out.append(np.broadcast_to(np.expand_dims(c, tuple(b for b in range(3) if b != a)),
+                                   shape))
+    return out
+
+
+def _attach(grid, params, capacity_cells, solid):
+    """Add the attached masses' heat capacity: the head's to its roof, the block's to the liners.
+
+    `mass.head_attached_kg_per_cylinder` (head material) is spread over each cylinder's roof
+    cells, `mass.block_attached_kg_per_cylinder` (liner material) over its liners' lowest layer,
+    in proportion to the cells' volumes. Returns the capacity added (J/K).
+    """
+    mass, g = params.mass, params.geometry
+    labels = grid.labels
+    zc = grid.centres(2)
+    volume = np.einsum('i,j,k->ijk', *[grid.widths(a) for a in range(3)])
+    roof = (labels == geo.HEAD) & (zc >= g['deck_thickness_m'] + g['jacket_height_m'])[None, None]
+    liner = labels == geo.LINER
+    lowest = np.zeros_like(liner)
+    layers = np.flatnonzero(liner.any(axis=(0, 1)))
+    if layers.size:
+        lowest[:, :, layers[0]] = True
+    added = 0.0
+    full = np.zeros(labels.shape)
+    for where, key, material in ((roof, 'head_attached_kg_per_cylinder', 'head'),
+                                 (liner & lowest, 'block_attached_kg_per_cylinder', 'liner')):
+        heat_j_k = mass[key] * params.materials[material].heat_capacity_j_kg_k
+        for c in range(g['cylinders']):
+            cells = where & (grid.cylinder == c)
+            if heat_j_k > 0.0 and cells.any():
+                full[cells] += heat_j_k * volume[cells] / volume[cells].sum()
+                added += heat_j_k
+    capacity_cells += full[solid]
+    return added
 
 
 def _bracket(centres, value):
@@ -290,6 +343,7 @@ def assemble(params, grid=None):
     rho_c, k_cell, valve_like, resistance = _cell_properties(grid, params.materials)
     volume = np.einsum('i,j,k->ijk', *[grid.widths(a) for a in range(3)])
     capacity = (rho_c * volume)[solid]
+    attached = _attach(grid, params, capacity, solid)
     n = int(solid.sum())
 
     r, c, g = _face_conductances(grid, index, resistance)
@@ -299,7 +353,7 @@ def assemble(params, grid=None):
     conduction = (off - sparse.diags(np.asarray(off.sum(axis=1)).ravel())).tocsr()
     conduction.sum_duplicates()
 
-    cell, area, resist, kind, source, scale, region, cyl = _boundary_faces(
+    cell, area, resist, kind, source, scale, region, cyl, passage = _boundary_faces(
         grid, index, k_cell, valve_like, params
     )
     # Staircase correction: the liners' voxel faces get the analytic cylinder area.
@@ -307,7 +361,7 @@ def assemble(params, grid=None):
         mask = (region == REGIONS.index('liners')) & (cyl == cyl_index) & (kind == GAS)
         if mask.any():
             area[mask] *= grid.liner_area_m2 / area[mask].sum()
-    keys = np.stack([kind, source, scale, np.round(resist, 12), region]).T
+    keys = np.stack([kind, source, scale, np.round(resist, 12), region, passage]).T
     unique, group = np.unique(keys, axis=0, return_inverse=True)
     group = group.ravel()
     group_area = sparse.coo_matrix((area, (group, cell)), shape=(unique.shape[0], n)).tocsr()
@@ -329,10 +383,13 @@ def assemble(params, grid=None):
         unique[:, 2],
         unique[:, 3],
         unique[:, 4].astype(int),
+        unique[:, 5].astype(int),
         group_area,
         positions,
         tuple(p.name for p in grid.positions),
         segments,
         volume[solid],
         labels[solid],
+        build_passages(grid, params),
+        attached,
     )

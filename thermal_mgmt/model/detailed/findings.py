@@ -19,6 +19,7 @@ from thermal_mgmt.model.simulate import Simulator
 LOW_TARGET_K, HIGH_TARGET_K = 340.0, 600.0  # beyond both flow limits: the range's ends
 INNER_TARGETS_K = (400.0, 420.0, 440.0)
 FF_TARGET_K = 420.0
+REACCELERATION_S = 3.0  # the first seconds of every full-load phase after coasting
 NEAR_CHAMBER = (
     'indy_2',
     'indy_3',
@@ -59,6 +60,21 @@ def _task(args):
     return study.run(kind, target_k=value)
 
 
+def phase_saving_kw(run, reference, dt_s):
+    """(mean saving kW under coasting, mean saving kW in the re-accelerations) of a run.
+
+    Re-acceleration: the first REACCELERATION_S of every full-load phase that follows coasting.
+    """
+    full = np.asarray(reference.series['full_load'], dtype=bool)
+    saving = (reference.series['heat_flow_w'] - run.series['heat_flow_w']) / 1e3
+    starts = np.flatnonzero(full[1:] & ~full[:-1]) + 1
+    window = np.zeros(full.size, dtype=bool)
+    for k in starts:
+        window[k:k + int(round(REACCELERATION_S / dt_s))] = True
+    window &= full
+    return float(saving[~full].mean()), float(saving[window].mean())
+
+
 def paper_figures(config, lap, plant, workers=None):
     """A dict of the section-4 figures (detailed and lumped).
 
@@ -94,7 +110,13 @@ def paper_figures(config, lap, plant, workers=None):
             INNER_TARGETS_K[-1] - INNER_TARGETS_K[0]
         )
 
+    coasting_kw, _ = phase_saving_kw(runs[HIGH_TARGET_K], reference, study.dt_s)
+    _, reacceleration_kw = phase_saving_kw(ff_pid, reference, study.dt_s)
     return {
+        'coasting_saving_kw': coasting_kw,
+        'reacceleration_saving_kw': reacceleration_kw,
+        'boiling_at_high': runs[HIGH_TARGET_K].boiling,
+        'boiling_reference': reference.boiling,
         'reference_max_k': reference.metrics['max_temperature_k'],
         'reference_std_k': _std(reference),
         'feasible_range_k': _mean(runs[HIGH_TARGET_K]) - _mean(runs[LOW_TARGET_K]),

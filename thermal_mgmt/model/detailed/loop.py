@@ -31,6 +31,7 @@ class PlantRun:
     positions: dict
     position_series_k: np.ndarray
     region_heat_flow_w: np.ndarray
+    boiling: dict = None  # the plant's saturation report of the scored lap (`boiling.report`)
 
 
 def position_metrics(names, series_k):
@@ -123,8 +124,11 @@ class PlantLoop:
         out = np.empty((5, n))
         positions = np.empty((len(plant.position_names), n))
         regions = np.empty((len(plant.region_names), n))
+        monitor = getattr(plant, 'boiling', None)
         for lap_index in range(laps):
             scored = lap_index == laps - 1
+            if scored and monitor is not None:
+                monitor.reset()
             current_positions = plant.position_temperatures_k()
             for k in range(n):
                 current = plant.temperature_k
@@ -173,6 +177,7 @@ class PlantLoop:
             position_metrics(plant.position_names, positions),
             positions,
             regions,
+            None if monitor is None else monitor.report(),
         )
 
     def region_heat_kw(self, run):

@@ -5,18 +5,22 @@ what is allowed (the CLI turns it into one line and exit 2).
 """
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from thermal_mgmt.errors import ConfigError
 from thermal_mgmt.model.params import WILDCARD, read_params_file
 
 ENGINES = ('rom', 'full')
+# outlet: every water face at T_wi + Q / (m c_p) (the paper's eq. 4, the setting comparable with
+# the paper); segments: each cylinder's segment at its own water temperature along the jacket;
+# volumes: each segment's water a well-mixed volume with its heat capacity (transit time)
+WATER_TEMPERATURE_MODELS = ('outlet', 'segments', 'volumes')
 MATERIALS = ('head', 'valve', 'seat', 'liner')
 
 # section -> key -> (kind, lower bound (exclusive unless kind ends with '0'), upper bound incl.)
 _SPEC = {
     'geometry': {
-        'cylinders': ('int', 1, 12),
+        'cylinders': ('int', 0, 12),
         'bore_m': ('m', 0.02, 0.3),
         'cylinder_pitch_m': ('m', 0.02, 0.4),
         'head_width_m': ('m', 0.02, 0.5),
@@ -52,11 +56,19 @@ _SPEC = {
         'exhaust_coasting_temperature_k': ('K', 250.0, 3000.0),
     },
     'water': {
-        'head_reference_htc_w_m2_k': ('W/(m^2 K)', 0.0, 1e6),
-        'block_reference_htc_w_m2_k': ('W/(m^2 K)', 0.0, 1e6),
-        'deck_floor_htc_factor': ('x', 0.0, 100.0),
-        'block_flow_fraction': ('x', 0.0, 0.95),
+        'temperature_model': ('choice', WATER_TEMPERATURE_MODELS, None),
+        'htc_correction': ('x', 0.0, 10.0),
+        'deck_jet_htc_factor': ('x', 0.0, 100.0),
+        'bridge_diameter_m': ('m', 0.0005, 0.05),
+        'bridge_length_m': ('m', 0.005, 0.5),
+        'bridge_loss_coefficient': ('x0', 0.0, 1000.0),
+        'head_loss_coefficient': ('x0', 0.0, 1000.0),
+        'block_loss_coefficient': ('x0', 0.0, 1000.0),
         'inlet_end': ('choice', ('first', 'last'), None),
+    },
+    'mass': {
+        'head_attached_kg_per_cylinder': ('kg0', 0.0, 100.0),
+        'block_attached_kg_per_cylinder': ('kg0', 0.0, 100.0),
     },
     'solver': {
         'engine': ('choice', ENGINES, None),
@@ -90,37 +102,30 @@ class DetailedParams:
     materials: dict
     gas: dict
     water: dict
+    mass: dict
     solver: dict
     positions: dict
     source: str = '<dict>'
 
     def refined(self, factor):
         """A copy with mesh.refine = factor (validated)."""
-        _check_value('mesh', 'refine', factor, self.source)
-        return DetailedParams(
-            self.geometry,
-            dict(self.mesh, refine=int(factor)),
-            self.materials,
-            self.gas,
-            self.water,
-            self.solver,
-            self.positions,
-            self.source,
-        )
+        return self.with_values({('mesh', 'refine'): factor})
 
     def with_engine(self, engine):
         """A copy with solver.engine = engine (rom or full)."""
-        _check_value('solver', 'engine', engine, self.source)
-        return DetailedParams(
-            self.geometry,
-            self.mesh,
-            self.materials,
-            self.gas,
-            self.water,
-            dict(self.solver, engine=engine),
-            self.positions,
-            self.source,
-        )
+        return self.with_values({('solver', 'engine'): engine})
+
+    def with_values(self, changes):
+        """A copy with {(section, key): value} changed, each value validated as when read."""
+        sections = {}
+        for (section, key), value in changes.items():
+            if section not in _SPEC or key not in _SPEC[section]:
+                raise ConfigError(f'{self.source}: detailed.{section}.{key}: not a parameter')
+            sections.setdefault(section, dict(getattr(self, section)))[key] = (
+                _check_value(section, key, value, self.source))
+        out = replace(self, **sections)
+        _check_geometry(out.geometry, self.source)
+        return out
 
 
 def _allowed(kind, low, high):
@@ -130,8 +135,10 @@ def _allowed(kind, low, high):
         return 'one of ' + ', '.join(low)
     if kind == 'str':
         return 'a position name'
-    unit = '' if kind in ('x', 'x0') else f' {kind}'
-    return f'a number in ({low}, {high}]{unit}' if kind != 'x0' else f'a number in [{low}, {high}]'
+    unit = '' if kind in ('x', 'x0') else f' {kind.rstrip("0")}'
+    if kind.endswith('0'):
+        return f'a number in [{low}, {high}]{unit}'
+    return f'a number in ({low}, {high}]{unit}'
 
 
 def _check_value(section, key, value, source, spec=None):
@@ -148,7 +155,7 @@ def _check_value(section, key, value, source, spec=None):
             isinstance(value, (int, float))
             and not isinstance(value, bool)
             and math.isfinite(value)
-            and ((low <= value) if kind == 'x0' else (low < value))
+            and ((low <= value) if kind.endswith('0') else (low < value))
             and value <= high
         )
     if not ok:

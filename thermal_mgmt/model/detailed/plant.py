@@ -21,19 +21,26 @@ the heat flows are the Crank-Nicolson fluxes of the step (at the mid-state (T_k 
 so gas in = water out + stored exactly.
 """
 
+import functools
+import math
 import os
 
 import numpy as np
 from numba import njit
 
 from thermal_mgmt.model.combustion import CombustionModel
-from thermal_mgmt.model.detailed import geometry
+from thermal_mgmt.model.detailed import geometry, water
 from thermal_mgmt.model.detailed.assemble import EXHAUST_GAS, GAS, REGIONS, WATER, assemble
+from thermal_mgmt.model.detailed.boiling import BoilingMonitor
 from thermal_mgmt.model.detailed.params import load_detailed
+from thermal_mgmt.model.detailed.passages import branch_hydraulics
 from thermal_mgmt.model.plant import Plant, StepResult
 from thermal_mgmt.paths import config_dir
 
 START_SAMPLE_S = 0.1  # step of the lap-mean boundary of the start (`DetailedPlant.start`)
+OUTLET, SEGMENTS, VOLUMES = range(3)  # water.temperature_model, WATER_MODES order
+WATER_MODES = ('outlet', 'segments', 'volumes')
+STEADY_ITERATIONS = 200  # at most, for the water heating of a steady state (`steady_start`)
 
 
 def default_detailed_path():
@@ -42,10 +49,21 @@ def default_detailed_path():
 
 
 @njit(cache=True)
-def _water_temperatures(flow_kg_s, segment_heat_w, fraction, cp, order, first, direction, inlet_k):
-    """Segment water temperatures (`Boundary.water_temperatures`)."""
+def _water_temperatures(jacket_flow_kg_s, segment_heat_w, cp, order, first, direction, inlet_k,
+                        mode, water_k):
+    """Water temperature per segment.
+
+    outlet: every segment at T_wi + Q / (m c_p) (the paper's eq. 4); segments: along each
+    jacket from the inlet, segment s at its inlet plus half its own rise; volumes: the segments'
+    own (well-mixed) water temperatures `water_k`, the plant's state.
+    """
     n = segment_heat_w.size
-    rise = segment_heat_w / (fraction * flow_kg_s * cp)
+    if mode == VOLUMES:
+        return water_k.copy()
+    if mode == OUTLET:
+        total_flow = jacket_flow_kg_s[0] + jacket_flow_kg_s[n - 1]
+        return np.full(n, inlet_k + segment_heat_w.sum() / (total_flow * cp))
+    rise = segment_heat_w / (jacket_flow_kg_s * cp)
     inlet = np.empty(n)
     for s in order:
         upstream = s - direction
@@ -55,21 +73,60 @@ def _water_temperatures(flow_kg_s, segment_heat_w, fraction, cp, order, first, d
 
 @njit(cache=True)
 def _conditions(
-    flow_kg_s, alpha_c, t_mod, t_exhaust, segment_heat_w, scale, resistance, source_id,
-    water_scale, fraction, cp, order, first, direction, inlet_k,
+    flow_kg_s, alpha_c, t_mod, t_exhaust, segment_heat_w, wall_k, scale, resistance, source_id,
+    group_passage, correction, passage_branch, passage_parallel, p_area,
+    p_diameter, p_length, b_area, b_diameter, b_length, b_loss, b_parallel, n_cyl, cp, order,
+    first, direction, inlet_k, mode, water_k, t0, step, rho_t, mu_t, k_t, cp_t,
 ):
-    """(gamma, source temperature) per group (`Boundary.conditions`)."""
-    t_water = _water_temperatures(
-        flow_kg_s, segment_heat_w, fraction, cp, order, first, direction, inlet_k
-    )
+    """(gamma, source temperature) per group, h and Re per passage (`Boundary.conditions`)."""
+    # the split at the bulk water's properties (inlet water: the rise moves them little)
+    rho = water.lookup(t0, step, rho_t, inlet_k)
+    mu = water.lookup(t0, step, mu_t, inlet_k)
+    branch_flow = water.split(flow_kg_s, b_area, b_diameter, b_length, b_loss, b_parallel, rho,
+                              mu)
+    n_seg = segment_heat_w.size
+    jacket_flow = np.empty(n_seg)
+    jacket_flow[:n_cyl] = branch_flow[water.HEAD] + branch_flow[water.BRIDGE]
+    jacket_flow[n_cyl:] = branch_flow[water.BLOCK]
+    t_water = _water_temperatures(jacket_flow, segment_heat_w, cp, order, first, direction,
+                                  inlet_k, mode, water_k)
+    n_p = passage_branch.size
+    h = np.empty(n_p)
+    re = np.empty(n_p)
+    for p in range(n_p):
+        # the bulk: the branch's jacket segments (head and bridge: the head's; block: the block's)
+        head = passage_branch[p] != water.BLOCK
+        bulk = t_water[:n_cyl].mean() if head else t_water[n_cyl:].mean()
+        film = 0.5 * (bulk + (bulk if math.isnan(wall_k[p]) else wall_k[p]))
+        h[p], re[p] = water.passage_htc(
+            branch_flow[passage_branch[p]] / passage_parallel[p], p_area[p], p_diameter[p],
+            p_length[p], film, t0, step, mu_t, k_t, cp_t)
     gamma = np.empty(scale.size)
     source = np.empty(scale.size)
     for g in range(scale.size):
         s = source_id[g]
-        h = scale[g] * (alpha_c if s < 2 else water_scale)
-        gamma[g] = h / (1.0 + h * resistance[g])
+        hg = scale[g] * (alpha_c if s < 2 else correction * h[group_passage[g]])
+        gamma[g] = hg / (1.0 + hg * resistance[g])
         source[g] = t_mod if s == 0 else (t_exhaust if s == 1 else t_water[s - 2])
-    return gamma, source
+    return gamma, source, h, re, branch_flow
+
+
+@njit(cache=True)
+def _advance_water(water_k, jacket_flow_kg_s, segment_heat_w, capacity_j_k, cp, order, first,
+                   direction, inlet_k, dt_s):
+    """The segments' water one step on (implicit Euler, upstream first): the `volumes` model.
+
+    C_s (T_s' - T_s) / dt = m_j c_p (T_in' - T_s') + Q_s, T_in' the upstream segment's T'.
+    dt = inf gives the steady state T_s = T_in + Q_s / (m_j c_p).
+    """
+    out = np.empty(water_k.size)
+    for s in order:
+        upstream = inlet_k if first[s] else out[s - direction]
+        flow_cp = jacket_flow_kg_s[s] * cp
+        stored = capacity_j_k[s] / dt_s
+        out[s] = (stored * water_k[s] + flow_cp * upstream + segment_heat_w[s]) / (
+            stored + flow_cp)
+    return out
 
 
 @njit(cache=True)
@@ -86,6 +143,22 @@ def _summary(group_heat_w, region, source_id, n_regions, n_segments):
     return regions, segments
 
 
+@njit(cache=True)
+def _passage_walls(a_dot_t, group_passage, passage_area, n_passages):
+    """Area-weighted mean temperature (K) of the cells under each passage's faces."""
+    walls = np.zeros(n_passages)
+    for g in range(a_dot_t.size):
+        p = group_passage[g]
+        if p >= 0:
+            walls[p] += a_dot_t[g]
+    return walls / passage_area
+
+
+@functools.lru_cache(maxsize=4)
+def _properties(pressure_pa):
+    return water.property_table(pressure_pa)
+
+
 class Boundary:
     """Group conductances per area and source temperatures of one step."""
 
@@ -93,18 +166,18 @@ class Boundary:
         self.config, self.params, self.system = config, params, system
         self._combustion = CombustionModel(config.combustion)
         engine = config.engine
-        water = system.group_kind == WATER
+        water_groups = system.group_kind == WATER
         exhaust = (system.group_kind == GAS) & (system.group_source == EXHAUST_GAS)
         # One id per source temperature: 0 chamber gas, 1 exhaust gas, 2 + water segment.
-        self.source_ids = np.where(water, 2 + system.group_source, np.where(exhaust, 1, 0))
+        self.source_ids = np.where(water_groups, 2 + system.group_source,
+                                   np.where(exhaust, 1, 0))
         self._scale = system.group_scale
         self._resistance = system.group_resistance
         self.total_area = np.asarray(system.group_area.sum(axis=1)).ravel()
         self._region = system.group_region
         self.n_segments = len(system.segment_names)
-        fraction = params.water['block_flow_fraction']
         n_cyl = params.geometry['cylinders']
-        self._jacket_fraction = np.repeat([1.0 - fraction, fraction], n_cyl)
+        self._n_cyl = n_cyl
         # Water runs along each jacket from the inlet end: cylinder 1 or cylinder N first.
         self._direction = 1 if params.water['inlet_end'] == 'first' else -1
         order = np.arange(self.n_segments).reshape(2, n_cyl)
@@ -114,30 +187,90 @@ class Boundary:
         self._first_of_jacket = np.isin(np.arange(self.n_segments), order[:, 0])
         self._inlet = engine.inlet_water_temperature_k
         self._cp = engine.water_heat_capacity_j_kg_k
-        self._m_ref, self._exp = engine.reference_flow_kg_s, engine.reynolds_exponent
+        self.mode = WATER_MODES.index(params.water['temperature_model'])
+        self._correction = params.water['htc_correction']
+        passages = system.passages
+        self.passages = passages
+        self._group_passage = system.group_passage.astype(np.int64)
+        self._p_branch = passages.branch.astype(np.int64)
+        self._p_parallel = np.where(passages.branch == water.BRIDGE, n_cyl, 1).astype(float)
+        self._branches = branch_hydraulics(passages, params)
+        self.passage_area = np.bincount(
+            self._group_passage[water_groups], weights=self.total_area[water_groups],
+            minlength=passages.count)
+        dry = (self.passage_area > 0) & ~(passages.area_m2 * passages.diameter_m > 0)
+        if dry.any():
+            raise ValueError(f'passage {int(np.flatnonzero(dry)[0])} has wetted faces but no '
+                             'water section along x')
+        self._passage_area_safe = np.where(self.passage_area > 0, self.passage_area, 1.0)
+        self.saturation_k = water.saturation_temperature_k(engine.coolant_pressure_pa)
+        temps, rho, mu, k, cp = _properties(engine.coolant_pressure_pa)
+        self._table = (float(temps[0]), water.PROPERTY_STEP_K, rho, mu, k, cp)
+        # the segments' water (`volumes`): its volume x rho at the inlet x the heat balance's c_p
+        self._water_capacity = passages.segment_volume_m3 * self._cp * water.lookup(
+            *self._table[:3], self._inlet)
         gas = params.gas
         self._t_exhaust = (
             gas['exhaust_coasting_temperature_k'],
             gas['exhaust_full_load_temperature_k'],
         )
+        self.last_htc_w_m2_k = None  # per passage, of the last `conditions`
+        self.last_reynolds = None
+        self.last_branch_flow_kg_s = None
 
-    def water_temperatures(self, flow_kg_s, segment_heat_w):
-        """Segment water temperatures from the segments' heat (W) and the flow."""
-        return _water_temperatures(
-            float(flow_kg_s), np.asarray(segment_heat_w, dtype=float), self._jacket_fraction,
-            self._cp, self._order, self._first_of_jacket, self._direction, self._inlet,
-        )
+    def no_walls(self):
+        """Wall temperatures of no information (film at the bulk temperature)."""
+        return np.full(self.passages.count, np.nan)
 
-    def conditions(self, flow_kg_s, speed_rpm, full_load, segment_heat_w):
-        """(gamma per group W/(m^2 K), source temperature per group K)."""
+    def passage_walls(self, a_dot_t):
+        """Mean cell temperature under each passage's faces (K) from a_g . T per group."""
+        walls = _passage_walls(np.asarray(a_dot_t, dtype=float), self._group_passage,
+                               self._passage_area_safe, self.passages.count)
+        return np.where(self.passage_area > 0, walls, np.nan)
+
+    def jacket_flows(self):
+        """Flow (kg/s) through each segment's jacket at the last `conditions`."""
+        b = self.last_branch_flow_kg_s
+        return np.repeat([b[water.HEAD] + b[water.BRIDGE], b[water.BLOCK]], self._n_cyl)
+
+    def advance_water(self, water_k, segment_heat_w, dt_s):
+        """The `volumes` model's segment water after a step (dt_s = inf: its steady state)."""
+        return _advance_water(np.asarray(water_k, dtype=float), self.jacket_flows(),
+                              np.asarray(segment_heat_w, dtype=float), self._water_capacity,
+                              self._cp, self._order, self._first_of_jacket, self._direction,
+                              self._inlet, float(dt_s))
+
+    def outlet_k(self, water_k, flow_kg_s, heat_w):
+        """The mixed outlet temperature (K): the jackets' last segments (`volumes`), else eq. 4."""
+        if self.mode != VOLUMES:
+            return self._inlet + heat_w / (flow_kg_s * self._cp)
+        last = self._order.reshape(2, self._n_cyl)[:, -1]
+        flows = self.jacket_flows()[last]
+        return float((flows * np.asarray(water_k)[last]).sum() / flows.sum())
+
+    def conditions(self, flow_kg_s, speed_rpm, full_load, segment_heat_w, wall_k=None,
+                   water_k=None):
+        """(gamma per group W/(m^2 K), source temperature per group K).
+
+        `wall_k`: per passage, the wall temperature its film properties are taken at (the
+        previous step's, `passage_walls`); None: the bulk water's. `water_k`: the segments'
+        water (`volumes` model; None: the inlet temperature).
+        """
         alpha_c, t_mod = self._combustion.point(speed_rpm, full_load)
-        flow = float(flow_kg_s)
-        return _conditions(
-            flow, alpha_c, t_mod, self._t_exhaust[bool(full_load)],
-            np.asarray(segment_heat_w, dtype=float), self._scale, self._resistance,
-            self.source_ids, (flow / self._m_ref) ** self._exp, self._jacket_fraction, self._cp,
-            self._order, self._first_of_jacket, self._direction, self._inlet,
+        gamma, source, h, re, branch = _conditions(
+            float(flow_kg_s), alpha_c, t_mod, self._t_exhaust[bool(full_load)],
+            np.asarray(segment_heat_w, dtype=float),
+            self.no_walls() if wall_k is None else np.asarray(wall_k, dtype=float),
+            self._scale, self._resistance, self.source_ids, self._group_passage,
+            self._correction, self._p_branch, self._p_parallel,
+            self.passages.area_m2, self.passages.diameter_m, self.passages.length_m,
+            *self._branches, self._n_cyl, self._cp, self._order, self._first_of_jacket,
+            self._direction, self._inlet, self.mode,
+            np.full(self.n_segments, self._inlet) if water_k is None else np.asarray(
+                water_k, dtype=float), *self._table,
         )
+        self.last_htc_w_m2_k, self.last_reynolds, self.last_branch_flow_kg_s = h, re, branch
+        return gamma, source
 
     def heat(self, gamma, source, a_dot_t):
         """Heat into the solid per group (W): gamma (A_g T_g - a_g . T)."""
@@ -205,6 +338,7 @@ class DetailedPlant(Plant):
                 config,
                 cache=rom_cache and os.environ.get('THERMAL_MGMT_ROM_CACHE', '1') != '0',
             )
+        self.boiling = BoilingMonitor(self.system, self.boundary, self.model)
         self.reset()
 
     def reset(self, initial_temperature_k=None):
@@ -216,8 +350,12 @@ class DetailedPlant(Plant):
         )
         self._state = self.model.reset(t0)
         self._segment_heat = np.zeros(self.boundary.n_segments)
+        self._walls = self.boundary.no_walls()
+        self._water = np.full(self.boundary.n_segments,
+                              self.config.engine.inlet_water_temperature_k)
         self._flow = None  # m_k: unknown before the first step (which then holds m_1)
         self._positions = self.model.outputs(self._state)[0]
+        self.boiling.reset()
 
     @property
     def temperature_k(self):
@@ -229,40 +367,55 @@ class DetailedPlant(Plant):
         return self._positions.copy()
 
     def get_state(self):
-        """(model state, segment heats, last flow m_k or None): copies."""
-        return self._state.copy(), self._segment_heat.copy(), self._flow
+        """(model state, segment heats, last flow m_k or None, passage walls, water): copies."""
+        return (self._state.copy(), self._segment_heat.copy(), self._flow, self._walls.copy(),
+                self._water.copy())
 
     def set_state(self, state):
         """Continue from `get_state`'s value."""
         self._state, self._segment_heat = state[0].copy(), state[1].copy()
-        self._flow = state[2]
+        self._flow, self._walls, self._water = state[2], state[3].copy(), state[4].copy()
         self.model.reset(0.0)
         self._positions = self.model.outputs(self._state)[0]
 
     def steady_start(self, flow_kg_s, speed_rpm, full_load):
         """Start from the steady state of the lap-mean boundary at a constant flow.
 
-        The conductances and gamma x source temperatures are averaged over the given steps (a
-        lap); the water heating is iterated to its steady value. `start` uses it at the flow m_0.
+        The gas side's conductances and gamma x source temperatures are averaged over the given
+        steps (a lap); the water side (which depends on the flow, the water heating and the
+        walls, not on the operating point) is iterated with the steady field until the heat to
+        the water settles to 1e-10 of itself. `start` uses it at the flow m_0.
         """
-        segment_heat = np.zeros(self.boundary.n_segments)
-        for _ in range(4):
-            gamma_sum = 0.0
-            weighted_sum = 0.0
-            for speed, full in zip(speed_rpm, full_load):
-                gamma, source = self.boundary.conditions(
-                    flow_kg_s, speed, bool(full), segment_heat
-                )
-                gamma_sum = gamma_sum + gamma
-                weighted_sum = weighted_sum + gamma * source
-            gamma, weighted = gamma_sum / len(speed_rpm), weighted_sum / len(speed_rpm)
+        b = self.boundary
+        zero = np.zeros(b.n_segments)
+        gas = b.source_ids < 2
+        gamma_sum = np.zeros(gas.size)
+        weighted_sum = np.zeros(gas.size)
+        for speed, full in zip(speed_rpm, full_load):
+            gamma, source = b.conditions(flow_kg_s, speed, bool(full), zero)
+            gamma_sum += gamma
+            weighted_sum += gamma * source
+        gamma_gas, weighted_gas = gamma_sum / len(speed_rpm), weighted_sum / len(speed_rpm)
+        segment_heat, walls = zero, b.no_walls()
+        water_k = np.full(b.n_segments, self.config.engine.inlet_water_temperature_k)
+        for _ in range(STEADY_ITERATIONS):
+            gamma, source = b.conditions(flow_kg_s, speed_rpm[0], bool(full_load[0]),
+                                         segment_heat, walls, water_k)
+            gamma = np.where(gas, gamma_gas, gamma)
+            weighted = np.where(gas, weighted_gas, gamma * source)
             state = self.model.steady(gamma, weighted)
             a_dot_t = self.model.outputs(state)[1]
-            segment_heat = self.boundary.summary(
-                weighted * self.boundary.total_area - gamma * a_dot_t
-            )[1]
+            previous = segment_heat
+            segment_heat = b.summary(weighted * b.total_area - gamma * a_dot_t)[1]
+            walls = b.passage_walls(a_dot_t)
+            water_k = b.advance_water(water_k, segment_heat, np.inf)
+            if np.abs(segment_heat - previous).max() <= 1e-10 * np.abs(segment_heat).sum():
+                break
         self._state, self._segment_heat, self._flow = state, segment_heat, float(flow_kg_s)
+        self._walls, self._water = walls, water_k
+        self.steady_boundary = (gamma, weighted)  # for variants of the same steady state
         self._positions = self.model.outputs(state)[0]
+        self.boiling.reset()
 
     def start(self, lap):
         """The start of a run on `lap`: the steady state of its mean boundary at the flow m_0."""
@@ -317,17 +470,20 @@ class DetailedPlant(Plant):
         """One Crank-Nicolson step to the pump's m_{k+1}, op_k held (module docstring)."""
         flow = flow_kg_s if self._flow is None else 0.5 * (self._flow + flow_kg_s)
         self._flow = float(flow_kg_s)
-        gamma, source = self.boundary.conditions(flow, speed_rpm, full_load, self._segment_heat)
+        gamma, source = self.boundary.conditions(flow, speed_rpm, full_load, self._segment_heat,
+                                                 self._walls, self._water)
         # a_dot_t at the mid-state (T_k + T_{k+1}) / 2: the trapezoidal rule's fluxes
         self._state, self._positions, a_dot_t = self.model.advance(
             self._state, gamma, source, dt_s
         )
+        self._walls = self.boundary.passage_walls(a_dot_t)
+        self.boiling.sample(self._state, gamma, source)
         regions, segments = self.boundary.summary(self.boundary.heat(gamma, source, a_dot_t))
         self._segment_heat = segments
         heat_w = float(segments.sum())
-        water_k = self.config.engine.inlet_water_temperature_k + heat_w / (
-            flow * self.config.engine.water_heat_capacity_j_kg_k
-        )
+        if self.boundary.mode == VOLUMES:
+            self._water = self.boundary.advance_water(self._water, segments, dt_s)
+        water_k = self.boundary.outlet_k(self._water, flow, heat_w)
         return StepResult(
             float(self._positions[self._command]), water_k, heat_w, self._positions.copy(), regions
         )

@@ -316,8 +316,10 @@ def build(system, boundary, tolerance):
     basis = basis_w / root_c[:, None]
     k_r = basis.T @ (system.conduction @ basis)
     area = system.group_area.tocsr()
-    # Matrix groups: faces with the same h-scale and resistance share gamma at every step.
-    keys = np.stack([system.group_kind, system.group_scale, system.group_resistance]).T
+    # Matrix groups: faces with the same h-scale, resistance and passage share gamma at every
+    # step.
+    keys = np.stack([system.group_kind, system.group_scale, system.group_resistance,
+                     system.group_passage]).T
     unique, matrix_group = np.unique(keys, axis=0, return_inverse=True)
     matrix_group = matrix_group.ravel()
     r = basis.shape[1]
@@ -338,13 +340,23 @@ def _cache_path(key):
     return root / 'thermal_mgmt' / f'rom-{key}.npz'
 
 
+def _boundary_modules():
+    from thermal_mgmt.model.detailed import passages, plant, water
+
+    return (water, passages, plant)
+
+
 def _system_digest(system):
     """A hash of the assembled system's arrays.
 
     The cache then follows the geometry and assembly code, not only the parameters: with
-    CACHE_VERSION alone, two code versions could share a key.
+    CACHE_VERSION alone, two code versions could share a key; the source of the boundary
+    conditions' modules (water, passages, plant) is hashed too.
     """
     digest = hashlib.sha256()
+    # the boundary conditions' code: the basis is built from its responses
+    for module in _boundary_modules():
+        digest.update(pathlib.Path(module.__file__).read_bytes())
     for array in (
         system.capacity_j_k,
         system.conduction.indptr,
@@ -355,6 +367,7 @@ def _system_digest(system):
         system.group_scale,
         system.group_resistance,
         system.group_region,
+        system.group_passage,
         system.group_area.indptr,
         system.group_area.indices,
         system.group_area.data,
@@ -377,6 +390,7 @@ def reduced_model(system, boundary, params, config, cache=True):
             params.materials,
             params.gas,
             params.water,
+            params.mass,
             params.solver['rom_tolerance'],
             config.engine,
             config.combustion,

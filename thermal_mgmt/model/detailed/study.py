@@ -130,6 +130,8 @@ def detailed_payload(study, run, reference=None):
         'heat_flow_by_region_kw': study.region_heat_kw(run),
         'command_position': study.plant.command_position,
     }
+    if run.boiling is not None:
+        out['boiling'] = run.boiling
     if reference is not None:
         saving_kw, share = heat_saving(run.metrics, reference.metrics)
         metrics['heat_saving_kw'] = saving_kw
