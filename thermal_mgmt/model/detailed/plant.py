@@ -154,6 +154,13 @@ def _passage_walls(a_dot_t, group_passage, passage_area, n_passages):
     return walls / passage_area
 
 
+def _aitken(x0, x1, x2):
+    """Vector Aitken extrapolation of three fixed-point iterates (x2 when it cannot)."""
+    d1, d2 = x2 - x1, x2 - 2.0 * x1 + x0
+    norm = float(d2 @ d2)
+    return x2 if norm == 0.0 else x2 - d1 * (float(d1 @ d2) / norm)
+
+
 @functools.lru_cache(maxsize=4)
 def _properties(pressure_pa):
     return water.property_table(pressure_pa)
@@ -398,6 +405,7 @@ class DetailedPlant(Plant):
         gamma_gas, weighted_gas = gamma_sum / len(speed_rpm), weighted_sum / len(speed_rpm)
         segment_heat, walls = zero, b.no_walls()
         water_k = np.full(b.n_segments, self.config.engine.inlet_water_temperature_k)
+        history = []
         for _ in range(STEADY_ITERATIONS):
             gamma, source = b.conditions(flow_kg_s, speed_rpm[0], bool(full_load[0]),
                                          segment_heat, walls, water_k)
@@ -408,9 +416,15 @@ class DetailedPlant(Plant):
             previous = segment_heat
             segment_heat = b.summary(weighted * b.total_area - gamma * a_dot_t)[1]
             walls = b.passage_walls(a_dot_t)
-            water_k = b.advance_water(water_k, segment_heat, np.inf)
             if np.abs(segment_heat - previous).max() <= 1e-10 * np.abs(segment_heat).sum():
                 break
+            # The water heating's fixed point contracts slowly at low flow (more heat, warmer
+            # water, less heat): Aitken's extrapolation of every third iterate.
+            history.append(segment_heat)
+            if len(history) == 3:
+                segment_heat = _aitken(*history)
+                history = []
+            water_k = b.advance_water(water_k, segment_heat, np.inf)
         self._state, self._segment_heat, self._flow = state, segment_heat, float(flow_kg_s)
         self._walls, self._water = walls, water_k
         self.steady_boundary = (gamma, weighted)  # for variants of the same steady state

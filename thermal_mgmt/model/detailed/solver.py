@@ -132,14 +132,20 @@ class FullModel:
         return x, positions, 0.5 * (self.system.group_area @ state + a_dot_new)
 
     def steady(self, gamma, gamma_source):
-        """Steady state for (lap-mean) gamma and gamma x source per face group (direct solve)."""
+        """Steady state for (lap-mean) gamma and gamma x source per face group (direct solve).
+
+        A sparse LU with a symmetric ordering and diagonal pivots (the matrix is SPD): several
+        times faster than the default column ordering.
+        """
         from scipy import sparse
-        from scipy.sparse.linalg import spsolve
+        from scipy.sparse.linalg import splu
 
         area_t = self.system.group_area.T.tocsr()
         a = (self.system.conduction + sparse.diags(area_t @ gamma)).tocsc()
         self._previous = None
-        return spsolve(a, area_t @ gamma_source)
+        lu = splu(a, permc_spec='MMD_AT_PLUS_A', diag_pivot_thresh=0.0,
+                  options={'SymmetricMode': True})
+        return lu.solve(area_t @ gamma_source)
 
     def outputs(self, state):
         """(position temperatures, a_g . T per group) of a state."""
