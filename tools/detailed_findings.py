@@ -43,7 +43,29 @@ def capped_figures(config, lap):
     return out
 
 
-def rows(f, steady, capped):
+def volumes_figures(config, lap, plant):
+    """The `volumes` water model (coolant heat capacity and transit): its headline figures."""
+    from thermal_mgmt.model.detailed.study import DetailedStudy
+
+    params = plant.params.with_values({('water', 'temperature_model'): 'volumes'})
+    variant = DetailedPlant(config, detailed=params)
+    study = DetailedStudy(config, lap, variant)
+    ratio = study.mechanical_ratio(config.control.reference_max_temperature_k)
+    reference = study.run('mechanical', ratio=ratio)
+    low = study.run('pid', target_k=findings.LOW_TARGET_K)
+    high = study.run('pid', target_k=findings.HIGH_TARGET_K)
+    water_kg = variant.boundary.coolant_mass_kg
+    return {
+        'feasible_range_k': high.metrics['mean_temperature_k'] - low.metrics['mean_temperature_k'],
+        'saving_kw': reference.metrics['mean_heat_flow_kw'] - high.metrics['mean_heat_flow_kw'],
+        'top_std_above_reference_k': (high.metrics['std_temperature_k']
+                                      - reference.metrics['std_temperature_k']),
+        'coolant_in_jackets_kg': float(water_kg),
+        'transit_at_min_flow_s': float(water_kg / config.pump.min_flow_kg_s),
+    }
+
+
+def rows(f, steady, capped, volumes):
     """(figure, paper, this model, lumped) rows of the page."""
     top_above = f['std_by_target_k'][findings.HIGH_TARGET_K] - f['reference_std_k']
     best_below = f['reference_std_k'] - min(f['std_by_target_k'].values())
@@ -86,6 +108,11 @@ def rows(f, steady, capped):
          f"{capped['0.25']['capped_k']:.1f} / {capped['4.5']['capped_k']:.1f} K (single phase "
          f"{capped['0.25']['single_phase_k']:.1f} / {capped['4.5']['single_phase_k']:.1f} K)",
          '-'),
+        ('coolant heat capacity and transit (`volumes`): range, saving, top std above ref.',
+         '-', f"{volumes['feasible_range_k']:.1f} K, {volumes['saving_kw']:.2f} kW, "
+         f"{volumes['top_std_above_reference_k']:.2f} K ({volumes['coolant_in_jackets_kg']:.2f} "
+         f"kg in the jackets, {volumes['transit_at_min_flow_s']:.1f} s at the minimum flow)",
+         '-'),
     ]
 
 
@@ -103,6 +130,7 @@ def main():
         DetailedPlant(config, detailed=plant.params.with_engine('full')), lap,
         config.control.reference_max_temperature_k)
     capped = capped_figures(config, lap)
+    volumes = volumes_figures(config, lap, plant)
     commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True,
                             text=True, cwd=ROOT).stdout.strip()
     lines = [
@@ -116,7 +144,7 @@ def main():
         '| figure | paper | detailed plant | lumped model |',
         '|---|---|---|---|',
     ]
-    lines += [f'| {a} | {b} | {c} | {d} |' for a, b, c, d in rows(f, steady, capped)]
+    lines += [f'| {a} | {b} | {c} | {d} |' for a, b, c, d in rows(f, steady, capped, volumes)]
     Path(args.out).write_text('\n'.join(lines) + '\n')
     if args.json:
         def plain(value):
@@ -124,7 +152,8 @@ def main():
                 return {str(k): plain(v) for k, v in value.items()}
             return float(value) if isinstance(value, (np.floating, float)) else value
         Path(args.json).write_text(json.dumps(
-            {'findings': plain(f), 'steady': steady, 'capped': capped}, indent=2))
+            {'findings': plain(f), 'steady': steady, 'capped': capped, 'volumes': volumes},
+            indent=2))
     print(f'written: {args.out}', file=sys.stderr)
     return 0
 

@@ -225,6 +225,11 @@ class Boundary:
         self.last_reynolds = None
         self.last_branch_flow_kg_s = None
 
+    @property
+    def coolant_mass_kg(self):
+        """Water in the jackets' segments (kg): the grid's volume x rho at the inlet."""
+        return float(self._water_capacity.sum() / self._cp)
+
     def no_walls(self):
         """Wall temperatures of no information (film at the bulk temperature)."""
         return np.full(self.passages.count, np.nan)
