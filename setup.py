@@ -29,13 +29,16 @@ setup(
         'matplotlib>=3.8,<4',
         'pyyaml>=6,<7',
         'tqdm>=4.60,<5',
+        # IAPWS-IF97 water properties and saturation of the detailed plant's water side
+        'iapws>=1.5,<2',
         'foxglove-sdk>=0.30,<0.31',
         'dask>=2024.1',
         'distributed>=2024.1',
     ],
-    # mcap-ros2-support: an independent decoder the bag tests read our bags with
+    # mcap-ros2-support: an independent decoder the bag tests read our bags with; ht, fluids: the
+    # correlations the detailed plant's water side is tested against
     extras_require={'test': ['pytest>=8,<10', 'rosbags>=0.10,<1', 'mcap-ros2-support>=0.5,<1',
-                             'ruff>=0.6', 'websockets>=13,<18']},
+                             'ruff>=0.6', 'websockets>=13,<18', 'ht>=1.2,<2', 'fluids>=1.3,<2']},
     zip_safe=True,
     maintainer='thermal_mgmt developers',
     maintainer_email='thermal-mgmt@example.com',
