@@ -31,13 +31,16 @@ setup(
         'matplotlib>=3.8,<4',
         'pyyaml>=6,<7',
         'tqdm>=4.60,<5',
+        # IAPWS-IF97 water properties and saturation of the detailed plant's water side
+        'iapws>=1.5,<2',
     ],
     # mcap-ros2-support: an independent decoder the bag tests read our bags with;
-    # pandas: the reader the CSV export is tested with (PlotJuggler's layout is pandas' too)
+    # pandas: the reader the CSV export is tested with (PlotJuggler's layout is pandas' too);
+    # ht, fluids: the correlations the detailed plant's water side is tested against
     extras_require={
         'test': ['pytest>=8,<10', 'rosbags>=0.10,<1', 'mcap-ros2-support>=0.5,<1',
                  'ruff>=0.6', 'websockets>=13,<18', 'pandas>=2,<4', 'hypothesis>=6.100,<7',
-                 'junitparser>=3.1,<6'],
+                 'junitparser>=3.1,<6', 'ht>=1.2,<2', 'fluids>=1.3,<2'],
         # FMI 2.0 co-simulation: export the lumped plant (pythonfmu), import FMUs (fmpy)
         'fmi': ['fmpy>=0.3.20,<0.4', 'pythonfmu>=0.7,<0.8'],
         # `bag export`: MDF4 (asammdf) and Parquet (pyarrow)

@@ -320,6 +320,10 @@ class EnginePlant(common.GraphNode):
                   'stale_flow_steps': self.stale_steps, 'pump_lost': self.flow_watch.lost,
                   'pump_lost_events': self.flow_watch.lost_count}
         values.update(self.jitter_stats())
+        monitor = getattr(self.plant, 'boiling', None)
+        if monitor is not None:   # the detailed plant's saturation margin since its start
+            values.update({f'boiling_{k}': v for k, v in monitor.report().items()
+                           if v is not None})
         level = common.OK if not self.stale_steps else common.WARN
         if self.flow_watch.lost:
             level = common.ERROR
