@@ -18,7 +18,7 @@ import numpy as np
 
 from thermal_mgmt.model.detailed.findings import paper_figures
 from thermal_mgmt.model.detailed.loop import PlantLoop
-from thermal_mgmt.model.detailed.plant import START_SAMPLE_S, DetailedPlant
+from thermal_mgmt.model.detailed.plant import DetailedPlant
 from thermal_mgmt.model.detailed.study import DetailedStudy
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
@@ -121,7 +121,7 @@ def mesh_steady(config, lap):
     """Every position's steady state (lap-mean boundary, full model, direct solve) on the default
     and the 2x refined mesh at three flows: the mesh error without a ROM build (about a minute).
     """
-    speed, full = lap.steps(START_SAMPLE_S)
+    speed, full = lap.steps(config.control.period_s)   # the start's sampling (`Plant.start`)
     flows = (0.25, 1.3, 4.5)
     steady = []
     for factor in (1, 2):

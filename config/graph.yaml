@@ -16,33 +16,23 @@ pump_actuator:
   ros__parameters:
     command_timeout_periods: 6.0  # silence before fail-safe (ramp to max flow); > the manager watchdog
     lockstep_timeout_s: 0.5
-# The running PID nodes default to conditional integration (offline `simulate` keeps the
-# paper's `none`): on a rig a long saturation (infeasible target, pump fail-safe, start-up)
-# would otherwise wind the integral up without bound and take minutes to unwind. Conditional
-# integration freezes it while it would push further into saturation and has no tuning
-# constant. On the default lap (FF + PID at 407 K) it gives 405.66 K, std 2.53 K, 27.5 W;
-# back-calculation (now tracking FF + I + D, T_t 0.3 s) gives 405.76 K, std 2.61 K, 27.7 W;
-# `none` 407.00 K, std 2.70 K, 23.5 W (docs/control.md, "Anti-windup").
-# `thermal-mgmt run --anti-windup none` reproduces the paper.
+# The PID nodes' anti-windup is the model's `control.pid.anti_windup` (config/thermal_mgmt.yaml,
+# the paper's `none`), as for `simulate`: the same command line gives the same lap offline and
+# in the graph. On a rig, where a long saturation (infeasible target, pump fail-safe, start-up)
+# winds an integral without anti-windup up for minutes, choose `run --anti-windup conditional`
+# (freezes the integral while it would push further into saturation; no tuning constant):
+# docs/control.md, "Anti-windup".
 pid_controller:
   ros__parameters:
     input_timeout_periods: 3.0    # temperature older than this: STALE, not fresh
-    control:
-      pid:
-        anti_windup: conditional
 ff_pid_controller:
   ros__parameters:
     input_timeout_periods: 3.0
-    control:
-      pid:
-        anti_windup: conditional
 anticyclical_controller:
   ros__parameters:
     input_timeout_periods: 3.0
     control:
       target_coasting_k: 420.0    # anticyclical: a higher target while coasting
-      pid:
-        anti_windup: conditional
 recorder:
   ros__parameters:
     discovery_period_s: 0.2

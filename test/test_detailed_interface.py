@@ -10,6 +10,8 @@
 """
 import csv
 import json
+import os
+import re
 import subprocess
 
 import numpy as np
@@ -33,9 +35,9 @@ def lap_file(tmp_path_factory):
     return write_test_lap(tmp_path_factory.mktemp('lap') / 'lap.csv', duration_s=20.0)
 
 
-def simulate_json(*args, timeout=600):
+def simulate_json(*args, timeout=600, env=None):
     proc = subprocess.run(cli_command('simulate', '--plant', 'detailed', '--json', *args),
-                          capture_output=True, text=True, timeout=timeout)
+                          capture_output=True, text=True, timeout=timeout, env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads(proc.stdout)
 
@@ -90,8 +92,8 @@ def short_lap(tmp_path_factory):
 
 @pytest.mark.parametrize('strategy, maximum', [('mechanical', 425.0), ('pid', 435.0)])
 def test_match_max_reaches_the_requested_maximum(short_lap, strategy, maximum):
-    """Two calibrations of about ten runs each: one lap of a 10 s lap per run (from the start
-    and without a warm-up lap the mechanical pump cannot hold 407 K there: reference 420 K)."""
+    """Two calibrations: one lap of a 10 s lap per run, a reference other than the default (it
+    stays calibrated to --reference-max)."""
     payload = simulate_json('--strategy', strategy, '--match-max', maximum, '--laps', 1,
                             '--reference-max', 420, '--lap', short_lap)
     assert payload['metrics']['max_temperature_k'] == pytest.approx(maximum, abs=0.01)
@@ -138,3 +140,146 @@ def test_section_of_a_state_is_the_field_of_then(plant, lap_file, tmp_path):
     plot_section(tmp_path / 'field.png', cut['y_edges_m'], cut['z_edges_m'], cut['field_k'],
                  ('y', 'z'), marks=cut['marks'])
     assert (tmp_path / 'field.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+# ----------------------------------------------------------------------------- Monte Carlo rows
+def _lumped_case(lap_file):
+    from thermal_mgmt.model.simulate import Simulator
+    config = load_config(paths.default_config_path())
+    return config, Simulator(config, load_lap(lap_file), laps=3)
+
+
+@pytest.mark.slow
+def test_a_row_of_a_laps_metrics_is_the_metrics_lumped(lap_file):
+    """`row_from_metrics` inverts `metrics_from_row`, and the row of `Simulator.run`'s lap is the
+    compiled `run_sets` row of the same gains (an independent path: running sums in the loop)."""
+    from thermal_mgmt.model.kernel import N_METRICS
+    from thermal_mgmt.model.metrics import METRIC_KEYS
+    from thermal_mgmt.model.simulate import gains_vector
+    from thermal_mgmt.studies import metrics_from_row, row_from_metrics
+    config, sim = _lumped_case(lap_file)
+    result = sim.run('ff_pid', target_k=430.0)
+    row = row_from_metrics(result.metrics, result.lap_change_k)
+    assert row.shape == (N_METRICS,) and np.isfinite(row).all()
+    assert metrics_from_row(row, sim.lap.duration_s) == {k: result.metrics[k] for k in METRIC_KEYS}
+    compiled = sim.run_sets('ff_pid', gains_vector(config.control.pid)[None], target_k=430.0)[0]
+    np.testing.assert_allclose(row, compiled, rtol=1e-9, atol=1e-9)
+    # one lap: no lap-to-lap change, NaN as in the compiled rows
+    one = row_from_metrics(result.metrics)
+    assert np.isnan(one).sum() == 1 and metrics_from_row(one, 1.0)['std_hydraulic_power_w'] \
+        == result.metrics['std_hydraulic_power_w']
+
+
+@pytest.fixture(scope='module')
+def short_study(short_lap):
+    from thermal_mgmt.model.detailed.study import DetailedStudy
+    config = load_config(paths.default_config_path())
+    plant = DetailedPlant(config)
+    return DetailedStudy(config, load_lap(short_lap), plant, warmup_laps=1)
+
+
+@pytest.mark.slow
+def test_a_row_of_a_laps_metrics_is_the_metrics_detailed(short_study):
+    """`montecarlo --plant detailed` rows: every column set (no uninitialised memory), the lap
+    change that of the two laps, each run separately from the same start."""
+    import argparse
+
+    from thermal_mgmt.cli.detailed import SetRunner
+    from thermal_mgmt.model.detailed.study import DetailedStudy
+    from thermal_mgmt.model.metrics import METRIC_KEYS, TEMPERATURE_METRICS
+    from thermal_mgmt.model.simulate import Simulator, gains_vector
+    from thermal_mgmt.studies import metrics_from_row, row_from_metrics
+    study = short_study
+    pid = study.config.control.pid
+    two = study.run('pid', target_k=440.0, pid_params=pid)
+    one = DetailedStudy(study.config, study.lap, study.plant, warmup_laps=0).run(
+        'pid', target_k=440.0, pid_params=pid)
+    assert two.lap_change_k == pytest.approx(max(
+        abs(two.metrics[k] - one.metrics[k]) for k in TEMPERATURE_METRICS), abs=1e-12)
+    assert one.lap_change_k is None
+    row = row_from_metrics(two.metrics, two.lap_change_k)
+    assert metrics_from_row(row, study.lap.duration_s) == {k: two.metrics[k] for k in METRIC_KEYS}
+    args = argparse.Namespace(detailed_config=None, detailed_engine=None, mesh_refine=None,
+                              laps=2, dt=None)
+    runner = SetRunner(args, Simulator(study.config, study.lap))
+    rows = runner.run_sets('pid', np.array([gains_vector(pid)] * 2), target_k=440.0)
+    assert rows.shape == (2, row.size) and np.isfinite(rows).all()
+    np.testing.assert_array_equal(rows[0], row)
+    np.testing.assert_array_equal(rows[1], row)
+
+
+# ----------------------------------------------------------------------------- the start
+@pytest.mark.slow
+def test_a_lap_of_whole_steps_but_not_tenths_runs(tmp_path):
+    """A 10.05 s lap (1005 steps of 10 ms): the start samples it on the control step, and its
+    lap-mean boundary is the mean of the steps the run takes."""
+    from thermal_mgmt.model.lap import Lap, write_lap
+    t = np.r_[np.arange(0.0, 10.01, 0.5), 10.05]
+    speed = 6000.0 + 2000.0 * np.sin(np.pi * t / 10.05) ** 2
+    write_lap(tmp_path / 'odd.csv', Lap(t, speed, t < 7.0), comment='10.05 s')
+    payload = simulate_json('--strategy', 'pid', '--target', 440, '--laps', 1,
+                            '--lap', tmp_path / 'odd.csv')
+    assert payload['dt_s'] == 0.01 and payload['metrics']['duration_s'] == pytest.approx(10.05)
+    from thermal_mgmt.model.detailed.study import REFERENCE_TOLERANCE_K
+    assert abs(payload['reference']['metrics']['max_temperature_k'] - 407.0) \
+        <= REFERENCE_TOLERANCE_K
+
+
+# ----------------------------------------------------------------------------- the reference
+@pytest.mark.slow
+def test_the_reference_is_calibrated_once_and_kept_by_content(short_study, tmp_path,
+                                                               monkeypatch):
+    """From the plant's own start and one lap, the reference's maximum is the requested one;
+    a second study of the same case reads it from the disk (no lap) and gets the same run; any
+    other content is another entry; a damaged entry is calibrated again."""
+    from thermal_mgmt.model.detailed import reference
+    from thermal_mgmt.model.detailed.study import REFERENCE_TOLERANCE_K, DetailedStudy
+    monkeypatch.setattr(reference, 'cache_dir', lambda: tmp_path)
+    monkeypatch.delenv(reference.CACHE_ENV, raising=False)
+    config, lap, plant = short_study.config, short_study.lap, short_study.plant
+
+    def study(laps=1):
+        return DetailedStudy(config, lap, plant, warmup_laps=laps - 1)
+
+    first = study()
+    ratio = first.mechanical_ratio(407.0)
+    assert 1 <= first.calibration_laps <= 6
+    run = first.run('mechanical', ratio=ratio)
+    assert abs(run.metrics['max_temperature_k'] - 407.0) <= REFERENCE_TOLERANCE_K
+    again = study()
+    assert again.mechanical_ratio(407.0) == ratio and again.calibration_laps == 0
+    cached = again.run('mechanical', ratio=ratio)
+    rerun = again.run('mechanical', ratio=ratio)     # the cached run is used once, then run
+    assert cached.metrics == run.metrics == rerun.metrics
+    assert cached.positions == run.positions and cached.lap_change_k is None
+    for name in run.series:
+        np.testing.assert_array_equal(cached.series[name], rerun.series[name])
+    np.testing.assert_array_equal(cached.position_series_k, rerun.position_series_k)
+    np.testing.assert_array_equal(cached.region_heat_flow_w, rerun.region_heat_flow_w)
+    keys = {reference.key(again, 407.0), reference.key(again, 408.0),
+            reference.key(study(2), 407.0),
+            reference.key(DetailedStudy(config.with_pid(kp_kg_k_s=-1.0), lap, plant), 407.0)}
+    assert len(keys) == 4
+    for entry in tmp_path.glob('reference-*.npz'):
+        entry.write_bytes(b'damaged')
+    third = study()
+    assert third.mechanical_ratio(407.0) == ratio and third.calibration_laps >= 1
+
+
+@pytest.mark.slow
+def test_an_unreachable_reference_says_which_value_reaches(short_lap):
+    """Exit 2 with one line naming the option and a value; that value is then reachable."""
+    env = dict(os.environ, THERMAL_MGMT_REFERENCE_CACHE='0')
+    argv = cli_command('simulate', '--plant', 'detailed', '--strategy', 'mechanical', '--laps',
+                       1, '--lap', short_lap, '--json', '--reference-max', 330)
+    proc = subprocess.run(argv, capture_output=True, text=True, timeout=600, env=env)
+    assert proc.returncode == 2 and proc.stdout == ''
+    line = proc.stderr.strip()
+    assert line.count('\n') == 0 and 'cannot keep' in line, line
+    suggested = float(re.search(r'give --reference-max ([0-9.]+) or higher', line).group(1))
+    assert 330.0 < suggested < 407.0
+    payload = simulate_json('--strategy', 'mechanical', '--laps', 1, '--lap', short_lap,
+                            '--reference-max', suggested, env=env)
+    from thermal_mgmt.model.detailed.study import REFERENCE_TOLERANCE_K
+    assert abs(payload['reference']['metrics']['max_temperature_k'] - suggested) \
+        <= REFERENCE_TOLERANCE_K

@@ -63,7 +63,8 @@ def test_lockstep_multiprocess_parity(lockstep_run, lap_file):
     result, bag = lockstep_run
     assert result['ok'] and result['crashed'] == []
     assert result['run']['steps'] == 4000 and result['run']['processes'] == 'per-node'
-    assert result['run']['anti_windup'] == 'conditional'  # the running nodes' default
+    default = load_config(paths.default_config_path()).control.pid.anti_windup
+    assert result['run']['anti_windup'] == default  # the model config's, as for `simulate`
     assert_exact(result['metrics'], offline(lap_file, 'pid', result['run']))
     assert (bag / f'{bag.name}_0.mcap').exists() and (bag / 'metadata.yaml').exists()
     # step for step, every head temperature (the other layouts: test_graph_lockstep.py)
@@ -73,7 +74,7 @@ def test_lockstep_multiprocess_parity(lockstep_run, lap_file):
     with open_bag(bag) as b:
         temps = np.array([topics.celsius_to_kelvin(m.temperature) for _, m in b.decoded(
             [topics.HEAD_TEMPERATURE], log_time_order=False)])
-    cfg = load_config(paths.default_config_path()).with_pid(anti_windup='conditional')
+    cfg = load_config(paths.default_config_path())
     sim = Simulator(cfg, load_lap(lap_file), cfg.control.period_s, 2)
     ref = sim.run_switched(SwitchSchedule('pid', [], sim.dt_s)).run_series['temperature_k']
     np.testing.assert_allclose(temps, ref, rtol=0, atol=1e-6)

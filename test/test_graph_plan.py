@@ -41,7 +41,8 @@ def test_lockstep_plan_nodes_and_parameters(lap):
     assert manager['candidates'] == ['pid', 'mechanical'] and manager['active'] == 'pid'
     assert manager['fallback'] == 'mechanical'       # from config/graph.yaml
     pid = p.tree['pid_controller']['ros__parameters']
-    assert pid['control']['pid']['anti_windup'] == 'conditional'
+    # the model config's anti-windup, as `simulate` resolves it (test_detailed_cli.py)
+    assert pid['control']['pid']['anti_windup'] == p.config.control.pid.anti_windup
     assert pid['lockstep'] is True and pid['candidate'] == 'pid'
     # only the recorder follows /clock in lock-step
     assert p.tree['/**']['ros__parameters']['use_sim_time'] is False

@@ -156,7 +156,8 @@ def test_bag_records_switch_events_and_parameters(switched_run):
     assert switch[0]['time_s'] >= requests[0]['requested_at_s']
     params = start[-1]['parameters']
     pid = params['pid_controller']['ros__parameters']['control']['pid']
-    assert pid['anti_windup'] == 'conditional'
+    # the model config's anti-windup, as `simulate` resolves it
+    assert pid['anti_windup'] == params['/**']['ros__parameters']['control']['pid']['anti_windup']
     assert params['/**']['ros__parameters']['engine']['wall_thickness_m'] == 0.015
 
 

@@ -109,6 +109,22 @@ def metrics_from_row(row, duration_s):
     return out
 
 
+def row_from_metrics(metrics, lap_change_k=None):
+    """The run_sets metrics row of a lap's metrics dict: the inverse of `metrics_from_row`.
+
+    Every column is set: heat flow kW -> W, the lap-to-lap change NaN where there is none (one
+    lap), as the compiled run_sets has it.
+    """
+    from thermal_mgmt.model import kernel
+    row = np.full(kernel.N_METRICS, np.nan)
+    for key, col in _run_sets_columns().items():
+        if key == 'lap_change_k':
+            row[col] = np.nan if lap_change_k is None else lap_change_k
+        else:
+            row[col] = metrics[key] * (1e3 if key == 'mean_heat_flow_kw' else 1.0)
+    return row
+
+
 def metrics_table(rows, duration_s):
     """run_sets output (n, N_METRICS) -> (n, len(MC_KEYS)) in MC_KEYS order, heat in kW."""
     rows = np.asarray(rows, dtype=float)

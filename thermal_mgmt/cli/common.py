@@ -8,6 +8,14 @@ from thermal_mgmt.model.params import ANTI_WINDUP_MODES, check_temperature_k, lo
 from thermal_mgmt.paths import default_config_path, default_lap_path
 
 _GAIN_OVERRIDES = (('kp', 'kp_kg_k_s'), ('ki', 'ki_kg_k_s2'), ('kd', 'kd_kg_k'))
+# `simulate`, the studies and `run` resolve --anti-windup alike: the model config's value
+ANTI_WINDUP_HELP = ("PID anti-windup (default: the model config's control.pid.anti_windup, "
+                    "shipped none as in the paper's runs; the same for simulate and run)")
+
+
+def add_anti_windup_option(parser, choices=ANTI_WINDUP_MODES):
+    """--anti-windup: unset means the model config's `control.pid.anti_windup`."""
+    parser.add_argument('--anti-windup', choices=choices, default=None, help=ANTI_WINDUP_HELP)
 
 
 def add_model_options(parser, strategy=True, gains=True):
@@ -27,8 +35,7 @@ def add_model_options(parser, strategy=True, gains=True):
                         help='laps to run, metrics of the last (default: config simulation.laps)')
     parser.add_argument('--dt', type=float, default=None, metavar='S',
                         help='control step in s (default: config control.period_s)')
-    parser.add_argument('--anti-windup', choices=ANTI_WINDUP_MODES, default=None,
-                        help='PID anti-windup (default: config; the paper used none)')
+    add_anti_windup_option(parser)
     if gains:
         parser.add_argument('--kp', type=float, default=None, help='kP, kg/(K s) (<= 0)')
         parser.add_argument('--ki', type=float, default=None, help='kI, kg/(K s^2) (<= 0)')

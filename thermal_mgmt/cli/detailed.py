@@ -74,10 +74,13 @@ def make_study(args, config, lap):
     plant = DetailedPlant(
         config, detailed=params, engine=args.detailed_engine, mesh_refine=args.mesh_refine
     )
+    from thermal_mgmt.cli.output import progress
+
     laps = 2 if args.laps is None else args.laps
     if laps < 1:
         raise UserError(f'--laps {laps}: at least 1 lap')
-    return DetailedStudy(config, lap, plant, dt_s=args.dt, warmup_laps=laps - 1)
+    return DetailedStudy(config, lap, plant, dt_s=args.dt, warmup_laps=laps - 1,
+                         progress=progress)
 
 
 def _reference(study, args):
@@ -86,23 +89,35 @@ def _reference(study, args):
     return ratio, study.run('mechanical', ratio=ratio)
 
 
+def _reference_facts(study, ratio, reference):
+    """The JSON of the mechanical reference (the calibration's laps: 0 when from the cache)."""
+    return {
+        'strategy': 'mechanical',
+        'ratio_kg_s_rpm': ratio,
+        'calibration_laps': study.calibration_laps,
+        'metrics': reference.metrics,
+    }
+
+
 def simulate(args):
     """`simulate --plant detailed`."""
     from thermal_mgmt.cli.common import load_inputs
     from thermal_mgmt.cli.output import format_metrics, print_json
     from thermal_mgmt.model.detailed.study import detailed_payload
+    from thermal_mgmt.model.metrics import PERIODIC_TOLERANCE_K
 
     if args.switch:
         raise UserError('--switch: lumped plant only (the handover runs on the compiled kernel)')
     config, lap = load_inputs(args)
     study = make_study(args, config, lap)
     reference_ratio, reference = _reference(study, args)
+    reference_facts = _reference_facts(study, reference_ratio, reference)
     ratio = reference_ratio
     target = config.control.target_k if args.target is None else args.target
     offset = (target if args.target_coasting is None else args.target_coasting) - target
     if args.strategy == 'mechanical':
         if args.match_max is not None:
-            ratio = study.mechanical_ratio(args.match_max, guess=ratio)
+            ratio = study.mechanical_ratio(args.match_max, guess=ratio, option='--match-max')
             run = study.run('mechanical', ratio=ratio)
         else:
             run = reference
@@ -122,6 +137,8 @@ def simulate(args):
         'target_coasting_k': coasting,
         **({'ratio_kg_s_rpm': ratio} if args.strategy == 'mechanical' else {}),
         'laps': study.laps,
+        'lap_change_k': run.lap_change_k,
+        'periodic': run.lap_change_k is not None and run.lap_change_k <= PERIODIC_TOLERANCE_K,
         'dt_s': study.dt_s,
         'anti_windup': config.control.pid.anti_windup,
         'lap': lap.source,
@@ -129,11 +146,7 @@ def simulate(args):
         'engine': study.plant.params.solver['engine'],
         'mesh_refine': study.plant.params.mesh['refine'],
         **detailed_payload(study, run, reference),
-        'reference': {
-            'strategy': 'mechanical',
-            'ratio_kg_s_rpm': reference_ratio,
-            'metrics': reference.metrics,
-        },
+        'reference': reference_facts,
     }
     if args.json:
         print_json(payload)
@@ -146,6 +159,11 @@ def simulate(args):
     print(
         format_metrics(payload['metrics'], [('heat_saving_share', payload['heat_saving_share'])])
     )
+    if run.lap_change_k is None:
+        print('periodic: not checked (one lap: nothing to compare; use --laps >= 2)')
+    else:
+        print(f'periodic: {"yes" if payload["periodic"] else "NO"} (temperature metrics changed '
+              f'by {run.lap_change_k:.3g} K from lap {study.laps - 1} to lap {study.laps})')
     print(f'{"position":<16}{"mean K":>9}{"std K":>8}{"min K":>9}{"max K":>9}')
     for name, m in payload['positions'].items():
         print(
@@ -282,9 +300,6 @@ class SetRunner:
     """The `run_sets` of a Simulator, on the detailed plant (one run per set)."""
 
     def __init__(self, args, simulator):
-        from thermal_mgmt.model import kernel
-
-        self._kernel = kernel
         self._simulator = simulator
         self.study = make_study(args, simulator.config, simulator.lap)
         self.config, self.lap = simulator.config, simulator.lap
@@ -294,29 +309,23 @@ class SetRunner:
         return self._simulator._targets(target_k, target_coasting_k)
 
     def run_sets(self, strategy, gain_sets, target_k=None, target_coasting_k=None):
-        """Kernel-layout metric rows (heat in W) of every gain set."""
-        k = self._kernel
-        rows = np.empty((len(gain_sets), k.N_METRICS))
-        base = self.config.control.pid
-        for i, gains in enumerate(gain_sets):
-            from dataclasses import replace
+        """Kernel-layout metric rows (heat in W) of every gain set (`studies.row_from_metrics`)."""
+        from dataclasses import replace
 
+        from thermal_mgmt.model.kernel import N_METRICS
+        from thermal_mgmt.studies import row_from_metrics
+
+        base = self.config.control.pid
+        rows = []
+        for gains in gain_sets:
             pid = replace(
                 base,
                 kp_kg_k_s=float(gains[0]),
                 ki_kg_k_s2=float(gains[1]),
                 kd_kg_k=float(gains[2]),
             )
-            m = self.study.run(
+            run = self.study.run(
                 strategy, target_k=target_k, target_coasting_k=target_coasting_k, pid_params=pid
-            ).metrics
-            rows[i, k.M_MEAN_T], rows[i, k.M_STD_T] = (
-                m['mean_temperature_k'],
-                m['std_temperature_k'],
             )
-            rows[i, k.M_MIN_T], rows[i, k.M_MAX_T] = m['min_temperature_k'], m['max_temperature_k']
-            rows[i, k.M_MEAN_FLOW] = m['mean_flow_kg_s']
-            rows[i, k.M_MEAN_HEAT] = m['mean_heat_flow_kw'] * 1e3
-            rows[i, k.M_MEAN_HYD] = m['mean_hydraulic_power_w']
-            rows[i, k.M_MAX_HYD] = m['max_hydraulic_power_w']
-        return rows
+            rows.append(row_from_metrics(run.metrics, run.lap_change_k))
+        return np.array(rows, dtype=float).reshape(len(rows), N_METRICS)

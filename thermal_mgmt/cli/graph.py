@@ -4,6 +4,7 @@ import sys
 import time
 
 from thermal_mgmt import topics
+from thermal_mgmt.cli.common import add_anti_windup_option
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.graph.candidates import CONTROLLERS
 from thermal_mgmt.graph.plan import DISCOVERY_RANGES
@@ -75,9 +76,7 @@ def _common_run_args(p):
     p.add_argument('--cpu-affinity', default='', metavar='LIST',
                    help='CPUs of the node processes, e.g. 1 or 0-1 (default: unchanged)')
     p.add_argument('--keep-logs', action='store_true', help='keep the node logs')
-    p.add_argument('--anti-windup', choices=('none', 'conditional', 'back_calculation'),
-                   help='PID anti-windup of the running nodes (default: config/graph.yaml, '
-                        'conditional; `simulate` defaults to the paper\'s none)')
+    add_anti_windup_option(p)
     p.add_argument('--compression', choices=('none', 'zstd', 'lz4'), default='none',
                    help='MCAP chunk compression of the bag (default none)')
     p.add_argument('--max-bag-size', type=int, default=0, metavar='BYTES',

@@ -12,6 +12,11 @@ METRIC_KEYS = ('mean_temperature_k', 'std_temperature_k', 'min_temperature_k', '
                'max_hydraulic_power_w', 'std_hydraulic_power_w', 'duration_s')
 # Reported where the water temperature is known (simulate, sweep); not a Monte Carlo column.
 BOILING_KEY = 'min_boiling_margin_k'
+# The metrics whose change from one lap to the next says whether a run is periodic: it is when
+# they change by at most PERIODIC_TOLERANCE_K (`simulate`'s `periodic`).
+PERIODIC_TOLERANCE_K = 0.01
+TEMPERATURE_METRICS = ('mean_temperature_k', 'std_temperature_k', 'min_temperature_k',
+                       'max_temperature_k')
 
 
 def lap_metrics(temperature_k, flow_kg_s, heat_flow_w, duration_s, hydraulics,
@@ -42,6 +47,11 @@ def lap_metrics(temperature_k, flow_kg_s, heat_flow_w, duration_s, hydraulics,
         metrics[BOILING_KEY] = (saturation_temperature_k(coolant_pressure_pa)
                                 - float(np.max(water_temperature_k)))
     return metrics
+
+
+def lap_change_k(metrics, previous):
+    """The largest change of the temperature metrics from the `previous` lap's to `metrics`."""
+    return max(abs(metrics[key] - previous[key]) for key in TEMPERATURE_METRICS)
 
 
 def heat_saving(metrics, reference_metrics):

@@ -24,14 +24,11 @@ from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import kernel, params, physics
 from thermal_mgmt.model.combustion import CombustionModel
 from thermal_mgmt.model.lap import steps_per_lap
-from thermal_mgmt.model.metrics import lap_metrics
+from thermal_mgmt.model.metrics import PERIODIC_TOLERANCE_K, lap_change_k, lap_metrics
 from thermal_mgmt.model.pid import anti_windup_code
 from thermal_mgmt.model.switching import PidCandidate
 
 STRATEGIES = tuple(kernel.STRATEGIES)
-PERIODIC_TOLERANCE_K = 0.01
-TEMPERATURE_METRICS = ('mean_temperature_k', 'std_temperature_k', 'min_temperature_k',
-                       'max_temperature_k')
 SERIES_KEYS = ('temperature_k', 'water_temperature_k', 'heat_flow_w', 'flow_kg_s', 'command_kg_s')
 
 
@@ -163,7 +160,7 @@ class Simulator:
         periodic, change = False, None
         if scored >= self.steps_per_lap:
             previous = self._metrics(recorded, scored - self.steps_per_lap, scored)
-            change = max(abs(metrics[k] - previous[k]) for k in TEMPERATURE_METRICS)
+            change = lap_change_k(metrics, previous)
             periodic = change <= PERIODIC_TOLERANCE_K
         time_s = np.arange(self.steps_per_lap) * self.dt_s
         return Result(time_s, series, metrics, target_k, target_coasting_k, ratio, periodic,

@@ -15,10 +15,11 @@ from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import physics
 from thermal_mgmt.model.combustion import CombustionModel
 from thermal_mgmt.model.lap import steps_per_lap
-from thermal_mgmt.model.metrics import lap_metrics
+from thermal_mgmt.model.metrics import lap_change_k, lap_metrics
 from thermal_mgmt.model.pid import Pid, start_bias
 
 STRATEGIES = ('mechanical', 'feedforward', 'pid', 'ff_pid')
+PROGRESS_STEPS = 500   # a run's progress callback: every this many steps (5 s of a lap at 10 ms)
 
 
 @dataclass
@@ -31,6 +32,7 @@ class PlantRun:
     positions: dict
     position_series_k: np.ndarray
     region_heat_flow_w: np.ndarray
+    lap_change_k: float = None   # from the lap before the scored one (None with one lap)
 
 
 def position_metrics(names, series_k):
@@ -81,6 +83,24 @@ class PlantLoop:
             ]
         )
 
+    def mechanical_flows(self, ratio):
+        """The pump's flow m_{k+1} at every step k of the periodic lap of the mechanical pump.
+
+        Its command (ratio x speed) does not depend on the temperature, so its lap is known
+        before the run: the pump's lag run round the lap until it closes on itself (the lag
+        forgets its start within a few time constants; two laps).
+        """
+        pump = self.config.pump
+        decay = physics.pump_decay(self.dt_s, pump.time_constant_s)
+        flows = np.empty(self.steps_per_lap)
+        flow = ratio * float(self.speed_rpm[-1])
+        for _ in range(2):
+            for k, speed in enumerate(self.speed_rpm):
+                flow = physics.pump_advance(flow, ratio * float(speed), decay,
+                                            pump.min_flow_kg_s, pump.max_flow_kg_s)
+                flows[k] = flow
+        return flows
+
     def run(
         self,
         strategy,
@@ -91,11 +111,13 @@ class PlantLoop:
         laps=1,
         flow_kg_s=None,
         state=None,
+        progress=None,
     ):
         """Run `laps` laps from the plant's current state (or `state`); score the last.
 
-        `flow_kg_s` is the pump's flow at the start (default: the config's initial flow).
-        Returns a PlantRun; the plant is left at the end of the run.
+        `flow_kg_s` is the pump's flow at the start (default: the config's initial flow);
+        `progress(steps)` is called every PROGRESS_STEPS steps. Returns a PlantRun; the plant is
+        left at the end of the run.
         """
         if strategy not in STRATEGIES:
             raise UserError(f'unknown strategy "{strategy}" (allowed: {", ".join(STRATEGIES)})')
@@ -120,6 +142,7 @@ class PlantLoop:
             pid = Pid(pid_params or control.pid, pump.min_flow_kg_s, pump.max_flow_kg_s)
             pid.start(start_bias(strategy == 'ff_pid', flow))   # the documented start of a run
         n = self.steps_per_lap
+        before = np.empty(n)   # the command position over the lap before the scored one
         out = np.empty((5, n))
         positions = np.empty((len(plant.position_names), n))
         regions = np.empty((len(plant.region_names), n))
@@ -140,6 +163,8 @@ class PlantLoop:
                     flow, command, decay, pump.min_flow_kg_s, pump.max_flow_kg_s
                 )
                 result = plant.step(flow, self.speed_rpm[k], bool(self.full_load[k]), self.dt_s)
+                if lap_index == laps - 2:
+                    before[k] = current
                 if scored:
                     out[:, k] = (
                         current,
@@ -151,6 +176,10 @@ class PlantLoop:
                     positions[:, k] = current_positions
                     regions[:, k] = result.region_heat_flow_w
                 current_positions = result.position_temperatures_k
+                if progress is not None and (k + 1) % PROGRESS_STEPS == 0:
+                    progress(PROGRESS_STEPS)
+            if progress is not None and n % PROGRESS_STEPS:
+                progress(n % PROGRESS_STEPS)
         keys = ('temperature_k', 'water_temperature_k', 'heat_flow_w', 'flow_kg_s', 'command_kg_s')
         series = dict(zip(keys, out))
         series.update(
@@ -166,6 +195,10 @@ class PlantLoop:
             self.lap.duration_s,
             self.config.hydraulics,
         )
+        change = None
+        if laps >= 2:
+            previous = position_metrics(('before',), before[None])['before']
+            change = lap_change_k(metrics, previous)
         return PlantRun(
             np.arange(n) * self.dt_s,
             series,
@@ -173,6 +206,7 @@ class PlantLoop:
             position_metrics(plant.position_names, positions),
             positions,
             regions,
+            change,
         )
 
     def region_heat_kw(self, run):

@@ -33,8 +33,6 @@ from thermal_mgmt.model.detailed.params import load_detailed
 from thermal_mgmt.model.plant import Plant, StepResult
 from thermal_mgmt.paths import config_dir
 
-START_SAMPLE_S = 0.1  # step of the lap-mean boundary of the start (`DetailedPlant.start`)
-
 
 def default_detailed_path():
     """The shipped detailed-plant params-file."""
@@ -240,19 +238,18 @@ class DetailedPlant(Plant):
         self._positions = self.model.outputs(self._state)[0]
 
     def steady_start(self, flow_kg_s, speed_rpm, full_load):
-        """Start from the steady state of the lap-mean boundary at a constant flow.
+        """Start from the steady state of the lap-mean boundary at a flow (or one per step).
 
         The conductances and gamma x source temperatures are averaged over the given steps (a
         lap); the water heating is iterated to its steady value. `start` uses it at the flow m_0.
         """
         segment_heat = np.zeros(self.boundary.n_segments)
+        flows = np.broadcast_to(np.asarray(flow_kg_s, dtype=float), np.shape(speed_rpm))
         for _ in range(4):
             gamma_sum = 0.0
             weighted_sum = 0.0
-            for speed, full in zip(speed_rpm, full_load):
-                gamma, source = self.boundary.conditions(
-                    flow_kg_s, speed, bool(full), segment_heat
-                )
+            for flow, speed, full in zip(flows, speed_rpm, full_load):
+                gamma, source = self.boundary.conditions(flow, speed, bool(full), segment_heat)
                 gamma_sum = gamma_sum + gamma
                 weighted_sum = weighted_sum + gamma * source
             gamma, weighted = gamma_sum / len(speed_rpm), weighted_sum / len(speed_rpm)
@@ -261,13 +258,30 @@ class DetailedPlant(Plant):
             segment_heat = self.boundary.summary(
                 weighted * self.boundary.total_area - gamma * a_dot_t
             )[1]
-        self._state, self._segment_heat, self._flow = state, segment_heat, float(flow_kg_s)
+        self._state, self._segment_heat, self._flow = state, segment_heat, float(flows[-1])
         self._positions = self.model.outputs(state)[0]
 
-    def start(self, lap):
-        """The start of a run on `lap`: the steady state of its mean boundary at the flow m_0."""
-        speed_rpm, full_load = lap.steps(START_SAMPLE_S)
-        self.steady_start(self.config.initial_flow_kg_s, speed_rpm, full_load)
+    def start(self, lap, dt_s=None, flow_kg_s=None):
+        """The start of a run on `lap`: the steady state of its mean boundary at the pump's flow.
+
+        The boundary is averaged over the lap's control steps (`dt_s`, default the config's
+        control period: every lap a run accepts is a whole number of them). `flow_kg_s` is the
+        pump's flow: m_0 (default; the closed-loop laws and the graph), or one value per step of
+        the lap where the flow is known before the run (the mechanical pump's, `PlantLoop.
+        mechanical_flows`), the step's mean flow as `step` takes it.
+        """
+        dt_s = self.config.control.period_s if dt_s is None else dt_s
+        speed_rpm, full_load = lap.steps(dt_s)
+        if flow_kg_s is None or np.ndim(flow_kg_s) == 0:
+            flow = self.config.initial_flow_kg_s if flow_kg_s is None else float(flow_kg_s)
+            self.steady_start(flow, speed_rpm, full_load)
+            return
+        flows = np.asarray(flow_kg_s, dtype=float)
+        if flows.shape != speed_rpm.shape:
+            raise ValueError(f'{flows.size} flows for a lap of {speed_rpm.size} steps')
+        # the step's flow (m_k + m_{k+1}) / 2 on the periodic lap; the pump then at m_{n} = m_0
+        self.steady_start(0.5 * (flows + np.roll(flows, 1)), speed_rpm, full_load)
+        self._flow = float(flows[-1])
 
     def temperature_field(self, state=None):
         """(nx, ny, nz) cell temperatures K on `grid` (NaN outside the solid), now or of `state`.

@@ -1,0 +1,120 @@
+"""The detailed plant's mechanical calibrations on disk, keyed by their content (as the ROM).
+
+A calibration (`DetailedStudy.mechanical_ratio`: the mechanical pump's ratio whose lap maximum at
+the command position is a given K) costs several detailed laps, and its result (the ratio and the
+run at it) follows from its inputs alone: the model's code, the model and detailed parameters,
+the lap, the step, the laps, the command position and the maximum. The key hashes all of them,
+the code as the source text of the `thermal_mgmt.model` package, so an edit of the model or of a
+config makes a new entry and never reads a stale one. The entries live next to the ROM's
+(`$XDG_CACHE_HOME/thermal_mgmt`, default ~/.cache); THERMAL_MGMT_REFERENCE_CACHE=0 turns the
+cache off, a damaged entry is computed again.
+"""
+
+import dataclasses
+import hashlib
+import json
+import os
+import pathlib
+
+import numpy as np
+
+CACHE_VERSION = 1
+CACHE_ENV = 'THERMAL_MGMT_REFERENCE_CACHE'
+_MODEL_PACKAGE = pathlib.Path(__file__).resolve().parents[1]   # thermal_mgmt/model
+
+
+def enabled():
+    """Whether calibrations are read from and written to the cache."""
+    return os.environ.get(CACHE_ENV, '1') != '0'
+
+
+def cache_dir():
+    """The directory of the entries."""
+    root = pathlib.Path(os.environ.get('XDG_CACHE_HOME', pathlib.Path.home() / '.cache'))
+    return root / 'thermal_mgmt'
+
+
+def _feed(digest, value):
+    """Hash a value by content: dataclasses by field, mappings by sorted key, arrays by bytes."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        digest.update(type(value).__name__.encode())
+        for field in dataclasses.fields(value):
+            if field.name != 'source':   # a file's name, not its content
+                digest.update(field.name.encode())
+                _feed(digest, getattr(value, field.name))
+    elif isinstance(value, dict):
+        for key in sorted(value, key=repr):
+            digest.update(repr(key).encode())
+            _feed(digest, value[key])
+    elif isinstance(value, (list, tuple)):
+        digest.update(f'{type(value).__name__}{len(value)}'.encode())
+        for item in value:
+            _feed(digest, item)
+    elif isinstance(value, np.ndarray):
+        digest.update(f'{value.dtype.str}{value.shape}'.encode())
+        digest.update(np.ascontiguousarray(value).tobytes())
+    else:
+        digest.update(repr(value).encode())
+
+
+def _code_digest():
+    digest = hashlib.sha256()
+    for path in sorted(_MODEL_PACKAGE.rglob('*.py')):
+        digest.update(str(path.relative_to(_MODEL_PACKAGE)).encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def key(study, max_temperature_k):
+    """The entry's key: a hash of everything the calibration's result depends on."""
+    digest = hashlib.sha256(f'{CACHE_VERSION} {_code_digest()}'.encode())
+    plant = study.plant
+    for value in (study.config, plant.params, plant.command_position, study.lap.time_s,
+                  study.lap.speed_rpm, study.lap.full_load, float(study.dt_s), study.laps,
+                  float(max_temperature_k)):
+        _feed(digest, value)
+    return digest.hexdigest()[:24]
+
+
+def _path(entry_key):
+    return cache_dir() / f'reference-{entry_key}.npz'
+
+
+def load(study, max_temperature_k):
+    """(ratio, PlantRun) of a cached calibration, or None."""
+    from thermal_mgmt.model.detailed.loop import PlantRun
+
+    if not enabled():
+        return None
+    path = _path(key(study, max_temperature_k))
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path) as data:
+            facts = json.loads(str(data['facts']))
+            series = {name: data[f'series_{name}'] for name in facts['series']}
+            run = PlantRun(data['time_s'], series, facts['metrics'], facts['positions'],
+                           data['position_series_k'], data['region_heat_flow_w'],
+                           facts['lap_change_k'])
+            return float(data['ratio']), run
+    except (OSError, ValueError, KeyError):
+        return None   # a damaged entry: calibrate again (and overwrite it)
+
+
+def store(study, max_temperature_k, ratio, run):
+    """Write a calibration (atomically: a reader sees the old entry or the new one)."""
+    if not enabled():
+        return
+    path = _path(key(study, max_temperature_k))
+    facts = {'metrics': run.metrics, 'positions': run.positions,
+             'lap_change_k': run.lap_change_k, 'series': sorted(run.series)}
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f'.{os.getpid()}.tmp.npz')
+        np.savez(tmp, ratio=np.float64(ratio), time_s=run.time_s,
+                 position_series_k=run.position_series_k,
+                 region_heat_flow_w=run.region_heat_flow_w, facts=np.array(json.dumps(facts)),
+                 **{f'series_{name}': np.asarray(values) for name, values in run.series.items()})
+        os.replace(tmp, path)
+    except OSError:
+        pass   # no cache directory: calibrate again next time
