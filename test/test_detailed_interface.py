@@ -260,8 +260,15 @@ def test_the_reference_is_calibrated_once_and_kept_by_content(short_study, tmp_p
             reference.key(study(2), 407.0),
             reference.key(DetailedStudy(config.with_pid(kp_kg_k_s=-1.0), lap, plant), 407.0)}
     assert len(keys) == 4
-    for entry in tmp_path.glob('reference-*.npz'):
+    # the start at m_0 (every closed-loop run's) is kept too: the state `plant.start` gives
+    first.run('pid', target_k=440.0)
+    kept = reference.load_start(study())
+    plant.start(lap, first.dt_s)
+    for a, b in zip(kept, plant.get_state()):
+        np.testing.assert_array_equal(a, b)
+    for entry in tmp_path.glob('*.npz'):
         entry.write_bytes(b'damaged')
+    assert reference.load_start(study()) is None
     third = study()
     assert third.mechanical_ratio(407.0) == ratio and third.calibration_laps >= 1
 

@@ -1,13 +1,14 @@
-"""The detailed plant's mechanical calibrations on disk, keyed by their content (as the ROM).
+"""The detailed plant's mechanical calibrations and starts on disk, keyed by content (as the ROM).
 
 A calibration (`DetailedStudy.mechanical_ratio`: the mechanical pump's ratio whose lap maximum at
-the command position is a given K) costs several detailed laps, and its result (the ratio and the
-run at it) follows from its inputs alone: the model's code, the model and detailed parameters,
-the lap, the step, the laps, the command position and the maximum. The key hashes all of them,
-the code as the source text of the `thermal_mgmt.model` package, so an edit of the model or of a
-config makes a new entry and never reads a stale one. The entries live next to the ROM's
-(`$XDG_CACHE_HOME/thermal_mgmt`, default ~/.cache); THERMAL_MGMT_REFERENCE_CACHE=0 turns the
-cache off, a damaged entry is computed again.
+the command position is a given K) costs several detailed laps, the start at m_0 (`DetailedPlant.
+start`) a boundary evaluation at every step of the lap, and their results (the ratio and the run
+at it; the start's state) follow from their inputs alone: the model's code, the model and
+detailed parameters, the lap, the step, the laps, the command position and the maximum. The key
+hashes all of them, the code as the source text of the `thermal_mgmt.model` package, so an edit
+of the model or of a config makes a new entry and never reads a stale one. The entries live next
+to the ROM's (`$XDG_CACHE_HOME/thermal_mgmt`, default ~/.cache); THERMAL_MGMT_REFERENCE_CACHE=0
+turns the cache off, a damaged entry is computed again.
 """
 
 import dataclasses
@@ -66,18 +67,50 @@ def _code_digest():
 
 
 def key(study, max_temperature_k):
-    """The entry's key: a hash of everything the calibration's result depends on."""
-    digest = hashlib.sha256(f'{CACHE_VERSION} {_code_digest()}'.encode())
+    """The calibration's key: a hash of everything its result depends on."""
+    return _key(study, 'reference', study.laps, float(max_temperature_k))
+
+
+def _key(study, kind, *extra):
+    digest = hashlib.sha256(f'{CACHE_VERSION} {kind} {_code_digest()}'.encode())
     plant = study.plant
     for value in (study.config, plant.params, plant.command_position, study.lap.time_s,
-                  study.lap.speed_rpm, study.lap.full_load, float(study.dt_s), study.laps,
-                  float(max_temperature_k)):
+                  study.lap.speed_rpm, study.lap.full_load, float(study.dt_s), *extra):
         _feed(digest, value)
     return digest.hexdigest()[:24]
 
 
-def _path(entry_key):
-    return cache_dir() / f'reference-{entry_key}.npz'
+def _path(entry_key, kind='reference'):
+    return cache_dir() / f'{kind}-{entry_key}.npz'
+
+
+def _write(path, **arrays):
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f'.{os.getpid()}.tmp.npz')
+        np.savez(tmp, **arrays)
+        os.replace(tmp, path)
+    except OSError:
+        pass   # no cache directory: compute again next time
+
+
+def load_start(study):
+    """The plant's start at m_0 (a `get_state` value) on the study's lap and step, or None."""
+    path = _path(_key(study, 'start'), 'start')
+    if not enabled() or not path.is_file():
+        return None
+    try:
+        with np.load(path) as data:
+            return data['state'].copy(), data['segment_heat'].copy(), float(data['flow'])
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def store_start(study, state):
+    """Write the start (`get_state` value) of `load_start`."""
+    if enabled():
+        _write(_path(_key(study, 'start'), 'start'), state=state[0], segment_heat=state[1],
+               flow=np.float64(state[2]))
 
 
 def load(study, max_temperature_k):
@@ -108,13 +141,7 @@ def store(study, max_temperature_k, ratio, run):
     path = _path(key(study, max_temperature_k))
     facts = {'metrics': run.metrics, 'positions': run.positions,
              'lap_change_k': run.lap_change_k, 'series': sorted(run.series)}
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f'.{os.getpid()}.tmp.npz')
-        np.savez(tmp, ratio=np.float64(ratio), time_s=run.time_s,
-                 position_series_k=run.position_series_k,
-                 region_heat_flow_w=run.region_heat_flow_w, facts=np.array(json.dumps(facts)),
-                 **{f'series_{name}': np.asarray(values) for name, values in run.series.items()})
-        os.replace(tmp, path)
-    except OSError:
-        pass   # no cache directory: calibrate again next time
+    _write(path, ratio=np.float64(ratio), time_s=run.time_s,
+           position_series_k=run.position_series_k, region_heat_flow_w=run.region_heat_flow_w,
+           facts=np.array(json.dumps(facts)),
+           **{f'series_{name}': np.asarray(values) for name, values in run.series.items()})

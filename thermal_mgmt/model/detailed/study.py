@@ -19,7 +19,6 @@ the laps bracket (three laps on the default lap), and its result is kept on disk
 from contextlib import nullcontext
 
 import numpy as np
-from scipy.optimize import brentq
 
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.detailed import reference
@@ -64,15 +63,19 @@ class DetailedStudy:
     def start(self, strategy, ratio=None):
         """Put the plant at the start of a run of `strategy` (module docstring); the pump's flow.
 
-        The start at m_0 is computed once and restored for the next runs (`get_state`).
+        The start at m_0 is computed once (or read from the disk, `reference`) and restored for
+        the next runs (`get_state`).
         """
         if strategy == 'mechanical':
             flows = self.loop.mechanical_flows(ratio)
             self.plant.start(self.lap, self.dt_s, flows)
             return float(flows[-1])
         if self._start_state is None:
+            self._start_state = reference.load_start(self)
+        if self._start_state is None:
             self.plant.start(self.lap, self.dt_s)
             self._start_state = self.plant.get_state()
+            reference.store_start(self, self._start_state)
         else:
             self.plant.set_state(self._start_state)
         return self.config.initial_flow_kg_s
@@ -109,6 +112,8 @@ class DetailedStudy:
         The coasting target keeps `offset_coasting_k`; the bracket is the lumped
         `Simulator.target_for_max`'s, the target found to MATCH_TOLERANCE_K.
         """
+        from scipy.optimize import brentq  # here: scipy.optimize takes 0.5 s to import
+
         def excess(target):
             run = self.run(strategy, target_k=target, target_coasting_k=target + offset_coasting_k)
             return run.metrics['max_temperature_k'] - max_temperature_k
@@ -188,6 +193,8 @@ class _Calibration:
 
     def steady_ratio(self, temperature_k):
         """The ratio whose steady estimate is `temperature_k`, clipped to the pump's range."""
+        from scipy.optimize import brentq
+
         def offset(ratio):
             return self.steady(ratio) - temperature_k
 
