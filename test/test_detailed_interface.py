@@ -35,11 +35,11 @@ def lap_file(tmp_path_factory):
     return write_test_lap(tmp_path_factory.mktemp('lap') / 'lap.csv', duration_s=20.0)
 
 
-def simulate_json(*args, timeout=600, env=None):
+def simulate_json(*args, timeout=600, env=None, stderr=False):
     proc = subprocess.run(cli_command('simulate', '--plant', 'detailed', '--json', *args),
                           capture_output=True, text=True, timeout=timeout, env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    return json.loads(proc.stdout)
+    return (json.loads(proc.stdout), proc.stderr) if stderr else json.loads(proc.stdout)
 
 
 @pytest.fixture(scope='module')
@@ -217,8 +217,12 @@ def test_a_lap_of_whole_steps_but_not_tenths_runs(tmp_path):
     t = np.r_[np.arange(0.0, 10.01, 0.5), 10.05]
     speed = 6000.0 + 2000.0 * np.sin(np.pi * t / 10.05) ** 2
     write_lap(tmp_path / 'odd.csv', Lap(t, speed, t < 7.0), comment='10.05 s')
-    payload = simulate_json('--strategy', 'pid', '--target', 440, '--laps', 1,
-                            '--lap', tmp_path / 'odd.csv')
+    env = dict(os.environ, THERMAL_MGMT_REFERENCE_CACHE='0', THERMAL_MGMT_PROGRESS='1')
+    payload, err = simulate_json('--strategy', 'pid', '--target', 440, '--laps', 1,
+                                 '--lap', tmp_path / 'odd.csv', env=env, stderr=True)
+    # progress on stderr (as on a terminal): the calibration's laps and the run's, in steps
+    assert 'reference: ' in err and 'pid, 1 lap(s)' in err and '/1005' in err
+    assert payload['reference']['calibration_laps'] >= 1
     assert payload['dt_s'] == 0.01 and payload['metrics']['duration_s'] == pytest.approx(10.05)
     from thermal_mgmt.model.detailed.study import REFERENCE_TOLERANCE_K
     assert abs(payload['reference']['metrics']['max_temperature_k'] - 407.0) \

@@ -65,7 +65,8 @@ def wants_detailed(args):
 
 
 def make_study(args, config, lap):
-    """A DetailedStudy for the options (laps: warm-up laps + 1, default 2)."""
+    """A DetailedStudy for the options (laps: warm-up laps + 1, default 2; progress bars)."""
+    from thermal_mgmt.cli.output import progress
     from thermal_mgmt.model.detailed.params import load_detailed
     from thermal_mgmt.model.detailed.plant import DetailedPlant, default_detailed_path
     from thermal_mgmt.model.detailed.study import DetailedStudy
@@ -74,8 +75,6 @@ def make_study(args, config, lap):
     plant = DetailedPlant(
         config, detailed=params, engine=args.detailed_engine, mesh_refine=args.mesh_refine
     )
-    from thermal_mgmt.cli.output import progress
-
     laps = 2 if args.laps is None else args.laps
     if laps < 1:
         raise UserError(f'--laps {laps}: at least 1 lap')
