@@ -37,7 +37,6 @@ from thermal_mgmt.model.detailed.passages import branch_hydraulics
 from thermal_mgmt.model.plant import Plant, StepResult
 from thermal_mgmt.paths import config_dir
 
-START_SAMPLE_S = 0.1  # step of the lap-mean boundary of the start (`DetailedPlant.start`)
 OUTLET, SEGMENTS, VOLUMES = range(3)  # water.temperature_model, WATER_MODES order
 WATER_MODES = ('outlet', 'segments', 'volumes')
 STEADY_ITERATIONS = 200  # at most, for the water heating of a steady state (`steady_start`)
@@ -391,31 +390,42 @@ class DetailedPlant(Plant):
         self._positions = self.model.outputs(self._state)[0]
 
     def steady_start(self, flow_kg_s, speed_rpm, full_load):
-        """Start from the steady state of the lap-mean boundary at a constant flow.
+        """Start from the steady state of the lap-mean boundary at a flow (or one per step).
 
         The gas side's conductances and gamma x source temperatures are averaged over the given
-        steps (a lap); the water side (which depends on the flow, the water heating and the
-        walls, not on the operating point) is iterated with the steady field until the heat to
-        the water settles to 1e-10 of itself. `start` uses it at the flow m_0.
+        steps (a lap); the water side (the flow split, film properties, water heating) is
+        iterated with the steady field until the heat to the water settles to 1e-10 of itself,
+        at the one flow, or averaged over the steps at a flow per step. `start` uses it.
         """
         b = self.boundary
         zero = np.zeros(b.n_segments)
         gas = b.source_ids < 2
-        gamma_sum = np.zeros(gas.size)
-        weighted_sum = np.zeros(gas.size)
-        for speed, full in zip(speed_rpm, full_load):
-            gamma, source = b.conditions(flow_kg_s, speed, bool(full), zero)
-            gamma_sum += gamma
-            weighted_sum += gamma * source
-        gamma_gas, weighted_gas = gamma_sum / len(speed_rpm), weighted_sum / len(speed_rpm)
+        constant = np.ndim(flow_kg_s) == 0
+        flows = np.broadcast_to(np.asarray(flow_kg_s, dtype=float), np.shape(speed_rpm))
+
+        def lap_mean(segment_heat, walls, water_k):
+            gamma_sum = np.zeros(gas.size)
+            weighted_sum = np.zeros(gas.size)
+            for flow, speed, full in zip(flows, speed_rpm, full_load):
+                gamma, source = b.conditions(flow, speed, bool(full), segment_heat, walls,
+                                             water_k)
+                gamma_sum += gamma
+                weighted_sum += gamma * source
+            return gamma_sum / len(speed_rpm), weighted_sum / len(speed_rpm)
+
         segment_heat, walls = zero, b.no_walls()
         water_k = np.full(b.n_segments, self.config.engine.inlet_water_temperature_k)
+        gamma_gas, weighted_gas = lap_mean(zero, walls, water_k)  # the gas side's, once
         history = []
         for _ in range(STEADY_ITERATIONS):
-            gamma, source = b.conditions(flow_kg_s, speed_rpm[0], bool(full_load[0]),
-                                         segment_heat, walls, water_k)
+            if constant:   # the water side does not depend on the operating point
+                gamma, source = b.conditions(flows[0], speed_rpm[0], bool(full_load[0]),
+                                             segment_heat, walls, water_k)
+                weighted = gamma * source
+            else:          # a flow per step: the water side's lap mean too
+                gamma, weighted = lap_mean(segment_heat, walls, water_k)
             gamma = np.where(gas, gamma_gas, gamma)
-            weighted = np.where(gas, weighted_gas, gamma * source)
+            weighted = np.where(gas, weighted_gas, weighted)
             state = self.model.steady(gamma, weighted)
             a_dot_t = self.model.outputs(state)[1]
             previous = segment_heat
@@ -430,16 +440,33 @@ class DetailedPlant(Plant):
                 segment_heat = _aitken(*history)
                 history = []
             water_k = b.advance_water(water_k, segment_heat, np.inf)
-        self._state, self._segment_heat, self._flow = state, segment_heat, float(flow_kg_s)
+        self._state, self._segment_heat, self._flow = state, segment_heat, float(flows[-1])
         self._walls, self._water = walls, water_k
         self.steady_boundary = (gamma, weighted)  # for variants of the same steady state
         self._positions = self.model.outputs(state)[0]
         self.boiling.reset()
 
-    def start(self, lap):
-        """The start of a run on `lap`: the steady state of its mean boundary at the flow m_0."""
-        speed_rpm, full_load = lap.steps(START_SAMPLE_S)
-        self.steady_start(self.config.initial_flow_kg_s, speed_rpm, full_load)
+    def start(self, lap, dt_s=None, flow_kg_s=None):
+        """The start of a run on `lap`: the steady state of its mean boundary at the pump's flow.
+
+        The boundary is averaged over the lap's control steps (`dt_s`, default the config's
+        control period: every lap a run accepts is a whole number of them). `flow_kg_s` is the
+        pump's flow: m_0 (default; the closed-loop laws and the graph), or one value per step of
+        the lap where the flow is known before the run (the mechanical pump's, `PlantLoop.
+        mechanical_flows`), the step's mean flow as `step` takes it.
+        """
+        dt_s = self.config.control.period_s if dt_s is None else dt_s
+        speed_rpm, full_load = lap.steps(dt_s)
+        if flow_kg_s is None or np.ndim(flow_kg_s) == 0:
+            flow = self.config.initial_flow_kg_s if flow_kg_s is None else float(flow_kg_s)
+            self.steady_start(flow, speed_rpm, full_load)
+            return
+        flows = np.asarray(flow_kg_s, dtype=float)
+        if flows.shape != speed_rpm.shape:
+            raise ValueError(f'{flows.size} flows for a lap of {speed_rpm.size} steps')
+        # the step's flow (m_k + m_{k+1}) / 2 on the periodic lap; the pump then at m_{n} = m_0
+        self.steady_start(0.5 * (flows + np.roll(flows, 1)), speed_rpm, full_load)
+        self._flow = float(flows[-1])
 
     def temperature_field(self, state=None):
         """(nx, ny, nz) cell temperatures K on `grid` (NaN outside the solid), now or of `state`.
