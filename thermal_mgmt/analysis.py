@@ -83,6 +83,37 @@ def _open(path):
     return open_bag(path)
 
 
+def _stamp_s(col):
+    """Header stamps of a stamped column, s (float, as sec + nanosec * 1e-9)."""
+    return col.field('stamp_sec', float) + col.field('stamp_nanosec', np.int64) * 1e-9
+
+
+def _stamp_ns(col):
+    return col.field('stamp_sec', np.int64) * 10**9 + col.field('stamp_nanosec', np.int64)
+
+
+def _field(cols, topic, name='data', dtype=float):
+    """One field of a recorded topic as an array (empty if the topic is not in the bag)."""
+    col = cols.get(topic)
+    return col.field(name, dtype) if col is not None else np.array([], dtype=dtype)
+
+
+def _run_info(cols):
+    """The run facts of the last /graph/start message ({} without one)."""
+    col = cols.get(START_TOPIC)
+    if not col:
+        return {}
+    try:
+        return json.loads(col.messages[-1].data)
+    except ValueError:
+        return {}
+
+
+def _log_messages(col):
+    """(log time s, message) pairs of a column of rclpy messages."""
+    return list(zip((col.log_time_ns * 1e-9).tolist(), col.messages))
+
+
 def read_run(path):
     """Read the series of a run bag (UserError if it misses the topics the metrics need)."""
     wanted = list(NEEDED) + [START_TOPIC, topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD,
@@ -97,56 +128,51 @@ def read_run(path):
         resolved = sorted(t for t in present if t.startswith((topics.HEAD_POSITIONS + '/',
                                                               topics.HEAT_FLOW + '/')))
         wanted += resolved
-        data = {name: [] for name in wanted}
-        # per-topic lists: file order is each topic's receive order (no merge of chunks by time)
-        for m, msg in bag.decoded([t for t in wanted if t in present], log_time_order=False):
-            data[m.topic].append((m.log_time_ns * 1e-9, msg))
-    info = {}
-    if data[START_TOPIC]:
-        try:
-            info = json.loads(data[START_TOPIC][-1][1].data)
-        except ValueError:
-            info = {}
-    temps = sorted(((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, t,
-                     topics.celsius_to_kelvin(msg.temperature))
-                    for t, msg in data[topics.HEAD_TEMPERATURE]), key=lambda x: (x[0], x[1]))
-    heat = np.array([msg.data for _, msg in data[topics.HEAT_FLOW]])
-    n = min(len(temps), len(heat))
-    temperature = np.array([x[2] for x in temps[:n]])
-    stamps = np.array([x[0] for x in temps[:n]])
-    stamps_ns = np.array(sorted(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-                                for _, msg in data[topics.HEAD_TEMPERATURE]), dtype=np.int64)
-    answers_ns = np.array(sorted(msg.stamp.sec * 10**9 + msg.stamp.nanosec
-                                 for _, msg in data[topics.PUMP_FLOW_STAMP]), dtype=np.int64)
-    flow_msgs = data[topics.PUMP_FLOW]
+        # file order is each topic's receive order (no merge of chunks by time)
+        cols = bag.columns([t for t in wanted if t in present])
+    counts = {name: len(cols[name]) if name in cols else 0 for name in wanted}
+    info = _run_info(cols)
+    head = cols[topics.HEAD_TEMPERATURE]
+    head_log_s = head.log_time_ns * 1e-9
+    head_stamp_s = _stamp_s(head)
+    order = np.lexsort((head_log_s, head_stamp_s))       # by stamp, then log time (stable)
+    heat = cols[topics.HEAT_FLOW].field('data', float)
+    n = min(order.size, heat.size)
+    temperature = topics.celsius_to_kelvin(head.field('temperature', float)[order[:n]])
+    stamps = head_stamp_s[order[:n]]
+    stamps_ns = np.sort(_stamp_ns(head), kind='stable')
+    answers_ns = (np.sort(_stamp_ns(cols[topics.PUMP_FLOW_STAMP]), kind='stable')
+                  if topics.PUMP_FLOW_STAMP in cols else np.array([], dtype=np.int64))
+    f_val = cols[topics.PUMP_FLOW].field('data', float)
     if info.get('lockstep'):
-        flow = np.array([msg.data for _, msg in flow_msgs[:n]])
+        flow = f_val[:n]
     else:
-        t_log = [x[1] for x in temps]
-        f_log = np.array([t for t, _ in flow_msgs])
-        f_val = np.array([msg.data for _, msg in flow_msgs])
-        flow = np.empty(n)
-        for k in range(n):
-            limit = t_log[k + 1] if k + 1 < len(t_log) else np.inf
-            i = np.searchsorted(f_log, limit, side='right') - 1
-            flow[k] = f_val[max(i, 0)] if f_val.size else np.nan
+        # the last /pump/flow logged no later than T_{k+1}
+        t_log = head_log_s[order]
+        limits = np.concatenate([t_log[1:n + 1], np.full(max(n - (t_log.size - 1), 0), np.inf)])
+        i = np.searchsorted(cols[topics.PUMP_FLOW].log_time_ns * 1e-9, limits[:n],
+                            side='right') - 1
+        flow = f_val[np.maximum(i, 0)] if f_val.size else np.full(n, np.nan)
     if flow.size < n:
         raise UserError(f'{path}: only {flow.size} /pump/flow samples for {n} steps')
-    speed = np.array([msg.data for _, msg in data[topics.ENGINE_SPEED]])
-    load = np.array([msg.data for _, msg in data[topics.ENGINE_FULL_LOAD]], dtype=bool)
+    speed = _field(cols, topics.ENGINE_SPEED)
+    load = _field(cols, topics.ENGINE_FULL_LOAD, dtype=bool)
     # The water temperature of step k goes out with the heat flow of step k, in order.
-    water = np.array([topics.celsius_to_kelvin(msg.temperature)
-                      for _, msg in data[topics.WATER_TEMPERATURE]][:n])
-    positions, regions = _resolved(info, data, resolved, stamps)
+    water = topics.celsius_to_kelvin(_field(cols, topics.WATER_TEMPERATURE, 'temperature')[:n])
+    positions, regions = _resolved(info, cols, resolved, stamps)
+    command = cols.get(topics.PUMP_COMMAND)
     return RunSeries(info=info, temperature_k=temperature, heat_flow_w=heat[:n], flow_kg_s=flow,
                      stamps_s=stamps, speed_rpm=speed, full_load=load, water_temperature_k=water,
-                     log_s=np.array([x[1] for x in temps[:n]]), stamps_ns=stamps_ns,
+                     log_s=head_log_s[order[:n]], stamps_ns=stamps_ns,
                      answer_stamps_ns=answers_ns, positions_k=positions,
                      region_heat_flow_w=regions,
-                     command=[(t, msg.data) for t, msg in data[topics.PUMP_COMMAND]],
-                     active=[(t, msg.data) for t, msg in data[ACTIVE_TOPIC]],
-                     switches=_json_events(data[topics.SWITCH_EVENTS], 'switch'),
-                     counts={k: len(v) for k, v in data.items()})
+                     command=list(zip((command.log_time_ns * 1e-9).tolist(),
+                                      command.field('data', float).tolist())) if command else [],
+                     active=[(t, msg.data) for t, msg in _log_messages(cols[ACTIVE_TOPIC])]
+                     if counts[ACTIVE_TOPIC] else [],
+                     switches=_json_events(_log_messages(cols[topics.SWITCH_EVENTS])
+                                           if counts[topics.SWITCH_EVENTS] else [], 'switch'),
+                     counts=counts)
 
 
 TIMING_KEYS = ('missed_periods', 'missed_pct', 'period_jitter_p50_ms', 'period_jitter_p99_ms',
@@ -227,7 +253,7 @@ def switch_marks(series, scored, dt):
     return marks
 
 
-def _resolved(info, data, names, stamps):
+def _resolved(info, cols, names, stamps):
     """({position: T_k K}, {region: W}) of the steps of `stamps`, in the plant's order.
 
     A position's T_k is the message with the stamp of T_k (NaN if none was recorded); the region
@@ -241,14 +267,14 @@ def _resolved(info, data, names, stamps):
         + [region_prefix + r for r in plant.get('regions', [])])}
     positions, regions = {}, {}
     for topic in sorted(names, key=lambda t: (order.get(t, len(order)), t)):
+        col = cols[topic]
         if topic.startswith(position_prefix):
-            by_stamp = {msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9:
-                        topics.celsius_to_kelvin(msg.temperature) for _, msg in data[topic]}
+            by_stamp = dict(zip(_stamp_s(col).tolist(), topics.celsius_to_kelvin(
+                col.field('temperature', float)).tolist()))
             positions[topic[len(position_prefix):]] = np.array(
-                [by_stamp.get(stamp, np.nan) for stamp in stamps])
+                [by_stamp.get(stamp, np.nan) for stamp in stamps.tolist()])
         else:
-            regions[topic[len(region_prefix):]] = np.array([msg.data for _, msg in
-                                                            data[topic][:n]])
+            regions[topic[len(region_prefix):]] = col.field('data', float)[:n]
     return positions, regions
 
 
@@ -343,19 +369,10 @@ def lap_from_bag(path, dt_s):
         for needed in (topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD):
             if needed not in present:
                 raise UserError(f'{path}: no {needed} recorded: cannot replay its lap')
-        speed, load, info = [], [], {}
-        for m, msg in bag.decoded([topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD] +
-                                  ([START_TOPIC] if START_TOPIC in present else []),
-                                  log_time_order=False):
-            if m.topic == topics.ENGINE_SPEED:
-                speed.append(msg.data)
-            elif m.topic == topics.ENGINE_FULL_LOAD:
-                load.append(bool(msg.data))
-            else:
-                try:
-                    info = json.loads(msg.data)
-                except ValueError:
-                    info = {}
+        cols = bag.columns([topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD, START_TOPIC])
+    speed = cols[topics.ENGINE_SPEED].field('data', float).tolist()
+    load = cols[topics.ENGINE_FULL_LOAD].field('data', bool).tolist()
+    info = _run_info(cols)
     n = min(len(speed), len(load))
     spl = int(info.get('steps_per_lap') or n)
     if info.get('dt_s') and abs(float(info['dt_s']) - dt_s) > 1e-12:

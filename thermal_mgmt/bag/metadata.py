@@ -112,11 +112,20 @@ def write_metadata_file(bag_dir, metadata):
     return path
 
 
+# libyaml's parser where PyYAML has it (the same documents, 10-20x faster than pure Python)
+_SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
+def load_yaml(text):
+    """yaml.safe_load of `text`, with libyaml's parser where available."""
+    return yaml.load(text, Loader=_SAFE_LOADER)
+
+
 def read_metadata_file(bag_dir):
     """The BagMetadata mapping of a bag directory, or None if it has no readable metadata.yaml."""
     path = Path(bag_dir) / METADATA_FILE
     try:
-        data = yaml.safe_load(path.read_text())
+        data = load_yaml(path.read_text())
     except (OSError, yaml.YAMLError):
         return None
     if not isinstance(data, dict):

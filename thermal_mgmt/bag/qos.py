@@ -3,7 +3,6 @@
 A profile is a plain dict with the keys rosbag2 writes: history, depth, reliability, durability,
 deadline, lifespan, liveliness, liveliness_lease_duration, avoid_ros_namespace_conventions.
 """
-import yaml
 from rclpy.duration import Duration
 from rclpy.qos import (
     DurabilityPolicy,
@@ -13,7 +12,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
-from thermal_mgmt.bag.metadata import dump_yaml
+from thermal_mgmt.bag.metadata import dump_yaml, load_yaml
 
 _NS = 1_000_000_000
 _POLICIES = (('history', HistoryPolicy), ('reliability', ReliabilityPolicy),
@@ -55,7 +54,7 @@ def load_profiles(value):
     """Profile dicts from a channel metadata string or a metadata.yaml list (any version)."""
     if not value:
         return []
-    items = yaml.safe_load(value) if isinstance(value, str) else value
+    items = load_yaml(value) if isinstance(value, str) else value
     return list(items or [])
 
 

@@ -4,6 +4,7 @@
         for topic in bag.topics(): ...              # TopicInfo with message counts
         for m in bag.messages(['/x']): m.topic, m.type, m.log_time_ns, m.publish_time_ns, m.data
         for m, msg in bag.decoded(['/x']): ...      # msg: the rclpy message object
+        bag.columns(['/x'])['/x'].fields['data']   # numpy columns (see columns.py)
 
 A file without footer (writer killed) raises TruncatedBagError: run `thermal-mgmt bag recover`.
 Topics of types not installed here are listed; only decoding them raises UnknownTypeError.
@@ -12,13 +13,13 @@ import collections
 import json
 from pathlib import Path
 
-import yaml
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from rclpy.serialization import deserialize_message
 
 from thermal_mgmt.bag import metadata as md
 from thermal_mgmt.bag import msgdefs, qos
+from thermal_mgmt.bag.columns import read_columns
 from thermal_mgmt.bag.errors import BagError, BagNotFoundError, NotMcapError, TruncatedBagError
 
 MAGIC = b'\x89MCAP0\r\n'
@@ -128,7 +129,7 @@ class Bag:
         for reader in self._readers:
             for record in reader.iter_metadata():
                 if record.name == 'rosbag2':
-                    data = yaml.safe_load(record.metadata.get('serialized_metadata', '')) or {}
+                    data = md.load_yaml(record.metadata.get('serialized_metadata', '')) or {}
                     merged.update(data.get('custom_data') or {})
         return merged
 
@@ -174,14 +175,17 @@ class Bag:
         receive order, and several times faster to read (no merge of the chunks by time).
         """
         wanted = None if topics is None else list(topics)
-        for reader, summary, file in zip(self._readers, self._summaries, self.files):
-            try:
-                for schema, channel, message in reader.iter_messages(
-                        topics=wanted, log_time_order=log_time_order):
-                    yield BagMessage(channel.topic, schema.name if schema else '',
-                                     message.log_time, message.publish_time, message.data)
-            except (McapError, EOFError, ValueError) as exc:
-                raise BagError(f'{file}: unreadable message data ({exc})') from None
+        for reader, file in zip(self._readers, self.files):
+            yield from _file_messages(reader, file, wanted, log_time_order)
+
+    def columns(self, topics):
+        """{topic: columns.Column} of `topics` (those recorded), in file order, as numpy arrays."""
+        files = [(summary, stream, file,
+                  lambda wanted, reader=reader, file=file: _file_messages(reader, file, wanted,
+                                                                          False))
+                 for reader, summary, stream, file in zip(self._readers, self._summaries,
+                                                          self._streams, self.files)]
+        return read_columns(files, topics)
 
     def decoded(self, topics=None, log_time_order=True):
         """(BagMessage, rclpy message) pairs; UnknownTypeError for a type not installed here."""
@@ -198,6 +202,17 @@ class Bag:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _file_messages(reader, file, topics, log_time_order):
+    """BagMessage of each message of one file on `topics` (all if None)."""
+    try:
+        for schema, channel, message in reader.iter_messages(
+                topics=topics, log_time_order=log_time_order):
+            yield BagMessage(channel.topic, schema.name if schema else '',
+                             message.log_time, message.publish_time, message.data)
+    except (McapError, EOFError, ValueError) as exc:
+        raise BagError(f'{file}: unreadable message data ({exc})') from None
 
 
 def open_bag(path):

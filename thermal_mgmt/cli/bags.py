@@ -330,6 +330,12 @@ def _print_resolved(payload):
 
 
 def plot_bag(bag, output, reference=None, config=None, lap=None):
+    """Write the lap figure of a run bag (and a reference run in grey) to `output`; say so."""
+    draw_bag_plot(bag, output, reference, config, lap)
+    print(f'plot: {output}')
+
+
+def draw_bag_plot(bag, output, reference=None, config=None, lap=None):
     """Write the lap figure of a run bag (and a reference run in grey) to `output`."""
     from thermal_mgmt.analysis import lap_series
     from thermal_mgmt.atomic import atomic_output
@@ -344,7 +350,6 @@ def plot_bag(bag, output, reference=None, config=None, lap=None):
                         label=bag_label(bag, run),
                         reference_label=bag_label(reference, ref) if ref else '',
                         events=run.events, reference_events=ref.events if ref else ())
-    print(f'plot: {output}')
 
 
 def cmd_plot(args):

@@ -1,5 +1,6 @@
 """`thermal-mgmt run | replay | switch | status`: the node graph from the command line."""
 import json
+import os
 import sys
 import time
 
@@ -9,6 +10,7 @@ from thermal_mgmt.graph.candidates import CONTROLLERS
 from thermal_mgmt.graph.plan import DISCOVERY_RANGES
 
 MANAGER = '/controller_manager'
+_IMPORTED = time.monotonic()
 DISCOVERY_CHOICES = tuple(DISCOVERY_RANGES)
 
 
@@ -179,10 +181,29 @@ def _options(args, **extra):
                       **extra)
 
 
+def command_seconds():
+    """Seconds since this process started (its start as the kernel counts it, 10 ms steps)."""
+    try:
+        with open('/proc/self/stat', encoding='ascii') as f:
+            start_ticks = int(f.read().rsplit(')', 1)[1].split()[19])
+        return time.clock_gettime(time.CLOCK_BOOTTIME) - start_ticks / os.sysconf('SC_CLK_TCK')
+    except (OSError, ValueError, IndexError, AttributeError):   # not Linux: since the import
+        return time.monotonic() - _IMPORTED
+
+
 def _report(args, result):
     from thermal_mgmt.model.metrics import METRIC_KEYS
+    plot_error = None
+    if args.plot and result.metrics and not result.interrupted:
+        from thermal_mgmt.cli.bags import draw_bag_plot
+        try:
+            draw_bag_plot(result.bag, args.plot)
+        except UserError as exc:   # the run's report first, then the one line
+            plot_error = exc
+    # the whole command: start-up, the graph, its stop, the bag's analysis and the plot
+    command_s = command_seconds()
     if args.json:
-        print(json.dumps(result.to_dict(), indent=2))
+        print(json.dumps(dict(result.to_dict(), command_s=command_s), indent=2))
     else:
         info = result.info
         mode = 'lock-step' if info['lockstep'] else f'rate {info["rate"]:g}'
@@ -191,8 +212,9 @@ def _report(args, result):
         rtf = result.to_dict()['real_time_factor']
         print(f'{info["controller"]} target {info["target_k"]:g} K, {info["laps"]} lap(s) of '
               f'{info["lap_duration_s"]:g} s, {mode}, {procs}: {result.run_s:.1f} s run '
-              f'({rtf:.1f}x real time), {result.wall_s:.1f} s in all' if rtf else
-              f'{info["controller"]}: interrupted after {result.wall_s:.1f} s')
+              f'({rtf:.1f}x real time), {command_s:.1f} s in all (graph up in '
+              f'{result.startup_s:.1f} s)' if rtf else
+              f'{info["controller"]}: interrupted after {command_s:.1f} s')
         if result.metrics:
             print('metrics of the last lap:')
             for key in METRIC_KEYS:
@@ -200,6 +222,8 @@ def _report(args, result):
         if result.bag:
             print(f'bag: {result.bag}')
         _print_nodes({k: v['values'] for k, v in result.stats.items()})
+        if args.plot and result.metrics and not plot_error and not result.interrupted:
+            print(f'plot: {args.plot}')
     # what went wrong goes to stderr with --json too (stdout holds only the JSON)
     for c in result.crashed:
         print(f'FAILED: {json.dumps(c)}', file=sys.stderr)
@@ -207,9 +231,8 @@ def _report(args, result):
         print(f'node logs: {result.logs}', file=sys.stderr)
     if result.interrupted:
         return 130
-    if args.plot and result.metrics:
-        from thermal_mgmt.cli.bags import plot_bag
-        plot_bag(result.bag, args.plot)
+    if plot_error:
+        raise plot_error
     return 0 if result.ok else 1
 
 
