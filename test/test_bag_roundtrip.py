@@ -188,3 +188,34 @@ def test_reads_foreign_bag_and_lists_unknown_types(tmp_path, capsys):
             next(bag.decoded(['/bar']))
     assert cli_main(['bag', 'info', str(path)]) == 0
     assert 'Type: foo_msgs/msg/Bar | Count: 5' in capsys.readouterr().out
+
+
+@pytest.mark.parametrize('compression', ['none', 'zstd'])
+def test_message_appender_writes_the_libraries_bytes(tmp_path, monkeypatch, compression):
+    """The writer's own message path gives the file mcap's Writer.add_message gives, byte for
+    byte: chunk boundaries, message indexes, statistics, summary, split files."""
+    from mcap.writer import CompressionType
+
+    from thermal_mgmt.bag import writer as bag_writer
+
+    def write(path):
+        with BagWriter(path, chunk_size=2000, max_bag_size=30_000, flush_period_s=1e9,
+                       compression={'none': CompressionType.NONE,
+                                    'zstd': CompressionType.ZSTD}[compression]) as bag:
+            bag.add_topic('/f', 'std_msgs/msg/Float64', QOS)
+            bag.add_topic('/t', 'sensor_msgs/msg/Temperature', QOS)
+            for i in range(600):
+                # log times out of order now and then (a late sample), publish times apart
+                t = T0 + (i - 3 * (i % 7 == 0)) * 10_000_000
+                bag.write_message('/f', Float64(data=i * 0.25), t, t - 1000)
+                if i % 3:
+                    bag.write_message('/t', Temperature(temperature=float(i)), t + 1)
+        return {p.name: p.read_bytes() for p in sorted(path.glob('*.mcap'))}
+
+    fast = write(tmp_path / 'a' / 'run')
+    monkeypatch.setattr(bag_writer._MessageAppender, 'for_writer',
+                        classmethod(lambda cls, writer, size: None))
+    library = write(tmp_path / 'b' / 'run')
+    assert len(fast) > 1 and list(fast) == list(library)
+    for name in fast:
+        assert fast[name] == library[name], name

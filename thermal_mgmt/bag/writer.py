@@ -17,10 +17,12 @@ footer; `close()` also writes `metadata.yaml`; a killed writer leaves its open f
 footer and no metadata.yaml (see `recover`).
 """
 import dataclasses
+import struct
 import time
 from pathlib import Path
 
 import mcap
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 from rclpy.serialization import serialize_message
 
@@ -35,6 +37,75 @@ DEFAULT_CHUNK_SIZE = 1024 * 1024
 # bytes a message adds to a file besides its data: its record (opcode, length, channel, sequence,
 # two times: 31) and its entry in the chunk's message index (time, offset: 16)
 _MESSAGE_OVERHEAD = 47
+
+
+# a Message record's fixed part: opcode, record length, channel id, sequence, log and publish time
+_MESSAGE_RECORD = struct.Struct('<BQHIQQ')
+_MESSAGE_OPCODE = 0x05
+
+
+class _MessageAppender:
+    """mcap-python's `Writer.add_message` without its objects per message: the same bytes.
+
+    A recorder writes about a thousand messages a second; the library's path (a Message
+    dataclass, five small writes and a seek per record) cost about as much as receiving them.
+    This appends each record in one write to the library's open chunk and keeps its statistics
+    and message index exactly as `add_message` does (test_bag_roundtrip.py compares the files
+    byte for byte). It reaches into the writer's private state, so `for_writer` returns None for
+    a library whose internals differ, and the writer then uses `add_message`.
+    """
+
+    def __init__(self, chunk_builder, statistics, finalize, chunk_size):
+        self._chunk = chunk_builder
+        self._stats = statistics
+        self._finalize = finalize
+        self._chunk_size = chunk_size
+
+    @classmethod
+    def for_writer(cls, writer, chunk_size):
+        """An appender for this mcap Writer, or None (no chunking, unknown internals)."""
+        chunk = getattr(writer, '_Writer__chunk_builder', None)
+        stats = getattr(writer, '_Writer__statistics', None)
+        finalize = getattr(writer, '_Writer__maybe_finalize_chunk', None)
+        records = getattr(chunk, 'record_writer', None)
+        if (chunk is None or stats is None or finalize is None
+                or not hasattr(records, '_buffer') or not hasattr(chunk, 'message_indices')
+                or not hasattr(chunk, 'num_messages')
+                or not isinstance(getattr(stats, 'channel_message_counts', None), dict)):
+            return None
+        return cls(chunk, stats, finalize, chunk_size)
+
+    def add(self, channel_id, log_time, data, publish_time):
+        """As Writer.add_message(channel_id, log_time, data, publish_time, sequence=0)."""
+        stats = self._stats
+        if stats.message_count == 0:
+            stats.message_start_time = log_time
+        elif log_time < stats.message_start_time:
+            stats.message_start_time = log_time
+        if log_time > stats.message_end_time:
+            stats.message_end_time = log_time
+        counts = stats.channel_message_counts
+        counts[channel_id] = counts.get(channel_id, 0) + 1
+        stats.message_count += 1
+        chunk = self._chunk
+        if chunk.num_messages == 0:
+            chunk.message_start_time = log_time
+        elif log_time < chunk.message_start_time:
+            chunk.message_start_time = log_time
+        if log_time > chunk.message_end_time:
+            chunk.message_end_time = log_time
+        index = chunk.message_indices.get(channel_id)
+        if index is None:
+            index = chunk.message_indices[channel_id] = MessageIndex(channel_id=channel_id,
+                                                                     records=[])
+        buffer = chunk.record_writer._buffer
+        index.records.append((log_time, buffer.tell()))
+        chunk.num_messages += 1
+        buffer.write(_MESSAGE_RECORD.pack(_MESSAGE_OPCODE, 22 + len(data), channel_id, 0,
+                                          log_time, publish_time))
+        buffer.write(data)
+        if buffer.tell() > self._chunk_size:
+            self._finalize()
 
 
 def bag_file_name(bag_dir, index=0):
@@ -53,8 +124,10 @@ class _FileStats:
         self.topic_counts = {}
 
     def add(self, topic, log_time_ns):
-        self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns, log_time_ns)
-        self.end_ns = max(self.end_ns, log_time_ns)
+        if self.start_ns is None or log_time_ns < self.start_ns:
+            self.start_ns = log_time_ns
+        if log_time_ns > self.end_ns:
+            self.end_ns = log_time_ns
         self.count += 1
         self.topic_counts[topic] = self.topic_counts.get(topic, 0) + 1
 
@@ -104,6 +177,7 @@ class BagWriter:
         self._writer = Writer(self._stream, chunk_size=self._chunk_size,
                               compression=self._compression)
         self._writer.start(profile=PROFILE, library=LIBRARY)
+        self._append = _MessageAppender.for_writer(self._writer, self._chunk_size)
         self._stream.flush()  # a writer killed before its first chunk still leaves an MCAP file
         self._file_schemas = {}     # type name -> schema id in this file
         self._channels = {}         # topic -> channel id in this file
@@ -200,12 +274,16 @@ class BagWriter:
         """Write one serialized message; publish time defaults to the log time."""
         if topic not in self._channels:
             raise BagError(f'topic {topic} was not added to {self.path}')
-        data = bytes(data)
-        if self._split_due(log_time_ns, len(data)):
+        if type(data) is not bytes:
+            data = bytes(data)
+        if (self._max_size or self._max_duration_ns) and self._split_due(log_time_ns, len(data)):
             self._split()
         publish_time_ns = log_time_ns if publish_time_ns is None else publish_time_ns
-        self._writer.add_message(channel_id=self._channels[topic], log_time=log_time_ns,
-                                 data=data, publish_time=publish_time_ns)
+        if self._append is not None:
+            self._append.add(self._channels[topic], log_time_ns, data, publish_time_ns)
+        else:
+            self._writer.add_message(channel_id=self._channels[topic], log_time=log_time_ns,
+                                     data=data, publish_time=publish_time_ns)
         self._unflushed_bytes += len(data) + _MESSAGE_OVERHEAD
         self._topics[topic].message_count += 1
         self._files[-1].add(topic, log_time_ns)
