@@ -24,6 +24,12 @@ message); with each node's model call (plant step, PID step, pump step); the 3-n
 without the manager's hop. Then the graph's lock-step run (`--max-steps` steps of ff_pid)
 without the recorder, with it, and `pid` without the feed-forward node and the recorder.
 
+`--against TREE`: the graph's lock-step run of this tree and of another checkout, in turns in
+fresh processes, per layout: CPU per step, real-time factor and their ratios pair by pair.
+
+`--messages`: CPU per message of the paths a step takes about ten times (publish, delivery,
+the recorder's take, the bag write), the graph's own against rclpy's and mcap's, in turns.
+
 `--profile`: cProfile of the graph's lock-step run in one process (`single`), the time per step
 grouped by what it is (executor and DDS delivery, publish, recorder, model, node code).
 """
@@ -411,6 +417,160 @@ def profile_single(controller, graph_steps):
             'node_calls_per_step': dict(sorted(calls.items(), key=lambda kv: -kv[1])[:16])}
 
 
+def message_costs(count, rounds):
+    """CPU us per message of the paths one lock-step step takes about ten times, in one process,
+    each variant timed in turns (`rounds` x `count` messages; the median kept):
+
+    publish: rclpy's publish of a Float64 / bag.cdr's encoder + publish of the bytes;
+    deliver: publish + the executor's delivery to a callback, rclpy's message / bag.cdr's view
+    (GraphNode.create_subscription);
+    record: publish + the recorder's raw subscription and take / nodes.tap's hand-over;
+    write: BagWriter.write through mcap's add_message / through the writer's own appender.
+    """
+    import statistics
+
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64
+
+    from thermal_mgmt.bag import BagWriter, cdr
+    from thermal_mgmt.bag import writer as bag_writer
+    from thermal_mgmt.nodes import tap
+    rclpy.init()
+    node = rclpy.create_node('bench_messages', start_parameter_services=False,
+                             enable_rosout=False)
+    qos = _qos()
+    keep_all = QoSProfile(depth=1, history=HistoryPolicy.KEEP_ALL,
+                          reliability=ReliabilityPolicy.RELIABLE)
+    pubs = {name: node.create_publisher(Float64, f'/bench_{name}', qos)
+            for name in ('plain', 'typed', 'view', 'recorded', 'tapped')}
+    tap.wrap(pubs['tapped'])
+    handed = []
+    tap.claim('/bench_tapped', handed.append)
+    got = []
+    node.create_subscription(Float64, '/bench_typed', lambda m: got.append(m.data), qos)
+    decode = cdr.decoder(Float64)
+    node.create_subscription(Float64, '/bench_view', lambda b: got.append(decode(b).data), qos,
+                             raw=True)
+    taker = rclpy.create_node('bench_taker', start_parameter_services=False, enable_rosout=False)
+    recorded = taker.create_subscription(Float64, '/bench_recorded', lambda m: None, keep_all,
+                                         raw=True)
+    executor = EventsExecutor()
+    executor.add_node(node)
+    time.sleep(1.0)
+    msg, encode = Float64(data=1.5), cdr.encoder(Float64)
+    workdir = Path(tempfile.mkdtemp(prefix='bench_messages_'))
+
+    def publish(pub, typed):
+        return lambda: pub.publish(msg if typed else encode(msg))
+
+    def deliver(pub, typed):
+        def run():
+            got.clear()
+            for i in range(count):
+                pub.publish(msg if typed else encode(msg))
+                if i % 10 == 9:
+                    while len(got) <= i:
+                        executor.spin_once(timeout_sec=0.1)
+        return run
+
+    def record(via_tap):
+        def run():
+            for i in range(count):
+                (pubs['tapped'] if via_tap else pubs['recorded']).publish(msg)
+                if i % 20 == 19:
+                    if via_tap:
+                        handed.clear()
+                    while recorded.handle.take_message(recorded.msg_type, True) is not None:
+                        pass
+        return run
+
+    def write(appender):
+        def run():
+            if not appender:
+                original = bag_writer._MessageAppender.for_writer
+                bag_writer._MessageAppender.for_writer = classmethod(lambda cls, w, size: None)
+            try:
+                bag = BagWriter(Path(tempfile.mkdtemp(dir=workdir)) / 'b')
+            finally:
+                if not appender:
+                    bag_writer._MessageAppender.for_writer = original
+            bag.add_topic('/x', 'std_msgs/msg/Float64')
+            data = encode(msg)
+            for i in range(count):
+                bag.write('/x', data, i, i)
+            bag.close()
+        return run
+
+    variants = {
+        'publish: rclpy message': (lambda f: lambda: [f() for _ in range(count)])(
+            publish(pubs['plain'], True)),
+        'publish: cdr encoder + bytes': (lambda f: lambda: [f() for _ in range(count)])(
+            publish(pubs['plain'], False)),
+        'publish + delivery: rclpy message': deliver(pubs['typed'], True),
+        'publish + delivery: cdr encoder, view': deliver(pubs['view'], False),
+        'publish + recorder: subscription, take': record(False),
+        'publish + recorder: tap hand-over': record(True),
+        'BagWriter.write: mcap add_message': write(False),
+        'BagWriter.write: own appender': write(True),
+    }
+    times = {name: [] for name in variants}
+    for _ in range(rounds):
+        for name, run in variants.items():
+            t0 = time.process_time()
+            run()
+            times[name].append((time.process_time() - t0) / count * 1e6)
+    shutil.rmtree(workdir, ignore_errors=True)
+    rclpy.try_shutdown()
+    return {name: statistics.median(v) for name, v in times.items()}
+
+
+def _fmt(values, digits=0):
+    return '[' + ', '.join('-' if v is None else f'{v:.{digits}f}' for v in values) + ']'
+
+
+_AGAINST_CODE = (
+    'import json, sys; sys.path[:0] = [{root!r}, {root!r} + "/bench"]; import bench_floor; '
+    'r = bench_floor.graph_lap({layout!r}, {controller!r}, 1, True, {steps}); '
+    'print("RESULT " + json.dumps(r))')
+
+
+def against(other, layouts, controller, steps, repeats):
+    """The graph's lock-step run of this tree and of the tree `other` (a checkout of another
+    revision), in turns in fresh processes: CPU us per step and real-time factor, the ratio of
+    each pair (this / other) and the medians. Ratios of neighbouring runs hold on a loaded
+    machine; the absolute figures do not."""
+    import statistics
+    trees = {'this': str(Path(__file__).resolve().parents[1]), 'other': str(Path(other).resolve())}
+    rows = []
+    for layout in layouts:
+        got = {name: [] for name in trees}
+        for i in range(repeats):
+            order = list(trees) if i % 2 == 0 else list(trees)[::-1]
+            for name in order:
+                code = _AGAINST_CODE.format(root=trees[name], layout=layout,
+                                            controller=controller, steps=steps)
+                proc = subprocess.run([sys.executable, '-c', code], cwd=trees[name],
+                                      capture_output=True, text=True, timeout=1800)
+                line = [x for x in proc.stdout.splitlines() if x.startswith('RESULT ')]
+                r = json.loads(line[0][len('RESULT '):]) if line else None
+                got[name].append(r if r and r['ok'] else None)
+                if got[name][-1] is None:
+                    print(f'{layout} {name}: run failed {proc.stderr[-500:]}', file=sys.stderr)
+        pairs = [(a['cpu_us_per_step'] / b['cpu_us_per_step'], a['rtf_run'] / b['rtf_run'])
+                 for a, b in zip(got['this'], got['other']) if a and b]
+        row = {'layout': layout, 'steps': steps,
+               'cpu_us_per_step': {n: [r and r['cpu_us_per_step'] for r in v]
+                                   for n, v in got.items()},
+               'rtf': {n: [r and r['rtf_run'] for r in v] for n, v in got.items()},
+               'cpu_ratio_pairs': [p[0] for p in pairs], 'rtf_ratio_pairs': [p[1] for p in pairs],
+               'cpu_ratio_median': statistics.median(p[0] for p in pairs) if pairs else None,
+               'rtf_ratio_median': statistics.median(p[1] for p in pairs) if pairs else None}
+        rows.append(row)
+    return rows
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     p.add_argument('--steps', type=int, default=5000)
@@ -428,6 +588,14 @@ def main():
                    help='cProfile of the graph in one process: where a step\'s time goes')
     p.add_argument('--repeats', type=int, default=3,
                    help='interleaved rounds, the best of each kept (with --breakdown)')
+    p.add_argument('--against', metavar='TREE',
+                   help='the graph of this tree and of TREE (another revision\'s checkout), '
+                        'in turns: CPU per step and real-time factor, ratio per pair '
+                        '(--layouts, --max-steps, --repeats)')
+    p.add_argument('--messages', action='store_true',
+                   help='CPU per message of publish, delivery, recording and bag write, the '
+                        'graph\'s paths against rclpy\'s and mcap\'s (--steps messages, '
+                        '--repeats rounds)')
     p.add_argument('--json', action='store_true')
     p.add_argument('--child', nargs=3, help=argparse.SUPPRESS)
     args = p.parse_args()
@@ -438,6 +606,27 @@ def main():
         return 0
     if args.profile:
         print(json.dumps(profile_single(args.controller, args.max_steps), indent=2))
+        return 0
+    if args.messages:
+        costs = message_costs(args.steps, max(args.repeats, 3))
+        if args.json:
+            print(json.dumps(costs, indent=2))
+            return 0
+        for name, us in costs.items():
+            print(f'{name:42s} {us:7.2f} us per message')
+        return 0
+    if args.against:
+        rows = against(args.against, args.layouts.split(','), args.controller, args.max_steps,
+                       args.repeats)
+        if args.json:
+            print(json.dumps(rows, indent=2))
+            return 0
+        for r in rows:
+            cpu = r['cpu_us_per_step']
+            print(f'{r["layout"]}: CPU us/step this {_fmt(cpu["this"])}, other '
+                  f'{_fmt(cpu["other"])}; this/other per pair {_fmt(r["cpu_ratio_pairs"], 2)}'
+                  f' (median {r["cpu_ratio_median"] or float("nan"):.2f}); real-time factor '
+                  f'this/other median {r["rtf_ratio_median"] or float("nan"):.2f}', flush=True)
         return 0
     if args.breakdown:
         rows = breakdown(args.layouts.split(','), args.controller, args.steps, args.max_steps,

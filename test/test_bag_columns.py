@@ -123,3 +123,60 @@ def _attr(msg, name):
         stamp = msg.header.stamp if hasattr(msg, 'header') else msg.clock
         return getattr(stamp, name[len('stamp_'):])
     return getattr(msg, name)
+
+
+def _messages_of_every_encoded_type():
+    from rosgraph_msgs.msg import Clock
+    out = []
+    for i, frame in enumerate(['', 'a', 'abc', 'abcdefg', 'abcdefgh', 'head/exhaust_bridge']):
+        msg = Temperature(temperature=120.0 + i / 3, variance=float(i))
+        msg.header.frame_id = frame
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 2**31 - 1 - i, 999_999_999 - i
+        clock = Clock()
+        clock.clock.sec, clock.clock.nanosec = i, 10_000_000 * i
+        out += [msg, clock, Float64(data=-1.0 / (i + 3)), Float64(data=float('inf')),
+                Bool(data=bool(i % 2))]
+    return out
+
+
+def test_encoders_give_what_rclpy_and_rosbags_decode():
+    """bag.cdr's encoders: rclpy's deserialisation and rosbags' CDR decoder read the values back;
+    the bytes are rclpy's own but for the alignment padding Fast CDR leaves unset."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from thermal_mgmt.bag import cdr
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for msg in _messages_of_every_encoded_type():
+        encode = cdr.encoder(type(msg))
+        assert encode is not None, type(msg)
+        data = encode(msg)
+        assert deserialize_message(data, type(msg)) == msg
+        theirs = serialize_message(msg)
+        assert len(data) <= len(theirs) <= (len(data) + 3) // 4 * 4
+        name = cdr.type_name(type(msg))
+        decoded = store.deserialize_cdr(data, name)
+        assert store.deserialize_cdr(theirs, name) == decoded
+    assert cdr.encoder(String) is None and cdr.encoder(Header) is None
+
+
+def test_decoders_read_what_rclpy_serialises():
+    """bag.cdr's views hold the values of rclpy's message, from rclpy's bytes and from ours; a
+    big-endian or short sample is left to rclpy (None)."""
+    from rclpy.serialization import serialize_message
+
+    from thermal_mgmt.bag import cdr
+    for msg in _messages_of_every_encoded_type():
+        decode = cdr.decoder(type(msg))
+        for data in (serialize_message(msg), cdr.encoder(type(msg))(msg)):
+            view = decode(data)
+            if isinstance(msg, (Float64, Bool)):
+                assert view.data == msg.data
+            elif isinstance(msg, Temperature):
+                assert (view.temperature, view.variance, view.header.frame_id) == \
+                    (msg.temperature, msg.variance, msg.header.frame_id)
+                assert (view.header.stamp.sec, view.header.stamp.nanosec) == \
+                    (msg.header.stamp.sec, msg.header.stamp.nanosec)
+            else:
+                assert (view.clock.sec, view.clock.nanosec) == (msg.clock.sec, msg.clock.nanosec)
+            assert decode(b'\x00\x00' + data[2:]) is None       # big-endian CDR
+            assert decode(data[:4]) is None

@@ -46,7 +46,16 @@ def test_lockstep_plan_nodes_and_parameters(lap):
     # only the recorder follows /clock in lock-step
     assert p.tree['/**']['ros__parameters']['use_sim_time'] is False
     assert p.tree['recorder']['ros__parameters']['use_sim_time'] is True
+    # one process (the lock-step default): the recorder takes what its process publishes
+    # without subscribing (nodes.tap), so the start waits for the nodes' subscriptions only
     ends = p.expected_endpoints()
+    assert p.layout == 'single' and topics.PUMP_COMMAND in p.handed_to_recorder()
+    assert ends[topics.PUMP_COMMAND] == (1, 1)       # manager -> pump
+    assert ends[topics.candidate_command_topic('pid')] == (1, 1)
+    per_node = make(lap, controller='pid', lockstep=True, record=True, bag_dir='/nonexistent/b',
+                    processes='per-node')
+    ends = per_node.expected_endpoints()
+    assert not per_node.handed_to_recorder()
     assert ends[topics.PUMP_COMMAND] == (1, 2)       # manager -> pump, recorder
     assert ends[topics.candidate_command_topic('pid')] == (1, 2)
 

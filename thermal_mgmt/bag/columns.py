@@ -23,29 +23,16 @@ from dataclasses import dataclass, field
 import numpy as np
 from rclpy.serialization import deserialize_message
 
-from thermal_mgmt.bag import msgdefs
+from thermal_mgmt.bag import cdr, msgdefs
 from thermal_mgmt.bag.errors import BagError
 
 # a Message record: opcode 1, record length 8, channel id 2, sequence 4, log time 8, publish time 8
 _MESSAGE_HEADER = 31
 _CHUNK_OPCODE = 0x06
 _MESSAGE_INDEX_OPCODE = 0x07
-_CDR_LE = b'\x00\x01'   # the encapsulation header's kind: little-endian CDR (plain)
-_ENCAPSULATION = 4
-
-# Fixed-layout types: {type: (fields [(name, numpy type, offset after the encapsulation header)],
-# serialized size)}; offsets follow CDR alignment (each primitive at a multiple of its size).
-_FIXED = {
-    'std_msgs/msg/Float64': ([('data', '<f8', 0)], 12),
-    'std_msgs/msg/Bool': ([('data', 'u1', 0)], 5),
-    'rosgraph_msgs/msg/Clock': ([('stamp_sec', '<i4', 0), ('stamp_nanosec', '<u4', 4)], 12),
-}
-# Header-led types: stamp, then frame_id (uint32 length with the NUL, the characters), then
-# the doubles after it, aligned to 8: {type: [double field names]}.
-_STAMPED = {
-    'std_msgs/msg/Header': [],
-    'sensor_msgs/msg/Temperature': ['temperature', 'variance'],
-}
+_CDR_LE = cdr.ENCAPSULATION[:2]   # the encapsulation kind: little-endian plain CDR
+_ENCAPSULATION = cdr.HEADER_SIZE
+_FIXED, _STAMPED = cdr.FIXED, cdr.STAMPED
 
 
 @dataclass

@@ -493,8 +493,9 @@ class GraphPlan:
         """{topic: (publishers, subscribers)} the launcher waits for (recorder included)."""
         out = {}
         if self.bag_dir:
+            handed_over = self.handed_to_recorder()
             for t in self.recorded_topics():
-                out[t] = (0, 1)
+                out[t] = (0, 0 if t in handed_over else 1)
         for spec in self.nodes:
             for t in spec.pubs:
                 p, s = out.get(t, (0, 0))
@@ -503,6 +504,18 @@ class GraphPlan:
                 p, s = out.get(t, (0, 0))
                 out[t] = (p, s + 1)
         return out
+
+    def handed_to_recorder(self):
+        """Recorded topics published only in the recorder's own process.
+
+        The recorder takes them from their publishers there (`nodes.tap`), without a
+        subscription of its own, so the start waits for no recorder subscription on them.
+        """
+        groups = [self.in_launcher] + self.groups
+        home = next((g for g in groups if any(s.name == RECORDER_NODE for s in g)), [])
+        local = {t for spec in home for t in spec.pubs}
+        elsewhere = {t for spec in self.nodes if spec not in home for t in spec.pubs}
+        return local - elsewhere
 
     def recorded_topics(self):
         """Topics the recorder must have subscribed before the start."""

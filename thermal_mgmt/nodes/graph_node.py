@@ -17,10 +17,14 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import String
 
 from thermal_mgmt import realtime, topics
+from thermal_mgmt.bag import cdr
+from thermal_mgmt.nodes import tap
 from thermal_mgmt.nodes.parameters import ModelParameters
 from thermal_mgmt.nodes.qos import DATA_QOS, DIAG_QOS, LATCHED_QOS, LOCKSTEP_DATA_QOS
 from thermal_mgmt.periods import PeriodCounter
@@ -120,6 +124,27 @@ class GraphNode(ModelParameters, Node):
                                                    LATCHED_QOS)
         self._ready_pub = self.create_publisher(String, READY_TOPIC, LATCHED_QOS)
         self._ready_timer = self.create_timer(0.1, self._report_ready, clock=wall_clock())
+
+    def create_publisher(self, *args, **kwargs):
+        """A publisher whose messages a recorder of this process may take (`tap`)."""
+        return tap.wrap(super().create_publisher(*args, **kwargs))
+
+    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+        """A subscription; a fixed-layout type is taken as bytes and read by `bag.cdr`.
+
+        The callback gets a view with the message's attributes (`data`, `temperature`,
+        `header.stamp`), or the rclpy message for bytes the view does not read.
+        """
+        # not /clock: rclpy's time source subscribes through here and wants its own message
+        decode = None if kwargs.get('raw') or msg_type is ClockMsg else cdr.decoder(msg_type)
+        if decode is None:
+            return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+
+        def on_bytes(data):
+            view = decode(data)
+            callback(view if view is not None else deserialize_message(data, msg_type))
+        return super().create_subscription(msg_type, topic, on_bytes, qos_profile, raw=True,
+                                           **kwargs)
 
     def realtime_request(self):
         """The real-time setup this node's parameters ask for (validated)."""

@@ -28,6 +28,11 @@ every publisher is reliable, TRANSIENT_LOCAL if every publisher is; the publishe
 profiles go into the channel metadata. A topic is subscribed once it has a publisher whose type
 is installed here; QoS of publishers appearing later is not added.
 
+In-process topics: a topic whose every publisher is a graph node of this process (the lock-step
+graph in one process) is not subscribed; its publishers hand each message over as the bytes they
+publish (`nodes.tap`), received = published (no latency). A publisher of it appearing in another
+process later makes the recorder subscribe to it from then on (`discover`).
+
 Times: both come from the raw subscription's message info. This rclpy build's EventsExecutor
 fails (SystemError) on (msg, msg_info) callbacks, so the subscriptions live on a side node that no
 executor spins, and a wall-clock timer drains them every `drain_period_s` with take_message,
@@ -70,7 +75,7 @@ from thermal_mgmt.bag.errors import UnknownTypeError
 from thermal_mgmt.bag.metadata import MESSAGES_LOST_KEY
 from thermal_mgmt.bag.msgdefs import message_class
 from thermal_mgmt.bag.writer import BagWriter
-from thermal_mgmt.nodes import runtime
+from thermal_mgmt.nodes import runtime, tap
 from thermal_mgmt.nodes.parameters import INT64_MAX, TypedParameters
 
 ROSOUT = '/rosout'
@@ -139,7 +144,8 @@ class RecorderNode(TypedParameters, Node):
             self.bag_dir, compression=COMPRESSION[compression],
             max_bag_size=self.get_parameter('max_bag_size').value,
             max_bag_duration_s=float(self.get_parameter('max_bag_duration_s').value))
-        self._recorded = {}
+        self._recorded = {}     # topic -> raw subscription, or None: taken from `tap`
+        self._tapped = []       # (system time ns, topic, CDR bytes) handed over by `tap`
         self._lost_events = {}  # topic -> message-lost event handle (None: not supported)
         self._lost = {}         # topic -> messages lost so far
         self._skipped = set()   # topics whose type is not installed (warned once)
@@ -177,7 +183,8 @@ class RecorderNode(TypedParameters, Node):
         self._publish_ready()
 
     def _publish_ready(self):
-        matched = {name: sub.get_publisher_count() for name, sub in sorted(self._recorded.items())}
+        matched = {name: tap.publisher_count(name) if sub is None else sub.get_publisher_count()
+                   for name, sub in sorted(self._recorded.items())}
         if matched != self._matched:
             self._matched = matched
             self._ready_pub.publish(String(data=json.dumps(matched)))
@@ -224,9 +231,11 @@ class RecorderNode(TypedParameters, Node):
         return bool(self._include.fullmatch(name))
 
     def discover(self):
-        """Subscribe to every new wanted topic that has a publisher."""
+        """Subscribe to every new wanted topic that has a publisher (or take it from `tap`)."""
         added = []
         for name, types in self.get_topic_names_and_types():
+            if self._recorded.get(name, False) is None:
+                self._check_tapped(name, types[0])
             if not self._wanted(name):
                 continue
             publishers = self.get_publishers_info_by_topic(name)
@@ -247,15 +256,38 @@ class RecorderNode(TypedParameters, Node):
             self._skipped.add(name)
             self.get_logger().warning(f'not recording {name}: {exc}')
             return False
+        if tap.claimable(name, len(offered)):
+            self._recorded[name] = None
+            tap.claim(name, self._tapped.append)
+            if name == CLOCK and self._clock_sub is not None:   # dated from the tap's /clock
+                self._taker.destroy_subscription(self._clock_sub)
+                self._clock_sub = None
+            return True
+        self._subscribe_raw(name, msg_class, offered)
+        return True
+
+    def _subscribe_raw(self, name, msg_class, offered):
         self._recorded[name] = self._taker.create_subscription(
             msg_class, name, _never_called, qos.recording_profile(offered), raw=True)
         self._watch_losses(name, self._recorded[name])
-        return True
+
+    def _check_tapped(self, name, type_name):
+        """A publisher of a tapped topic outside this process: subscribe to it from now on."""
+        if self.count_publishers(name) <= tap.publisher_count(name):
+            return
+        publishers = self.get_publishers_info_by_topic(name)
+        tap.release(name)
+        self.drain()     # what the tap handed over so far, before the subscription's first
+        self._subscribe_raw(name, message_class(type_name), [p.qos_profile for p in publishers])
+        if name == CLOCK and self._sim_time:
+            self._clock_sub = self._taker.create_subscription(
+                ClockMsg, CLOCK, _never_called, qos.recording_profile([]), raw=True)
+        self.get_logger().info(f'{name}: a publisher outside this process; subscribed')
 
     def drain(self):
         """Take every received message and write it with its log and publish times."""
         taken = []
-        subscriptions = list(self._recorded.items())
+        subscriptions = [(n, sub) for n, sub in self._recorded.items() if sub is not None]
         if self._clock_sub is not None:
             subscriptions.append((None, self._clock_sub))
         for name, sub in subscriptions:
@@ -265,18 +297,23 @@ class RecorderNode(TypedParameters, Node):
                     break
                 data, info = item
                 taken.append((info['received_timestamp'], info['source_timestamp'], name, data))
-        if not taken:
+        tapped, self._tapped[:] = self._tapped[:], ()
+        if not taken and not tapped:
             return
+        # handed over at publication: received = published (the same clock as the rmw's stamps)
+        taken.extend((t, t, name, data) for t, name, data in tapped)
         taken.sort(key=itemgetter(0))
         write = self.writer.write
+        clock_tapped = self._recorded.get(CLOCK, False) is None
         for received_ns, source_ns, name, data in taken:
             if not self._sim_time:
                 write(name, data, received_ns, source_ns)
                 continue
-            if name is None:   # the timing /clock subscription
+            if name is None or (name == CLOCK and clock_tapped):   # /clock dates what follows
                 stamp = deserialize_message(data, ClockMsg).clock
                 self._sim_now_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
-                continue
+                if name is None:
+                    continue
             # Before the first /clock both are 0 (as rosbag2's log time); never negative.
             write(name, data, self._sim_now_ns,
                   max(self._sim_now_ns - (received_ns - source_ns), 0))
@@ -290,9 +327,11 @@ class RecorderNode(TypedParameters, Node):
             if event is not None:
                 event.destroy_when_not_in_use()
         self._lost_events.clear()
-        for sub in list(self._recorded.values()) + [self._clock_sub]:
+        for name, sub in list(self._recorded.items()) + [(None, self._clock_sub)]:
             if sub is not None:
                 self._taker.destroy_subscription(sub)
+            elif name is not None:
+                tap.release(name)
         self._recorded.clear()
         self._taker.destroy_node()
         self.writer.close()

@@ -1,0 +1,109 @@
+"""Messages handed to a recorder in the same process, without a middleware subscription.
+
+A recorder that runs in the process of every publisher of a topic (the lock-step graph in one
+process) need not subscribe to it: a subscription costs one more delivery and one take per
+message, a fifth of a lock-step step. The graph's publishers (`GraphNode.create_publisher`)
+are wrapped here: each message is serialised once, by `bag.cdr`'s encoders where the type has
+a fixed layout (a third of rclpy's conversion and serialisation), and published as those bytes
+(`Publisher.publish` of serialised data), so every subscriber, in this process or another,
+receives what it did before; once a recorder has claimed the topic, it gets (system time ns,
+topic, the same bytes) too. Other types are published as before while no recorder claims them.
+
+A topic is the recorder's to claim (`claimable`) when the graph's count of its publishers is
+the count of wrapped publishers in this process; the recorder subscribes as before when a
+publisher elsewhere appears (`RecorderNode.discover`). A transient-local publisher keeps its
+last `depth` messages here as the middleware does for a late subscriber, and a claim hands them
+over first.
+"""
+import collections
+import time
+
+from rclpy.qos import DurabilityPolicy
+from rclpy.serialization import serialize_message
+
+from thermal_mgmt.bag import cdr
+
+_TAPS = {}    # topic -> _Tap of this process
+
+
+class _Tap:
+    """The wrapped publishers of one topic and the recorder's sink, if claimed."""
+
+    def __init__(self, topic):
+        self.topic = topic
+        self.publishers = 0
+        self.sink = None            # list.append of the claiming recorder
+        self.kept = None            # transient local: (time ns, topic, bytes) of the last ones
+
+    def keep(self, depth):
+        if self.kept is None or self.kept.maxlen < depth:
+            self.kept = collections.deque(self.kept or (), maxlen=max(depth, 1))
+
+
+def wrap(publisher):
+    """Make `publisher` hand its messages to a claiming recorder; returns it."""
+    topic = publisher.topic_name
+    tap = _TAPS.get(topic)
+    if tap is None:
+        tap = _TAPS[topic] = _Tap(topic)
+    tap.publishers += 1
+    qos = publisher.qos_profile
+    latched = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    if latched:
+        tap.keep(qos.depth)
+    plain = publisher.publish
+    now_ns = time.time_ns
+    encode = cdr.encoder(publisher.msg_type)
+
+    def publish(msg):
+        sink = tap.sink
+        if encode is not None and not isinstance(msg, bytes):
+            data = encode(msg)
+        elif sink is None and not latched:
+            plain(msg)
+            return
+        else:
+            data = msg if isinstance(msg, bytes) else serialize_message(msg)
+        if sink is None and not latched:
+            plain(data)
+            return
+        item = (now_ns(), topic, data)
+        if latched:
+            tap.kept.append(item)
+        if sink is not None:
+            sink(item)
+        plain(data)
+
+    publisher.publish = publish
+    return publisher
+
+
+def claimable(topic, publishers):
+    """Whether the `publishers` the graph knows of `topic` are all wrapped in this process."""
+    tap = _TAPS.get(topic)
+    return tap is not None and tap.sink is None and publishers == tap.publishers > 0
+
+
+def publisher_count(topic):
+    """Wrapped publishers of `topic` in this process."""
+    tap = _TAPS.get(topic)
+    return tap.publishers if tap is not None else 0
+
+
+def claim(topic, sink):
+    """Send `topic`'s messages to `sink` (list.append of (time ns, topic, bytes)) from now on.
+
+    A transient-local topic's kept messages go to `sink` first.
+    """
+    tap = _TAPS[topic]
+    if tap.kept:
+        for item in tap.kept:
+            sink(item)
+    tap.sink = sink
+
+
+def release(topic):
+    """Stop sending `topic` to its recorder."""
+    tap = _TAPS.get(topic)
+    if tap is not None:
+        tap.sink = None
