@@ -4,6 +4,7 @@
         for topic in bag.topics(): ...              # TopicInfo with message counts
         for m in bag.messages(['/x']): m.topic, m.type, m.log_time_ns, m.publish_time_ns, m.data
         for m, msg in bag.decoded(['/x']): ...      # msg: the rclpy message object
+        bag.columns(['/x'])['/x'].fields['data']   # numpy columns (see columns.py)
 
 A file without footer (writer killed) raises TruncatedBagError: run `thermal-mgmt bag recover`.
 Topics of types not installed here are listed; only decoding them raises UnknownTypeError.
@@ -14,12 +15,12 @@ import collections
 import json
 from pathlib import Path
 
-import yaml
 from mcap.reader import SeekingReader
 from rclpy.serialization import deserialize_message
 
 from thermal_mgmt.bag import metadata as md
 from thermal_mgmt.bag import msgdefs, qos
+from thermal_mgmt.bag.columns import read_columns
 from thermal_mgmt.bag.errors import (
     BagError,
     BagNotFoundError,
@@ -140,7 +141,7 @@ class Bag:
         for reader in self._readers:
             for record in reader.iter_metadata():
                 if record.name == 'rosbag2':
-                    data = yaml.safe_load(record.metadata.get('serialized_metadata', '')) or {}
+                    data = md.load_yaml(record.metadata.get('serialized_metadata', '')) or {}
                     merged.update(data.get('custom_data') or {})
         return merged
 
@@ -188,24 +189,16 @@ class Bag:
         """
         wanted = None if topics is None else list(topics)
         for reader, file in zip(self._readers, self.files):
-            records = reader.iter_messages(topics=wanted, log_time_order=log_time_order,
-                                           start_time=start_ns)
-            last_ns = None
-            while True:
-                # only the library's reading is guarded: what the caller does with a message
-                # raises in the caller, not here
-                try:
-                    schema, channel, message = next(records)
-                except StopIteration:
-                    break
-                except DAMAGE_ERRORS as exc:
-                    after = '' if last_ns is None else f' after log time {last_ns / 1e9:.3f} s'
-                    raise DamagedBagError(f'{file} is damaged{after} ({_describe(exc)}); '
-                                          f'`thermal-mgmt bag recover` keeps what precedes the '
-                                          f'damage') from None
-                last_ns = message.log_time
-                yield BagMessage(channel.topic, schema.name if schema else '',
-                                 message.log_time, message.publish_time, message.data)
+            yield from _file_messages(reader, file, wanted, log_time_order, start_ns)
+
+    def columns(self, topics):
+        """{topic: columns.Column} of `topics` (those recorded), in file order, as numpy arrays."""
+        files = [(summary, stream, file,
+                  lambda wanted, reader=reader, file=file: _file_messages(reader, file, wanted,
+                                                                          False))
+                 for reader, summary, stream, file in zip(self._readers, self._summaries,
+                                                          self._streams, self.files)]
+        return read_columns(files, topics)
 
     def decoded(self, topics=None, log_time_order=True):
         """(BagMessage, rclpy message) pairs; UnknownTypeError for a type not installed here."""
@@ -237,6 +230,29 @@ def _describe(exc):
     text = ' '.join(str(exc).split())
     return f'{type(exc).__name__}: {text}' if text else type(exc).__name__
 
+
+def _file_messages(reader, file, topics, log_time_order, start_ns=None):
+    """BagMessage of each message of one file on `topics` (all if None), from `start_ns` on.
+
+    Only the library's reading is guarded: what the caller does with a message raises in the
+    caller, not here; damage is one DamagedBagError naming the file and where.
+    """
+    records = reader.iter_messages(topics=topics, log_time_order=log_time_order,
+                                   start_time=start_ns)
+    last_ns = None
+    while True:
+        try:
+            schema, channel, message = next(records)
+        except StopIteration:
+            return
+        except DAMAGE_ERRORS as exc:
+            after = '' if last_ns is None else f' after log time {last_ns / 1e9:.3f} s'
+            raise DamagedBagError(f'{file} is damaged{after} ({_describe(exc)}); '
+                                  f'`thermal-mgmt bag recover` keeps what precedes the '
+                                  f'damage') from None
+        last_ns = message.log_time
+        yield BagMessage(channel.topic, schema.name if schema else '',
+                         message.log_time, message.publish_time, message.data)
 
 def open_bag(path):
     """Open a bag directory or MCAP file for reading (see module docstring)."""

@@ -395,11 +395,14 @@ def _print_resolved(payload):
         print(f'{name:<{width}}  {kw:11.3f}' + (f'  {saving[name]:9.3f}' if saving else ''))
 
 
-def plot_bag(bag, output, reference=None, config=None, lap=None, announce=True):
-    """Write the lap figure of a run bag (and a reference run in grey) to `output`.
+def plot_bag(bag, output, reference=None, config=None, lap=None):
+    """Write the lap figure of a run bag (and a reference run in grey) to `output`; say so."""
+    draw_bag_plot(bag, output, reference, config, lap)
+    print(f'plot: {output}')
 
-    announce: print `plot: OUTPUT` on stdout (the caller reports it itself when False).
-    """
+
+def draw_bag_plot(bag, output, reference=None, config=None, lap=None):
+    """Write the lap figure of a run bag (and a reference run in grey) to `output`."""
     from thermal_mgmt.analysis import lap_series
     from thermal_mgmt.atomic import atomic_output
     from thermal_mgmt.plots.lap import plot_lap_series  # matplotlib: only when plotting
@@ -413,8 +416,6 @@ def plot_bag(bag, output, reference=None, config=None, lap=None, announce=True):
                         label=bag_label(bag, run),
                         reference_label=bag_label(reference, ref) if ref else '',
                         events=run.events, reference_events=ref.events if ref else ())
-    if announce:
-        print(f'plot: {output}')
 
 
 def cmd_plot(args):
