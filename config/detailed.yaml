@@ -1,8 +1,9 @@
 # thermal_mgmt detailed plant: a 3D finite-volume conduction model of an inline cylinder head.
 # ROS 2 params-file (`/**` section, as config/thermal_mgmt.yaml, which still supplies the lap,
 # combustion maps, pump, inlet water temperature and the control laws). SI units, K.
-# "chosen" = left open by the paper and set by us; "calibrated" = chosen so the default config
-# gives the paper's detailed results (docs/detailed_model.md, "Calibration"); "paper" = given.
+# "chosen" = left open by the paper and set by us; "calibrated" = fitted inside its bound by
+# `thermal-mgmt calibrate --plant detailed` (its report: config/detailed_calibration.json;
+# docs/detailed_model.md, "Calibration"); "paper" = given.
 /**:
   ros__parameters:
     detailed:
@@ -39,11 +40,11 @@
       gas:
         # Combustion side from the lumped maps <alpha_c>(n, load), T_mod(n, load) (config/thermal_mgmt.yaml),
         # referred to the gas-side face here (the lumped chi and its HTC scale belong to the lumped model).
-        deck_htc_factor: 0.45               # calibrated: deck faces get factor x <alpha_c>(n, load); above ~0.67 the 407 K mechanical reference is out of reach (~0.55 before the wetted jacket floor)
+        deck_htc_factor: 0.3069             # calibrated: deck faces get factor x <alpha_c>(n, load); bound 0.3..1.0
         valve_htc_factor: 0.3               # chosen: valve and seat faces, same base (a valve is open a third of the cycle)
         liner_htc_factor: 1.0               # chosen: liner faces, same base, while exposed
         liner_exposure_fraction: 0.4        # chosen: share of the cycle the upper liner sees the gas
-        exhaust_htc_factor: 0.8             # chosen: exhaust-port HTC = factor x <alpha_c>(n, load)
+        exhaust_htc_factor: 0.8171          # calibrated: exhaust-port HTC = factor x <alpha_c>(n, load); bound 0.5..1.5
         exhaust_full_load_temperature_k: 1150.0  # chosen: port gas, turbocharged SI at full load
         exhaust_coasting_temperature_k: 470.0    # chosen: fuel cut, motored air (about the coasting ACT)
       water:
@@ -55,13 +56,13 @@
         # equal pressure drop (f L / D + K) rho v^2 / 2. Bounds of the calibrated values:
         # docs/detailed_model.md, "Calibration".
         temperature_model: outlet           # paper: eq. 4, T_w = T_wi + Q / (m c_p) on every wetted face (its 3D model uses it); segments = water warming along each jacket
-        htc_correction: 1.0                 # calibrated: x the correlation on every water face; bound 0.7..1.3 (correlation scatter)
-        deck_jet_htc_factor: 2.0            # calibrated: jets from the gasket's transfer holes on the jacket floor over the deck only; bound: h <= 70 kW/(m2 K) at 4.5 kg/s
-        bridge_diameter_m: 0.004            # calibrated: drilled exhaust-bridge passage per cylinder; bound 3..6 mm (race heads)
+        htc_correction: 1.259               # calibrated: x the correlation on every water face; bound 0.7..1.3 (correlation scatter)
+        deck_jet_htc_factor: 4.128          # calibrated: jets from the gasket's transfer holes on the jacket floor over the deck only; bound: h <= 70 kW/(m2 K) at 4.5 kg/s
+        bridge_diameter_m: 0.003903         # calibrated: drilled exhaust-bridge passage per cylinder; bound 3..6 mm (race heads)
         bridge_length_m: 0.06               # chosen: exhaust-side gallery to the spark-plug boss (half the head width)
         bridge_loss_coefficient: 1.5        # chosen: entry 0.5 + exit 1.0 of the drilling
-        head_loss_coefficient: 2.0          # calibrated: the head jacket's bends and gasket transfer holes; bound 1..10
-        block_loss_coefficient: 4.0         # calibrated: the block jacket and its transfer holes (sets the block's share); bound 1..20
+        head_loss_coefficient: 5.627        # calibrated: the head jacket's bends and gasket transfer holes; bound 1..10
+        block_loss_coefficient: 8.842       # calibrated: the block jacket and its transfer holes (sets the block's share); bound 1..20
         inlet_end: last                     # chosen: water enters at cylinder N, leaves at cylinder 1 (Indy 1 sees the warmest water)
       mass:
         # Heat capacity the grid does not carry (cam carrier, cam cover and bolted parts above
@@ -75,4 +76,4 @@
       solver:
         engine: rom                         # rom (reduced model, default) or full (CG every step)
         cg_tolerance_k: 1.0e-6              # full model: CG stops when max |residual / diagonal| < this
-        rom_tolerance: 3.0e-4               # chosen: basis singular values kept above this x the largest; rank 194, lap error 0.32 K (mechanical pump), 0.25 K (PID flows, 420 K) against the full model (4e-4: rank 178, 0.45 K; 5e-4: rank 170, 0.55 K)
+        rom_tolerance: 3.0e-4               # chosen: basis singular values kept above this x the largest (the ROM's lap error against the full model <= 0.5 K: test/test_detailed_numerics.py -k reduced)

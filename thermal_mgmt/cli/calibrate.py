@@ -50,15 +50,19 @@ def _task(config, detailed, lap, values):
 
 
 def fitted_yaml(text, params):
-    """The params-file text with each calibrated key's value replaced (comments kept)."""
+    """The params-file text with each calibrated key's value replaced (comments kept, aligned)."""
     from thermal_mgmt.model.detailed.calibration import PARAMETERS
 
     for p in PARAMETERS:
-        value = getattr(params, p.section)[p.key]
-        pattern = re.compile(rf'^(\s+{re.escape(p.key)}:\s*)([^#\s]+)(.*)$', re.M)
+        value = f'{getattr(params, p.section)[p.key]:.4g}'
+        pattern = re.compile(rf'^(\s+{re.escape(p.key)}:\s*)([^#\s]+)(\s*)(.*)$', re.M)
         if not pattern.search(text):
             raise UserError(f'calibrate: {p.section}.{p.key} not found in the params-file')
-        text = pattern.sub(lambda m: f'{m.group(1)}{value:.4g}{m.group(3)}', text, count=1)
+
+        def put(m):
+            width = len(m.group(2)) + len(m.group(3))   # the comment stays where it was
+            return f'{m.group(1)}{value.ljust(width - 1)} {m.group(4)}'.rstrip()
+        text = pattern.sub(put, text, count=1)
     return text
 
 
