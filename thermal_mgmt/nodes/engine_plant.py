@@ -37,7 +37,6 @@ import math
 import sys
 import time
 
-import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Temperature
@@ -48,6 +47,7 @@ from thermal_mgmt.graph.split import FlowWatch
 from thermal_mgmt.model.plant import make_plant
 from thermal_mgmt.nodes import common
 from thermal_mgmt.nodes.lap_player import declare_lap_parameters, declared_lap
+from thermal_mgmt.periods import JitterHistogram
 
 SPEED, LOAD, FLOW = 'speed', 'load', 'flow'
 
@@ -125,10 +125,10 @@ class EnginePlant(common.GraphNode):
         self._t_msg, self._w_msg, self._q_msg = Temperature(), Temperature(), Float64()
         self._clock_msg = ClockMsg()
         # bench statistics
-        self._tick_ns = []
         self.stale_steps = 0
         self.flow_watch = FlowWatch(fail_safe_flow=self.config.pump.max_flow_kg_s)
         self._period_ns = int(round(self.dt / self.rate * 1e9))
+        self.jitter = JitterHistogram(self._period_ns)   # constant memory however long the run
         if self.answer_timeout_s <= 0:       # paced by the tick alone: every tick is a step
             self.count_periods(self.dt / self.rate)
         self._start_ns = 0
@@ -177,7 +177,7 @@ class EnginePlant(common.GraphNode):
 
     def _close_paced(self, now):
         self._waiting_since = None
-        self._tick_ns.append(now)
+        self.jitter.tick(now)
         if self.periods is not None:
             # the slot rcl scheduled this tick for (it keeps the phase and skips missed slots)
             until_ns = self._timer.time_until_next_call()
@@ -262,12 +262,7 @@ class EnginePlant(common.GraphNode):
 
     def jitter_stats(self):
         """Plant period deviations (p50, p99, max) in ms over the run."""
-        if len(self._tick_ns) < 3:
-            return {}
-        dev = np.abs(np.diff(np.asarray(self._tick_ns)) - self._period_ns) / 1e6
-        return {'jitter_p50_ms': float(np.percentile(dev, 50)),
-                'jitter_p99_ms': float(np.percentile(dev, 99)),
-                'jitter_max_ms': float(dev.max()), 'periods': int(dev.size)}
+        return self.jitter.values()
 
     def diagnostic_status(self):
         """Step, temperature, stale answers, tick jitter."""
