@@ -8,7 +8,10 @@ it is answered and recorded.
 Not met on every run: the plant's publish of T_k (reliable, depth 1000) was seen blocked in the
 middleware behind the stopped reader for longer than the node's hang guard (10 s), on a machine
 running lock-step at under 1x real time; the plant then exits and the run stops at that step.
-Until the writer cannot block on a stalled reader, the test is an expected failure that may pass.
+The block is not the shared-memory transport's: with a UDPv4-only profile the stopped and
+resumed controller itself blocked in its diagnostics publish past the guard, and the plant was
+also seen blocked in a take of its flow input. Until no rmw call can block behind a stalled peer,
+the test is an expected failure that may pass.
 """
 import json
 import os
