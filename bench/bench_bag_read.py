@@ -33,9 +33,15 @@ def _topics(path):
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    p.add_argument('bag')
+    p.add_argument('bag', nargs='?', help='a run bag (--smoke: the shipped sample bag)')
     p.add_argument('--repeats', type=int, default=3)
+    p.add_argument('--smoke', action='store_true', help='the sample bag, one repeat (seconds)')
     args = p.parse_args()
+    if args.smoke:
+        args.bag = args.bag or str(Path(__file__).resolve().parents[1] / 'bags' / 'sample_lap')
+        args.repeats = 1
+    if not args.bag:
+        p.error('a bag is needed (or --smoke)')
     names = _topics(args.bag)
     out = Path(tempfile.mkdtemp(prefix='bench_bag_read_')) / 'lap.png'
 

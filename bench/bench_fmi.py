@@ -41,7 +41,10 @@ def lap_run(config, lap, kind):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--rounds', type=int, default=3)
+    parser.add_argument('--smoke', action='store_true', help='one round (seconds)')
     args = parser.parse_args()
+    if args.smoke:
+        args.rounds = 1
     config = load_config(paths.default_config_path())
     lap = load_lap(paths.default_lap_path())
     with tempfile.TemporaryDirectory() as temp:

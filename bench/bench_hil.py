@@ -37,7 +37,10 @@ def main():
     p.add_argument('scenarios', nargs='*')
     p.add_argument('--jobs', type=int, default=2)
     p.add_argument('--json', action='store_true')
+    p.add_argument('--smoke', action='store_true', help='one shipped scenario (seconds)')
     args = p.parse_args()
+    if args.smoke and not args.scenarios:
+        args.scenarios = sorted(str(f) for f in (REPO / 'config' / 'scenarios').glob('*.yaml'))[:1]
     files = args.scenarios or sorted(str(f) for f in (REPO / 'config' / 'scenarios')
                                      .glob('*.yaml'))
     cli = [sys.executable, '-m', 'thermal_mgmt.cli']

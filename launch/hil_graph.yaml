@@ -53,7 +53,7 @@ nodes:
   executable: pump_actuator
   parameters:
     command_timeout_periods: 6.0
-    lockstep_timeout_s: 0.5
+    lockstep_timeout_s: 1.0
     lockstep: false
     steps: 34200
     wait_for_start: true
@@ -82,11 +82,11 @@ nodes:
   executable: pid_controller
   parameters:
     input_timeout_periods: 3.0
-    control.pid.anti_windup: conditional
-    control.target_k: 407.0
-    control.target_coasting_k: 407.0
     lockstep: false
     candidate: pid
+    control.pid.anti_windup: none
+    control.target_k: 407.0
+    control.target_coasting_k: 407.0
     realtime: auto
     rt_priority: 52
     cpu_affinity: ''
@@ -94,12 +94,12 @@ nodes:
   executable: pid_controller
   parameters:
     input_timeout_periods: 3.0
-    control.pid.anti_windup: conditional
-    control.target_k: 407.0
-    control.target_coasting_k: 407.0
     lockstep: false
     candidate: ff_pid
     use_feedforward: true
+    control.pid.anti_windup: none
+    control.target_k: 407.0
+    control.target_coasting_k: 407.0
     realtime: auto
     rt_priority: 52
     cpu_affinity: ''
@@ -108,7 +108,7 @@ nodes:
   parameters:
     input_timeout_periods: 3.0
     control.target_coasting_k: 420.0
-    control.pid.anti_windup: conditional
+    control.pid.anti_windup: none
     lockstep: false
     candidate: anticyclical
     realtime: auto

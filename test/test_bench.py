@@ -23,9 +23,13 @@ SMOKE = {
     'bench_orphans.py': (),
     'bench_recorder.py': (),
     'bench_stalls.py': ('--json', '--no-perf'),
+    'bench_bag_read.py': (),
+    'bench_fmi.py': (),
+    'bench_soak.py': ('--json',),
+    'bench_hil.py': ('--json',),
 }
 ROS = {'bench_floor.py', 'bench_graph.py', 'bench_live.py', 'bench_orphans.py',
-       'bench_recorder.py', 'bench_stalls.py'}
+       'bench_recorder.py', 'bench_stalls.py', 'bench_soak.py', 'bench_hil.py'}
 
 
 def test_every_bench_script_has_a_smoke_run():

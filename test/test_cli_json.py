@@ -19,6 +19,7 @@ from thermal_mgmt import topics
 from thermal_mgmt.cli import build_parser
 
 SAMPLE = Path(__file__).resolve().parents[1] / 'bags' / 'sample_lap'
+SCENARIOS = Path(__file__).resolve().parents[1] / 'config' / 'scenarios'
 STAND_IN = 'stand_in_plant:make'
 # these need a graph: test_graph_commands_print_one_json_document
 GRAPH = {'run', 'status', 'switch', 'replay', 'topic list', 'topic hz', 'param list', 'param get'}
@@ -73,7 +74,14 @@ def _offline_cases(laps, tmp):
                                '395:415', '--lap', short, '--laps', 1, '--plot',
                                tmp / 'anti.png', '--csv', tmp / 'anti.csv'),
         'bag info': ('bag', 'info', SAMPLE),
+        'bag export': ('bag', 'export', SAMPLE, '--format', 'csv', '-o', tmp / 'sample.csv'),
         'analyze': ('analyze', SAMPLE),
+        # one parameter set (the budget): the fit's report, its file written
+        'calibrate': ('calibrate', '--max-evaluations', 1, '--workers', 1, '--out',
+                      tmp / 'detailed.yaml', '--report', tmp / 'calibration.json'),
+        # a lock-step graph run of a shipped scenario with its JUnit and HTML report
+        'test': ('test', SCENARIOS / 'sensor_stuck.yaml', '--out', tmp / 'hil', '--junit',
+                 tmp / 'hil.xml', '--report', tmp / 'hil.html'),
     }
 
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 REFERENCE_MEAN_BELOW_MAX_K = 10.0  # the mechanical reference's lap mean under its maximum
-REACHABLE_MARGIN_K = 8.0  # the range's low end must lie this far under the reference maximum
+REACHABLE_MARGIN_K = 10.5  # the range's low end must lie this far under the reference maximum
 FLOWS_KG_S = (0.25, 0.8, 2.0, 4.5)  # the steady states of one evaluation
 JET_HTC_LIMIT_W_M2_K = 70e3  # what impinging jets reach on the jacket floor (at 4.5 kg/s)
 LAP_SAMPLE_S = 0.1  # the lap-mean boundary's samples
