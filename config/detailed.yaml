@@ -40,11 +40,11 @@
       gas:
         # Combustion side from the lumped maps <alpha_c>(n, load), T_mod(n, load) (config/thermal_mgmt.yaml),
         # referred to the gas-side face here (the lumped chi and its HTC scale belong to the lumped model).
-        deck_htc_factor: 0.3069             # calibrated: deck faces get factor x <alpha_c>(n, load); bound 0.3..1.0
+        deck_htc_factor: 0.3                # calibrated: deck faces get factor x <alpha_c>(n, load); bound 0.3..1.0
         valve_htc_factor: 0.3               # chosen: valve and seat faces, same base (a valve is open a third of the cycle)
         liner_htc_factor: 1.0               # chosen: liner faces, same base, while exposed
         liner_exposure_fraction: 0.4        # chosen: share of the cycle the upper liner sees the gas
-        exhaust_htc_factor: 0.8171          # calibrated: exhaust-port HTC = factor x <alpha_c>(n, load); bound 0.5..1.5
+        exhaust_htc_factor: 0.8608          # calibrated: exhaust-port HTC = factor x <alpha_c>(n, load); bound 0.5..1.5
         exhaust_full_load_temperature_k: 1150.0  # chosen: port gas, turbocharged SI at full load
         exhaust_coasting_temperature_k: 470.0    # chosen: fuel cut, motored air (about the coasting ACT)
       water:
@@ -56,13 +56,13 @@
         # equal pressure drop (f L / D + K) rho v^2 / 2. Bounds of the calibrated values:
         # docs/detailed_model.md, "Calibration".
         temperature_model: outlet           # paper: eq. 4, T_w = T_wi + Q / (m c_p) on every wetted face (its 3D model uses it); segments = water warming along each jacket
-        htc_correction: 1.259               # calibrated: x the correlation on every water face; bound 0.7..1.3 (correlation scatter)
-        deck_jet_htc_factor: 4.128          # calibrated: jets from the gasket's transfer holes on the jacket floor over the deck only; bound: h <= 70 kW/(m2 K) at 4.5 kg/s
-        bridge_diameter_m: 0.003903         # calibrated: drilled exhaust-bridge passage per cylinder; bound 3..6 mm (race heads)
+        htc_correction: 1.3                 # calibrated: x the correlation on every water face; bound 0.7..1.3 (correlation scatter)
+        deck_jet_htc_factor: 4.042          # calibrated: jets from the gasket's transfer holes on the jacket floor over the deck only; bound: h <= 70 kW/(m2 K) at 4.5 kg/s
+        bridge_diameter_m: 0.003            # calibrated: drilled exhaust-bridge passage per cylinder; bound 3..6 mm (race heads)
         bridge_length_m: 0.06               # chosen: exhaust-side gallery to the spark-plug boss (half the head width)
         bridge_loss_coefficient: 1.5        # chosen: entry 0.5 + exit 1.0 of the drilling
-        head_loss_coefficient: 5.627        # calibrated: the head jacket's bends and gasket transfer holes; bound 1..10
-        block_loss_coefficient: 8.842       # calibrated: the block jacket and its transfer holes (sets the block's share); bound 1..20
+        head_loss_coefficient: 9.999        # calibrated: the head jacket's bends and gasket transfer holes; bound 1..10
+        block_loss_coefficient: 18.23       # calibrated: the block jacket and its transfer holes (sets the block's share); bound 1..20
         inlet_end: last                     # chosen: water enters at cylinder N, leaves at cylinder 1 (Indy 1 sees the warmest water)
       mass:
         # Heat capacity the grid does not carry (cam carrier, cam cover and bolted parts above

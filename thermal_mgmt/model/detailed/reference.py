@@ -101,16 +101,18 @@ def load_start(study):
         return None
     try:
         with np.load(path) as data:
-            return data['state'].copy(), data['segment_heat'].copy(), float(data['flow'])
+            parts = [data[f'part_{i}'] for i in range(int(data['parts']))]
     except (OSError, ValueError, KeyError):
         return None
+    # the state is the plant's own (opaque) tuple: arrays, and numbers stored as 0-d arrays
+    return tuple(float(p) if p.ndim == 0 else p.copy() for p in parts)
 
 
 def store_start(study, state):
     """Write the start (`get_state` value) of `load_start`."""
     if enabled():
-        _write(_path(_key(study, 'start'), 'start'), state=state[0], segment_heat=state[1],
-               flow=np.float64(state[2]))
+        parts = {f'part_{i}': np.asarray(p, dtype=float) for i, p in enumerate(state)}
+        _write(_path(_key(study, 'start'), 'start'), parts=np.int64(len(state)), **parts)
 
 
 def load(study, max_temperature_k):
@@ -128,7 +130,7 @@ def load(study, max_temperature_k):
             series = {name: data[f'series_{name}'] for name in facts['series']}
             run = PlantRun(data['time_s'], series, facts['metrics'], facts['positions'],
                            data['position_series_k'], data['region_heat_flow_w'],
-                           facts['lap_change_k'])
+                           boiling=facts.get('boiling'), lap_change_k=facts['lap_change_k'])
             return float(data['ratio']), run
     except (OSError, ValueError, KeyError):
         return None   # a damaged entry: calibrate again (and overwrite it)
@@ -139,7 +141,7 @@ def store(study, max_temperature_k, ratio, run):
     if not enabled():
         return
     path = _path(key(study, max_temperature_k))
-    facts = {'metrics': run.metrics, 'positions': run.positions,
+    facts = {'metrics': run.metrics, 'positions': run.positions, 'boiling': run.boiling,
              'lap_change_k': run.lap_change_k, 'series': sorted(run.series)}
     _write(path, ratio=np.float64(ratio), time_s=run.time_s,
            position_series_k=run.position_series_k, region_heat_flow_w=run.region_heat_flow_w,
