@@ -33,14 +33,14 @@ def test_range_ends_are_the_flow_limits(f):
     assert f['flow_at_low_kg_s'] > 4.49 and f['flow_at_high_kg_s'] < 0.26
 
 
-@pytest.mark.xfail(strict=True, reason=NOT_MET + 'range 69 K, lumped 81 K')
+@pytest.mark.xfail(strict=True, reason=NOT_MET + 'range 114.3 K inside 130 +/- 20 K, but the '
+                   'lumped 80.8 K + 35 K is 115.8 K')
 def test_feasible_range(f):
     """Paper: 130 K, the lumped model 50 K less."""
     assert 110.0 <= f['feasible_range_k'] <= 150.0
     assert f['feasible_range_k'] >= f['lumped_feasible_range_k'] + 35.0
 
 
-@pytest.mark.xfail(strict=True, reason=NOT_MET + '3.5 kW, 8.6 %; lumped 4.5 kW')
 def test_heat_saving_at_the_highest_target(f):
     """Paper: 8 kW, 15 % of the heat to the water; the lumped model less."""
     assert 5.5 <= f['saving_kw'] <= 10.5
@@ -48,7 +48,7 @@ def test_heat_saving_at_the_highest_target(f):
     assert f['saving_kw'] > f['lumped_saving_kw']
 
 
-@pytest.mark.xfail(strict=True, reason=NOT_MET + 'ports + liners 89 %, deck 5.7 %')
+@pytest.mark.xfail(strict=True, reason=NOT_MET + 'ports + liners 91.1 %, deck 3.5 %')
 def test_where_the_heat_is_saved(f):
     """Paper: exhaust ports and liners 75 %, deck 12.5 %, valves and seats the rest."""
     assert 0.65 <= f['saving_share_ports_liners'] <= 0.85
@@ -60,6 +60,7 @@ def test_best_std_below_the_mechanical_pump(f):
     assert min(f['std_by_target_k'].values()) <= f['reference_std_k'] - 3.0
 
 
+@pytest.mark.xfail(strict=True, reason=NOT_MET + 'top std 16.6 K above the reference')
 def test_top_std_above_the_mechanical_pump(f):
     """Paper: at the highest mean temperature the std was 6 K higher (6 +/- 3 K)."""
     above = f['std_by_target_k'][findings.HIGH_TARGET_K] - f['reference_std_k']
@@ -72,7 +73,6 @@ def test_near_chamber_positions_follow_the_command_position(f):
         assert f['correlation_with_command'][name] >= 0.9, name
 
 
-@pytest.mark.xfail(strict=True, reason=NOT_MET + 'slope 0.29 K/K vs lumped 0.085 K/K')
 def test_detailed_std_rises_less_steeply(f):
     assert f['std_slope'] < f['lumped_std_slope']
 
