@@ -142,6 +142,22 @@ def branch_pressure_drop(flow_kg_s, area_m2, diameter_m, length_m, loss, paralle
 
 
 @njit(cache=True)
+def _illinois(a, fa, b, fb, x, fx, side):
+    """The bracket [a, b] (fa < 0 < fb) after the regula falsi point x: the Illinois rule.
+
+    The end kept twice in a row has its value halved, so the bracket shrinks from both sides.
+    Returns (a, fa, b, fb, side), side the end replaced (1: b, -1: a).
+    """
+    if fx > 0.0:
+        if side == 1:
+            fa *= 0.5
+        return a, fa, x, fx, 1
+    if side == -1:
+        fb *= 0.5
+    return x, fx, b, fb, -1
+
+
+@njit(cache=True)
 def _branch_flow(dp, area_m2, diameter_m, length_m, loss, parallel, rho, mu, total):
     """The flow (kg/s) of a branch at pressure drop dp, at most `total`.
 
@@ -157,16 +173,7 @@ def _branch_flow(dp, area_m2, diameter_m, length_m, loss, parallel, rho, mu, tot
     for _ in range(100):
         x = b - fb * (b - a) / (fb - fa)
         fx = branch_pressure_drop(x, area_m2, diameter_m, length_m, loss, parallel, rho, mu) - dp
-        if fx > 0.0:
-            b, fb = x, fx
-            if side == 1:
-                fa *= 0.5
-            side = 1
-        else:
-            a, fa = x, fx
-            if side == -1:
-                fb *= 0.5
-            side = -1
+        a, fa, b, fb, side = _illinois(a, fa, b, fb, x, fx, side)
         if abs(fx) <= 1e-14 * dp or b - a <= 1e-15 * total:
             break
     return x
@@ -220,16 +227,7 @@ def split(total_kg_s, area_m2, diameter_m, length_m, loss, parallel, rho, mu):
         fx = _excess(x, total_kg_s, area_m2, diameter_m, length_m, loss, parallel, rho, mu, flows)
         if abs(fx) <= 1e-13 * total_kg_s:
             break
-        if fx > 0.0:
-            b_, fb = x, fx
-            if side == 1:
-                fa *= 0.5
-            side = 1
-        else:
-            a_, fa = x, fx
-            if side == -1:
-                fb *= 0.5
-            side = -1
+        a_, fa, b_, fb, side = _illinois(a_, fa, b_, fb, x, fx, side)
     return flows * (total_kg_s / flows.sum())
 
 
