@@ -201,8 +201,8 @@ def test_a_row_of_a_laps_metrics_is_the_metrics_detailed(short_study):
     assert one.lap_change_k is None
     row = row_from_metrics(two.metrics, two.lap_change_k)
     assert metrics_from_row(row, study.lap.duration_s) == {k: two.metrics[k] for k in METRIC_KEYS}
-    args = argparse.Namespace(detailed_config=None, detailed_engine=None, mesh_refine=None,
-                              laps=2, dt=None)
+    args = argparse.Namespace(plant='detailed', detailed_config=None, detailed_engine=None,
+                              mesh_refine=None, laps=2, dt=None)
     runner = SetRunner(args, Simulator(study.config, study.lap))
     rows = runner.run_sets('pid', np.array([gains_vector(pid)] * 2), target_k=440.0)
     assert rows.shape == (2, row.size) and np.isfinite(rows).all()
