@@ -41,7 +41,8 @@ def test_lockstep_run_records_the_sample_bags_content(tmp_path, layout):
     bag_dir = tmp_path / 'run'
     proc = subprocess.run(cli_command(
         'run', '--controller', info['controller'], '--lockstep', '--laps', info['laps'],
-        '--anti-windup', info['anti_windup'], '--processes', layout, '--compression', 'zstd', '--bag', bag_dir, '--json'),
+        '--anti-windup', info['anti_windup'], '--processes', layout, '--compression', 'zstd',
+        '--bag', bag_dir, '--json'),
         capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     listing, data = _content(bag_dir)
