@@ -198,7 +198,14 @@ class Bag:
                                                                           False))
                  for reader, summary, stream, file in zip(self._readers, self._summaries,
                                                           self._streams, self.files)]
-        return read_columns(files, topics)
+        try:
+            return read_columns(files, topics)
+        except DamagedBagError:
+            raise
+        except DAMAGE_ERRORS as exc:   # a damaged chunk: one line, as the message path says
+            raise DamagedBagError(f'{", ".join(map(str, self.files))} is damaged '
+                                  f'({_describe(exc)}); `thermal-mgmt bag recover` keeps what '
+                                  f'precedes the damage') from None
 
     def decoded(self, topics=None, log_time_order=True):
         """(BagMessage, rclpy message) pairs; UnknownTypeError for a type not installed here."""
