@@ -64,7 +64,7 @@ class Plant:
         """Start again from a uniform solid at `initial_temperature_k` (default: config)."""
         raise NotImplementedError
 
-    def start(self, lap):
+    def start(self, lap, dt_s=None, flow_kg_s=None):
         """The solid at the start of a run on `lap` (offline and in the graph alike).
 
         The pump then starts at m_0 and a PID at its bias whatever the plant; this default is the

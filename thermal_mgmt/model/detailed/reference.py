@@ -74,7 +74,11 @@ def key(study, max_temperature_k):
 def _key(study, kind, *extra):
     digest = hashlib.sha256(f'{CACHE_VERSION} {kind} {_code_digest()}'.encode())
     plant = study.plant
-    for value in (study.config, plant.params, plant.command_position, study.lap.time_s,
+    # what the plant is: the detailed plant's parameters, or an FMU's file content
+    path = getattr(plant, 'path', None)
+    facts = getattr(plant, 'params', None) or (
+        hashlib.sha256(open(path, 'rb').read()).hexdigest() if path else plant.kind)
+    for value in (study.config, facts, plant.command_position, study.lap.time_s,
                   study.lap.speed_rpm, study.lap.full_load, float(study.dt_s), *extra):
         _feed(digest, value)
     return digest.hexdigest()[:24]

@@ -70,6 +70,9 @@ class DetailedStudy:
             flows = self.loop.mechanical_flows(ratio)
             self.plant.start(self.lap, self.dt_s, flows)
             return float(flows[-1])
+        if not hasattr(self.plant, 'steady_start'):   # its start is cheap (e.g. an FMU's reset)
+            self.plant.start(self.lap, self.dt_s)
+            return self.config.initial_flow_kg_s
         if self._start_state is None:
             self._start_state = reference.load_start(self)
         if self._start_state is None:
@@ -153,6 +156,10 @@ class DetailedStudy:
         over every GUESS_SAMPLE_STEPS-th step; leaves the plant there.
         """
         flows = self.loop.mechanical_flows(ratio)
+        if not hasattr(self.plant, 'steady_start'):   # e.g. an FMU: one lap's mean instead
+            self.plant.start(self.lap, self.dt_s, flows)
+            run = self.loop.run('mechanical', ratio=ratio, laps=1, flow_kg_s=flows[-1])
+            return run.metrics['mean_temperature_k']
         means = 0.5 * (flows + np.roll(flows, 1))
         every = slice(None, None, GUESS_SAMPLE_STEPS)
         self.plant.steady_start(means[every], self.loop.speed_rpm[every],
