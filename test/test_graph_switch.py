@@ -151,7 +151,7 @@ def test_bag_records_switch_events_and_parameters(switched_run):
     assert params['/**']['ros__parameters']['engine']['wall_thickness_m'] == 0.015
 
 
-@pytest.mark.xfail(strict=False, reason='failed in the last run after the branches were merged; cause not yet traced')
+@pytest.mark.xfail(strict=False, reason='failed in the last run after the merge; not traced')
 def test_switch_is_bumpless_and_gapless(switched_run):
     assert switched_run['proc'].returncode == 0, switched_run['err'][-2000:]
     series = analysis.read_run(switched_run['bag'])
