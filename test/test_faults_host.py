@@ -126,9 +126,6 @@ def test_pump_host_lost(spawned, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.ros
-@pytest.mark.xfail(strict=True, reason='regressed when the branches were merged: the pump '
-                   "launcher does not report the fail-safe within 10 s of the plant host's "
-                   'loss (cause not yet traced)')
 def test_plant_host_lost(spawned, tmp_path):
     _, pump_host, plant_host = _launchers(spawned, tmp_path)
     _lose_host(plant_host, pump_host, 'the pump went fail-safe')

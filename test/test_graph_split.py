@@ -66,9 +66,6 @@ def test_split_rules():
             GraphSplit(PLANNED, **kwargs)
 
 
-@pytest.mark.xfail(strict=True, reason='regressed when the branches were merged: the '
-                   '--only launcher waits for nodes of the other launcher (graph not up in 40 s); '
-                   'cause not yet traced')
 def test_two_launchers_and_a_hardware_pump(tmp_path, spawned):
     lap = write_test_lap(tmp_path / 'lap.csv', duration_s=5.0)
     bag_dir = tmp_path / 'hil'

@@ -38,6 +38,7 @@ class Monitor(Node):
         self.step = 0
         self.done = False
         self.recorded = {}      # the recorder's topics: {topic: matched publishers}
+        self.tapped = None      # the recorder's topics taken without a subscription (`tap`)
         self.status = {}
         self.reports = {}
         self.endpoints = plan.expected_endpoints()
@@ -89,9 +90,13 @@ class Monitor(Node):
 
     def _on_ready(self, msg):
         try:
-            self.recorded = dict(json.loads(msg.data))
-        except (ValueError, TypeError):
-            pass
+            report = json.loads(msg.data)
+            recorded, tapped = dict(report['matched']), set(report['tapped'])
+        except (ValueError, TypeError, KeyError):
+            return
+        self.recorded, self.tapped = recorded, tapped
+        # the recorder (here or in another launcher) says which topics it takes from `tap`
+        self.endpoints = self.plan.expected_endpoints(tapped)
 
     def missing(self):
         """What the graph still lacks before the start ('' once everything is matched)."""

@@ -520,11 +520,15 @@ class GraphPlan:
             tree[spec.name] = {'ros__parameters': section}
         return tree
 
-    def expected_endpoints(self):
-        """{topic: (publishers, subscribers)} the launcher waits for (recorder included)."""
+    def expected_endpoints(self, tapped=None):
+        """{topic: (publishers, subscribers)} the launcher waits for (recorder included).
+
+        `tapped`: the topics the recorder reports it takes without a subscription; before its
+        report, those this launcher would hand over (none when the recorder runs elsewhere).
+        """
         out = {}
         if self.bag_dir:
-            handed_over = self.handed_to_recorder()
+            handed_over = self.handed_to_recorder() if tapped is None else set(tapped)
             for t in self.recorded_topics():
                 out[t] = (0, 0 if t in handed_over else 1)
         for spec in self.nodes:

@@ -151,7 +151,7 @@ class RecorderNode(TypedParameters, Node):
         self._lost = {}         # topic -> messages lost so far
         self._skipped = set()   # topics whose type is not installed (warned once)
         self._ready_pub = self.create_publisher(String, '~/ready', _READY_QOS)
-        self._matched = None    # {topic: matched publishers} last published on ~/ready
+        self._matched = None    # the report last published on ~/ready
         self._counts_pub = self.create_publisher(String, '~/counts', 10)
         self._own_topics = {self._ready_pub.topic_name, self._counts_pub.topic_name}
         # Raw subscriptions on a node that no executor spins: drained with their message info.
@@ -184,11 +184,15 @@ class RecorderNode(TypedParameters, Node):
         self._publish_ready()
 
     def _publish_ready(self):
+        # matched publishers per topic, and the topics taken from `tap` (no subscription: the
+        # start gate of any launcher must not wait for one)
         matched = {name: tap.publisher_count(name) if sub is None else sub.get_publisher_count()
                    for name, sub in sorted(self._recorded.items())}
-        if matched != self._matched:
-            self._matched = matched
-            self._ready_pub.publish(String(data=json.dumps(matched)))
+        report = {'matched': matched,
+                  'tapped': sorted(name for name, sub in self._recorded.items() if sub is None)}
+        if report != self._matched:
+            self._matched = report
+            self._ready_pub.publish(String(data=json.dumps(report)))
 
     def _on_flush_timer(self):
         if self.recording_failure is None:
