@@ -114,6 +114,39 @@ def test_a_failing_task_raises_its_error_and_leaves_no_worker():
     assert not _no_worker_left(before)
 
 
+def _sleep_then(i):
+    import time
+    time.sleep(30)
+    return i
+
+
+@pytest.mark.slow
+def test_a_cluster_without_workers_raises_instead_of_waiting(monkeypatch):
+    """Workers gone for good (killed, their nannies told not to restart them): one clear error
+    within the documented time, not a batch that waits for ever."""
+    monkeypatch.setattr(batch, 'NO_WORKER_TIMEOUT_S', 3.0)
+    before = set(descendants(os.getpid()))
+    with batch.Cluster(workers=1) as cluster:
+        futures_wait = time.monotonic()
+        client = cluster.client
+        pids = [p for p in descendants(os.getpid()) if p not in before]
+        batch._kill_workers(cluster._cluster)
+        assert all(_gone_within(pid, 10.0) for pid in pids)
+        with pytest.raises(UserError, match='no worker for 3 s with 2 task'):
+            cluster.run([batch.Task(_sleep_then, (i,)) for i in range(2)])
+        assert time.monotonic() - futures_wait < 3.0 + 10.0 + 2 * batch._WATCH_PERIOD_S
+        assert not client.scheduler_info()['workers']
+
+
+def _gone_within(pid, timeout_s):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if not alive(pid):
+            return True
+        time.sleep(0.05)
+    return False
+
+
 _SLOW_BATCH = textwrap.dedent('''
     import os, sys, time
     from thermal_mgmt import batch

@@ -34,21 +34,35 @@ def lap_file(tmp_path_factory):
     return write_test_lap(tmp_path_factory.mktemp('lap') / 'lap.csv', duration_s=20.0)
 
 
+def _env():
+    """The environment of a user's shell that can import the stand-in plant's module."""
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(
+        [os.path.dirname(stand_in_plant.__file__)] + [p for p in [env.get('PYTHONPATH')] if p])
+    return env
+
+
+def _cli(*args, timeout=300):
+    """`thermal-mgmt ARGS` in its own process, as a user runs it (a Dask cluster of its own)."""
+    proc = subprocess.run(cli_command(*args), capture_output=True, text=True, timeout=timeout,
+                          env=_env())
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return proc
+
+
 @pytest.fixture(scope='module')
 def mc_dir(lap_file, tmp_path_factory):
     out = tmp_path_factory.mktemp('mc') / 'mc'
-    assert main(['montecarlo', '--samples', '32', '--laps', '1', '--target', '407', '--lap',
-                 str(lap_file), '--out', str(out), '--json']) == 0
+    _cli('montecarlo', '--samples', 32, '--laps', 1, '--target', 407, '--lap', lap_file,
+         '--out', out, '--json')
     return out
 
 
 @pytest.fixture(scope='module')
 def study(mc_dir, tmp_path_factory):
     out = tmp_path_factory.mktemp('twostage') / 'out'
-    code = main(['twostage', '--from', str(mc_dir), '--top', '1', '--targets', '400:420:20',
-                 '--plant', STAND_IN, '--laps', '2', '--workers', '2', '--out', str(out),
-                 '--json'])
-    assert code == 0
+    _cli('twostage', '--from', mc_dir, '--top', 1, '--targets', '400:420:20', '--plant',
+         STAND_IN, '--laps', 2, '--workers', 2, '--out', out, '--json')
     with open(out / 'twostage.json', encoding='utf-8') as stream:
         return out, json.load(stream)
 
@@ -139,14 +153,8 @@ def test_twostage_bad_input_is_one_line(mc_dir, tmp_path, capsys, argv, message)
 @pytest.fixture(scope='module')
 def graph_bag(lap_file, tmp_path_factory):
     bag = tmp_path_factory.mktemp('bags') / 'stand_in'
-    env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join(
-        [os.path.dirname(stand_in_plant.__file__)] + [p for p in [env.get('PYTHONPATH')] if p])
-    proc = subprocess.run(cli_command('run', '--json', '--lockstep', '--controller', 'pid',
-                                      '--laps', 2, '--lap', lap_file, '--plant', STAND_IN,
-                                      '--bag', bag),
-                          capture_output=True, text=True, timeout=150, env=env)
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    proc = _cli('run', '--json', '--lockstep', '--controller', 'pid', '--laps', 2, '--lap',
+                lap_file, '--plant', STAND_IN, '--bag', bag, timeout=150)
     return bag, json.loads(proc.stdout)
 
 

@@ -16,6 +16,7 @@ import logging
 import os
 import signal
 import threading
+import time
 from dataclasses import dataclass, field
 
 from thermal_mgmt.errors import UserError
@@ -34,6 +35,10 @@ _WORKER_ENV = {'NUMBA_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1', 'MKL_NUM_THREAD
 _WORKER_CONFIG = {'distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_': None,
                   'distributed.worker.profile.enabled': False}
 CONNECT_TIMEOUT_S = 10.0
+# A batch whose cluster has had no worker for this long cannot finish: it says so instead of
+# waiting for ever (a worker that dies is restarted by its nanny within a second or two).
+NO_WORKER_TIMEOUT_S = 30.0
+_WATCH_PERIOD_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -172,19 +177,41 @@ def run_batch(tasks, workers=None, scheduler=None, progress=None, weights=None):
 
 
 def _gather(client, tasks, progress, weights):
-    from distributed import as_completed
+    from distributed import wait
     # pure=False: two equal tasks are two runs (a run may depend on more than its arguments).
     futures = [client.submit(_call, task, pure=False) for task in tasks]
     index = {future.key: i for i, future in enumerate(futures)}
     results = [None] * len(tasks)
+    pending = set(futures)
+    no_worker_since = None
     try:
-        for future in as_completed(futures):
-            i = index[future.key]
-            results[i] = future.result()  # re-raises the task's exception
-            future.release()
-            if progress is not None:
-                progress(weights[i])
+        while pending:
+            try:
+                done, pending = wait(pending, timeout=_WATCH_PERIOD_S,
+                                     return_when='FIRST_COMPLETED')
+            except TimeoutError:
+                no_worker_since = _check_workers(client, no_worker_since, len(pending))
+                continue
+            no_worker_since = None
+            for future in sorted(done, key=lambda f: index[f.key]):
+                i = index[future.key]
+                results[i] = future.result()  # re-raises the task's exception
+                future.release()
+                if progress is not None:
+                    progress(weights[i])
     except BaseException:
         client.cancel(futures)
         raise
     return results
+
+
+def _check_workers(client, since, pending):
+    """Since when the cluster has had no worker (None while it has one); raises at the limit."""
+    if client.scheduler_info().get('workers'):
+        return None
+    now = time.monotonic()
+    since = now if since is None else since
+    if now - since > NO_WORKER_TIMEOUT_S:
+        raise UserError(f'the Dask cluster has had no worker for {NO_WORKER_TIMEOUT_S:g} s with '
+                        f'{pending} task(s) left (its worker processes died or were killed)')
+    return since
