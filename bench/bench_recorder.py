@@ -41,7 +41,7 @@ def _wait_ready(node, executor, topics, timeout=20):
     seen = set()
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     sub = node.create_subscription(String, '/recorder/ready',
-                                   lambda m: seen.update(json.loads(m.data)), latched)
+                                   lambda m: seen.update(json.loads(m.data)['matched']), latched)
     end = time.monotonic() + timeout
     while not set(topics) <= seen and time.monotonic() < end:
         executor.spin_once(timeout_sec=0.05)

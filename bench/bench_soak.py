@@ -40,9 +40,9 @@ from thermal_mgmt.model.lap import load_lap  # noqa: E402
 from thermal_mgmt.paths import default_lap_path  # noqa: E402
 
 SAMPLE_S = 5.0
-SMOKE_S = 20.0
-SMOKE_WINDOW_S = 5.0
-SMOKE_SAMPLE_S = 1.0
+SMOKE_S = 6.0
+SMOKE_WINDOW_S = 2.0
+SMOKE_SAMPLE_S = 0.5
 WARMUP_SHARE = 0.1    # RSS slope over the samples after this share of the run
 PREDICT_SHARE = 0.1   # the bag's bytes per second from this first share of the run
 MIB = 1024 * 1024

@@ -302,7 +302,9 @@ class GraphPlan:
         self.initial_active, self.schedule = parse_switches(opts.switches, opts.controller, dt,
                                                             self.steps)
         self.candidates = self._candidates()
-        self.ratio = float(cands.calibrated_ratio(self.config, self.lap, self.laps))
+        # calibrated over the laps that run (a bench's --max-steps cut of a long run: a few)
+        self.ratio = float(cands.calibrated_ratio(
+            self.config, self.lap, min(self.laps, -(-self.steps // self.steps_per_lap))))
         self.plant = self._plant_facts()
         self.bag_dir = str(opts.bag_dir or _default_bag_dir()) if opts.record else None
         self.nodes = self._nodes()
