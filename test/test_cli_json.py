@@ -91,9 +91,14 @@ def test_every_json_command_has_a_case(laps, tmp_path):
 
 
 @pytest.mark.slow
-def test_offline_commands_print_one_json_document(laps, tmp_path):
-    for name, args in _offline_cases(laps, tmp_path).items():
-        document = json_stdout(*args)
+def test_offline_commands_print_one_json_document(laps, tmp_path, spawned):
+    # every command at once, each in its own process (a graph run among them: the scenario)
+    procs = {name: spawned.start(cli_command(*args, '--json'), env=_env(), text=True)
+             for name, args in _offline_cases(laps, tmp_path).items()}
+    for name, proc in procs.items():
+        out, err = proc.communicate(timeout=600)
+        assert proc.returncode == 0, (name, err[-2000:])
+        document = json.loads(out)
         assert isinstance(document, dict) and document, name
     assert (tmp_path / 'sim.png').stat().st_size > 0 and (tmp_path / 'mc').is_dir()
 
@@ -122,20 +127,30 @@ def test_detailed_plant_and_twostage_print_one_json_document(laps, tmp_path):
 def test_graph_commands_print_one_json_document(laps, tmp_path, spawned):
     """run (real time) with the clients of a running graph, then replay of its bag."""
     bag, png = tmp_path / 'run', tmp_path / 'run.png'
-    # a lap long enough for every client below, each a new DDS participant
-    lap = write_test_lap(tmp_path / 'lap90.csv', duration_s=90.0)
+    # a lap long enough for every client below (each a new DDS participant; they run at once)
+    lap = write_test_lap(tmp_path / 'lap45.csv', duration_s=45.0)
     proc = spawned.start(cli_command('run', '--json', '--controller', 'mechanical', '--laps', 1,
                                      '--lap', lap, '--bag', bag, '--plot', png,
                                      '--candidates', 'mechanical,pid'), text=True)
     wait_for_line(proc.stderr, 'graph up', 60)
     status = json_stdout('status', timeout=60)
     assert status['active'] == 'mechanical', status
-    switch = json_stdout('switch', 'pid', '--timeout', 5, timeout=60)
-    assert switch['effective']['to'] == 'pid', switch
-    assert json_stdout('topic', 'list', '-t', timeout=60)
-    assert json_stdout('topic', 'hz', topics.HEAD_TEMPERATURE, '--duration', 2, timeout=60)
-    assert json_stdout('param', 'list', '/pid_controller', timeout=60)
-    assert json_stdout('param', 'get', '/pid_controller', 'control.pid.kp_kg_k_s', timeout=60) < 0
+    clients = {name: spawned.start(cli_command(*args, '--json'), env=_env(), text=True)
+               for name, args in {
+                   'switch': ('switch', 'pid', '--timeout', 5),
+                   'topic list': ('topic', 'list', '-t'),
+                   'topic hz': ('topic', 'hz', topics.HEAD_TEMPERATURE, '--duration', 2),
+                   'param list': ('param', 'list', '/pid_controller'),
+                   'param get': ('param', 'get', '/pid_controller', 'control.pid.kp_kg_k_s'),
+               }.items()}
+    documents = {}
+    for name, client in clients.items():
+        client_out, client_err = client.communicate(timeout=60)
+        assert client.returncode == 0, (name, client_err[-2000:])
+        documents[name] = json.loads(client_out)
+    assert documents['switch']['effective']['to'] == 'pid', documents['switch']
+    assert documents['topic list'] and documents['topic hz'] and documents['param list']
+    assert documents['param get'] < 0
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err[-2000:]
     run = json.loads(out)
