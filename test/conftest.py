@@ -1,8 +1,9 @@
 """Shared test fixtures: an isolated ROS 2 domain per test session, localhost-only discovery.
 
 The domain id is set before anything imports rclpy (pytest_configure), by `test_domain_id`:
-THERMAL_MGMT_TEST_DOMAIN or the session's pid, within 0..101 (the safe range on Linux), so
-concurrent sessions on one machine do not see each other. Graph tests get helpers to run the
+THERMAL_MGMT_TEST_DOMAIN or the session's pid (under `pytest -n N`, each worker its own id),
+within 0..101 (the safe range on Linux), so concurrent sessions on one machine do not see each
+other. Graph tests get helpers to run the
 CLI and to make sure no process survives. Spawned processes get SIGINT's default disposition,
 as at a terminal, even when the session runs as a background job.
 """
@@ -20,15 +21,24 @@ REPO = Path(__file__).resolve().parents[1]
 
 DOMAIN_ENV = 'THERMAL_MGMT_TEST_DOMAIN'
 MAX_DOMAIN_ID = 101    # Linux: higher ids put DDS ports into the ephemeral range
+WORKER_DOMAINS = 4     # domain ids per pytest-xdist worker (HIL job slots use base + i)
 
 
 def test_domain_id():
     """The session's ROS domain id: THERMAL_MGMT_TEST_DOMAIN, else 1..101 from the pid."""
     chosen = os.environ.get(DOMAIN_ENV)
+    worker = os.environ.get('PYTEST_XDIST_WORKER', '')   # gw0, gw1, ... under pytest -n N
     if chosen is None:
+        if worker.startswith('gw'):
+            # from the controller's pid, WORKER_DOMAINS apart: a test's `test --jobs 2` uses
+            # its id and the next (slot i: base + i), never another worker's
+            return 1 + (os.getppid() + WORKER_DOMAINS * int(worker[2:])) % (
+                MAX_DOMAIN_ID - WORKER_DOMAINS)
         return 1 + os.getpid() % MAX_DOMAIN_ID
     if not chosen.isdigit() or int(chosen) > MAX_DOMAIN_ID:
         raise pytest.UsageError(f'{DOMAIN_ENV}={chosen}: must be an integer in 0..{MAX_DOMAIN_ID}')
+    if worker.startswith('gw'):
+        return (int(chosen) + WORKER_DOMAINS * int(worker[2:])) % (MAX_DOMAIN_ID + 1)
     return int(chosen)
 
 

@@ -65,7 +65,7 @@ class Graph:
         """Wait until the recorder's ~/ready lists every topic in `topics`."""
         seen = set()
         sub = self.node.create_subscription(
-            String, f'{recorder}/ready', lambda m: seen.update(json.loads(m.data)),
+            String, f'{recorder}/ready', lambda m: seen.update(json.loads(m.data)['matched']),
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         try:
             return self.spin_until(lambda: set(topics) <= seen, timeout)

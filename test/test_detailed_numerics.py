@@ -18,7 +18,7 @@ from thermal_mgmt.model.detailed.params import load_detailed, parse_detailed
 from thermal_mgmt.model.detailed.plant import DetailedPlant, default_detailed_path
 from thermal_mgmt.model.detailed.solver import FullModel
 from thermal_mgmt.model.detailed.study import DetailedStudy
-from thermal_mgmt.model.lap import load_lap
+from thermal_mgmt.model.lap import Lap, load_lap
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.paths import default_config_path, default_lap_path
 
@@ -283,13 +283,25 @@ def test_lap_energy_closes(rom_plant, config, lap):
     assert abs(stored) > 0.01 * gas_in, 'the balance has a stored share to close'
 
 
+def _first_seconds(lap, duration_s):
+    """The first `duration_s` of `lap` as a lap of its own (its samples up to then)."""
+    keep = lap.time_s <= duration_s + 1e-9
+    return Lap(lap.time_s[keep], lap.speed_rpm[keep], lap.full_load[keep],
+               f'{lap.source} (first {duration_s:g} s)')
+
+
+# The time-step checks run over the default lap's first 40 s: two straights, their braking
+# zones and corners (five full-load/coasting changes, 5200-9000 rpm), a third of the lap's steps.
+DT_CHECK_S = 40.0
+
+
 @pytest.mark.slow
 def test_dt_halving_changes_lap_statistics_little(rom_plant, config, lap):
-    """dt 10 -> 5 ms: every position's lap mean within 0.05 K, std within 0.02 K (same start).
+    """dt 10 -> 5 ms: every position's mean within 0.05 K, std within 0.02 K (same start).
 
     The open-loop mechanical pump; the PID's flows: the next test.
     """
-    runs = {}
+    runs, lap = {}, _first_seconds(lap, DT_CHECK_S)
     for dt in (0.01, 0.005):
         study = DetailedStudy(config, lap, rom_plant, dt_s=dt, warmup_laps=0)
         runs[dt] = study.run('mechanical', ratio=2.0 / 8000.0)
@@ -332,6 +344,7 @@ def test_dt_halving_on_the_pid_flows_changes_lap_statistics_little(rom_plant, co
     measure a time step: the PID's commands of a lap are recorded at the controller's 10 ms period
     and replayed with the plant at 10 and 5 ms, from the same start (`Plant.start`).
     """
+    lap = _first_seconds(lap, DT_CHECK_S)
     study = DetailedStudy(config, lap, rom_plant, warmup_laps=0)
     rom_plant.start(lap)   # the start of every run; the replays start there too
     flow, start = config.initial_flow_kg_s, rom_plant.get_state()

@@ -28,8 +28,9 @@ def switched_run(tmp_path_factory):
 
     from conftest import Spawned, TopicCounter
     tmp = tmp_path_factory.mktemp('switch')
-    # 90 s: room for the CLI calls below, each a new DDS participant (up to 15 s under load)
-    lap = write_test_lap(tmp / 'steady.csv', duration_s=90.0, constant=True)
+    # 60 s: room for the CLI calls below, each a new DDS participant (up to 15 s under load;
+    # the two switch requests at once, then the status)
+    lap = write_test_lap(tmp / 'steady.csv', duration_s=60.0, constant=True)
     bag = tmp / 'bag'
     spawned, answers = Spawned(), TopicCounter('test_switch_answers')
     answers.watch(topics.PUMP_FLOW_STAMP, Header)
@@ -40,11 +41,12 @@ def switched_run(tmp_path_factory):
         wait_for_line(proc.stderr, 'graph up', 60)
         # steady state under the mechanical law: 6 s of pump answers
         answers.wait(topics.PUMP_FLOW_STAMP, STEADY_STEPS, timeout_s=30)
+        requests = {name: spawned.start(cli_command('switch', name, '--json', '--timeout', '2'),
+                                        text=True) for name in ('ff_pid', 'nonsense')}
         replies = {}
-        for name in ('ff_pid', 'nonsense'):
-            r = subprocess.run(cli_command('switch', name, '--json', '--timeout', '2'),
-                               capture_output=True, text=True, timeout=30)
-            replies[name] = r
+        for name, request in requests.items():
+            out, err = request.communicate(timeout=30)
+            replies[name] = subprocess.CompletedProcess(request.args, request.returncode, out, err)
         # while ff_pid is active (and the graph surely up: the lap has time left)
         status = subprocess.run(cli_command('status', '--json'), capture_output=True, text=True,
                                 timeout=30)
@@ -151,7 +153,6 @@ def test_bag_records_switch_events_and_parameters(switched_run):
     assert params['/**']['ros__parameters']['engine']['wall_thickness_m'] == 0.015
 
 
-@pytest.mark.xfail(strict=False, reason='failed in the last run after the merge; not traced')
 def test_switch_is_bumpless_and_gapless(switched_run):
     assert switched_run['proc'].returncode == 0, switched_run['err'][-2000:]
     series = analysis.read_run(switched_run['bag'])

@@ -45,7 +45,6 @@ def _copy(tmp_path, name, new_name, **changes):
     return path
 
 
-@pytest.mark.xfail(strict=False, reason='failed in the last run after the merge; not traced')
 @pytest.mark.slow
 @pytest.mark.ros
 def test_shipped_scenarios_verdicts_junit_and_report(spawned, tmp_path):
@@ -132,7 +131,6 @@ def _browser_check(report, tmp_path):
     assert green > 200 and red > 200, (green, red)   # PASS and FAIL cells were drawn
 
 
-@pytest.mark.xfail(strict=False, reason='failed in the last run after the merge; not traced')
 @pytest.mark.slow
 @pytest.mark.ros
 def test_reproducible_in_parallel_jobs_and_full_disk_keeps_the_bags(spawned, tmp_path):
@@ -183,7 +181,6 @@ def _cmdline(pid):
         return b''
 
 
-@pytest.mark.xfail(strict=False, reason='failed in the last run after the merge; not traced')
 @pytest.mark.slow
 @pytest.mark.ros
 def test_hung_and_killed_runs_fail_and_leave_no_process(spawned, tmp_path):

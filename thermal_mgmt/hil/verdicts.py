@@ -39,7 +39,7 @@ class Verdict:
         if self.measured is None:
             return f'not measured: {self.detail}'
         return (f'measured {self.measured_text()} {self.unit}, limit {SYMBOL[self.sense]} '
-                f'{self.limit:g} {self.unit}')
+                f'{self.limit:g} {self.unit}' + (f' ({self.detail})' if self.detail else ''))
 
     def to_dict(self):
         """JSON-ready (inf and NaN as strings)."""
