@@ -212,3 +212,31 @@ def test_docs_page_names_every_key_kind_and_field_of_the_schema():
     names |= {f'sensor.{p}' for p in SENSOR_PARAMETERS}
     missing = sorted(n for n in names if f'`{n}`' not in text)
     assert not missing, missing
+
+
+def test_schema_external_controller_and_its_plan(tmp_path):
+    """`controller: {external: NAME}`: the fallback's built-in beside it; the plan makes NAME
+    active from the start and waits for its publisher as for hardware."""
+    from thermal_mgmt.graph.plan import GraphPlan, RunOptions
+    from thermal_mgmt.graph.scenario import run_options
+    s = parse_scenario(dict(BASE, controller={'external': 'rig'}, time_mode='realtime'),
+                       'x.yaml')
+    assert s.external == 'rig' and s.controller == 'mechanical' and not s.lockstep
+    assert parse_scenario(BASE, 'x.yaml').external == ''
+    opts = run_options(s, tmp_path / 'bag', 7, tmp_path)
+    assert opts.external == 'rig' and opts.processes == 'single' and opts.rate == 1.0
+    plan = GraphPlan(opts)
+    topic = '/controller/rig/flow_command'
+    manager = plan.tree['controller_manager']['ros__parameters']
+    assert manager['active'] == 'rig' and manager['candidates'] == ['mechanical', 'rig']
+    # one publisher (the external node), manager and recorder subscribe; the launcher starts
+    # every node but it, and writes no parameters for it
+    assert plan.expected_endpoints()[topic] == (1, 2) and topic in plan.recorded_topics()
+    assert 'external:rig' in plan.split.hardware and 'external:rig' not in plan.split.local
+    assert 'external:rig' not in plan.tree and plan.info['controller'] == 'rig'
+    for kwargs, needle in (({'lockstep': True, 'rate': None}, 'real time only'),
+                           ({'rate': 10.0}, 'real time only'),
+                           ({'external': 'ff_pid'}, 'not a built-in'),
+                           ({'external': 'a/b'}, 'letters, digits and _')):
+        with pytest.raises(UserError, match=needle):
+            GraphPlan(RunOptions(**dict({'external': 'rig', 'record': False}, **kwargs)))

@@ -113,6 +113,8 @@ class RunOptions:
     without: list = None         # nodes that hardware replaces (graph/split.py)
     only: list = None            # start only these; another launcher starts the rest
     plant: str = 'lumped'        # engine_plant's plant: lumped, detailed, package.module:factory
+    external: str = None         # an external controller active from the start (real time):
+    #                              the name it publishes under, /controller/<name>/flow_command
 
 
 @dataclass
@@ -197,6 +199,26 @@ def parse_switches(items, initial, dt_s, steps):
 def schedule_parameter(schedule):
     """The manager's `switch_schedule` parameter: 'STEP:NAME,STEP:NAME' ('' for none)."""
     return ','.join(f'{k}:{name}' for k, name in schedule)
+
+
+def external_node(name):
+    """The plan's name for the external controller `name` (a node the launcher does not start)."""
+    return f'external:{name}'
+
+
+def check_external(name, lockstep, rate=1.0):
+    """An external controller's name, validated (None for none)."""
+    if not name:
+        return None
+    if lockstep or rate not in (None, 1.0):
+        raise UserError(f'external controller {name}: runs in real time only (--rate 1): '
+                        'lock-step cannot drive a node outside the launcher step by step, and '
+                        'sim time runs faster than a foreign node answers')
+    if name in cands.CANDIDATES or '/' in name or not name.replace('_', '').isalnum():
+        raise UserError(f'external controller "{name}": must be a name of letters, digits and _ '
+                        f'(its topic /controller/<name>/flow_command), not a built-in '
+                        f'({", ".join(cands.CANDIDATES)})')
+    return name
 
 
 def read_layout(path, nodes):
@@ -302,13 +324,18 @@ class GraphPlan:
         self.initial_active, self.schedule = parse_switches(opts.switches, opts.controller, dt,
                                                             self.steps)
         self.candidates = self._candidates()
+        self.external = check_external(opts.external, opts.lockstep, opts.rate)
+        if self.external:
+            self.initial_active = self.external
         # calibrated over the laps that run (a bench's --max-steps cut of a long run: a few)
         self.ratio = float(cands.calibrated_ratio(
             self.config, self.lap, min(self.laps, -(-self.steps // self.steps_per_lap))))
         self.plant = self._plant_facts()
         self.bag_dir = str(opts.bag_dir or _default_bag_dir()) if opts.record else None
         self.nodes = self._nodes()
-        self.split = GraphSplit([spec.name for spec in self.nodes], opts.without, opts.only,
+        without = list(opts.without or ()) + (
+            [external_node(self.external)] if self.external else [])
+        self.split = GraphSplit([spec.name for spec in self.nodes], without, opts.only,
                                 opts.lockstep, opts.rate)
         for spec in self.nodes:
             # hardware in a node's place is expected on the node's interface, not on the stamps
@@ -361,8 +388,9 @@ class GraphPlan:
 
     def _nodes(self):
         mode = {'lockstep': self.opts.lockstep}
-        cand_topics = [topics.candidate_command_topic(c) for c in self.candidates]
-        manager = dict(mode, candidates=list(self.candidates), active=self.initial_active)
+        manager_cands = list(self.candidates) + ([self.external] if self.external else [])
+        cand_topics = [topics.candidate_command_topic(c) for c in manager_cands]
+        manager = dict(mode, candidates=manager_cands, active=self.initial_active)
         # lock-step: every PID candidate knows who is active at each step (deterministic handover)
         schedule = {'active': self.initial_active,
                     'switch_schedule': schedule_parameter(self.schedule)} \
@@ -428,6 +456,11 @@ class GraphPlan:
                 subs = (topics.HEAD_TEMPERATURE, topics.ENGINE_FULL_LOAD) + (
                     (topics.NOMINAL_FLOW,) if cand == 'ff_pid' else ())
             nodes.append(NodeSpec(name, module, cls, p, pubs=pubs, subs=subs))
+        if self.external:
+            # not ours (no module): as hardware in a node's place, the start waits for its
+            # publisher, the recorder's match of it included
+            nodes.append(NodeSpec(external_node(self.external), '', '',
+                                  pubs=(topics.candidate_command_topic(self.external),)))
         if self.bag_dir:
             nodes.append(NodeSpec(RECORDER_NODE, 'recorder', 'RecorderNode',
                                   {'bag_dir': self.bag_dir, 'compression': self.opts.compression,
@@ -479,7 +512,8 @@ class GraphPlan:
     def _info(self):
         o = self.opts
         hyd = self.config.hydraulics
-        return {'controller': o.controller, 'target_k': self.target_k,
+        return {'controller': self.external or o.controller, 'target_k': self.target_k,
+                'external_controller': self.external,
                 'anti_windup': self.anti_windup,
                 'target_coasting_k': self.target_coasting_k, 'laps': self.laps,
                 'steps_per_lap': self.steps_per_lap, 'steps': self.steps,
@@ -509,6 +543,8 @@ class GraphPlan:
         everyone['use_sim_time'] = self.sim_time and not self.opts.lockstep
         tree = {mparams.WILDCARD: {'ros__parameters': everyone}}
         for spec in self.nodes:
+            if not spec.module:     # an external controller: its parameters are its own
+                continue
             section = copy.deepcopy(self._section(spec.name))
             for key, value in spec.params.items():
                 _set(section, key, value)

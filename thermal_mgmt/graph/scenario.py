@@ -11,8 +11,10 @@ evaluates the expectations from the bag.
 Where the faults go (node parameter `hil_faults`, see nodes/fault_host.py): sensor faults and
 the sensor model into engine_plant, pump faults into pump_actuator, controller faults into the
 node of the controller under test, topic faults into every node (each wraps its own publishers
-of the topic). A scenario that kills its controller runs it in a process of its own (the rest
-in the launcher's process in lock-step), so that only the controller dies.
+of the topic). An external controller under test (real time) is a node of its own: the run waits
+for its publisher and makes it the active candidate from the start (`RunOptions.external`).
+Every node runs in the launcher's process, in both time modes, except a controller that a fault
+kills: it runs in a process of its own, so that only the controller dies.
 """
 import json
 import math
@@ -26,6 +28,7 @@ from thermal_mgmt.errors import UserError
 from thermal_mgmt.graph import candidates as cands
 from thermal_mgmt.graph.plan import (
     LAUNCHER_NODE,
+    SINGLE,
     RunOptions,
     default_graph_config,
     known_nodes,
@@ -60,13 +63,14 @@ def _graph_config(scenario, path):
 
 
 def _layout(scenario, path):
-    """Lock-step: a layout with the controller under test alone, if a fault kills it.
+    """The controller under test alone in a process if a fault kills it, the rest together.
 
-    None otherwise (the default layout: every node in the launcher in lock-step, one process
-    per node in real time).
+    Without a kill: lock-step None (the default, every node in the launcher), real time
+    `single` too: one process starts in a few seconds where seven take tens on a loaded
+    machine, and 100 Hz leaves one process idle most of each period.
     """
-    if not (scenario.lockstep and any(f.kind == 'controller_kill' for f in scenario.faults)):
-        return None
+    if not any(f.kind == 'controller_kill' for f in scenario.faults):
+        return None if scenario.lockstep else SINGLE
     victim = controller_node(scenario)
     with open(path, 'w', encoding='utf-8') as f:
         yaml.safe_dump([[n for n in known_nodes() if n != victim], [victim]], f)
@@ -79,9 +83,11 @@ def run_options(scenario, bag_dir, domain_id, workdir, progress=None):
     layout = _layout(scenario, workdir / 'layout.yaml')
     # Lock-step in one process needs no discovery: with it off, no other graph on this machine
     # (another session on the same domain) can reach the run, nor the run it.
-    alone = scenario.lockstep and layout is None
+    alone = scenario.lockstep and layout is None   # (an external controller: real time)
     return RunOptions(
-        controller=scenario.controller, target_k=scenario.target_k,
+        controller=scenario.controller, external=scenario.external or None,
+        # the controller under test and (added by the plan) the fallback: no idle candidates
+        candidates=[scenario.controller], target_k=scenario.target_k,
         target_coasting_k=scenario.target_coasting_k, lap_file=scenario.lap,
         replay_bag=scenario.lap_bag, laps=scenario.laps, lockstep=scenario.lockstep,
         rate=None if scenario.lockstep else 1.0, switches=scenario.switches or None,
@@ -121,6 +127,12 @@ def check_run(scenario):
     from thermal_mgmt.model import lap as lapmod
     from thermal_mgmt.model.params import load_config
     where = scenario.path
+    if scenario.external:
+        from thermal_mgmt.graph.plan import check_external
+        try:
+            check_external(scenario.external, scenario.lockstep)
+        except UserError as exc:
+            raise UserError(f'{where}: controller: {exc}') from None
     if scenario.controller not in cands.CANDIDATES:
         raise UserError(f'{where}: controller "{scenario.controller}" (allowed: '
                         f'{", ".join(cands.CANDIDATES)})')

@@ -28,7 +28,8 @@ TOP_LEVEL = {
     'lap_bag': ('str', None, 'a run bag whose lap drives the plant instead of `lap`'),
     'laps': ('int', 1, 'laps to run'),
     'plant': ('str', 'lumped', 'engine plant: lumped or detailed'),
-    'controller': ('str', None, 'the built-in controller under test (required)'),
+    'controller': ('str|dict', None, 'the controller under test (required): a built-in name, '
+                                     'or {external: NAME} (real time)'),
     'time_mode': ('str', 'lockstep', 'lockstep (default, reproducible) or realtime'),
     'target_k': ('number', None, 'target temperature, K (default: config)'),
     'target_coasting_k': ('number', None, 'coasting target, K (default: = target_k)'),
@@ -85,6 +86,8 @@ EXPECTATION_KINDS = {
     'no_message_lost': ('max_messages', 'messages', 'max', {}),
     'boiling_margin': ('min_k', 'K', 'min', {}),
 }
+# the built-in that runs beside an external controller under test (the manager's fallback)
+EXTERNAL_BESIDE = 'mechanical'
 # limits with a default (the others are required)
 LIMIT_DEFAULTS = {'no_message_lost': 0}
 
@@ -144,6 +147,7 @@ class Scenario:
     timeout_s: float
     faults: list = field(default_factory=list)
     expectations: list = field(default_factory=list)
+    external: str = ''                  # an external controller under test ('' : the built-in)
 
     def faults_of(self, host):
         """The faults a host (sensor, pump, controller, topic) injects."""
@@ -159,6 +163,10 @@ def _check(value, kind, where):
     if kind == 'int':
         if isinstance(value, bool) or not isinstance(value, int):
             raise UserError(f'{where}: {value!r} is not an integer')
+        return value
+    if kind == 'str|dict':
+        if not isinstance(value, (str, dict)):
+            raise UserError(f'{where}: {value!r} is not a name or a mapping')
         return value
     types = {'str': str, 'list': list, 'dict': dict}
     if not isinstance(value, types[kind]):
@@ -278,6 +286,15 @@ def parse_scenario(data, path='<scenario>'):
                 raise UserError(f'{where}: {key} {top[key]}: no such file or directory')
             top[key] = str(p)
     lockstep = top['time_mode'] == 'lockstep'
+    controller, external = top['controller'], ''
+    if isinstance(controller, dict):
+        # an external node under test; the fallback's built-in runs beside it
+        external = _fields(controller, {'external': ('str', None)}, f'{where}: controller')[
+            'external']
+        if lockstep:
+            raise UserError(f'{where}: controller external {external}: needs time_mode realtime '
+                            '(lock-step cannot drive a node outside the launcher step by step)')
+        controller = EXTERNAL_BESIDE
     switches = []
     for i, item in enumerate(top['switches']):
         w = f'{where}: switches[{i}]'
@@ -297,6 +314,12 @@ def parse_scenario(data, path='<scenario>'):
             if f.kind == 'sensor_dropout' or f.kind == 'topic_lost':
                 raise UserError(f'{where}: faults[{f.index}] ({f.kind}): lock-step only (in '
                                 'real time the lap player is paced by the messages it drops)')
+    if external:
+        for f in faults:
+            if f.host == 'controller':
+                raise UserError(f'{where}: faults[{f.index}] ({f.kind}): acts inside a built-in '
+                                f'controller\'s node, not in the external {external} (stop or '
+                                'silence the external node yourself)')
     expectations = [_parse_expectation(i, e, where, faults)
                     for i, e in enumerate(_check(top['expectations'], 'list',
                                                  f'{where}: expectations'))]
@@ -305,11 +328,11 @@ def parse_scenario(data, path='<scenario>'):
     return Scenario(path=str(path), name=top['name'] or Path(path).stem,
                     description=top['description'], expected_verdict=top['expected_verdict'],
                     reason=top['reason'], lap=top['lap'], lap_bag=top['lap_bag'],
-                    laps=top['laps'], plant=top['plant'], controller=top['controller'],
+                    laps=top['laps'], plant=top['plant'], controller=controller,
                     lockstep=lockstep, target_k=top['target_k'],
                     target_coasting_k=top['target_coasting_k'], switches=switches,
                     sensor=sensor, seed=top['seed'], timeout_s=top['timeout_s'],
-                    faults=faults, expectations=expectations)
+                    faults=faults, expectations=expectations, external=external)
 
 
 def load_scenario(path):
