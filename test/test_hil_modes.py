@@ -13,7 +13,9 @@ import yaml
 from conftest import REPO, cli_command, write_test_lap
 
 # An external controller under test, not ours: a proportional law on the reading it sees,
-# published as a candidate of the graph's discovery convention. It prints what it sent.
+# published as a candidate of the graph's discovery convention, silent after SILENT_AFTER
+# answers (a controller that hangs). It prints what it sent.
+SILENT_AFTER = 300
 RIG_CONTROLLER = '''
 import json, signal, rclpy
 from rclpy.signals import SignalHandlerOptions
@@ -27,13 +29,15 @@ pub = node.create_publisher(Float64, topics.candidate_command_topic('rig'), DATA
 sent, stop = [], []
 signal.signal(signal.SIGINT, lambda *_: stop.append(True))
 def law(msg):
+    if len(sent) >= %d:
+        return
     sent.append(min(max(1.0 + 0.1 * (msg.temperature + 273.15 - 400.0), 0.3), 3.0))
     pub.publish(Float64(data=sent[-1]))
 node.create_subscription(Temperature, topics.HEAD_TEMPERATURE, law, DATA_QOS)
 while not stop:
     rclpy.spin_once(node, timeout_sec=0.1)
 print(json.dumps({'sent': sent}))
-'''
+''' % SILENT_AFTER
 
 
 def _rig_law(temperature_k):
@@ -71,8 +75,9 @@ def _test(spawned, *args, timeout=180):
 @pytest.mark.slow
 @pytest.mark.ros
 def test_external_controller_under_test_in_real_time(spawned, tmp_path, ros_domain):
-    """The run waits for the external node, forwards its commands from the first step, and the
-    expectations hold on what it did: the bag's pump commands are its law of the readings."""
+    """The run waits for the external node and forwards its commands from the first step (the
+    bag's pump commands are its law of the recorded readings); when it goes silent the
+    watchdog hands the pump to the fallback running beside it."""
     scenario = _scenario(tmp_path, 'external', controller={'external': 'rig'},
                          time_mode='realtime',
                          expectations=[{'kind': 'max_temperature', 'max_k': 420},
@@ -83,17 +88,25 @@ def test_external_controller_under_test_in_real_time(spawned, tmp_path, ros_doma
     rig.send_signal(signal.SIGINT)
     sent = json.loads(rig.communicate(timeout=30)[0])['sent']
     assert proc.returncode == 0, err
+    assert 'waiting for the external controller rig on /controller/rig/flow_command' in err
     result = json.loads(out)['scenarios'][0]
     assert result['verdict'] == 'PASS' and not result['run_problem']
     bag = tmp_path / 'bags' / 'external'
     reading = _kelvin(bag, '/engine/cylinder_head_temperature')
     commands = np.array([m.data for _, m in _messages(bag, '/pump/flow_command')])
-    assert reading.size == 500 and commands.size == 500
-    # every step's forwarded command is the rig's answer to that step's reading, in order
-    np.testing.assert_allclose(commands, _rig_law(reading), rtol=0, atol=1e-12)
-    assert list(commands) == sent[:500]
+    n = SILENT_AFTER
+    assert reading.size == 500 and len(sent) == n
+    # the first n steps' commands are the rig's answers to those steps' readings, in order
+    assert list(commands[:n]) == sent
+    np.testing.assert_allclose(commands[:n], _rig_law(reading[:n]), rtol=0, atol=1e-12)
+    # then a few periods of silence (the watchdog's 3) and the mechanical fallback to the end
+    mechanical = {m.data for _, m in _messages(bag, '/controller/mechanical/flow_command')}
+    assert 500 - 10 <= commands.size < 500 and set(commands[n:]) <= mechanical
     active = [m.data for _, m in _messages(bag, '/controller_manager/active_controller')]
-    assert active == ['rig']         # active from the start, no switch, no watchdog trip
+    assert active == ['rig', 'mechanical']     # active from the start, until the watchdog
+    switch = [json.loads(m.data) for _, m in _messages(bag, '/controller_manager/switch_events')]
+    assert [(e['previous'], e['active']) for e in switch] == [('rig', 'mechanical')]
+    assert switch[0]['reason'].startswith('watchdog')
     info = json.loads(_messages(bag, '/graph/start')[0][1].data)
     assert info['controller'] == 'rig' and info['external_controller'] == 'rig'
     measured = result['expectations'][0]['measured']

@@ -16,6 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from thermal_mgmt import topics
 from thermal_mgmt.errors import UserError
 
 # after SIGTERM of a hung run: the launcher's clean stop (bag closed) gets this long, then SIGKILL
@@ -194,7 +195,9 @@ def _run_all(scenarios, durations, out_dir, jobs, base_domain):
                 job = _Job(s, out_dir / s.name, base_domain + slot, timeout)
                 job.slot = slot
                 running.append(job)
-                _say(f'{s.name}: running (domain {job.domain_id}, bag {job.bag})')
+                _say(f'{s.name}: running (domain {job.domain_id}, bag {job.bag})' + (
+                    f'; waiting for the external controller {s.external} on '
+                    f'{topics.candidate_command_topic(s.external)}' if s.external else ''))
             for job in [j for j in running if j.poll()]:
                 running.remove(job)
                 free.append(job.slot)
