@@ -223,6 +223,11 @@ def test_schema_external_controller_and_its_plan(tmp_path):
                        'x.yaml')
     assert s.external == 'rig' and s.controller == 'mechanical' and not s.lockstep
     assert parse_scenario(BASE, 'x.yaml').external == ''
+    by_topic = dict(BASE, controller={'external': '/controller/rig/flow_command'},
+                    time_mode='realtime')
+    assert parse_scenario(by_topic, 'x.yaml').external == 'rig'
+    with pytest.raises(UserError, match='give the name or the topic /controller/NAME/flow_co'):
+        parse_scenario(dict(by_topic, controller={'external': '/rig/command'}), 'x.yaml')
     opts = run_options(s, tmp_path / 'bag', 7, tmp_path)
     assert opts.external == 'rig' and opts.processes == 'single' and opts.rate == 1.0
     plan = GraphPlan(opts)

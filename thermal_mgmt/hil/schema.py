@@ -256,6 +256,18 @@ def _parse_expectation(i, data, where, faults):
     return Expectation(i, kind, name, limit, unit, sense, params)
 
 
+def _external_name(value, where):
+    """NAME of `external: NAME` or of `external: /controller/NAME/flow_command`."""
+    from thermal_mgmt import topics
+    if not value.startswith('/'):
+        return value
+    parts = value.split('/')
+    if len(parts) == 4 and parts[2] and topics.candidate_command_topic(parts[2]) == value:
+        return parts[2]
+    raise UserError(f'{where}: controller external {value}: give the name or the topic '
+                    f'{topics.candidate_command_topic("NAME")} it publishes on')
+
+
 def parse_scenario(data, path='<scenario>'):
     """A Scenario from the file's mapping (UserError naming the file and key otherwise)."""
     where = str(path)
@@ -289,8 +301,8 @@ def parse_scenario(data, path='<scenario>'):
     controller, external = top['controller'], ''
     if isinstance(controller, dict):
         # an external node under test; the fallback's built-in runs beside it
-        external = _fields(controller, {'external': ('str', None)}, f'{where}: controller')[
-            'external']
+        external = _external_name(_fields(controller, {'external': ('str', None)},
+                                          f'{where}: controller')['external'], where)
         if lockstep:
             raise UserError(f'{where}: controller external {external}: needs time_mode realtime '
                             '(lock-step cannot drive a node outside the launcher step by step)')
