@@ -10,7 +10,7 @@ PAGES = [ROOT / 'README.md'] + sorted((ROOT / 'docs').glob('*.md'))
 FRESH_MACHINE = (
     'bash tools/setup_venv.sh && .venv/bin/thermal-mgmt run --controller ff_pid --lockstep '
     '--plot bags/latest_run.png',
-    'bash tools/setup_venv.sh && .venv/bin/python -m pytest -q',
+    'bash tools/setup_venv.sh && .venv/bin/python -m pytest -q -n 2 --dist loadfile',
 )
 _FENCE = re.compile(r'^(```|~~~).*?^\1', re.S | re.M)
 _CODE = re.compile(r'`[^`\n]*`')
