@@ -7,11 +7,16 @@
     .venv/bin/python bench/bench_detailed.py --mesh-full     # refined by 2, full model (CG) laps
     .venv/bin/python bench/bench_detailed.py --mesh-steady   # refined by 2, steady states only
     .venv/bin/python bench/bench_detailed.py --paper         # the section-4 figures only
+    .venv/bin/python bench/bench_detailed.py --rank          # + ROM step vs the bulk-film basis
+    .venv/bin/python bench/bench_detailed.py --cli           # + `simulate --plant detailed` CPU s
 
 The machine is shared: compare figures as ratios within one run.
 """
 
 import argparse
+import os
+import resource
+import subprocess
 import tempfile
 import time
 from pathlib import Path
@@ -144,6 +149,50 @@ def mesh_steady(config, lap):
     print(f'  largest change: {np.abs(steady[1] - steady[0]).max():.2f} K')
 
 
+def rank_comparison(config, lap, rom, steps, rounds=5):
+    """Step times of this basis against the bulk-film basis at rom_tolerance 3e-4, in turns.
+
+    The other basis is built here without the cache (its sampling is not this code's: an entry
+    of it would sit under this code's key).
+    """
+    from thermal_mgmt.model.detailed import rom as rom_module
+
+    film = rom_module.FILM_ITERATIONS
+    try:
+        rom_module.FILM_ITERATIONS = 0   # the snapshots' conductances at the bulk's film
+        other = DetailedPlant(config, detailed=rom.params.with_values(
+            {('solver', 'rom_tolerance'): 3e-4}), rom_cache=False)
+    finally:
+        rom_module.FILM_ITERATIONS = film
+    medians = {'this': [], 'other': []}
+    for _ in range(rounds):
+        for name, plant in (('this', rom), ('other', other)):
+            medians[name].append(np.median(step_times(plant, lap, steps // rounds + 20)))
+    this, before = np.median(medians['this']), np.median(medians['other'])
+    print(f'ROM rank {rom.model.rank} (bulk film, 3e-4: {other.model.rank}): step median '
+          f'{this:.3f} ms vs {before:.3f} ms, ratio {this / before:.2f} '
+          f'(in turns, {rounds} rounds)')
+
+
+def cli_runs(lap_path=None):
+    """One lap of `simulate --plant detailed --strategy pid`, cold then warm cache: wall, CPU."""
+    cache = tempfile.mkdtemp(prefix='bench_detailed_cache_')
+    env = dict(os.environ, XDG_CACHE_HOME=cache)
+    command = _common.cli_command('simulate', '--plant', 'detailed', '--strategy', 'pid',
+                                  '--laps', '1', '--json')
+    if lap_path is not None:
+        command += ['--lap', str(lap_path)]
+    for name in ('cold cache (ROM build + reference)', 'warm cache'):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        start = time.perf_counter()
+        subprocess.run(command, env=env, check=True, stdout=subprocess.DEVNULL)
+        wall = time.perf_counter() - start
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        print(f'`thermal-mgmt simulate --plant detailed --strategy pid --laps 1`, {name}: '
+              f'{wall:.1f} s wall, {cpu:.1f} s CPU')
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--steps', type=int, default=2000, help='steps timed per model')
@@ -155,13 +204,19 @@ def main():
     parser.add_argument('--mesh-steady', action='store_true',
                         help='mesh refined by 2: steady states only (full model)')
     parser.add_argument('--paper', action='store_true', help="the paper's section-4 figures only")
+    parser.add_argument('--rank', action='store_true',
+                        help='ROM step: this basis vs the bulk-film basis at rom_tolerance 3e-4')
+    parser.add_argument('--cli', action='store_true',
+                        help='one lap of `simulate --plant detailed`, cold and warm cache')
     _common.add_options(parser, figures=False)
     args = parser.parse_args()
     config, lap = load_config(default_config_path()), load_lap(default_lap_path())
+    lap_path = None
     if args.smoke:     # the default path on a 5 s lap, 40 steps timed (the first 20 untimed)
         args.steps = 40
-        lap = load_lap(_common.write_lap(Path(tempfile.mkdtemp(prefix='bench_detailed_'))
-                                         / 'lap.csv', duration_s=5.0))
+        lap_path = _common.write_lap(Path(tempfile.mkdtemp(prefix='bench_detailed_'))
+                                     / 'lap.csv', duration_s=5.0)
+        lap = load_lap(lap_path)
     if args.mesh_steady:
         mesh_steady(config, lap)
         return
@@ -239,6 +294,10 @@ def main():
             f'the same loop at 10 ms from its start + 1 mK (conditioning of the lap statistics): '
             f'{_largest_change(rom.position_names, base, moved)}'
         )
+    if args.rank:
+        rank_comparison(config, lap, rom, args.steps)
+    if args.cli:
+        cli_runs(lap_path)
     if args.mesh:
         mesh_refinement(config, lap, rom)
 

@@ -76,4 +76,4 @@
       solver:
         engine: rom                         # rom (reduced model, default) or full (CG every step)
         cg_tolerance_k: 1.0e-6              # full model: CG stops when max |residual / diagonal| < this
-        rom_tolerance: 3.0e-4               # chosen: basis singular values kept above this x the largest (the ROM's lap error against the full model <= 0.5 K: test/test_detailed_numerics.py -k reduced)
+        rom_tolerance: 1.0e-4               # chosen: basis singular values kept above this x the largest (the ROM's lap error against the full model <= 0.5 K: test/test_detailed_numerics.py -k reduced; 3e-4 left 0.55 K)

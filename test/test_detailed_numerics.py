@@ -348,9 +348,6 @@ def test_dt_halving_on_the_pid_flows_changes_lap_statistics_little(rom_plant, co
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason='not met on the local-flow water side: 0.547 K at indy_3 '
-                   '(rom_tolerance 3e-4; 2e-4 gives 0.546 K at liner_top_1: the basis span, not '
-                   'the truncation)')
 def test_reduced_model_follows_the_full_model_over_a_lap(rom_plant, config, lap):
     """The same flows on both, every position within 0.5 K all lap: a fixed mechanical ratio
     (from a uniform 420 K), and the PID's commands of a lap at 420 K (paper's gains: the pump

@@ -27,7 +27,7 @@ from thermal_mgmt.model.detailed.assemble import GAS
 BASIS_FLOWS_KG_S = (0.25, 1.0, 4.5)
 BASIS_POINTS = ((8000.0, True), (6000.0, False))
 BASIS_SHIFTS_1_S = (0.0, 0.03, 0.3, 3.0, 30.0)
-CACHE_VERSION = 8
+FILM_ITERATIONS = 2  # steady solves per basis case for its walls' film temperatures
 
 
 @njit(cache=True, fastmath=True)
@@ -262,23 +262,45 @@ def _factor(matrix):
     )
 
 
+def _operating_conductances(system, boundary, flow_kg_s, point):
+    """The conductances per group of a basis case: its steady walls' film temperatures.
+
+    The water side's h is taken at the film between the bulk and the wall under each passage
+    (`Boundary.conditions`), and the walls of a run are tens of kelvin above the bulk: the bulk's
+    h (no walls) is not the conductance a run sees, most at the lowest flow, where the film
+    moves the viscosity most. FILM_ITERATIONS steady solves, each taking the walls and the
+    water heating of the last, give the operating conductances.
+    """
+    conduction = system.conduction.tocsc()
+    area_t = system.group_area.T.tocsr()
+    heat, walls = np.zeros(boundary.n_segments), None
+    for _ in range(FILM_ITERATIONS):
+        gamma, source = boundary.conditions(flow_kg_s, point[0], point[1], heat, walls)
+        field = _factor(conduction + sparse.diags(area_t @ gamma)).solve(
+            area_t @ (gamma * source))
+        a_dot_t = system.group_area @ field
+        walls = boundary.passage_walls(a_dot_t)
+        heat = boundary.summary(boundary.heat(gamma, source, a_dot_t))[1]
+    return boundary.conditions(flow_kg_s, point[0], point[1], heat, walls)[0]
+
+
 def _snapshots(system, boundary):
     """Rational-Krylov responses over flows, operating points and shifts.
 
     Two kinds of right-hand side per flow: every source pattern, and C x the steady fields of the
     other sampled flows at the same operating point. The second are the Laplace transforms of a
     field left by one flow relaxing under another: without them a flow jump between the pump's
-    limits (the PID) is not in the span.
+    limits (the PID) is not in the span. The operators are those of the walls' film
+    temperatures (`_operating_conductances`).
     """
     k = system.conduction.tocsc()
     cap = sparse.diags(system.capacity_j_k)
     area_t = system.group_area.T.tocsr()
     sources = [np.flatnonzero(boundary.source_ids == s) for s in np.unique(boundary.source_ids)]
-    zero = np.zeros(boundary.n_segments)
     cases = {}
     for flow in BASIS_FLOWS_KG_S:
         for point in BASIS_POINTS:
-            gamma, _ = boundary.conditions(flow, point[0], point[1], zero)
+            gamma = _operating_conductances(system, boundary, flow, point)
             base = k + sparse.diags(area_t @ gamma)
             rhs = np.column_stack(
                 [
@@ -340,22 +362,29 @@ def _cache_path(key):
     return root / 'thermal_mgmt' / f'rom-{key}.npz'
 
 
-def _boundary_modules():
+def _basis_modules():
+    """The modules whose code the basis follows from.
+
+    This one (the sampling, the projection) and the boundary conditions' (the basis is built
+    from their responses).
+    """
+    import sys
+
+    from thermal_mgmt.model import combustion
     from thermal_mgmt.model.detailed import passages, plant, water
 
-    return (water, passages, plant)
+    return (sys.modules[__name__], water, passages, plant, combustion)
 
 
 def _system_digest(system):
-    """A hash of the assembled system's arrays.
+    """A hash of the assembled system's arrays and of the basis modules' source.
 
-    The cache then follows the geometry and assembly code, not only the parameters: with
-    CACHE_VERSION alone, two code versions could share a key; the source of the boundary
-    conditions' modules (water, passages, plant) is hashed too.
+    The key is the content: the arrays follow the geometry and assembly code, the source the
+    sampling and the boundary conditions, so an edit of either makes a new entry (no version
+    number to bump by hand).
     """
     digest = hashlib.sha256()
-    # the boundary conditions' code: the basis is built from its responses
-    for module in _boundary_modules():
+    for module in _basis_modules():
         digest.update(pathlib.Path(module.__file__).read_bytes())
     for array in (
         system.capacity_j_k,
@@ -383,7 +412,6 @@ def reduced_model(system, boundary, params, config, cache=True):
     """The ReducedModel of a plant, from the on-disk cache when the inputs match."""
     text = repr(
         (
-            CACHE_VERSION,
             _system_digest(system),
             params.geometry,
             params.mesh,
@@ -394,9 +422,6 @@ def reduced_model(system, boundary, params, config, cache=True):
             params.solver['rom_tolerance'],
             config.engine,
             config.combustion,
-            BASIS_FLOWS_KG_S,
-            BASIS_POINTS,
-            BASIS_SHIFTS_1_S,
             GAS,
         )
     )
