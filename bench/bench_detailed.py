@@ -8,7 +8,7 @@
     .venv/bin/python bench/bench_detailed.py --mesh-steady   # refined by 2, steady states only
     .venv/bin/python bench/bench_detailed.py --paper         # the section-4 figures only
     .venv/bin/python bench/bench_detailed.py --rank          # + ROM step vs the bulk-film basis
-    .venv/bin/python bench/bench_detailed.py --cli           # + `simulate --plant detailed` CPU s
+    .venv/bin/python bench/bench_detailed.py --cli           # only: one-lap `simulate` CPU s
 
 The machine is shared: compare figures as ratios within one run.
 """
@@ -207,7 +207,7 @@ def main():
     parser.add_argument('--rank', action='store_true',
                         help='ROM step: this basis vs the bulk-film basis at rom_tolerance 3e-4')
     parser.add_argument('--cli', action='store_true',
-                        help='one lap of `simulate --plant detailed`, cold and warm cache')
+                        help='only: one lap of `simulate --plant detailed`, cold and warm cache')
     _common.add_options(parser, figures=False)
     args = parser.parse_args()
     config, lap = load_config(default_config_path()), load_lap(default_lap_path())
@@ -222,6 +222,9 @@ def main():
         return
     if args.mesh_full:
         mesh_refinement(config, lap, DetailedPlant(config, engine='full'))
+        return
+    if args.cli:
+        cli_runs(lap_path)
         return
     if args.paper:
         start = time.perf_counter()
@@ -296,8 +299,6 @@ def main():
         )
     if args.rank:
         rank_comparison(config, lap, rom, args.steps)
-    if args.cli:
-        cli_runs(lap_path)
     if args.mesh:
         mesh_refinement(config, lap, rom)
 
