@@ -176,21 +176,21 @@ def rank_comparison(config, lap, rom, steps, rounds=5):
 
 def cli_runs(lap_path=None):
     """One lap of `simulate --plant detailed --strategy pid`, cold then warm cache: wall, CPU."""
-    cache = tempfile.mkdtemp(prefix='bench_detailed_cache_')
-    env = dict(os.environ, XDG_CACHE_HOME=cache)
     command = _common.cli_command('simulate', '--plant', 'detailed', '--strategy', 'pid',
                                   '--laps', '1', '--json')
     if lap_path is not None:
         command += ['--lap', str(lap_path)]
-    for name in ('cold cache (ROM build + reference)', 'warm cache'):
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        start = time.perf_counter()
-        subprocess.run(command, env=env, check=True, stdout=subprocess.DEVNULL)
-        wall = time.perf_counter() - start
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-        print(f'`thermal-mgmt simulate --plant detailed --strategy pid --laps 1`, {name}: '
-              f'{wall:.1f} s wall, {cpu:.1f} s CPU')
+    with tempfile.TemporaryDirectory(prefix='bench_detailed_cache_') as cache:
+        env = dict(os.environ, XDG_CACHE_HOME=cache)
+        for name in ('cold cache (ROM build + reference)', 'warm cache'):
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            start = time.perf_counter()
+            subprocess.run(command, env=env, check=True, stdout=subprocess.DEVNULL)
+            wall = time.perf_counter() - start
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+            print(f'`thermal-mgmt simulate --plant detailed --strategy pid --laps 1`, {name}: '
+                  f'{wall:.1f} s wall, {cpu:.1f} s CPU')
 
 
 def main():
