@@ -74,6 +74,6 @@
         command: indy_1                     # paper: command variable "Indy 1" (cylinder 1 exhaust-valve bridge)
         depth_m: 0.001                      # paper: 1 mm below the surface
       solver:
-        engine: rom                         # rom (reduced model, default) or full (CG every step)
+        engine: full                        # full (CG every step; on this mesh cheaper per step than the ROM) or rom (reduced model, within 0.5 K of full: for refined meshes)
         cg_tolerance_k: 1.0e-6              # full model: CG stops when max |residual / diagonal| < this
-        rom_tolerance: 1.0e-4               # chosen: basis singular values kept above this x the largest (the ROM's lap error against the full model <= 0.5 K: test/test_detailed_numerics.py -k reduced; 3e-4 left 0.55 K)
+        rom_tolerance: 1.0e-4               # chosen: basis singular values kept above this x the largest (the ROM's lap error against the full model <= 0.5 K: test/test_detailed_numerics.py -k reduced)

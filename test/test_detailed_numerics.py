@@ -266,7 +266,7 @@ def test_jacket_floor_is_wet_where_the_walls_are(params):
 
 @pytest.fixture(scope='module')
 def rom_plant(config):
-    return DetailedPlant(config)
+    return DetailedPlant(config, engine='rom')
 
 
 @pytest.mark.slow

@@ -1,6 +1,6 @@
 """The paper's detailed-model findings (section 4 and conclusions), from the shipped config.
 
-`findings.paper_figures` runs them once (ROM plant, `DetailedPlant.start`, one warm-up lap;
+`findings.paper_figures` runs them once (the default engine, `DetailedPlant.start`, one warm-up lap;
 the lumped model on the same lap). Every test asserts the issue's bound. Findings the model
 does not reproduce are strict xfails naming the measured value (docs/detailed_model.md reports
 them beside the paper's figure): if a recalibration makes one come out, its xfail fails and must
