@@ -1,6 +1,6 @@
 """The paper's detailed-model findings (section 4 and conclusions), from the shipped config.
 
-`findings.paper_figures` runs them once (the default engine, `DetailedPlant.start`, one warm-up lap;
+`findings.paper_figures` runs them once (default engine, `DetailedPlant.start`, one warm-up lap;
 the lumped model on the same lap). Every test asserts the issue's bound. Findings the model
 does not reproduce are strict xfails naming the measured value (docs/detailed_model.md reports
 them beside the paper's figure): if a recalibration makes one come out, its xfail fails and must
@@ -33,7 +33,7 @@ def test_range_ends_are_the_flow_limits(f):
     assert f['flow_at_low_kg_s'] > 4.49 and f['flow_at_high_kg_s'] < 0.26
 
 
-@pytest.mark.xfail(strict=True, reason=NOT_MET + 'range 114.3 K inside 130 +/- 20 K, but the '
+@pytest.mark.xfail(strict=True, reason=NOT_MET + 'range 112.7 K inside 130 +/- 20 K, but the '
                    'lumped 80.8 K + 35 K is 115.8 K')
 def test_feasible_range(f):
     """Paper: 130 K, the lumped model 50 K less."""
@@ -60,7 +60,7 @@ def test_best_std_below_the_mechanical_pump(f):
     assert min(f['std_by_target_k'].values()) <= f['reference_std_k'] - 3.0
 
 
-@pytest.mark.xfail(strict=True, reason=NOT_MET + 'top std 16.6 K above the reference')
+@pytest.mark.xfail(strict=True, reason=NOT_MET + 'top std 16.4 K above the reference')
 def test_top_std_above_the_mechanical_pump(f):
     """Paper: at the highest mean temperature the std was 6 K higher (6 +/- 3 K)."""
     above = f['std_by_target_k'][findings.HIGH_TARGET_K] - f['reference_std_k']
