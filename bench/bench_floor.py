@@ -303,8 +303,8 @@ def _with_sink(plan, groups):
 
 def ring_names(plan):
     """The node names of the 4-ring, in ring order."""
-    from thermal_mgmt.graph.candidates import CANDIDATE_NODES
-    controller = CANDIDATE_NODES[plan.opts.controller][0]
+    from thermal_mgmt.control import strategies
+    controller = strategies.BY_NAME[plan.opts.controller].node
     return [controller if n == 'CONTROLLER' else n for n in RING]
 
 
@@ -376,7 +376,7 @@ _PROFILE_GROUPS = (
     ('executor (wait, take, deserialise, dispatch)', ('spin_once', 'rclpy/', 'executor')),
     ('model (plant, PID, pump, lap)', ('thermal_mgmt/model/', 'numpy', 'interp')),
     ('node code (callbacks, step inputs, manager rules)', ('thermal_mgmt/nodes/',
-                                                          'thermal_mgmt/graph/manager_rules')),
+                                                          'thermal_mgmt/control/')),
 )
 
 

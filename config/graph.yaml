@@ -2,24 +2,21 @@
 # `thermal-mgmt run` merges: the model's `/**` section, these sections, the run's options.
 # Every node also has: lockstep (bool, set by run), wait_for_start (bool, set by run),
 # diagnostics_period_s (wall s, 1.0), use_sim_time (set by run for --rate > 1 and --lockstep).
-lap_player:
-  ros__parameters:
-    lookahead_steps: 40           # lock-step: operating points sent ahead of the plant, in bursts
-                                  # (> 2x the plant's clock_every_steps, which run sets to 10)
+# A parameter not set here has its node's default (docs/graph.md, "Node parameters"); the
+# control layer's rules keep theirs in thermal_mgmt/control/: the fallback (mechanical), the
+# lap player's lookahead_steps and its bound, the lock-step watchdogs' lockstep_timeout_s
+# (the manager's shorter than the pump's, so the fallback answers before the pump's fail-safe).
+# Set them here only to depart from those.
 controller_manager:
   ros__parameters:
-    fallback: mechanical          # watchdog target when the active controller goes silent
     watchdog_periods: 3.0         # silence (control periods, node clock) before the fallback
-    lockstep_timeout_s: 0.5       # the same in lock-step, on wall time
     discovery_period_s: 1.0       # wall s between scans for external /controller/<name>/flow_command
 pump_actuator:
   ros__parameters:
     command_timeout_periods: 6.0  # silence before fail-safe (ramp to max flow); > the manager watchdog
-    lockstep_timeout_s: 1.0       # > the manager's 0.5 s: its fallback answers first (the pump's
-                                  # fail-safe steps on wall time would add steps to the lock-step run)
 # The PID nodes' anti-windup is the model's `control.pid.anti_windup` (config/thermal_mgmt.yaml,
 # the paper's `none`), as for `simulate`: the same command line gives the same lap offline and
-# in the graph. On a rig, where a long saturation (infeasible target, pump fail-safe, start-up)
+# in the graph (a node section here does not set it: `run` refuses that). On a rig, where a long saturation (infeasible target, pump fail-safe, start-up)
 # winds an integral without anti-windup up for minutes, choose `run --anti-windup conditional`
 # (freezes the integral while it would push further into saturation; no tuning constant):
 # docs/control.md, "Anti-windup".

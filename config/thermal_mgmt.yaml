@@ -53,7 +53,7 @@
         ki_kg_k_s2: -0.05                   # paper
         kd_kg_k: -1.0                       # paper
         derivative_filter_s: 0.05           # chosen: 5 periods; D on the measurement
-        anti_windup: none                   # paper's runs (offline default); graph: see graph.yaml
+        anti_windup: none                   # paper's runs; simulate and run alike (--anti-windup)
         tracking_time_s: 0.3                # chosen: back-calculation time constant; the tracking acts on FF + I + D (not P), and T_t <= 0.3 s keeps the mean error inside the limits within 0.3 K on three laps (docs/control.md)
     simulation:
       laps: 3                               # chosen: 2 warm-up laps, metrics from the last

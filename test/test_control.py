@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from thermal_mgmt import paths, studies
+from thermal_mgmt.control.schedule import Switch, SwitchSchedule, parse_switch, switch_step
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import physics
 from thermal_mgmt.model.lap import Lap, load_lap
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.model.pid import start_bias
 from thermal_mgmt.model.simulate import PERIODIC_TOLERANCE_K, Simulator
-from thermal_mgmt.model.switching import Switch, SwitchSchedule, parse_switch, switch_step
 
 LAP_CHANGE = studies.MC_KEYS.index('lap_change_k')
 

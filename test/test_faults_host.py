@@ -20,7 +20,7 @@ import pytest
 from conftest import cli_command, descendants, wait_for_line, write_test_lap
 from thermal_mgmt import analysis, paths, topics
 from thermal_mgmt.bag import open_bag
-from thermal_mgmt.graph.split import FLOW_LOST_PERIODS, FlowWatch
+from thermal_mgmt.control.flow_watch import FLOW_LOST_PERIODS, FlowWatch
 from thermal_mgmt.model import physics
 from thermal_mgmt.model.combustion import CombustionModel
 from thermal_mgmt.model.lap import load_lap

@@ -22,7 +22,7 @@ import pytest
 
 from conftest import cli_command, descendants, wait_for_line, write_test_lap
 from thermal_mgmt import analysis
-from thermal_mgmt.graph.manager_rules import Settings
+from thermal_mgmt.control.manager import Settings
 
 SHORT_S, LONG_S = 0.05, 5.0
 

@@ -12,6 +12,7 @@ import pytest
 
 from conftest import cli_command, write_test_lap
 from thermal_mgmt import analysis
+from thermal_mgmt.control.schedule import SwitchSchedule
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.fmi.export import build_fmu
 from thermal_mgmt.model.detailed.loop import PlantLoop
@@ -19,7 +20,6 @@ from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.model.plant import make_plant
 from thermal_mgmt.model.simulate import Simulator
-from thermal_mgmt.model.switching import SwitchSchedule
 from thermal_mgmt.paths import default_config_path, default_lap_path
 
 TOLERANCE_K = 1e-9

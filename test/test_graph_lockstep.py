@@ -14,10 +14,10 @@ import pytest
 from conftest import cli_command, write_test_lap
 from thermal_mgmt import analysis, paths, topics
 from thermal_mgmt.bag import open_bag
+from thermal_mgmt.control.schedule import SwitchSchedule, parse_switch
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.model.simulate import Simulator
-from thermal_mgmt.model.switching import SwitchSchedule, parse_switch
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

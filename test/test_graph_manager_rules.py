@@ -1,7 +1,8 @@
 """The controller manager's rules without ROS: forwarding, switches, freshness, watchdog."""
 import pytest
 
-from thermal_mgmt.graph.manager_rules import Settings, SwitchRules, parse_schedule
+from thermal_mgmt.control.manager import Settings, SwitchRules
+from thermal_mgmt.control.schedule import parse_schedule
 
 DT = 0.01
 

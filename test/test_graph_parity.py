@@ -72,7 +72,7 @@ def test_lockstep_multiprocess_parity(lockstep_run, lap_file):
     # step for step, every head temperature (the other layouts: test_graph_lockstep.py)
     from thermal_mgmt import topics
     from thermal_mgmt.bag import open_bag
-    from thermal_mgmt.model.switching import SwitchSchedule
+    from thermal_mgmt.control.schedule import SwitchSchedule
     with open_bag(bag) as b:
         temps = np.array([topics.celsius_to_kelvin(m.temperature) for _, m in b.decoded(
             [topics.HEAD_TEMPERATURE], log_time_order=False)])

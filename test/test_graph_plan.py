@@ -24,7 +24,7 @@ def make(lap, **kw):
 
 
 def test_plan_imports_no_ros():
-    code = ('import sys, thermal_mgmt.graph.plan, thermal_mgmt.graph.manager_rules; '
+    code = ('import sys, thermal_mgmt.graph.plan, thermal_mgmt.control.manager; '
             'sys.exit(any(m.split(".")[0] in ("rclpy", "rcl_interfaces", "std_msgs") '
             'for m in sys.modules))')
     assert subprocess.run([sys.executable, '-c', code]).returncode == 0

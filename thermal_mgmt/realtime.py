@@ -26,6 +26,7 @@ import resource
 import threading
 from dataclasses import dataclass
 
+from thermal_mgmt import topics
 from thermal_mgmt.errors import UserError
 
 POLICIES = ('auto', 'on', 'off')
@@ -44,14 +45,14 @@ GRANT_HINT = ('grant it with `@group - rtprio 99` and `@group - memlock unlimite
 # the later hop must not wait behind an earlier node's next step); the lap player runs ahead of
 # the plant (op_{k+1} on T_k: a step of slack) and the feed-forward only informs ff_pid.
 LADDER = {
-    'engine_plant': 10,
-    'pump_actuator': 6,
-    'controller_manager': 4,
-    'pid_controller': 2, 'ff_pid_controller': 2, 'anticyclical_controller': 2,
-    'mechanical_pump': 2, 'feedforward_controller': 2,
-    'lap_player': -2,
+    topics.ENGINE_PLANT_NODE: 10,
+    topics.PUMP_NODE: 6,
+    topics.MANAGER_NODE: 4,
+    topics.PID_NODE: 2, topics.FF_PID_NODE: 2, topics.ANTICYCLICAL_NODE: 2,
+    topics.MECHANICAL_NODE: 2, topics.FEEDFORWARD_NODE: 2,
+    topics.LAP_PLAYER_NODE: -2,
 }
-OFF_RING = ('recorder',)
+OFF_RING = (topics.RECORDER_NODE,)
 # The recorder and the launcher read what the ring writes: at normal priority, preempted by other
 # load, they lag; below the whole ring they never delay it (see place_off_ring).
 OFF_RING_OFFSET = -20
@@ -258,7 +259,7 @@ def resolve(policy, base_priority, where='--realtime'):
     check_priority(base_priority)
     if policy == 'off' or base_priority == 0:
         return 'off', ''
-    why = fifo_permission(ladder_priority('engine_plant', base_priority))
+    why = fifo_permission(ladder_priority(topics.ENGINE_PLANT_NODE, base_priority))
     if not why:
         return 'on', ''
     if policy == 'on':

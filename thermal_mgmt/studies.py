@@ -24,6 +24,7 @@ import re
 import numpy as np
 
 from thermal_mgmt import sampling
+from thermal_mgmt.control.strategies import PID_STRATEGIES
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.metrics import METRIC_KEYS, heat_saving
 
@@ -226,8 +227,9 @@ def gain_sets(kpkikd, pid_params):
 def run_gain_sets(simulator, strategy, kpkikd, target_k, target_coasting_k=None, pid_params=None,
                   chunk=2048, progress=None):
     """Metrics table (n, len(MC_KEYS)) for the kP, kI, kD rows, chunked (bounded memory)."""
-    if strategy not in ('pid', 'ff_pid'):
-        raise UserError(f'--strategy {strategy}: the Monte Carlo varies PID gains (pid or ff_pid)')
+    if strategy not in PID_STRATEGIES:
+        raise UserError(f'--strategy {strategy}: the Monte Carlo varies PID gains '
+                        f'({" or ".join(PID_STRATEGIES)})')
     pid_params = pid_params or simulator.config.control.pid
     kpkikd = np.asarray(kpkikd, dtype=float)
     out = np.empty((len(kpkikd), len(MC_KEYS)))

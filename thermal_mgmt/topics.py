@@ -1,4 +1,4 @@
-"""Topic names of the node graph: one place, used by nodes, recorder, analyze and tests.
+"""Topic and node names of the node graph: one place, used by nodes, recorder, analyze and tests.
 
 Units are fixed by the topic (std_msgs/Float64 carries no unit) or by the message definition
 (sensor_msgs/Temperature is degrees Celsius: convert with kelvin_to_celsius / celsius_to_kelvin).
@@ -30,6 +30,25 @@ GRAPH_READY = '/graph/ready'                  # std_msgs/String JSON matched end
 HEAD_TEMPERATURE_TRUE = '/engine/true/cylinder_head_temperature'  # sensor_msgs/Temperature, solid
 HIL_FAULT_EVENTS = '/hil/fault_events'        # std_msgs/String JSON: fault windows' start/end
 HEAD_POSITIONS = '/engine/head'               # namespace of head_position_topic(position)
+# Node names (`thermal-mgmt status`, layouts, params-file sections, `--without/--only`). Each
+# node's module under thermal_mgmt.nodes has its node's name, except the PID candidates, which
+# share `pid_controller` (control/strategies.py maps the candidates to their nodes).
+LAP_PLAYER_NODE = 'lap_player'
+ENGINE_PLANT_NODE = 'engine_plant'
+MANAGER_NODE = 'controller_manager'
+PUMP_NODE = 'pump_actuator'
+RECORDER_NODE = 'recorder'
+LAUNCHER_NODE = 'graph_launcher'            # the launcher's own node (graph/monitor.py)
+FOXGLOVE_NODE = 'foxglove_server'
+BAG_PLAYER_NODE = 'bag_player'              # `thermal-mgmt play`'s node
+MECHANICAL_NODE = 'mechanical_pump'
+FEEDFORWARD_NODE = 'feedforward_controller'
+PID_NODE = 'pid_controller'
+FF_PID_NODE = 'ff_pid_controller'
+ANTICYCLICAL_NODE = 'anticyclical_controller'
+NODE_NAMES = (LAP_PLAYER_NODE, ENGINE_PLANT_NODE, MANAGER_NODE, PUMP_NODE, RECORDER_NODE,
+              LAUNCHER_NODE, FOXGLOVE_NODE, BAG_PLAYER_NODE, MECHANICAL_NODE, FEEDFORWARD_NODE,
+              PID_NODE, FF_PID_NODE, ANTICYCLICAL_NODE)
 # The live view's WebSocket port (foxglove_server's `port` default), here so that the CLI's
 # parser does not import the server node (rclpy, foxglove).
 FOXGLOVE_PORT = 8765

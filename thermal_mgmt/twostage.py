@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from thermal_mgmt.control import strategies
+from thermal_mgmt.control.strategies import PID_STRATEGIES
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.metrics import METRIC_KEYS, heat_saving
 
@@ -34,7 +36,6 @@ FEASIBLE_TOLERANCE_K = 1.0
 DEFAULT_COASTING_OFFSET_K = 20.0   # anticyclical: +20 K while coasting (issue 9's comparisons)
 MC_RUN_FILE = 'montecarlo.json'
 MC_BEST_FILE = 'best.csv'
-LUMPED = 'lumped'
 
 
 @dataclass(frozen=True)
@@ -69,8 +70,9 @@ def read_montecarlo(directory, top):
         strategy, target = str(facts['strategy']), float(facts['target_k'])
     except (ValueError, KeyError, TypeError) as exc:
         raise UserError(f'{facts_path}: not a montecarlo run file ({exc})') from None
-    if strategy not in ('pid', 'ff_pid'):
-        raise UserError(f'{facts_path}: strategy "{strategy}" (allowed: pid, ff_pid)')
+    if strategy not in PID_STRATEGIES:
+        raise UserError(f'{facts_path}: strategy "{strategy}" '
+                        f'(allowed: {", ".join(PID_STRATEGIES)})')
     cases = []
     try:
         with open(best_path, encoding='utf-8', newline='') as stream:
@@ -277,7 +279,7 @@ def collect(study, keys, results):
                    for region, kw in result['region_heat_kw'].items()}}
         if 'boiling' in result:
             row['boiling'] = result['boiling']
-        if row['strategy'] in ('mechanical', 'feedforward'):
+        if not strategies.BY_NAME[row['strategy']].uses_pid:
             row['kp_kg_k_s'] = row['ki_kg_k_s2'] = row['kd_kg_k'] = None
         rows.append(row)
         if 'series' in result:

@@ -131,22 +131,23 @@ class Resolver:
         return None
 
 
-def _node_name(cls):
-    """The default `node_name` of a node class's __init__, or None."""
+def _node_name(cls, resolver, module):
+    """The default `node_name` of a node class's __init__ (a constant, e.g. topics.X), or None."""
     for item in cls.body:
         if isinstance(item, ast.FunctionDef) and item.name == '__init__':
             args = item.args.args + item.args.kwonlyargs
             defaults = ([None] * (len(item.args.args) - len(item.args.defaults))
                         + list(item.args.defaults) + list(item.args.kw_defaults))
             for arg, default in zip(args, defaults):
-                if arg.arg == 'node_name' and isinstance(default, ast.Constant):
-                    return default.value
+                if arg.arg == 'node_name' and default is not None:
+                    value = resolver.value(module, default)
+                    return value if isinstance(value, str) else None
     return None
 
 
-def _classes(module):
+def _classes(module, resolver):
     """(class node, node name) of every class of a module, methods searched inside."""
-    return [(node, _node_name(node)) for node in ast.walk(module.tree)
+    return [(node, _node_name(node, resolver, module)) for node in ast.walk(module.tree)
             if isinstance(node, ast.ClassDef)]
 
 
@@ -193,7 +194,7 @@ def topics_table(modules):
             rows[resolver.patterns[func.name]] = {'const': f'{func.name}()', 'meaning': doc,
                                                   'types': set(), 'pubs': set(), 'subs': set()}
     for module in modules.values():
-        for cls, node_name in _classes(module) or [(module.tree, None)]:
+        for cls, node_name in _classes(module, resolver) or [(module.tree, None)]:
             for call in ast.walk(cls):
                 kind = _endpoint_kind(call)
                 if kind is None:
@@ -292,7 +293,7 @@ def parameter_table(modules):
     lines = ['| node | module | parameter | type | default | description; range |',
              '|---|---|---|---|---|---|']
     for module in modules.values():
-        for cls, node_name in _classes(module):
+        for cls, node_name in _classes(module, resolver):
             for func in _declaring_functions(modules, module, cls):
                 for call in ast.walk(func):
                     if not (isinstance(call, ast.Call) and isinstance(call.func, ast.Attribute)

@@ -40,6 +40,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
+from thermal_mgmt import topics
 from thermal_mgmt.bag import msgdefs, qos
 from thermal_mgmt.bag.errors import BagError, UnknownTypeError
 
@@ -49,8 +50,8 @@ _SETTLE_S = 0.2
 _CONTROL_POLL_S = 0.05    # longest idle while a keyboard is read or while paused
 _CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 _RATE_STEP = 1.1
-CLOCK_TOPIC = '/clock'
-PLAYER_NODE = 'bag_player'    # `thermal-mgmt play`'s node: /bag_player/pause, ...
+CLOCK_TOPIC = topics.CLOCK
+PLAYER_NODE = topics.BAG_PLAYER_NODE    # `thermal-mgmt play`'s node: /bag_player/pause, ...
 _NS = 1_000_000_000
 
 

@@ -7,7 +7,7 @@ values can start with '-'. A UserError anywhere becomes one line on stderr and e
 Imports (the one statement of this rule): building the parser imports no numba, scipy,
 matplotlib, rclpy, foxglove or bag reader, so `--help` and every usage error answer at once. The
 modules import at the top what building the parser needs anyway (the modules it reads choices
-and defaults from, e.g. `studies`, `topics`, `graph.candidates`, keep those imports out of their
+and defaults from, e.g. `studies`, `topics`, `control.strategies`, keep those imports out of their
 own top level); a subcommand imports inside its function what costs start-up time for the
 others or is optional there (the compiled model, the graph launcher, plots, tqdm, bags).
 """

@@ -9,6 +9,7 @@ import json
 import os
 import sys
 
+from thermal_mgmt import topics
 from thermal_mgmt.cli.output import format_metrics, print_json
 
 LIVE_VIEW_WAIT_S = 15.0   # `play --foxglove`: wait this long for the server's subscriptions
@@ -298,7 +299,7 @@ def _live_view(args):
     with tempfile.TemporaryDirectory(prefix='thermal_mgmt_play_') as logs:
         processes = Supervisor(logs)
         try:
-            processes.spawn('foxglove_server', server_command(
+            processes.spawn(topics.FOXGLOVE_NODE, server_command(
                 args.foxglove, args.foxglove_host, sim_time=bool(args.clock),
                 read_only=args.foxglove_read_only, playback=args.playback_range),
                 dict(os.environ))

@@ -9,6 +9,7 @@ import os
 import re
 
 from thermal_mgmt.errors import UserError
+from thermal_mgmt.model.plant_kinds import DETAILED
 
 STEP = 0.02  # forward-difference step, as a share of each parameter's span
 
@@ -24,7 +25,7 @@ def register(subparsers):
                     '"Calibration"). Writes the params-file with the fitted values (--out) and '
                     'prints the fitted values, the figures, the residuals and the parameters '
                     'that ended at a bound.')
-    p.add_argument('--plant', choices=('detailed',), default='detailed',
+    p.add_argument('--plant', choices=(DETAILED,), default=DETAILED,
                    help='the plant to calibrate (detailed)')
     p.add_argument('--out', metavar='FILE',
                    help='write the detailed params-file with the fitted values here')

@@ -1,8 +1,8 @@
 """The model options of the offline subcommands and the Simulator they describe."""
 import argparse
 
+from thermal_mgmt.control.strategies import CONTROLLERS
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.graph.candidates import CONTROLLERS
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import ANTI_WINDUP_MODES, check_temperature_k, load_config
 from thermal_mgmt.paths import default_config_path, default_lap_path

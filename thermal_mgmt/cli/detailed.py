@@ -13,9 +13,8 @@ import json
 import numpy as np
 
 from thermal_mgmt.errors import UserError
-
-PLANTS = ('lumped', 'detailed')
-FMU_PREFIX = 'fmu:'     # model.plant.FMU_PREFIX (not imported: the parser stays light)
+from thermal_mgmt.model.plant_kinds import BUILTIN_PLANTS as PLANTS
+from thermal_mgmt.model.plant_kinds import DETAILED, FMU_PREFIX, LUMPED, PLANT_KINDS
 
 
 def plant_kind(value):
@@ -25,7 +24,7 @@ def plant_kind(value):
     if value in PLANTS or (value.startswith(FMU_PREFIX) and len(value) > len(FMU_PREFIX)):
         return value
     raise argparse.ArgumentTypeError(
-        f'invalid choice: {value!r} (choose from lumped, detailed, fmu:FILE.fmu)'
+        f'invalid choice: {value!r} (choose from {", ".join(PLANT_KINDS)})'
     )
 
 
@@ -34,8 +33,8 @@ def add_plant_options(parser):
     parser.add_argument(
         '--plant',
         type=plant_kind,
-        default='lumped',
-        metavar='{lumped,detailed,fmu:FILE.fmu}',
+        default=LUMPED,
+        metavar='{' + ','.join(PLANT_KINDS) + '}',
         help='engine plant (default lumped; detailed = the 3D head, docs/detailed_model.md; '
         'fmu:FILE.fmu = an FMI 2.0 co-simulation FMU, docs/fmi.md)',
     )
@@ -75,15 +74,15 @@ def wants_detailed(args):
 
     Checks the detailed-only options.
     """
-    plant = getattr(args, 'plant', 'lumped')
-    if plant == 'detailed':
+    plant = getattr(args, 'plant', LUMPED)
+    if plant == DETAILED:
         return True
     _check_lumped(args)
-    return plant != 'lumped'
+    return plant != LUMPED
 
 
 def _is_detailed(study):
-    return study.plant.kind == 'detailed'
+    return study.plant.kind == DETAILED
 
 
 def _plant_facts(study):
@@ -103,7 +102,7 @@ def make_study(args, config, lap):
     from thermal_mgmt.cli.output import progress
     from thermal_mgmt.model.detailed.study import DetailedStudy
 
-    if args.plant == 'detailed':
+    if args.plant == DETAILED:
         from thermal_mgmt.model.detailed.params import load_detailed
         from thermal_mgmt.model.detailed.plant import DetailedPlant, default_detailed_path
 

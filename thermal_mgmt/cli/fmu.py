@@ -2,8 +2,9 @@
 
 Importing an FMU is `--plant fmu:FILE.fmu` on simulate, sweep and run (docs/fmi.md).
 """
+from thermal_mgmt.control.strategies import CONTROLLERS
 from thermal_mgmt.fmi.naming import INPUT_MODES
-from thermal_mgmt.graph.candidates import CONTROLLERS
+from thermal_mgmt.model.plant_kinds import LUMPED
 
 
 def register(sub):
@@ -16,8 +17,8 @@ def register(sub):
                     'speed, full load and the water flow (--input command: the pump command, '
                     'the pump inside; --controller: the controller and pump inside), outputs '
                     'head and water temperature and heat flows, the config as parameters.')
-    p.add_argument('--plant', default='lumped', choices=('lumped',),
-                   help='the plant to export (lumped)')
+    p.add_argument('--plant', default=LUMPED, choices=(LUMPED,),
+                   help=f'the plant to export ({LUMPED})')
     p.add_argument('--controller', choices=CONTROLLERS, default=None,
                    help='put this controller (and the pump) inside: inputs speed and load only')
     p.add_argument('--input', choices=INPUT_MODES, default='flow', dest='input_mode',

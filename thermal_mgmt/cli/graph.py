@@ -6,13 +6,16 @@ import time
 
 from thermal_mgmt import topics
 from thermal_mgmt.cli.common import add_anti_windup_option
+from thermal_mgmt.control.strategies import CONTROLLERS
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.graph.candidates import CONTROLLERS
-from thermal_mgmt.graph.plan import DISCOVERY_RANGES
+from thermal_mgmt.graph.plan import DISCOVERY_RANGES, RunOptions
+from thermal_mgmt.model.plant_kinds import BUILTIN_PLANTS, FMU_PREFIX
 
-MANAGER = '/controller_manager'
+MANAGER = f'/{topics.MANAGER_NODE}'
 _IMPORTED = time.monotonic()
 DISCOVERY_CHOICES = tuple(DISCOVERY_RANGES)
+# the run options' defaults: argparse takes them from RunOptions, their one home
+RUN = RunOptions()
 
 
 def add_foxglove_options(p):
@@ -20,9 +23,10 @@ def add_foxglove_options(p):
     p.add_argument('--foxglove', nargs='?', type=int, const=topics.FOXGLOVE_PORT, default=None,
                    metavar='PORT', help='serve every topic live to Foxglove on ws://HOST:PORT '
                    f'(default port {topics.FOXGLOVE_PORT} when given)')
-    p.add_argument('--foxglove-host', default='127.0.0.1', metavar='HOST',
-                   help='address the Foxglove server listens on (default 127.0.0.1: this '
-                        'machine only; 0.0.0.0 opens it to the network, without authentication)')
+    p.add_argument('--foxglove-host', default=RUN.foxglove_host, metavar='HOST',
+                   help='address the Foxglove server listens on '
+                        f'(default {RUN.foxglove_host}: this machine only; 0.0.0.0 opens it to '
+                        'the network, without authentication)')
     p.add_argument('--foxglove-read-only', action='store_true',
                    help='the live view only looks: no services, parameter changes or playback '
                         'control from Foxglove')
@@ -44,7 +48,7 @@ def _common_run_args(p):
     p.add_argument('--target-coasting', type=float,
                    help='coasting target, K (default: = --target; anticyclical keeps its own)')
     time_mode = p.add_mutually_exclusive_group()
-    time_mode.add_argument('--rate', type=float, default=1.0,
+    time_mode.add_argument('--rate', type=float, default=RUN.rate,
                            help='1 = wall clock (HIL, default); R > 1: sim time on /clock, '
                                 'R x real time')
     time_mode.add_argument('--lockstep', action='store_true',
@@ -65,29 +69,30 @@ def _common_run_args(p):
     p.add_argument('--candidates', help='comma-separated candidate controllers to start '
                    '(default: all five; in --lockstep only the chosen one and the fallback)')
     p.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID of the graph (default: inherited)')
-    p.add_argument('--discovery', choices=DISCOVERY_CHOICES, default='localhost',
-                   help='ROS_AUTOMATIC_DISCOVERY_RANGE (default localhost: no commands from the '
-                        'network; subnet to reach a rig)')
-    p.add_argument('--nice', type=int, default=-5,
-                   help='priority adjustment of the node processes (default -5: ahead of other '
-                        'load when permitted; 0 = off; the recorder stays at 0 in real time)')
-    p.add_argument('--realtime', choices=('auto', 'on', 'off'), default='auto',
-                   help='SCHED_FIFO and locked memory for the control ring (default auto: where '
-                        'permitted, else one warning; on: exit 2 if not permitted; sim time: '
-                        'off)')
-    p.add_argument('--rt-priority', type=int, default=50, metavar='N',
-                   help='base FIFO priority 1..99 of the ring\'s priority ladder (default 50; '
-                        'see docs/realtime.md)')
-    p.add_argument('--cpu-affinity', default='', metavar='LIST',
+    p.add_argument('--discovery', choices=DISCOVERY_CHOICES, default=RUN.discovery,
+                   help=f'ROS_AUTOMATIC_DISCOVERY_RANGE (default {RUN.discovery}: no commands '
+                        'from the network; subnet to reach a rig)')
+    p.add_argument('--nice', type=int, default=RUN.nice,
+                   help='priority adjustment of the node processes '
+                        f'(default {RUN.nice}: ahead of other load when permitted; 0 = off; '
+                        'the recorder stays at 0 in real time)')
+    p.add_argument('--realtime', choices=('auto', 'on', 'off'), default=RUN.realtime,
+                   help='SCHED_FIFO and locked memory for the control ring '
+                        f'(default {RUN.realtime}: where permitted, else one warning; on: exit 2 '
+                        'if not permitted; sim time: off)')
+    p.add_argument('--rt-priority', type=int, default=RUN.rt_priority, metavar='N',
+                   help='base FIFO priority 1..99 of the ring\'s priority ladder '
+                        f'(default {RUN.rt_priority}; see docs/realtime.md)')
+    p.add_argument('--cpu-affinity', default=RUN.cpu_affinity, metavar='LIST',
                    help='CPUs of the node processes, e.g. 1 or 0-1 (default: unchanged)')
     p.add_argument('--keep-logs', action='store_true', help='keep the node logs')
     add_anti_windup_option(p)
-    p.add_argument('--compression', choices=('none', 'zstd', 'lz4'), default='none',
-                   help='MCAP chunk compression of the bag (default none)')
-    p.add_argument('--max-bag-size', type=int, default=0, metavar='BYTES',
+    p.add_argument('--compression', choices=('none', 'zstd', 'lz4'), default=RUN.compression,
+                   help=f'MCAP chunk compression of the bag (default {RUN.compression})')
+    p.add_argument('--max-bag-size', type=int, default=RUN.max_bag_size, metavar='BYTES',
                    help='split the bag into files of at most BYTES (as ros2 bag record -b; '
                         'default 0: one file)')
-    p.add_argument('--max-bag-duration', type=float, default=0.0, metavar='S',
+    p.add_argument('--max-bag-duration', type=float, default=RUN.max_bag_duration_s, metavar='S',
                    help='split the bag into files of at most S seconds (as ros2 bag record -d; '
                         'default 0: one file)')
     add_foxglove_options(p)
@@ -97,9 +102,10 @@ def _common_run_args(p):
     p.add_argument('--only', metavar='NODE[,NODE]',
                    help='start only these nodes; another launcher with the same options '
                         'starts the rest (the one with engine_plant gives the start)')
-    p.add_argument('--plant', default='lumped', metavar='KIND',
-                   help='engine plant: lumped (default), detailed, fmu:FILE.fmu (docs/fmi.md) or '
-                        'package.module:factory')
+    p.add_argument('--plant', default=RUN.plant, metavar='KIND',
+                   help=f'engine plant: {RUN.plant} (default), '
+                        f'{", ".join(k for k in BUILTIN_PLANTS if k != RUN.plant)}, '
+                        f'{FMU_PREFIX}FILE.fmu (docs/fmi.md) or package.module:factory')
     p.add_argument('--plot', metavar='PNG', help='plot the last lap from the recorded bag')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
     p.add_argument('--quiet', action='store_true',
@@ -110,8 +116,8 @@ def register(sub):
     """Add run, replay, switch, status."""
     p = sub.add_parser('run',
                        help='start the node graph, drive N laps, record a bag, print metrics')
-    p.add_argument('--controller', default='mechanical',
-                   help=f'active controller: {", ".join(CONTROLLERS)} (default mechanical)')
+    p.add_argument('--controller', default=RUN.controller,
+                   help=f'active controller: {", ".join(CONTROLLERS)} (default {RUN.controller})')
     p.add_argument('--lap', help='lap file (default config/default_lap.csv)')
     p.add_argument('--laps', type=int, help='number of laps (default: config simulation.laps)')
     p.add_argument('--bag', help='bag directory to record (default bags/run_<time>)')

@@ -66,8 +66,8 @@ def register(sub):
 
 
 def _schedule(args, sim):
+    from thermal_mgmt.control.schedule import SwitchSchedule, parse_switch
     from thermal_mgmt.model.simulate import STRATEGIES
-    from thermal_mgmt.model.switching import SwitchSchedule, parse_switch
     if not args.switch:
         return None
     if args.match_max is not None:

@@ -12,6 +12,7 @@ from thermal_mgmt import studies
 from thermal_mgmt.atomic import atomic_directory, atomic_write_text
 from thermal_mgmt.cli import common, detailed
 from thermal_mgmt.cli.output import csv_text, print_json, progress
+from thermal_mgmt.control.strategies import PID_STRATEGIES
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.metrics import METRIC_KEYS
 from thermal_mgmt.plots.workers import FigureWorkers
@@ -311,7 +312,7 @@ def register(subparsers):
     mc.add_argument('--target', type=float, required=True, metavar='K')
     mc.add_argument('--target-coasting', type=float, metavar='K',
                     help='coasting target (default: the target)')
-    mc.add_argument('--strategy', choices=('pid', 'ff_pid'), default='pid')
+    mc.add_argument('--strategy', choices=PID_STRATEGIES, default=PID_STRATEGIES[0])
     mc.add_argument('--out', required=True, metavar='DIR')
     mc.add_argument('--best', type=int, default=10, metavar='N',
                     help='sets per ranking in best.csv')

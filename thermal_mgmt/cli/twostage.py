@@ -10,6 +10,7 @@ import time
 import numpy as np
 
 from thermal_mgmt.errors import UserError
+from thermal_mgmt.model.plant_kinds import DETAILED, LUMPED
 
 OUT_FILES = ('twostage.json', 'runs.csv', 'positions.csv', 'regions.csv')
 
@@ -43,7 +44,7 @@ def register(subparsers):
     p.add_argument('--targets', default='380:500:20', metavar='START:STOP:STEP',
                    help='full-load targets in K (default 380:500:20)')
     p.add_argument('--out', required=True, metavar='DIR', help='output directory')
-    p.add_argument('--plant', default='detailed', metavar='KIND',
+    p.add_argument('--plant', default=DETAILED, metavar='KIND',
                    help='the second-stage plant: detailed (default) or package.module:factory '
                         '(your own plant, docs/detailed_model.md)')
     p.add_argument('--coasting-offset', type=float, default=DEFAULT_COASTING_OFFSET_K,
@@ -114,10 +115,10 @@ def build_study(args):
     laps = config.laps if args.laps is None else args.laps
     if laps < 1:
         raise UserError(f'--laps {laps}: at least 1 lap')
-    if args.plant == twostage.LUMPED:
+    if args.plant == LUMPED:
         raise UserError('--plant lumped: stage two needs another plant (detailed, or '
                         'package.module:factory)')
-    plants = (twostage.LUMPED, args.plant)
+    plants = (LUMPED, args.plant)
     for kind in plants:
         plant = make_plant(config, kind)   # a bad kind or plant config fails here, in one line
     if args.field_cylinder < 1:

@@ -17,6 +17,7 @@ import tempfile
 from dataclasses import asdict
 from pathlib import Path
 
+from thermal_mgmt.control import strategies
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.fmi.naming import INPUT_MODES
 
@@ -24,7 +25,8 @@ PACKAGE = Path(__file__).resolve().parents[1]
 SLAVE = Path(__file__).with_name('lumped_slave.py')
 # the modules the slave imports, directly or through them (all pure: no ROS, no numba)
 SHIPPED_MODULES = ('errors.py', 'model/__init__.py', 'model/physics.py', 'model/combustion.py',
-                   'model/params.py', 'model/validation.py', 'model/pid.py', 'fmi/naming.py')
+                   'model/params.py', 'model/validation.py', 'model/pid.py', 'fmi/naming.py',
+                   'control/__init__.py', 'control/strategies.py', 'topics.py')
 _BUILD = '''
 import sys
 from pythonfmu import FmuBuilder
@@ -46,15 +48,16 @@ def fmu_parameters(config, controller=None, mechanical_ratio=None):
     for key, values in asdict(config.combustion).items():
         for i, value in enumerate(values, start=1):
             out[f'combustion.{key}[{i}]'] = float(value)
-    if controller in ('feedforward', 'pid', 'ff_pid'):
+    law = strategies.BY_NAME.get(controller)
+    if law is not None and (law.uses_pid or law.uses_feedforward):
         out['control.target_k'] = config.control.target_k
         out['control.target_coasting_k'] = config.control.target_coasting_k
-    if controller in ('pid', 'ff_pid'):
+    if law is not None and law.uses_pid:
         pid = config.control.pid
         for key in ('kp_kg_k_s', 'ki_kg_k_s2', 'kd_kg_k', 'derivative_filter_s',
                     'tracking_time_s'):
             out[f'control.pid.{key}'] = float(getattr(pid, key))
-    if controller == 'mechanical':
+    if controller == strategies.MECHANICAL:
         out['control.mechanical_ratio_kg_s_rpm'] = float(mechanical_ratio)
     return out
 
@@ -83,9 +86,8 @@ def build_fmu(config, lap, output, controller=None, input_mode='flow', laps=None
         raise UserError(f'--controller {controller}: allowed {", ".join(STRATEGIES)}')
     laps = config.laps if laps is None else int(laps)
     ratio = None
-    if controller == 'mechanical':
-        ratio = Simulator(config, lap).mechanical_ratio(
-            config.control.reference_max_temperature_k)
+    if controller == strategies.MECHANICAL:
+        ratio = Simulator(config, lap).reference_ratio()
     settings = {
         'controller': controller, 'input': 'command' if controller else input_mode,
         'anti_windup': config.control.pid.anti_windup,

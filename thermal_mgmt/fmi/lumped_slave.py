@@ -1,7 +1,8 @@
 """The pythonfmu slave of the exported FMU: the lumped plant (and its pump and controller).
 
 This file is the FMU's script; `thermal_mgmt.fmi.export` builds it with the pure modules it
-imports (`thermal_mgmt.model`, `thermal_mgmt.fmi.naming`) as project files and the run's
+imports (`thermal_mgmt.model`, `thermal_mgmt.control.strategies`, `thermal_mgmt.fmi.naming`)
+as project files and the run's
 settings in `resources/thermal_mgmt_fmu.json`. One `do_step(t, h)` is one step of the ring
 (`model/plant.py`): the inputs are held over the step, the solid goes T_k -> T_{k+1} with
 `physics.plant_step`, the outputs after it are T_{k+1} and the water temperature and heat flows
@@ -18,6 +19,7 @@ from xml.etree.ElementTree import Element, SubElement
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.default_experiment import DefaultExperiment
 
+from thermal_mgmt.control import strategies
 from thermal_mgmt.fmi import naming
 from thermal_mgmt.model import physics
 from thermal_mgmt.model.combustion import CombustionModel
@@ -163,12 +165,13 @@ class ThermalMgmtLumpedPlant(Fmi2Slave):
         self.temperature_k = p['engine.initial_temperature_k']
         self.flow_kg_s = self._initial_flow()
         self.pid = None
-        if self.controller in ('pid', 'ff_pid'):
+        law = strategies.BY_NAME.get(self.controller)
+        if law is not None and law.uses_pid:
             gains = PidParams(p['control.pid.kp_kg_k_s'], p['control.pid.ki_kg_k_s2'],
                               p['control.pid.kd_kg_k'], p['control.pid.derivative_filter_s'],
                               self.settings['anti_windup'], p['control.pid.tracking_time_s'])
             self.pid = Pid(gains, p['pump.min_flow_kg_s'], p['pump.max_flow_kg_s'])
-            self.pid.start(start_bias(self.controller == 'ff_pid', self.flow_kg_s))
+            self.pid.start(start_bias(law.uses_feedforward, self.flow_kg_s))
         flow = self.flow_kg_s if self.pump_inside else self.u[naming.FLOW]
         self._outputs(self.temperature_k, flow, 0.0, self.flow_kg_s)
 
@@ -189,19 +192,20 @@ class ThermalMgmtLumpedPlant(Fmi2Slave):
         """The controller's command of this step from T_k (PlantLoop's order)."""
         p = self.p
         speed, full_load = self.u[naming.SPEED], self.u[naming.FULL_LOAD]
-        if self.controller == 'mechanical':
+        law = strategies.BY_NAME[self.controller]
+        if self.controller == strategies.MECHANICAL:
             return physics.mechanical_flow(speed, p['control.mechanical_ratio_kg_s_rpm'])
         target = physics.target_for_load(full_load, p['control.target_k'],
                                          p['control.target_coasting_k'])
         ff = 0.0
-        if self.controller in ('feedforward', 'ff_pid'):
+        if law.uses_feedforward:
             alpha_c, act = self._combustion.point(speed, full_load)
             ff = physics.feedforward_flow(
                 alpha_c, act, target, p['engine.area_ratio_chi'],
                 p['engine.reference_htc_w_m2_k'], p['engine.reference_flow_kg_s'],
                 p['engine.reynolds_exponent'], p['engine.inlet_water_temperature_k'],
                 p['pump.min_flow_kg_s'], p['pump.max_flow_kg_s'])
-        if self.controller == 'feedforward':
+        if not law.uses_pid:
             return ff
         return self.pid.update(target, self.temperature_k, dt_s, ff)
 

@@ -25,14 +25,15 @@ import atexit
 import math
 import os
 import shutil
+import sys
 
 import numpy as np
 
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.fmi import naming
 from thermal_mgmt.model.plant import Plant, StepResult
+from thermal_mgmt.model.plant_kinds import FMU_PREFIX as PREFIX
 
-PREFIX = 'fmu:'
 INITIAL_TEMPERATURE = 'engine.initial_temperature_k'
 _PARAMETERS = ('parameter',)
 _UNPACKED = {}     # (absolute path, mtime) -> the directory the FMU was unpacked to
@@ -179,7 +180,13 @@ class FmuPlant(Plant):
         if self._instantiated:
             self._fmu.reset()     # fmi2Reset: the state right after instantiation
         else:
+            # A pythonfmu FMU puts its resources (with its own copy of the pure thermal_mgmt
+            # modules) first on sys.path when it is instantiated in this process; left there,
+            # it shadows the package for every process spawned later (a Dask worker then
+            # imports the copy and fails). Its modules are loaded by now: take it off again.
+            path = list(sys.path)
             self._fmu.instantiate()
+            sys.path[:] = path
             self._instantiated = True
         self._set_parameters(initial_temperature_k)
         self._fmu.setupExperiment(startTime=0.0)

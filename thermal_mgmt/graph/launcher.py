@@ -25,6 +25,7 @@ from pathlib import Path
 import yaml
 
 from thermal_mgmt import paths, realtime, topics
+from thermal_mgmt.control.flow_watch import FLOW_LOST_PERIODS
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.graph import supervisor
 from thermal_mgmt.graph.plan import (
@@ -34,7 +35,7 @@ from thermal_mgmt.graph.plan import (
     GraphPlan,
     RunOptions,  # noqa: F401 - with run_graph, the public API
 )
-from thermal_mgmt.graph.split import FLOW_LOST_PERIODS, GATE_NODE
+from thermal_mgmt.graph.split import GATE_NODE
 from thermal_mgmt.progress import ProgressLine
 
 # the discovery profile (config/fastdds.xml) unless the user has one
@@ -123,7 +124,7 @@ class GraphRun:
             # a viewer: its own process at normal priority, in every layout (never in the ring's)
             from thermal_mgmt.nodes.foxglove_server import server_command
             o = self.plan.opts
-            self.processes.spawn('foxglove_server', server_command(
+            self.processes.spawn(topics.FOXGLOVE_NODE, server_command(
                 o.foxglove_port, o.foxglove_host, self.plan.sim_time,
                 read_only=o.foxglove_read_only), env)
 
@@ -198,8 +199,8 @@ def run_graph(opts):
         def check_faults():
             plant = monitor.status.get(GATE_NODE)
             if plant and plant[2].get('pump_lost') == 'True' \
-                    and not any(c.get('node') == 'pump_actuator' for c in crashed):
-                crashed.append({'node': 'pump_actuator', 'lost_at_step': monitor.step,
+                    and not any(c.get('node') == topics.PUMP_NODE for c in crashed):
+                crashed.append({'node': topics.PUMP_NODE, 'lost_at_step': monitor.step,
                                 'error': f'no {topics.PUMP_FLOW} for {FLOW_LOST_PERIODS} '
                                          f'periods (its host lost?): the plant steps with the '
                                          f'pump\'s fail-safe flow'})
@@ -209,11 +210,11 @@ def run_graph(opts):
             # A pump's fail-safe in a whole graph is its own business (a start-up or a stall
             # under load can trip it for a moment); on a launcher without the plant (a split
             # graph) it means the other side went silent: the controllers' host lost.
-            pump = monitor.status.get('pump_actuator')
+            pump = monitor.status.get(topics.PUMP_NODE)
             if not plan.split.gives_start and monitor.step > 0 and pump \
                     and pump[2].get('fail_safe') == 'True' \
-                    and not any(c.get('node') == 'pump_actuator' for c in crashed):
-                crashed.append({'node': 'pump_actuator', 'fail_safe_at_step': monitor.step,
+                    and not any(c.get('node') == topics.PUMP_NODE for c in crashed):
+                crashed.append({'node': topics.PUMP_NODE, 'fail_safe_at_step': monitor.step,
                                 'error': 'no flow command within its timeout: fail-safe, '
                                          'full flow (the controllers\' host lost?)'})
                 say('the pump went fail-safe (no flow command within its timeout): full flow '
@@ -356,7 +357,7 @@ def _losses(bag_dir):
     from thermal_mgmt.bag import open_bag
     with open_bag(bag_dir) as bag:
         lost = {t: n for t, n in bag.messages_lost.items() if t != topics.GRAPH_READY}
-    return [{'node': 'recorder', 'messages_lost': lost}] if lost else []
+    return [{'node': RECORDER_NODE, 'messages_lost': lost}] if lost else []
 
 
 def _stop(run, context_ok):
@@ -370,7 +371,8 @@ def _stop(run, context_ok):
 
     from thermal_mgmt.nodes.runtime import HANG_EXIT_S, close_nodes
     if run.processes.children:
-        first = ('engine_plant', 'controller_manager', 'pump_actuator', 'lap_player')
+        first = (topics.ENGINE_PLANT_NODE, topics.MANAGER_NODE, topics.PUMP_NODE,
+                 topics.LAP_PLAYER_NODE)
         names = list(run.processes.children)
         run.processes.stop(first=tuple(n for n in names if set(n.split('+')) & set(first)),
                            last=tuple(n for n in names if RECORDER_NODE in n.split('+')))

@@ -33,7 +33,7 @@ class Monitor(Node):
     """Discovery checks, the start signal and progress of one planned run."""
 
     def __init__(self, plan):
-        super().__init__('graph_launcher', start_parameter_services=False)
+        super().__init__(topics.LAUNCHER_NODE, start_parameter_services=False)
         self.plan = plan
         self.step = 0
         self.done = False
@@ -84,7 +84,7 @@ class Monitor(Node):
             level = status.level
             level = level[0] if isinstance(level, (bytes, bytearray)) else int(level)
             self.status[status.hardware_id] = (level, status.message, values)
-            if status.hardware_id == 'engine_plant':
+            if status.hardware_id == topics.ENGINE_PLANT_NODE:
                 self.step = int(values.get('step', self.step))
                 self.done = self.done or values.get('done') == 'True'
 

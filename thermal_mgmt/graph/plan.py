@@ -19,16 +19,15 @@ from pathlib import Path
 import yaml
 
 from thermal_mgmt import paths, realtime, topics
+from thermal_mgmt.control import lockstep
+from thermal_mgmt.control import strategies as cands
+from thermal_mgmt.control.schedule import SwitchSchedule, parse_switch, schedule_parameter
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.graph import candidates as cands
 from thermal_mgmt.graph.split import GraphSplit
 from thermal_mgmt.model import lap as lapmod
 from thermal_mgmt.model import params as mparams
+from thermal_mgmt.model.plant_kinds import LUMPED
 
-# lock-step: the plant sends /clock every this many steps (the lap player follows it)
-LOCKSTEP_CLOCK_EVERY = 10
-# lock-step: operating points the lap player sends ahead of the plant (its parameter's default)
-LOOKAHEAD_STEPS = 40
 # `--discovery` -> ROS_AUTOMATIC_DISCOVERY_RANGE
 DISCOVERY_RANGES = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET', 'system': 'SYSTEM_DEFAULT',
                     'off': 'OFF'}
@@ -42,11 +41,12 @@ REALTIME_LAYOUT, LOCKSTEP_LAYOUT = PER_NODE, SINGLE
 # topics our nodes publish only for the timing metrics (`analysis.timing_metrics`)
 STAMP_TOPICS = (topics.PUMP_FLOW_STAMP,)
 # the nodes that are not candidates, in ring order (lap player first, recorder last)
-CORE_NODES = ('lap_player', 'engine_plant', 'controller_manager', 'pump_actuator')
-FEEDFORWARD_NODE = 'feedforward_controller'
-RECORDER_NODE = 'recorder'
+CORE_NODES = (topics.LAP_PLAYER_NODE, topics.ENGINE_PLANT_NODE, topics.MANAGER_NODE,
+              topics.PUMP_NODE)
+FEEDFORWARD_NODE = cands.BY_NAME['feedforward'].node
+RECORDER_NODE = topics.RECORDER_NODE
 # the launcher's own node: a layout group that names it runs in the launcher's process
-LAUNCHER_NODE = 'graph_launcher'
+LAUNCHER_NODE = topics.LAUNCHER_NODE
 # without these the run cannot go on (a candidate that dies is the manager's watchdog's case)
 ESSENTIAL_NODES = CORE_NODES + (RECORDER_NODE,)
 
@@ -54,12 +54,12 @@ ESSENTIAL_NODES = CORE_NODES + (RECORDER_NODE,)
 def known_nodes():
     """Every node name a graph run can have."""
     return CORE_NODES + (FEEDFORWARD_NODE,) + tuple(
-        n for n, *_ in cands.CANDIDATE_NODES.values() if n != FEEDFORWARD_NODE) + (
+        n for n in cands.CANDIDATE_NODE_NAMES if n != FEEDFORWARD_NODE) + (
         RECORDER_NODE, LAUNCHER_NODE)
 
 
 def default_graph_config():
-    """config/graph.yaml: node sections (rates, watchdog, fallback)."""
+    """config/graph.yaml: node sections (rates, watchdogs)."""
     return paths.config_dir() / 'graph.yaml'
 
 
@@ -72,7 +72,7 @@ def layouts_dir():
 class RunOptions:
     """What `thermal-mgmt run` / `replay` asks for."""
 
-    controller: str = 'mechanical'
+    controller: str = cands.FALLBACK
     target_k: float = None
     target_coasting_k: float = None
     lap_file: str = None
@@ -100,7 +100,7 @@ class RunOptions:
     nice: int = -5               # priority of the node processes (recorder: 0 in real time);
     #                              ignored if not permitted
     compression: str = 'none'    # MCAP chunk compression of the bag
-    anti_windup: str = None      # PID anti-windup of the running nodes (default: graph.yaml)
+    anti_windup: str = None      # PID anti-windup of the nodes (default: the model config's)
     realtime: str = 'auto'       # SCHED_FIFO of the ring's processes: auto|on|off
     rt_priority: int = 50        # base of the priority ladder (thermal_mgmt.realtime)
     cpu_affinity: str = ''       # CPU list of the node processes ('' = unchanged)
@@ -112,7 +112,7 @@ class RunOptions:
     foxglove_read_only: bool = False   # the live view looks, does not act
     without: list = None         # nodes that hardware replaces (graph/split.py)
     only: list = None            # start only these; another launcher starts the rest
-    plant: str = 'lumped'        # engine_plant's plant: lumped, detailed, package.module:factory
+    plant: str = LUMPED          # engine_plant's plant: lumped, detailed, package.module:factory
 
 
 @dataclass
@@ -185,18 +185,13 @@ def _default_bag_dir():
 def parse_switches(items, initial, dt_s, steps):
     """`TIME:STRATEGY` strings -> (active at step 0, [(step, name), ...] after it), validated.
 
-    The step of a switch is the model's (`model.switching.switch_step`, as `simulate --switch`):
-    the first step k with k dt >= TIME; a switch at step 0 replaces `initial`.
+    The step of a switch is the control layer's (`control.schedule.switch_step`, as
+    `simulate --switch`): the first step k with k dt >= TIME; a switch at step 0 replaces
+    `initial`.
     """
-    from thermal_mgmt.model.switching import SwitchSchedule, parse_switch
     schedule = SwitchSchedule(initial, [parse_switch(t, cands.CANDIDATES) for t in items or ()],
                               dt_s, steps=steps)
     return schedule.active(0), [(k, name) for k, name in schedule.changes if k > 0]
-
-
-def schedule_parameter(schedule):
-    """The manager's `switch_schedule` parameter: 'STEP:NAME,STEP:NAME' ('' for none)."""
-    return ','.join(f'{k}:{name}' for k, name in schedule)
 
 
 def read_layout(path, nodes):
@@ -276,19 +271,21 @@ class GraphPlan:
         self.graph_cfg = check_graph_config(read_yaml(graph_path, 'graph config'), graph_path) \
             if Path(graph_path).exists() else {}
         self.sim_time = bool(opts.lockstep or (opts.rate or 1.0) > 1.0)
-        self.anti_windup = opts.anti_windup or _nested(
-            self._section('pid_controller'), ('control', 'pid', 'anti_windup'),
-            c.pid.anti_windup)
-        if not isinstance(self.anti_windup, str) \
-                or self.anti_windup not in mparams.ANTI_WINDUP_MODES:
-            raise UserError(f'{graph_path}: pid_controller control.pid.anti_windup '
-                            f'"{self.anti_windup}" '
-                            f'(allowed: {", ".join(mparams.ANTI_WINDUP_MODES)})')
-        ahead = self._section('lap_player').get('lookahead_steps', LOOKAHEAD_STEPS)
-        if opts.lockstep and not (isinstance(ahead, int) and ahead > 2 * LOCKSTEP_CLOCK_EVERY):
-            raise UserError(f'{graph_path}: lap_player lookahead_steps {ahead!r}: must be an '
-                            f'integer > {2 * LOCKSTEP_CLOCK_EVERY} (twice the lock-step /clock '
-                            f'interval in steps)')
+        # One home, as for `simulate`: --anti-windup, else the model config's (validated there)
+        for node in self.graph_cfg:
+            if _nested(self._section(node), ('control', 'pid', 'anti_windup'), None) is not None:
+                raise UserError(f'{graph_path}: {node} control.pid.anti_windup: set it in the '
+                                f'model config (control.pid.anti_windup) or with --anti-windup, '
+                                f'for simulate and run alike')
+        self.anti_windup = opts.anti_windup or c.pid.anti_windup
+        if self.anti_windup not in mparams.ANTI_WINDUP_MODES:
+            raise UserError(f'--anti-windup {self.anti_windup}: '
+                            f'allowed {", ".join(mparams.ANTI_WINDUP_MODES)}')
+        if opts.lockstep:
+            lockstep.check_lookahead(
+                self._section(topics.LAP_PLAYER_NODE).get('lookahead_steps',
+                                                       lockstep.LOOKAHEAD_STEPS),
+                f'{graph_path}: lap_player')
         # Only the wall clock has deadlines. In the sim-time modes (lock-step, --rate R > 1)
         # the ring runs as fast as it can: at FIFO priority it would take both cores and starve
         # the recorder, which must lose nothing.
@@ -302,7 +299,8 @@ class GraphPlan:
         self.initial_active, self.schedule = parse_switches(opts.switches, opts.controller, dt,
                                                             self.steps)
         self.candidates = self._candidates()
-        self.ratio = float(cands.calibrated_ratio(self.config, self.lap, self.laps))
+        from thermal_mgmt.model.simulate import calibrated_ratio  # here: it compiles numba
+        self.ratio = float(calibrated_ratio(self.config, self.lap, self.laps))
         self.plant = self._plant_facts()
         self.bag_dir = str(opts.bag_dir or _default_bag_dir()) if opts.record else None
         self.nodes = self._nodes()
@@ -328,7 +326,7 @@ class GraphPlan:
         """Kind, positions and regions of the plant (built once here: bad input fails early)."""
         from thermal_mgmt.model.plant import make_plant
         plant = make_plant(self.config, self.opts.plant)
-        resolved = plant.kind != 'lumped'   # the node publishes positions and regions then
+        resolved = plant.kind != LUMPED   # the node publishes positions and regions then
         return {'kind': self.opts.plant, 'command_position': plant.command_position,
                 'positions': list(plant.position_names) if resolved else [],
                 'regions': list(plant.region_names) if resolved else []}
@@ -345,7 +343,8 @@ class GraphPlan:
             if name not in cands.CANDIDATES:
                 raise UserError(f'unknown candidate "{name}" '
                                 f'(allowed: {", ".join(cands.CANDIDATES)})')
-        fallback = self._section('controller_manager').get('fallback', 'mechanical')
+        self.fallback = fallback = self._section(topics.MANAGER_NODE).get('fallback',
+                                                                          cands.FALLBACK)
         if fallback not in cands.CANDIDATES:
             raise UserError(f'{self.opts.graph_config or default_graph_config()}: '
                             f'controller_manager fallback {fallback!r}: not a candidate '
@@ -360,7 +359,8 @@ class GraphPlan:
     def _nodes(self):
         mode = {'lockstep': self.opts.lockstep}
         cand_topics = [topics.candidate_command_topic(c) for c in self.candidates]
-        manager = dict(mode, candidates=list(self.candidates), active=self.initial_active)
+        manager = dict(mode, candidates=list(self.candidates), active=self.initial_active,
+                       fallback=self.fallback)
         # lock-step: every PID candidate knows who is active at each step (deterministic handover)
         schedule = {'active': self.initial_active,
                     'switch_schedule': schedule_parameter(self.schedule)} \
@@ -370,25 +370,26 @@ class GraphPlan:
         lap = ({'replay_bag': str(self.opts.replay_bag)} if self.opts.replay_bag
                else {'lap_file': str(self.lap.source)})
         nodes = [
-            NodeSpec('lap_player', 'lap_player', 'LapPlayer',
+            NodeSpec(topics.LAP_PLAYER_NODE, topics.LAP_PLAYER_NODE, 'LapPlayer',
                      dict(mode, steps=self.steps, wait_for_start=True, **lap),
                      pubs=(topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD),
                      subs=(topics.CLOCK if self.opts.lockstep else topics.HEAD_TEMPERATURE,)),
-            NodeSpec('engine_plant', 'engine_plant', 'EnginePlant',
+            NodeSpec(topics.ENGINE_PLANT_NODE, topics.ENGINE_PLANT_NODE, 'EnginePlant',
                      dict(mode, steps=self.steps, wait_for_start=True,
                           rate=float(self.opts.rate or 1.0), publish_clock=self.sim_time,
                           answer_timeout_s=0.1 if self.sim_time and not self.opts.lockstep
                           else 0.0,
-                          clock_every_steps=LOCKSTEP_CLOCK_EVERY if self.opts.lockstep else 1,
+                          clock_every_steps=(lockstep.CLOCK_EVERY_STEPS if self.opts.lockstep
+                                             else 1),
                           plant=self.plant['kind'], **lap),
                      pubs=(topics.HEAD_TEMPERATURE, topics.WATER_TEMPERATURE, topics.HEAT_FLOW)
                      + ((topics.CLOCK,) if self.sim_time else ())
                      + tuple(map(topics.head_position_topic, self.plant['positions']))
                      + tuple(map(topics.region_heat_flow_topic, self.plant['regions'])),
                      subs=(topics.ENGINE_SPEED, topics.ENGINE_FULL_LOAD, topics.PUMP_FLOW)),
-            NodeSpec('controller_manager', 'controller_manager', 'ControllerManager', manager,
+            NodeSpec(topics.MANAGER_NODE, topics.MANAGER_NODE, 'ControllerManager', manager,
                      pubs=(topics.PUMP_COMMAND,), subs=tuple(cand_topics)),
-            NodeSpec('pump_actuator', 'pump_actuator', 'PumpActuator',
+            NodeSpec(topics.PUMP_NODE, topics.PUMP_NODE, 'PumpActuator',
                      dict(mode, steps=self.steps, wait_for_start=True),
                      pubs=(topics.PUMP_FLOW,) + (() if self.opts.lockstep
                                                  else (topics.PUMP_FLOW_STAMP,)),
@@ -398,7 +399,7 @@ class GraphPlan:
                    'control.target_coasting_k': self.target_coasting_k}
         if any(c in cands.USES_FEEDFORWARD for c in self.candidates):
             ff_candidate = 'feedforward' in self.candidates
-            nodes.append(NodeSpec(FEEDFORWARD_NODE, 'feedforward_controller',
+            nodes.append(NodeSpec(FEEDFORWARD_NODE, FEEDFORWARD_NODE,
                                   'FeedforwardController',
                                   dict(mode, publish_candidate=ff_candidate, **targets),
                                   pubs=(topics.NOMINAL_FLOW,) + (
@@ -408,15 +409,15 @@ class GraphPlan:
         for cand in self.candidates:
             if cand == 'feedforward':
                 continue
-            name, module, cls, extra = cands.CANDIDATE_NODES[cand]
-            p = dict(mode, **extra)
-            if cand == 'mechanical':
+            row = cands.BY_NAME[cand]
+            p = dict(mode, **row.node_parameters)
+            if cand == cands.MECHANICAL:
                 p['ratio_kg_s_rpm'] = self.ratio
                 pubs, subs = (topics.candidate_command_topic(cand),), (topics.ENGINE_SPEED,)
             else:
                 p['control.pid.anti_windup'] = self.anti_windup
                 p.update(schedule)
-                if cand in ('pid', 'ff_pid'):
+                if cand in cands.PID_STRATEGIES:
                     p.update(targets)
                 elif self.opts.target_k is not None:
                     p['control.target_k'] = self.target_k
@@ -424,10 +425,10 @@ class GraphPlan:
                         p['control.target_coasting_k'] = self.target_coasting_k
                 pubs = (topics.candidate_command_topic(cand),)
                 subs = (topics.HEAD_TEMPERATURE, topics.ENGINE_FULL_LOAD) + (
-                    (topics.NOMINAL_FLOW,) if cand == 'ff_pid' else ())
-            nodes.append(NodeSpec(name, module, cls, p, pubs=pubs, subs=subs))
+                    (topics.NOMINAL_FLOW,) if row.uses_feedforward else ())
+            nodes.append(NodeSpec(row.node, row.module, row.node_class, p, pubs=pubs, subs=subs))
         if self.bag_dir:
-            nodes.append(NodeSpec(RECORDER_NODE, 'recorder', 'RecorderNode',
+            nodes.append(NodeSpec(RECORDER_NODE, RECORDER_NODE, 'RecorderNode',
                                   {'bag_dir': self.bag_dir, 'compression': self.opts.compression,
                                    'max_bag_size': int(self.opts.max_bag_size),
                                    'max_bag_duration_s': float(self.opts.max_bag_duration_s)}))

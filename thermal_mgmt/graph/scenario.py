@@ -22,8 +22,8 @@ from pathlib import Path
 import yaml
 
 from thermal_mgmt import topics
+from thermal_mgmt.control import strategies as cands
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.graph import candidates as cands
 from thermal_mgmt.graph.plan import (
     LAUNCHER_NODE,
     RunOptions,
@@ -36,15 +36,16 @@ from thermal_mgmt.hil.schema import load_scenario
 
 def controller_node(scenario):
     """The node name of the controller under test."""
-    return cands.CANDIDATE_NODES[scenario.controller][0]
+    return cands.BY_NAME[scenario.controller].node
 
 
 def _graph_config(scenario, path):
     """config/graph.yaml with the scenario's faults and sensor in the node sections."""
     tree = read_yaml(default_graph_config(), 'graph config')
     topic_faults = [f.to_dict() for f in scenario.faults_of('topic')]
-    own = {'engine_plant': scenario.faults_of('sensor'), 'pump_actuator':
-           scenario.faults_of('pump'), controller_node(scenario): scenario.faults_of('controller')}
+    own = {topics.ENGINE_PLANT_NODE: scenario.faults_of('sensor'),
+           topics.PUMP_NODE: scenario.faults_of('pump'),
+           controller_node(scenario): scenario.faults_of('controller')}
     for node in known_nodes():
         if node == LAUNCHER_NODE:
             continue
@@ -52,7 +53,7 @@ def _graph_config(scenario, path):
         section = tree.setdefault(node, {}).setdefault('ros__parameters', {})
         if faults:
             section['hil_faults'] = json.dumps(faults)
-        if node == 'engine_plant':
+        if node == topics.ENGINE_PLANT_NODE:
             section['sensor'] = dict(scenario.sensor)
     with open(path, 'w', encoding='utf-8') as f:
         yaml.safe_dump(tree, f, sort_keys=False)

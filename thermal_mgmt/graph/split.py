@@ -19,52 +19,16 @@ node outside our launcher cannot be driven step by step), and sim time runs fast
 hardware can.
 
 A side lost (its host gone): the pump's side keeps the pump actuator's own watchdog (no command
-for `command_timeout_periods` -> fail-safe, full flow). The plant's side has `FlowWatch`: no
-pump answer for FLOW_LOST_PERIODS consecutive periods -> the pump is lost; the plant then steps
-with the flow the pump's fail-safe drives (its maximum), says so on /diagnostics (ERROR,
-`pump_lost`), and takes the pump's answers again as soon as they come back.
+for `command_timeout_periods` -> fail-safe, full flow). The plant's side has
+`control.flow_watch.FlowWatch`: no pump answer for FLOW_LOST_PERIODS consecutive periods -> the
+pump is lost; the plant then steps with the flow the pump's fail-safe drives (its maximum), says
+so on /diagnostics (ERROR, `pump_lost`), and takes the pump's answers again as soon as they come
+back.
 """
+from thermal_mgmt import topics
 from thermal_mgmt.errors import UserError
 
-GATE_NODE = 'engine_plant'
-# periods without a pump answer before the plant takes the pump as lost (250 ms): well above the
-# pump's own command timeout (6 periods) and the longest stalls of a loaded machine (about
-# 100 ms, docs/realtime.md), so a late answer is not taken for a lost host
-FLOW_LOST_PERIODS = 25
-
-
-class FlowWatch:
-    """Consecutive periods without a pump answer (real time); lost after `lost_periods`.
-
-    `tick(answered)` once per closed period returns 'lost' or 'back' when the state changes,
-    else None; `flow(latest)` is the flow to step with: `fail_safe_flow` while lost.
-    """
-
-    def __init__(self, lost_periods=FLOW_LOST_PERIODS, fail_safe_flow=None):
-        self.lost_periods = lost_periods
-        self.fail_safe_flow = fail_safe_flow
-        self.silent = 0
-        self.lost = False
-        self.lost_count = 0
-
-    def tick(self, answered):
-        """Count one period; the state change ('lost', 'back') or None."""
-        if answered:
-            self.silent = 0
-            if self.lost:
-                self.lost = False
-                return 'back'
-            return None
-        self.silent += 1
-        if not self.lost and self.silent >= self.lost_periods:
-            self.lost = True
-            self.lost_count += 1
-            return 'lost'
-        return None
-
-    def flow(self, latest):
-        """The flow of this step: the latest answer, or the fail-safe flow while lost."""
-        return self.fail_safe_flow if self.lost and self.fail_safe_flow is not None else latest
+GATE_NODE = topics.ENGINE_PLANT_NODE
 
 
 class GraphSplit:

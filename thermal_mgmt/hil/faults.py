@@ -12,7 +12,7 @@ with `injectors(faults_json, dt_s)` and call them once per step k:
   to send for its n-th message, or None.
 
 A fault acts on the steps k with start_s <= k dt < end_s (`window_steps`, the first step is the
-one `model.switching.switch_step` gives a switch at start_s). Faults of one host apply in file
+one `control.schedule.switch_step` gives a switch at start_s). Faults of one host apply in file
 order, each to the output of the one before. `events(k)` of every injector gives the fault
 windows that start or end at step k, for the bag (`/hil/fault_events`).
 """
@@ -22,8 +22,8 @@ from collections import deque
 
 import numpy as np
 
+from thermal_mgmt.control.schedule import switch_step
 from thermal_mgmt.model import physics
-from thermal_mgmt.model.switching import switch_step
 
 PASS, SILENT, KILL = 'pass', 'silent', 'kill'
 

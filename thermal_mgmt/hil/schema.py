@@ -12,9 +12,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from thermal_mgmt.errors import UserError
+from thermal_mgmt.model.plant_kinds import BUILTIN_PLANTS as PLANTS
+from thermal_mgmt.model.plant_kinds import LUMPED
 
 TIME_MODES = ('lockstep', 'realtime')
-PLANTS = ('lumped', 'detailed')
 VERDICTS = ('PASS', 'FAIL')
 
 # top-level key -> (type, default, what it is)
@@ -27,7 +28,7 @@ TOP_LEVEL = {
                          'default lap)'),
     'lap_bag': ('str', None, 'a run bag whose lap drives the plant instead of `lap`'),
     'laps': ('int', 1, 'laps to run'),
-    'plant': ('str', 'lumped', 'engine plant: lumped or detailed'),
+    'plant': ('str', LUMPED, f'engine plant: {" or ".join(PLANTS)}'),
     'controller': ('str', None, 'the built-in controller under test (required)'),
     'time_mode': ('str', 'lockstep', 'lockstep (default, reproducible) or realtime'),
     'target_k': ('number', None, 'target temperature, K (default: config)'),

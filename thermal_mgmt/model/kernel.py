@@ -20,6 +20,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from thermal_mgmt.control import strategies
 from thermal_mgmt.model import physics, pid, vector_math
 
 # OpenMP worker threads spin after a parallel region and slow down the serial work that follows
@@ -43,11 +44,13 @@ def _keyed_cache_dir():
     """Point numba's cache at a directory keyed by the sources of the modules the kernel inlines.
 
     numba's on-disk cache checks only the stamp of the file that defines a function, but the
-    kernel inlines `physics`, `pid` and `vector_math`, so an edit of a law would otherwise run a
-    stale compiled kernel. Returns the previous setting.
+    kernel inlines `physics`, `pid` and `vector_math` (and the strategy codes of the registry),
+    so an edit of a law would otherwise run a stale compiled kernel. Returns the previous
+    setting.
     """
     digest = hashlib.sha256()
-    for path in (physics.__file__, pid.__file__, vector_math.__file__, __file__):
+    for path in (physics.__file__, pid.__file__, vector_math.__file__, strategies.__file__,
+                 __file__):
         with open(path, 'rb') as stream:
             digest.update(stream.read())
     previous = numba.config.CACHE_DIR
@@ -58,8 +61,10 @@ def _keyed_cache_dir():
 
 _previous_cache_dir = _keyed_cache_dir()   # restored at the end of this module
 
-MECHANICAL, FEEDFORWARD, PID, FF_PID = 0, 1, 2, 3
-STRATEGIES = {'mechanical': MECHANICAL, 'feedforward': FEEDFORWARD, 'pid': PID, 'ff_pid': FF_PID}
+# the strategy codes the compiled loops branch on (the registry's kernel ids)
+STRATEGIES = strategies.KERNEL_IDS
+MECHANICAL, FEEDFORWARD = STRATEGIES[strategies.MECHANICAL], STRATEGIES['feedforward']
+PID, FF_PID = STRATEGIES['pid'], STRATEGIES['ff_pid']
 
 
 # numpy's error model: a float division by zero gives inf/nan instead of a test and a raise at

@@ -25,9 +25,8 @@ import numpy as np
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import physics
 from thermal_mgmt.model.combustion import CombustionModel
+from thermal_mgmt.model.plant_kinds import DETAILED, FMU_PREFIX, LUMPED, PLANT_KINDS
 
-PLANT_KINDS = ('lumped', 'detailed', 'fmu:FILE.fmu')
-FMU_PREFIX = 'fmu:'
 # imported by name, as a user's factory is: the model imports nothing outside it
 FMU_FACTORY = 'thermal_mgmt.fmi.plant:make_fmu_plant'
 
@@ -100,7 +99,7 @@ class LumpedPlant(Plant):
     The region heat flow is the combustion side chi <alpha_c> (T_mod - T_k) A_w.
     """
 
-    kind = 'lumped'
+    kind = LUMPED
     position_names = ('head',)
     command_position = 'head'
     region_names = ('head',)
@@ -154,17 +153,18 @@ def _import_factory(kind):
     return factory
 
 
-def make_plant(config, kind='lumped', **options):
+def make_plant(config, kind=LUMPED, **options):
     """A plant of `kind`: 'lumped', 'detailed', 'fmu:FILE.fmu[:MAP.yaml]' or 'module:factory'.
 
     A factory is called as factory(config, **options); the detailed plant's options are those of
     `detailed.plant.DetailedPlant`.
     """
-    if kind == 'lumped':
+    if kind == LUMPED:
         if options:
-            raise UserError(f'plant "lumped" takes no options (got {", ".join(sorted(options))})')
+            raise UserError(f'plant "{LUMPED}" takes no options '
+                            f'(got {", ".join(sorted(options))})')
         return LumpedPlant(config)
-    if kind == 'detailed':
+    if kind == DETAILED:
         from thermal_mgmt.model.detailed.plant import DetailedPlant
         return DetailedPlant(config, **options)
     if kind.startswith(FMU_PREFIX):

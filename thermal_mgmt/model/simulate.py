@@ -13,13 +13,15 @@ without anti-windup has no periodic state when its target is
 infeasible (its integral keeps winding up, as in the paper's runs), and neither has an
 integral-only controller near the Monte Carlo box edge kP = 0 (a limit cycle).
 
-Switch schedules (`run_switched`, `model.switching`) run in Python with the nodes' `Pid` objects
-and the same physics functions as the compiled kernel, so the handover is the graph's.
+Switch schedules (`run_switched`: `control.schedule`, the handover of `model.switching`) run in
+Python with the nodes' `Pid` objects and the same physics functions as the compiled kernel, so
+the handover is the graph's.
 """
 from dataclasses import dataclass
 
 import numpy as np
 
+from thermal_mgmt.control import strategies
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import kernel, params, physics
 from thermal_mgmt.model.combustion import CombustionModel
@@ -28,7 +30,7 @@ from thermal_mgmt.model.metrics import PERIODIC_TOLERANCE_K, lap_change_k, lap_m
 from thermal_mgmt.model.pid import anti_windup_code
 from thermal_mgmt.model.switching import PidCandidate
 
-STRATEGIES = tuple(kernel.STRATEGIES)
+STRATEGIES = strategies.CONTROLLERS
 SERIES_KEYS = ('temperature_k', 'water_temperature_k', 'heat_flow_w', 'flow_kg_s', 'command_kg_s')
 
 
@@ -168,7 +170,7 @@ class Simulator:
 
     def run_switched(self, schedule, target_k=None, target_coasting_k=None, pid_params=None,
                      ratio=None):
-        """Simulate a switch schedule (`model.switching`) with the nodes' handover.
+        """Simulate a switch schedule (`control.schedule.SwitchSchedule`) with the nodes' handover.
 
         The Result holds the last lap and, in `run_series`, every step of the run with the
         terms of each PID candidate.
@@ -185,14 +187,15 @@ class Simulator:
         pump, engine = self.config.pump, self.config.engine
         m0 = self.config.initial_flow_kg_s
         pids = {name: PidCandidate(params, pump.min_flow_kg_s, pump.max_flow_kg_s,
-                                   name == 'ff_pid', m0) for name in ('pid', 'ff_pid')}
+                                   strategies.BY_NAME[name].uses_feedforward, m0)
+                for name in strategies.PID_STRATEGIES}
         n, dt = self.speed_rpm.size, self.dt_s
         keys = SERIES_KEYS + ('active',) + tuple(
             f'{name}_{term}_kg_s' for name in pids for term in ('p', 'i', 'd', 'ff', 'output'))
         out = {key: np.empty(n) for key in keys}
         decay = physics.pump_decay(dt, pump.time_constant_s)
         plant = engine.plant_args()
-        codes = {name: i for i, name in enumerate(STRATEGIES)}
+        codes = kernel.STRATEGIES
         temperature, flow, applied = self._state0[0], self._state0[1], m0
         for k in range(n):
             active = schedule.active(k)
@@ -248,6 +251,10 @@ class Simulator:
     def _max_temperature(self, strategy, **kwargs):
         return self.run(strategy, **kwargs).metrics['max_temperature_k']
 
+    def reference_ratio(self):
+        """The mechanical ratio whose lap maximum is `control.reference_max_temperature_k`."""
+        return self.mechanical_ratio(self.config.control.reference_max_temperature_k)
+
     def mechanical_ratio(self, max_temperature_k):
         """The speed-to-flow ratio (kg/s per rpm) whose lap maximum equals max_temperature_k."""
         pump = self.config.pump
@@ -278,3 +285,8 @@ class Simulator:
                             f'maximum with a target in {low:.0f}..{high:.0f} K')
         from scipy.optimize import brentq
         return brentq(excess, low, high, xtol=1e-6)
+
+
+def calibrated_ratio(config, lap, laps=None):
+    """The mechanical ratio (kg/s per rpm) whose lap maximum is reference_max_temperature_k."""
+    return Simulator(config, lap, config.control.period_s, laps).reference_ratio()

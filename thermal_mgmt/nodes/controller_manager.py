@@ -35,7 +35,7 @@ fresh; if nothing fresh is left, forwarding stops and the pump goes fail-safe. T
 each fallback message in real time (on a 10 ms wall timer in lock-step).
 
 The rules (forwarding, freshness, requests, pending switches, watchdog) are
-`thermal_mgmt.graph.manager_rules.SwitchRules`, pure and unit-tested; this node wires them to ROS.
+`thermal_mgmt.control.manager.SwitchRules`, pure and unit-tested; this node wires them to ROS.
 """
 import json
 import math
@@ -49,9 +49,10 @@ from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
 from thermal_mgmt import topics
+from thermal_mgmt.control import lockstep, strategies
+from thermal_mgmt.control.manager import Settings, SwitchRules
+from thermal_mgmt.control.schedule import parse_schedule
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.graph.candidates import CANDIDATES
-from thermal_mgmt.graph.manager_rules import Settings, SwitchRules, parse_schedule
 from thermal_mgmt.nodes import common
 
 _PREFIX, _SUFFIX = '/controller/', '/flow_command'
@@ -60,25 +61,26 @@ _PREFIX, _SUFFIX = '/controller/', '/flow_command'
 class ControllerManager(common.GraphNode):
     """The manager node: ROS wiring of SwitchRules."""
 
-    def __init__(self, node_name='controller_manager', **kwargs):
+    def __init__(self, node_name=topics.MANAGER_NODE, **kwargs):
         super().__init__(node_name, **kwargs)
-        self.declare_parameter('candidates', list(CANDIDATES), ParameterDescriptor(
+        self.declare_parameter('candidates', list(strategies.CANDIDATES), ParameterDescriptor(
             description='the candidate controllers',
             read_only=True))
-        self.declare_parameter('active', 'mechanical', ParameterDescriptor(
+        self.declare_parameter('active', strategies.FALLBACK, ParameterDescriptor(
             description='the active controller at start',
             read_only=True))
-        self.declare_parameter('fallback', 'mechanical', ParameterDescriptor(
+        self.declare_parameter('fallback', strategies.FALLBACK, ParameterDescriptor(
             description='watchdog target when the active one goes silent',
             read_only=True))
         self.declare_parameter('watchdog_periods', 3.0, ParameterDescriptor(
             description='control periods of silence before the fallback',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
             read_only=True))
-        self.declare_parameter('lockstep_timeout_s', 0.5, ParameterDescriptor(
-            description='lock-step: wall s of silence before the fallback',
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
-            read_only=True))
+        self.declare_parameter(
+            'lockstep_timeout_s', lockstep.MANAGER_TIMEOUT_S, ParameterDescriptor(
+                description='lock-step: wall s of silence before the fallback',
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
+                read_only=True))
         self.declare_parameter('discovery_period_s', 1.0, ParameterDescriptor(
             description='wall s between scans for external candidates',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],

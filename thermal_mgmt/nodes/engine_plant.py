@@ -16,9 +16,10 @@ load (unless a node fails, which the watchdogs then handle). With `publish_clock
 /clock = k * dt before each step (every `clock_every_steps` steps: lock-step nodes do not need
 it). `steps` (0 = forever) ends the run; the plant then reports `done` on /diagnostics.
 
-At rate 1 a pump silent for `split.FLOW_LOST_PERIODS` periods (its host lost) is taken as lost
-(`split.FlowWatch`): the plant steps with the pump's fail-safe flow (its maximum), logs an error
-and publishes ERROR diagnostics at once (`pump_lost`, `pump_lost_events`), until answers return.
+At rate 1 a pump silent for `FLOW_LOST_PERIODS` periods (its host lost) is taken as lost
+(`control.flow_watch.FlowWatch`): the plant steps with the pump's fail-safe flow (its maximum),
+logs an error and publishes ERROR diagnostics at once (`pump_lost`, `pump_lost_events`), until
+answers return.
 
 At rate 1 its diagnostics carry the tick's period jitter, the steps closed without a fresh pump
 answer (`stale_flow_steps`) and its missed and late periods against the timer's own schedule
@@ -50,9 +51,10 @@ from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64
 
 from thermal_mgmt import topics
+from thermal_mgmt.control.flow_watch import FlowWatch
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.graph.split import FlowWatch
 from thermal_mgmt.model.plant import make_plant
+from thermal_mgmt.model.plant_kinds import LUMPED
 from thermal_mgmt.model.sensor import SENSOR_PARAMETERS, Thermocouple
 from thermal_mgmt.nodes import common
 from thermal_mgmt.nodes.lap_player import declare_lap_parameters, declared_lap
@@ -66,7 +68,7 @@ class EnginePlant(common.GraphNode):
 
     LEAN = True
 
-    def __init__(self, node_name='engine_plant', **kwargs):
+    def __init__(self, node_name=topics.ENGINE_PLANT_NODE, **kwargs):
         super().__init__(node_name, **kwargs)
         self.declare_parameter('rate', 1.0, ParameterDescriptor(
             description='simulated s per wall s (lock-step: ignored)',
@@ -88,7 +90,7 @@ class EnginePlant(common.GraphNode):
             description='steps per /clock message',
             integer_range=[IntegerRange(from_value=1, to_value=common.INT64_MAX)],
             read_only=True))
-        self.declare_parameter('plant', 'lumped', ParameterDescriptor(
+        self.declare_parameter('plant', LUMPED, ParameterDescriptor(
             description='plant model: lumped or detailed',
             read_only=True))
         declare_lap_parameters(self)   # the lap the plant starts on (the player's)
@@ -135,7 +137,7 @@ class EnginePlant(common.GraphNode):
                 history=self.data_qos.history, durability=DurabilityPolicy.TRANSIENT_LOCAL))
             self._true_msg = Temperature()
         # The lumped plant's one position and region are the head topics already.
-        resolved = self.plant.kind != 'lumped'
+        resolved = self.plant.kind != LUMPED
         self._position_pubs = [
             (self.create_publisher(Temperature, topics.head_position_topic(name), self.data_qos),
              self._frame(Temperature(), name))

@@ -24,7 +24,7 @@ SPEED, LOAD = 'speed', 'load'
 class FeedforwardController(common.GraphNode):
     """Candidate `feedforward` and the nominal flow."""
 
-    def __init__(self, node_name='feedforward_controller', **kwargs):
+    def __init__(self, node_name=topics.FEEDFORWARD_NODE, **kwargs):
         super().__init__(node_name, **kwargs)
         self.declare_parameter('candidate', 'feedforward', ParameterDescriptor(
             description='candidate name of the flow command topic',

@@ -44,13 +44,14 @@ from rclpy.parameter import parameter_value_to_python
 from rclpy.serialization import deserialize_message, serialize_message
 from std_srvs.srv import Trigger
 
+from thermal_mgmt import topics
 from thermal_mgmt.bag import msgdefs
 from thermal_mgmt.nodes.remote_params import PARAMETER_SERVICES, parameter_msg
 
 # nodes whose control services are offered, and the service types that are forwarded
-CONTROLLED_NODES = ('/controller_manager', '/bag_player')
+CONTROLLED_NODES = (f'/{topics.MANAGER_NODE}', f'/{topics.BAG_PLAYER_NODE}')
 FORWARDED_TYPES = ('std_srvs/srv/Trigger', 'rcl_interfaces/srv/SetParameters')
-PLAYER = '/bag_player'
+PLAYER = f'/{topics.BAG_PLAYER_NODE}'
 CALL_TIMEOUT_S = 3.0
 FIRST_CALL_TIMEOUT_S = 10.0
 _FLOAT_TYPES = {RosType.PARAMETER_DOUBLE: ParameterType.Float64,

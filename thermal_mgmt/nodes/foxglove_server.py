@@ -101,7 +101,7 @@ def exposure_warning(host, port):
 class FoxgloveServerNode(TypedParameters, Node):
     """Discovers the graph's topics and forwards their CDR messages to a Foxglove server."""
 
-    def __init__(self, node_name='foxglove_server', **node_kwargs):
+    def __init__(self, node_name=topics.FOXGLOVE_NODE, **node_kwargs):
         super().__init__(node_name, **node_kwargs)
         self.declare_parameter('port', topics.FOXGLOVE_PORT, ParameterDescriptor(
             description='TCP port of the Foxglove WebSocket server',

@@ -10,7 +10,8 @@ once per burst instead of once per step. The sample of step k is `lap.step_sampl
 
 Parameters: lap_file (str, default config/default_lap.csv), replay_bag (str, default '': take
 the lap from a bag's /engine/speed and /engine/full_load instead), steps (int, 0 = forever),
-lookahead_steps (int >= 2, default 40; lock-step only).
+lookahead_steps (int, default 40; lock-step only: > twice the plant's clock interval,
+`control.lockstep.check_lookahead`).
 """
 import sys
 import time
@@ -22,8 +23,7 @@ from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64
 
 from thermal_mgmt import paths, topics
-from thermal_mgmt.errors import UserError
-from thermal_mgmt.graph.plan import LOOKAHEAD_STEPS
+from thermal_mgmt.control import lockstep
 from thermal_mgmt.model import lap as lapmod
 from thermal_mgmt.nodes import common
 
@@ -58,7 +58,7 @@ class LapPlayer(common.GraphNode):
 
     LEAN = True
 
-    def __init__(self, node_name='lap_player', **kwargs):
+    def __init__(self, node_name=topics.LAP_PLAYER_NODE, **kwargs):
         super().__init__(node_name, **kwargs)
         declare_lap_parameters(self)
         self.lap = declared_lap(self)
@@ -73,13 +73,13 @@ class LapPlayer(common.GraphNode):
                        else None)
         self._speed_pub = self.create_publisher(Float64, topics.ENGINE_SPEED, self.data_qos)
         self._load_pub = self.create_publisher(Bool, topics.ENGINE_FULL_LOAD, self.data_qos)
-        self.declare_parameter('lookahead_steps', LOOKAHEAD_STEPS, ParameterDescriptor(
+        self.declare_parameter('lookahead_steps', lockstep.LOOKAHEAD_STEPS, ParameterDescriptor(
             description='lock-step: operating points sent ahead of the plant',
             integer_range=[IntegerRange(from_value=1, to_value=common.INT64_MAX)],
             read_only=True))
-        self._ahead = int(self.get_parameter('lookahead_steps').value) if self.lockstep else 1
-        if self._ahead < 2 and self.lockstep:
-            raise UserError(f'lap_player: lookahead_steps must be >= 2, got {self._ahead}')
+        self._ahead = lockstep.check_lookahead(
+            self.get_parameter('lookahead_steps').value, self.get_name()) \
+            if self.lockstep else 1
         if self.lockstep:
             self.create_subscription(Clock, topics.CLOCK, self._on_clock, self.data_qos)
         else:

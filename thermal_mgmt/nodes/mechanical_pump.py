@@ -2,7 +2,7 @@
 
 Publishes on `/controller/mechanical/flow_command` (candidate name parameter `candidate`) one
 command per `/engine/speed` sample. Parameter `ratio_kg_s_rpm` (kg/s per rpm); 0 (default)
-calibrates it at start with `candidates.calibrated_ratio` (lap maximum =
+calibrates it at start with `model.simulate.calibrated_ratio` (lap maximum =
 control.reference_max_temperature_k) on the lap of `lap_file` (the launcher computes it once and
 passes it instead).
 """
@@ -14,7 +14,7 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from std_msgs.msg import Float64
 
 from thermal_mgmt import topics
-from thermal_mgmt.graph.candidates import calibrated_ratio
+from thermal_mgmt.control import strategies
 from thermal_mgmt.model import physics
 from thermal_mgmt.nodes import common
 from thermal_mgmt.nodes.lap_player import declare_lap_parameters, declared_lap
@@ -23,9 +23,9 @@ from thermal_mgmt.nodes.lap_player import declare_lap_parameters, declared_lap
 class MechanicalPump(common.GraphNode):
     """Candidate `mechanical`."""
 
-    def __init__(self, node_name='mechanical_pump', **kwargs):
+    def __init__(self, node_name=topics.MECHANICAL_NODE, **kwargs):
         super().__init__(node_name, **kwargs)
-        self.declare_parameter('candidate', 'mechanical', ParameterDescriptor(
+        self.declare_parameter('candidate', strategies.MECHANICAL, ParameterDescriptor(
             description='candidate name of the flow command topic',
             read_only=True))
         self.declare_parameter('ratio_kg_s_rpm', 0.0, ParameterDescriptor(
@@ -34,6 +34,7 @@ class MechanicalPump(common.GraphNode):
         declare_lap_parameters(self)   # the lap of the calibration
         self.ratio = float(self.get_parameter('ratio_kg_s_rpm').value)
         if not self.ratio > 0:
+            from thermal_mgmt.model.simulate import calibrated_ratio  # here: numba's compile
             self.ratio = calibrated_ratio(self.config, declared_lap(self))
             self.get_logger().info(f'calibrated ratio {self.ratio:.6g} kg/s/rpm')
         self.name = self.get_parameter('candidate').value

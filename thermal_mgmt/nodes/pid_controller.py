@@ -33,8 +33,8 @@ from sensor_msgs.msg import Temperature
 from std_msgs.msg import Bool, Float64, String
 
 from thermal_mgmt import topics
+from thermal_mgmt.control.schedule import active_at, parse_schedule
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.graph.manager_rules import active_at, parse_schedule
 from thermal_mgmt.model import physics
 from thermal_mgmt.model.switching import PidCandidate
 from thermal_mgmt.nodes import common
@@ -46,7 +46,7 @@ ACTIVE_TOPIC = topics.ACTIVE_CONTROLLER
 class PidController(common.GraphNode):
     """A PID candidate."""
 
-    def __init__(self, node_name='pid_controller', **kwargs):
+    def __init__(self, node_name=topics.PID_NODE, **kwargs):
         super().__init__(node_name, **kwargs)
         self.declare_parameter('candidate', 'pid', ParameterDescriptor(
             description='candidate name of the flow command topic',

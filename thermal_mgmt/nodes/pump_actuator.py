@@ -28,6 +28,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from std_msgs.msg import Float64, Header
 
 from thermal_mgmt import topics
+from thermal_mgmt.control import lockstep
 from thermal_mgmt.model import physics
 from thermal_mgmt.nodes import common
 
@@ -37,13 +38,13 @@ class PumpActuator(common.GraphNode):
 
     LEAN = True
 
-    def __init__(self, node_name='pump_actuator', **kwargs):
+    def __init__(self, node_name=topics.PUMP_NODE, **kwargs):
         super().__init__(node_name, **kwargs)
         self.declare_parameter("command_timeout_periods", 6.0, ParameterDescriptor(
             description='control periods of silence before fail-safe',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
             read_only=True))
-        self.declare_parameter('lockstep_timeout_s', 0.5, ParameterDescriptor(
+        self.declare_parameter('lockstep_timeout_s', lockstep.PUMP_TIMEOUT_S, ParameterDescriptor(
             description='lock-step: wall s of silence before fail-safe',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
             read_only=True))

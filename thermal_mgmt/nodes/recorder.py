@@ -70,6 +70,7 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
+from thermal_mgmt import topics
 from thermal_mgmt.bag import qos
 from thermal_mgmt.bag.errors import BagWriteError, UnknownTypeError
 from thermal_mgmt.bag.metadata import MESSAGES_LOST_KEY
@@ -81,7 +82,7 @@ from thermal_mgmt.nodes.parameters import INT64_MAX, TypedParameters
 ROSOUT = '/rosout'
 COMPRESSION = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD,
                'lz4': CompressionType.LZ4}
-CLOCK = '/clock'
+CLOCK = topics.CLOCK
 _FLUSH_TIMER_S = 0.1
 _COUNTS_PERIOD_S = 0.2
 _READY_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -99,7 +100,7 @@ def default_bag_dir():
 class RecorderNode(TypedParameters, Node):
     """Discovers topics periodically and writes every message to a BagWriter."""
 
-    def __init__(self, node_name='recorder', **node_kwargs):
+    def __init__(self, node_name=topics.RECORDER_NODE, **node_kwargs):
         super().__init__(node_name, **node_kwargs)
         self.declare_parameter('bag_dir', '', ParameterDescriptor(
             description="bag directory ('': a new one under bags/)",

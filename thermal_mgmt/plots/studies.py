@@ -165,7 +165,7 @@ def plot_switch_terms(run_series, changes, path, before_s=0.2, after_s=1.0):
         command = run_series['command_kg_s'][window]
         ax.plot(t, command - run_series['command_kg_s'][step - 1], 'k-', lw=2,
                 label='applied command')
-        if strategy in ('pid', 'ff_pid'):
+        if f'{strategy}_p_kg_s' in run_series:    # a PID candidate: its terms
             for term, colour in (('p', 'tab:blue'), ('i', 'tab:orange'), ('d', 'tab:green'),
                                  ('ff', 'tab:red')):
                 values = run_series[f'{strategy}_{term}_kg_s']

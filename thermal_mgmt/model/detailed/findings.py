@@ -12,6 +12,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from thermal_mgmt.control.strategies import FEEDFORWARD_STRATEGIES
 from thermal_mgmt.model.detailed.study import DetailedStudy, detailed_payload
 from thermal_mgmt.model.metrics import heat_saving
 from thermal_mgmt.model.simulate import Simulator
@@ -97,7 +98,7 @@ def paper_figures(config, lap, plant, workers=None):
     runs = dict(zip(targets, results[1:1 + len(targets)]))
     ff, ff_pid = results[-2:]
     l_runs = {t: lumped.run('pid', target_k=t) for t in targets}
-    l_ff, l_ff_pid = (lumped.run(s, target_k=FF_TARGET_K) for s in ('feedforward', 'ff_pid'))
+    l_ff, l_ff_pid = (lumped.run(s, target_k=FF_TARGET_K) for s in FEEDFORWARD_STRATEGIES)
 
     top = detailed_payload(study, runs[HIGH_TARGET_K], reference)
     by_region = top['heat_saving_by_region_kw']

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from thermal_mgmt.control import strategies
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import physics
 from thermal_mgmt.model.combustion import CombustionModel
@@ -18,7 +19,7 @@ from thermal_mgmt.model.lap import steps_per_lap
 from thermal_mgmt.model.metrics import lap_change_k, lap_metrics
 from thermal_mgmt.model.pid import Pid, start_bias
 
-STRATEGIES = ('mechanical', 'feedforward', 'pid', 'ff_pid')
+STRATEGIES = strategies.CONTROLLERS
 PROGRESS_STEPS = 500   # a run's progress callback: every this many steps (5 s of a lap at 10 ms)
 
 
@@ -120,8 +121,7 @@ class PlantLoop:
         `progress(steps)` is called every PROGRESS_STEPS steps. Returns a PlantRun; the plant is
         left at the end of the run.
         """
-        if strategy not in STRATEGIES:
-            raise UserError(f'unknown strategy "{strategy}" (allowed: {", ".join(STRATEGIES)})')
+        law = strategies.get(strategy, STRATEGIES)
         if strategy == 'mechanical' and ratio is None:
             raise UserError('the mechanical strategy needs its ratio (kg/s per rpm)')
         control, pump = self.config.control, self.config.pump
@@ -130,7 +130,7 @@ class PlantLoop:
         targets = np.where(self.full_load, target_k, target_coasting_k)
         ff = (
             self.feedforward(targets)
-            if strategy in ('feedforward', 'ff_pid')
+            if law.uses_feedforward
             else np.zeros(self.steps_per_lap)
         )
         if state is not None:
@@ -139,9 +139,9 @@ class PlantLoop:
         flow = self.config.initial_flow_kg_s if flow_kg_s is None else float(flow_kg_s)
         decay = physics.pump_decay(self.dt_s, pump.time_constant_s)
         pid = None
-        if strategy in ('pid', 'ff_pid'):
+        if law.uses_pid:
             pid = Pid(pid_params or control.pid, pump.min_flow_kg_s, pump.max_flow_kg_s)
-            pid.start(start_bias(strategy == 'ff_pid', flow))   # the documented start of a run
+            pid.start(start_bias(law.uses_feedforward, flow))   # the documented start of a run
         n = self.steps_per_lap
         before = np.empty(n)   # the command position over the lap before the scored one
         out = np.empty((5, n))
@@ -161,7 +161,7 @@ class PlantLoop:
                     command = ff[k]
                 else:
                     command = pid.update(
-                        targets[k], current, self.dt_s, ff[k] if strategy == 'ff_pid' else 0.0
+                        targets[k], current, self.dt_s, ff[k]
                     )
                 flow = physics.pump_advance(
                     flow, command, decay, pump.min_flow_kg_s, pump.max_flow_kg_s

@@ -35,6 +35,7 @@ from thermal_mgmt.model.detailed.boiling import BoilingMonitor
 from thermal_mgmt.model.detailed.params import load_detailed
 from thermal_mgmt.model.detailed.passages import branch_hydraulics
 from thermal_mgmt.model.plant import Plant, StepResult
+from thermal_mgmt.model.plant_kinds import DETAILED
 from thermal_mgmt.paths import config_dir
 
 OUTLET, SEGMENTS, VOLUMES = range(3)  # water.temperature_model, WATER_MODES order
@@ -302,7 +303,7 @@ class DetailedPlant(Plant):
     `detailed_path`), `engine`, `mesh_refine`, `command_position`.
     """
 
-    kind = 'detailed'
+    kind = DETAILED
     region_names = REGIONS
 
     def __init__(

@@ -1,5 +1,7 @@
 """The controller manager's rules, pure (no ROS): which candidate drives the pump, and when.
 
+The controller_manager node (`nodes/controller_manager.py`) is their ROS wiring.
+
     rules = SwitchRules(Settings(...), now_s=clock, wall_s=time.monotonic, forward=publish,
                         notify=log_and_publish)
     rules.add('pid', '/controller/pid/flow_command')
@@ -32,6 +34,9 @@ import math
 from collections import OrderedDict
 from dataclasses import dataclass
 
+from thermal_mgmt.control import strategies
+from thermal_mgmt.control.lockstep import MANAGER_TIMEOUT_S
+
 # commands kept per candidate in lock-step, ahead of the step forwarded next
 LOCKSTEP_BUFFER = 200
 
@@ -40,12 +45,12 @@ LOCKSTEP_BUFFER = 200
 class Settings:
     """The manager's parameters (times in s)."""
 
-    active: str = 'mechanical'
-    fallback: str = 'mechanical'
+    active: str = strategies.FALLBACK
+    fallback: str = strategies.FALLBACK
     lockstep: bool = False
     timeout_s: float = 0.03          # real time: watchdog_periods * period, node clock
     watchdog_steps: int = 3          # real time: fallback answers that make silence count
-    lockstep_timeout_s: float = 0.5  # lock-step: silence, wall clock
+    lockstep_timeout_s: float = MANAGER_TIMEOUT_S  # lock-step: silence, wall clock
     schedule: tuple = ()             # lock-step: ((step, candidate), ...) ascending
 
 
@@ -62,29 +67,6 @@ class Candidate:
         self.last_s = None          # node-clock time of the last command
         self.last_wall = None       # wall time of the last command
         self.buffer = OrderedDict()  # lock-step: step index -> command
-
-
-def parse_schedule(text):
-    """The manager's `switch_schedule` parameter 'STEP:NAME,...' -> ((step, name), ...)."""
-    out = []
-    for item in filter(None, (part.strip() for part in text.split(','))):
-        step, _, name = item.partition(':')
-        if not (step.isdigit() and name):
-            raise ValueError(f'switch_schedule "{item}": expected STEP:NAME')
-        out.append((int(step), name))
-    if [k for k, _ in out] != sorted({k for k, _ in out}):
-        raise ValueError('switch_schedule: steps must increase')
-    return tuple(out)
-
-
-def active_at(step, initial, schedule):
-    """The candidate active at `step` under ((step, name), ...) from `initial`."""
-    name = initial
-    for first, candidate in schedule:
-        if step < first:
-            break
-        name = candidate
-    return name
 
 
 class SwitchRules:
