@@ -6,7 +6,6 @@ nodes:
 - name: lap_player
   executable: lap_player
   parameters:
-    lookahead_steps: 40
     lockstep: false
     steps: 34200
     wait_for_start: true
@@ -34,9 +33,7 @@ nodes:
 - name: controller_manager
   executable: controller_manager
   parameters:
-    fallback: mechanical
     watchdog_periods: 3.0
-    lockstep_timeout_s: 0.5
     discovery_period_s: 1.0
     lockstep: false
     candidates:
@@ -46,6 +43,7 @@ nodes:
     - ff_pid
     - anticyclical
     active: mechanical
+    fallback: mechanical
     realtime: auto
     rt_priority: 54
     cpu_affinity: ''
@@ -53,7 +51,6 @@ nodes:
   executable: pump_actuator
   parameters:
     command_timeout_periods: 6.0
-    lockstep_timeout_s: 1.0
     lockstep: false
     steps: 34200
     wait_for_start: true
