@@ -234,7 +234,7 @@ def main():
         print(f'computed in {time.perf_counter() - start:.1f} s')
         return
     start = time.perf_counter()
-    rom = DetailedPlant(config)
+    rom = DetailedPlant(config, engine='rom')
     print(
         f'cells {rom.system.cells}, ROM rank {rom.model.rank}, plant ready in '
         f'{time.perf_counter() - start:.1f} s (ROM from cache if built before)'

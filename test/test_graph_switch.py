@@ -28,8 +28,7 @@ def switched_run(tmp_path_factory):
 
     from conftest import Spawned, TopicCounter
     tmp = tmp_path_factory.mktemp('switch')
-    # 60 s: room for the CLI calls below, each a new DDS participant (up to 15 s under load;
-    # the two switch requests at once, then the status)
+    # 60 s: room for the CLI calls below, each a new DDS participant (up to 15 s under load)
     lap = write_test_lap(tmp / 'steady.csv', duration_s=60.0, constant=True)
     bag = tmp / 'bag'
     spawned, answers = Spawned(), TopicCounter('test_switch_answers')
@@ -41,12 +40,10 @@ def switched_run(tmp_path_factory):
         wait_for_line(proc.stderr, 'graph up', 60)
         # steady state under the mechanical law: 6 s of pump answers
         answers.wait(topics.PUMP_FLOW_STAMP, STEADY_STEPS, timeout_s=30)
-        requests = {name: spawned.start(cli_command('switch', name, '--json', '--timeout', '2'),
-                                        text=True) for name in ('ff_pid', 'nonsense')}
         replies = {}
-        for name, request in requests.items():
-            out, err = request.communicate(timeout=30)
-            replies[name] = subprocess.CompletedProcess(request.args, request.returncode, out, err)
+        for name in ('ff_pid', 'nonsense'):   # one at a time: a client's start-up loads the ring
+            replies[name] = subprocess.run(cli_command('switch', name, '--json', '--timeout', '2'),
+                                           capture_output=True, text=True, timeout=30)
         # while ff_pid is active (and the graph surely up: the lap has time left)
         status = subprocess.run(cli_command('status', '--json'), capture_output=True, text=True,
                                 timeout=30)

@@ -38,8 +38,8 @@ def register(sub):
     p = verbs.add_parser('list', help='the topics with a publisher or subscriber')
     p.add_argument('-t', '--show-types', action='store_true', help='with their types')
     p.add_argument('--spin-time', type=float, default=5.0, metavar='S',
-                   help=f'longest wait for discovery (default 5; done once the list has not '
-                        f'changed for {STABLE_S:g} s)')
+                   help=f'longest wait for discovery (default 5; done once another node is '
+                        f'seen and the list has not changed for {STABLE_S:g} s)')
     p.add_argument('--json', action='store_true')
     graph_options(p)
     p.set_defaults(func=cmd_topic_list)
@@ -141,10 +141,15 @@ def cmd_topic_list(args):
     with _Session(args) as s:
         seen, stable_since = None, time.monotonic()
         deadline = time.monotonic() + max(args.spin_time, 0.0)
+        own_name = s.node.get_name()
         while time.monotonic() < deadline:
             now = sorted((n, tuple(t)) for n, t in s.node.get_topic_names_and_types()
                          if not _own(n))
-            if now != seen:
+            # our own node's /parameter_events is there at once: the list is complete once
+            # another node is seen and nothing has changed for STABLE_S (discovery of a busy
+            # machine's participants can take longer than that)
+            others = any(n != own_name for n in s.node.get_node_names())
+            if now != seen or not others:
                 seen, stable_since = now, time.monotonic()
             elif now and time.monotonic() - stable_since >= STABLE_S:
                 break
