@@ -21,7 +21,6 @@ import yaml
 from thermal_mgmt import paths, realtime, topics
 from thermal_mgmt.control import lockstep
 from thermal_mgmt.control import strategies as cands
-from thermal_mgmt.control.flow_watch import FLOW_LOST_PERIODS
 from thermal_mgmt.control.schedule import SwitchSchedule, parse_switch, schedule_parameter
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.graph.split import GraphSplit
@@ -386,16 +385,6 @@ class GraphPlan:
                 names.append(needed)
         return names
 
-    def _pump_elsewhere(self):
-        """True if the pump actuator is hardware or another launcher's (a split graph).
-
-        Only then can its host be lost: in a whole graph the pump is this launcher's own child (a
-        crash is seen as such) and a short silence is a stall, which the plant must not answer
-        with the fail-safe flow.
-        """
-        without, only = list(self.opts.without or ()), list(self.opts.only or ())
-        return topics.PUMP_NODE in without or bool(only and topics.PUMP_NODE not in only)
-
     def _nodes(self):
         mode = {'lockstep': self.opts.lockstep}
         manager_cands = list(self.candidates) + ([self.external] if self.external else [])
@@ -422,7 +411,6 @@ class GraphPlan:
                           else 0.0,
                           clock_every_steps=(lockstep.CLOCK_EVERY_STEPS if self.opts.lockstep
                                              else 1),
-                          pump_lost_periods=FLOW_LOST_PERIODS if self._pump_elsewhere() else 0,
                           plant=self.plant['kind'], **lap),
                      pubs=(topics.HEAD_TEMPERATURE, topics.WATER_TEMPERATURE, topics.HEAT_FLOW)
                      + ((topics.CLOCK,) if self.sim_time else ())

@@ -16,9 +16,7 @@ load (unless a node fails, which the watchdogs then handle). With `publish_clock
 /clock = k * dt before each step (every `clock_every_steps` steps: lock-step nodes do not need
 it). `steps` (0 = forever) ends the run; the plant then reports `done` on /diagnostics.
 
-At rate 1, where the pump runs elsewhere (`pump_lost_periods` > 0: hardware or another
-launcher's; the launcher sets `FLOW_LOST_PERIODS`), a pump silent for that many periods is taken
-as lost
+At rate 1 a pump silent for `FLOW_LOST_PERIODS` periods (its host lost) is taken as lost
 (`control.flow_watch.FlowWatch`): the plant steps with the pump's fail-safe flow (its maximum),
 logs an error and publishes ERROR diagnostics at once (`pump_lost`, `pump_lost_events`), until
 answers return.
@@ -87,12 +85,6 @@ class EnginePlant(common.GraphNode):
         self.declare_parameter('answer_timeout_s', 0.0, ParameterDescriptor(
             description='wall s to wait for the answer of a step (0: real time)',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
-            read_only=True))
-        self.declare_parameter('pump_lost_periods', 0, ParameterDescriptor(
-            description='real time: periods without a pump answer before the pump is taken as '
-                        'lost and the plant steps with its fail-safe flow (0: never; the '
-                        'launcher sets it where the pump runs elsewhere)',
-            integer_range=[IntegerRange(from_value=0, to_value=common.INT64_MAX)],
             read_only=True))
         self.declare_parameter('clock_every_steps', 1, ParameterDescriptor(
             description='steps per /clock message',
@@ -164,9 +156,7 @@ class EnginePlant(common.GraphNode):
         self._clock_msg = ClockMsg()
         # bench statistics
         self.stale_steps = 0
-        lost_periods = int(self.get_parameter('pump_lost_periods').value)
-        self.flow_watch = FlowWatch(lost_periods=lost_periods or math.inf,
-                                    fail_safe_flow=self.config.pump.max_flow_kg_s)
+        self.flow_watch = FlowWatch(fail_safe_flow=self.config.pump.max_flow_kg_s)
         self._period_ns = int(round(self.dt / self.rate * 1e9))
         self.jitter = JitterHistogram(self._period_ns)   # constant memory however long the run
         if self.answer_timeout_s <= 0:       # paced by the tick alone: every tick is a step
