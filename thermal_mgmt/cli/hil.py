@@ -176,13 +176,12 @@ def _finish(job):
                                             False, f'reference bag: {exc}'))
                 continue
         out.verdicts.append(evaluate(e, record, reference))
-    if not out.run_ok:   # what a partial bag shows is reported, but not judged a pass
-        for v in out.verdicts:
-            if v.passed:
-                v.passed, v.detail = False, 'the run did not complete'
     if out.run_ok:
         shutil.rmtree(job.workdir, ignore_errors=True)
     else:
+        for v in out.verdicts:   # what a partial bag shows is reported, but not judged a pass
+            if v.passed:
+                v.passed, v.detail = False, 'the run did not complete'
         out.run_problem += f' (worker log: {job.log_path})'
     return out
 

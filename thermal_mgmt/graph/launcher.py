@@ -197,22 +197,21 @@ def run_graph(opts):
         # a lost side of a split graph; only while the run goes (before, the plant of another
         # graph in the domain could be taken for ours)
         pump_here = topics.PUMP_NODE in plan.split.local
-        pump_silences = []
+        pump_silent = False
 
         def check_faults():
+            nonlocal pump_silent
             plant = monitor.status.get(GATE_NODE)
             lost = bool(plant) and plant[2].get('pump_lost') == 'True'
-            # Our own pump child that goes silent is a stall (a crash is seen as its exit): said,
-            # not counted as a lost host; the plant steps with the fail-safe flow meanwhile.
-            if lost and pump_here and not pump_silences:
-                pump_silences.append(monitor.step)
-                say(f'the pump was silent for {FLOW_LOST_PERIODS} periods at step {monitor.step} '
-                    f'(a stall of its process?): the plant steps with its fail-safe flow until '
-                    f'it answers')
-            elif not lost:
-                pump_silences.clear()
-            if lost and not pump_here \
-                    and not any(c.get('node') == topics.PUMP_NODE for c in crashed):
+            if pump_here:
+                # Our own pump child that goes silent is a stall (a crash is seen as its exit):
+                # said, not a lost host; the plant steps with the fail-safe flow meanwhile.
+                if lost and not pump_silent:
+                    say(f'the pump was silent for {FLOW_LOST_PERIODS} periods at step '
+                        f'{monitor.step} (a stall of its process?): the plant steps with its '
+                        f'fail-safe flow until it answers')
+                pump_silent = lost
+            elif lost and not any(c.get('node') == topics.PUMP_NODE for c in crashed):
                 crashed.append({'node': topics.PUMP_NODE, 'lost_at_step': monitor.step,
                                 'error': f'no {topics.PUMP_FLOW} for {FLOW_LOST_PERIODS} '
                                          f'periods (its host lost?): the plant steps with the '

@@ -38,7 +38,6 @@ class Monitor(Node):
         self.step = 0
         self.done = False
         self.recorded = {}      # the recorder's topics: {topic: matched publishers}
-        self.tapped = None      # the recorder's topics taken without a subscription (`tap`)
         self.status = {}
         self.reports = {}
         self.endpoints = plan.expected_endpoints()
@@ -94,7 +93,7 @@ class Monitor(Node):
             recorded, tapped = dict(report['matched']), set(report['tapped'])
         except (ValueError, TypeError, KeyError):
             return
-        self.recorded, self.tapped = recorded, tapped
+        self.recorded = recorded
         # the recorder (here or in another launcher) says which topics it takes from `tap`
         self.endpoints = self.plan.expected_endpoints(tapped)
 

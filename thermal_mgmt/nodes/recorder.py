@@ -152,7 +152,7 @@ class RecorderNode(TypedParameters, Node):
         self._lost = {}         # topic -> messages lost so far
         self._skipped = set()   # topics whose type is not installed (warned once)
         self._ready_pub = self.create_publisher(String, '~/ready', _READY_QOS)
-        self._matched = None    # the report last published on ~/ready
+        self._ready_report = None    # the report last published on ~/ready
         self._counts_pub = self.create_publisher(String, '~/counts', 10)
         self._own_topics = {self._ready_pub.topic_name, self._counts_pub.topic_name}
         # Raw subscriptions on a node that no executor spins: drained with their message info.
@@ -191,8 +191,8 @@ class RecorderNode(TypedParameters, Node):
                    for name, sub in sorted(self._recorded.items())}
         report = {'matched': matched,
                   'tapped': sorted(name for name, sub in self._recorded.items() if sub is None)}
-        if report != self._matched:
-            self._matched = report
+        if report != self._ready_report:
+            self._ready_report = report
             self._ready_pub.publish(String(data=json.dumps(report)))
 
     def _on_flush_timer(self):
