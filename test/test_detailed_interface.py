@@ -280,6 +280,28 @@ def test_the_reference_is_calibrated_once_and_kept_by_content(short_study, tmp_p
 
 
 @pytest.mark.slow
+def test_a_calibration_asked_twice_at_once_runs_once(short_lap, tmp_path):
+    """Two processes asking for the same calibration at the same time: one runs its laps, the
+    other waits for its lock and reads the entry (the same ratio, no lap of its own)."""
+    env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path))
+    env.pop('THERMAL_MGMT_REFERENCE_CACHE', None)
+    argv = cli_command('simulate', '--plant', 'detailed', '--strategy', 'mechanical', '--laps',
+                       1, '--lap', short_lap, '--json', '--reference-max', 415)
+    procs = [subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              env=env) for _ in range(2)]
+    try:
+        outs = [p.communicate(timeout=600) for p in procs]
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()
+    assert all(p.returncode == 0 for p in procs), [err[-2000:] for _, err in outs]
+    references = [json.loads(out)['reference'] for out, _ in outs]
+    assert sorted(r['calibration_laps'] > 0 for r in references) == [False, True], references
+    assert references[0]['ratio_kg_s_rpm'] == references[1]['ratio_kg_s_rpm']
+
+
+@pytest.mark.slow
 def test_an_unreachable_reference_says_which_value_reaches(short_lap):
     """Exit 2 with one line naming the option and a value; that value is then reachable."""
     env = dict(os.environ, THERMAL_MGMT_REFERENCE_CACHE='0')

@@ -6,6 +6,7 @@ import time
 
 from thermal_mgmt import topics
 from thermal_mgmt.cli.common import add_anti_windup_option
+from thermal_mgmt.cli.session import Session
 from thermal_mgmt.control.strategies import CONTROLLERS
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.graph.plan import DISCOVERY_RANGES, RunOptions
@@ -270,18 +271,11 @@ def cmd_replay(args):
 
 
 # -- clients of a running graph -------------------------------------------------------------
-class _Client:
-    def __init__(self, args):
-        import os
+class _Client(Session):
+    """A session with the running graph's services and latched facts."""
 
-        import rclpy
-        from rclpy.signals import SignalHandlerOptions
-        if getattr(args, 'domain_id', None) is not None:
-            os.environ['ROS_DOMAIN_ID'] = str(args.domain_id)
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY_RANGES[args.discovery]
-        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
-        self.rclpy = rclpy
-        self.node = rclpy.create_node('thermal_mgmt_cli', start_parameter_services=False)
+    def __init__(self, args):
+        super().__init__(args)
         self.clients = {}
 
     def call(self, srv_type, name, request, timeout_s=3.0, discovery_s=10.0):
@@ -291,6 +285,7 @@ class _Client:
             # A new participant in a graph of ten processes: discovery can take several seconds.
             deadline = time.monotonic() + discovery_s
             while not client.wait_for_service(timeout_sec=0.1):
+                self._stop.check()
                 if time.monotonic() > deadline:
                     raise UserError(f'no graph answers on {name} within {discovery_s:g} s (is '
                                     '`thermal-mgmt run` running, same --domain-id?)')
@@ -299,14 +294,8 @@ class _Client:
             # thread on the first response and the manager misses a period.
             settle = time.monotonic() + 0.5
             while time.monotonic() < settle:
-                self.rclpy.spin_once(self.node, timeout_sec=0.05)
-        deadline = time.monotonic() + timeout_s
-        future = client.call_async(request)
-        self.rclpy.spin_until_future_complete(self.node, future,
-                                              timeout_sec=max(deadline - time.monotonic(), 1.0))
-        if not future.done():
-            raise UserError(f'{name} did not answer within {timeout_s} s')
-        return future.result()
+                self.spin(0.05)
+        return self.wait(client.call_async(request), timeout_s, name)
 
     def run_info(self, timeout_s=2.0):
         """The run facts `run` latched on /graph/start ({} for a graph it did not start)."""
@@ -318,7 +307,7 @@ class _Client:
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         deadline = time.monotonic() + timeout_s
         while not got and time.monotonic() < deadline:
-            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+            self.spin(0.05)
         self.node.destroy_subscription(sub)
         try:
             return json.loads(got[-1]) if got else {}
@@ -339,7 +328,7 @@ class _Client:
                                             DIAG_QOS)
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+            self.spin(0.05)
         self.node.destroy_subscription(sub)
         return got
 
@@ -347,10 +336,6 @@ class _Client:
         from std_srvs.srv import Trigger
         reply = self.call(Trigger, f'{MANAGER}/{topics.LIST_SERVICE}', Trigger.Request())
         return json.loads(reply.message)
-
-    def close(self):
-        self.node.destroy_node()
-        self.rclpy.try_shutdown()
 
 
 def _param(name, value):

@@ -15,6 +15,7 @@ import os
 import sys
 import time
 
+from thermal_mgmt.cli.session import CLIENT_NODE, Session
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.graph.plan import DISCOVERY_RANGES
 
@@ -84,61 +85,13 @@ def register(sub):
         p.set_defaults(func=cmd_param)
 
 
-# -- a client node ------------------------------------------------------------------------------
-class _Session:
-    """rclpy with the domain and discovery range of the options, one node, closed on exit."""
-
-    def __init__(self, args, name='thermal_mgmt_cli'):
-        import os
-
-        import rclpy
-        from rclpy.signals import SignalHandlerOptions
-        if args.domain_id is not None:
-            if not 0 <= args.domain_id <= 232:
-                raise UserError(f'--domain-id {args.domain_id}: must be in 0..232')
-            os.environ['ROS_DOMAIN_ID'] = str(args.domain_id)
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY_RANGES[args.discovery]
-        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
-        self.rclpy = rclpy
-        self.node = rclpy.create_node(name, start_parameter_services=False,
-                                      enable_rosout=False)
-
-    def spin(self, seconds):
-        self.rclpy.spin_once(self.node, timeout_sec=seconds)
-
-    def wait(self, future, timeout_s, what):
-        self.rclpy.spin_until_future_complete(self.node, future, timeout_sec=timeout_s)
-        if not future.done():
-            raise UserError(f'{what} did not answer within {timeout_s:g} s')
-        return future.result()
-
-    def publishers(self, topic, timeout_s):
-        """(type name, publishers' info) of `topic` once it has a publisher; UserError if not."""
-        deadline = time.monotonic() + timeout_s
-        while True:
-            infos = self.node.get_publishers_info_by_topic(topic)
-            if infos:
-                return infos[0].topic_type, infos
-            if time.monotonic() > deadline:
-                raise UserError(f'{topic}: no publisher within {timeout_s:g} s (see '
-                                '`thermal-mgmt topic list`)')
-            self.spin(0.1)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.node.destroy_node()
-        self.rclpy.try_shutdown()
-
-
 def _own(name):
-    return name.startswith('/thermal_mgmt_cli')
+    return name.startswith(f'/{CLIENT_NODE}')
 
 
 def cmd_topic_list(args):
     """`topic list`: names (and types), sorted."""
-    with _Session(args) as s:
+    with Session(args) as s:
         seen, stable_since = None, time.monotonic()
         deadline = time.monotonic() + max(args.spin_time, 0.0)
         own_name = s.node.get_name()
@@ -181,7 +134,7 @@ def _message_class(type_name):
 
 def cmd_topic_echo(args):
     """`topic echo`: YAML documents separated by `---`, or CSV lines."""
-    with _Session(args) as s:
+    with Session(args) as s:
         # discovery first (seconds on a loaded machine); --timeout counts from then
         type_name, infos = s.publishers(args.topic, DISCOVERY_S)
         got = []
@@ -245,7 +198,7 @@ class RateWindow:
 
 def cmd_topic_hz(args):
     """`topic hz`: average rate once a second, as ros2 topic hz prints it."""
-    with _Session(args) as s:
+    with Session(args) as s:
         type_name, infos = s.publishers(args.topic, DISCOVERY_S)
         window = RateWindow(args.window)
         # raw: only the arrival time matters, no deserialisation
@@ -283,7 +236,7 @@ def cmd_param(args):
     from rclpy.parameter import get_parameter_value, parameter_value_to_python
     from rclpy.parameter_client import AsyncParameterClient
     node_name = _node_name(args.node)
-    with _Session(args) as s:
+    with Session(args) as s:
         client = AsyncParameterClient(s.node, node_name)
         deadline = time.monotonic() + DISCOVERY_S
         while not client.services_are_ready():

@@ -36,6 +36,7 @@ from thermal_mgmt.graph.plan import (
     RunOptions,  # noqa: F401 - with run_graph, the public API
 )
 from thermal_mgmt.graph.split import GATE_NODE
+from thermal_mgmt.interrupts import Deferred
 from thermal_mgmt.progress import ProgressLine
 
 # the discovery profile (config/fastdds.xml) unless the user has one
@@ -160,12 +161,13 @@ def run_graph(opts):
     interrupted = False
     crashed = []
     stats = {}
-    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    # Ctrl-C and SIGTERM stop the run at the next spin (interrupts.Deferred says why not at once)
+    stop = Deferred().install()
 
-    def _terminate(signum, frame):
-        raise KeyboardInterrupt
-    signal.signal(signal.SIGTERM, _terminate)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    def spin(timeout_sec):
+        stop.check()
+        executor.spin_once(timeout_sec=timeout_sec)
+        stop.check()
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -244,7 +246,7 @@ def run_graph(opts):
 
         deadline = time.monotonic() + opts.discovery_timeout_s
         while True:
-            executor.spin_once(timeout_sec=0.05)
+            spin(0.05)
             check_children()
             missing = monitor.missing()
             if not missing:
@@ -258,7 +260,7 @@ def run_graph(opts):
                                 f'{first.get("error") or first.get("log_tail")}')
         settle = time.monotonic() + 0.3
         while time.monotonic() < settle:
-            executor.spin_once(timeout_sec=0.02)
+            spin(0.02)
         if plan.rt_policy == 'on':   # the recorder's own process and the launcher
             realtime.place_off_ring([p.pid for n, p in run.processes.children.items()
                                      if n in realtime.OFF_RING] + [os.getpid()],
@@ -269,7 +271,7 @@ def run_graph(opts):
             say('waiting for the launcher of the engine plant to start the graph')
             deadline = time.monotonic() + opts.discovery_timeout_s
             while not monitor.started:
-                executor.spin_once(timeout_sec=0.05)
+                spin(0.05)
                 check_children()
                 if time.monotonic() > deadline:
                     raise UserError(f'no start on /graph/start within '
@@ -283,7 +285,7 @@ def run_graph(opts):
         next_poll = 0.0
         line = ProgressLine(enabled=bool(plan.sim_time and not opts.quiet and opts.progress))
         while not monitor.done:
-            executor.spin_once(timeout_sec=0.05)
+            spin(0.05)
             now = time.monotonic()
             if now < next_poll:
                 continue
@@ -308,7 +310,7 @@ def run_graph(opts):
         while not run.recording_failure() and (
                 time.monotonic() < drain
                 or (monitor.recorder_behind() and time.monotonic() < catch_up)):
-            executor.spin_once(timeout_sec=0.02)
+            spin(0.02)
             check_children()
         stats = monitor.statistics()
         if opts.on_finished:
@@ -327,8 +329,7 @@ def run_graph(opts):
             realtime.leave_off_ring()
             _stop(run, context_ok)
         finally:
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
+            stop.restore()
     wall = time.monotonic() - t0
     run_s = (t_end - t_start) if (t_start and t_end) else 0.0
     metrics, info = {}, dict(plan.info)

@@ -8,10 +8,14 @@ detailed parameters, the lap, the step, the laps, the command position and the m
 hashes all of them, the code as the source text of the `thermal_mgmt.model` package, so an edit
 of the model or of a config makes a new entry and never reads a stale one. The entries live next
 to the ROM's (`$XDG_CACHE_HOME/thermal_mgmt`, default ~/.cache); THERMAL_MGMT_REFERENCE_CACHE=0
-turns the cache off, a damaged entry is computed again.
+turns the cache off, a damaged entry is computed again. A calibration holds its entry's lock
+(`exclusive`) while it runs, so a second process that asks for the same one waits and reads it
+instead of running the same laps beside it.
 """
 
+import contextlib
 import dataclasses
+import fcntl
 import hashlib
 import json
 import os
@@ -117,6 +121,32 @@ def store_start(study, state):
     if enabled():
         parts = {f'part_{i}': np.asarray(p, dtype=float) for i, p in enumerate(state)}
         _write(_path(_key(study, 'start'), 'start'), parts=np.int64(len(state)), **parts)
+
+
+@contextlib.contextmanager
+def exclusive(study, max_temperature_k):
+    """The calibration's lock, held for the block (no lock where the cache is off or unwritable).
+
+    An advisory `flock` on a file beside the entry: the kernel drops it when its holder exits,
+    so a killed calibration never leaves the next one waiting.
+    """
+    lock = None
+    if enabled():
+        path = _path(key(study, max_temperature_k)).with_suffix('.lock')
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            lock = open(path, 'a')
+        except OSError:
+            lock = None
+    if lock is None:
+        yield
+        return
+    with lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
 
 
 def load(study, max_temperature_k):

@@ -139,13 +139,14 @@ class DetailedStudy:
         maximum the pump cannot reach within its flow limits is a UserError naming `option` and
         the values that can be reached.
         """
-        cached = reference.load(self, max_temperature_k)
-        if cached is not None:
-            self.calibration_laps = 0
-            self._root_run = cached
-            return cached[0]
-        ratio, run = _Calibration(self, max_temperature_k, option).solve(guess)
-        reference.store(self, max_temperature_k, ratio, run)
+        with reference.exclusive(self, max_temperature_k):   # another process on it: wait
+            cached = reference.load(self, max_temperature_k)
+            if cached is not None:
+                self.calibration_laps = 0
+                self._root_run = cached
+                return cached[0]
+            ratio, run = _Calibration(self, max_temperature_k, option).solve(guess)
+            reference.store(self, max_temperature_k, ratio, run)
         self._root_run = (ratio, run)
         return ratio
 
