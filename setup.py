@@ -37,11 +37,13 @@ setup(
     # mcap-ros2-support: an independent decoder the bag tests read our bags with;
     # pandas: the reader the CSV export is tested with (PlotJuggler's layout is pandas' too);
     # ht, fluids: the correlations the detailed plant's water side is tested against;
-    # pytest-xdist: the full suite on two workers (one test file each at a time)
+    # pytest-xdist: the full suite on two workers (one test file each at a time);
+    # pytest-timeout: a hung test fails alone (setup.cfg) instead of stopping the suite
     extras_require={
         'test': ['pytest>=8,<10', 'rosbags>=0.10,<1', 'mcap-ros2-support>=0.5,<1',
                  'ruff>=0.6', 'websockets>=13,<18', 'pandas>=2,<4', 'hypothesis>=6.100,<7',
-                 'junitparser>=3.1,<6', 'ht>=1.2,<2', 'fluids>=1.3,<2', 'pytest-xdist>=3.5,<4'],
+                 'junitparser>=3.1,<6', 'ht>=1.2,<2', 'fluids>=1.3,<2', 'pytest-xdist>=3.5,<4',
+                 'pytest-timeout>=2.3,<3'],
         # FMI 2.0 co-simulation: export the lumped plant (pythonfmu), import FMUs (fmpy)
         'fmi': ['fmpy>=0.3.20,<0.4', 'pythonfmu>=0.7,<0.8'],
         # `bag export`: MDF4 (asammdf) and Parquet (pyarrow)

@@ -1,4 +1,4 @@
-"""interrupts.Deferred: a signal is a request that `check()` raises, a second one raises at once."""
+"""interrupts.Deferred: a signal is a request that `check()` raises; a second raises at once."""
 import os
 import signal
 
