@@ -132,6 +132,27 @@ def _sink_node(n):
     return node
 
 
+def _spin_rounds(executor, counter, rounds, pub, timeout_s=60.0, lost_s=2.0):
+    """Spin until `counter['k']` reaches `rounds`. A round takes milliseconds: no progress for
+    `lost_s` means the token was lost (a member that matched its neighbour late), so a new one
+    goes in; there is never more than one in flight."""
+    from std_msgs.msg import Float64
+    end = time.monotonic() + timeout_s
+    last, since = counter['k'], time.monotonic()
+    while counter['k'] < rounds:
+        now = time.monotonic()
+        if now > end:
+            raise RuntimeError(f'ring made {counter["k"]} of {rounds} rounds in {timeout_s} s')
+        if counter['k'] != last:
+            last, since = counter['k'], now
+        elif now - since > lost_s:
+            print(f'bench_floor: token lost after {counter["k"]} rounds, a new one sent (this '
+                  f'ring\'s figure includes {lost_s} s idle)', file=sys.stderr)
+            pub.publish(Float64())
+            since = now
+        executor.spin_once(timeout_sec=0.05)
+
+
 def _spin_until(executor, predicate, timeout_s):
     end = time.monotonic() + timeout_s
     while not predicate():
@@ -205,7 +226,7 @@ def ring(groups, steps, work=False, cpu_per_step=None):
         pids = [os.getpid()] + [c.pid for c in children]
         start, cpu0 = counter['k'], _cpu_s(pids)
         t0 = time.perf_counter()
-        _spin_until(executor, lambda: counter['k'] >= start + steps, 60)
+        _spin_rounds(executor, counter, start + steps, pub)
         wall = time.perf_counter() - t0
         cpu_per_step[0] = (_cpu_s(pids) - cpu0) / (counter['k'] - start)
         return steps / wall

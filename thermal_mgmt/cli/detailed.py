@@ -13,6 +13,7 @@ import json
 import numpy as np
 
 from thermal_mgmt.errors import UserError
+from thermal_mgmt.model.detailed.params import ENGINES
 from thermal_mgmt.model.plant_kinds import BUILTIN_PLANTS as PLANTS
 from thermal_mgmt.model.plant_kinds import DETAILED, FMU_PREFIX, LUMPED, PLANT_KINDS
 
@@ -53,7 +54,7 @@ def add_plant_options(parser):
     )
     parser.add_argument(
         '--detailed-engine',
-        choices=('rom', 'full'),
+        choices=ENGINES,
         default=None,
         help='detailed plant: reduced model or full CG solve per step (default: config)',
     )
