@@ -36,7 +36,7 @@ from thermal_mgmt.model.params import load_config
 def one_run(plant_kind, laps, target_k):
     """A batch task: `laps` laps of pid on a fresh plant; (lap mean K, set-up s, run CPU s)."""
     from thermal_mgmt.model.detailed.loop import PlantLoop
-    from thermal_mgmt.model.plant import make_plant
+    from thermal_mgmt.model.factory import make_plant
     started = time.process_time()
     config = load_config(paths.default_config_path())
     loop = PlantLoop(config, load_lap(paths.default_lap_path()), make_plant(config, plant_kind))
@@ -91,7 +91,7 @@ def _cpu_jiffies():
 
 def _default_plant():
     try:
-        from thermal_mgmt.model.plant import make_plant
+        from thermal_mgmt.model.factory import make_plant
         make_plant(load_config(paths.default_config_path()), 'detailed')
         return 'detailed'
     except Exception:  # noqa: BLE001 - the detailed plant is not built (yet): fall back

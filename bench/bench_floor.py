@@ -62,7 +62,7 @@ def _model_work(role):
     from thermal_mgmt import paths
     from thermal_mgmt.model import params as mparams
     from thermal_mgmt.model import physics
-    from thermal_mgmt.model.plant import make_plant
+    from thermal_mgmt.model.factory import make_plant
     from thermal_mgmt.model.switching import PidCandidate
     config = mparams.load_config(paths.default_config_path())
     dt, pump, flow = config.control.period_s, config.pump, config.initial_flow_kg_s

@@ -75,5 +75,5 @@
         depth_m: 0.001                      # paper: 1 mm below the surface
       solver:
         engine: full                        # full (CG every step; on this mesh cheaper per step than the ROM) or rom (reduced model, within 0.5 K of full: for refined meshes)
-        cg_tolerance_k: 1.0e-6              # full model: CG stops when max |residual / diagonal| < this
+        cg_tolerance_k: 1.0e-5              # chosen: full model: CG stops when max |residual / diagonal| < this; lap statistics within 1e-4 K of 1e-6 K's (3.5 iterations a step, 4.5 at 1e-6); bound 0..1 K
         rom_tolerance: 1.0e-4               # chosen: basis singular values kept above this x the largest (the ROM's lap error against the full model <= 0.5 K: test/test_detailed_numerics.py -k reduced)

@@ -20,7 +20,7 @@ import pytest
 from conftest import cli_command, write_test_lap
 from thermal_mgmt import paths
 from thermal_mgmt.cli.detailed import csv_columns
-from thermal_mgmt.cli.offline import CSV_COLUMNS
+from thermal_mgmt.cli.output import CSV_COLUMNS
 from thermal_mgmt.model.detailed import geometry
 from thermal_mgmt.model.detailed.plant import DetailedPlant
 from thermal_mgmt.model.lap import load_lap

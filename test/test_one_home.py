@@ -217,3 +217,28 @@ def test_the_lookahead_bound_is_one_rule():
             assert f'must be an integer > {bound}' in str(exc)
         else:
             raise AssertionError(f'{bad!r} accepted')
+
+
+def _imported_modules(path, modules):
+    """The package's modules `path` imports (at the top or inside a function)."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding='utf-8'))):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names if a.name in modules}
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            for alias in node.names:
+                full = f'{node.module}.{alias.name}'
+                found.add(full if full in modules else node.module)
+    return found & set(modules)
+
+
+def test_no_two_modules_import_each_other():
+    """A file circle (a imports b, b imports a, even lazily) means one job in two files."""
+    modules = {}
+    for path in PACKAGE.rglob('*.py'):
+        parts = path.relative_to(PACKAGE.parent).with_suffix('').parts
+        modules['.'.join(parts[:-1] if parts[-1] == '__init__' else parts)] = path
+    imports = {name: _imported_modules(path, modules) for name, path in modules.items()}
+    circles = sorted(f'{a} <-> {b}' for a in imports for b in imports[a]
+                     if a < b and a in imports[b])
+    assert not circles, circles

@@ -127,7 +127,7 @@ def _runner(config, lap, plant_kind, dt_s, laps):
     The detailed plant: `DetailedStudy` (laps - 1 warm-up laps, its mechanical calibration);
     any other plant: `laps` laps. Both from `plant.start`.
     """
-    from thermal_mgmt.model.plant import make_plant
+    from thermal_mgmt.model.factory import make_plant
     plant = make_plant(config, plant_kind)
     if hasattr(plant, 'steady_start'):
         from thermal_mgmt.model.detailed.study import DetailedStudy

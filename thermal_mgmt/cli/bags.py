@@ -103,7 +103,7 @@ def _add_play(subparsers):
     p.add_argument('--playback-until', type=float, default=None, metavar='S',
                    help='stop at bag time S (seconds since the epoch, as the bag info Start/End)')
     p.add_argument('--quiet', action='store_true', help='no progress line')
-    from thermal_mgmt.cli.graph import add_foxglove_options
+    from thermal_mgmt.cli.foxglove_options import add_foxglove_options
     add_foxglove_options(p)
     p.add_argument('--wait-subscribers', type=float, default=0.0, metavar='S',
                    help='before playing, wait up to S seconds for a subscriber on every topic '
@@ -204,7 +204,7 @@ def cmd_play(args):
     from thermal_mgmt.bag import open_bag
     from thermal_mgmt.bag.errors import BagError
     from thermal_mgmt.bag.keyboard import Keyboard
-    from thermal_mgmt.cli.graph import check_foxglove
+    from thermal_mgmt.cli.foxglove_options import check_foxglove
 
     if args.rate <= 0:
         raise BagError(f'--rate must be > 0, got {args.rate}')

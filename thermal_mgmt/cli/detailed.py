@@ -112,7 +112,7 @@ def make_study(args, config, lap):
             config, detailed=params, engine=args.detailed_engine, mesh_refine=args.mesh_refine
         )
     else:
-        from thermal_mgmt.model.plant import make_plant
+        from thermal_mgmt.model.factory import make_plant
 
         plant = make_plant(config, args.plant)
     laps = 2 if args.laps is None else args.laps
@@ -220,7 +220,7 @@ def simulate(args):
 
 def csv_columns(position_names):
     """The lumped `simulate --csv` columns, then `<position>_temperature_k` for every position."""
-    from thermal_mgmt.cli.offline import CSV_COLUMNS
+    from thermal_mgmt.cli.output import CSV_COLUMNS
 
     return CSV_COLUMNS + tuple(f'{name}_temperature_k' for name in position_names)
 

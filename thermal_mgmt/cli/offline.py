@@ -6,17 +6,13 @@ import numpy as np
 from thermal_mgmt.atomic import atomic_output
 from thermal_mgmt.cli import detailed
 from thermal_mgmt.cli.common import add_model_options, make_simulator, temperature_option
-from thermal_mgmt.cli.output import format_metrics, print_json
+from thermal_mgmt.cli.output import CSV_COLUMNS, format_metrics, print_json
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.linear import controller_time_constants, kessler_gains, linearise
 from thermal_mgmt.model.metrics import heat_saving
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.paths import default_config_path, default_lap_path
-
-CSV_COLUMNS = ('time_s', 'speed_rpm', 'full_load', 'target_k', 'temperature_k',
-               'water_temperature_k', 'heat_flow_w', 'flow_kg_s', 'command_kg_s',
-               'nominal_flow_kg_s')
 
 
 def register(sub):

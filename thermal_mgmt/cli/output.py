@@ -7,6 +7,11 @@ import sys
 
 from thermal_mgmt.model.metrics import METRIC_KEYS
 
+# `simulate --csv`: the lumped columns (the detailed plant adds one per position)
+CSV_COLUMNS = ('time_s', 'speed_rpm', 'full_load', 'target_k', 'temperature_k',
+               'water_temperature_k', 'heat_flow_w', 'flow_kg_s', 'command_kg_s',
+               'nominal_flow_kg_s')
+
 
 def format_metrics(metrics, extra=()):
     """A two-column table of the metrics schema (plus extra (key, value) rows)."""

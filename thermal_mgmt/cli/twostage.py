@@ -99,8 +99,8 @@ def _inputs(args, facts):
 def build_study(args):
     """(Study, Monte Carlo facts) from the options; every check before the long run."""
     from thermal_mgmt import studies, twostage
+    from thermal_mgmt.model.factory import make_plant
     from thermal_mgmt.model.lap import steps_per_lap
-    from thermal_mgmt.model.plant import make_plant
     if args.top < 0:
         raise UserError(f'--top {args.top}: must be >= 0')
     if args.workers is not None and args.workers < 1:

@@ -353,7 +353,7 @@ class GraphPlan:
     # -- what runs ----------------------------------------------------------------------------
     def _plant_facts(self):
         """Kind, positions and regions of the plant (built once here: bad input fails early)."""
-        from thermal_mgmt.model.plant import make_plant
+        from thermal_mgmt.model.factory import make_plant
         plant = make_plant(self.config, self.opts.plant)
         resolved = plant.kind != LUMPED   # the node publishes positions and regions then
         return {'kind': self.opts.plant, 'command_position': plant.command_position,

@@ -11,24 +11,19 @@ the detailed plant, Crank-Nicolson: at the step's mid-state, so its lap energy c
 Implementations: `lumped` (the paper's lumped capacity, `physics.plant_step`), `detailed` (the
 3D finite-volume head, `model.detailed`) and `fmu:FILE.fmu` (an FMI 2.0 co-simulation FMU
 through fmpy, `thermal_mgmt.fmi.plant`, docs/fmi.md). A further plant is any class with this
-interface; `make_plant(config, 'package.module:factory')` imports it, so neither nodes nor
-controllers change (docs/detailed_model.md, "Your own plant").
+interface; `make_plant(config, 'package.module:factory')` (model/factory.py) imports it, so
+neither nodes nor controllers change (docs/detailed_model.md, "Your own plant").
 
 Every run, offline (`detailed.loop.PlantLoop` callers) or in the graph (engine_plant), starts
 the solid with `Plant.start(lap)`: its one home per plant.
 """
-import importlib
 from dataclasses import dataclass
 
 import numpy as np
 
-from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import physics
 from thermal_mgmt.model.combustion import CombustionModel
-from thermal_mgmt.model.plant_kinds import DETAILED, FMU_PREFIX, LUMPED, PLANT_KINDS
-
-# imported by name, as a user's factory is: the model imports nothing outside it
-FMU_FACTORY = 'thermal_mgmt.fmi.plant:make_fmu_plant'
+from thermal_mgmt.model.plant_kinds import LUMPED
 
 
 @dataclass(frozen=True)
@@ -141,35 +136,3 @@ class LumpedPlant(Plant):
                                                      *self._engine)
         self._t = t_next
         return StepResult(t_next, water_k, heat_w, np.array([t_next]), np.array([gas_w]))
-
-
-def _import_factory(kind):
-    module_name, _, attribute = kind.partition(':')
-    try:
-        factory = getattr(importlib.import_module(module_name), attribute)
-    except (ImportError, AttributeError) as exc:
-        raise UserError(f'plant "{kind}": cannot import it ({exc}); allowed: '
-                        f'{", ".join(PLANT_KINDS)} or package.module:factory') from None
-    return factory
-
-
-def make_plant(config, kind=LUMPED, **options):
-    """A plant of `kind`: 'lumped', 'detailed', 'fmu:FILE.fmu[:MAP.yaml]' or 'module:factory'.
-
-    A factory is called as factory(config, **options); the detailed plant's options are those of
-    `detailed.plant.DetailedPlant`.
-    """
-    if kind == LUMPED:
-        if options:
-            raise UserError(f'plant "{LUMPED}" takes no options '
-                            f'(got {", ".join(sorted(options))})')
-        return LumpedPlant(config)
-    if kind == DETAILED:
-        from thermal_mgmt.model.detailed.plant import DetailedPlant
-        return DetailedPlant(config, **options)
-    if kind.startswith(FMU_PREFIX):
-        return _import_factory(FMU_FACTORY)(config, kind, **options)
-    if ':' in kind:
-        return _import_factory(kind)(config, **options)
-    raise UserError(f'unknown plant "{kind}" (allowed: {", ".join(PLANT_KINDS)} or '
-                    'package.module:factory)')

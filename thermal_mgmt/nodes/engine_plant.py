@@ -26,7 +26,7 @@ answer (`stale_flow_steps`) and its missed and late periods against the timer's 
 (`periods.PeriodCounter`: the slot of each tick is the timer's, so a tick that rcl skipped is a
 missed period).
 
-Plant (`plant`: lumped (default), detailed or package.module:factory; `model.plant.make_plant`):
+Plant (`plant`: lumped (default), detailed or package.module:factory; `model.factory.make_plant`):
 it starts with `Plant.start(lap)` on the lap of `lap_file` / `replay_bag` (the lap player's
 parameters: the detailed plant's start is the steady state of that lap's mean boundary), and
 each step is one `Plant.step`, the call of the offline loop. A plant other than the lumped one
@@ -53,7 +53,7 @@ from std_msgs.msg import Bool, Float64
 from thermal_mgmt import topics
 from thermal_mgmt.control.flow_watch import FlowWatch
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.model.plant import make_plant
+from thermal_mgmt.model.factory import make_plant
 from thermal_mgmt.model.plant_kinds import LUMPED
 from thermal_mgmt.model.sensor import SENSOR_PARAMETERS, Thermocouple
 from thermal_mgmt.nodes import common

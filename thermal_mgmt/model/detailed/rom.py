@@ -363,17 +363,14 @@ def _cache_path(key):
 
 
 def _basis_modules():
-    """The modules whose code the basis follows from.
+    """The source files of the modules the basis follows from.
 
     This one (the sampling, the projection) and the boundary conditions' (the basis is built
     from their responses).
     """
-    import sys
-
-    from thermal_mgmt.model import combustion
-    from thermal_mgmt.model.detailed import passages, plant, water
-
-    return (sys.modules[__name__], water, passages, plant, combustion)
+    here = pathlib.Path(__file__).resolve().parent    # by path: rom imports no plant module
+    return tuple(here / name for name in ('rom.py', 'water.py', 'passages.py', 'plant.py')) + (
+        here.parent / 'combustion.py',)
 
 
 def _system_digest(system):
@@ -384,8 +381,8 @@ def _system_digest(system):
     number to bump by hand).
     """
     digest = hashlib.sha256()
-    for module in _basis_modules():
-        digest.update(pathlib.Path(module.__file__).read_bytes())
+    for path in _basis_modules():
+        digest.update(path.read_bytes())
     for array in (
         system.capacity_j_k,
         system.conduction.indptr,

@@ -6,7 +6,7 @@ dt 10 and 5 ms; the trapezoidal rule is second order). D_g = diag(a_g) holds gro
 per cell, gamma_g its conductance per area this step and T_g its gas or water temperature. Only
 the diagonal changes from step to step, so the system is symmetric positive definite with a
 fixed pattern: CG from the quadratic extrapolation of the last three steps converges in a few
-iterations (4.5 a step on the default lap, against 5.6 from the linear one).
+iterations (at 1e-6 K, 4.5 a step on the default lap against 5.6 from the linear one).
 """
 
 import numpy as np
