@@ -7,10 +7,12 @@ other. Graph tests get helpers to run the
 CLI and to make sure no process survives. Spawned processes get SIGINT's default disposition,
 as at a terminal, even when the session runs as a background job.
 """
+import fcntl
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -54,6 +56,22 @@ def pytest_configure(config):
     # handled signal is reset to its default in a child, an ignored one stays ignored.
     if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
         signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+@pytest.fixture(scope='module')
+def realtime_alone():
+    """Held by a module that measures real-time behaviour (periods, gaps, freshness): such a
+    module on the other pytest-xdist worker waits for it. Two SCHED_FIFO graphs on two cores
+    starve each other's nodes, which is a different machine from the one the bounds are for.
+    """
+    run = os.getppid() if os.environ.get('PYTEST_XDIST_WORKER') else os.getpid()
+    path = Path(tempfile.gettempdir()) / f'thermal_mgmt_tests_realtime_{run}.lock'
+    with open(path, 'a') as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)   # the kernel drops it if this worker dies
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
 
 
 @pytest.fixture(scope='session')

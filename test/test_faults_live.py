@@ -121,7 +121,7 @@ def _timing(bag):
 
 @pytest.mark.slow
 @pytest.mark.ros
-def test_live_view_abused(spawned, tmp_path):
+def test_live_view_abused(realtime_alone, spawned, tmp_path):
     _, quiet_topics, _, quiet_bag = _run(spawned, tmp_path, 'quiet', abuse=False)
     _, abused_topics, counts, abused_bag = _run(spawned, tmp_path, 'abused', abuse=True)
     assert counts['connected'] >= 2 * CLIENTS, counts   # every client came and went, again

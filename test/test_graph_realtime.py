@@ -15,7 +15,7 @@ from rosbags.highlevel import AnyReader
 from conftest import cli_command, write_test_lap
 from thermal_mgmt import realtime, topics
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow,
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.usefixtures('realtime_alone'),
               pytest.mark.skipif(realtime.fifo_permission(60) != '',
                                  reason='SCHED_FIFO not permitted here')]
 

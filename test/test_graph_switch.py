@@ -23,7 +23,7 @@ GAP_BOUND_PERIODS = 1.5  # docs/graph.md: command gap <= 1.5 periods
 
 
 @pytest.fixture(scope='module')
-def switched_run(tmp_path_factory):
+def switched_run(realtime_alone, tmp_path_factory):
     from std_msgs.msg import Header
 
     from conftest import Spawned, TopicCounter
@@ -92,7 +92,8 @@ def test_switch_cli_reports_effect(switched_run):
     r = switched_run['replies']['ff_pid']
     assert r.returncode == 0, r.stderr
     reply = json.loads(r.stdout)
-    assert reply['reply']['result'] == 'switched'
+    # the graph's own lines (the manager's switch and watchdog events) say why, if not
+    assert reply['reply']['result'] == 'switched', (reply, switched_run['err'][-4000:])
     eff = reply['effective']
     assert eff['from'] == 'mechanical' and eff['to'] == 'ff_pid'
     assert eff['effective_at_s'] >= eff['requested_at_s']
@@ -115,7 +116,7 @@ def test_status_lists_candidates(switched_run):
     s = switched_run['status']
     assert s.returncode == 0, s.stderr
     listing = json.loads(s.stdout)
-    assert listing['active'] == 'ff_pid', listing
+    assert listing['active'] == 'ff_pid', (listing, switched_run['err'][-4000:])
     names = {c['name']: c for c in listing['candidates']}
     assert {'mechanical', 'ff_pid', 'pid'} <= set(names), listing
     assert {'mechanical', 'ff_pid', 'pid'} <= set(names)
