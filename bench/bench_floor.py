@@ -293,7 +293,8 @@ def graph_lap(layout, controller, laps, record=True, max_steps=None):
 
 def compare_graph(layouts, controller, laps, steps):
     """Rows of bare ring vs graph per layout."""
-    from thermal_mgmt.graph.plan import GraphPlan, RunOptions
+    from thermal_mgmt.graph.options import RunOptions
+    from thermal_mgmt.graph.plan import GraphPlan
     rows = []
     for layout in layouts:
         plan = GraphPlan(RunOptions(controller=controller, lockstep=True, laps=laps,
@@ -359,7 +360,8 @@ def breakdown(layouts, controller, steps, graph_steps, repeats):
     """Per layout: ring variants and graph variants, real-time factor (the best of `repeats`
     interleaved rounds: the machine is shared, the best round is the least disturbed one) and
     CPU us per step of all the variant's processes (the least)."""
-    from thermal_mgmt.graph.plan import GraphPlan, RunOptions
+    from thermal_mgmt.graph.options import RunOptions
+    from thermal_mgmt.graph.plan import GraphPlan
     rows = []
     for layout in layouts:
         plan = GraphPlan(RunOptions(controller=controller, lockstep=True, laps=1,

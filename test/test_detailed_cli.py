@@ -49,7 +49,8 @@ def test_simulate_and_run_resolve_one_anti_windup(tmp_path, given):
     from thermal_mgmt import paths
     from thermal_mgmt.cli import build_parser
     from thermal_mgmt.cli.common import ANTI_WINDUP_HELP, load_inputs
-    from thermal_mgmt.graph.plan import GraphPlan, RunOptions
+    from thermal_mgmt.graph.options import RunOptions
+    from thermal_mgmt.graph.plan import GraphPlan
     from thermal_mgmt.model.params import load_config
 
     lap = str(write_test_lap(tmp_path / 'lap.csv', duration_s=20.0))

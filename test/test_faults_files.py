@@ -22,13 +22,10 @@ from hypothesis import strategies as st
 
 from thermal_mgmt.cli import main as cli_main
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.graph.plan import (
-    GraphPlan,
-    RunOptions,
-    default_graph_config,
-    known_nodes,
-    read_layout,
-)
+from thermal_mgmt.graph.files import default_graph_config, read_layout
+from thermal_mgmt.graph.names import known_nodes
+from thermal_mgmt.graph.options import RunOptions
+from thermal_mgmt.graph.plan import GraphPlan
 from thermal_mgmt.model.lap import HEADER, LOAD_STATES, load_lap
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.paths import default_config_path, default_lap_path

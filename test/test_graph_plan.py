@@ -9,7 +9,9 @@ from conftest import write_test_lap
 from thermal_mgmt import topics
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.graph import plan as planmod
-from thermal_mgmt.graph.plan import GraphPlan, RunOptions
+from thermal_mgmt.graph.files import layouts_dir
+from thermal_mgmt.graph.options import RunOptions
+from thermal_mgmt.graph.plan import GraphPlan
 
 
 @pytest.fixture(scope='module')
@@ -131,7 +133,7 @@ def test_layout_group_in_the_launcher(lap, tmp_path):
     assert p.info['process_groups'] == [['recorder']] and not p.single_process
 
 
-@pytest.mark.parametrize('name', sorted(p.stem for p in planmod.layouts_dir().glob('*.yaml')))
+@pytest.mark.parametrize('name', sorted(p.stem for p in layouts_dir().glob('*.yaml')))
 def test_shipped_layouts_cover_every_run(lap, name):
     """Each shipped layout places every node of the largest and of the smallest run once."""
     for kw in ({'controller': 'ff_pid', 'record': True, 'bag_dir': '/nonexistent/b'},

@@ -217,7 +217,8 @@ def test_docs_page_names_every_key_kind_and_field_of_the_schema():
 def test_schema_external_controller_and_its_plan(tmp_path):
     """`controller: {external: NAME}`: the fallback's built-in beside it; the plan makes NAME
     active from the start and waits for its publisher as for hardware."""
-    from thermal_mgmt.graph.plan import GraphPlan, RunOptions
+    from thermal_mgmt.graph.options import RunOptions
+    from thermal_mgmt.graph.plan import GraphPlan
     from thermal_mgmt.graph.scenario import run_options
     s = parse_scenario(dict(BASE, controller={'external': 'rig'}, time_mode='realtime'),
                        'x.yaml')

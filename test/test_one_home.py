@@ -13,7 +13,7 @@ import yaml
 
 from thermal_mgmt import topics
 from thermal_mgmt.control import lockstep, strategies
-from thermal_mgmt.graph.plan import RunOptions
+from thermal_mgmt.graph.options import RunOptions
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / 'thermal_mgmt'

@@ -12,7 +12,9 @@ import yaml
 from conftest import REPO
 from thermal_mgmt import paths
 from thermal_mgmt.graph import launch_file
-from thermal_mgmt.graph.plan import RECORDER_NODE, GraphPlan, RunOptions
+from thermal_mgmt.graph.names import RECORDER_NODE
+from thermal_mgmt.graph.options import RunOptions
+from thermal_mgmt.graph.plan import GraphPlan
 
 LAUNCH = REPO / launch_file.LAUNCH_FILE
 GRAPH = REPO / launch_file.GRAPH_FILE

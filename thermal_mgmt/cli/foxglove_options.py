@@ -2,7 +2,7 @@
 import sys
 
 from thermal_mgmt import topics
-from thermal_mgmt.graph.plan import RunOptions
+from thermal_mgmt.graph.options import RunOptions
 
 RUN = RunOptions()   # the run options' defaults (their one home)
 

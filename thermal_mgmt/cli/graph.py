@@ -10,7 +10,7 @@ from thermal_mgmt.cli.foxglove_options import add_foxglove_options, check_foxglo
 from thermal_mgmt.cli.session import Session
 from thermal_mgmt.control.strategies import CONTROLLERS
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.graph.plan import DISCOVERY_RANGES, RunOptions
+from thermal_mgmt.graph.options import DISCOVERY_RANGES, RunOptions
 from thermal_mgmt.model.plant_kinds import BUILTIN_PLANTS, FMU_PREFIX
 
 MANAGER = f'/{topics.MANAGER_NODE}'

@@ -9,7 +9,7 @@ import re
 
 from thermal_mgmt.cli.ros import graph_options
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.graph.plan import DISCOVERY_RANGES
+from thermal_mgmt.graph.options import DISCOVERY_RANGES
 
 
 def register(sub):

@@ -17,7 +17,7 @@ import time
 
 from thermal_mgmt.cli.session import CLIENT_NODE, Session
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.graph.plan import DISCOVERY_RANGES
+from thermal_mgmt.graph.options import DISCOVERY_RANGES
 
 # a new participant's discovery of a graph of ten processes takes a second or more
 DISCOVERY_S = 10.0

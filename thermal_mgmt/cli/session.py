@@ -5,7 +5,7 @@ rclpy's own signal handlers are off: Ctrl-C is taken between spins (`interrupts.
 import time
 
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.graph.plan import DISCOVERY_RANGES
+from thermal_mgmt.graph.options import DISCOVERY_RANGES
 from thermal_mgmt.interrupts import Deferred
 
 CLIENT_NODE = 'thermal_mgmt_cli'   # every client's node name (topic list leaves them out)

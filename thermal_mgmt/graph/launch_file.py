@@ -21,7 +21,9 @@ import sys
 import yaml
 
 from thermal_mgmt import paths
-from thermal_mgmt.graph.plan import RECORDER_NODE, GraphPlan, RunOptions
+from thermal_mgmt.graph.names import RECORDER_NODE
+from thermal_mgmt.graph.options import RunOptions
+from thermal_mgmt.graph.plan import GraphPlan
 
 LAUNCH_FILE = 'launch/hil.launch.py'
 GRAPH_FILE = 'launch/hil_graph.yaml'

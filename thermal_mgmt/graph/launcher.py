@@ -28,13 +28,12 @@ from thermal_mgmt import paths, realtime, topics
 from thermal_mgmt.control.flow_watch import FLOW_LOST_PERIODS
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.graph import supervisor
-from thermal_mgmt.graph.plan import (
+from thermal_mgmt.graph.names import ESSENTIAL_NODES, RECORDER_NODE
+from thermal_mgmt.graph.options import (  # noqa: F401 - RunOptions: with run_graph, the public API
     DISCOVERY_RANGES,
-    ESSENTIAL_NODES,
-    RECORDER_NODE,
-    GraphPlan,
-    RunOptions,  # noqa: F401 - with run_graph, the public API
+    RunOptions,
 )
+from thermal_mgmt.graph.plan import GraphPlan
 from thermal_mgmt.graph.split import GATE_NODE
 from thermal_mgmt.interrupts import Deferred
 from thermal_mgmt.progress import ProgressLine

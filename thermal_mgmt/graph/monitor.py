@@ -16,7 +16,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
 from thermal_mgmt import topics
-from thermal_mgmt.graph.plan import RECORDER_NODE
+from thermal_mgmt.graph.names import RECORDER_NODE
 from thermal_mgmt.nodes import common
 
 RECORDER_READY = f'/{RECORDER_NODE}/ready'

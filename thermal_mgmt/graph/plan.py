@@ -1,4 +1,4 @@
-"""The plan of a graph run, pure (no rclpy): options, nodes, parameters, process layout, checks.
+"""The plan of a graph run, pure (no rclpy): nodes, parameters, process layout, checks.
 
     plan = GraphPlan(RunOptions(controller='pid', laps=1, lockstep=True))
     plan.nodes            # NodeSpec of every node, its topics and parameters
@@ -6,31 +6,45 @@
     plan.groups           # the node processes: lists of NodeSpec
     plan.in_launcher      # the nodes that run in the launcher's own process (with its monitor)
 
-Every check of the user's options is here, so bad input ends as one UserError line (exit 2)
-before anything starts: controller and candidate names, rate and lock-step, targets, laps, the
+Every check of the user's options runs when the plan is built (`RunOptions` in options.py, the
+graph's files in files.py), so bad input ends as one UserError line (exit 2) before anything
+starts: controller and candidate names, rate and lock-step, targets, laps, the
 lap player's lookahead, the bag directory, the process layout (`--processes per-node | single |
 FILE`), the switch schedule (`--switch TIME:STRATEGY`).
 """
 import copy
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import yaml
 
 from thermal_mgmt import paths, realtime, topics
 from thermal_mgmt.control import lockstep
 from thermal_mgmt.control import strategies as cands
-from thermal_mgmt.control.schedule import SwitchSchedule, parse_switch, schedule_parameter
+from thermal_mgmt.control.schedule import schedule_parameter
 from thermal_mgmt.errors import UserError
+from thermal_mgmt.graph.files import (
+    check_graph_config,
+    default_graph_config,
+    layouts_dir,
+    nested,
+    read_layout,
+    read_yaml,
+)
+from thermal_mgmt.graph.names import (
+    FEEDFORWARD_NODE,
+    RECORDER_NODE,
+    STAMP_TOPICS,
+)
+from thermal_mgmt.graph.options import (
+    check_external,
+    default_bag_dir,
+    external_node,
+    parse_switches,
+)
 from thermal_mgmt.graph.split import GraphSplit
 from thermal_mgmt.model import lap as lapmod
 from thermal_mgmt.model import params as mparams
 from thermal_mgmt.model.plant_kinds import LUMPED
 
-# `--discovery` -> ROS_AUTOMATIC_DISCOVERY_RANGE
-DISCOVERY_RANGES = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET', 'system': 'SYSTEM_DEFAULT',
-                    'off': 'OFF'}
 # the named layouts; a FILE is a YAML list of groups of node names (config/layouts/*.yaml)
 PER_NODE, SINGLE = 'per-node', 'single'
 # the layout of a run without --processes: real time one process per node (a node that stalls
@@ -38,85 +52,6 @@ PER_NODE, SINGLE = 'per-node', 'single'
 # process (no step crosses a process, no discovery at start-up: the shortest lap and the least
 # CPU, docs/graph_layer.md)
 REALTIME_LAYOUT, LOCKSTEP_LAYOUT = PER_NODE, SINGLE
-# topics our nodes publish only for the timing metrics (`analysis.timing_metrics`)
-STAMP_TOPICS = (topics.PUMP_FLOW_STAMP,)
-# the nodes that are not candidates, in ring order (lap player first, recorder last)
-CORE_NODES = (topics.LAP_PLAYER_NODE, topics.ENGINE_PLANT_NODE, topics.MANAGER_NODE,
-              topics.PUMP_NODE)
-FEEDFORWARD_NODE = cands.BY_NAME['feedforward'].node
-RECORDER_NODE = topics.RECORDER_NODE
-# the launcher's own node: a layout group that names it runs in the launcher's process
-LAUNCHER_NODE = topics.LAUNCHER_NODE
-# without these the run cannot go on (a candidate that dies is the manager's watchdog's case)
-ESSENTIAL_NODES = CORE_NODES + (RECORDER_NODE,)
-
-
-def known_nodes():
-    """Every node name a graph run can have."""
-    return CORE_NODES + (FEEDFORWARD_NODE,) + tuple(
-        n for n in cands.CANDIDATE_NODE_NAMES if n != FEEDFORWARD_NODE) + (
-        RECORDER_NODE, LAUNCHER_NODE)
-
-
-def default_graph_config():
-    """config/graph.yaml: node sections (rates, watchdogs)."""
-    return paths.config_dir() / 'graph.yaml'
-
-
-def layouts_dir():
-    """config/layouts: the shipped process layouts (`--processes NAME`)."""
-    return paths.config_dir() / 'layouts'
-
-
-@dataclass
-class RunOptions:
-    """What `thermal-mgmt run` / `replay` asks for."""
-
-    controller: str = cands.FALLBACK
-    target_k: float = None
-    target_coasting_k: float = None
-    lap_file: str = None
-    replay_bag: str = None
-    laps: int = None
-    rate: float = 1.0
-    lockstep: bool = False
-    single_process: bool = False  # the short form of processes='single'
-    processes: str = None        # 'per-node', 'single', a layout name or FILE (default: by mode)
-    switches: list = None        # lock-step switch schedule: ['TIME:STRATEGY', ...] (s, name)
-    bag_dir: str = None
-    record: bool = True
-    config_path: str = None
-    graph_config: str = None
-    domain_id: int = None
-    discovery: str = 'localhost'
-    candidates: list = None
-    discovery_timeout_s: float = 40.0
-    stall_timeout_s: float = 15.0
-    keep_logs: bool = False
-    progress: object = None      # callable(str) for status lines, or None
-    on_started: object = None    # callable(GraphRun) once the graph runs (tests, bench)
-    on_finished: object = None   # callable(GraphRun) after the last step, before the stop
-    max_steps: int = None        # stop after this many steps (bench; metrics need a full lap)
-    nice: int = -5               # priority of the node processes (recorder: 0 in real time);
-    #                              ignored if not permitted
-    compression: str = 'none'    # MCAP chunk compression of the bag
-    anti_windup: str = None      # PID anti-windup of the nodes (default: the model config's)
-    realtime: str = 'auto'       # SCHED_FIFO of the ring's processes: auto|on|off
-    rt_priority: int = 50        # base of the priority ladder (thermal_mgmt.realtime)
-    cpu_affinity: str = ''       # CPU list of the node processes ('' = unchanged)
-    quiet: bool = False          # no progress line (shown for runs that are not real time)
-    max_bag_size: int = 0        # split the bag into files of at most this many bytes (0: no)
-    max_bag_duration_s: float = 0.0  # ... of at most this much log time (0: no)
-    foxglove_port: int = None    # serve the graph live to Foxglove on this port (None: no)
-    foxglove_host: str = '127.0.0.1'
-    foxglove_read_only: bool = False   # the live view looks, does not act
-    without: list = None         # nodes that hardware replaces (graph/split.py)
-    only: list = None            # start only these; another launcher starts the rest
-    plant: str = LUMPED          # engine_plant's plant: lumped, detailed, package.module:factory
-    external: str = None         # an external controller active from the start (real time):
-    #                              the name it publishes under, /controller/<name>/flow_command
-
-
 @dataclass
 class NodeSpec:
     """One node of the graph: name, `thermal_mgmt.nodes.<module>.<cls>`, parameters, topics.
@@ -139,115 +74,6 @@ def _set(tree, dotted, value):
     for p in parents:
         node = node.setdefault(p, {})
     node[leaf] = value
-
-
-def read_yaml(path, what, kind=dict):
-    """A YAML file's content, checked to be a `kind` (one UserError line otherwise)."""
-    try:
-        with open(path, encoding='utf-8') as f:
-            data = yaml.safe_load(f)
-    except OSError as exc:
-        raise UserError(f'{path}: cannot read {what} ({exc.strerror})') from None
-    except yaml.YAMLError:
-        raise UserError(f'{path}: not valid YAML ({what})') from None
-    if data is None:
-        data = kind()
-    if not isinstance(data, kind):
-        raise UserError(f'{path}: {what} must be a {"mapping" if kind is dict else "list"}')
-    return data
-
-
-def check_graph_config(data, path):
-    """Each section of a node params-file is `NODE: {ros__parameters: {...}}` (else one line)."""
-    for node, section in data.items():
-        extra = sorted(map(str, section)) if isinstance(section, dict) else []
-        extra = [key for key in extra if key != 'ros__parameters']
-        if extra:
-            raise UserError(f'{path}: {node}: unexpected key "{extra[0]}" (a node\'s section '
-                            f'holds only "ros__parameters:", the ROS 2 params-file format)')
-        if not (isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict)):
-            raise UserError(f'{path}: {node}: must hold "ros__parameters:", a mapping of the '
-                            f'node\'s parameters (the ROS 2 params-file format)')
-    return data
-
-
-def _nested(mapping, keys, default):
-    """mapping[k1][k2]... or `default` where a level is missing or not a mapping."""
-    for key in keys:
-        if not isinstance(mapping, dict) or key not in mapping:
-            return default
-        mapping = mapping[key]
-    return mapping
-
-
-def _default_bag_dir():
-    return str(Path('bags') / time.strftime('run_%Y-%m-%d_%H-%M-%S'))
-
-
-def parse_switches(items, initial, dt_s, steps):
-    """`TIME:STRATEGY` strings -> (active at step 0, [(step, name), ...] after it), validated.
-
-    The step of a switch is the control layer's (`control.schedule.switch_step`, as
-    `simulate --switch`): the first step k with k dt >= TIME; a switch at step 0 replaces
-    `initial`.
-    """
-    schedule = SwitchSchedule(initial, [parse_switch(t, cands.CANDIDATES) for t in items or ()],
-                              dt_s, steps=steps)
-    return schedule.active(0), [(k, name) for k, name in schedule.changes if k > 0]
-
-
-def external_node(name):
-    """The plan's name for the external controller `name` (a node the launcher does not start)."""
-    return f'external:{name}'
-
-
-def check_external(name, lockstep, rate=1.0):
-    """An external controller's name, validated (None for none)."""
-    if not name:
-        return None
-    if lockstep or rate not in (None, 1.0):
-        raise UserError(f'external controller {name}: runs in real time only (--rate 1): '
-                        'lock-step cannot drive a node outside the launcher step by step, and '
-                        'sim time runs faster than a foreign node answers')
-    if name in cands.CANDIDATES or '/' in name or not name.replace('_', '').isalnum():
-        raise UserError(f'external controller "{name}": must be a name of letters, digits and _ '
-                        f'(its topic /controller/<name>/flow_command), not a built-in '
-                        f'({", ".join(cands.CANDIDATES)})')
-    return name
-
-
-def read_layout(path, nodes):
-    """(launcher's nodes, child groups) of a layout file for these nodes.
-
-    The file is a YAML list of groups, each a list of node names (ROS 2 composition's
-    containers); the group that names `graph_launcher` runs in the launcher's process. Names of
-    nodes not in this run are skipped; unknown names, a node in two groups and a node of the run
-    in none are errors.
-    """
-    data = read_yaml(path, 'process layout', kind=list)
-    known = set(known_nodes())
-    seen = {}
-    for i, group in enumerate(data):
-        if not (isinstance(group, list) and group and all(isinstance(n, str) for n in group)):
-            raise UserError(f'{path}: group {i + 1} must be a non-empty list of node names '
-                            f'(a layout is a YAML list of groups)')
-        for name in group:
-            if name not in known:
-                raise UserError(f'{path}: unknown node "{name}" (nodes: '
-                                f'{", ".join(known_nodes())})')
-            if name in seen:
-                raise UserError(f'{path}: node "{name}" is in two groups '
-                                f'({seen[name] + 1} and {i + 1})')
-            seen[name] = i
-    by_name = {spec.name: spec for spec in nodes}
-    missing = [name for name in by_name if name not in seen]
-    if missing:
-        raise UserError(f'{path}: node "{missing[0]}" of this run is in no group')
-    home = [by_name[n] for n in data[seen[LAUNCHER_NODE]] if n in by_name] \
-        if LAUNCHER_NODE in seen else []
-    groups = [[by_name[n] for n in group if n in by_name] for group in data
-              if LAUNCHER_NODE not in group]
-    return home, [g for g in groups if g]
 
 
 class GraphPlan:
@@ -295,7 +121,7 @@ class GraphPlan:
         self.sim_time = bool(opts.lockstep or (opts.rate or 1.0) > 1.0)
         # One home, as for `simulate`: --anti-windup, else the model config's (validated there)
         for node in self.graph_cfg:
-            if _nested(self._section(node), ('control', 'pid', 'anti_windup'), None) is not None:
+            if nested(self._section(node), ('control', 'pid', 'anti_windup'), None) is not None:
                 raise UserError(f'{graph_path}: {node} control.pid.anti_windup: set it in the '
                                 f'model config (control.pid.anti_windup) or with --anti-windup, '
                                 f'for simulate and run alike')
@@ -329,7 +155,7 @@ class GraphPlan:
         self.ratio = float(calibrated_ratio(
             self.config, self.lap, min(self.laps, -(-self.steps // self.steps_per_lap))))
         self.plant = self._plant_facts()
-        self.bag_dir = str(opts.bag_dir or _default_bag_dir()) if opts.record else None
+        self.bag_dir = str(opts.bag_dir or default_bag_dir()) if opts.record else None
         self.nodes = self._nodes()
         without = list(opts.without or ()) + (
             [external_node(self.external)] if self.external else [])

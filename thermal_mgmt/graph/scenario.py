@@ -26,14 +26,10 @@ import yaml
 from thermal_mgmt import topics
 from thermal_mgmt.control import strategies as cands
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.graph.plan import (
-    LAUNCHER_NODE,
-    SINGLE,
-    RunOptions,
-    default_graph_config,
-    known_nodes,
-    read_yaml,
-)
+from thermal_mgmt.graph.files import default_graph_config, read_yaml
+from thermal_mgmt.graph.names import LAUNCHER_NODE, known_nodes
+from thermal_mgmt.graph.options import RunOptions
+from thermal_mgmt.graph.plan import SINGLE
 from thermal_mgmt.hil.schema import load_scenario
 
 
@@ -129,7 +125,7 @@ def check_run(scenario):
     from thermal_mgmt.model.params import load_config
     where = scenario.path
     if scenario.external:
-        from thermal_mgmt.graph.plan import check_external
+        from thermal_mgmt.graph.options import check_external
         try:
             check_external(scenario.external, scenario.lockstep)
         except UserError as exc:
