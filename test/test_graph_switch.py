@@ -1,9 +1,9 @@
 """Live switch under load, production settings: bumpless (<= 0.05 kg/s), no gap (every gap
 <= 1.5 periods, docs/graph.md); services.
 
-The run uses config/graph.yaml as shipped (watchdog 3 periods, pump timeout 6) and the default
-`--realtime auto` (SCHED_FIFO where permitted). The gap is judged on each of five switches of one
-run by the pump's own answer stamps.
+The run uses config/graph.yaml as shipped (the nodes' watchdogs: 3 periods, pump timeout 6) and
+the default `--realtime auto` (SCHED_FIFO where permitted). The gap is judged on each of five
+switches of one run by the pump's own answer stamps.
 """
 import json
 import subprocess
