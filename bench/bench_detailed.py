@@ -155,7 +155,7 @@ def rank_comparison(config, lap, rom, steps, rounds=5):
     The other basis is built here without the cache (its sampling is not this code's: an entry
     of it would sit under this code's key).
     """
-    from thermal_mgmt.model.detailed import rom as rom_module
+    from thermal_mgmt.model.detailed import rom_basis as rom_module
 
     film = rom_module.FILM_ITERATIONS
     try:

@@ -33,8 +33,6 @@ nodes:
 - name: controller_manager
   executable: controller_manager
   parameters:
-    watchdog_periods: 3.0
-    discovery_period_s: 1.0
     lockstep: false
     candidates:
     - mechanical
@@ -50,7 +48,6 @@ nodes:
 - name: pump_actuator
   executable: pump_actuator
   parameters:
-    command_timeout_periods: 6.0
     lockstep: false
     steps: 34200
     wait_for_start: true
@@ -78,7 +75,6 @@ nodes:
 - name: pid_controller
   executable: pid_controller
   parameters:
-    input_timeout_periods: 3.0
     lockstep: false
     candidate: pid
     control.pid.anti_windup: none
@@ -90,7 +86,6 @@ nodes:
 - name: ff_pid_controller
   executable: pid_controller
   parameters:
-    input_timeout_periods: 3.0
     lockstep: false
     candidate: ff_pid
     use_feedforward: true
@@ -103,7 +98,6 @@ nodes:
 - name: anticyclical_controller
   executable: pid_controller
   parameters:
-    input_timeout_periods: 3.0
     control.target_coasting_k: 420.0
     control.pid.anti_windup: none
     lockstep: false

@@ -438,7 +438,7 @@ def test_reduced_step_does_not_depend_on_where_its_arrays_lie(rom_plant):
 @pytest.mark.parametrize('size', [1, 2, 5, 9, 146, 147])
 def test_compiled_cholesky_solves_spd_systems(size):
     """Every row blocking path (odd sizes, fewer than four columns left) against numpy."""
-    from thermal_mgmt.model.detailed.rom import _spd_solve
+    from thermal_mgmt.model.detailed.rom_kernels import _spd_solve
     rng = np.random.default_rng(size)
     m = rng.standard_normal((size, size))
     a = m @ m.T + size * np.eye(size)

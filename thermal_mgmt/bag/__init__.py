@@ -1,8 +1,9 @@
-"""rosbag2-compatible MCAP bags: write, read, recover, play.
+"""rosbag2-compatible MCAP bags, pure (no rclpy): write, read, recover, export.
 
 Modules: `writer` (BagWriter), `reader` (open_bag, Bag, BagMessage), `recover` (recover_bag),
-`player` (Player), `metadata` (BagMetadata YAML), `qos` (profile dicts),
+`metadata` (BagMetadata YAML), `qos` (profile dicts), `keyboard` (the player's keys),
 `msgdefs` (schema text, type hashes), `errors` (BagError and subclasses, all UserErrors).
+The player, which publishes a bag on ROS 2, is a node adapter: `thermal_mgmt.nodes.bag_player`.
 """
 from thermal_mgmt.bag.errors import (
                                      BagError,

@@ -200,7 +200,7 @@ def cmd_bag_export(args):
 
 
 def cmd_play(args):
-    """Republish a bag (see thermal_mgmt.bag.player)."""
+    """Republish a bag (see thermal_mgmt.nodes.bag_player)."""
     from thermal_mgmt.bag import open_bag
     from thermal_mgmt.bag.errors import BagError
     from thermal_mgmt.bag.keyboard import Keyboard
@@ -234,7 +234,7 @@ def _play(args, bag, keyboard, live, until_ns):
     from rclpy.experimental import EventsExecutor
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-    from thermal_mgmt.bag.player import PLAYER_NODE, Player
+    from thermal_mgmt.nodes.bag_player import PLAYER_NODE, Player
     from thermal_mgmt.progress import ProgressLine
     if args.nice:   # after the live view started: it stays at normal priority
         try:

@@ -2,6 +2,7 @@
 
 geometry.py builds the labelled voxel grid from documented parameters, params.py validates them,
 assemble.py makes the conductance and boundary matrices, solver.py steps the full model
-(Crank-Nicolson, preconditioned CG), rom.py the reduced model, plant.py wraps both as a
+(Crank-Nicolson, preconditioned CG), rom.py the reduced model (its basis rom_basis.py, its
+compiled step rom_kernels.py, its disk cache rom_cache.py), plant.py wraps both as a
 `model.plant.Plant`, loop.py runs strategies on any plant offline.
 """

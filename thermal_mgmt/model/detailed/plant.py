@@ -341,7 +341,7 @@ class DetailedPlant(Plant):
 
             self.model = FullModel(self.system, params.solver['cg_tolerance_k'])
         else:
-            from thermal_mgmt.model.detailed.rom import reduced_model
+            from thermal_mgmt.model.detailed.rom_cache import reduced_model
 
             self.model = reduced_model(
                 self.system,
