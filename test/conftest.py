@@ -60,9 +60,15 @@ def pytest_configure(config):
 
 @pytest.fixture(scope='module')
 def realtime_alone():
-    """Held by a module that measures real-time behaviour (periods, gaps, freshness): such a
-    module on the other pytest-xdist worker waits for it. Two SCHED_FIFO graphs on two cores
-    starve each other's nodes, which is a different machine from the one the bounds are for.
+    """Held by a module whose graphs must have the machine's cores to themselves: another such
+    module on the other pytest-xdist worker waits for it.
+
+    The modules that measure real-time behaviour (periods, gaps, freshness), those whose two
+    launchers must discover each other within a bound or whose subscriber must get every
+    message of a play, and the one that runs several graphs at once. Two SCHED_FIFO graphs on
+    two cores starve each other's nodes (seen: a split graph's launcher that never saw the
+    other's nodes, a played bag's subscriber short of 49 messages), which is a different machine
+    from the one the bounds are for.
     """
     run = os.getppid() if os.environ.get('PYTEST_XDIST_WORKER') else os.getpid()
     path = Path(tempfile.gettempdir()) / f'thermal_mgmt_tests_realtime_{run}.lock'

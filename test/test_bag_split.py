@@ -20,7 +20,7 @@ from thermal_mgmt.bag.errors import TruncatedBagError
 from thermal_mgmt.bag.reader import MAGIC
 from thermal_mgmt.cli.bags import plot_bag
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.usefixtures('realtime_alone')]
 
 SPLIT_S = 30.0
 

@@ -124,7 +124,7 @@ def test_detailed_plant_and_twostage_print_one_json_document(laps, tmp_path):
 
 @pytest.mark.ros
 @pytest.mark.slow
-def test_graph_commands_print_one_json_document(laps, tmp_path, spawned):
+def test_graph_commands_print_one_json_document(realtime_alone, laps, tmp_path, spawned):
     """run (real time) with the clients of a running graph, then replay of its bag."""
     bag, png = tmp_path / 'run', tmp_path / 'run.png'
     # a lap long enough for every client below (each a new DDS participant; they run at once)

@@ -79,7 +79,7 @@ def _plant_diagnostics(bag):
 
 @pytest.mark.slow
 @pytest.mark.ros
-def test_pump_host_lost(spawned, tmp_path):
+def test_pump_host_lost(realtime_alone, spawned, tmp_path):
     lap, pump_host, plant_host = _launchers(spawned, tmp_path)
     _lose_host(pump_host, plant_host, 'the pump is lost')
     time.sleep(2.0)   # a stretch of the run on the fail-safe before asking it to stop
@@ -126,7 +126,7 @@ def test_pump_host_lost(spawned, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.ros
-def test_plant_host_lost(spawned, tmp_path):
+def test_plant_host_lost(realtime_alone, spawned, tmp_path):
     _, pump_host, plant_host = _launchers(spawned, tmp_path)
     _lose_host(plant_host, pump_host, 'the pump went fail-safe')
     pump = _ask_to_stop(pump_host)['stats']['pump_actuator']['values']

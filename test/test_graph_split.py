@@ -17,7 +17,7 @@ from thermal_mgmt.bag import open_bag
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.graph.split import GraphSplit
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.usefixtures('realtime_alone')]
 
 # The rig: an ideal pump (the flow follows the command at once, within the pump's limits).
 HARDWARE_PUMP = '''
