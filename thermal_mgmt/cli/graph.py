@@ -4,7 +4,7 @@ import os
 import sys
 import time
 
-from thermal_mgmt import topics
+from thermal_mgmt import realtime, topics
 from thermal_mgmt.cli.common import add_anti_windup_option
 from thermal_mgmt.cli.foxglove_options import add_foxglove_options, check_foxglove
 from thermal_mgmt.cli.session import Session
@@ -53,7 +53,7 @@ def _common_run_args(p):
                    help='priority adjustment of the node processes '
                         f'(default {RUN.nice}: ahead of other load when permitted; 0 = off; '
                         'the recorder stays at 0 in real time)')
-    p.add_argument('--realtime', choices=('auto', 'on', 'off'), default=RUN.realtime,
+    p.add_argument('--realtime', choices=realtime.POLICIES, default=RUN.realtime,
                    help='SCHED_FIFO and locked memory for the control ring '
                         f'(default {RUN.realtime}: where permitted, else one warning; on: exit 2 '
                         'if not permitted; sim time: off)')

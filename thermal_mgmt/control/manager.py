@@ -94,8 +94,7 @@ class SwitchRules:
         self.pending = None         # (name, wall deadline)
         self.last_forwarded = None
         self.last_forward_wall = wall_s()
-        self._last_tick_s = None
-        self._last_tick_wall = None
+        self._last_check = None        # the previous watchdog check (wall s in lock-step)
         self._stall_end = -math.inf    # when the last stalled check came (silence starts anew)
         self._fallback_count_at_active = 0   # fallback commands seen when the active last spoke
         self._tripped = None
@@ -261,6 +260,17 @@ class SwitchRules:
         return reply
 
     # -- watchdog -----------------------------------------------------------------------------
+    def _stalled(self, now, timeout):
+        """Whether this check came more than `timeout` after the previous one.
+
+        Then the manager itself was stalled, and silence counts anew from this check.
+        """
+        stalled = self._last_check is not None and now - self._last_check > timeout
+        self._last_check = now
+        if stalled:
+            self._stall_end = now
+        return stalled
+
     def watchdog(self):
         """Check the active candidate's silence (see the module docstring)."""
         self._check_pending()
@@ -271,12 +281,8 @@ class SwitchRules:
                 return
             now = self._wall_s()
             timeout = self.settings.lockstep_timeout_s
-            stalled = self._last_tick_wall is not None and now - self._last_tick_wall > timeout
-            self._last_tick_wall = now
-            if stalled:
-                self._stall_end = now
-            if stalled or fallback is not None and self.active != self.fallback and \
-                    self.next_step not in fallback.buffer:
+            if self._stalled(now, timeout) or fallback is not None \
+                    and self.active != self.fallback and self.next_step not in fallback.buffer:
                 return
             silent = now - max(self.last_forward_wall, self._stall_end)
             if silent <= timeout or self.forwarded == 0 and (cand is None or cand.last_s is None):
@@ -284,11 +290,7 @@ class SwitchRules:
         else:
             now = self._now_s()
             timeout = self.settings.timeout_s
-            stalled = self._last_tick_s is not None and now - self._last_tick_s > timeout
-            self._last_tick_s = now
-            if stalled:
-                self._stall_end = now
-            if stalled or cand is None or cand.last_s is None:
+            if self._stalled(now, timeout) or cand is None or cand.last_s is None:
                 return
             silent = now - max(cand.last_s, self._stall_end)
             if silent <= timeout:

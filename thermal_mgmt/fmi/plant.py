@@ -185,8 +185,10 @@ class FmuPlant(Plant):
             # it shadows the package for every process spawned later (a Dask worker then
             # imports the copy and fails). Its modules are loaded by now: take it off again.
             path = list(sys.path)
-            self._fmu.instantiate()
-            sys.path[:] = path
+            try:
+                self._fmu.instantiate()
+            finally:
+                sys.path[:] = path
             self._instantiated = True
         self._set_parameters(initial_temperature_k)
         self._fmu.setupExperiment(startTime=0.0)
