@@ -7,6 +7,7 @@ other. Graph tests get helpers to run the
 CLI and to make sure no process survives. Spawned processes get SIGINT's default disposition,
 as at a terminal, even when the session runs as a background job.
 """
+import contextlib
 import fcntl
 import os
 import signal
@@ -58,6 +59,18 @@ def pytest_configure(config):
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
+@contextlib.contextmanager
+def _cores_to_ourselves():
+    run = os.getppid() if os.environ.get('PYTEST_XDIST_WORKER') else os.getpid()
+    path = Path(tempfile.gettempdir()) / f'thermal_mgmt_tests_realtime_{run}.lock'
+    with open(path, 'a') as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)   # the kernel drops it if this worker dies
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
 @pytest.fixture(scope='module')
 def realtime_alone():
     """Held by a module whose graphs must have the machine's cores to themselves: another such
@@ -67,17 +80,19 @@ def realtime_alone():
     launchers must discover each other within a bound or whose subscriber must get every
     message of a play, and the one that runs several graphs at once. Two SCHED_FIFO graphs on
     two cores starve each other's nodes (seen: a split graph's launcher that never saw the
-    other's nodes, a played bag's subscriber short of 49 messages), which is a different machine
-    from the one the bounds are for.
+    other's nodes, a played bag's subscriber short of 49 messages, a watchdog takeover of
+    0.36 s against its 0.1 s bound), which is a different machine from the one the bounds are
+    for.
     """
-    run = os.getppid() if os.environ.get('PYTEST_XDIST_WORKER') else os.getpid()
-    path = Path(tempfile.gettempdir()) / f'thermal_mgmt_tests_realtime_{run}.lock'
-    with open(path, 'a') as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)   # the kernel drops it if this worker dies
-        try:
-            yield
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
+    with _cores_to_ourselves():
+        yield
+
+
+@pytest.fixture
+def realtime_alone_test():
+    """`realtime_alone` for one test of a module whose other tests need no such machine."""
+    with _cores_to_ourselves():
+        yield
 
 
 @pytest.fixture(scope='session')

@@ -113,7 +113,8 @@ def pid_commands():
     counter.close()
 
 
-def test_killed_controller_falls_back_within_timeout(spawned, tmp_path, pid_commands):
+def test_killed_controller_falls_back_within_timeout(realtime_alone_test, spawned, tmp_path,
+                                                    pid_commands):
     lap = write_test_lap(tmp_path / 'lap.csv', duration_s=8.0)
     bag = tmp_path / 'kill'
     proc, _ = _launch(spawned, '--controller', 'pid', '--laps', 1, '--lap', lap, '--bag', bag,
