@@ -26,6 +26,17 @@ def test_shipped_config_is_the_calibration_output():
     assert set(report['bounds']) == {f'{p.section}.{p.key}' for p in calibration.PARAMETERS}
 
 
+def test_shipped_reference_ratios_are_for_the_shipped_cases():
+    """config/detailed_reference_ratios.json has a first guess for every shipped case (its key
+    follows the configs and the lap: an edit of either needs the tool run again)."""
+    import sys
+
+    from conftest import REPO
+    proc = subprocess.run([sys.executable, 'tools/reference_ratios.py', '--check'], cwd=REPO,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+
+
 def test_fitted_yaml_changes_only_the_calibrated_values(tmp_path):
     path = default_detailed_path()
     params = load_detailed(path)

@@ -29,6 +29,14 @@ def test_mechanical_reference_is_calibrated(f):
     assert f['reference_max_k'] == pytest.approx(407.0, abs=0.05)
 
 
+def test_the_shipped_ratio_is_the_root(f):
+    """The shipped first guess (config/detailed_reference_ratios.json) lands within the
+    tolerance: one run, or none when the cache has it."""
+    assert f['reference_calibration_laps'] in (0, f['laps']), (
+        f"{f['reference_calibration_laps']} calibration laps: the shipped ratio is no longer the "
+        'root: python tools/reference_ratios.py')
+
+
 def test_range_ends_are_the_flow_limits(f):
     assert f['flow_at_low_kg_s'] > 4.49 and f['flow_at_high_kg_s'] < 0.26
 

@@ -57,7 +57,7 @@ def _task(args):
     study = DetailedStudy(config, lap, _PLANTS[key])
     if kind == 'reference':
         ratio = study.mechanical_ratio(config.control.reference_max_temperature_k, guess=value)
-        return study.run('mechanical', ratio=ratio)
+        return study.run('mechanical', ratio=ratio), study.calibration_laps
     return study.run(kind, target_k=value)
 
 
@@ -94,7 +94,7 @@ def paper_figures(config, lap, plant, workers=None):
     context = multiprocessing.get_context('spawn')
     with ProcessPoolExecutor(workers, mp_context=context) as pool:
         results = list(pool.map(_task, [(config, lap, plant.params, t) for t in tasks]))
-    reference = results[0]
+    reference, calibration_laps = results[0]
     runs = dict(zip(targets, results[1:1 + len(targets)]))
     ff, ff_pid = results[-2:]
     l_runs = {t: lumped.run('pid', target_k=t) for t in targets}
@@ -119,6 +119,8 @@ def paper_figures(config, lap, plant, workers=None):
         'boiling_at_high': runs[HIGH_TARGET_K].boiling,
         'boiling_reference': reference.boiling,
         'reference_max_k': reference.metrics['max_temperature_k'],
+        'reference_calibration_laps': calibration_laps,
+        'laps': study.laps,
         'reference_std_k': _std(reference),
         'feasible_range_k': _mean(runs[HIGH_TARGET_K]) - _mean(runs[LOW_TARGET_K]),
         'feasible_low_k': _mean(runs[LOW_TARGET_K]),

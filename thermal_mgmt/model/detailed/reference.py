@@ -11,6 +11,11 @@ to the ROM's (`$XDG_CACHE_HOME/thermal_mgmt`, default ~/.cache); THERMAL_MGMT_RE
 turns the cache off, a damaged entry is computed again. A calibration holds its entry's lock
 (`exclusive`) while it runs, so a second process that asks for the same one waits and reads it
 instead of running the same laps beside it.
+
+A calibration's first guess on the shipped cases (`RATIOS_FILE` in config/, written by
+`python tools/reference_ratios.py`) is the ratio it found there: keyed like an entry but without
+the code, so a model edit still starts next to the root, and the laps confirm it (one run when
+it is still within the tolerance, the search from it when not).
 """
 
 import contextlib
@@ -25,6 +30,7 @@ import numpy as np
 
 CACHE_VERSION = 1
 CACHE_ENV = 'THERMAL_MGMT_REFERENCE_CACHE'
+RATIOS_FILE = 'detailed_reference_ratios.json'
 _MODEL_PACKAGE = pathlib.Path(__file__).resolve().parents[1]   # thermal_mgmt/model
 
 
@@ -75,8 +81,31 @@ def key(study, max_temperature_k):
     return _key(study, 'reference', study.laps, float(max_temperature_k))
 
 
-def _key(study, kind, *extra):
-    digest = hashlib.sha256(f'{CACHE_VERSION} {kind} {_code_digest()}'.encode())
+def ratio_key(study, max_temperature_k):
+    """The key of a shipped first guess: `key` without the model's code."""
+    return _key(study, 'ratio', study.laps, float(max_temperature_k), code=False)
+
+
+def ratios_path():
+    """The shipped first guesses (config/RATIOS_FILE)."""
+    from thermal_mgmt.paths import config_dir
+    return config_dir() / RATIOS_FILE
+
+
+def shipped_ratio(study, max_temperature_k):
+    """The ratio found on this case when the ratios were written, or None."""
+    try:
+        entries = json.loads(ratios_path().read_text())['ratios']
+    except (OSError, ValueError, KeyError, TypeError):
+        return None   # no file, or a damaged one: the steady-state guess
+    entry = entries.get(ratio_key(study, max_temperature_k)) if isinstance(entries, dict) else None
+    ratio = entry.get('ratio_kg_s_rpm') if isinstance(entry, dict) else None
+    return float(ratio) if isinstance(ratio, (int, float)) and ratio > 0 else None
+
+
+def _key(study, kind, *extra, code=True):
+    head = f'{CACHE_VERSION} {kind} {_code_digest() if code else ""}'
+    digest = hashlib.sha256(head.encode())
     plant = study.plant
     # what the plant is: the detailed plant's parameters, or an FMU's file content
     path = getattr(plant, 'path', None)

@@ -13,7 +13,8 @@ The mechanical calibration (`mechanical_ratio`) finds the ratio whose lap maximu
 position is the given K within REFERENCE_TOLERANCE_K: its first guess comes from steady states
 (cheap: no lap), then each lap refits a steady-state model of the lap maximum, kept inside what
 the laps bracket (three laps on the default lap), and its result is kept on disk by content
-(`reference`), so a calibration runs once per lap, configs and code.
+(`reference`), so a calibration runs once per lap, configs and code. On the shipped cases the
+first guess is the ratio found there (`reference.shipped_ratio`): one run confirms it.
 """
 
 from contextlib import nullcontext
@@ -130,14 +131,16 @@ class DetailedStudy:
             )
         return brentq(excess, low, high, xtol=MATCH_TOLERANCE_K)
 
-    def mechanical_ratio(self, max_temperature_k, guess=None, option='--reference-max'):
+    def mechanical_ratio(self, max_temperature_k, guess=None, option='--reference-max',
+                         tolerance_k=REFERENCE_TOLERANCE_K):
         """The speed-to-flow ratio whose lap maximum at the command position is the given K.
 
-        Within REFERENCE_TOLERANCE_K; from the cache when this calibration ran before
-        (`reference`). `guess` (e.g. the lumped model's ratio) replaces the steady-state first
-        guess. The run at the root is kept for the next `run('mechanical', ratio=root)`. A
-        maximum the pump cannot reach within its flow limits is a UserError naming `option` and
-        the values that can be reached.
+        Within `tolerance_k`; from the cache when this calibration ran before (`reference`).
+        The first guess: the ratio shipped for this case (`reference.shipped_ratio`), else
+        `guess` (e.g. the lumped model's ratio), else the steady states'. The run at the root
+        is kept for the next `run('mechanical', ratio=root)`. A maximum the pump cannot reach
+        within its flow limits is a UserError naming `option` and the values that can be
+        reached.
         """
         with reference.exclusive(self, max_temperature_k):   # another process on it: wait
             cached = reference.load(self, max_temperature_k)
@@ -145,7 +148,9 @@ class DetailedStudy:
                 self.calibration_laps = 0
                 self._root_run = cached
                 return cached[0]
-            ratio, run = _Calibration(self, max_temperature_k, option).solve(guess)
+            guess = reference.shipped_ratio(self, max_temperature_k) or guess
+            search = _Calibration(self, max_temperature_k, option, tolerance_k)
+            ratio, run = search.solve(guess)
             reference.store(self, max_temperature_k, ratio, run)
         self._root_run = (ratio, run)
         return ratio
@@ -175,8 +180,9 @@ class DetailedStudy:
 class _Calibration:
     """The search of `DetailedStudy.mechanical_ratio` (module docstring); each lap runs once."""
 
-    def __init__(self, study, max_temperature_k, option):
+    def __init__(self, study, max_temperature_k, option, tolerance_k):
         self.study, self.target_k, self.option = study, float(max_temperature_k), option
+        self.tolerance_k = tolerance_k
         pump = study.config.pump
         top = float(study.loop.speed_rpm.max())
         self.low, self.high = pump.min_flow_kg_s / top, pump.max_flow_kg_s / top
@@ -220,9 +226,9 @@ class _Calibration:
         ratio = min(max(ratio, self.low), self.high)
         for _ in range(40):
             excess = self.excess(ratio)
-            laps.append((ratio, self.steady(ratio), excess))
-            if abs(excess) <= REFERENCE_TOLERANCE_K:
+            if abs(excess) <= self.tolerance_k:
                 return ratio, self.runs[ratio]
+            laps.append((ratio, self.steady(ratio), excess))   # a steady solve: only if needed
             ratio = self._next(laps)
         raise RuntimeError(f'the mechanical calibration did not converge: {laps}')
 
