@@ -269,14 +269,23 @@ def rom_plant(config):
     return DetailedPlant(config, engine='rom')
 
 
+@pytest.fixture(scope='module')
+def full_plant(config):
+    """The shipped engine (config/detailed.yaml: solver.engine)."""
+    return DetailedPlant(config, engine='full')
+
+
 @pytest.mark.slow
-def test_lap_energy_closes(rom_plant, config, lap):
-    """Over a lap: gas in = water out + stored, to 0.1 % (Crank-Nicolson mid-state fluxes, ROM)."""
-    loop = PlantLoop(config, lap, rom_plant)
-    rom_plant.reset(400.0)
-    before = rom_plant.stored_j()
+@pytest.mark.parametrize('engine', ['full', 'rom'])
+def test_lap_energy_closes(engine, config, lap, request):
+    """Over the lap's first 40 s: gas in = water out + stored, to 0.1 % (Crank-Nicolson
+    mid-state fluxes), on both engines."""
+    plant = request.getfixturevalue(f'{engine}_plant')
+    loop = PlantLoop(config, _first_seconds(lap, DT_CHECK_S), plant)
+    plant.reset(400.0)
+    before = plant.stored_j()
     run = loop.run('mechanical', ratio=2.0 / 8000.0, laps=1)
-    stored = rom_plant.stored_j() - before
+    stored = plant.stored_j() - before
     gas_in = run.region_heat_flow_w.sum() * loop.dt_s
     water_out = run.series['heat_flow_w'].sum() * loop.dt_s
     assert abs(gas_in - water_out - stored) < 1e-3 * gas_in
@@ -296,16 +305,16 @@ DT_CHECK_S = 40.0
 
 
 @pytest.mark.slow
-def test_dt_halving_changes_lap_statistics_little(rom_plant, config, lap):
+def test_dt_halving_changes_lap_statistics_little(full_plant, config, lap):
     """dt 10 -> 5 ms: every position's mean within 0.05 K, std within 0.02 K (same start).
 
     The open-loop mechanical pump; the PID's flows: the next test.
     """
     runs, lap = {}, _first_seconds(lap, DT_CHECK_S)
     for dt in (0.01, 0.005):
-        study = DetailedStudy(config, lap, rom_plant, dt_s=dt, warmup_laps=0)
+        study = DetailedStudy(config, lap, full_plant, dt_s=dt, warmup_laps=0)
         runs[dt] = study.run('mechanical', ratio=2.0 / 8000.0)
-    for name in rom_plant.position_names:
+    for name in full_plant.position_names:
         a, b = runs[0.01].positions[name], runs[0.005].positions[name]
         assert abs(a['mean_temperature_k'] - b['mean_temperature_k']) < 0.05, name
         assert abs(a['std_temperature_k'] - b['std_temperature_k']) < 0.02, name
@@ -335,7 +344,7 @@ def _replay(plant, config, lap, start, flow_kg_s, commands, substeps):
 
 
 @pytest.mark.slow
-def test_dt_halving_on_the_pid_flows_changes_lap_statistics_little(rom_plant, config, lap):
+def test_dt_halving_on_the_pid_flows_changes_lap_statistics_little(full_plant, config, lap):
     """PID at the paper's gains (430 K) in the loop: plant dt 10 -> 5 ms moves every position's
     lap mean < 0.05 K and std < 0.02 K.
 
@@ -345,47 +354,43 @@ def test_dt_halving_on_the_pid_flows_changes_lap_statistics_little(rom_plant, co
     and replayed with the plant at 10 and 5 ms, from the same start (`Plant.start`).
     """
     lap = _first_seconds(lap, DT_CHECK_S)
-    study = DetailedStudy(config, lap, rom_plant, warmup_laps=0)
-    rom_plant.start(lap)   # the start of every run; the replays start there too
-    flow, start = config.initial_flow_kg_s, rom_plant.get_state()
+    study = DetailedStudy(config, lap, full_plant, warmup_laps=0)
+    full_plant.start(lap)   # the start of every run; the replays start there too
+    flow, start = config.initial_flow_kg_s, full_plant.get_state()
     run = study.loop.run('pid', target_k=430.0, flow_kg_s=flow, state=start)
     commands = run.series['command_kg_s']
     assert 0.05 < np.mean(commands > config.pump.min_flow_kg_s) < 0.95, 'the PID acts'
-    coarse = _replay(rom_plant, config, lap, start, flow, commands, 1)
+    coarse = _replay(full_plant, config, lap, start, flow, commands, 1)
     assert np.abs(coarse - run.position_series_k).max() < 1e-9, 'the replay is the loop'
-    fine = _replay(rom_plant, config, lap, start, flow, commands, 2)
+    fine = _replay(full_plant, config, lap, start, flow, commands, 2)
     d_mean = np.abs(fine.mean(axis=1) - coarse.mean(axis=1))
     d_std = np.abs(fine.std(axis=1) - coarse.std(axis=1))
-    assert d_mean.max() < 0.05, rom_plant.position_names[int(d_mean.argmax())]
-    assert d_std.max() < 0.02, rom_plant.position_names[int(d_std.argmax())]
+    assert d_mean.max() < 0.05, full_plant.position_names[int(d_mean.argmax())]
+    assert d_std.max() < 0.02, full_plant.position_names[int(d_std.argmax())]
 
 
 @pytest.mark.slow
-def test_reduced_model_follows_the_full_model_over_a_lap(rom_plant, config, lap):
+def test_reduced_model_follows_the_full_model_over_a_lap(rom_plant, full_plant, config, lap):
     """The same flows on both, every position within 0.5 K all lap: a fixed mechanical ratio
-    (from a uniform 420 K), and the PID's commands of a lap at 420 K (paper's gains: the pump
-    jumps between its limits; it reaches its maximum 4 % of the lap, at 430 K 0.6 %) replayed
-    from each model's own `Plant.start`.
+    (from a uniform 420 K), and the full model's PID commands of a lap at 420 K (paper's gains:
+    the pump jumps between its limits; it reaches its maximum 4 % of the lap, at 430 K 0.6 %)
+    replayed on the ROM from its own `Plant.start` (the replay is the loop: the PID dt test).
     """
-    full = DetailedPlant(config, engine='full')
     mechanical = []
-    for plant in (rom_plant, full):
+    for plant in (rom_plant, full_plant):
         plant.reset(420.0)
         mechanical.append(PlantLoop(config, lap, plant).run('mechanical', ratio=2.0 / 8000.0,
                                                             laps=1).position_series_k)
     error = np.abs(mechanical[0] - mechanical[1]).max(axis=1)
     assert error.max() <= 0.5, rom_plant.position_names[int(error.argmax())]
-    rom_plant.start(lap)
+    full_plant.start(lap)
     flow = config.initial_flow_kg_s
-    run = PlantLoop(config, lap, rom_plant).run('pid', target_k=420.0, laps=1)
+    run = PlantLoop(config, lap, full_plant).run('pid', target_k=420.0, laps=1)
     commands = run.series['command_kg_s']
     assert np.mean(commands >= config.pump.max_flow_kg_s) > 0.02, 'the pump reaches its maximum'
-    pid = []
-    for plant in (rom_plant, full):
-        plant.start(lap)
-        pid.append(_replay(plant, config, lap, plant.get_state(), flow, commands, 1))
-    assert np.abs(pid[0] - run.position_series_k).max() < 1e-9, 'the replay is the loop'
-    error = np.abs(pid[0] - pid[1]).max(axis=1)
+    rom_plant.start(lap)
+    rom = _replay(rom_plant, config, lap, rom_plant.get_state(), flow, commands, 1)
+    error = np.abs(rom - run.position_series_k).max(axis=1)
     assert error.max() <= 0.5, rom_plant.position_names[int(error.argmax())]
 
 
