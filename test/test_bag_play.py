@@ -189,7 +189,7 @@ def test_machine_stalled_marks_overlapping_intervals():
 @pytest.mark.skipif(os.geteuid() != 0 or not shutil.which('chrt'),
                     reason='the timing bound is stated under SCHED_FIFO (needs root and chrt)')
 @pytest.mark.parametrize('rate, bag', [(1.0, 'bag_dir'), (10.0, 'long_bag_dir')])
-def test_play_timing_under_sched_fifo(request, rate, bag):
+def test_play_timing_under_sched_fifo(realtime_alone_test, request, rate, bag):
     """Pooled over RUNS: median <= 0.2 ms; p99 <= 1 ms outside the machine's stalls."""
     bag_dir = request.getfixturevalue(bag)
     expected = np.diff(_recorded(bag_dir))
