@@ -14,6 +14,7 @@ from rosbags.highlevel import AnyReader
 
 from conftest import cli_command, write_test_lap
 from thermal_mgmt import realtime, topics
+from thermal_mgmt.graph import ladder
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.usefixtures('realtime_alone'),
               pytest.mark.skipif(realtime.fifo_permission(60) != '',
@@ -43,7 +44,7 @@ def test_ring_runs_fifo_by_the_ladder(rt_run):
     for name in RING:
         values = result['stats'][name]['values']
         assert values['sched_policy'] == 'SCHED_FIFO', name
-        assert int(values['sched_priority']) == realtime.ladder_priority(name, 50), name
+        assert int(values['sched_priority']) == ladder.ladder_priority(name, 50), name
         assert values['memory_locked'] == 'True', name
         assert values['threads_fifo'] == values['threads'], name
         for key in ('missed_periods', 'late_periods', 'worst_late_ms'):

@@ -13,6 +13,7 @@ import pytest
 
 from thermal_mgmt import realtime
 from thermal_mgmt.errors import UserError
+from thermal_mgmt.graph import ladder
 
 pytestmark = pytest.mark.skipif(realtime.fifo_permission(10) != '',
                                 reason='SCHED_FIFO not permitted here')
@@ -97,11 +98,11 @@ def test_not_permitted_auto_warns_on_fails():
 
 def test_ladder_and_checks():
     """The ladder: plant highest, then pump, manager, controllers; lap player below; clipped."""
-    p = {n: realtime.ladder_priority(n, 50) for n in realtime.LADDER}
+    p = {n: ladder.ladder_priority(n, 50) for n in ladder.LADDER}
     assert p['engine_plant'] > p['pump_actuator'] > p['controller_manager'] > p['pid_controller']
     assert p['pid_controller'] > p['lap_player']
-    assert realtime.ladder_priority('engine_plant', 95) == 99
-    assert realtime.ladder_priority('lap_player', 1) == 1
+    assert ladder.ladder_priority('engine_plant', 95) == 99
+    assert ladder.ladder_priority('lap_player', 1) == 1
     assert realtime.parse_cpus('0-1') == (0, 1)
     assert realtime.format_cpus([0, 1, 3]) == '0-1,3'
     for bad in ('x', '1-0', '-1', '999'):

@@ -15,10 +15,8 @@ Linux schedules threads, not processes: a thread inherits the policy of the thre
 it. `apply` sets every thread listed in /proc/self/task, so it also covers the middleware's
 threads created before it (rclpy's DDS participant); threads created later inherit it.
 
-The priority ladder of the control ring (`ladder`) follows the rule of fixed-priority real-time
-systems: the time source highest (the plant's tick), then each stage of the path from sensor to
-actuator in the order a step needs them, the work that is not on a step's critical path below,
-and the recorder at normal priority (it has no deadline, only a queue).
+Which node gets which priority (the ring's ladder) is the graph's policy:
+`thermal_mgmt.graph.ladder`.
 """
 import ctypes
 import os
@@ -26,7 +24,6 @@ import resource
 import threading
 from dataclasses import dataclass
 
-from thermal_mgmt import topics
 from thermal_mgmt.errors import UserError
 
 POLICIES = ('auto', 'on', 'off')
@@ -40,75 +37,12 @@ GRANT_HINT = ('grant it with `@group - rtprio 99` and `@group - memlock unlimite
               '/etc/security/limits.conf (log in again), or CAP_SYS_NICE and CAP_IPC_LOCK '
               '(`setcap cap_sys_nice,cap_ipc_lock+ep` on the interpreter)')
 
-# Offsets from --rt-priority, highest first. The plant's timer is the clock of the ring; the pump,
-# the manager and the controllers are the path from T_k to m_{k+1} (one hop after the other, so
-# the later hop must not wait behind an earlier node's next step); the lap player runs ahead of
-# the plant (op_{k+1} on T_k: a step of slack) and the feed-forward only informs ff_pid.
-LADDER = {
-    topics.ENGINE_PLANT_NODE: 10,
-    topics.PUMP_NODE: 6,
-    topics.MANAGER_NODE: 4,
-    topics.PID_NODE: 2, topics.FF_PID_NODE: 2, topics.ANTICYCLICAL_NODE: 2,
-    topics.MECHANICAL_NODE: 2, topics.FEEDFORWARD_NODE: 2,
-    topics.LAP_PLAYER_NODE: -2,
-}
-OFF_RING = (topics.RECORDER_NODE,)
-# The recorder and the launcher read what the ring writes: at normal priority, preempted by other
-# load, they lag; below the whole ring they never delay it (see place_off_ring).
-OFF_RING_OFFSET = -20
-
-
-def place_off_ring(pids, base, ring_cpus=''):
-    """The recorder and launcher processes `pids`: SCHED_FIFO below the ring, off its CPUs.
-
-    Below the ring, above other load: they keep up (the recorder loses nothing) and never delay
-    a ring node. Off the ring's CPUs (when the ring has an affinity and CPUs are left): the
-    kernel here is not preemptible (PREEMPT_NONE), so a ring node woken on the CPU where the
-    recorder is inside a write() waits for it to finish (measured: a 4-6 ms late tick every
-    100 ms, at each flush of the recorder, with both on any CPU).
-    """
-    priority = min(max(base + OFF_RING_OFFSET, MIN_PRIORITY), MAX_PRIORITY)
-    if os.getpid() in pids:
-        _placed.append(os.sched_getaffinity(0))
-    ring = set(parse_cpus(ring_cpus))
-    others = tuple(sorted(os.sched_getaffinity(0) - ring)) if ring else ()
-    for pid in pids:
-        set_process(pid, os.SCHED_FIFO, priority)
-        if others:
-            for tid in _tids_of(pid):
-                try:
-                    os.sched_setaffinity(tid, others)
-                except OSError:
-                    pass
-    return priority
-
-
-_placed = []   # this process's CPUs before place_off_ring moved it
-
-
-def leave_off_ring():
-    """Undo place_off_ring for this process: SCHED_OTHER on its former CPUs."""
-    if not _placed:
-        return
-    cpus = _placed.pop()
-    set_threads(os.SCHED_OTHER, 0)
-    for tid in thread_ids():
-        try:
-            os.sched_setaffinity(tid, cpus)
-        except OSError:
-            pass
-
-
-def _tids_of(pid):
+def tids_of(pid):
+    """The thread ids of a process (none when it is gone)."""
     try:
         return [int(t) for t in os.listdir(f'/proc/{pid}/task')]
     except OSError:
         return []
-
-
-def ladder_priority(node_name, base):
-    """The SCHED_FIFO priority of a ring node for --rt-priority `base` (clipped to 1..99)."""
-    return min(max(base + LADDER.get(node_name, 0), MIN_PRIORITY), MAX_PRIORITY)
 
 
 def check_priority(priority, where='--rt-priority'):
@@ -246,33 +180,9 @@ def set_parent_death_signal(sig):
         pass
 
 
-def _fallback_line(why):
+def fallback_line(why):
+    """The one warning line of `auto` where FIFO is not permitted."""
     return f'real-time scheduling: {why}; running SCHED_OTHER; {GRANT_HINT}'
-
-
-def resolve(policy, base_priority, where='--realtime'):
-    """(on|off for the ring's nodes, warning line or '') of a run's policy, checked once.
-
-    The highest rung of the ladder is probed; `on` and not permitted raises UserError.
-    """
-    check_policy(policy, where)
-    check_priority(base_priority)
-    if policy == 'off' or base_priority == 0:
-        return 'off', ''
-    why = fifo_permission(ladder_priority(topics.ENGINE_PLANT_NODE, base_priority))
-    if not why:
-        return 'on', ''
-    if policy == 'on':
-        raise UserError(f'{where} on: {why}; {GRANT_HINT}')
-    return 'off', _fallback_line(why)
-
-
-def node_parameters(node_name, policy, base_priority, cpus=''):
-    """The real-time ROS parameters of one node of a run (the recorder: off)."""
-    off_ring = node_name in OFF_RING     # set up from outside: place_off_ring
-    return {'realtime': 'off' if off_ring else policy,
-            'rt_priority': 0 if off_ring else ladder_priority(node_name, base_priority),
-            'cpu_affinity': cpus or ''}
 
 
 @dataclass
@@ -332,7 +242,7 @@ def apply(request):
     if why:
         if request.policy == 'on':
             raise UserError(f'{request.where} on: {why}; {GRANT_HINT}')
-        return Setup(request, fifo=False, warning=_fallback_line(why))
+        return Setup(request, fifo=False, warning=fallback_line(why))
     warnings = []
     # ONFAULT: pages are locked once touched, not all populated at once (every thread's 8 MiB
     # stack and the allocator's reserve made ~1 GB of locked memory per node process).
@@ -348,7 +258,7 @@ def apply(request):
 def set_process(pid, policy, priority):
     """Give every thread of process `pid` `policy` at `priority` (its later threads inherit)."""
     done = 0
-    for tid in _tids_of(pid):
+    for tid in tids_of(pid):
         try:
             os.sched_setscheduler(tid, policy, os.sched_param(priority))
             done += 1

@@ -24,10 +24,10 @@ from pathlib import Path
 
 import yaml
 
-from thermal_mgmt import paths, realtime, topics
+from thermal_mgmt import paths, topics
 from thermal_mgmt.control.flow_watch import FLOW_LOST_PERIODS
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.graph import supervisor
+from thermal_mgmt.graph import ladder, supervisor
 from thermal_mgmt.graph.names import ESSENTIAL_NODES, RECORDER_NODE
 from thermal_mgmt.graph.options import (  # noqa: F401 - RunOptions: with run_graph, the public API
     DISCOVERY_RANGES,
@@ -261,8 +261,8 @@ def run_graph(opts):
         while time.monotonic() < settle:
             spin(0.02)
         if plan.rt_policy == 'on':   # the recorder's own process and the launcher
-            realtime.place_off_ring([p.pid for n, p in run.processes.children.items()
-                                     if n in realtime.OFF_RING] + [os.getpid()],
+            ladder.place_off_ring([p.pid for n, p in run.processes.children.items()
+                                     if n in ladder.OFF_RING] + [os.getpid()],
                                     opts.rt_priority, opts.cpu_affinity)
         if plan.split.gives_start:
             monitor.go()
@@ -325,7 +325,7 @@ def run_graph(opts):
             # Normal priority before the stop: reaping a child runs the kernel's clean-up of its
             # /proc entries in the reaper's context, and a launcher doing so at FIFO was seen
             # spinning there for minutes, holding its CPU; the bag's analysis needs none either.
-            realtime.leave_off_ring()
+            ladder.leave_off_ring()
             _stop(run, context_ok)
         finally:
             stop.restore()

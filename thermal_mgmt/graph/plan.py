@@ -21,6 +21,7 @@ from thermal_mgmt.control import lockstep
 from thermal_mgmt.control import strategies as cands
 from thermal_mgmt.control.schedule import schedule_parameter
 from thermal_mgmt.errors import UserError
+from thermal_mgmt.graph import ladder
 from thermal_mgmt.graph.files import (
     check_graph_config,
     default_graph_config,
@@ -140,7 +141,7 @@ class GraphPlan:
         if self.sim_time and opts.realtime == 'on':
             raise UserError('--realtime on: only at --rate 1 (wall clock); lock-step and '
                             '--rate R > 1 run on sim time without deadlines (use auto or off)')
-        self.rt_policy, self.rt_warning = realtime.resolve(
+        self.rt_policy, self.rt_warning = ladder.resolve(
             'off' if self.sim_time else opts.realtime, opts.rt_priority)
         realtime.parse_cpus(opts.cpu_affinity)
         # the candidate active at step 0 (a switch at TIME 0 replaces --controller) and after
@@ -375,7 +376,7 @@ class GraphPlan:
             section = copy.deepcopy(self._section(spec.name))
             for key, value in spec.params.items():
                 _set(section, key, value)
-            section.update(realtime.node_parameters(spec.name, self.rt_policy,
+            section.update(ladder.node_parameters(spec.name, self.rt_policy,
                                                     self.opts.rt_priority, self.opts.cpu_affinity))
             if spec.name == RECORDER_NODE:
                 # Log times on the graph's clock: /clock in the sim-time modes (in lock-step
