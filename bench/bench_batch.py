@@ -35,8 +35,8 @@ from thermal_mgmt.model.params import load_config
 
 def one_run(plant_kind, laps, target_k):
     """A batch task: `laps` laps of pid on a fresh plant; (lap mean K, set-up s, run CPU s)."""
-    from thermal_mgmt.model.detailed.loop import PlantLoop
     from thermal_mgmt.model.factory import make_plant
+    from thermal_mgmt.model.plant_loop import PlantLoop
     started = time.process_time()
     config = load_config(paths.default_config_path())
     loop = PlantLoop(config, load_lap(paths.default_lap_path()), make_plant(config, plant_kind))

@@ -20,10 +20,10 @@ from pathlib import Path
 from thermal_mgmt import paths
 from thermal_mgmt.bag.export import export_bag
 from thermal_mgmt.fmi.export import build_fmu
-from thermal_mgmt.model.detailed.loop import PlantLoop
 from thermal_mgmt.model.factory import make_plant
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
+from thermal_mgmt.model.plant_loop import PlantLoop
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -13,13 +13,13 @@ from thermal_mgmt.errors import ConfigError
 from thermal_mgmt.model import physics
 from thermal_mgmt.model.detailed import geometry as geo
 from thermal_mgmt.model.detailed.assemble import GAS, WATER, assemble
-from thermal_mgmt.model.detailed.loop import PlantLoop
 from thermal_mgmt.model.detailed.params import load_detailed, parse_detailed
 from thermal_mgmt.model.detailed.plant import DetailedPlant, default_detailed_path
 from thermal_mgmt.model.detailed.solver import FullModel
 from thermal_mgmt.model.detailed.study import DetailedStudy
 from thermal_mgmt.model.lap import Lap, load_lap
 from thermal_mgmt.model.params import load_config
+from thermal_mgmt.model.plant_loop import PlantLoop
 from thermal_mgmt.paths import default_config_path, default_lap_path
 
 K, RHO, CP = 150.0, 2700.0, 900.0

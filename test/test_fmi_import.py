@@ -15,10 +15,10 @@ from thermal_mgmt import analysis
 from thermal_mgmt.control.schedule import SwitchSchedule
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.fmi.export import build_fmu
-from thermal_mgmt.model.detailed.loop import PlantLoop
 from thermal_mgmt.model.factory import make_plant
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
+from thermal_mgmt.model.plant_loop import PlantLoop
 from thermal_mgmt.model.simulate import Simulator
 from thermal_mgmt.paths import default_config_path, default_lap_path
 

@@ -3,11 +3,11 @@ import numpy as np
 import pytest
 
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.model.detailed.loop import PlantLoop
 from thermal_mgmt.model.factory import make_plant
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.model.plant import LumpedPlant
+from thermal_mgmt.model.plant_loop import PlantLoop
 from thermal_mgmt.model.simulate import Simulator
 from thermal_mgmt.paths import default_config_path, default_lap_path
 

@@ -19,9 +19,9 @@ import stand_in_plant
 from conftest import cli_command, write_test_lap
 from thermal_mgmt import analysis, paths, topics
 from thermal_mgmt.cli import main
-from thermal_mgmt.model.detailed.loop import PlantLoop
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
+from thermal_mgmt.model.plant_loop import PlantLoop
 from thermal_mgmt.model.simulate import Simulator
 
 pytestmark = pytest.mark.slow

@@ -296,7 +296,7 @@ def _resolved(info, cols, names, stamps):
 
 def resolved_metrics(series, scored):
     """(positions {name: lap statistics K}, heat_flow_by_region_kw) of a lap; empty if lumped."""
-    from thermal_mgmt.model.detailed.loop import position_metrics
+    from thermal_mgmt.model.plant_loop import position_metrics
     for name, values in list(series.positions_k.items()) + list(series.region_heat_flow_w.items()):
         if values.size < scored.stop or np.isnan(values[scored]).any():
             raise UserError(f'{name}: samples of the scored lap are missing from the bag '

@@ -96,7 +96,7 @@ class _FromStart:
     """Runs on a plant as `simulate` runs the lumped plant: from `plant.start`, `laps` laps."""
 
     def __init__(self, config, lap, plant, dt_s, laps):
-        from thermal_mgmt.model.detailed.loop import PlantLoop
+        from thermal_mgmt.model.plant_loop import PlantLoop
         self.config, self.lap, self.plant, self.laps = config, lap, plant, laps
         self.loop = PlantLoop(config, lap, plant, dt_s=dt_s)
 

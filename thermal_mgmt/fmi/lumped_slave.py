@@ -8,7 +8,7 @@ settings in `resources/thermal_mgmt_fmu.json`. One `do_step(t, h)` is one step o
 `physics.plant_step`, the outputs after it are T_{k+1} and the water temperature and heat flows
 of the step. With the pump inside (`pump_command_kg_s` input) the pump first advances to
 m_{k+1} with `physics.pump_advance`; with a controller inside, the controller's law of
-`detailed.loop.PlantLoop` (the laws of `model.physics` and `model.pid`) gives the command from
+`model.plant_loop.PlantLoop` (the laws of `model.physics` and `model.pid`) gives the command from
 T_k and the step's operating point first.
 """
 import json

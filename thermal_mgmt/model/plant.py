@@ -14,7 +14,7 @@ through fmpy, `thermal_mgmt.fmi.plant`, docs/fmi.md). A further plant is any cla
 interface; `make_plant(config, 'package.module:factory')` (model/factory.py) imports it, so
 neither nodes nor controllers change (docs/detailed_model.md, "Your own plant").
 
-Every run, offline (`detailed.loop.PlantLoop` callers) or in the graph (engine_plant), starts
+Every run, offline (`model.plant_loop.PlantLoop` callers) or in the graph (engine_plant), starts
 the solid with `Plant.start(lap)`: its one home per plant.
 """
 from dataclasses import dataclass

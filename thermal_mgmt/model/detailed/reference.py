@@ -180,7 +180,7 @@ def exclusive(study, max_temperature_k):
 
 def load(study, max_temperature_k):
     """(ratio, PlantRun) of a cached calibration, or None."""
-    from thermal_mgmt.model.detailed.loop import PlantRun
+    from thermal_mgmt.model.plant_loop import PlantRun
 
     if not enabled():
         return None

@@ -23,8 +23,8 @@ import numpy as np
 
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.detailed import reference
-from thermal_mgmt.model.detailed.loop import PlantLoop
 from thermal_mgmt.model.metrics import heat_saving
+from thermal_mgmt.model.plant_loop import PlantLoop
 
 # --match-max on the detailed plant: the target to this, K (with the PID in the loop the lap's
 # maximum moves by up to ~10 K per K of target)
