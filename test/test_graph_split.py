@@ -21,11 +21,20 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.usefixtures('realti
 
 # The rig: an ideal pump (the flow follows the command at once, within the pump's limits).
 HARDWARE_PUMP = '''
-import json, signal, rclpy
+import json, os, signal
+from thermal_mgmt import topics
+from thermal_mgmt.graph.ladder import ladder_priority
+# hardware does not share our cores: the rig runs at the pump's rung (its DDS threads, created
+# by rclpy.init below, inherit it), so the other tests' load cannot hold its answers back
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO,
+                          os.sched_param(ladder_priority(topics.PUMP_NODE, 50)))
+except OSError:
+    pass
+import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64
-from thermal_mgmt import topics
 from thermal_mgmt.nodes.common import DATA_QOS
 rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
 stop = []
