@@ -11,6 +11,7 @@ import os
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 import stand_in_plant
 
@@ -112,8 +113,16 @@ def test_detailed_plant_and_twostage_print_one_json_document(laps, tmp_path):
                       '--csv', tmp_path / 'detailed.csv')
     assert sim['command_position'] in sim['positions']
     sweep = json_stdout('sweep', '--strategy', 'pid', '--plant', 'detailed', '--targets',
-                        '440:440:10', '--lap', tiny, '--laps', 1, *hot)
+                        '440:440:10', '--lap', tiny, '--laps', 1, *hot, '--csv',
+                        tmp_path / 'dsweep.csv', '--plot', tmp_path / 'dsweep.png')
     assert sweep['plant'] == 'detailed' and len(sweep['rows']) == 1
+    row = sweep['rows'][0]
+    assert sweep['command_position'] in row['positions'] and row['heat_saving_by_region_kw']
+    # the sweep's CSV and figure on the detailed plant, as on the lumped one
+    table = np.genfromtxt(tmp_path / 'dsweep.csv', delimiter=',', names=True)
+    assert float(table['mean_temperature_k']) == pytest.approx(row['mean_temperature_k'],
+                                                               abs=1e-9)
+    assert (tmp_path / 'dsweep.png').stat().st_size > 0
     json_stdout('montecarlo', '--samples', 8, '--target', 407, '--laps', 1, '--lap', tiny,
                 '--out', tmp_path / 'mc')
     two = json_stdout('twostage', '--from', tmp_path / 'mc', '--top', 1, '--targets',

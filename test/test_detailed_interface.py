@@ -156,9 +156,9 @@ def test_a_row_of_a_laps_metrics_is_the_metrics_lumped(lap_file):
     """`row_from_metrics` inverts `metrics_from_row`, and the row of `Simulator.run`'s lap is the
     compiled `run_sets` row of the same gains (an independent path: running sums in the loop)."""
     from thermal_mgmt.model.kernel import N_METRICS
+    from thermal_mgmt.model.metric_rows import metrics_from_row, row_from_metrics
     from thermal_mgmt.model.metrics import METRIC_KEYS
     from thermal_mgmt.model.simulate import gains_vector
-    from thermal_mgmt.studies import metrics_from_row, row_from_metrics
     config, sim = _lumped_case(lap_file)
     result = sim.run('ff_pid', target_k=430.0)
     row = row_from_metrics(result.metrics, result.lap_change_k)
@@ -184,13 +184,10 @@ def short_study(short_lap):
 def test_a_row_of_a_laps_metrics_is_the_metrics_detailed(short_study):
     """`montecarlo --plant detailed` rows: every column set (no uninitialised memory), the lap
     change that of the two laps, each run separately from the same start."""
-    import argparse
-
-    from thermal_mgmt.cli.detailed import SetRunner
     from thermal_mgmt.model.detailed.study import DetailedStudy
+    from thermal_mgmt.model.metric_rows import metrics_from_row, row_from_metrics
     from thermal_mgmt.model.metrics import METRIC_KEYS, TEMPERATURE_METRICS
-    from thermal_mgmt.model.simulate import Simulator, gains_vector
-    from thermal_mgmt.studies import metrics_from_row, row_from_metrics
+    from thermal_mgmt.model.simulate import gains_vector
     study = short_study
     pid = study.config.control.pid
     two = study.run('pid', target_k=440.0, pid_params=pid)
@@ -201,10 +198,7 @@ def test_a_row_of_a_laps_metrics_is_the_metrics_detailed(short_study):
     assert one.lap_change_k is None
     row = row_from_metrics(two.metrics, two.lap_change_k)
     assert metrics_from_row(row, study.lap.duration_s) == {k: two.metrics[k] for k in METRIC_KEYS}
-    args = argparse.Namespace(plant='detailed', detailed_config=None, detailed_engine=None,
-                              mesh_refine=None, laps=2, dt=None)
-    runner = SetRunner(args, Simulator(study.config, study.lap))
-    rows = runner.run_sets('pid', np.array([gains_vector(pid)] * 2), target_k=440.0)
+    rows = study.run_sets('pid', np.array([gains_vector(pid)] * 2), target_k=440.0)
     assert rows.shape == (2, row.size) and np.isfinite(rows).all()
     np.testing.assert_array_equal(rows[0], row)
     np.testing.assert_array_equal(rows[1], row)

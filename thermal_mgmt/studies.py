@@ -26,6 +26,7 @@ import numpy as np
 from thermal_mgmt import sampling
 from thermal_mgmt.control.strategies import PID_STRATEGIES
 from thermal_mgmt.errors import UserError
+from thermal_mgmt.model.metric_rows import row_columns
 from thermal_mgmt.model.metrics import METRIC_KEYS, heat_saving
 
 GAINS = ('kp', 'ki', 'kd')
@@ -85,51 +86,10 @@ def parse_gain_range(text, gain):
     return low, high
 
 
-def _run_sets_columns():
-    """run_sets columns in METRIC_KEYS order (duration is the lap's, heat is W there, kW here).
-
-    The compiled model (numba, scipy) is imported where it is used, not with this module: the
-    CLI builds its parser from the constants above (cli/__init__.py, start-up).
-    """
-    from thermal_mgmt.model import kernel
-    return {
-        'mean_temperature_k': kernel.M_MEAN_T, 'std_temperature_k': kernel.M_STD_T,
-        'min_temperature_k': kernel.M_MIN_T, 'max_temperature_k': kernel.M_MAX_T,
-        'mean_flow_kg_s': kernel.M_MEAN_FLOW, 'mean_heat_flow_kw': kernel.M_MEAN_HEAT,
-        'mean_hydraulic_power_w': kernel.M_MEAN_HYD, 'max_hydraulic_power_w': kernel.M_MAX_HYD,
-        'std_hydraulic_power_w': kernel.M_STD_HYD, 'lap_change_k': kernel.M_LAP_CHANGE,
-    }
-
-
-def metrics_from_row(row, duration_s):
-    """A run_sets metrics row as the METRIC_KEYS dict (heat flow converted W -> kW)."""
-    out = {key: float(row[col]) for key, col in _run_sets_columns().items()}
-    out['mean_heat_flow_kw'] /= 1e3
-    out['duration_s'] = float(duration_s)
-    del out['lap_change_k']
-    return out
-
-
-def row_from_metrics(metrics, lap_change_k=None):
-    """The run_sets metrics row of a lap's metrics dict: the inverse of `metrics_from_row`.
-
-    Every column is set: heat flow kW -> W, the lap-to-lap change NaN where there is none (one
-    lap), as the compiled run_sets has it.
-    """
-    from thermal_mgmt.model import kernel
-    row = np.full(kernel.N_METRICS, np.nan)
-    for key, col in _run_sets_columns().items():
-        if key == 'lap_change_k':
-            row[col] = np.nan if lap_change_k is None else lap_change_k
-        else:
-            row[col] = metrics[key] * (1e3 if key == 'mean_heat_flow_kw' else 1.0)
-    return row
-
-
 def metrics_table(rows, duration_s):
     """run_sets output (n, N_METRICS) -> (n, len(MC_KEYS)) in MC_KEYS order, heat in kW."""
     rows = np.asarray(rows, dtype=float)
-    columns = _run_sets_columns()
+    columns = row_columns()
     out = np.empty((rows.shape[0], len(MC_KEYS)))
     for j, key in enumerate(MC_KEYS):
         if key == 'duration_s':
@@ -150,30 +110,36 @@ def _range_of(rows, key='mean_temperature_k'):
             'target_high_k': max(r['target_k'] for r in rows), 'targets': len(rows)}
 
 
-def sweep(simulator, strategy, targets, coasting_offset_k=0.0, std_limit_k=6.0, pid_params=None,
-          reference_max_k=None, progress=None):
+def sweep(study, strategy, targets, coasting_offset_k=0.0, std_limit_k=6.0, pid_params=None,
+          reference_max_k=None, progress=None, run_facts=None):
     """Run a strategy at every target: rows, feasible and std-limited range, mechanical reference.
 
-    The mechanical reference is calibrated to `reference_max_k` (lap maximum) on the same lap, and
-    each row carries its heat saving against it.
+    `study` is any plant's: the lumped `Simulator` or a `DetailedStudy` (the 3D head, an FMU):
+    `mechanical_ratio(max)` and `run(strategy, target_k=, target_coasting_k=, pid_params=,
+    ratio=)` with the run's `metrics`. The mechanical reference is calibrated to
+    `reference_max_k` (lap maximum) on the same lap, and each row carries its heat saving
+    against it. `run_facts(run, reference_run)`, when given, adds a plant's own keys to each row
+    (and `run_facts(reference_run, None)` to the reference): positions, heat by region.
     """
     if not std_limit_k > 0 or not math.isfinite(std_limit_k):
         raise UserError(f'--std-limit {std_limit_k}: must be a finite number > 0 K')
     if not math.isfinite(coasting_offset_k):
         raise UserError(f'--target-coasting-offset {coasting_offset_k}: must be finite')
     if reference_max_k is None:
-        reference_max_k = simulator.config.control.reference_max_temperature_k
-    ratio = simulator.mechanical_ratio(reference_max_k)
-    reference = simulator.run('mechanical', ratio=ratio).metrics
+        reference_max_k = study.config.control.reference_max_temperature_k
+    ratio = study.mechanical_ratio(reference_max_k)
+    reference_run = study.run('mechanical', ratio=ratio)
+    reference = reference_run.metrics
     rows = []
     for target in targets:
-        result = simulator.run(strategy, target_k=float(target),
-                               target_coasting_k=float(target) + coasting_offset_k,
-                               pid_params=pid_params)
+        result = study.run(strategy, target_k=float(target),
+                           target_coasting_k=float(target) + coasting_offset_k,
+                           pid_params=pid_params)
         saving_kw, share = heat_saving(result.metrics, reference)
         rows.append({'target_k': float(target),
                      'target_coasting_k': float(target) + coasting_offset_k,
-                     **result.metrics, 'heat_saving_kw': saving_kw, 'heat_saving_share': share})
+                     **result.metrics, 'heat_saving_kw': saving_kw, 'heat_saving_share': share,
+                     **(run_facts(result, reference_run) if run_facts else {})})
         if progress is not None:
             progress(1)
     within = [r for r in rows if r['std_temperature_k'] <= std_limit_k]
@@ -187,7 +153,8 @@ def sweep(simulator, strategy, targets, coasting_offset_k=0.0, std_limit_k=6.0, 
         'std_limited_range': _range_of(within),
         'std_limited_contiguous': contiguous,
         'reference': {'strategy': 'mechanical', 'max_temperature_k': reference_max_k,
-                      'ratio_kg_s_rpm': ratio, **reference},
+                      'ratio_kg_s_rpm': ratio, **reference,
+                      **(run_facts(reference_run, None) if run_facts else {})},
     }
 
 

@@ -1,11 +1,22 @@
-"""`simulate` and `tune`: one strategy over a lap, and the linear design point."""
+"""`simulate` and `tune`: one strategy over a lap, and the linear design point.
+
+`simulate` is one implementation for every plant: the lumped `Simulator` and a stepped plant's
+`DetailedStudy` (the 3D head, an FMU; cli/detailed.py adds their keys, columns and tables) run the
+same case the same way (`run_case`).
+"""
 import sys
+from dataclasses import dataclass
 
 import numpy as np
 
 from thermal_mgmt.atomic import atomic_output
 from thermal_mgmt.cli import detailed
-from thermal_mgmt.cli.common import add_model_options, make_simulator, temperature_option
+from thermal_mgmt.cli.common import (
+    add_model_options,
+    load_inputs,
+    make_simulator,
+    temperature_option,
+)
 from thermal_mgmt.cli.output import CSV_COLUMNS, format_metrics, print_json
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.lap import load_lap
@@ -72,26 +83,54 @@ def _schedule(args, sim):
     return SwitchSchedule(args.strategy, switches, sim.dt_s, steps=sim.speed_rpm.size)
 
 
-def run_case(args):
-    """Simulate the requested case and its mechanical reference; (result, reference, sim)."""
-    sim = make_simulator(args)
-    schedule = _schedule(args, sim)
-    control = sim.config.control
-    reference_max = args.reference_max or control.reference_max_temperature_k
-    reference = sim.run('mechanical', ratio=sim.mechanical_ratio(reference_max))
+@dataclass
+class Case:
+    """A `simulate` case on any plant: its run, the mechanical reference, what they ran at."""
+
+    result: object              # the scored lap: a `Simulator` Result or a `PlantRun`
+    reference: object           # the mechanical reference's scored lap
+    reference_ratio: float      # kg/s per rpm: its lap maximum is --reference-max
+    ratio: float                # the mechanical case's ratio (--match-max) or the reference's
+    target_k: float
+    target_coasting_k: float
+
+
+def make_study(args):
+    """The options' plant and lap: the lumped `Simulator` or a stepped plant's `DetailedStudy`.
+
+    A stepped plant is the 3D head or an FMU; both studies run a strategy, calibrate the
+    mechanical reference and search a target the same way.
+    """
+    if detailed.wants_detailed(args):
+        if args.switch:
+            raise UserError('--switch: lumped plant only (the handover runs on the compiled '
+                            'kernel)')
+        return detailed.make_study(args, *load_inputs(args))
+    return make_simulator(args)
+
+
+def run_case(args, study):
+    """Simulate the requested case and its mechanical reference on `study`'s plant: a Case."""
+    schedule = _schedule(args, study)
+    control = study.config.control
+    reference_ratio = study.mechanical_ratio(args.reference_max
+                                             or control.reference_max_temperature_k)
+    reference = study.run('mechanical', ratio=reference_ratio)
     target = args.target if args.target is not None else control.target_k
     offset = (args.target_coasting if args.target_coasting is not None else target) - target
+    ratio = reference_ratio
     if schedule is not None:
-        return sim.run_switched(schedule, target_k=target, target_coasting_k=target + offset,
-                                ratio=reference.ratio_kg_s_rpm), reference, sim
-    if args.strategy == 'mechanical':
-        ratio = (reference.ratio_kg_s_rpm if args.match_max is None
-                 else sim.mechanical_ratio(args.match_max))
-        return sim.run('mechanical', ratio=ratio), reference, sim
-    if args.match_max is not None:
-        target = sim.target_for_max(args.strategy, args.match_max, offset_coasting_k=offset)
-    coasting = target + offset
-    return sim.run(args.strategy, target_k=target, target_coasting_k=coasting), reference, sim
+        result = study.run_switched(schedule, target_k=target, target_coasting_k=target + offset,
+                                    ratio=ratio)
+    elif args.strategy == 'mechanical':
+        if args.match_max is not None:
+            ratio = study.mechanical_ratio(args.match_max, option='--match-max')
+        result = reference if ratio == reference_ratio else study.run('mechanical', ratio=ratio)
+    else:
+        if args.match_max is not None:
+            target = study.target_for_max(args.strategy, args.match_max, offset_coasting_k=offset)
+        result = study.run(args.strategy, target_k=target, target_coasting_k=target + offset)
+    return Case(result, reference, reference_ratio, ratio, target, target + offset)
 
 
 def warn_boiling(metrics, config, where=''):
@@ -105,70 +144,98 @@ def warn_boiling(metrics, config, where=''):
               'physical)', file=sys.stderr)
 
 
+def _write_csv(path, study, case, stepped):
+    result = case.result
+    if getattr(result, 'run_series', None) is not None:   # --switch: every step, each term
+        series = result.run_series
+        columns = ('time_s', 'active') + tuple(c for c in CSV_COLUMNS if c != 'time_s') + tuple(
+            k for k in series if k.startswith(('pid_', 'ff_pid_')))
+    elif stepped:
+        detailed.write_csv(path, study, result)   # the lumped columns, then every position's
+        return
+    else:
+        series, columns = dict(result.series, time_s=result.time_s), CSV_COLUMNS
+    with atomic_output(path) as tmp:
+        np.savetxt(tmp, np.column_stack([series[c] for c in columns]), delimiter=',',
+                   header=','.join(columns), comments='', fmt='%.10g')
+
+
+def _plot(path, args, study, case, stepped):
+    from thermal_mgmt.plots.lap import plot_lap_series
+    run, reference = case.result, case.reference
+    title = (args.strategy if args.strategy == 'mechanical'
+             else f'{args.strategy}, target {case.target_k:.1f} K')
+    if stepped:
+        title = (f'{study.plant.kind} plant, {title} (command position '
+                 f'{study.plant.command_position})')
+    with atomic_output(path) as tmp:
+        plot_lap_series(tmp, run.time_s,
+                        detailed.plot_series(study, run) if stepped else run.series,
+                        reference=reference.series, title=title,
+                        reference_label='mechanical, max '
+                                        f'{reference.metrics["max_temperature_k"]:.0f} K')
+
+
 def simulate(args):
-    """Run `simulate`."""
+    """Run `simulate` on any plant."""
+    from thermal_mgmt.model.metrics import PERIODIC_TOLERANCE_K
     if args.switch_plot and not args.switch:
         raise UserError('--switch-plot needs at least one --switch')
-    if detailed.wants_detailed(args):
-        return detailed.simulate(args)
-    result, reference, sim = run_case(args)
+    study = make_study(args)
+    stepped = detailed.wants_detailed(args)
+    case = run_case(args, study)
+    result, reference = case.result, case.reference
     saving_kw, share = heat_saving(result.metrics, reference.metrics)
     metrics = dict(result.metrics, heat_saving_kw=saving_kw)
-    warn_boiling(metrics, sim.config)
+    warn_boiling(metrics, study.config)
     if args.csv:
-        if result.run_series is not None:
-            series = result.run_series
-            columns = ('time_s', 'active') + tuple(
-                c for c in CSV_COLUMNS if c != 'time_s') + tuple(
-                k for k in series if k.startswith(('pid_', 'ff_pid_')))
-        else:
-            series, columns = dict(result.series, time_s=result.time_s), CSV_COLUMNS
-        with atomic_output(args.csv) as tmp:
-            np.savetxt(tmp, np.column_stack([series[c] for c in columns]), delimiter=',',
-                       header=','.join(columns), comments='', fmt='%.10g')
+        _write_csv(args.csv, study, case, stepped)
     if args.switch_plot:
         from thermal_mgmt.plots.studies import plot_switch_terms
-        schedule = _schedule(args, sim)
-        plot_switch_terms(result.run_series, schedule.changes, args.switch_plot)
+        plot_switch_terms(result.run_series, _schedule(args, study).changes, args.switch_plot)
     if args.plot:
-        from thermal_mgmt.plots.lap import plot_lap_series
-        with atomic_output(args.plot) as tmp:
-            plot_lap_series(tmp, result.time_s, result.series, reference=reference.series,
-                            title=f'{args.strategy}, target {result.target_k:.1f} K',
-                            reference_label='mechanical, max '
-                                            f'{reference.metrics["max_temperature_k"]:.0f} K')
+        _plot(args.plot, args, study, case, stepped)
+    laps = getattr(result, 'laps', None) or study.laps   # the lumped run may need more laps
+    change = result.lap_change_k
     payload = {
-        'strategy': args.strategy, 'target_k': result.target_k,
-        'target_coasting_k': result.target_coasting_k, 'laps': result.laps, 'dt_s': sim.dt_s,
-        'anti_windup': sim.config.control.pid.anti_windup, 'lap': sim.lap.source,
+        'strategy': args.strategy, 'plant': args.plant, 'target_k': case.target_k,
+        'target_coasting_k': case.target_coasting_k, 'laps': laps, 'dt_s': study.dt_s,
+        'anti_windup': study.config.control.pid.anti_windup, 'lap': study.lap.source,
         'metrics': metrics, 'heat_saving_share': share,
-        'periodic': result.periodic, 'lap_change_k': result.lap_change_k,
-        'reference': {'strategy': 'mechanical', 'ratio_kg_s_rpm': reference.ratio_kg_s_rpm,
+        'periodic': change is not None and change <= PERIODIC_TOLERANCE_K, 'lap_change_k': change,
+        'reference': {'strategy': 'mechanical', 'ratio_kg_s_rpm': case.reference_ratio,
+                      **({'calibration_laps': study.calibration_laps} if stepped else {}),
                       'metrics': reference.metrics},
     }
     if args.strategy == 'mechanical':
-        payload['ratio_kg_s_rpm'] = result.ratio_kg_s_rpm
+        payload['ratio_kg_s_rpm'] = case.ratio
     if args.switch:
-        payload['switches'] = [{'time_s': step * sim.dt_s, 'step': step, 'strategy': name}
-                               for step, name in _schedule(args, sim).changes]
+        payload['switches'] = [{'time_s': step * study.dt_s, 'step': step, 'strategy': name}
+                               for step, name in _schedule(args, study).changes]
+    if stepped:
+        payload.update(detailed.simulate_facts(study, result, reference))
     if args.json:
         print_json(payload)
         return 0
-    print(f'{args.strategy} on {sim.lap.source} ({sim.lap.duration_s:.1f} s), '
-          f'metrics of lap {result.laps} of {result.laps}, dt {sim.dt_s} s')
+    on = (detailed.describe(study) if stepped
+          else f'{study.lap.source} ({study.lap.duration_s:.1f} s)')
+    print(f'{args.strategy} on {on}, metrics of lap {laps} of {laps}, dt {study.dt_s} s')
     if args.strategy != 'mechanical':
-        target_text = f'{result.target_k:.2f} K'
-        if result.target_coasting_k != result.target_k:
-            target_text += f' (coasting {result.target_coasting_k:.2f} K)'
+        target_text = f'{case.target_k:.2f} K'
+        if case.target_coasting_k != case.target_k:
+            target_text += f' (coasting {case.target_coasting_k:.2f} K)'
         print(f'target {target_text}')
     print(format_metrics(metrics, [('heat_saving_share', share)]))
-    if result.lap_change_k is None:
+    if change is None:
         print('periodic: not checked (one lap: nothing to compare; use --laps >= 2)')
     else:
-        print(f'periodic: {"yes" if result.periodic else "NO"} (temperature metrics changed by '
-              f'{result.lap_change_k:.3g} K from lap {result.laps - 1} to lap {result.laps})')
-    print(f'reference: mechanical pump {reference.ratio_kg_s_rpm * 1000:.4f} kg/s per 1000 rpm, '
-          f'max {reference.metrics["max_temperature_k"]:.1f} K, '
+        print(f'periodic: {"yes" if payload["periodic"] else "NO"} (temperature metrics changed '
+              f'by {change:.3g} K from lap {laps - 1} to lap {laps})')
+    if stepped:
+        detailed.print_tables(payload)
+    where = f' at {study.plant.command_position}' if stepped else ''
+    print(f'reference: mechanical pump {case.reference_ratio * 1000:.4f} kg/s per 1000 rpm, '
+          f'max {reference.metrics["max_temperature_k"]:.1f} K{where}, '
           f'{reference.metrics["mean_heat_flow_kw"]:.2f} kW to the water')
     return 0
 

@@ -25,42 +25,53 @@ NEGATIVE_VALUE_OPTIONS = tuple(f'--{gain}' for gain in studies.GAINS)
 
 # ----------------------------------------------------------------------------- sweep
 def _sweep(args):
+    from thermal_mgmt.model.params import check_temperature_k
     targets = studies.parse_targets(args.targets)
-    if detailed.wants_detailed(args):
-        return detailed.sweep(args, targets)
-    simulator = common.make_simulator(args)
-    pid_params = simulator.config.control.pid
     for target in (targets[0], targets[-1]):
         try:
-            simulator._targets(target, target + args.target_coasting_offset)
+            check_temperature_k(target, '--target')
+            check_temperature_k(target + args.target_coasting_offset, '--target-coasting')
         except UserError as exc:
             raise UserError(f'--targets {args.targets}: {exc}') from None
+    stepped = detailed.wants_detailed(args)   # the 3D head or an FMU: a DetailedStudy
+    if stepped:
+        study = detailed.make_study(args, *common.load_inputs(args))
+    else:
+        study = common.make_simulator(args)
+    pid_params = study.config.control.pid
     with progress(len(targets), 'sweep', unit='target') as bar:
-        result = studies.sweep(simulator, args.strategy, targets,
+        result = studies.sweep(study, args.strategy, targets,
                                coasting_offset_k=args.target_coasting_offset,
                                std_limit_k=args.std_limit, pid_params=pid_params,
-                               reference_max_k=args.reference_max, progress=bar.update)
+                               reference_max_k=args.reference_max, progress=bar.update,
+                               run_facts=detailed.sweep_facts(study) if stepped else None)
     boiling = [r['target_k'] for r in result['rows'] if r.get('min_boiling_margin_k', 0) < 0]
     if boiling:
         print(f'thermal-mgmt: warning: the water exceeds its saturation temperature at '
-              f'{simulator.config.engine.coolant_pressure_pa / 1e5:g} bar for {len(boiling)} '
+              f'{study.config.engine.coolant_pressure_pa / 1e5:g} bar for {len(boiling)} '
               f'target(s) ({min(boiling):g}..{max(boiling):g} K; no boiling in the models, '
               'results there are not physical)', file=sys.stderr)
-    if args.csv:
-        atomic_write_text(args.csv, csv_text(SWEEP_COLUMNS, ([r[c] for c in SWEEP_COLUMNS]
+    if args.csv:   # a plant without a column (no water model: no boiling margin) leaves it empty
+        atomic_write_text(args.csv, csv_text(SWEEP_COLUMNS, ([r.get(c, '') for c in SWEEP_COLUMNS]
                                                              for r in result['rows'])))
     if args.plot:
         from thermal_mgmt.plots.studies import plot_sweep  # matplotlib: only when plotting
         plot_sweep(result, args.plot)
-    result['config'] = {'dt_s': simulator.dt_s, 'laps': simulator.laps,
-                        'lap': simulator.lap.source, 'config': simulator.config.source,
+    result['plant'] = args.plant
+    if stepped:
+        result['command_position'] = study.plant.command_position
+    result['config'] = {'dt_s': study.dt_s, 'laps': study.laps,
+                        'lap': study.lap.source, 'config': study.config.source,
                         'kp_kg_k_s': pid_params.kp_kg_k_s, 'ki_kg_k_s2': pid_params.ki_kg_k_s2,
-                        'kd_kg_k': pid_params.kd_kg_k, 'anti_windup': pid_params.anti_windup}
+                        'kd_kg_k': pid_params.kd_kg_k, 'anti_windup': pid_params.anti_windup,
+                        **(detailed.sweep_config(study) if stepped else {})}
     if args.json:
         print_json(result)
         return 0
-    print(f'sweep {args.strategy}: {len(targets)} targets, dt {simulator.dt_s:g} s, '
-          f'metrics over lap {simulator.laps} of {simulator.laps}')
+    on = f' on the {args.plant} plant (command position {study.plant.command_position})' \
+        if stepped else ''
+    print(f'sweep {args.strategy}{on}: {len(targets)} targets, dt {study.dt_s:g} s, '
+          f'metrics over lap {study.laps} of {study.laps}')
     print(f'{"target K":>9} {"mean K":>8} {"std K":>7} {"min K":>8} {"max K":>8} '
           f'{"flow kg/s":>9} {"heat kW":>8} {"P_hyd W":>8} {"saving kW":>9}')
     for r in result['rows']:
@@ -125,11 +136,13 @@ def _montecarlo(args):
 
 def _run_montecarlo(args, ranges, workers):
     from thermal_mgmt.model.simulate import PERIODIC_TOLERANCE_K
-    simulator = common.make_simulator(args, gains=False)
+    if detailed.wants_detailed(args):   # the 3D head or an FMU: one run per set
+        simulator = detailed.make_study(args, *common.load_inputs(args, gains=False))
+        args.chunk = 1
+    else:
+        simulator = common.make_simulator(args, gains=False)
     pid_params = simulator.config.control.pid
-    if detailed.wants_detailed(args):
-        simulator, args.chunk = detailed.SetRunner(args, simulator), 1
-    simulator._targets(args.target, args.target_coasting)  # validate before the long run
+    simulator.check_targets(args.target, args.target_coasting)  # before the long run
     gains = studies.sample_gains(args.samples, args.seed, ranges, args.sampler)
     started = time.perf_counter()
     with progress(len(gains), 'montecarlo') as bar:

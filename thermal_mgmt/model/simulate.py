@@ -23,12 +23,13 @@ import numpy as np
 
 from thermal_mgmt.control import strategies
 from thermal_mgmt.errors import UserError
-from thermal_mgmt.model import kernel, params, physics
+from thermal_mgmt.model import kernel, physics
 from thermal_mgmt.model.combustion import CombustionModel
 from thermal_mgmt.model.lap import steps_per_lap
 from thermal_mgmt.model.metrics import PERIODIC_TOLERANCE_K, lap_change_k, lap_metrics
 from thermal_mgmt.model.pid import anti_windup_code
 from thermal_mgmt.model.switching import PidCandidate
+from thermal_mgmt.model.validation import check_targets
 
 STRATEGIES = strategies.CONTROLLERS
 SERIES_KEYS = ('temperature_k', 'water_temperature_k', 'heat_flow_w', 'flow_kg_s', 'command_kg_s')
@@ -94,11 +95,15 @@ class Simulator:
         # run() records the previous lap too, for the lap-to-lap change
         self._series_from = max(self.laps - 2, 0) * self.steps_per_lap
 
+    def check_targets(self, target_k=None, target_coasting_k=None):
+        """(target, coasting target) K of a run, the config's where not given.
+
+        UserError out of range: a study checks before it runs long.
+        """
+        return check_targets(target_k, target_coasting_k, self.config.control.target_k)
+
     def _targets(self, target_k, target_coasting_k):
-        target_k = self.config.control.target_k if target_k is None else float(target_k)
-        target_coasting_k = target_k if target_coasting_k is None else float(target_coasting_k)
-        for name, value in (('target', target_k), ('target-coasting', target_coasting_k)):
-            params.check_temperature_k(value, f'--{name}')
+        target_k, target_coasting_k = self.check_targets(target_k, target_coasting_k)
         targets = np.where(self.full_load, target_k, target_coasting_k)
         return target_k, target_coasting_k, targets
 
@@ -255,8 +260,11 @@ class Simulator:
         """The mechanical ratio whose lap maximum is `control.reference_max_temperature_k`."""
         return self.mechanical_ratio(self.config.control.reference_max_temperature_k)
 
-    def mechanical_ratio(self, max_temperature_k):
-        """The speed-to-flow ratio (kg/s per rpm) whose lap maximum equals max_temperature_k."""
+    def mechanical_ratio(self, max_temperature_k, option='--reference-max'):
+        """The speed-to-flow ratio (kg/s per rpm) whose lap maximum equals max_temperature_k.
+
+        A maximum the pump cannot reach is a UserError naming `option`.
+        """
         pump = self.config.pump
         low = pump.min_flow_kg_s / self.speed_rpm.max()
         high = pump.max_flow_kg_s / self.speed_rpm.min()
@@ -264,7 +272,7 @@ class Simulator:
         def excess(ratio):
             return self._max_temperature('mechanical', ratio=ratio) - max_temperature_k
         if excess(low) < 0 or excess(high) > 0:
-            raise UserError(f'--reference-max {max_temperature_k} K: the mechanical pump cannot '
+            raise UserError(f'{option} {max_temperature_k} K: the mechanical pump cannot '
                             f'reach it within the flow limits {pump.min_flow_kg_s}..'
                             f'{pump.max_flow_kg_s} kg/s')
         from scipy.optimize import brentq  # here, not at import: scipy.optimize takes 0.5 s

@@ -150,6 +150,17 @@ def check_temperature_k(value, what=''):
     return number
 
 
+def check_targets(target_k, target_coasting_k, default_k):
+    """(target, coasting target) in K, `default_k` and the target where they are missing.
+
+    UserError naming --target or --target-coasting outside the range.
+    """
+    target_k = default_k if target_k is None else target_k
+    target_k = check_temperature_k(target_k, '--target')
+    coasting_k = target_k if target_coasting_k is None else target_coasting_k
+    return target_k, check_temperature_k(coasting_k, '--target-coasting')
+
+
 def validate_maps(maps, where):
     """Speeds strictly increasing, one value per speed in every map."""
     if any(b <= a for a, b in zip(maps.speed_rpm, maps.speed_rpm[1:])):

@@ -23,8 +23,10 @@ import numpy as np
 
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.detailed import reference
+from thermal_mgmt.model.metric_rows import row_from_metrics
 from thermal_mgmt.model.metrics import heat_saving
 from thermal_mgmt.model.plant_loop import PlantLoop
+from thermal_mgmt.model.validation import check_targets
 
 # --match-max on the detailed plant: the target to this, K (with the PID in the loop the lap's
 # maximum moves by up to ~10 K per K of target)
@@ -109,6 +111,30 @@ class DetailedStudy:
                 flow_kg_s=flow,
                 progress=None if bar is None else bar.update,
             )
+
+    def check_targets(self, target_k=None, target_coasting_k=None):
+        """(target, coasting target) K of a run, the config's where not given (`Simulator`'s)."""
+        return check_targets(target_k, target_coasting_k, self.config.control.target_k)
+
+    def run_sets(self, strategy, gain_sets, target_k=None, target_coasting_k=None):
+        """Metric rows (sets x kernel.N_METRICS, `model.metric_rows`) of PID gain sets.
+
+        The lumped `Simulator.run_sets`'s interface: row i has kP, kI, kD of `gain_sets[i]`
+        (the other PID parameters the config's); one run per set, each from the plant's start.
+        """
+        from dataclasses import replace
+
+        from thermal_mgmt.model.kernel import N_METRICS
+
+        base = self.config.control.pid
+        rows = []
+        for gains in np.atleast_2d(gain_sets):
+            pid = replace(base, kp_kg_k_s=float(gains[0]), ki_kg_k_s2=float(gains[1]),
+                          kd_kg_k=float(gains[2]))
+            run = self.run(strategy, target_k=target_k, target_coasting_k=target_coasting_k,
+                           pid_params=pid)
+            rows.append(row_from_metrics(run.metrics, run.lap_change_k))
+        return np.array(rows, dtype=float).reshape(len(rows), N_METRICS)
 
     def target_for_max(self, strategy, max_temperature_k, offset_coasting_k=0.0):
         """The target whose scored lap's maximum at the command position is the given K.
