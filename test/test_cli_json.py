@@ -137,7 +137,7 @@ def test_graph_commands_print_one_json_document(realtime_alone, laps, tmp_path, 
     """run (real time) with the clients of a running graph, then replay of its bag."""
     bag, png = tmp_path / 'run', tmp_path / 'run.png'
     # a lap long enough for every client below (each a new DDS participant; they run at once)
-    lap = write_test_lap(tmp_path / 'lap45.csv', duration_s=45.0)
+    lap = write_test_lap(tmp_path / 'lap30.csv', duration_s=30.0)
     proc = spawned.start(cli_command('run', '--json', '--controller', 'mechanical', '--laps', 1,
                                      '--lap', lap, '--bag', bag, '--plot', png,
                                      '--candidates', 'mechanical,pid'), text=True)

@@ -269,8 +269,8 @@ def test_the_reference_is_calibrated_once_and_kept_by_content(short_study, tmp_p
     for entry in tmp_path.glob('*.npz'):
         entry.write_bytes(b'damaged')
     assert reference.load_start(study()) is None
-    third = study()
-    assert third.mechanical_ratio(407.0) == ratio and third.calibration_laps >= 1
+    third = study()   # calibrated again, from the root as its first guess: one run confirms it
+    assert third.mechanical_ratio(407.0, guess=ratio) == ratio and third.calibration_laps == 1
 
 
 @pytest.mark.slow

@@ -56,6 +56,7 @@ class DetailedStudy:
         self.progress = progress
         self.calibration_laps = 0   # detailed laps the last `mechanical_ratio` ran (0: cached)
         self._root_run = None   # (ratio, PlantRun) of the last `mechanical_ratio`
+        self._last_ratio = None   # the last calibration's root: the next one's first guess
         self._start_state = None   # `plant.start` at m_0 (`get_state`): the same for every run
 
     @property
@@ -163,7 +164,8 @@ class DetailedStudy:
 
         Within `tolerance_k`; from the cache when this calibration ran before (`reference`).
         The first guess: the ratio shipped for this case (`reference.shipped_ratio`), else
-        `guess` (e.g. the lumped model's ratio), else the steady states'. The run at the root
+        `guess` (e.g. the lumped model's ratio), else this study's last root (a --match-max
+        after the reference), else the steady states'. The run at the root
         is kept for the next `run('mechanical', ratio=root)`. A maximum the pump cannot reach
         within its flow limits is a UserError naming `option` and the values that can be
         reached.
@@ -173,12 +175,14 @@ class DetailedStudy:
             if cached is not None:
                 self.calibration_laps = 0
                 self._root_run = cached
+                self._last_ratio = cached[0]
                 return cached[0]
-            guess = reference.shipped_ratio(self, max_temperature_k) or guess
+            guess = reference.shipped_ratio(self, max_temperature_k) or guess or self._last_ratio
             search = _Calibration(self, max_temperature_k, option, tolerance_k)
             ratio, run = search.solve(guess)
             reference.store(self, max_temperature_k, ratio, run)
         self._root_run = (ratio, run)
+        self._last_ratio = ratio
         return ratio
 
     def steady_temperature_k(self, ratio):
