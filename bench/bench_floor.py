@@ -620,6 +620,9 @@ def main():
                         'graph\'s paths against rclpy\'s and mcap\'s (--steps messages, '
                         '--repeats rounds)')
     p.add_argument('--json', action='store_true')
+    p.add_argument('--record', metavar='AREA',
+                   help='with --messages: append the figures to bench/results/AREA.json '
+                        '(docs/measured_AREA.md after tools/gen_docs.py)')
     p.add_argument('--child', nargs=3, help=argparse.SUPPRESS)
     _common.add_options(p, figures=False)
     args = p.parse_args()
@@ -635,6 +638,7 @@ def main():
         return 0
     if args.messages:
         costs = message_costs(args.steps, max(args.repeats, 3))
+        _common.save(args, 'bench_floor_messages', costs)
         if args.json:
             print(json.dumps(costs, indent=2))
             return 0

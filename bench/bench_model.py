@@ -10,7 +10,7 @@ Measured, all in this one run (the machine is shared and noisy, so compare ratio
 2. One lap at dt = 10 ms, one parameter set, `Simulator.run('pid')` (compiled, after the first
    call): the median of repeats, whole call (feed-forward series, kernel, metrics) and kernel only.
 3. Monte Carlo: N sets (default 10,000, paper-like box) over one lap at dt = 10 ms through
-   `studies.run_gain_sets` (what `thermal-mgmt montecarlo` runs: chunks of 2048 sets, numba
+   `montecarlo.run_gain_sets` (what `thermal-mgmt montecarlo` runs: chunks of 2048 sets, numba
    parallel across the sets, metrics accumulated, no series kept); then, alternately in this
    process, `kernel.run_sets` and the yardstick (`reference_loop`: a plain numba loop of the
    power law and exponential per set and step, sets innermost), best wall and process CPU, the
@@ -153,14 +153,15 @@ def whole_command(root, sets, laps):
 # or figures), and ends as the command does (cli.console: gc.freeze before exit).
 _FLOOR = """
 import gc, sys
-from thermal_mgmt import paths, studies
+from thermal_mgmt import paths
+from thermal_mgmt.studies import montecarlo
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.model.simulate import Simulator
 sim = Simulator(load_config(paths.default_config_path()), load_lap(paths.default_lap_path()),
                 dt_s=0.01, laps=int(sys.argv[2]))
-gains = studies.sample_gains(int(sys.argv[1]), 0, studies.DEFAULT_RANGES, 'sobol')
-studies.run_gain_sets(sim, 'pid', gains, float(sys.argv[3]))
+gains = montecarlo.sample_gains(int(sys.argv[1]), 0, montecarlo.DEFAULT_RANGES, 'sobol')
+montecarlo.run_gain_sets(sim, 'pid', gains, float(sys.argv[3]))
 gc.freeze()
 """
 
@@ -253,10 +254,11 @@ def main():
 
     import numba
 
-    from thermal_mgmt import paths, studies
+    from thermal_mgmt import paths
     from thermal_mgmt.model.lap import load_lap
     from thermal_mgmt.model.params import load_config
     from thermal_mgmt.model.simulate import Simulator, gains_vector
+    from thermal_mgmt.studies import montecarlo
 
     rows = []
 
@@ -305,12 +307,12 @@ def main():
     report('  per step', kernel_s / steps * 1e9, 'ns')
 
     # 3. Monte Carlo
-    box = studies.sample_gains(args.sets, 0, studies.DEFAULT_RANGES, 'sobol')
-    studies.run_gain_sets(sim, 'pid', box[:4], TARGET_K)  # warm
+    box = montecarlo.sample_gains(args.sets, 0, montecarlo.DEFAULT_RANGES, 'sobol')
+    montecarlo.run_gain_sets(sim, 'pid', box[:4], TARGET_K)  # warm
     rss_before = maxrss_mib()
     tracemalloc.start()
     t = time.perf_counter()
-    studies.run_gain_sets(sim, 'pid', box, TARGET_K)
+    montecarlo.run_gain_sets(sim, 'pid', box, TARGET_K)
     mc_s = time.perf_counter() - t
     _, traced_peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
@@ -320,7 +322,7 @@ def main():
     report('  throughput', args.sets / mc_s, 'sets/s')
     report('  per set-step per core', mc_s * min(numba.get_num_threads(), os.cpu_count())
            / (args.sets * steps) * 1e9, 'ns')
-    sets = studies.gain_sets(box, config.control.pid)
+    sets = montecarlo.gain_sets(box, config.control.pid)
     inputs = (kernel.PID, state0, sim.speed_rpm, sim.alpha_c, sim.act, targets, ff, DT_S, 0.0)
     kp, ki, kd = (np.ascontiguousarray(box[:, j]) for j in range(3))
     plain = (kp, ki, kd, sim.alpha_c, sim.act, targets, DT_S, sim._eng, sim._pmp, state0,
@@ -416,7 +418,7 @@ def main():
         base_steps += n
         if args.smoke:       # a part of a lap: nothing to compare
             continue
-        single = studies.run_gain_sets(sim, 'pid', np.array([[kp, ki, kd]]), TARGET_K)[0]
+        single = montecarlo.run_gain_sets(sim, 'pid', np.array([[kp, ki, kd]]), TARGET_K)[0]
         diffs.append(abs(metrics['std_temperature_k'] - single[1]))
         diffs.append(abs(metrics['mean_temperature_k'] - single[0]))
     per_set = sum(base_times) / len(base_times) * (sim.speed_rpm.size / base_steps * len(chosen)

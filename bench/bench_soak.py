@@ -29,6 +29,7 @@ import time
 import types
 from pathlib import Path
 
+import _common
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -209,6 +210,9 @@ def main():
                     help='missed periods per window of this length (default 10)')
     ap.add_argument('--controller', default='ff_pid', help='active controller (default ff_pid)')
     ap.add_argument('--json', action='store_true', help='print JSON only')
+    ap.add_argument('--record', metavar='AREA',
+                    help='append the figures to bench/results/AREA.json '
+                         '(docs/measured_AREA.md after tools/gen_docs.py); not with --smoke')
     args = ap.parse_args()
     if args.minutes <= 0 or args.window_minutes <= 0:
         ap.error('--minutes and --window-minutes must be > 0')
@@ -217,6 +221,7 @@ def main():
     sample = SMOKE_SAMPLE_S if args.smoke else SAMPLE_S
     report = soak(duration, window, sample, args.controller,
                   progress=lambda text: print(f'  {text}', file=sys.stderr))
+    _common.save(args, 'bench_soak', report)
     if args.json:
         print(json.dumps(report, indent=2))
         return

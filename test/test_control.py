@@ -8,7 +8,7 @@ import itertools
 import numpy as np
 import pytest
 
-from thermal_mgmt import paths, studies
+from thermal_mgmt import paths
 from thermal_mgmt.control.schedule import Switch, SwitchSchedule, parse_switch, switch_step
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import physics
@@ -16,8 +16,9 @@ from thermal_mgmt.model.lap import Lap, load_lap
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.model.pid import start_bias
 from thermal_mgmt.model.simulate import PERIODIC_TOLERANCE_K, Simulator
+from thermal_mgmt.studies import anticyclical, montecarlo
 
-LAP_CHANGE = studies.MC_KEYS.index('lap_change_k')
+LAP_CHANGE = montecarlo.MC_KEYS.index('lap_change_k')
 
 
 def generated_lap(segments, sample_s=0.1):
@@ -49,9 +50,9 @@ def config():
 
 # ----------------------------------------------------------------------------- the start
 GRID = np.array([(-1.4, -0.05, -1.0)] + list(itertools.product(
-    (studies.DEFAULT_RANGES['kp'][0], -0.6, studies.DEFAULT_RANGES['kp'][1]),
-    (0.0, -0.01, studies.DEFAULT_RANGES['ki'][0]),
-    (studies.DEFAULT_RANGES['kd'][0], studies.DEFAULT_RANGES['kd'][1]))))
+    (montecarlo.DEFAULT_RANGES['kp'][0], -0.6, montecarlo.DEFAULT_RANGES['kp'][1]),
+    (0.0, -0.01, montecarlo.DEFAULT_RANGES['ki'][0]),
+    (montecarlo.DEFAULT_RANGES['kd'][0], montecarlo.DEFAULT_RANGES['kd'][1]))))
 
 
 @pytest.mark.parametrize('mode', ['none', 'conditional', 'back_calculation'])
@@ -63,7 +64,7 @@ def test_metrics_do_not_depend_on_the_initial_temperature(config, mode):
         cfg = dataclasses.replace(config.with_pid(anti_windup=mode), engine=dataclasses.replace(
             config.engine, initial_temperature_k=initial))
         sim = Simulator(cfg, LAPS['shipped'])
-        tables.append({strategy: studies.run_gain_sets(sim, strategy, GRID, 407.0)
+        tables.append({strategy: montecarlo.run_gain_sets(sim, strategy, GRID, 407.0)
                        for strategy in ('pid', 'ff_pid')})
     for strategy in ('pid', 'ff_pid'):
         a, b = tables[0][strategy], tables[1][strategy]
@@ -246,7 +247,7 @@ def test_switch_and_study_bad_input_exit_2(argv, capsys):
 
 def test_anticyclical_study_compares_at_equal_lap_mean(config):
     sim = Simulator(config, LAPS['twisty'])
-    result = studies.anticyclical_study(sim, 'ff_pid', [(395.0, 415.0)])
+    result = anticyclical.anticyclical_study(sim, 'ff_pid', [(395.0, 415.0)])
     row = result['rows'][0]
     assert row['constant']['mean_temperature_k'] == pytest.approx(
         row['anticyclical']['mean_temperature_k'], abs=1e-3)

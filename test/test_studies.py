@@ -13,8 +13,9 @@ import sys
 import numpy as np
 import pytest
 
-from thermal_mgmt import paths, studies
+from thermal_mgmt import paths
 from thermal_mgmt.cli import main
+from thermal_mgmt.errors import UserError
 from thermal_mgmt.model import physics
 from thermal_mgmt.model.combustion import CombustionModel
 from thermal_mgmt.model.lap import load_lap
@@ -22,6 +23,7 @@ from thermal_mgmt.model.metrics import METRIC_KEYS
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.model.pid import Pid, start_bias
 from thermal_mgmt.model.simulate import Simulator
+from thermal_mgmt.studies import montecarlo, sweep
 
 TARGET_K = 407.0  # the paper's Monte Carlo target
 
@@ -46,8 +48,9 @@ def scan(simulator, paper_gains, index, values):
     """One-dimensional scan of one gain at the paper's other gains: (std, mean) per value."""
     gains = np.tile(paper_gains, (len(values), 1))
     gains[:, index] = values
-    table = studies.run_gain_sets(simulator, 'pid', gains, TARGET_K)
-    return studies.column(table, 'std_temperature_k'), studies.column(table, 'mean_temperature_k')
+    table = montecarlo.run_gain_sets(simulator, 'pid', gains, TARGET_K)
+    return (montecarlo.column(table, 'std_temperature_k'),
+            montecarlo.column(table, 'mean_temperature_k'))
 
 
 # ----------------------------------------------------------------------------- paper trends
@@ -96,8 +99,8 @@ def test_little_change_beyond_kd_0_3(simulator, paper_gains):
 # ----------------------------------------------------------------------------- feasible range
 @pytest.fixture(scope='module')
 def pid_sweep(simulator, config):
-    targets = studies.parse_targets('360:500:1')
-    return studies.sweep(simulator, 'pid', targets, std_limit_k=6.0, pid_params=config.control.pid,
+    targets = sweep.parse_targets('360:500:1')
+    return sweep.sweep(simulator, 'pid', targets, std_limit_k=6.0, pid_params=config.control.pid,
                          reference_max_k=407.0)
 
 
@@ -183,7 +186,7 @@ def test_monte_carlo_path_equals_a_stepwise_loop(config, strategy):
     """The compiled, blocked, parallel Monte Carlo gives each set the metrics of a plain loop."""
     lap = load_lap(paths.default_lap_path())
     sets = [(-1.4, -0.05, -1.0), (-0.3, -0.2, -0.1), (-2.5, 0.0, -1.8)]
-    table = studies.run_gain_sets(Simulator(config, lap, laps=1), strategy, np.array(sets),
+    table = montecarlo.run_gain_sets(Simulator(config, lap, laps=1), strategy, np.array(sets),
                                   TARGET_K)
     for row, gains in zip(table, sets):
         expected = stepwise_lap(config, lap, strategy, *gains, TARGET_K)
@@ -193,33 +196,33 @@ def test_monte_carlo_path_equals_a_stepwise_loop(config, strategy):
 
 # ----------------------------------------------------------------------------- pieces
 def test_parse_targets():
-    np.testing.assert_allclose(studies.parse_targets('380:470:5'), np.arange(380, 471, 5))
-    np.testing.assert_allclose(studies.parse_targets('400:402:0.5'), [400, 400.5, 401, 401.5, 402])
-    np.testing.assert_allclose(studies.parse_targets('400:400:1'), [400])
-    np.testing.assert_allclose(studies.parse_targets('400:403:2'), [400, 402])
+    np.testing.assert_allclose(sweep.parse_targets('380:470:5'), np.arange(380, 471, 5))
+    np.testing.assert_allclose(sweep.parse_targets('400:402:0.5'), [400, 400.5, 401, 401.5, 402])
+    np.testing.assert_allclose(sweep.parse_targets('400:400:1'), [400])
+    np.testing.assert_allclose(sweep.parse_targets('400:403:2'), [400, 402])
 
 
 @pytest.mark.parametrize('text', ['380:470', '380:470:0', '380:470:-5', '470:380:5', 'a:470:5',
                                   '380:470:5:1', '380:nan:5', '1:100000:0.01', ''])
 def test_parse_targets_rejects(text):
-    with pytest.raises(studies.UserError):
-        studies.parse_targets(text)
+    with pytest.raises(UserError):
+        sweep.parse_targets(text)
 
 
 @pytest.mark.parametrize('text', ['0:1', '-1:1', '-1:-2', '-1:-1', '-1', 'x:0', '-1:0:1'])
 def test_parse_gain_range_rejects(text):
-    with pytest.raises(studies.UserError):
-        studies.parse_gain_range(text, 'kp')
+    with pytest.raises(UserError):
+        montecarlo.parse_gain_range(text, 'kp')
 
 
 def test_samplers_fill_the_box_and_are_seeded():
-    ranges = dict(studies.DEFAULT_RANGES)
-    for sampler in studies.SAMPLERS:
-        a = studies.sample_gains(200, 7, ranges, sampler)
+    ranges = dict(montecarlo.DEFAULT_RANGES)
+    for sampler in montecarlo.SAMPLERS:
+        a = montecarlo.sample_gains(200, 7, ranges, sampler)
         assert a.shape == (200, 3)
-        np.testing.assert_array_equal(a, studies.sample_gains(200, 7, ranges, sampler))
-        assert not np.array_equal(a, studies.sample_gains(200, 8, ranges, sampler))
-        for j, gain in enumerate(studies.GAINS):
+        np.testing.assert_array_equal(a, montecarlo.sample_gains(200, 7, ranges, sampler))
+        assert not np.array_equal(a, montecarlo.sample_gains(200, 8, ranges, sampler))
+        for j, gain in enumerate(montecarlo.GAINS):
             low, high = ranges[gain]
             assert low <= a[:, j].min() and a[:, j].max() <= high
             # space-filling: every quarter of each axis is populated
@@ -230,7 +233,7 @@ def test_samplers_fill_the_box_and_are_seeded():
 def test_pareto_front():
     spread = np.array([1.0, 2.0, 3.0, 1.5, 2.5, 1.0])
     cost = np.array([5.0, 3.0, 1.0, 4.0, 3.5, 6.0])
-    front = studies.pareto_front(spread, cost)
+    front = montecarlo.pareto_front(spread, cost)
     assert list(front) == [0, 3, 1, 2]
 
 
@@ -274,7 +277,7 @@ def test_montecarlo_cli_end_to_end(tmp_path, capsys):
     assert float(by_std[0]['std_temperature_k']) == pytest.approx(std.min())
     assert float(by_score[0]['score']) == pytest.approx(min(float(r['score']) for r in samples))
     pareto = read_csv(out / 'pareto.csv')
-    front = studies.pareto_front(std, power)
+    front = montecarlo.pareto_front(std, power)
     assert [int(r['index']) for r in pareto] == list(front)
     # the set of the lowest std is on the front; no sample dominates a front point
     assert int(pareto[0]['index']) == int(np.argmin(std))
@@ -328,7 +331,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, argv):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('sampler', studies.SAMPLERS)
+@pytest.mark.parametrize('sampler', montecarlo.SAMPLERS)
 def test_samplers_equal_scipy_qmc_bit_for_bit(sampler):
     """samples.csv of a seed is what scipy.stats.qmc gave before `sampling` replaced it."""
     import warnings
@@ -343,8 +346,8 @@ def test_samplers_equal_scipy_qmc_bit_for_bit(sampler):
                     unit = qmc.Sobol(d=3, scramble=True, rng=seed).random(samples)
             else:
                 unit = qmc.LatinHypercube(d=3, rng=seed).random(samples)
-            expected = qmc.scale(unit, *zip(*(ranges[g] for g in studies.GAINS)))
-            np.testing.assert_array_equal(studies.sample_gains(samples, seed, ranges, sampler),
+            expected = qmc.scale(unit, *zip(*(ranges[g] for g in montecarlo.GAINS)))
+            np.testing.assert_array_equal(montecarlo.sample_gains(samples, seed, ranges, sampler),
                                           expected)
 
 
@@ -355,14 +358,15 @@ def test_monte_carlo_process_loads_no_scipy_linalg():
     (`import numba` itself imports the top of scipy, to check its version.)
     """
     code = ('import sys\n'
-            'from thermal_mgmt import paths, studies\n'
+            'from thermal_mgmt import paths\n'
+            'from thermal_mgmt.studies import montecarlo\n'
             'from thermal_mgmt.model.lap import load_lap\n'
             'from thermal_mgmt.model.params import load_config\n'
             'from thermal_mgmt.model.simulate import Simulator\n'
             'sim = Simulator(load_config(paths.default_config_path()),\n'
             '                load_lap(paths.default_lap_path()), laps=1)\n'
-            'gains = studies.sample_gains(8, 0, studies.DEFAULT_RANGES)\n'
-            'assert studies.run_gain_sets(sim, "pid", gains, 407.0).shape[0] == 8\n'
+            'gains = montecarlo.sample_gains(8, 0, montecarlo.DEFAULT_RANGES)\n'
+            'assert montecarlo.run_gain_sets(sim, "pid", gains, 407.0).shape[0] == 8\n'
             'print(sorted(m for m in sys.modules if m.startswith("scipy.linalg")))\n')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True)
@@ -373,7 +377,7 @@ def test_monte_carlo_process_loads_no_scipy_linalg():
 @pytest.mark.parametrize('failing_first', [False, True])   # in a forked drawer, or not
 def test_figure_workers_report_a_failed_figure_and_end(tmp_path, failing_first):
     from thermal_mgmt.plots.workers import FigureWorkers
-    calls = [('plot_pareto', (np.ones((3, len(studies.MC_KEYS))), studies.MC_KEYS, [0],
+    calls = [('plot_pareto', (np.ones((3, len(montecarlo.MC_KEYS))), montecarlo.MC_KEYS, [0],
                               TARGET_K, str(tmp_path / 'pareto.png'))),
              ('no_such_figure', ())]
     with FigureWorkers() as workers:

@@ -177,7 +177,7 @@ def plot_series(study, run):
 
 
 def sweep_facts(study):
-    """`studies.sweep`'s `run_facts` on a stepped plant: positions and heat by region."""
+    """`studies.sweep.sweep`'s `run_facts` on a stepped plant: positions and heat by region."""
     from thermal_mgmt.model.detailed.study import detailed_payload
 
     def facts(run, reference):

@@ -8,7 +8,6 @@ import os
 import sys
 import time
 
-from thermal_mgmt import studies
 from thermal_mgmt.atomic import atomic_directory, atomic_write_text
 from thermal_mgmt.cli import common, detailed
 from thermal_mgmt.cli.output import csv_text, print_json, progress
@@ -16,17 +15,18 @@ from thermal_mgmt.control.strategies import PID_STRATEGIES
 from thermal_mgmt.errors import UserError
 from thermal_mgmt.model.metrics import METRIC_KEYS
 from thermal_mgmt.plots.workers import FigureWorkers
+from thermal_mgmt.studies import anticyclical, montecarlo, sweep
 
 SWEEP_COLUMNS = (('target_k', 'target_coasting_k') + METRIC_KEYS
                  + ('min_boiling_margin_k', 'heat_saving_kw', 'heat_saving_share'))
 #: options whose values may start with '-' (negative gain ranges such as `--kp -3:-0.5`)
-NEGATIVE_VALUE_OPTIONS = tuple(f'--{gain}' for gain in studies.GAINS)
+NEGATIVE_VALUE_OPTIONS = tuple(f'--{gain}' for gain in montecarlo.GAINS)
 
 
 # ----------------------------------------------------------------------------- sweep
 def _sweep(args):
     from thermal_mgmt.model.params import check_temperature_k
-    targets = studies.parse_targets(args.targets)
+    targets = sweep.parse_targets(args.targets)
     for target in (targets[0], targets[-1]):
         try:
             check_temperature_k(target, '--target')
@@ -40,7 +40,7 @@ def _sweep(args):
         study = common.make_simulator(args)
     pid_params = study.config.control.pid
     with progress(len(targets), 'sweep', unit='target') as bar:
-        result = studies.sweep(study, args.strategy, targets,
+        result = sweep.sweep(study, args.strategy, targets,
                                coasting_offset_k=args.target_coasting_offset,
                                std_limit_k=args.std_limit, pid_params=pid_params,
                                reference_max_k=args.reference_max, progress=bar.update,
@@ -108,9 +108,10 @@ def _run_on_scheduler(args, simulator, gains, pid_params, progress):
     """The metrics table of `run_gain_sets`, one Dask task per chunk (same rows, same order)."""
     import numpy as np
 
-    from thermal_mgmt import batch, studies
+    from thermal_mgmt import batch
+    from thermal_mgmt.studies import montecarlo
     starts = range(0, len(gains), args.chunk)
-    tasks = [batch.Task(studies.run_gain_sets,
+    tasks = [batch.Task(montecarlo.run_gain_sets,
                         (simulator, args.strategy, gains[i:i + args.chunk], args.target,
                          args.target_coasting, pid_params), {'chunk': args.chunk})
              for i in starts]
@@ -120,11 +121,11 @@ def _run_on_scheduler(args, simulator, gains, pid_params, progress):
 
 
 def _montecarlo(args):
-    ranges = dict(studies.DEFAULT_RANGES)
-    for gain in studies.GAINS:
+    ranges = dict(montecarlo.DEFAULT_RANGES)
+    for gain in montecarlo.GAINS:
         text = getattr(args, gain)
         if text is not None:
-            ranges[gain] = studies.parse_gain_range(text, gain)
+            ranges[gain] = montecarlo.parse_gain_range(text, gain)
     common.at_least('--samples', args.samples)
     common.at_least('--seed', args.seed, 0)
     common.at_least('--best', args.best)
@@ -143,21 +144,21 @@ def _run_montecarlo(args, ranges, workers):
         simulator = common.make_simulator(args, gains=False)
     pid_params = simulator.config.control.pid
     simulator.check_targets(args.target, args.target_coasting)  # before the long run
-    gains = studies.sample_gains(args.samples, args.seed, ranges, args.sampler)
+    gains = montecarlo.sample_gains(args.samples, args.seed, ranges, args.sampler)
     started = time.perf_counter()
     with progress(len(gains), 'montecarlo') as bar:
         if args.scheduler:
             table = _run_on_scheduler(args, simulator, gains, pid_params, bar.update)
         else:
-            table = studies.run_gain_sets(simulator, args.strategy, gains, args.target,
+            table = montecarlo.run_gain_sets(simulator, args.strategy, gains, args.target,
                                           args.target_coasting, pid_params, chunk=args.chunk,
                                           progress=bar.update)
     elapsed = time.perf_counter() - started
-    by_std, by_score, score = studies.best_sets(table, args.target, args.best)
-    front = studies.pareto_front(studies.column(table, 'std_temperature_k'),
-                                 studies.column(table, 'mean_hydraulic_power_w'))
-    columns = ('index',) + studies.GAIN_COLUMNS + studies.MC_KEYS + ('periodic', 'score')
-    periodic = studies.column(table, 'lap_change_k') <= PERIODIC_TOLERANCE_K
+    by_std, by_score, score = montecarlo.best_sets(table, args.target, args.best)
+    front = montecarlo.pareto_front(montecarlo.column(table, 'std_temperature_k'),
+                                 montecarlo.column(table, 'mean_hydraulic_power_w'))
+    columns = ('index',) + montecarlo.GAIN_COLUMNS + montecarlo.MC_KEYS + ('periodic', 'score')
+    periodic = montecarlo.column(table, 'lap_change_k') <= PERIODIC_TOLERANCE_K
 
     # Python floats once for all rows: indexing numpy per value took a sixth of the CSV time.
     gain_rows, table_rows, score_list = gains.tolist(), table.tolist(), score.tolist()
@@ -171,7 +172,7 @@ def _run_montecarlo(args, ranges, workers):
         def put(name, text):
             with open(os.path.join(directory, name), 'w', encoding='utf-8', newline='') as stream:
                 stream.write(text)
-        workers.send([('plot_montecarlo', (gains, table, studies.MC_KEYS, ranges, args.target,
+        workers.send([('plot_montecarlo', (gains, table, montecarlo.MC_KEYS, ranges, args.target,
                                            front, directory, k, n))
                       for k, n in workers.shares()])
         put('samples.csv', csv_text(columns, rows(range(len(gains)))))
@@ -195,14 +196,14 @@ def _run_montecarlo(args, ranges, workers):
     names = atomic_directory(args.out, write)
 
     def describe(i):
-        return {'index': int(i), **dict(zip(studies.GAIN_COLUMNS, map(float, gains[i]))),
-                **dict(zip(studies.MC_KEYS, map(float, table[i]))),
+        return {'index': int(i), **dict(zip(montecarlo.GAIN_COLUMNS, map(float, gains[i]))),
+                **dict(zip(montecarlo.MC_KEYS, map(float, table[i]))),
                 'periodic': bool(periodic[i]), 'score': float(score[i])}
     summary = {
         'samples': int(len(gains)), 'seed': args.seed, 'sampler': args.sampler,
         'strategy': args.strategy, 'target_k': args.target,
         'target_coasting_k': args.target if args.target_coasting is None else args.target_coasting,
-        'ranges': {g: list(ranges[g]) for g in studies.GAINS},
+        'ranges': {g: list(ranges[g]) for g in montecarlo.GAINS},
         'dt_s': simulator.dt_s, 'laps': simulator.laps, 'elapsed_s': elapsed,
         'scheduler': args.scheduler,
         'score': 'n(std_temperature_k) + n(|mean_temperature_k - target|) + '
@@ -219,13 +220,15 @@ def _run_montecarlo(args, ranges, workers):
     print(f'montecarlo {args.strategy}: {len(gains)} sets ({args.sampler}, seed {args.seed}), '
           f'target {args.target:g} K, dt {simulator.dt_s:g} s, {simulator.laps} laps: '
           f'{elapsed:.2f} s')
-    print('ranges: ' + ', '.join(f'{g} {ranges[g][0]:g}..{ranges[g][1]:g} {studies.GAIN_UNITS[g]}'
-                                 for g in studies.GAINS))
+    units = montecarlo.GAIN_UNITS
+    print('ranges: ' + ', '.join(f'{g} {ranges[g][0]:g}..{ranges[g][1]:g} {units[g]}'
+                                 for g in montecarlo.GAINS))
+    column = montecarlo.column
     for label, i in (('best by std', by_std[0]), ('best by score', by_score[0])):
         print(f'{label}: kp {gains[i, 0]:.3f} ki {gains[i, 1]:.4f} kd {gains[i, 2]:.3f} -> std '
-              f'{studies.column(table, "std_temperature_k")[i]:.3f} K, mean '
-              f'{studies.column(table, "mean_temperature_k")[i]:.2f} K, P_hyd '
-              f'{studies.column(table, "mean_hydraulic_power_w")[i]:.1f} W, score {score[i]:.3f}')
+              f'{column(table, "std_temperature_k")[i]:.3f} K, mean '
+              f'{column(table, "mean_temperature_k")[i]:.2f} K, P_hyd '
+              f'{column(table, "mean_hydraulic_power_w")[i]:.1f} W, score {score[i]:.3f}')
     print(f'Pareto front (std vs mean hydraulic power): {len(front)} sets')
     if simulator.laps > 1:
         print(f'periodic (lap-to-lap change <= {PERIODIC_TOLERANCE_K:g} K): '
@@ -241,10 +244,10 @@ DEFAULT_PAIRS = ('385:400', '395:415', '407:427')
 
 
 def _anticyclical(args):
-    pairs = [studies.parse_pair(text) for text in (args.pair or DEFAULT_PAIRS)]
+    pairs = [anticyclical.parse_pair(text) for text in (args.pair or DEFAULT_PAIRS)]
     simulator = common.make_simulator(args)
     with progress(len(pairs), 'anticyclical') as bar:
-        result = studies.anticyclical_study(simulator, args.strategy, pairs,
+        result = anticyclical.anticyclical_study(simulator, args.strategy, pairs,
                                             pid_params=simulator.config.control.pid,
                                             progress=bar.update)
     if args.plot:
@@ -278,26 +281,26 @@ def _anticyclical(args):
 
 def register(subparsers):
     """Add `sweep`, `montecarlo` and `study anticyclical`."""
-    sweep = subparsers.add_parser(
+    sweep_parser = subparsers.add_parser(
         'sweep', help='sweep the target: feasible temperature range and spread per target',
         description='Run one strategy over a range of targets (one row per target, the metrics '
                     'schema plus the heat saving against the mechanical pump calibrated to '
                     '--reference-max). Reports the feasible mean-temperature range (max - min of '
                     'the lap mean over the targets) and the range over the targets whose lap std '
                     'stays within --std-limit.')
-    sweep.add_argument('--targets', required=True, metavar='START:STOP:STEP',
+    sweep_parser.add_argument('--targets', required=True, metavar='START:STOP:STEP',
                        help='targets in K, STOP included when on the grid, e.g. 380:470:5')
-    sweep.add_argument('--target-coasting-offset', type=float, default=0.0, metavar='K',
+    sweep_parser.add_argument('--target-coasting-offset', type=float, default=0.0, metavar='K',
                        help='coasting target = target + K (anticyclical; default 0)')
-    sweep.add_argument('--std-limit', type=float, default=6.0, metavar='K',
+    sweep_parser.add_argument('--std-limit', type=float, default=6.0, metavar='K',
                        help='std limit for the second range (default 6 K)')
-    sweep.add_argument('--reference-max', type=common.temperature_option, metavar='K',
+    sweep_parser.add_argument('--reference-max', type=common.temperature_option, metavar='K',
                        help='lap maximum of the mechanical reference (default: config, 407 K)')
-    sweep.add_argument('--csv', metavar='FILE', help='write the rows as CSV')
-    sweep.add_argument('--plot', metavar='PNG', help='write the feasible-range figure')
-    common.add_model_options(sweep)
-    detailed.add_plant_options(sweep)
-    sweep.set_defaults(func=_sweep)
+    sweep_parser.add_argument('--csv', metavar='FILE', help='write the rows as CSV')
+    sweep_parser.add_argument('--plot', metavar='PNG', help='write the feasible-range figure')
+    common.add_model_options(sweep_parser)
+    detailed.add_plant_options(sweep_parser)
+    sweep_parser.set_defaults(func=_sweep)
 
     mc = subparsers.add_parser(
         'montecarlo',
@@ -314,14 +317,14 @@ def register(subparsers):
                     'n(std) + n(|mean - target|) + n(mean hydraulic power), n = min-max '
                     'normalisation over the samples, lower is better. Everything is written to '
                     'a temp directory first and moved into place.')
-    for gain in studies.GAINS:
-        low, high = studies.DEFAULT_RANGES[gain]
+    for gain in montecarlo.GAINS:
+        low, high = montecarlo.DEFAULT_RANGES[gain]
         mc.add_argument(f'--{gain}', metavar='A:B',
-                        help=f'range of {gain} in {studies.GAIN_UNITS[gain]}, A < B <= 0 '
+                        help=f'range of {gain} in {montecarlo.GAIN_UNITS[gain]}, A < B <= 0 '
                              f'(default {low:g}:{high:g})')
     mc.add_argument('--samples', type=int, required=True, metavar='N')
     mc.add_argument('--seed', type=int, default=0, metavar='S', help='sampler seed (default 0)')
-    mc.add_argument('--sampler', choices=studies.SAMPLERS, default='sobol')
+    mc.add_argument('--sampler', choices=montecarlo.SAMPLERS, default='sobol')
     mc.add_argument('--target', type=float, required=True, metavar='K')
     mc.add_argument('--target-coasting', type=float, metavar='K',
                     help='coasting target (default: the target)')

@@ -98,14 +98,15 @@ def _inputs(args, facts):
 
 def build_study(args):
     """(Study, Monte Carlo facts) from the options; every check before the long run."""
-    from thermal_mgmt import studies, twostage
+    from thermal_mgmt import twostage
     from thermal_mgmt.model.factory import make_plant
     from thermal_mgmt.model.lap import steps_per_lap
+    from thermal_mgmt.studies import sweep
     if args.top < 0:
         raise UserError(f'--top {args.top}: must be >= 0')
     if args.workers is not None and args.workers < 1:
         raise UserError(f'--workers {args.workers}: must be >= 1')
-    targets = twostage.check_targets(studies.parse_targets(args.targets))
+    targets = twostage.check_targets(sweep.parse_targets(args.targets))
     facts, mc_cases = twostage.read_montecarlo(args.from_dir, args.top)
     config, lap = _inputs(args, facts)
     dt_s = float(args.dt if args.dt is not None else facts.get('dt_s') or config.control.period_s)
