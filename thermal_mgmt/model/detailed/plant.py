@@ -112,6 +112,19 @@ def _conditions(
 
 
 @njit(cache=True)
+def _lap_mean(flows, alpha_c, t_mod, t_exhaust, *state):
+    """Sums of `_conditions`' gamma and gamma x source over the steps, divided by their number."""
+    gamma_sum = np.zeros(state[2].size)   # state[2]: the groups' scale
+    weighted_sum = np.zeros(state[2].size)
+    for k in range(flows.size):
+        gamma, source, _, _, _ = _conditions(flows[k], alpha_c[k], t_mod[k], t_exhaust[k],
+                                             *state)
+        gamma_sum += gamma
+        weighted_sum += gamma * source
+    return gamma_sum / flows.size, weighted_sum / flows.size
+
+
+@njit(cache=True)
 def _advance_water(water_k, jacket_flow_kg_s, segment_heat_w, capacity_j_k, cp, order, first,
                    direction, inlet_k, dt_s):
     """The segments' water one step on (implicit Euler, upstream first): the `volumes` model.
@@ -271,6 +284,30 @@ class Boundary:
         alpha_c, t_mod = self._combustion.point(speed_rpm, full_load)
         gamma, source, h, re, branch = _conditions(
             float(flow_kg_s), alpha_c, t_mod, self._t_exhaust[bool(full_load)],
+            *self._state_args(segment_heat_w, wall_k, water_k))
+        self.last_htc_w_m2_k, self.last_reynolds, self.last_branch_flow_kg_s = h, re, branch
+        return gamma, source
+
+    def lap_mean(self, flow_kg_s, speed_rpm, full_load, segment_heat_w, wall_k=None,
+                 water_k=None):
+        """(mean gamma, mean gamma x source) per group over steps, one flow per step.
+
+        `conditions` at every step (the same compiled function, summed in step order), in one
+        compiled loop: the steady start's lap mean under a flow per step. The `last_*` facts
+        are the last step's, as after `conditions` at each step in turn.
+        """
+        alpha_c, t_mod = self._combustion.at(speed_rpm, full_load)
+        t_exhaust = np.where(np.asarray(full_load, dtype=bool), self._t_exhaust[1],
+                             self._t_exhaust[0])
+        means = _lap_mean(np.asarray(flow_kg_s, dtype=float), alpha_c, t_mod, t_exhaust,
+                          *self._state_args(segment_heat_w, wall_k, water_k))
+        self.conditions(flow_kg_s[-1], speed_rpm[-1], bool(full_load[-1]), segment_heat_w,
+                        wall_k, water_k)
+        return means
+
+    def _state_args(self, segment_heat_w, wall_k, water_k):
+        """The arguments of `_conditions` after the operating point's."""
+        return (
             np.asarray(segment_heat_w, dtype=float),
             self.no_walls() if wall_k is None else np.asarray(wall_k, dtype=float),
             self._scale, self._resistance, self.source_ids, self._group_passage,
@@ -281,8 +318,6 @@ class Boundary:
             np.full(self.n_segments, self._inlet) if water_k is None else np.asarray(
                 water_k, dtype=float), *self._table,
         )
-        self.last_htc_w_m2_k, self.last_reynolds, self.last_branch_flow_kg_s = h, re, branch
-        return gamma, source
 
     def heat(self, gamma, source, a_dot_t):
         """Heat into the solid per group (W): gamma (A_g T_g - a_g . T)."""
@@ -405,14 +440,7 @@ class DetailedPlant(Plant):
         flows = np.broadcast_to(np.asarray(flow_kg_s, dtype=float), np.shape(speed_rpm))
 
         def lap_mean(segment_heat, walls, water_k):
-            gamma_sum = np.zeros(gas.size)
-            weighted_sum = np.zeros(gas.size)
-            for flow, speed, full in zip(flows, speed_rpm, full_load):
-                gamma, source = b.conditions(flow, speed, bool(full), segment_heat, walls,
-                                             water_k)
-                gamma_sum += gamma
-                weighted_sum += gamma * source
-            return gamma_sum / len(speed_rpm), weighted_sum / len(speed_rpm)
+            return b.lap_mean(flows, speed_rpm, full_load, segment_heat, walls, water_k)
 
         segment_heat, walls = zero, b.no_walls()
         water_k = np.full(b.n_segments, self.config.engine.inlet_water_temperature_k)
