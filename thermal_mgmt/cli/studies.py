@@ -25,12 +25,11 @@ NEGATIVE_VALUE_OPTIONS = tuple(f'--{gain}' for gain in montecarlo.GAINS)
 
 # ----------------------------------------------------------------------------- sweep
 def _sweep(args):
-    from thermal_mgmt.model.params import check_temperature_k
+    from thermal_mgmt.model.validation import check_targets
     targets = sweep.parse_targets(args.targets)
     for target in (targets[0], targets[-1]):
         try:
-            check_temperature_k(target, '--target')
-            check_temperature_k(target + args.target_coasting_offset, '--target-coasting')
+            check_targets(target, target + args.target_coasting_offset, target)
         except UserError as exc:
             raise UserError(f'--targets {args.targets}: {exc}') from None
     stepped = detailed.wants_detailed(args)   # the 3D head or an FMU: a DetailedStudy
@@ -41,10 +40,10 @@ def _sweep(args):
     pid_params = study.config.control.pid
     with progress(len(targets), 'sweep', unit='target') as bar:
         result = sweep.sweep(study, args.strategy, targets,
-                               coasting_offset_k=args.target_coasting_offset,
-                               std_limit_k=args.std_limit, pid_params=pid_params,
-                               reference_max_k=args.reference_max, progress=bar.update,
-                               run_facts=detailed.sweep_facts(study) if stepped else None)
+                             coasting_offset_k=args.target_coasting_offset,
+                             std_limit_k=args.std_limit, pid_params=pid_params,
+                             reference_max_k=args.reference_max, progress=bar.update,
+                             run_facts=detailed.sweep_facts(study) if stepped else None)
     boiling = [r['target_k'] for r in result['rows'] if r.get('min_boiling_margin_k', 0) < 0]
     if boiling:
         print(f'thermal-mgmt: warning: the water exceeds its saturation temperature at '
@@ -109,7 +108,6 @@ def _run_on_scheduler(args, simulator, gains, pid_params, progress):
     import numpy as np
 
     from thermal_mgmt import batch
-    from thermal_mgmt.studies import montecarlo
     starts = range(0, len(gains), args.chunk)
     tasks = [batch.Task(montecarlo.run_gain_sets,
                         (simulator, args.strategy, gains[i:i + args.chunk], args.target,

@@ -165,10 +165,11 @@ class DetailedStudy:
         Within `tolerance_k`; from the cache when this calibration ran before (`reference`).
         The first guess: the ratio shipped for this case (`reference.shipped_ratio`), else
         `guess` (e.g. the lumped model's ratio), else this study's last root (a --match-max
-        after the reference), else the steady states'. The run at the root
-        is kept for the next `run('mechanical', ratio=root)`. A maximum the pump cannot reach
-        within its flow limits is a UserError naming `option` and the values that can be
-        reached.
+        after the reference), else the steady states'. The run at the root is kept for the next
+        `run('mechanical', ratio=root)`. A maximum the pump cannot reach within its flow limits
+        is a UserError naming `option` and the values that can be reached. The cache keeps one
+        entry per case whatever the tolerance: another tolerance runs with the cache off
+        (`tools/reference_ratios.py`).
         """
         with reference.exclusive(self, max_temperature_k):   # another process on it: wait
             cached = reference.load(self, max_temperature_k)
