@@ -620,12 +620,11 @@ def main():
                         'graph\'s paths against rclpy\'s and mcap\'s (--steps messages, '
                         '--repeats rounds)')
     p.add_argument('--json', action='store_true')
-    p.add_argument('--record', metavar='AREA',
-                   help='with --messages: append the figures to bench/results/AREA.json '
-                        '(docs/measured_AREA.md after tools/gen_docs.py)')
     p.add_argument('--child', nargs=3, help=argparse.SUPPRESS)
-    _common.add_options(p, figures=False)
+    _common.add_options(p)
     args = p.parse_args()
+    if args.record and not args.messages:
+        p.error('--record: with --messages only (the other modes print their figures)')
     if args.smoke:     # the bare rings, a few hundred steps each
         args.steps = 200
     os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))

@@ -204,15 +204,11 @@ def main():
     """Parse, soak, print."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--minutes', type=float, default=60.0, help='duration (default 60)')
-    ap.add_argument('--smoke', action='store_true',
-                    help=f'{SMOKE_S:g} s, windows of {SMOKE_WINDOW_S:g} s (checks the bench)')
     ap.add_argument('--window-minutes', type=float, default=10.0,
                     help='missed periods per window of this length (default 10)')
     ap.add_argument('--controller', default='ff_pid', help='active controller (default ff_pid)')
     ap.add_argument('--json', action='store_true', help='print JSON only')
-    ap.add_argument('--record', metavar='AREA',
-                    help='append the figures to bench/results/AREA.json '
-                         '(docs/measured_AREA.md after tools/gen_docs.py); not with --smoke')
+    _common.add_options(ap)   # --smoke: SMOKE_S s, windows of SMOKE_WINDOW_S s; --record AREA
     args = ap.parse_args()
     if args.minutes <= 0 or args.window_minutes <= 0:
         ap.error('--minutes and --window-minutes must be > 0')

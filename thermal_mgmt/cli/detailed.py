@@ -97,6 +97,20 @@ def _plant_facts(study):
     }
 
 
+def study_of(args, gains=True):
+    """The options' plant and lap as a study: a stepped plant's `DetailedStudy`, or the Simulator.
+
+    A stepped plant (the 3D head, an FMU) comes from `make_study`, the lumped one from
+    `common.make_simulator`; both run a strategy, calibrate the mechanical reference and search
+    a target the same way. `gains`: --kp/--ki/--kd as overrides (`common.load_inputs`).
+    """
+    from thermal_mgmt.cli import common
+
+    if wants_detailed(args):
+        return make_study(args, *common.load_inputs(args, gains))
+    return common.make_simulator(args, gains)
+
+
 def make_study(args, config, lap):
     """A DetailedStudy for the options (laps: warm-up laps + 1, default 2; progress bars)."""
     from thermal_mgmt.cli.output import progress

@@ -13,8 +13,6 @@ from thermal_mgmt.atomic import atomic_output
 from thermal_mgmt.cli import detailed
 from thermal_mgmt.cli.common import (
     add_model_options,
-    load_inputs,
-    make_simulator,
     temperature_option,
 )
 from thermal_mgmt.cli.output import CSV_COLUMNS, format_metrics, print_json
@@ -95,20 +93,6 @@ class Case:
     target_coasting_k: float
 
 
-def make_study(args):
-    """The options' plant and lap: the lumped `Simulator` or a stepped plant's `DetailedStudy`.
-
-    A stepped plant is the 3D head or an FMU; both studies run a strategy, calibrate the
-    mechanical reference and search a target the same way.
-    """
-    if detailed.wants_detailed(args):
-        if args.switch:
-            raise UserError('--switch: lumped plant only (the handover runs on the compiled '
-                            'kernel)')
-        return detailed.make_study(args, *load_inputs(args))
-    return make_simulator(args)
-
-
 def run_case(args, study):
     """Simulate the requested case and its mechanical reference on `study`'s plant: a Case."""
     schedule = _schedule(args, study)
@@ -181,8 +165,10 @@ def simulate(args):
     from thermal_mgmt.model.metrics import PERIODIC_TOLERANCE_K
     if args.switch_plot and not args.switch:
         raise UserError('--switch-plot needs at least one --switch')
-    study = make_study(args)
     stepped = detailed.wants_detailed(args)
+    if stepped and args.switch:
+        raise UserError('--switch: lumped plant only (the handover runs on the compiled kernel)')
+    study = detailed.study_of(args)
     case = run_case(args, study)
     result, reference = case.result, case.reference
     saving_kw, share = heat_saving(result.metrics, reference.metrics)

@@ -33,10 +33,7 @@ def _sweep(args):
         except UserError as exc:
             raise UserError(f'--targets {args.targets}: {exc}') from None
     stepped = detailed.wants_detailed(args)   # the 3D head or an FMU: a DetailedStudy
-    if stepped:
-        study = detailed.make_study(args, *common.load_inputs(args))
-    else:
-        study = common.make_simulator(args)
+    study = detailed.study_of(args)
     pid_params = study.config.control.pid
     with progress(len(targets), 'sweep', unit='target') as bar:
         result = sweep.sweep(study, args.strategy, targets,
@@ -135,11 +132,9 @@ def _montecarlo(args):
 
 def _run_montecarlo(args, ranges, workers):
     from thermal_mgmt.model.simulate import PERIODIC_TOLERANCE_K
+    simulator = detailed.study_of(args, gains=False)
     if detailed.wants_detailed(args):   # the 3D head or an FMU: one run per set
-        simulator = detailed.make_study(args, *common.load_inputs(args, gains=False))
         args.chunk = 1
-    else:
-        simulator = common.make_simulator(args, gains=False)
     pid_params = simulator.config.control.pid
     simulator.check_targets(args.target, args.target_coasting)  # before the long run
     gains = montecarlo.sample_gains(args.samples, args.seed, ranges, args.sampler)

@@ -262,8 +262,8 @@ def run_graph(opts):
             spin(0.02)
         if plan.rt_policy == 'on':   # the recorder's own process and the launcher
             ladder.place_off_ring([p.pid for n, p in run.processes.children.items()
-                                     if n in ladder.OFF_RING] + [os.getpid()],
-                                    opts.rt_priority, opts.cpu_affinity)
+                                   if n in ladder.OFF_RING] + [os.getpid()],
+                                  opts.rt_priority, opts.cpu_affinity)
         if plan.split.gives_start:
             monitor.go()
         else:

@@ -15,6 +15,7 @@ from thermal_mgmt.model.plant_kinds import LUMPED
 DISCOVERY_RANGES = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET', 'system': 'SYSTEM_DEFAULT',
                     'off': 'OFF'}
 
+
 @dataclass
 class RunOptions:
     """What `thermal-mgmt run` / `replay` asks for."""

@@ -377,7 +377,7 @@ class GraphPlan:
             for key, value in spec.params.items():
                 _set(section, key, value)
             section.update(ladder.node_parameters(spec.name, self.rt_policy,
-                                                    self.opts.rt_priority, self.opts.cpu_affinity))
+                                                  self.opts.rt_priority, self.opts.cpu_affinity))
             if spec.name == RECORDER_NODE:
                 # Log times on the graph's clock: /clock in the sim-time modes (in lock-step
                 # the plant sends it every `clock_every_steps`, so log times are that coarse;

@@ -112,10 +112,10 @@ def _conditions(
 
 
 @njit(cache=True)
-def _lap_mean(flows, alpha_c, t_mod, t_exhaust, *state):
+def _lap_mean(n_groups, flows, alpha_c, t_mod, t_exhaust, *state):
     """Sums of `_conditions`' gamma and gamma x source over the steps, divided by their number."""
-    gamma_sum = np.zeros(state[2].size)   # state[2]: the groups' scale
-    weighted_sum = np.zeros(state[2].size)
+    gamma_sum = np.zeros(n_groups)
+    weighted_sum = np.zeros(n_groups)
     for k in range(flows.size):
         gamma, source, _, _, _ = _conditions(flows[k], alpha_c[k], t_mod[k], t_exhaust[k],
                                              *state)
@@ -299,8 +299,8 @@ class Boundary:
         alpha_c, t_mod = self._combustion.at(speed_rpm, full_load)
         t_exhaust = np.where(np.asarray(full_load, dtype=bool), self._t_exhaust[1],
                              self._t_exhaust[0])
-        means = _lap_mean(np.asarray(flow_kg_s, dtype=float), alpha_c, t_mod, t_exhaust,
-                          *self._state_args(segment_heat_w, wall_k, water_k))
+        means = _lap_mean(self._scale.size, np.asarray(flow_kg_s, dtype=float), alpha_c, t_mod,
+                          t_exhaust, *self._state_args(segment_heat_w, wall_k, water_k))
         self.conditions(flow_kg_s[-1], speed_rpm[-1], bool(full_load[-1]), segment_heat_w,
                         wall_k, water_k)
         return means

@@ -28,6 +28,8 @@ import pathlib
 
 import numpy as np
 
+from thermal_mgmt.model.detailed.disk import cache_dir, write_npz
+
 CACHE_VERSION = 1
 CACHE_ENV = 'THERMAL_MGMT_REFERENCE_CACHE'
 RATIOS_FILE = 'detailed_reference_ratios.json'
@@ -37,12 +39,6 @@ _MODEL_PACKAGE = pathlib.Path(__file__).resolve().parents[1]   # thermal_mgmt/mo
 def enabled():
     """Whether calibrations are read from and written to the cache."""
     return os.environ.get(CACHE_ENV, '1') != '0'
-
-
-def cache_dir():
-    """The directory of the entries."""
-    root = pathlib.Path(os.environ.get('XDG_CACHE_HOME', pathlib.Path.home() / '.cache'))
-    return root / 'thermal_mgmt'
 
 
 def _feed(digest, value):
@@ -121,16 +117,6 @@ def _path(entry_key, kind='reference'):
     return cache_dir() / f'{kind}-{entry_key}.npz'
 
 
-def _write(path, **arrays):
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f'.{os.getpid()}.tmp.npz')
-        np.savez(tmp, **arrays)
-        os.replace(tmp, path)
-    except OSError:
-        pass   # no cache directory: compute again next time
-
-
 def load_start(study):
     """The plant's start at m_0 (a `get_state` value) on the study's lap and step, or None."""
     path = _path(_key(study, 'start'), 'start')
@@ -149,7 +135,7 @@ def store_start(study, state):
     """Write the start (`get_state` value) of `load_start`."""
     if enabled():
         parts = {f'part_{i}': np.asarray(p, dtype=float) for i, p in enumerate(state)}
-        _write(_path(_key(study, 'start'), 'start'), parts=np.int64(len(state)), **parts)
+        write_npz(_path(_key(study, 'start'), 'start'), parts=np.int64(len(state)), **parts)
 
 
 @contextlib.contextmanager
@@ -206,7 +192,7 @@ def store(study, max_temperature_k, ratio, run):
     path = _path(key(study, max_temperature_k))
     facts = {'metrics': run.metrics, 'positions': run.positions, 'boiling': run.boiling,
              'lap_change_k': run.lap_change_k, 'series': sorted(run.series)}
-    _write(path, ratio=np.float64(ratio), time_s=run.time_s,
+    write_npz(path, ratio=np.float64(ratio), time_s=run.time_s,
            position_series_k=run.position_series_k, region_heat_flow_w=run.region_heat_flow_w,
            facts=np.array(json.dumps(facts)),
            **{f'series_{name}': np.asarray(values) for name, values in run.series.items()})

@@ -5,19 +5,18 @@ and the parameters it depends on, so an edit of any of them makes a new entry (n
 to bump by hand); a damaged entry is rebuilt.
 """
 import hashlib
-import os
 import pathlib
 
 import numpy as np
 
 from thermal_mgmt.model.detailed.assemble import GAS
+from thermal_mgmt.model.detailed.disk import cache_dir, write_npz
 from thermal_mgmt.model.detailed.rom import ReducedModel
 from thermal_mgmt.model.detailed.rom_basis import build
 
 
 def _cache_path(key):
-    root = pathlib.Path(os.environ.get('XDG_CACHE_HOME', pathlib.Path.home() / '.cache'))
-    return root / 'thermal_mgmt' / f'rom-{key}.npz'
+    return cache_dir() / f'rom-{key}.npz'
 
 
 def _basis_modules():
@@ -104,20 +103,7 @@ def reduced_model(system, boundary, params, config, cache=True):
             pass  # a damaged cache entry is rebuilt below
     model = build(system, boundary, params.solver['rom_tolerance'])
     if cache:
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f'.{os.getpid()}.tmp.npz')
-            np.savez(
-                tmp,
-                basis=model.basis,
-                k_r=model._base,
-                mats=model._mats,
-                matrix_group=model._matrix_group,
-                vecs=model._vecs,
-                positions_r=model._positions,
-                energy_r=model._energy,
-            )
-            os.replace(tmp, path)
-        except OSError:
-            pass  # no cache directory: build again next time
+        write_npz(path, basis=model.basis, k_r=model._base, mats=model._mats,
+                  matrix_group=model._matrix_group, vecs=model._vecs,
+                  positions_r=model._positions, energy_r=model._energy)
     return model
