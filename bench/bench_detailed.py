@@ -24,13 +24,13 @@ from pathlib import Path
 import _common
 import numpy as np
 
-from thermal_mgmt.model.detailed.findings import paper_figures
 from thermal_mgmt.model.detailed.plant import DetailedPlant
 from thermal_mgmt.model.detailed.study import DetailedStudy
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.model.plant_loop import PlantLoop
 from thermal_mgmt.paths import default_config_path, default_lap_path
+from thermal_mgmt.studies.paper_figures import paper_figures
 
 RATIO_KG_S_RPM = 2.0 / 8000.0  # an open-loop mechanical pump: the same flows for both models
 

@@ -1,18 +1,18 @@
 """The paper's detailed-model findings (section 4 and conclusions), from the shipped config.
 
-`findings.paper_figures` runs them once (default engine, `DetailedPlant.start`, one warm-up lap;
-the lumped model on the same lap). Every test asserts the issue's bound. Findings the model
-does not reproduce are strict xfails naming the measured value (docs/detailed_model.md reports
-them beside the paper's figure): if a recalibration makes one come out, its xfail fails and must
-go.
+`studies.paper_figures.paper_figures` runs them once (default engine, `DetailedPlant.start`,
+one warm-up lap; the lumped model on the same lap). Every test asserts the issue's bound.
+Findings the model does not reproduce are strict xfails naming the measured value
+(docs/detailed_model.md reports them beside the paper's figure): if a recalibration makes one
+come out, its xfail fails and must go.
 """
 import pytest
 
-from thermal_mgmt.model.detailed import findings
 from thermal_mgmt.model.detailed.plant import DetailedPlant
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.paths import default_config_path, default_lap_path
+from thermal_mgmt.studies.paper_figures import HIGH_TARGET_K, NEAR_CHAMBER, paper_figures
 
 pytestmark = pytest.mark.slow
 
@@ -22,7 +22,7 @@ NOT_MET = 'not reproduced by the default calibration (docs/detailed_model.md): '
 @pytest.fixture(scope='module')
 def f():
     config = load_config(default_config_path())
-    return findings.paper_figures(config, load_lap(default_lap_path()), DetailedPlant(config))
+    return paper_figures(config, load_lap(default_lap_path()), DetailedPlant(config))
 
 
 def test_mechanical_reference_is_calibrated(f):
@@ -71,13 +71,13 @@ def test_best_std_below_the_mechanical_pump(f):
 @pytest.mark.xfail(strict=True, reason=NOT_MET + 'top std 16.4 K above the reference')
 def test_top_std_above_the_mechanical_pump(f):
     """Paper: at the highest mean temperature the std was 6 K higher (6 +/- 3 K)."""
-    above = f['std_by_target_k'][findings.HIGH_TARGET_K] - f['reference_std_k']
+    above = f['std_by_target_k'][HIGH_TARGET_K] - f['reference_std_k']
     assert 3.0 <= above <= 9.0
 
 
 def test_near_chamber_positions_follow_the_command_position(f):
     """Paper: the other points near the chamber behave like Indy 1."""
-    for name in findings.NEAR_CHAMBER:
+    for name in NEAR_CHAMBER:
         assert f['correlation_with_command'][name] >= 0.9, name
 
 

@@ -2,11 +2,11 @@
 
     .venv/bin/python tools/detailed_findings.py [--out docs/detailed_findings.md] [--json FILE]
 
-Runs `findings.paper_figures` (the detailed plant from config/detailed.yaml, its ROM, one warm-up
-lap; the lumped model on the same lap), the steady calibration figures and their boiling-capped
-variant, and writes the page with the paper's figure beside each (the same figures
-test/test_detailed_paper.py asserts). The page records the machine, date and commit it was made
-on: it is generated, not typed.
+Runs `studies.paper_figures.paper_figures` (the detailed plant from config/detailed.yaml, its ROM,
+one warm-up lap; the lumped model on the same lap), the steady calibration figures and their
+boiling-capped variant, and writes the page with the paper's figure beside each (the same
+figures test/test_detailed_paper.py asserts). The page records the machine, date and commit it
+was made on: it is generated, not typed.
 """
 import argparse
 import datetime
@@ -18,11 +18,17 @@ from pathlib import Path
 
 import numpy as np
 
-from thermal_mgmt.model.detailed import boiling, calibration, findings
+from thermal_mgmt.model.detailed import boiling, calibration
 from thermal_mgmt.model.detailed.plant import DetailedPlant
 from thermal_mgmt.model.lap import load_lap
 from thermal_mgmt.model.params import load_config
 from thermal_mgmt.paths import default_config_path, default_lap_path
+from thermal_mgmt.studies.paper_figures import (
+    HIGH_TARGET_K,
+    LOW_TARGET_K,
+    NEAR_CHAMBER,
+    paper_figures,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -52,8 +58,8 @@ def volumes_figures(config, lap, plant):
     study = DetailedStudy(config, lap, variant)
     ratio = study.mechanical_ratio(config.control.reference_max_temperature_k)
     reference = study.run('mechanical', ratio=ratio)
-    low = study.run('pid', target_k=findings.LOW_TARGET_K)
-    high = study.run('pid', target_k=findings.HIGH_TARGET_K)
+    low = study.run('pid', target_k=LOW_TARGET_K)
+    high = study.run('pid', target_k=HIGH_TARGET_K)
     water_kg = variant.boundary.coolant_mass_kg
     return {
         'feasible_range_k': high.metrics['mean_temperature_k'] - low.metrics['mean_temperature_k'],
@@ -67,11 +73,11 @@ def volumes_figures(config, lap, plant):
 
 def rows(f, steady, capped, volumes):
     """(figure, paper, this model, lumped) rows of the page."""
-    top_above = f['std_by_target_k'][findings.HIGH_TARGET_K] - f['reference_std_k']
+    top_above = f['std_by_target_k'][HIGH_TARGET_K] - f['reference_std_k']
     best_below = f['reference_std_k'] - min(f['std_by_target_k'].values())
-    lumped_top = (f['lumped_std_by_target_k'][findings.HIGH_TARGET_K]
+    lumped_top = (f['lumped_std_by_target_k'][HIGH_TARGET_K]
                   - f['lumped_reference_std_k'])
-    near = min(f['correlation_with_command'][n] for n in findings.NEAR_CHAMBER)
+    near = min(f['correlation_with_command'][n] for n in NEAR_CHAMBER)
     return [
         ('mechanical reference: lap maximum at Indy 1', '407 K',
          f"{f['reference_max_k']:.2f} K", '407 K'),
@@ -125,7 +131,7 @@ def main():
     config = load_config(default_config_path())
     lap = load_lap(default_lap_path())
     plant = DetailedPlant(config)
-    f = findings.paper_figures(config, lap, plant)
+    f = paper_figures(config, lap, plant)
     steady = calibration.steady_figures(
         DetailedPlant(config, detailed=plant.params.with_engine('full')), lap,
         config.control.reference_max_temperature_k)

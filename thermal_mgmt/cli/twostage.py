@@ -1,7 +1,7 @@
 """`thermal-mgmt twostage`: best Monte Carlo sets and the paper's strategies on both plants.
 
-thermal_mgmt.twostage does the study, thermal_mgmt.plots.twostage draws; this module parses,
-runs the batch and writes.
+thermal_mgmt.studies.two_stage does the study, thermal_mgmt.plots.twostage draws; this module
+parses, runs the batch and writes.
 """
 import json
 import os
@@ -18,7 +18,7 @@ OUT_FILES = ('twostage.json', 'runs.csv', 'positions.csv', 'regions.csv')
 def register(subparsers):
     """Add `twostage`."""
     from thermal_mgmt.cli.common import temperature_option
-    from thermal_mgmt.twostage import DEFAULT_COASTING_OFFSET_K, FEASIBLE_TOLERANCE_K
+    from thermal_mgmt.studies.two_stage import DEFAULT_COASTING_OFFSET_K, FEASIBLE_TOLERANCE_K
     p = subparsers.add_parser(
         'twostage', help='best Monte Carlo sets and the paper\'s strategies on both plants',
         description='Stage two of the paper: run the best gain sets of a lumped Monte Carlo '
@@ -98,16 +98,15 @@ def _inputs(args, facts):
 
 def build_study(args):
     """(Study, Monte Carlo facts) from the options; every check before the long run."""
-    from thermal_mgmt import twostage
     from thermal_mgmt.model.factory import make_plant
     from thermal_mgmt.model.lap import steps_per_lap
-    from thermal_mgmt.studies import sweep
+    from thermal_mgmt.studies import sweep, two_stage
     if args.top < 0:
         raise UserError(f'--top {args.top}: must be >= 0')
     if args.workers is not None and args.workers < 1:
         raise UserError(f'--workers {args.workers}: must be >= 1')
-    targets = twostage.check_targets(sweep.parse_targets(args.targets))
-    facts, mc_cases = twostage.read_montecarlo(args.from_dir, args.top)
+    targets = two_stage.check_targets(sweep.parse_targets(args.targets))
+    facts, mc_cases = two_stage.read_montecarlo(args.from_dir, args.top)
     config, lap = _inputs(args, facts)
     dt_s = float(args.dt if args.dt is not None else facts.get('dt_s') or config.control.period_s)
     if not 0 < dt_s <= 1.0:
@@ -124,12 +123,12 @@ def build_study(args):
         plant = make_plant(config, kind)   # a bad kind or plant config fails here, in one line
     if args.field_cylinder < 1:
         raise UserError(f'--field-cylinder {args.field_cylinder}: must be >= 1')
-    if twostage.has_field(plant):
+    if two_stage.has_field(plant):
         try:
             plant.section(args.field_cylinder)
         except ValueError as exc:
             raise UserError(f'--field-cylinder {args.field_cylinder}: {exc}') from None
-    cases = tuple(mc_cases + twostage.paper_cases(args.coasting_offset))
+    cases = tuple(mc_cases + two_stage.paper_cases(args.coasting_offset))
     for target in (targets[0], targets[-1]):
         if not 250.0 < target + args.coasting_offset < 1000.0:
             raise UserError(f'--coasting-offset {args.coasting_offset}: coasting target '
@@ -143,22 +142,23 @@ def build_study(args):
     if not 0 <= field_time < lap.duration_s:
         raise UserError(f'--field-time {field_time}: must be in [0, {lap.duration_s:g}) s '
                         '(a time in the lap)')
-    return twostage.Study(config, lap, plants, cases, targets, dt_s, laps, reference_max,
-                          featured, field_time, args.field_cylinder), facts
+    return two_stage.Study(config, lap, plants, cases, targets, dt_s, laps, reference_max,
+                           featured, field_time, args.field_cylinder), facts
 
 
 def cmd_twostage(args):
     """Run `twostage`."""
-    from thermal_mgmt import batch, twostage
+    from thermal_mgmt import batch
     from thermal_mgmt.cli.output import progress
+    from thermal_mgmt.studies import two_stage
     study, facts = build_study(args)
-    tasks, keys = twostage.tasks(study)
+    tasks, keys = two_stage.tasks(study)
     started = time.perf_counter()
     with batch.Cluster(args.workers, args.scheduler) as cluster, \
             progress(len(tasks), 'twostage', unit='run') as bar:
         results = cluster.run(tasks, progress=bar.update)
     elapsed = time.perf_counter() - started
-    document, series = twostage.collect(study, keys, results)
+    document, series = two_stage.collect(study, keys, results)
     document.update(elapsed_s=elapsed, montecarlo={'from': os.path.abspath(args.from_dir),
                                                    **facts},
                     cases=[{'label': c.label, 'strategy': c.strategy,
@@ -174,12 +174,12 @@ def cmd_twostage(args):
 
 
 def _write(out, study, document, series):
-    from thermal_mgmt import twostage
     from thermal_mgmt.atomic import atomic_directory
     from thermal_mgmt.cli.output import csv_text
     from thermal_mgmt.plots import twostage as plots
+    from thermal_mgmt.studies import two_stage
     validation = study.plants[-1]
-    featured_target = twostage.featured_target(document, validation)
+    featured_target = two_stage.featured_target(document, validation)
 
     def cell(value):
         if value is None:
@@ -192,19 +192,19 @@ def _write(out, study, document, series):
             with open(os.path.join(directory, name), 'w', encoding='utf-8', newline='') as f:
                 f.write(text)
         put('twostage.json', json.dumps(document, indent=2) + '\n')
-        put('runs.csv', csv_text(twostage.ROW_COLUMNS,
-                                 ([cell(r[c]) for c in twostage.ROW_COLUMNS]
+        put('runs.csv', csv_text(two_stage.ROW_COLUMNS,
+                                 ([cell(r[c]) for c in two_stage.ROW_COLUMNS]
                                   for r in document['rows'])))
         put('positions.csv', csv_text(('plant', 'case', 'target_k', 'position',
                                        'mean_temperature_k', 'std_temperature_k',
                                        'min_temperature_k', 'max_temperature_k'),
-                                      twostage.position_rows(document['rows'])))
+                                      two_stage.position_rows(document['rows'])))
         put('regions.csv', csv_text(('plant', 'case', 'target_k', 'region', 'heat_flow_kw',
-                                     'heat_saving_kw'), twostage.region_rows(document['rows'])))
+                                     'heat_saving_kw'), two_stage.region_rows(document['rows'])))
         names = list(OUT_FILES) + plots.plot_study(document, directory)
         savings = {}
         for plant in study.plants:
-            target = twostage.featured_target(document, plant)
+            target = two_stage.featured_target(document, plant)
             row = next(r for r in document['rows'] if r['plant'] == plant
                        and r['case'] == study.featured and r['target_k'] == target)
             savings[f'{plant} at {target:g} K'] = row['heat_saving_by_region_kw']

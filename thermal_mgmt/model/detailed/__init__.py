@@ -4,5 +4,7 @@ geometry.py builds the labelled voxel grid from documented parameters, params.py
 assemble.py makes the conductance and boundary matrices, solver.py steps the full model
 (Crank-Nicolson, preconditioned CG), rom.py the reduced model (its basis rom_basis.py, its
 compiled step rom_kernels.py, its disk cache rom_cache.py), plant.py wraps both as a
-`model.plant.Plant`, loop.py runs strategies on any plant offline.
+`model.plant.Plant`, study.py runs lap studies on it (the offline closed loop on any plant is
+`model.plant_loop`). The paper's detailed-model figures on this plant are a study:
+`thermal_mgmt.studies.paper_figures`.
 """

@@ -7,7 +7,7 @@ of the lap at a constant flow, `DetailedPlant.steady_start`), which reproduce th
 means to about 1 K: the range's ends are the steady states at the pump's limits; the reference's
 heat is the steady state whose command-position temperature is the reference's lap mean
 (`REFERENCE_MEAN_BELOW_MAX_K` under its 407 K maximum). The fitted set is then checked on the
-dynamic model (`findings.paper_figures`), which is what the tests and docs report.
+dynamic model (`studies.paper_figures`), which is what the tests and docs report.
 
 A target the bounds do not let through is a finding: the report names the parameters that ended
 at a bound.

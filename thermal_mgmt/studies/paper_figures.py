@@ -2,8 +2,10 @@
 
 `paper_figures` runs what the findings need (PID with the config's gains at both flow limits and
 inside the range, feed-forward and feed-forward + PID, the mechanical reference calibrated to the
-config's reference maximum at the command position) and returns the figures by name; the tests
-(test/test_detailed_paper.py) and `bench/bench_detailed.py --paper` use it, docs quote it.
+config's reference maximum at the command position) and returns the figures by name.
+test/test_detailed_paper.py asserts them, tools/detailed_findings.py writes them to
+docs/detailed_findings.md and `bench/bench_detailed.py --paper` prints them. A paper harness over
+the plants, not physics: the detailed plant itself is `thermal_mgmt.model.detailed`.
 """
 
 import multiprocessing
