@@ -24,11 +24,12 @@ SMOKE = {
     'bench_recorder.py': (),
     'bench_stalls.py': ('--json', '--no-perf'),
     'bench_bag_read.py': (),
+    'bench_command.py': ('--json',),
     'bench_fmi.py': (),
     'bench_soak.py': ('--json',),
     'bench_hil.py': ('--json',),
 }
-ROS = {'bench_floor.py', 'bench_graph.py', 'bench_live.py', 'bench_orphans.py',
+ROS = {'bench_command.py', 'bench_floor.py', 'bench_graph.py', 'bench_live.py', 'bench_orphans.py',
        'bench_recorder.py', 'bench_stalls.py', 'bench_soak.py', 'bench_hil.py'}
 
 

@@ -232,10 +232,11 @@ def test_the_reference_is_calibrated_once_and_kept_by_content(short_study, tmp_p
     """From the plant's own start and one lap, the reference's maximum is the requested one;
     a second study of the same case reads it from the disk (no lap) and gets the same run; any
     other content is another entry; a damaged entry is calibrated again."""
+    from thermal_mgmt.model import disk
     from thermal_mgmt.model.detailed import reference
     from thermal_mgmt.model.detailed.study import REFERENCE_TOLERANCE_K, DetailedStudy
     monkeypatch.setattr(reference, 'cache_dir', lambda: tmp_path)
-    monkeypatch.delenv(reference.CACHE_ENV, raising=False)
+    monkeypatch.delenv(disk.CACHE_ENV, raising=False)
     config, lap, plant = short_study.config, short_study.lap, short_study.plant
 
     def study(laps=1):

@@ -50,15 +50,19 @@ def test_lockstep_plan_nodes_and_parameters(lap):
     assert p.tree['/**']['ros__parameters']['use_sim_time'] is False
     assert p.tree['recorder']['ros__parameters']['use_sim_time'] is True
     # one process (the lock-step default): the recorder takes what its process publishes
-    # without subscribing (nodes.tap), so the start waits for the nodes' subscriptions only
+    # without subscribing (nodes.tap) and the nodes take it from the process's bus (nodes.bus),
+    # so the start waits for no subscription of the ring's topics
     ends = p.expected_endpoints()
     assert p.layout == 'single' and topics.PUMP_COMMAND in p.handed_to_recorder()
-    assert ends[topics.PUMP_COMMAND] == (1, 1)       # manager -> pump
-    assert ends[topics.candidate_command_topic('pid')] == (1, 1)
+    ring = {topics.PUMP_COMMAND, topics.PUMP_FLOW, topics.HEAD_TEMPERATURE, topics.ENGINE_SPEED,
+            topics.ENGINE_FULL_LOAD, topics.candidate_command_topic('pid')}
+    assert ring <= p.delivered_in_launcher()
+    assert ends[topics.PUMP_COMMAND] == (1, 0)       # manager -> pump, on the bus
+    assert ends[topics.candidate_command_topic('pid')] == (1, 0)
     per_node = make(lap, controller='pid', lockstep=True, record=True, bag_dir='/nonexistent/b',
                     processes='per-node')
     ends = per_node.expected_endpoints()
-    assert not per_node.handed_to_recorder()
+    assert not per_node.handed_to_recorder() and not per_node.delivered_in_launcher()
     assert ends[topics.PUMP_COMMAND] == (1, 2)       # manager -> pump, recorder
     assert ends[topics.candidate_command_topic('pid')] == (1, 2)
 

@@ -178,7 +178,8 @@ def command_seconds():
         return time.monotonic() - _IMPORTED
 
 
-def _report(args, result):
+def _report(args, result, plotter=None):
+    """Print the run's report; with --plot, the figure first (by `plotter`, a PlotWorker)."""
     from thermal_mgmt.model.metrics import METRIC_KEYS
     # the figure is written before anything is printed, so that with --json its path is a key of
     # the one JSON document on stdout
@@ -186,7 +187,10 @@ def _report(args, result):
     if args.plot and result.metrics and not result.interrupted:
         from thermal_mgmt.cli.bags import draw_bag_plot
         try:
-            draw_bag_plot(result.bag, args.plot)
+            if plotter is not None:
+                plotter.draw(result.bag, args.plot)
+            else:
+                draw_bag_plot(result.bag, args.plot)
             plotted = args.plot
         except UserError as exc:   # the run's report first, then the one line
             plot_error = exc
@@ -232,7 +236,11 @@ def cmd_run(args):
     if args.plot and args.no_bag:
         raise UserError('--plot needs the bag: drop --no-bag')
     opts = _options(args, lap_file=args.lap, bag_dir=args.bag, record=not args.no_bag)
-    return _report(args, run_graph(opts))
+    if not args.plot:
+        return _report(args, run_graph(opts))
+    from thermal_mgmt.cli.plot_worker import PlotWorker
+    with PlotWorker() as plotter:      # matplotlib imported beside the run, not after it
+        return _report(args, run_graph(opts), plotter)
 
 
 def cmd_replay(args):

@@ -36,6 +36,7 @@ from thermal_mgmt.graph.options import (  # noqa: F401 - RunOptions: with run_gr
 from thermal_mgmt.graph.plan import GraphPlan
 from thermal_mgmt.graph.split import GATE_NODE
 from thermal_mgmt.interrupts import Deferred
+from thermal_mgmt.nodes import bus
 from thermal_mgmt.progress import ProgressLine
 
 # the discovery profile (config/fastdds.xml) unless the user has one
@@ -43,6 +44,8 @@ FASTDDS_PROFILE_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 # after the last step: how long to wait for the recorder to have every step (a lagging
 # recorder loses what the stopped nodes' writers still held)
 RECORDER_CATCH_UP_S = 20.0
+# after the last step, how long the launcher waits for the nodes' last /diagnostics (s)
+FINAL_STATUS_S = 0.5
 
 
 @dataclass
@@ -136,6 +139,13 @@ class GraphRun:
                 return failure
         return None
 
+    def report_in_process(self):
+        """Every node of this process publishes its /diagnostics now; their names."""
+        nodes = [n for n in self.in_process if hasattr(n, 'publish_diagnostics')]
+        for node in nodes:
+            node.publish_diagnostics()
+        return {node.get_name() for node in nodes}
+
     def create_in_process(self):
         """The layout's nodes of this process (every node with `--processes single`)."""
         from thermal_mgmt.graph.container import create_nodes
@@ -166,6 +176,7 @@ def run_graph(opts):
     def spin(timeout_sec):
         stop.check()
         executor.spin_once(timeout_sec=timeout_sec)
+        bus.raise_pending()
         stop.check()
     import rclpy
     from rclpy.experimental import EventsExecutor
@@ -186,6 +197,7 @@ def run_graph(opts):
         executor = EventsExecutor()
         run.executor = executor
         if plan.in_launcher:
+            bus.enable(plan.delivered_in_launcher(), executor)
             run.create_in_process()
             for node in run.in_process:
                 executor.add_node(node)
@@ -304,10 +316,14 @@ def run_graph(opts):
                 break
         t_end = time.monotonic()
         line.finish()
-        drain = time.monotonic() + 0.5
+        # The nodes' last words: in this process each says its status now, and the drain ends
+        # once the monitor has them; a node process says it on its own diagnostics period.
+        monitor.heard.clear()
+        asked = run.report_in_process()
+        drain = time.monotonic() + FINAL_STATUS_S
         catch_up = time.monotonic() + RECORDER_CATCH_UP_S
         while not run.recording_failure() and (
-                time.monotonic() < drain
+                (time.monotonic() < drain and (plan.groups or not asked <= monitor.heard))
                 or (monitor.recorder_behind() and time.monotonic() < catch_up)):
             spin(0.02)
             check_children()
@@ -328,6 +344,7 @@ def run_graph(opts):
             ladder.leave_off_ring()
             _stop(run, context_ok)
         finally:
+            bus.disable()
             stop.restore()
     wall = time.monotonic() - t0
     run_s = (t_end - t_start) if (t_start and t_end) else 0.0

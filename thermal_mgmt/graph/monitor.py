@@ -39,6 +39,7 @@ class Monitor(Node):
         self.done = False
         self.recorded = {}      # the recorder's topics: {topic: matched publishers}
         self.status = {}
+        self.heard = set()     # the nodes whose /diagnostics came (cleared by whoever waits)
         self.reports = {}
         self.endpoints = plan.expected_endpoints()
         self.start_pub = self.create_publisher(String, topics.GRAPH_START, common.LATCHED_QOS)
@@ -79,6 +80,7 @@ class Monitor(Node):
 
     def _on_diag(self, msg):
         for status in msg.status:
+            self.heard.add(status.hardware_id)
             values = _status_values(status)
             level = status.level
             level = level[0] if isinstance(level, (bytes, bytearray)) else int(level)
@@ -127,6 +129,8 @@ class Monitor(Node):
                 if report['pubs'].get(t, 0) < self.endpoints[t][1]:
                     return f'{spec.name}: subscribers of {t}'
             for t in spec.subs:
+                if plan.bus_subscribes(spec, t):
+                    continue
                 if report['subs'].get(t, 0) < self.endpoints[t][0]:
                     return f'{spec.name}: publishers of {t}'
         return ''

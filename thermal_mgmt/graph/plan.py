@@ -151,7 +151,7 @@ class GraphPlan:
         self.external = check_external(opts.external, opts.lockstep, opts.rate)
         if self.external:
             self.initial_active = self.external
-        from thermal_mgmt.model.simulate import calibrated_ratio  # here: it compiles numba
+        from thermal_mgmt.model.mechanical_ratio import calibrated_ratio
         # calibrated over the laps that run (a bench's --max-steps cut of a long run: a few)
         self.ratio = float(calibrated_ratio(
             self.config, self.lap, min(self.laps, -(-self.steps // self.steps_per_lap))))
@@ -171,6 +171,7 @@ class GraphPlan:
             raise UserError(f'--bag {self.bag_dir}: exists and is not empty; '
                             f'choose a new directory')
         self.layout, self.in_launcher, self.groups = self._layout()
+        self._delivered = None
         self.tree = self._tree()
         self.info = dict(self._info(), parameters=self.tree)  # every node's parameters at start
 
@@ -403,8 +404,27 @@ class GraphPlan:
                 out[t] = (p + 1, s)
             for t in spec.subs:
                 p, s = out.get(t, (0, 0))
-                out[t] = (p, s + 1)
+                out[t] = (p, s + (not self.bus_subscribes(spec, t)))
         return out
+
+    def delivered_in_launcher(self):
+        """Lock-step topics the launcher's process delivers itself (`nodes.bus`).
+
+        Those whose every publisher runs there (not the recorder's, which are not tapped):
+        its subscriptions of them need no middleware and no discovery.
+        """
+        if self._delivered is None:
+            here = {spec.name for spec in self.in_launcher if spec.name != RECORDER_NODE}
+            topics_here, elsewhere = set(), set()
+            for spec in self.nodes:
+                (topics_here if spec.name in here else elsewhere).update(spec.pubs)
+            self._delivered = frozenset(topics_here - elsewhere) if self.opts.lockstep \
+                else frozenset()
+        return self._delivered
+
+    def bus_subscribes(self, spec, topic):
+        """Whether `spec`'s subscription of `topic` is the launcher process's bus."""
+        return topic in self.delivered_in_launcher() and spec in self.in_launcher
 
     def handed_to_recorder(self):
         """Recorded topics published only in the recorder's own process.

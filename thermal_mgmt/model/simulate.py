@@ -293,8 +293,3 @@ class Simulator:
                             f'maximum with a target in {low:.0f}..{high:.0f} K')
         from scipy.optimize import brentq
         return brentq(excess, low, high, xtol=1e-6)
-
-
-def calibrated_ratio(config, lap, laps=None):
-    """The mechanical ratio (kg/s per rpm) whose lap maximum is reference_max_temperature_k."""
-    return Simulator(config, lap, config.control.period_s, laps).reference_ratio()

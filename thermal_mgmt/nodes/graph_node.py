@@ -17,6 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Temperature
@@ -24,7 +25,7 @@ from std_msgs.msg import String
 
 from thermal_mgmt import realtime, topics
 from thermal_mgmt.bag import cdr
-from thermal_mgmt.nodes import tap
+from thermal_mgmt.nodes import bus, tap
 from thermal_mgmt.nodes.fault_host import FaultHost
 from thermal_mgmt.nodes.parameters import ModelParameters
 from thermal_mgmt.nodes.qos import DATA_QOS, DIAG_QOS, LATCHED_QOS, LOCKSTEP_DATA_QOS
@@ -142,8 +143,18 @@ class GraphNode(ModelParameters, Node):
         """A subscription; a fixed-layout type is taken as bytes and read by `bag.cdr`.
 
         The callback gets a view with the message's attributes (`data`, `temperature`,
-        `header.stamp`), or the rclpy message for bytes the view does not read.
+        `header.stamp`), or the rclpy message for bytes the view does not read. A topic the bus
+        delivers in this process (`nodes.bus`, lock-step) is subscribed there, not in the
+        middleware.
         """
+        latched = getattr(qos_profile, 'durability', None) == DurabilityPolicy.TRANSIENT_LOCAL
+        if bus.delivers(topic) and not latched and not kwargs.get('raw'):
+            decode_bytes = cdr.decoder(msg_type)
+
+            def on_local(data):
+                view = decode_bytes(data) if decode_bytes is not None else None
+                callback(view if view is not None else deserialize_message(data, msg_type))
+            return bus.subscribe(topic, on_local)
         # not /clock: rclpy's time source subscribes through here and wants its own message
         decode = None if kwargs.get('raw') or msg_type is ClockMsg else cdr.decoder(msg_type)
         if decode is None:

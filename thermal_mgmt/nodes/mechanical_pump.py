@@ -2,7 +2,7 @@
 
 Publishes on `/controller/mechanical/flow_command` (candidate name parameter `candidate`) one
 command per `/engine/speed` sample. Parameter `ratio_kg_s_rpm` (kg/s per rpm); 0 (default)
-calibrates it at start with `model.simulate.calibrated_ratio` (lap maximum =
+calibrates it at start with `model.mechanical_ratio.calibrated_ratio` (lap maximum =
 control.reference_max_temperature_k) on the lap of `lap_file` (the launcher computes it once and
 passes it instead).
 """
@@ -34,7 +34,7 @@ class MechanicalPump(common.GraphNode):
         declare_lap_parameters(self)   # the lap of the calibration
         self.ratio = float(self.get_parameter('ratio_kg_s_rpm').value)
         if not self.ratio > 0:
-            from thermal_mgmt.model.simulate import calibrated_ratio  # here: numba's compile
+            from thermal_mgmt.model.mechanical_ratio import calibrated_ratio
             self.ratio = calibrated_ratio(self.config, declared_lap(self))
             self.get_logger().info(f'calibrated ratio {self.ratio:.6g} kg/s/rpm')
         self.name = self.get_parameter('candidate').value

@@ -13,7 +13,8 @@ A topic is the recorder's to claim (`claimable`) when the graph's count of its p
 the count of wrapped publishers in this process; the recorder subscribes as before when a
 publisher elsewhere appears (`RecorderNode.discover`). A transient-local publisher keeps its
 last `depth` messages here as the middleware does for a late subscriber, and a claim hands them
-over first.
+over first. A topic the bus delivers in this process (`nodes.bus`) goes to its subscribers
+here as the same bytes too, and to the middleware only while a reader there matched.
 """
 import collections
 import time
@@ -22,6 +23,7 @@ from rclpy.qos import DurabilityPolicy
 from rclpy.serialization import serialize_message
 
 from thermal_mgmt.bag import cdr
+from thermal_mgmt.nodes import bus
 
 _TAPS = {}    # topic -> _Tap of this process
 
@@ -54,25 +56,37 @@ def wrap(publisher):
     plain = publisher.publish
     now_ns = time.time_ns
     encode = cdr.encoder(publisher.msg_type)
+    # this process's subscribers of a topic the bus delivers (none when it does not)
+    local = bus.subscribers(topic) if bus.delivers(topic) and not latched else ()
+    deliver = bus.deliver
+    # a topic the bus delivers goes to the middleware only while a reader there matched (a
+    # write that no one reads costs twice a count of the readers)
+    matched = publisher.get_subscription_count if local != () else (lambda: True)
 
     def publish(msg):
         sink = tap.sink
         if encode is not None and not isinstance(msg, bytes):
             data = encode(msg)
-        elif sink is None and not latched:
+        elif sink is None and not latched and not local:
             plain(msg)
             return
         else:
             data = msg if isinstance(msg, bytes) else serialize_message(msg)
         if sink is None and not latched:
-            plain(data)
+            if matched():
+                plain(data)
+            if local:
+                deliver(local, data)
             return
         item = (now_ns(), topic, data)
         if latched:
             tap.kept.append(item)
         if sink is not None:
             sink(item)
-        plain(data)
+        if matched():
+            plain(data)
+        if local:
+            deliver(local, data)
 
     publisher.publish = publish
     return publisher

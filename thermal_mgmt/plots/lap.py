@@ -41,7 +41,11 @@ def _plot_positions(ax, time_s, series):
                 color=cmap(0.85 * i / max(len(names) - 1, 1)))
     ax.grid(alpha=0.3)
     ax.legend(loc='center left', bbox_to_anchor=(1.0, 0.5), fontsize=7,
-              ncol=max(1, len(names) // 10 + 1))
+              ncol=_legend_columns(len(names)))
+
+
+def _legend_columns(positions):
+    return max(1, positions // 10 + 1)
 
 
 def plot_lap_series(path, time_s, series, reference=None, reference_time_s=None, title='',
@@ -61,8 +65,14 @@ def plot_lap_series(path, time_s, series, reference=None, reference_time_s=None,
     ]
     if 'positions_k' in series:
         panels.insert(1, ('positions_k', 'positions [K]', 1.0))
-    fig, axes = plt.subplots(len(panels), 1, figsize=(11, 2.25 * len(panels)), sharex=True,
-                             constrained_layout=True)
+    height_in = 2.25 * len(panels)
+    fig, axes = plt.subplots(len(panels), 1, figsize=(11, height_in), sharex=True)
+    # fixed margins (inches), not a layout engine's: constrained layout was 40 % of a figure's
+    # time; a resolved plant's position legend sits right of its panel
+    right_in = 0.3 + 1.35 * _legend_columns(len(series['positions_k'])) \
+        if 'positions_k' in series else 0.2
+    fig.subplots_adjust(left=0.8 / 11, right=1 - right_in / 11,
+                        bottom=0.55 / height_in, top=1 - 0.35 / height_in, hspace=0.12)
     ref_t = time_s if reference_time_s is None else reference_time_s
     for ax, (key, ylabel, scale) in zip(axes, panels):
         if key == 'positions_k':

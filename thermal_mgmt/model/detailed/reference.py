@@ -19,57 +19,21 @@ it is still within the tolerance, the search from it when not).
 """
 
 import contextlib
-import dataclasses
 import fcntl
 import hashlib
 import json
-import os
-import pathlib
 
 import numpy as np
 
-from thermal_mgmt.model.detailed.disk import cache_dir, write_npz
+from thermal_mgmt.model.disk import (
+    cache_dir,
+    content_key,
+    enabled,
+    write_npz,
+)
 
 CACHE_VERSION = 1
-CACHE_ENV = 'THERMAL_MGMT_REFERENCE_CACHE'
 RATIOS_FILE = 'detailed_reference_ratios.json'
-_MODEL_PACKAGE = pathlib.Path(__file__).resolve().parents[1]   # thermal_mgmt/model
-
-
-def enabled():
-    """Whether calibrations are read from and written to the cache."""
-    return os.environ.get(CACHE_ENV, '1') != '0'
-
-
-def _feed(digest, value):
-    """Hash a value by content: dataclasses by field, mappings by sorted key, arrays by bytes."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        digest.update(type(value).__name__.encode())
-        for field in dataclasses.fields(value):
-            if field.name != 'source':   # a file's name, not its content
-                digest.update(field.name.encode())
-                _feed(digest, getattr(value, field.name))
-    elif isinstance(value, dict):
-        for key in sorted(value, key=repr):
-            digest.update(repr(key).encode())
-            _feed(digest, value[key])
-    elif isinstance(value, (list, tuple)):
-        digest.update(f'{type(value).__name__}{len(value)}'.encode())
-        for item in value:
-            _feed(digest, item)
-    elif isinstance(value, np.ndarray):
-        digest.update(f'{value.dtype.str}{value.shape}'.encode())
-        digest.update(np.ascontiguousarray(value).tobytes())
-    else:
-        digest.update(repr(value).encode())
-
-
-def _code_digest():
-    digest = hashlib.sha256()
-    for path in sorted(_MODEL_PACKAGE.rglob('*.py')):
-        digest.update(str(path.relative_to(_MODEL_PACKAGE)).encode())
-        digest.update(path.read_bytes())
-    return digest.hexdigest()
 
 
 def key(study, max_temperature_k):
@@ -100,17 +64,14 @@ def shipped_ratio(study, max_temperature_k):
 
 
 def _key(study, kind, *extra, code=True):
-    head = f'{CACHE_VERSION} {kind} {_code_digest() if code else ""}'
-    digest = hashlib.sha256(head.encode())
     plant = study.plant
     # what the plant is: the detailed plant's parameters, or an FMU's file content
     path = getattr(plant, 'path', None)
     facts = getattr(plant, 'params', None) or (
         hashlib.sha256(open(path, 'rb').read()).hexdigest() if path else plant.kind)
-    for value in (study.config, facts, plant.command_position, study.lap.time_s,
-                  study.lap.speed_rpm, study.lap.full_load, float(study.dt_s), *extra):
-        _feed(digest, value)
-    return digest.hexdigest()[:24]
+    return content_key(f'{CACHE_VERSION} {kind}', study.config, facts, plant.command_position,
+                       study.lap.time_s, study.lap.speed_rpm, study.lap.full_load,
+                       float(study.dt_s), *extra, code=code)
 
 
 def _path(entry_key, kind='reference'):

@@ -10,9 +10,9 @@ import pathlib
 import numpy as np
 
 from thermal_mgmt.model.detailed.assemble import GAS
-from thermal_mgmt.model.detailed.disk import cache_dir, write_npz
 from thermal_mgmt.model.detailed.rom import ReducedModel
 from thermal_mgmt.model.detailed.rom_basis import build
+from thermal_mgmt.model.disk import cache_dir, write_npz
 
 
 def _cache_path(key):
