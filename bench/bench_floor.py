@@ -623,8 +623,8 @@ def main():
     p.add_argument('--child', nargs=3, help=argparse.SUPPRESS)
     _common.add_options(p)
     args = p.parse_args()
-    if args.record and not args.messages:
-        p.error('--record: with --messages only (the other modes print their figures)')
+    if args.record and not (args.messages or args.graph):
+        p.error('--record: with --messages or --graph (the other modes print their figures)')
     if args.smoke:     # the bare rings, a few hundred steps each
         args.steps = 200
     os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
@@ -670,6 +670,10 @@ def main():
         return 0
     if args.graph:
         rows = compare_graph(args.layouts.split(','), args.controller, args.laps, args.steps)
+        _common.save(args, 'bench_floor_graph', {r['layout']: {
+            key: r[key] for key in ('processes', 'process_hops', 'ring_rtf', 'rtf_run', 'ratio',
+                                    'cpu_us_per_step', 'to_lap_end_s', 'startup_s', 'ok')}
+            for r in rows})
         if args.json:
             print(json.dumps(rows, indent=2))
             return 0
