@@ -156,3 +156,22 @@ def test_graph_nodes_use_the_bus_and_the_middleware_still_sees_every_message(exe
     assert local == values    # a destroyed bus subscription gets nothing more
     for node in (sender, receiver, observer):
         node.destroy_node()
+
+
+def test_a_destroyed_publisher_leaves_its_topic_to_the_next_graph(executor):
+    """A process that runs one graph after another: the recorder claims the second's topics."""
+    from std_msgs.msg import Float64
+
+    from thermal_mgmt.nodes import tap
+    from thermal_mgmt.nodes.graph_node import GraphNode
+    from thermal_mgmt.nodes.qos import LOCKSTEP_DATA_QOS
+    topic = '/bus_test/claimed'
+    for _ in range(2):
+        nodes = [GraphNode(f'tap_test_{i}', model=False, context=executor.context)
+                 for i in range(2)]
+        for node in nodes:
+            node.create_publisher(Float64, topic, LOCKSTEP_DATA_QOS)
+        assert tap.publisher_count(topic) == 2 and tap.claimable(topic, 2)
+        for node in nodes:
+            node.destroy_node()
+        assert tap.publisher_count(topic) == 0

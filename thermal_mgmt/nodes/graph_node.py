@@ -139,6 +139,12 @@ class GraphNode(ModelParameters, Node):
         hil = getattr(self, 'hil', None)
         return publisher if hil is None else hil.wrap(publisher)
 
+    def destroy_publisher(self, publisher):
+        """Destroy a publisher of this node (and its place in `tap`)."""
+        if publisher in self.publishers:
+            tap.unwrap(publisher)
+        return super().destroy_publisher(publisher)
+
     def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
         """A subscription; a fixed-layout type is taken as bytes and read by `bag.cdr`.
 

@@ -92,6 +92,20 @@ def wrap(publisher):
     return publisher
 
 
+def unwrap(publisher):
+    """`publisher` (wrapped) is destroyed: the topic counts one wrapped publisher fewer.
+
+    A process that runs one graph after another (a script, a test, a benchmark) then finds a
+    topic claimable again when the next graph's publishers are all its own.
+    """
+    tap = _TAPS.get(publisher.topic_name)
+    if tap is None or tap.publishers == 0:
+        return
+    tap.publishers -= 1
+    if tap.publishers == 0:
+        del _TAPS[publisher.topic_name]
+
+
 def claimable(topic, publishers):
     """Whether the `publishers` the graph knows of `topic` are all wrapped in this process."""
     tap = _TAPS.get(topic)
