@@ -96,6 +96,9 @@ def commit():
     return head + ('+' if dirty else '')
 
 
+_COMMIT_AT_START = commit()   # what the benchmark runs: an hour's run outlives commits
+
+
 def record(area, bench, figures):
     """Append one run's figures to bench/results/AREA.json (the generated page's source)."""
     path = RESULTS / f'{area}.json'
@@ -106,7 +109,7 @@ def record(area, bench, figures):
         'command': ' '.join([f'.venv/bin/python bench/{Path(sys.argv[0]).name}'] + sys.argv[1:]),
         'machine': machine(),
         'date': datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d'),
-        'commit': commit(),
+        'commit': _COMMIT_AT_START,
         'figures': figures,
     })
     RESULTS.mkdir(parents=True, exist_ok=True)

@@ -3,7 +3,8 @@
 # graph_launcher (the launcher's own node) runs in the launcher's process. Every node of a run
 # must be in a group; nodes a run does not start (other candidates) are skipped.
 # Lock-step: the control ring in the launcher's process (no step crosses a process), the
-# recorder on the other core (a quarter of the single process's time goes to writing the bag).
+# recorder on the other core; the ring's publishers then write every message to the middleware
+# for it, which costs the ring more than `single`'s recorder in the same process.
 # A recorder starved by other load can fall more than the writers' 1000 samples behind this
 # ring and lose samples: the run then reports the short bag and is not ok (docs/graph_layer.md).
 - [graph_launcher, lap_player, engine_plant, controller_manager, pump_actuator,

@@ -73,7 +73,9 @@ class PumpActuator(common.GraphNode):
             Header, topics.PUMP_FLOW_STAMP, self.data_qos))
         self._stamp = Header(frame_id=self.get_name())
         self.count_periods(self.dt)
-        self._gaps = []  # wall time between commands, s (bench / no-gap check)
+        # the longest wall time between two commands (s): a running maximum, so that memory and
+        # the diagnostics' cost stay constant however long the run
+        self._max_gap_s = None
         # Lock-step: commands that come before this node has the start signal (the other nodes
         # may have it first, and the mechanical law answers the lap player's first burst at
         # once); the k-th command is step k, so they are applied at the start, not dropped.
@@ -126,7 +128,9 @@ class PumpActuator(common.GraphNode):
         if self.periods is not None:
             self.periods.tick(time.monotonic_ns())
         if self._last_wall is not None:
-            self._gaps.append(wall - self._last_wall)
+            gap = wall - self._last_wall
+            if self._max_gap_s is None or gap > self._max_gap_s:
+                self._max_gap_s = gap
         self._last_wall = wall
         self.commands += 1
         value = msg.data
@@ -186,8 +190,8 @@ class PumpActuator(common.GraphNode):
                   'clamped': self.clamped, 'fail_safe': self.fail_safe,
                   'fail_safe_entries': self.fail_safe_entries,
                   'fail_safe_steps': self.fail_safe_steps}
-        if self._gaps:
-            values['max_command_gap_ms'] = max(self._gaps) * 1e3
+        if self._max_gap_s is not None:
+            values['max_command_gap_ms'] = self._max_gap_s * 1e3
         if self.fail_safe:
             return common.ERROR, 'fail-safe: no commands, max flow', values
         if self.rejected or self.clamped:
