@@ -11,6 +11,7 @@ per line on its stdout (JSON); its stdin's end (the command's end, however it en
         worker.draw(bag, 'run.png')          # a UserError as `plot BAG` would raise it
 """
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -69,6 +70,11 @@ class PlotWorker:
 def main():
     """The worker: import the plotting, then draw each requested figure until stdin ends."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the command's: it closes stdin
+    # the answers keep the pipe to themselves: anything else written to stdout (a library's
+    # print, a native library on descriptor 1) goes to stderr
+    answers = os.fdopen(os.dup(1), 'w', encoding='utf-8')
+    os.dup2(2, 1)
+    sys.stdout = sys.stderr
     import thermal_mgmt.plots.lap  # noqa: F401 - matplotlib, before the first request
     from thermal_mgmt.cli.bags import draw_bag_plot
     for line in sys.stdin:
@@ -80,8 +86,8 @@ def main():
             answer = {'error': str(exc)}
         except Exception as exc:  # noqa: BLE001 - the command says it in one line
             answer = {'error': f'--plot: {type(exc).__name__}: {exc}'}
-        sys.stdout.write(json.dumps(answer) + '\n')
-        sys.stdout.flush()
+        answers.write(json.dumps(answer) + '\n')
+        answers.flush()
     return 0
 
 
