@@ -20,6 +20,13 @@ PERIOD_S = 0.01
 STEADY_STEPS = 600      # 6 s under the mechanical law before the first switch
 APART_STEPS = 50        # pump answers between two switches (their gap windows are 5 apart)
 GAP_BOUND_PERIODS = 1.5  # docs/graph.md: command gap <= 1.5 periods
+# Measured in the bags of four runs of this module: in three, once or twice a run, every node's
+# messages (the plant's temperature, the lap player's, every candidate's, the manager's) stop
+# for 0.33-0.39 s at one instant, near a CLI client's start (a new DDS participant); one that
+# falls just before the switch request leaves ff_pid stale (reply pending, then a watchdog
+# fallback). Not reproduced by a `status` client beside a three-candidate graph; cause not found.
+STALL_REASON = ('the whole graph stalls for about 0.35 s near a CLI client\'s start in some runs '
+                '(cause not found); one just before the request leaves ff_pid stale')
 
 
 @pytest.fixture(scope='module')
@@ -86,8 +93,7 @@ def _set_params(answers, switches=()):
     return results
 
 
-@pytest.mark.xfail(strict=False, reason='not traced: in some runs the ff_pid candidate is not '
-                   'fresh at the request (reply pending), then a watchdog fallback follows')
+@pytest.mark.xfail(strict=False, reason=STALL_REASON)
 def test_switch_cli_reports_effect(switched_run):
     r = switched_run['replies']['ff_pid']
     assert r.returncode == 0, r.stderr
@@ -110,8 +116,7 @@ def test_unknown_switch_is_rejected(switched_run):
     assert len(r.stderr.strip().splitlines()) == 1
 
 
-@pytest.mark.xfail(strict=False, reason='not traced: in some runs the ff_pid candidate is not '
-                   'fresh at the request (reply pending), then a watchdog fallback follows')
+@pytest.mark.xfail(strict=False, reason=STALL_REASON)
 def test_status_lists_candidates(switched_run):
     s = switched_run['status']
     assert s.returncode == 0, s.stderr
@@ -155,8 +160,7 @@ def test_bag_records_switch_events_and_parameters(switched_run):
     assert params['/**']['ros__parameters']['engine']['wall_thickness_m'] == 0.015
 
 
-@pytest.mark.xfail(strict=False, reason='not traced: in some runs the ff_pid candidate is not '
-                   'fresh at the request (reply pending), then a watchdog fallback follows')
+@pytest.mark.xfail(strict=False, reason=STALL_REASON)
 def test_switch_is_bumpless_and_gapless(switched_run):
     assert switched_run['proc'].returncode == 0, switched_run['err'][-2000:]
     series = analysis.read_run(switched_run['bag'])
