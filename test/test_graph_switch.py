@@ -24,7 +24,9 @@ GAP_BOUND_PERIODS = 1.5  # docs/graph.md: command gap <= 1.5 periods
 # messages (the plant's temperature, the lap player's, every candidate's, the manager's) stop
 # for 0.33-0.39 s at one instant, near a CLI client's start (a new DDS participant); one that
 # falls just before the switch request leaves ff_pid stale (reply pending, then a watchdog
-# fallback). Not reproduced by a `status` client beside a three-candidate graph; cause not found.
+# fallback). With Fast DDS's UDP transport alone (no shared memory) two of three runs had one
+# node silent for 0.33 s. Not reproduced by a `status` client beside a three-candidate graph;
+# cause not found.
 STALL_REASON = ('the whole graph stalls for about 0.35 s near a CLI client\'s start in some runs '
                 '(cause not found); one just before the request leaves ff_pid stale')
 
