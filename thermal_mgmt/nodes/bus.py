@@ -1,13 +1,13 @@
 """Lock-step messages between the nodes of one process, delivered without the middleware.
 
 A lock-step step is a chain of about a dozen deliveries (plant -> controllers -> manager ->
-pump -> plant), and with every node in one process each of them went through the middleware:
-the executor's wait, a take, a callback from C++ into Python, three quarters of a step's time
-beside the model. Like rclcpp's intra-process communication, a topic whose every publisher runs
-in this process (the plan knows: `GraphPlan.delivered_in_launcher`) is delivered here: a
-subscription of this process registers with the bus instead of the middleware, and each
-message its publishers send (`nodes.tap`, serialised once) is queued for it as the same bytes.
-The publishers still publish to the middleware, so a subscriber in another process (a viewer,
+pump -> plant); through the middleware each costs the executor's wait, a take and a callback
+from C++ into Python, more than the nodes' own work on it, even with every node in one process.
+Like rclcpp's intra-process communication, a topic whose every publisher runs in this process
+(the plan knows: `GraphPlan.delivered_in_launcher`) is delivered here: a subscription of this
+process registers with the bus instead of the middleware, and each message its publishers send
+(`nodes.tap`, serialised once) is queued for it as the same bytes. The publishers still write to
+the middleware while a reader there matched, so a subscriber in another process (a viewer,
 `topic echo`, a recorder elsewhere) sees every message as before.
 
 Deliveries never nest: a callback that publishes only queues, and the queue is run by a task

@@ -67,8 +67,8 @@ def plot_lap_series(path, time_s, series, reference=None, reference_time_s=None,
         panels.insert(1, ('positions_k', 'positions [K]', 1.0))
     height_in = 2.25 * len(panels)
     fig, axes = plt.subplots(len(panels), 1, figsize=(11, height_in), sharex=True)
-    # fixed margins (inches), not a layout engine's: constrained layout was 40 % of a figure's
-    # time; a resolved plant's position legend sits right of its panel
+    # fixed margins (inches), not a layout engine's, whose passes cost more than the drawing;
+    # a resolved plant's position legend sits right of its panel
     right_in = 0.3 + 1.35 * _legend_columns(len(series['positions_k'])) \
         if 'positions_k' in series else 0.2
     fig.subplots_adjust(left=0.8 / 11, right=1 - right_in / 11,
