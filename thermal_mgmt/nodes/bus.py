@@ -41,7 +41,7 @@ class Subscription:
 
     def destroy(self):
         """Deliver nothing more to this subscription."""
-        callbacks = _SUBSCRIBERS.get(self.topic_name, [])
+        callbacks = subscribers(self.topic_name)
         if self.callback in callbacks:
             callbacks.remove(self.callback)
 
@@ -68,7 +68,7 @@ def delivers(topic):
 
 def subscribe(topic, callback):
     """Register `callback(bytes)` for `topic` (a topic the bus `delivers`)."""
-    _SUBSCRIBERS.setdefault(topic, []).append(callback)
+    subscribers(topic).append(callback)
     return Subscription(topic, callback)
 
 

@@ -55,6 +55,14 @@ def key_values(values):
     return out
 
 
+def _bytes_reader(msg_type, decode, callback):
+    """callback(view of the CDR bytes), or of the rclpy message where `decode` has no view."""
+    def on_bytes(data):
+        view = decode(data) if decode is not None else None
+        callback(view if view is not None else deserialize_message(data, msg_type))
+    return on_bytes
+
+
 class TargetPublisher:
     """A controller's target (sensor_msgs/Temperature, degC), published when it changes."""
 
@@ -155,22 +163,14 @@ class GraphNode(ModelParameters, Node):
         """
         latched = getattr(qos_profile, 'durability', None) == DurabilityPolicy.TRANSIENT_LOCAL
         if bus.delivers(topic) and not latched and not kwargs.get('raw'):
-            decode_bytes = cdr.decoder(msg_type)
-
-            def on_local(data):
-                view = decode_bytes(data) if decode_bytes is not None else None
-                callback(view if view is not None else deserialize_message(data, msg_type))
-            return bus.subscribe(topic, on_local)
+            return bus.subscribe(topic, _bytes_reader(msg_type, cdr.decoder(msg_type), callback))
         # not /clock: rclpy's time source subscribes through here and wants its own message
         decode = None if kwargs.get('raw') or msg_type is ClockMsg else cdr.decoder(msg_type)
         if decode is None:
             return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
-
-        def on_bytes(data):
-            view = decode(data)
-            callback(view if view is not None else deserialize_message(data, msg_type))
-        return super().create_subscription(msg_type, topic, on_bytes, qos_profile, raw=True,
-                                           **kwargs)
+        return super().create_subscription(msg_type, topic,
+                                           _bytes_reader(msg_type, decode, callback),
+                                           qos_profile, raw=True, **kwargs)
 
     def realtime_request(self):
         """The real-time setup this node's parameters ask for (validated)."""

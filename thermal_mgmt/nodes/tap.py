@@ -56,37 +56,38 @@ def wrap(publisher):
     plain = publisher.publish
     now_ns = time.time_ns
     encode = cdr.encoder(publisher.msg_type)
-    # this process's subscribers of a topic the bus delivers (none when it does not)
-    local = bus.subscribers(topic) if bus.delivers(topic) and not latched else ()
-    deliver = bus.deliver
-    # a topic the bus delivers goes to the middleware only while a reader there matched (a
-    # write that no one reads costs twice a count of the readers)
-    matched = publisher.get_subscription_count if local != () else (lambda: True)
+    on_bus = bus.delivers(topic) and not latched
+    send = plain
+    if on_bus:
+        # this process's subscribers get the bytes from the bus; the middleware only while a
+        # reader there matched (a write that no one reads costs twice a count of the readers)
+        local, deliver, matched = bus.subscribers(topic), bus.deliver, \
+            publisher.get_subscription_count
+
+        def send(data):
+            if matched():
+                plain(data)
+            if local:
+                deliver(local, data)
 
     def publish(msg):
         sink = tap.sink
         if encode is not None and not isinstance(msg, bytes):
             data = encode(msg)
-        elif sink is None and not latched and not local:
+        elif sink is None and not latched and not on_bus:
             plain(msg)
             return
         else:
             data = msg if isinstance(msg, bytes) else serialize_message(msg)
         if sink is None and not latched:
-            if matched():
-                plain(data)
-            if local:
-                deliver(local, data)
+            send(data)
             return
         item = (now_ns(), topic, data)
         if latched:
             tap.kept.append(item)
         if sink is not None:
             sink(item)
-        if matched():
-            plain(data)
-        if local:
-            deliver(local, data)
+        send(data)
 
     publisher.publish = publish
     return publisher
